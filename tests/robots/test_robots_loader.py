@@ -204,9 +204,43 @@ def test_missing_package_names_package_and_paths(pkg_root: Path, tmp_path: Path)
     empty = tmp_path / "empty"
     empty.mkdir()
     with pytest.raises(
-        DescriptionError, match=r"package 'toy_pkg' not found; searched package paths \[.*empty"
+        DescriptionError,
+        match=r"package 'toy_pkg' not found; tried: a package\.xml naming 'toy_pkg' under \[.*empty.*"
+        r"then a folder named 'toy_pkg' .*give --package-path DIR",
     ):
         _load(urdf, package_paths=[empty])
+
+
+def test_missing_package_without_paths_says_give_package_path(pkg_root: Path) -> None:
+    urdf = pkg_root / "src" / "toy_pkg" / "toy.urdf"
+    with pytest.raises(
+        DescriptionError, match=r"package 'toy_pkg' not found: no package path given; give --package-path"
+    ):
+        _load(urdf)
+
+
+@pytest.mark.parametrize("where", ["folder", "parent", "grandparent"])
+def test_package_resolves_by_folder_name_without_package_xml(pkg_root: Path, where: str) -> None:
+    """``package://toy_pkg/...`` finds a folder named toy_pkg when no package.xml names it
+    (here the package.xml names another package, as example-robot-data's does)."""
+    pkg = pkg_root / "src" / "toy_pkg"
+    (pkg / "package.xml").write_text("<package><name>another_name</name></package>")
+    path = {"folder": pkg, "parent": pkg.parent, "grandparent": pkg_root}[where]
+    robot = _load(pkg / "toy.urdf", package_paths=[path])
+    assert "arm" in robot.links  # type: ignore[attr-defined]
+    (pkg / "package.xml").unlink()
+    robot = _load(pkg / "toy.urdf", package_paths=[path])
+    assert "arm" in robot.links  # type: ignore[attr-defined]
+
+
+def test_package_xml_name_wins_over_folder_name(tmp_path: Path, pkg_root: Path) -> None:
+    """A folder named toy_pkg without the mesh loses to the package.xml that names toy_pkg."""
+    decoy = tmp_path / "decoy" / "toy_pkg"
+    decoy.mkdir(parents=True)
+    robot = _load(
+        pkg_root / "src" / "toy_pkg" / "toy.urdf", package_paths=[tmp_path / "decoy", pkg_root]
+    )
+    assert "arm" in robot.links  # type: ignore[attr-defined]
 
 
 def test_missing_package_in_xacro_find(tmp_path: Path) -> None:

@@ -1,8 +1,9 @@
 """Loading external robot descriptions: MJCF (.xml), URDF (.urdf) and xacro (.xacro).
 
 No ROS is needed. ``$(find NAME)`` (xacro) and ``package://NAME/...`` (meshes) are resolved from
-``package_paths``: each entry is a package folder (it holds ``package.xml``) or a folder that
-contains packages (searched three levels deep). xacro is expanded in-process with the ``xacro``
+``package_paths``: NAME is the folder whose ``package.xml`` names NAME (a package path itself,
+or a folder under one, searched three levels deep); failing that, a folder named NAME (a package
+path itself, or under one, three levels deep). xacro is expanded in-process with the ``xacro``
 package from PyPI; ``xacro_args`` are its ``NAME:=VALUE`` arguments.
 
 URDF is compiled by MuJoCo's URDF importer. Mesh paths are made absolute; visual meshes MuJoCo
@@ -86,22 +87,62 @@ def _package_name(pkg_xml: Path) -> str:
 
 
 class _Packages:
-    """Package lookup that names what it searched when a package is missing."""
+    """Package lookup (``package://NAME`` / ``$(find NAME)``) that says what it tried.
+
+    NAME resolves to the folder whose ``package.xml`` names NAME; failing that, to a folder
+    named NAME: a package path itself, or a folder under one (up to three levels deep), as
+    Pinocchio's ``package_dirs`` and yourdfpy do.
+    """
 
     def __init__(self, package_paths: Sequence[str | Path], *, source: Path) -> None:
-        self.paths = [str(Path(p).expanduser().resolve()) for p in package_paths]
+        self.roots = [Path(p).expanduser().resolve() for p in package_paths]
+        self.paths = [str(p) for p in self.roots]
         self.found = find_packages(package_paths)
         self.source = source
+        self._by_folder: dict[str, Path | None] = {}
 
     def get(self, name: str) -> Path:
         if name in self.found:
             return self.found[name]
+        if name not in self._by_folder:
+            self._by_folder[name] = _folder_named(self.roots, name)
+        hit = self._by_folder[name]
+        if hit is not None:
+            return hit
+        if not self.roots:
+            raise DescriptionError(
+                f"package {name!r} not found: no package path given; give --package-path DIR "
+                f"(the folder {name!r}, or a folder that holds it)",
+                path=str(self.source),
+            )
         raise DescriptionError(
-            f"package {name!r} not found; searched package paths "
-            f"{self.paths or '[] (give --package-path DIR)'}"
-            f"; packages found: [{', '.join(sorted(self.found))}]",
+            f"package {name!r} not found; tried: a package.xml naming {name!r} under "
+            f"{self.paths} (package.xml names found: [{', '.join(sorted(self.found))}]), "
+            f"then a folder named {name!r} at or under those paths (3 levels); give "
+            f"--package-path DIR where DIR is the folder {name!r} or a folder that holds it",
             path=str(self.source),
         )
+
+
+def _folder_named(roots: Sequence[Path], name: str, *, depth: int = 3) -> Path | None:
+    """The first folder called `name` that is a root or lies under one (breadth first)."""
+    for root in roots:
+        if root.name == name and root.is_dir():
+            return root
+    level = [r for r in roots if r.is_dir()]
+    for _ in range(depth):
+        nxt: list[Path] = []
+        for folder in level:
+            if (folder / name).is_dir():
+                return folder / name
+            try:
+                nxt += sorted(
+                    p for p in folder.iterdir() if p.is_dir() and not p.name.startswith(".")
+                )
+            except OSError:
+                continue
+        level = nxt
+    return None
 
 
 # -- xacro ----------------------------------------------------------------------------------------
