@@ -214,7 +214,8 @@ def test_missing_package_names_package_and_paths(pkg_root: Path, tmp_path: Path)
 def test_missing_package_without_paths_says_give_package_path(pkg_root: Path) -> None:
     urdf = pkg_root / "src" / "toy_pkg" / "toy.urdf"
     with pytest.raises(
-        DescriptionError, match=r"package 'toy_pkg' not found: no package path given; give --package-path"
+        DescriptionError,
+        match=r"package 'toy_pkg' not found: no package path given; give --package-path",
     ):
         _load(urdf)
 
