@@ -1,3 +1,4 @@
+# ruff: noqa: E501  (message patterns read best unbroken)
 """Marker layouts: the paper's counts, spread, reachability, determinism; random layouts; errors."""
 
 from __future__ import annotations
@@ -133,5 +134,8 @@ def test_no_paper_layout_for_other_robots(tmp_path: object) -> None:
         "</worldbody></mujoco>"
     )
     r = RobotModel(m, RobotSpec("toy", ("j",), ("j",), "b", ("b",), ("b",), (0.0,)))
-    with pytest.raises(ConfigError, match=r"robot 'toy' has no paper layout.*--n N"):
+    with pytest.raises(
+        ConfigError,
+        match=r"robot 'toy' has no paper layout.*make random markers: unitac markers --description FILE --layout random --n 20 --out markers\.json",
+    ):
         paper_layout(r)

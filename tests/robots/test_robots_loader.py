@@ -90,7 +90,10 @@ def test_urdf_loads_with_file_order_joints_and_root_base(pkg_root: Path) -> None
     assert r.joint_names == ("j_b", "j_a")  # movable joints in file order, not tree order
     assert r.base_link == "root"
     assert not r.floating_base
-    assert set(r.links) == {"root", "arm", "finger"}  # links with collision geometry
+    # links with collision geometry that a joint can feel: the fixed root is bolted to the world
+    assert set(r.links) == {"arm", "finger"}
+    assert set(r.unsensed_links) == {"root"}
+    assert "fixed base" in r.unsensed_links["root"]
     assert r.regions == r.links
     # links without <inertial> are massless (URDF semantics), so the total is the listed masses
     assert r.total_mass == pytest.approx(3.1)

@@ -44,6 +44,7 @@ kinematics and inertias of the official descriptions and primitive collision sha
 
 from __future__ import annotations
 
+from dataclasses import replace
 from functools import cache
 from importlib import resources
 
@@ -53,6 +54,7 @@ import numpy as np
 from ..errors import UnknownNameError
 from ..types import FloatArray
 from .model import RobotModel, RobotSpec
+from .profile import DescriptionRef, PaperSetup, RobotProfile, register_profile
 from .registry import register_builtin
 
 _ASSETS = resources.files("unitac.robots") / "assets"
@@ -102,7 +104,7 @@ def fr3() -> RobotModel:
             "velocity_limits": (2.62, 2.62, 2.62, 2.62, 5.26, 4.18, 5.26),
         },
     )
-    return RobotModel(_compiled("fr3"), spec)
+    return RobotModel(_compiled("fr3"), replace(spec, profile=FR3_PROFILE), mjcf=asset_xml("fr3"))
 
 
 # -- Spot with arm ------------------------------------------------------------------------------
@@ -247,8 +249,66 @@ def spot_arm() -> RobotModel:
             "free_joint": "body_free",
         },
     )
-    return RobotModel(m, spec)
+    return RobotModel(m, replace(spec, profile=SPOT_PROFILE), mjcf=asset_xml("spot_arm"))
 
 
+# -- profiles -----------------------------------------------------------------------------------
+#: The paper's sizes (Section "Data collection"): Spot 104 markers x 50 configurations at 60 Hz in
+#: 2.5 h, FR3 10 markers x 25 configurations at 30 Hz in 12 min. Recording duration = total time
+#: / (configurations x (markers + 1 no-contact)): Spot 9000 s / (50 x 105) = 1.71 s -> 1.7 s;
+#: FR3 720 s / (25 x 11) = 2.62 s -> 2.6 s. That share also held the operator's walk between
+#: markers, so these durations are upper bounds of the paper's actual recording time.
+#: Results: the paper's Table 1 (80/20 random frame split): (acc % at 12 cm, L2 cm).
+FR3_PROFILE = RobotProfile(
+    name="fr3",
+    description=DescriptionRef(builtin="fr3"),
+    sensor="franka",
+    sensor_default=False,
+    rate_hz=30.0,
+    paper=PaperSetup(
+        configurations=25,
+        rate_hz=30.0,
+        duration_s=2.6,
+        markers=10,
+        results={
+            "knn-classifier": (55.8, 20.3),
+            "knn-regressor": (43.3, 17.2),
+            "paper-classification": (53.7, 14.8),
+            "paper-regression": (83.5, 8.0),
+        },
+    ),
+    region_map="fr3",
+    actions="franka",
+    executor="franka_pick",
+    family="fr3",
+)
+SPOT_PROFILE = RobotProfile(
+    name="spot_arm",
+    description=DescriptionRef(builtin="spot_arm"),
+    sensor="spot",
+    sensor_default=False,
+    rate_hz=60.0,
+    paper=PaperSetup(
+        configurations=50,
+        rate_hz=60.0,
+        duration_s=1.7,
+        markers=104,
+        results={
+            "knn-classifier": (34.3, 24.1),
+            "knn-regressor": (45.9, 19.4),
+            "paper-classification": (54.9, 13.7),
+            "paper-regression": (86.5, 7.2),
+        },
+    ),
+    region_map="spot_arm",
+    actions="spot",
+    executor="spot",
+    family="spot_arm",
+)
+#: family of a description the loader recognises (official FR3 / Spot joints)
+RECOGNISED_FAMILY = {"fr3": "fr3", "spot": "spot_arm"}
+
+register_profile(FR3_PROFILE)
+register_profile(SPOT_PROFILE)
 register_builtin("fr3", fr3)
 register_builtin("spot_arm", spot_arm)

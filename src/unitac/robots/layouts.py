@@ -69,12 +69,32 @@ def paper_layout(robot: RobotModel, *, seed: int = 0, candidates: int = 6000) ->
             pool = _candidates(robot, [link], candidates // 8, rng)
             points += _spread(robot, pool, k, rng=rng, where=f"link {link!r}")
         return MarkerSet.from_points(robot.name, "paper", points)
-    raise ConfigError(
-        f"robot {robot.name!r} has no paper layout (it has Spot's regions "
+    raise NoPaperLayoutError(
+        f"robot {robot.name!r} has no paper layout (that needs Spot's regions "
         f"{sorted(SPOT_PAPER_COUNTS)} or FR3's links {list(FR3_PAPER_LINKS)}); "
-        "use a random layout: --n N [--links ...] [--regions ...]",
+        f"make random markers: unitac markers {robot_args_hint(robot)} --layout random "
+        "--n 20 --out markers.json",
         field="layout",
     )
+
+
+class NoPaperLayoutError(ConfigError):
+    """The robot has no paper layout (the message says how to make random markers)."""
+
+
+def robot_args_hint(robot: RobotModel) -> str:
+    """The command-line options that name this robot (for messages that give a command)."""
+    ref = robot.profile.description
+    if ref.builtin:
+        return f"--robot {ref.builtin}"
+    if ref.path:
+        parts = [f"--description {ref.path}"]
+        parts += [f"--package-path {p}" for p in ref.package_paths]
+        parts += [f"--xacro-arg {k}:={v}" for k, v in ref.xacro_args]
+        if ref.floating:
+            parts.append("--xacro-arg floating:=true")
+        return " ".join(parts)
+    return "--description FILE"
 
 
 def random_layout(

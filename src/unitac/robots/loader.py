@@ -31,6 +31,7 @@ import threading
 import warnings
 import xml.etree.ElementTree as ET
 from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -39,6 +40,7 @@ import numpy as np
 
 from ..errors import DescriptionError, UnknownNameError
 from .model import RobotModel, RobotSpec
+from .profile import DescriptionRef, default_profile
 
 #: mesh formats MuJoCo reads
 MESH_FORMATS = (".stl", ".obj", ".msh")
@@ -362,11 +364,14 @@ def load_description(
     if floating is None and "floating" in args:  # --xacro-arg floating:=true, any URDF
         floating = args.pop("floating").strip().lower() in ("1", "true", "yes")
     suffix = src.suffix.lower()
+    ref = DescriptionRef.for_file(
+        src, package_paths=package_paths, xacro_args=xacro_args, floating=floating
+    )
     if suffix in (".xml", ".mjcf"):
         text = src.read_text()
         head = text.lstrip()[:2000]
         if "<robot" not in head or "<mujoco" in head.split("<robot")[0]:
-            return _load_mjcf(src, name=name)
+            return _load_mjcf(src, name=name, ref=ref)
     if suffix == ".xacro":
         text = expand_xacro(src, package_paths=package_paths, xacro_args=args)
     elif suffix in (".urdf", ".xml"):
@@ -376,11 +381,19 @@ def load_description(
             f"unknown description format {suffix!r} (valid: .xml/.mjcf MJCF, .urdf, .xacro)",
             path=str(src),
         )
-    return _load_urdf(text, src, package_paths=package_paths, floating=bool(floating), name=name)
+    return _load_urdf(
+        text, src, package_paths=package_paths, floating=bool(floating), name=name, ref=ref
+    )
 
 
 def _load_urdf(
-    text: str, src: Path, *, package_paths: Sequence[str | Path], floating: bool, name: str | None
+    text: str,
+    src: Path,
+    *,
+    package_paths: Sequence[str | Path],
+    floating: bool,
+    name: str | None,
+    ref: DescriptionRef,
 ) -> RobotModel:
     prepared, root = prepare_urdf(text, source=src, package_paths=package_paths)
     base, movable = _urdf_structure(root, src)
@@ -392,10 +405,41 @@ def _load_urdf(
     except ValueError as e:
         raise DescriptionError(f"MuJoCo cannot compile it: {_one_line(e)}", path=str(src)) from None
     robot_name = name or root.get("name") or src.stem
-    return _make_robot(model, src, robot_name, base, movable)
+    return _make_robot(model, src, robot_name, base, movable, ref=ref, mjcf=_spec_xml(spec))
 
 
-def _load_mjcf(src: Path, *, name: str | None) -> RobotModel:
+def _spec_xml(spec: mujoco.MjSpec) -> str | None:
+    """MJCF text of a compiled spec (asset paths as the spec holds them), None if MuJoCo
+    cannot write it."""
+    try:
+        return str(spec.to_xml())
+    except Exception:  # MuJoCo raises ValueError / RuntimeError for models it cannot save
+        return None
+
+
+def _mjcf_with_absolute_assets(src: Path) -> str | None:
+    """The MJCF file's text as MuJoCo writes it, with every asset file path made absolute."""
+    try:
+        spec = mujoco.MjSpec.from_file(str(src))
+        for kind, folder in (
+            ("meshes", spec.meshdir),
+            ("textures", spec.texturedir),
+            ("hfields", spec.meshdir),
+            ("skins", spec.meshdir),
+        ):
+            for asset in getattr(spec, kind, []):
+                f = getattr(asset, "file", "")
+                if f and not Path(f).is_absolute():
+                    asset.file = str((src.parent / (folder or "") / f).resolve())
+        spec.meshdir = ""
+        spec.texturedir = ""
+        spec.compile()
+        return str(spec.to_xml())
+    except Exception:  # the model loaded; only its re-export failed: bundles say so later
+        return None
+
+
+def _load_mjcf(src: Path, *, name: str | None, ref: DescriptionRef) -> RobotModel:
     try:
         model = mujoco.MjModel.from_xml_path(str(src))
     except ValueError as e:
@@ -428,11 +472,19 @@ def _load_mjcf(src: Path, *, name: str | None) -> RobotModel:
             joints.append(jn)
     model_name = bytes(model.names).split(b"\0", 1)[0].decode()  # <mujoco model="...">
     robot_name = name or model_name or src.stem
-    return _make_robot(model, src, robot_name, base, joints)
+    mjcf = _mjcf_with_absolute_assets(src)
+    return _make_robot(model, src, robot_name, base, joints, ref=ref, mjcf=mjcf)
 
 
 def _make_robot(
-    model: mujoco.MjModel, src: Path, robot_name: str, base: str, joints: list[str]
+    model: mujoco.MjModel,
+    src: Path,
+    robot_name: str,
+    base: str,
+    joints: list[str],
+    *,
+    ref: DescriptionRef,
+    mjcf: str | None,
 ) -> RobotModel:
     from . import builtin
 
@@ -481,6 +533,7 @@ def _make_robot(
         else:
             home = np.zeros(len(joints))
             home[: len(builtin.FR3_HOME)] = builtin.FR3_HOME
+    family = builtin.RECOGNISED_FAMILY.get(str(extra.get("recognised", "")))
     spec = RobotSpec(
         name=robot_name,
         joint_names=sdk_names,
@@ -492,11 +545,33 @@ def _make_robot(
         region_of=region_of,
         description=f"loaded from {src}",
         extra=extra,
+        profile=default_profile(robot_name, ref, family=family),
     )
     try:
-        return RobotModel(model, spec)
+        robot = RobotModel(model, spec, mjcf=mjcf)
     except UnknownNameError as e:
         raise DescriptionError(str(e), path=str(src)) from None
+    return _without_unsensed(robot)
+
+
+def _without_unsensed(robot: RobotModel) -> RobotModel:
+    """The robot with links no joint can sense removed from its touch links (and regions)."""
+    unsensed = robot.unsensed_links
+    if not unsensed:
+        return robot
+    touch = tuple(lk for lk in robot.spec.touch_links if lk not in unsensed)
+    if not touch:
+        raise DescriptionError(
+            f"no link can be sensed: every link with collision geometry is fixed to the world "
+            f"({', '.join(unsensed)}); is a joint missing, or should the base float "
+            "(--xacro-arg floating:=true)?",
+            path=str(robot.spec.extra.get("source", "")),
+        )
+    regions = robot.spec.regions
+    if robot.spec.region_of is None:
+        regions = tuple(r for r in regions if r not in unsensed)
+    spec = replace(robot.spec, touch_links=touch, regions=regions)
+    return RobotModel(robot.model, spec, mjcf=robot.mjcf)
 
 
 def _inside_limits(model: mujoco.MjModel, joints: Sequence[str], q: np.ndarray) -> np.ndarray:

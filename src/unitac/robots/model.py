@@ -15,6 +15,7 @@ import numpy as np
 
 from ..errors import UniTacError, UnknownNameError
 from ..types import FloatArray, SurfacePoint
+from .profile import RobotProfile
 
 #: region_of(link, p_link, normal_link) -> region label
 RegionFn = Callable[[str, FloatArray, FloatArray], str]
@@ -31,6 +32,7 @@ class RobotSpec:
     region_of: region label of a surface point; default: the link name.
     regions: every label region_of can return.
     home: joint configuration the robot is held in by default, (n,) [rad].
+    profile: the robot's profile (sensor, rates, actions, ...); None: the generic default.
     """
 
     name: str
@@ -43,6 +45,7 @@ class RobotSpec:
     region_of: RegionFn | None = None
     description: str = ""
     extra: dict[str, object] = field(default_factory=dict)
+    profile: RobotProfile | None = None
 
 
 class RobotModel:
@@ -51,9 +54,14 @@ class RobotModel:
     Not thread-safe: each instance owns one scratch ``MjData``. Use `copy()` per thread.
     """
 
-    def __init__(self, mj_model: mujoco.MjModel, spec: RobotSpec) -> None:
+    def __init__(
+        self, mj_model: mujoco.MjModel, spec: RobotSpec, *, mjcf: str | None = None
+    ) -> None:
         self.model = mj_model
         self.spec = spec
+        #: MJCF text the model compiles from (mesh paths absolute), for bundles and the
+        #: simulator's scene; None when unknown
+        self.mjcf = mjcf
         self._data = mujoco.MjData(mj_model)
         if len(spec.joint_names) != len(spec.mj_joint_names):
             raise UniTacError(
@@ -99,6 +107,44 @@ class RobotModel:
     @property
     def name(self) -> str:
         return self.spec.name
+
+    @property
+    def profile(self) -> RobotProfile:
+        """The robot's profile (the generic default when the spec has none)."""
+        return self.spec.profile if self.spec.profile is not None else RobotProfile(self.name)
+
+    @property
+    def unsensed_links(self) -> dict[str, str]:
+        """Links with collision geometry that no declared joint can sense, with the reason.
+
+        Fixed base: a force on a link reaches only the joints between it and the world, so a
+        link with no declared joint there (the base, links welded to it) is felt by none.
+        A floating base stands on its legs: every link is felt through them.
+        """
+        if self.floating_base:
+            return {}
+        m = self.model
+        moving = np.zeros(m.nbody, dtype=bool)
+        declared = set(int(j) for j in self._jnt_ids)
+        for b in range(1, m.nbody):
+            parent = int(m.body_parentid[b])
+            own = any(
+                int(m.jnt_bodyid[j]) == b and j in declared for j in range(m.njnt)
+            )
+            moving[b] = moving[parent] or own
+        out: dict[str, str] = {}
+        for b in range(1, m.nbody):
+            if moving[b] or not _has_collision(m, b):
+                continue
+            name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b) or f"body{b}"
+            if b == self._base_id:
+                out[name] = "the fixed base: bolted to the world, no joint can feel a touch on it"
+            else:
+                out[name] = (
+                    f"welded to the fixed base {self.base_link!r}: no joint between it and "
+                    "the world"
+                )
+        return out
 
     @property
     def n(self) -> int:
@@ -161,7 +207,12 @@ class RobotModel:
 
     def copy(self) -> RobotModel:
         """Same model, own scratch data (for another thread)."""
-        return RobotModel(self.model, self.spec)
+        return RobotModel(self.model, self.spec, mjcf=self.mjcf)
+
+    def with_profile(self, profile: RobotProfile) -> RobotModel:
+        """The same robot with this profile (home, link regions and name taken from it)."""
+        spec = _apply_profile(self.spec, profile)
+        return RobotModel(self.model, spec, mjcf=self.mjcf)
 
     # -- configuration -----------------------------------------------------------------------
     def qpos(
@@ -296,3 +347,69 @@ class RobotModel:
         return sample_surface(
             self, n, rng=rng, links=links, regions=regions, exclude_inside=exclude_inside
         )
+
+
+def _has_collision(m: mujoco.MjModel, b: int) -> bool:
+    return any(
+        int(m.geom_bodyid[g]) == b and (m.geom_contype[g] != 0 or m.geom_conaffinity[g] != 0)
+        for g in range(m.ngeom)
+    )
+
+
+def _apply_profile(spec: RobotSpec, profile: RobotProfile) -> RobotSpec:
+    """`spec` with the profile's name, home and link regions (validated against the model)."""
+    home = spec.home
+    if profile.home is not None:
+        if len(profile.home) != len(spec.joint_names):
+            raise UniTacError(
+                f"robot profile {profile.name!r}: home has {len(profile.home)} values, the robot "
+                f"has {len(spec.joint_names)} joints ({', '.join(spec.joint_names)})"
+            )
+        home = tuple(profile.home)
+    region_of = spec.region_of
+    regions = spec.regions
+    extra = dict(spec.extra)
+    if profile.link_regions:
+        for link in profile.link_regions:
+            if link not in spec.touch_links:
+                raise UnknownNameError("touch link", link, spec.touch_links)
+        lr = dict(profile.link_regions)
+        base_fn = spec.region_of
+
+        def region_of_fn(link: str, p: FloatArray, n: FloatArray) -> str:
+            if link in lr:
+                return lr[link]
+            return base_fn(link, p, n) if base_fn is not None else link
+
+        region_of = region_of_fn
+        names: list[str] = []
+        for link in spec.touch_links:
+            r = lr.get(link)
+            if r is None:
+                r = link if base_fn is None else None
+            if r is not None and r not in names:
+                names.append(r)
+        if base_fn is not None:
+            names += [r for r in spec.regions if r not in names]
+        regions = tuple(names)
+    if profile.postures:
+        for pname, q in profile.postures.items():
+            if len(q) != len(spec.joint_names):
+                raise UniTacError(
+                    f"robot profile {profile.name!r}: posture {pname!r} has {len(q)} values, "
+                    f"expected {len(spec.joint_names)}"
+                )
+        extra["postures"] = {**dict(extra.get("postures") or {}), **dict(profile.postures)}  # type: ignore[call-overload]
+    return RobotSpec(
+        name=profile.name,
+        joint_names=spec.joint_names,
+        mj_joint_names=spec.mj_joint_names,
+        base_link=spec.base_link,
+        touch_links=spec.touch_links,
+        regions=regions,
+        home=home,
+        region_of=region_of,
+        description=spec.description,
+        extra=extra,
+        profile=profile,
+    )
