@@ -12,11 +12,13 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 
 from ...errors import ConfigError
+from ...robots.profile import SENSOR_PRESETS, RobotProfile
 from ...types import FloatArray
 
 TorqueSite = Literal["link", "motor"]
@@ -117,11 +119,21 @@ class SensorModel:
         )
 
     @staticmethod
-    def for_robot(robot_name: str) -> SensorModel:
-        """The preset for a built-in robot; the FR3 (torque-sensor arm) figures otherwise."""
-        if robot_name.startswith("spot"):
+    def from_choice(choice: str) -> SensorModel:
+        """A sensor model by choice: ``franka``, ``spot``, ``ideal`` (Franka figures without any
+        error) or a JSON / YAML file with the fields of `SensorModel` (``name`` optional)."""
+        if choice == "franka":
+            return SensorModel.franka()
+        if choice == "spot":
             return SensorModel.spot()
-        return SensorModel.franka()
+        if choice == "ideal":
+            return dataclasses.replace(SensorModel.franka().ideal(), name="ideal")
+        return sensor_model_file(choice)
+
+    @staticmethod
+    def for_profile(profile: RobotProfile) -> SensorModel:
+        """The sensor model a robot's profile names."""
+        return SensorModel.from_choice(profile.sensor)
 
     def ideal(self) -> SensorModel:
         """The same sensor without any error (noise, quantisation, offsets, gain, drift); the
@@ -263,3 +275,53 @@ class SensorState:
         if m.q_resolution > 0.0:
             q = np.round(q / m.q_resolution) * m.q_resolution
         return np.asarray(q, dtype=np.float64), np.asarray(tau, dtype=np.float64)
+
+
+def sensor_model_file(path: str | Path) -> SensorModel:
+    """A `SensorModel` from a JSON or YAML file holding its fields (see `SensorModel`)."""
+    import json
+
+    import yaml
+
+    src = Path(path)
+    if not src.is_file():
+        raise ConfigError(
+            f"--sensor {str(path)!r}: not a preset ({', '.join(SENSOR_PRESETS)}) and no such file"
+        )
+    try:
+        text = src.read_text()
+        doc = json.loads(text) if src.suffix.lower() == ".json" else yaml.safe_load(text)
+    except (json.JSONDecodeError, yaml.YAMLError) as e:
+        raise ConfigError(
+            f"not valid JSON/YAML ({' '.join(str(e).split())})", path=str(src)
+        ) from None
+    if not isinstance(doc, dict):
+        raise ConfigError("expected a mapping of sensor-model fields", path=str(src))
+    fields = {f.name: f for f in dataclasses.fields(SensorModel)}
+    unknown = sorted(set(doc) - set(fields))
+    if unknown:
+        raise ConfigError(
+            f"unknown field {unknown[0]!r}; valid fields: {', '.join(fields)}", path=str(src)
+        )
+    required = [n for n, f in fields.items() if f.default is dataclasses.MISSING and n != "name"]
+    missing = [n for n in required if n not in doc]
+    if missing:
+        raise ConfigError(
+            f"missing field {missing[0]!r}; a sensor model gives: {', '.join(required)} "
+            "(see SensorModel.franka() in docs/sim.md for typical values)",
+            path=str(src),
+            field=missing[0],
+        )
+    vals: dict[str, Any] = {"name": str(doc.get("name", src.stem))}
+    for k, v in doc.items():
+        if k in ("name", "torque_site"):
+            continue
+        if not isinstance(v, int | float) or isinstance(v, bool):
+            raise ConfigError(f"must be a number, got {v!r}", path=str(src), field=k)
+        vals[k] = float(v)
+    if "torque_site" in doc:
+        vals["torque_site"] = doc["torque_site"]
+    try:
+        return SensorModel(**vals)
+    except ConfigError as e:
+        raise ConfigError(str(e), path=str(src)) from None

@@ -54,13 +54,10 @@ _FRICTION_DOF = int(mujoco.mjtConstraint.mjCNSTR_FRICTION_DOF)
 _STATE = int(mujoco.mjtState.mjSTATE_INTEGRATION)
 _PLANE = int(mujoco.mjtGeom.mjGEOM_PLANE)
 
-#: default sensor rates of the built-in robots [Hz] (paper: libfranka 30 Hz, Spot API 60 Hz)
-DEFAULT_RATES = {"fr3": 30.0, "spot_arm": 60.0}
-
-
 def default_rate(robot: RobotModel) -> float:
-    """Sensor rate used when none is given: 30 Hz (FR3), 60 Hz (Spot), 30 Hz otherwise."""
-    return DEFAULT_RATES.get(robot.name, 60.0 if robot.name.startswith("spot") else 30.0)
+    """Sensor rate used when none is given: the robot profile's (FR3 30 Hz, Spot 60 Hz, as the
+    paper's libfranka and Spot API streams; 30 Hz for a robot without a profile) [Hz]."""
+    return float(robot.profile.rate_hz)
 
 
 @dataclass(frozen=True)
@@ -97,14 +94,10 @@ def _model_with_floor(robot: RobotModel) -> mujoco.MjModel:
         return m
     if any(int(m.geom_type[g]) == _PLANE and int(m.geom_bodyid[g]) == 0 for g in range(m.ngeom)):
         return m
-    from ...robots.registry import builtin_names
-
     spec: mujoco.MjSpec | None = None
     src = robot.spec.extra.get("source")
-    if robot.name in builtin_names():
-        from ...robots.builtin import asset_xml
-
-        spec = mujoco.MjSpec.from_string(asset_xml(robot.name))
+    if robot.mjcf is not None:
+        spec = mujoco.MjSpec.from_string(robot.mjcf)
     elif isinstance(src, str) and src.endswith(".xml"):
         spec = mujoco.MjSpec.from_file(src)
     if spec is None:
@@ -134,8 +127,8 @@ class SimSource(Source):
     robot: the nominal robot (its masses are what the robot's firmware believes).
     rate_hz: sensor rate (<= 1000 Hz); seed: session seed (sensor offsets, noise, postures);
     instance: which robot of this type (masses, CoMs, sensor gains/offsets; seeded by robot name
-    and instance only); sensor: sensor model (default by robot); noise: False makes the sensors
-    ideal (no noise, quantisation, offsets, gain error or drift; latency kept).
+    and instance only); sensor: sensor model (default: the robot profile's); noise: False makes
+    the sensors ideal (no noise, quantisation, offsets, gain error or drift; latency kept).
     gains: controller gains (default by robot); timestep_max: largest physics step [s].
 
     Recording: `set_configuration` / `set_posture`, then `record`. Live: `set_script`,
@@ -168,7 +161,7 @@ class SimSource(Source):
         self.period = 1.0 / rate
         self.seed = int(seed)
         self.noise = bool(noise)
-        base_sensor = sensor or SensorModel.for_robot(robot.name)
+        base_sensor = sensor or SensorModel.for_profile(robot.profile)
         self.sensor_model = base_sensor if noise else base_sensor.ideal()
         self.n_sub = max(1, math.ceil(self.period / timestep_max - 1e-9))
         self.dt = self.period / self.n_sub
