@@ -45,32 +45,55 @@ class ProtocolSpec:
             raise ConfigError(f"must be >= 0, got {self.points}", field="points")
 
 
-#: The paper's sizes (Section "Data collection"): Spot 104 markers x 50 configurations at 60 Hz in
-#: 2.5 h, FR3 10 markers x 25 configurations at 30 Hz in 12 min. Recording duration = total time
-#: / (configurations x (markers + 1 no-contact)): Spot 9000 s / (50 x 105) = 1.71 s -> 1.7 s;
-#: FR3 720 s / (25 x 11) = 2.62 s -> 2.6 s. That share also held the operator's walk between
-#: markers, so these durations are upper bounds of the paper's actual recording time.
-PAPER_PROTOCOLS: dict[str, ProtocolSpec] = {
-    "spot_arm": ProtocolSpec("paper", configurations=50, rate_hz=60.0, duration_s=1.7),
-    "fr3": ProtocolSpec("paper", configurations=25, rate_hz=30.0, duration_s=2.6),
-}
-#: paper marker counts, for the summary check
-PAPER_MARKERS: dict[str, int] = {"spot_arm": 104, "fr3": 10}
+def _paper_profiles() -> dict[str, ProtocolSpec]:
+    """Robot name -> the paper's protocol, for the robots whose profile has a paper setup
+    (the sizes and where they come from: `unitac.robots.builtin`)."""
+    from ..robots.profile import registered_profile
+    from ..robots.registry import builtin_names
+
+    out: dict[str, ProtocolSpec] = {}
+    for name in builtin_names():
+        prof = registered_profile(name)
+        if prof is not None and prof.paper is not None:
+            p = prof.paper
+            out[name] = ProtocolSpec(
+                "paper", configurations=p.configurations, rate_hz=p.rate_hz, duration_s=p.duration_s
+            )
+    return out
+
+
+#: robot name -> the paper's protocol (built-in robots the paper used)
+PAPER_PROTOCOLS: dict[str, ProtocolSpec] = _paper_profiles()
 #: what `--protocol quick` gives (a small smoke collection)
 QUICK = {"configurations": 2, "duration_s": 1.0}
 
 
-def paper_protocol(robot: str) -> ProtocolSpec:
-    """The paper's protocol for a built-in robot (``fr3``, ``spot_arm``)."""
+def paper_protocol(robot: str | RobotModel) -> ProtocolSpec:
+    """The paper's protocol of a robot (by name, or a robot whose profile has a paper setup)."""
+    if isinstance(robot, RobotModel):
+        paper = robot.profile.paper
+        if paper is not None:
+            return ProtocolSpec(
+                "paper",
+                configurations=paper.configurations,
+                rate_hz=paper.rate_hz,
+                duration_s=paper.duration_s,
+            )
+        robot = robot.name
     if robot not in PAPER_PROTOCOLS:
         raise UnknownNameError("robot with a paper protocol", robot, PAPER_PROTOCOLS)
     return PAPER_PROTOCOLS[robot]
 
 
-def default_rate(robot: str) -> float:
-    """The robot's recording rate [Hz]: the paper's for built-ins, else 30 Hz."""
-    spec = PAPER_PROTOCOLS.get(robot)
-    return spec.rate_hz if spec else 30.0
+def paper_markers(robot: RobotModel) -> int | None:
+    """How many markers the paper used on this robot, None if the paper did not use it."""
+    paper = robot.profile.paper
+    return paper.markers if paper is not None else None
+
+
+def default_rate(robot: RobotModel) -> float:
+    """The robot's recording rate: its profile's [Hz] (30 Hz for a robot without one)."""
+    return float(robot.profile.rate_hz)
 
 
 @dataclass(frozen=True)

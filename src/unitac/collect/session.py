@@ -362,6 +362,7 @@ class CollectionSession:
                         source=self.recorder.metadata(),
                         seeds={"collection": cfg.seed},
                         collection=manifest.fingerprint | {"markers": None},
+                        robot_profile=self.robot.profile.to_json(),
                     ),
                 )
             if redo:

@@ -199,9 +199,15 @@ def dataset_json(
     seeds: Mapping[str, int],
     collection: Mapping[str, Any],
     extra_signals: Mapping[str, int] | None = None,
+    robot_profile: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """The ``dataset.json`` document (see docs/dataset.md)."""
-    return {
+    """The ``dataset.json`` document (see docs/dataset.md).
+
+    robot_profile: the robot's profile as JSON (`unitac.robots.RobotProfile.to_json`: where
+    the description was, package paths, xacro args, content hash, sensor choice), so that
+    commands reading the dataset rebuild the robot without being told it again.
+    """
+    doc = {
         "format": DATASET_FORMAT,
         "schema_version": SCHEMA_VERSION,
         "robot": robot,
@@ -219,6 +225,9 @@ def dataset_json(
         "extra_signals": dict(extra_signals or {}),
         "provenance": provenance(),
     }
+    if robot_profile is not None:
+        doc["robot_profile"] = dict(robot_profile)
+    return doc
 
 
 def write_dataset_json(dataset_dir: str | Path, doc: Mapping[str, Any]) -> Path:
