@@ -3,8 +3,11 @@
 ``config.json`` (format ``unitac.bundle``, version 1) holds, declaratively, all a runtime needs:
 
 - ``method``: paper-regression | paper-classification | knn-classifier | knn-regressor |
-  model-based | unitac; ``robot``, ``joint_names`` (the input order), ``markers`` (marker-set
-  JSON, or null);
+  model-based | unitac; ``robot``: ``{"name", "profile", "model_file", "spec",
+  "mujoco_version"}`` (see `unitac.robots.record`: the robot's profile and, for a description
+  file, its compiled MJCF under ``robot/`` so the bundle rebuilds it without the original
+  folder; an old bundle's plain robot name still loads), ``joint_names`` (the input order),
+  ``markers`` (marker-set JSON, or null);
 - ``features``: list of ``{"kind": ...}`` (see `unitac.models.features`): the input is their
   concatenation; ``needs``: ``{"tare": bool, "robot_model": bool}``;
 - ``normalization``: ``{"kind": "minmax", "range": [-1, 1], "scale": "in_scale", "offset":
@@ -80,6 +83,7 @@ class Bundle:
     tensors: dict[str, NDArray[Any]]
     _robot: RobotModel | None = field(default=None, repr=False)
     _cache: dict[str, Any] = field(default_factory=dict, repr=False)
+    _path: Path | None = field(default=None, repr=False)
 
     # -- properties -----------------------------------------------------------------------
     @property
@@ -88,7 +92,8 @@ class Bundle:
 
     @property
     def robot_name(self) -> str:
-        return str(self.config["robot"])
+        entry = self.config["robot"]
+        return str(entry.get("name", "") if isinstance(entry, dict) else entry)
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -119,9 +124,9 @@ class Bundle:
 
     def robot_model(self) -> RobotModel:
         if self._robot is None:
-            from ..robots.registry import load_robot
+            from ..robots.record import robot_from_entry
 
-            robot = load_robot(self.robot_name)
+            robot = robot_from_entry(self.config["robot"], self._path or Path("."))
             self.attach_robot(robot)
             return robot
         return self._robot
@@ -142,6 +147,10 @@ class Bundle:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
         try:
+            if self._robot is not None and isinstance(self.config.get("robot"), dict):
+                from ..robots.record import embed_robot
+
+                self.config["robot"] = embed_robot(self._robot, tmp)
             save_file(
                 {k: np.ascontiguousarray(v) for k, v in self.tensors.items()},
                 str(tmp / WEIGHTS_FILE),
@@ -195,7 +204,7 @@ class Bundle:
             tensors = dict(load_file(str(w_path)))
         except Exception as e:  # safetensors raises its own error types
             raise BundleError(f"{w_path}: cannot read safetensors ({e})") from None
-        return Bundle(config, tensors)
+        return Bundle(config, tensors, _path=path)
 
     # -- inference ------------------------------------------------------------------------
     def input_features(

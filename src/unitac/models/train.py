@@ -38,6 +38,7 @@ from numpy.typing import NDArray
 from ..errors import ConfigError, UnknownNameError
 from ..robots.markers import MarkerSet
 from ..robots.model import RobotModel
+from ..robots.record import robot_entry
 from ..types import FloatArray, SurfacePoint
 from .bundle import BUNDLE_FORMAT, BUNDLE_VERSION, METHODS, Bundle
 from .features import compute_features, needs_robot, needs_tare, parse_features
@@ -172,7 +173,7 @@ def train(
         "format": BUNDLE_FORMAT,
         "version": BUNDLE_VERSION,
         "method": method,
-        "robot": robot.name if robot is not None else "",
+        "robot": robot_entry(robot) if robot is not None else "",
         "joint_names": joint_names,
         "markers": markers.to_json() if markers is not None else None,
         "projection": None,
