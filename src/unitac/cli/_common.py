@@ -1,19 +1,33 @@
-"""Options shared by several commands."""
+"""Options shared by several commands: which robot, which sensor model."""
 
 from __future__ import annotations
 
 import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
 
 from ..errors import ConfigError
-from ..robots import RobotModel, load_robot
+from ..robots import RobotModel, builtin_names, load_robot
+from ..robots.profile import SENSOR_PRESETS
 
 
 def add_robot_args(p: argparse.ArgumentParser, *, default: str | None = None) -> None:
-    p.add_argument("--robot", default=default, help="built-in robot name (fr3, spot_arm)")
+    p.add_argument(
+        "--robot",
+        default=default,
+        help=f"built-in robot name ({', '.join(builtin_names())})",
+    )
     p.add_argument(
         "--description",
         metavar="PATH",
         help="robot description file instead of a built-in: MJCF (.xml), URDF or xacro",
+    )
+    p.add_argument(
+        "--profile",
+        metavar="YAML",
+        help="robot profile file (description, sensor, home, regions, ...); see "
+        "docs/your_own_robot.md",
     )
     p.add_argument(
         "--package-path",
@@ -34,6 +48,16 @@ def add_robot_args(p: argparse.ArgumentParser, *, default: str | None = None) ->
     )
 
 
+def add_sensor_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--sensor",
+        metavar="MODEL",
+        help=f"simulated joint-sensor model: {'|'.join(SENSOR_PRESETS)}|FILE (JSON or YAML "
+        "with the SensorModel fields); default: the robot's preset (FR3: franka, Spot: spot), "
+        "else franka",
+    )
+
+
 def parse_xacro_args(items: list[str]) -> dict[str, str]:
     out: dict[str, str] = {}
     for item in items:
@@ -44,7 +68,31 @@ def parse_xacro_args(items: list[str]) -> dict[str, str]:
     return out
 
 
+def robot_given(args: argparse.Namespace) -> bool:
+    """Whether the command line names a robot (--robot, --description or --profile)."""
+    return bool(
+        getattr(args, "robot", None)
+        or getattr(args, "description", None)
+        or getattr(args, "profile", None)
+    )
+
+
 def robot_from_args(args: argparse.Namespace) -> RobotModel:
+    """The robot the command line names, with the sensor choice (--sensor) applied."""
+    robot = _robot(args)
+    choice = getattr(args, "sensor", None)
+    if choice:
+        robot = with_sensor(robot, choice)
+    return robot
+
+
+def _robot(args: argparse.Namespace) -> RobotModel:
+    if getattr(args, "profile", None):
+        if args.description or args.robot:
+            raise ConfigError("give one of --profile YAML, --description PATH, --robot NAME")
+        from ..robots.profile_file import load_profile_file
+
+        return load_profile_file(args.profile)
     if args.description:
         return load_robot(
             args.description,
@@ -52,5 +100,111 @@ def robot_from_args(args: argparse.Namespace) -> RobotModel:
             xacro_args=parse_xacro_args(args.xacro_arg),
         )
     if not args.robot:
-        raise ConfigError("give --robot NAME (fr3, spot_arm) or --description PATH")
+        raise ConfigError(
+            f"give --robot NAME ({', '.join(builtin_names())}), --description PATH or "
+            "--profile YAML"
+        )
     return load_robot(args.robot)
+
+
+def with_sensor(robot: RobotModel, choice: str) -> RobotModel:
+    """The robot with the sensor model the user chose (a preset, or a file checked now)."""
+    if choice not in SENSOR_PRESETS:
+        from ..sources.sim.sensors import sensor_model_file
+
+        sensor_model_file(choice)  # raises a one-line error naming the file and field
+        choice = str(Path(choice).expanduser().resolve())
+    return robot.with_profile(robot.profile.with_sensor(choice))
+
+
+def sensor_line(robot: RobotModel) -> str:
+    """One line saying which sensor model the simulator uses and why."""
+    prof = robot.profile
+    if prof.sensor_default:
+        return (
+            f"sensor model: {prof.sensor} (default: robot {robot.name!r} has no sensor preset; "
+            f"choose with --sensor {'|'.join(SENSOR_PRESETS)}|FILE)"
+        )
+    return f"sensor model: {prof.sensor}"
+
+
+def print_sensor(robot: RobotModel) -> None:
+    print(sensor_line(robot), file=sys.stderr, flush=True)
+
+
+def robot_for_data(args: argparse.Namespace, data_paths: Sequence[str | Path]) -> RobotModel:
+    """The robot of a command that reads datasets: the one the command line names, else the
+    one the first dataset recorded (its ``robot_profile``; old datasets: the built-in of its
+    ``robot`` name). The other datasets must be of the same robot."""
+    from ..data.loader import read_dataset_json
+    from ..robots.record import robot_from_profile_json
+
+    if robot_given(args):
+        return robot_from_args(args)
+    first = Path(data_paths[0])
+    meta = read_dataset_json(first)
+    where = str(first / "dataset.json")
+    prof = meta.get("robot_profile")
+    if isinstance(prof, dict):
+        return robot_from_profile_json(prof, source=where)
+    name = str(meta.get("robot", ""))
+    if name in builtin_names():
+        return load_robot(name)
+    raise ConfigError(
+        f"the dataset's robot {name!r} is not built in and the dataset records no robot_profile "
+        "(written before profiles); give --description PATH (or --profile YAML)",
+        path=where,
+        field="robot",
+    )
+
+
+def check_same_robot(
+    robot_name: str, joint_names: Sequence[str], other_name: str, other_joints: Sequence[str], *,
+    what: str, other: str, path: str | None = None,
+) -> None:
+    """A one-line error when `what` (e.g. a bundle) and `other` (a dataset) are of different
+    robots: the names or the joint lists differ."""
+    if tuple(joint_names) != tuple(other_joints):
+        raise ConfigError(
+            f"{what} is for robot {robot_name!r} (joints {', '.join(joint_names)}), {other} is "
+            f"from robot {other_name!r} (joints {', '.join(other_joints)}); use a {what} "
+            f"trained on {other_name!r} data",
+            path=path,
+        )
+    if robot_name and other_name and robot_name != other_name:
+        raise ConfigError(
+            f"{what} is for robot {robot_name!r}, {other} is from robot {other_name!r}; "
+            f"use a {what} trained on {other_name!r} data",
+            path=path,
+        )
+
+
+def robot_for_bundle(args: argparse.Namespace, bundle_path: str | Path) -> RobotModel:
+    """The robot of a command that runs a bundle: the one the command line names (its joints
+    must be the bundle's), else the one the bundle carries. --sensor applies to either."""
+    from ..models.bundle import Bundle
+
+    bundle = Bundle.load(bundle_path)
+    if robot_given(args):
+        robot = robot_from_args(args)
+        check_same_robot(
+            bundle.robot_name,
+            bundle.joint_names,
+            robot.name,
+            robot.joint_names,
+            what="bundle",
+            other="the robot given",
+            path=str(bundle_path),
+        )
+        return robot
+    robot = bundle.robot_model()
+    choice = getattr(args, "sensor", None)
+    return with_sensor(robot, choice) if choice else robot
+
+
+def dataset_robot(path: str | Path) -> tuple[str, tuple[str, ...]]:
+    """A dataset's robot name and joint names (from its dataset.json)."""
+    from ..data.loader import read_dataset_json
+
+    meta = read_dataset_json(Path(path))
+    return str(meta.get("robot", "")), tuple(meta.get("joint_names") or ())

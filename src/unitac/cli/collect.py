@@ -23,7 +23,7 @@ from ..collect.prompts import (
     TerminalObserver,
     TerminalOperator,
 )
-from ..collect.protocol import PAPER_MARKERS, QUICK, ProtocolSpec, default_rate, paper_protocol
+from ..collect.protocol import QUICK, ProtocolSpec, default_rate, paper_markers, paper_protocol
 from ..collect.session import (
     CollectionConfig,
     CollectionSession,
@@ -35,7 +35,7 @@ from ..collect.session import (
 from ..errors import ConfigError, SourceError
 from ..robots.markers import MarkerSet
 from ..robots.model import RobotModel
-from ._common import add_robot_args, robot_from_args
+from ._common import add_robot_args, add_sensor_arg, print_sensor, robot_from_args
 
 SOURCES = ("sim", "spot", "franka")
 PROTOCOLS = ("paper", "quick")
@@ -49,6 +49,7 @@ def register(subparsers: Any) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_robot_args(p)
+    add_sensor_arg(p)
     p.add_argument("--source", choices=SOURCES, default="sim", help="where joint data comes from")
     p.add_argument(
         "--protocol",
@@ -118,17 +119,17 @@ def register(subparsers: Any) -> None:
 
 
 def protocol_from_args(args: argparse.Namespace, robot: RobotModel) -> ProtocolSpec:
-    if args.protocol == "paper" and robot.name in ("fr3", "spot_arm"):
-        spec = paper_protocol(robot.name)
+    if args.protocol == "paper" and robot.profile.paper is not None:
+        spec = paper_protocol(robot)
     elif args.protocol == "paper":
         spec = ProtocolSpec(
-            "custom", configurations=25, rate_hz=default_rate(robot.name), duration_s=2.6
+            "custom", configurations=25, rate_hz=default_rate(robot), duration_s=2.6
         )
     else:
         spec = ProtocolSpec(
             "quick",
             configurations=int(QUICK["configurations"]),
-            rate_hz=default_rate(robot.name),
+            rate_hz=default_rate(robot),
             duration_s=float(QUICK["duration_s"]),
         )
     changes: dict[str, Any] = {}
@@ -154,8 +155,20 @@ def markers_from_args(args: argparse.Namespace, robot: RobotModel) -> MarkerSet:
                 "no default marker layout is available in this build; "
                 "pass --markers FILE (write one with `unitac markers`)"
             ) from None
-        ms = paper_layout(robot)
+        from ..robots.layouts import NoPaperLayoutError
+
+        try:
+            ms = paper_layout(robot)
+        except NoPaperLayoutError as e:
+            raise ConfigError(f"{e}, then pass --markers markers.json") from None
     for mk in ms:
+        if mk.link in robot.unsensed_links:
+            raise ConfigError(
+                f"marker {mk.id} is on link {mk.link!r}, which no joint can sense "
+                f"({robot.unsensed_links[mk.link]}); remove it or move it to one of: "
+                f"{', '.join(robot.links)}",
+                path=args.markers,
+            )
         if mk.link not in robot.links:
             raise ConfigError(
                 f"marker {mk.id} is on link {mk.link!r}, not a touchable link of {robot.name!r} "
@@ -171,6 +184,7 @@ def make_recorder(args: argparse.Namespace, robot: RobotModel, spec: ProtocolSpe
             from ..sources.sim import SimSource  # type: ignore[attr-defined,unused-ignore]
         except ImportError as e:
             raise SourceError(f"the simulator source is not available ({e})") from None
+        print_sensor(robot)
         sim = SimSource(robot, rate_hz=spec.rate_hz, seed=args.seed, instance=args.instance)
         return SimRecorder(sim)
     if args.source == "spot":
@@ -208,14 +222,10 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("--configuration K only applies with --redo MARKER")
     if not args.out and not args.dry_run:
         raise ConfigError("give --out DIR (the dataset folder), or --dry-run")
-    if (
-        args.protocol == "paper"
-        and robot.name in PAPER_MARKERS
-        and len(markers) != PAPER_MARKERS[robot.name]
-    ):
+    n_paper = paper_markers(robot)
+    if args.protocol == "paper" and n_paper is not None and len(markers) != n_paper:
         print(
-            f"note: {len(markers)} markers; the paper used "
-            f"{PAPER_MARKERS[robot.name]} on {robot.name}",
+            f"note: {len(markers)} markers; the paper used {n_paper} on {robot.name}",
             file=sys.stderr,
         )
     config = CollectionConfig(

@@ -12,8 +12,8 @@ import argparse
 import json
 from typing import Any
 
-from ..errors import ConfigError
 from ..models.splits import SPLITS
+from ._common import check_same_robot
 
 
 def register(subparsers: Any) -> None:
@@ -54,12 +54,15 @@ def run(args: argparse.Namespace) -> int:
 
     bundle = Bundle.load(args.bundle)
     data = load_training_data(args.data)
-    if data.joint_names != bundle.joint_names:
-        raise ConfigError(
-            f"dataset joints {list(data.joint_names)} differ from the bundle's "
-            f"{list(bundle.joint_names)}",
-            path=args.bundle,
-        )
+    check_same_robot(
+        bundle.robot_name,
+        bundle.joint_names,
+        data.robot,
+        data.joint_names,
+        what="bundle",
+        other=f"dataset {data.paths[0]}",
+        path=args.bundle,
+    )
     frames = data.frames
     tare_all = rest_torques(frames) if bundle.needs_tare else None
     if args.split != "all":

@@ -20,7 +20,7 @@ from ..errors import ConfigError, UnknownNameError
 from ..robots.markers import MarkerSet
 from ..robots.model import RobotModel
 from ..types import EpisodeArrays, SurfacePoint
-from ._common import add_robot_args, robot_from_args
+from ._common import add_robot_args, add_sensor_arg, print_sensor, robot_from_args
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -31,6 +31,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_robot_args(p)
+    add_sensor_arg(p)
     p.add_argument(
         "--duration", type=float, default=3.0, metavar="S", help="recording length [s] (default 3)"
     )
@@ -79,12 +80,18 @@ def _marker_point(
         ms = MarkerSet.load(args.markers)
         return mid, ms.by_id(mid).point
     try:
-        from ..robots.layouts import paper_layout  # type: ignore[import-not-found,unused-ignore]
-
-        layout: MarkerSet = paper_layout(robot)
-        return mid, layout.by_id(mid).point
+        from ..robots.layouts import (  # type: ignore[import-not-found,unused-ignore]
+            NoPaperLayoutError,
+            paper_layout,
+        )
     except ImportError:
         pass
+    else:
+        try:
+            layout: MarkerSet = paper_layout(robot)
+        except NoPaperLayoutError as e:
+            raise ConfigError(f"{e}, then pass --markers markers.json (or --marker none)") from None
+        return mid, layout.by_id(mid).point
     if mid < 0 or mid >= 200:
         raise UnknownNameError("marker", str(mid), ["0..199 (seeded surface samples)"])
     pts = robot.sample_surface(mid + 1, rng=np.random.default_rng(0))
@@ -140,6 +147,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--out {args.out!r}: the file must end in .npz or .parquet")
     robot = robot_from_args(args)
     marker_id, point = _marker_point(args, robot)
+    print_sensor(robot)
     t0 = time.perf_counter()
     sim = SimSource(
         robot, rate_hz=args.rate, seed=args.seed, instance=args.instance, noise=not args.no_noise

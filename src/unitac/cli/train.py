@@ -17,7 +17,7 @@ from typing import Any
 from ..errors import ConfigError
 from ..models.bundle import METHODS
 from ..models.splits import SPLITS
-from ._common import add_robot_args
+from ._common import add_robot_args, robot_for_data
 
 
 def register(subparsers: Any) -> None:
@@ -41,7 +41,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--split", choices=SPLITS, help="train only on this split's training part")
     p.add_argument("--split-seed", type=int, default=0, help="seed of the split (default 0)")
     add_training_args(p)
-    add_robot_args(p)
+    add_robot_args(p)  # optional: the dataset records its robot
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -99,17 +99,6 @@ def options_from_args(args: argparse.Namespace) -> Any:
     )
 
 
-def robot_for(args: argparse.Namespace, name: str) -> Any:
-    from ..robots import load_robot
-    from ._common import robot_from_args
-
-    if args.robot or args.description:
-        return robot_from_args(args)
-    if not name:
-        raise ConfigError("the dataset names no robot; give --robot NAME or --description PATH")
-    return load_robot(name)
-
-
 def run(args: argparse.Namespace) -> int:
     from ..models.frames import load_training_data
     from ..models.splits import make_split
@@ -117,11 +106,12 @@ def run(args: argparse.Namespace) -> int:
 
     t0 = time.perf_counter()
     data = load_training_data(args.data)
-    robot = robot_for(args, data.robot)
+    robot = robot_for_data(args, data.paths)
     if tuple(robot.joint_names) != data.joint_names:
         raise ConfigError(
             f"robot {robot.name!r} joints {list(robot.joint_names)} differ from the data's "
-            f"{list(data.joint_names)}"
+            f"{list(data.joint_names)}; give the robot the data was recorded from (or no "
+            "--robot/--description: the dataset records it)"
         )
     frames = data.frames
     info: dict[str, Any] = {"data": list(data.paths)}
