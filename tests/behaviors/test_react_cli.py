@@ -117,7 +117,7 @@ def test_react_on_a_user_robot_logs_its_actions(
     assert "[dry-run] would run wave" in text  # no simulated actions for a user robot: logged
     assert "-> wave" in text and "1/1 touches as expected" in text
     with pytest.raises(
-        ConfigError, match=r"robot 'two_link' has no built-in region map; give --map YAML"
+        ConfigError, match=r"robot 'two_link' has no region map; give --map YAML"
     ):
         a = _args(*base)
         a.func(a)

@@ -247,7 +247,7 @@ def test_validation_messages_name_file_field_and_choices(text: str, message: str
 def test_actions_are_checked_against_the_robot_catalogue() -> None:
     with pytest.raises(
         ConfigError,
-        match=r"s.yaml: regions\[0\].action: unknown action 'dance' for spot_arm; valid actions: \[turn_on_forehand, .*play_bow\]",  # noqa: E501
+        match=r"s.yaml: regions\[0\].action: unknown action 'dance' for spot; valid actions: \[turn_on_forehand, .*play_bow\]",  # noqa: E501
     ):
         parse_region_map("robot: spot_arm\nregions: [{name: a, action: dance}]\n", source="s.yaml")
     with pytest.raises(

@@ -104,7 +104,7 @@ def test_parameters_reach_the_messages() -> None:
 
 
 def test_bad_actions_are_refused() -> None:
-    with pytest.raises(ConfigError, match=r"unknown action 'moonwalk' for spot_arm; valid actions"):
+    with pytest.raises(ConfigError, match=r"unknown action 'moonwalk' for spot; valid actions"):
         build_sequence(ActionSpec("moonwalk"))
     with pytest.raises(ConfigError, match=r"leg='x' is not valid for action 'lift_leg'"):
         build_sequence(ActionSpec("lift_leg", {"leg": "x"}))

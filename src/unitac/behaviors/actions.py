@@ -144,7 +144,7 @@ _LEG = ("fl", "fr", "hl", "hr")
 #: expressions from dogs). ``direction`` is the side the robot moves or turns *towards*; a
 #: region map sets it to the side away from the touch.
 SPOT_ACTIONS = ActionCatalog(
-    "spot_arm",
+    "spot",
     (
         ActionInfo(
             "turn_on_forehand",
@@ -209,7 +209,7 @@ _COLOURS = ("green", "red", "yellow")
 
 #: FR3: the paper's virtual buttons; a touch on a button picks up the block of its colour.
 FRANKA_ACTIONS = ActionCatalog(
-    "fr3",
+    "franka",
     (
         ActionInfo(
             "pick_block",
@@ -223,10 +223,16 @@ FRANKA_ACTIONS = ActionCatalog(
 LOG_ACTIONS = ActionCatalog("log", (), accept_any=True)
 
 
+#: catalogue by the name a robot profile gives (``RobotProfile.actions``)
+CATALOGS: dict[str, ActionCatalog] = {
+    c.name: c for c in (SPOT_ACTIONS, FRANKA_ACTIONS, LOG_ACTIONS)
+}
+
+
 def catalog_for(robot: str) -> ActionCatalog:
-    """The action catalogue of a robot: Spot, Franka or (any other robot) the logging one."""
-    if robot == "spot_arm":
-        return SPOT_ACTIONS
-    if robot == "fr3":
-        return FRANKA_ACTIONS
-    return LOG_ACTIONS
+    """The action catalogue of a robot (by name): the one its profile names (Spot, Franka);
+    robots without a registered profile only log their actions."""
+    from ..robots.profile import registered_profile
+
+    prof = registered_profile(robot)
+    return CATALOGS[prof.actions] if prof is not None else LOG_ACTIONS

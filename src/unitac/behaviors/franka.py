@@ -156,11 +156,13 @@ def _hand_link(robot: RobotModel) -> str:
 
 
 def build_pick_scene(robot: RobotModel, *, xml: str | None = None) -> PickScene:
-    """The pick scene for an FR3 `robot` (default MJCF: the built-in asset)."""
+    """The pick scene for an FR3 `robot` (default MJCF: the robot's own)."""
     if xml is None:
-        from ..robots.builtin import asset_xml
-
-        xml = asset_xml("fr3")
+        if robot.mjcf is None:
+            raise FrankaActionError(
+                f"robot {robot.name!r} carries no MJCF text to build the pick scene from"
+            )
+        xml = robot.mjcf
     m = pick_scene_spec(robot, xml).compile()
     scene_robot = RobotModel(m, robot.spec)
     tcp_name = str(robot.spec.extra.get("tcp_site", "fr3_hand_tcp"))
