@@ -25,27 +25,17 @@ import numpy as np
 from .errors import ConfigError, UnknownNameError
 from .robots.markers import MarkerSet
 from .robots.model import RobotModel
+from .robots.profile import registered_profiles
 
-ROBOTS: tuple[str, ...] = ("fr3", "spot_arm")
-#: default demo sizes per robot: configurations, recording length [s], rate [Hz], points per
-#: configuration (instance 0). Paper: FR3 25 configurations at 30 Hz, Spot 50 at 60 Hz.
+#: default demo sizes per robot (from the built-in profiles, ``RobotProfile.demo_sizes``):
+#: configurations, recording length [s], rate [Hz], points per configuration (instance 0).
+#: Paper: FR3 25 configurations at 30 Hz, Spot 50 at 60 Hz.
 DEFAULT_SIZES: dict[str, dict[str, float]] = {
-    "fr3": {"configurations": 12, "duration_s": 2.6, "rate_hz": 30.0, "points": 6},
-    # Spot at 30 Hz (paper: 60 Hz): half the frames, nearly the same information (consecutive
-    # frames of a held touch are close to identical), so the demo fits its time budget
-    "spot_arm": {"configurations": 6, "duration_s": 1.7, "rate_hz": 30.0, "points": 12},
+    p.name: dict(p.demo_sizes) for p in registered_profiles() if p.demo_sizes is not None
 }
+ROBOTS: tuple[str, ...] = tuple(DEFAULT_SIZES)
 #: in docs/results.md, what follows this line is hand-written and kept when the demo rewrites it
 NOTES_MARK = "<!-- notes: kept by unitac demo --docs -->"
-#: the paper's marker counts per region on Spot (26 left/right/top, 12 rear, 10 front, 4 arm)
-SPOT_PAPER_REGIONS: dict[str, int] = {
-    "left": 26,
-    "right": 26,
-    "top": 26,
-    "rear": 12,
-    "front": 10,
-    "arm": 4,
-}
 
 
 @dataclass(frozen=True)
@@ -72,26 +62,10 @@ class DemoOptions:
 
 
 def demo_markers(robot: RobotModel, *, seed: int = 0) -> MarkerSet:
-    """The robot's paper marker layout (``unitac.robots.layouts.paper_layout`` when present),
-    else a seeded stand-in with the paper's counts: FR3 10 markers over the arm links (one per
-    link, round robin), Spot 104 by region as in the paper."""
-    try:
-        from .robots import layouts  # type: ignore[attr-defined,unused-ignore]
+    """The robot's paper marker layout (`unitac.robots.layouts.paper_layout`)."""
+    from .robots.layouts import paper_layout
 
-        return layouts.paper_layout(robot)  # type: ignore[no-any-return,unused-ignore]
-    except (ImportError, AttributeError):
-        pass
-    rng = np.random.default_rng([seed, 0x6D61726B])
-    pts = []
-    if robot.name == "spot_arm":
-        for region, count in SPOT_PAPER_REGIONS.items():
-            pts += robot.sample_surface(count, rng=rng, regions=[region])
-    else:
-        links = list(robot.links)
-        n = 10
-        for i in range(n):
-            pts += robot.sample_surface(1, rng=rng, links=[links[i % len(links)]])
-    return MarkerSet.from_points(robot.name, "demo-sampled", pts)
+    return paper_layout(robot, seed=seed)
 
 
 def collect(

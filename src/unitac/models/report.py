@@ -11,13 +11,22 @@ from typing import Any
 
 from .evaluate import Metrics
 
-#: the paper's Table 1 (80/20 random frame split): method -> robot -> (acc % at ε = 12 cm, L2 cm)
-PUBLISHED: dict[str, dict[str, tuple[float, float]]] = {
-    "knn-classifier": {"spot_arm": (34.3, 24.1), "fr3": (55.8, 20.3)},
-    "knn-regressor": {"spot_arm": (45.9, 19.4), "fr3": (43.3, 17.2)},
-    "paper-classification": {"spot_arm": (54.9, 13.7), "fr3": (53.7, 14.8)},
-    "paper-regression": {"spot_arm": (86.5, 7.2), "fr3": (83.5, 8.0)},
-}
+
+def _published() -> dict[str, dict[str, tuple[float, float]]]:
+    """The paper's Table 1 (80/20 random frame split): method -> robot -> (acc % at ε = 12 cm,
+    L2 cm), from the profiles of the robots the paper used."""
+    from ..robots.profile import registered_profiles
+
+    out: dict[str, dict[str, tuple[float, float]]] = {}
+    for prof in registered_profiles():
+        if prof.paper is None:
+            continue
+        for method, res in prof.paper.results.items():
+            out.setdefault(method, {})[prof.name] = res
+    return out
+
+
+PUBLISHED: dict[str, dict[str, tuple[float, float]]] = _published()
 METHOD_LABELS: dict[str, str] = {
     "knn-classifier": "KNN Classifier",
     "knn-regressor": "KNN Regressor",
