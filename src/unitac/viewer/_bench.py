@@ -20,7 +20,9 @@ from ..types import ContactEstimate, JointFrame
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m unitac.viewer._bench")
-    p.add_argument("--robot", default="spot_arm")
+    from ..robots.builtin import SHOWCASE_ROBOT
+
+    p.add_argument("--robot", default=SHOWCASE_ROBOT)
     p.add_argument("--frames", type=int, default=20000)
     args = p.parse_args(argv)
     from ..robots import load_robot

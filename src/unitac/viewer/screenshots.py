@@ -134,7 +134,9 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m unitac.viewer.screenshots", description=__doc__)
     p.add_argument("--out", default="docs", help="folder for viewer_<view>.png")
     p.add_argument("--demo", default="runs/demo", help="`unitac demo` output folder")
-    p.add_argument("--robot", default="spot_arm")
+    from ..robots.builtin import SHOWCASE_ROBOT
+
+    p.add_argument("--robot", default=SHOWCASE_ROBOT)
     p.add_argument("--views", default="browse,collect,live,eval")
     p.add_argument("--split", help="report split for the eval view (default: the first)")
     args = p.parse_args(argv)
