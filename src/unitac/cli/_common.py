@@ -159,8 +159,14 @@ def robot_for_data(args: argparse.Namespace, data_paths: Sequence[str | Path]) -
 
 
 def check_same_robot(
-    robot_name: str, joint_names: Sequence[str], other_name: str, other_joints: Sequence[str], *,
-    what: str, other: str, path: str | None = None,
+    robot_name: str,
+    joint_names: Sequence[str],
+    other_name: str,
+    other_joints: Sequence[str],
+    *,
+    what: str,
+    other: str,
+    path: str | None = None,
 ) -> None:
     """A one-line error when `what` (e.g. a bundle) and `other` (a dataset) are of different
     robots: the names or the joint lists differ."""
@@ -184,6 +190,11 @@ def robot_for_bundle(args: argparse.Namespace, bundle_path: str | Path) -> Robot
     must be the bundle's), else the one the bundle carries. --sensor applies to either."""
     from ..models.bundle import Bundle
 
+    if not Path(bundle_path).is_dir():
+        raise ConfigError(
+            f"no trained bundle at {bundle_path}: make one with `unitac train --data DIR --out "
+            f"{bundle_path}`"
+        )
     bundle = Bundle.load(bundle_path)
     if robot_given(args):
         robot = robot_from_args(args)

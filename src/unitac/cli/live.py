@@ -25,7 +25,16 @@ import numpy as np
 
 from ..errors import BundleError, ConfigError
 from ..types import ContactEstimate, FloatArray, SurfacePoint, TouchEvent
-from ._common import add_robot_args, robot_from_args
+from ._common import (
+    add_robot_args,
+    add_sensor_arg,
+    check_same_robot,
+    dataset_robot,
+    print_sensor,
+    robot_for_bundle,
+    robot_from_args,
+    robot_given,
+)
 
 SOURCES = ("sim", "replay", "spot", "franka")
 DEFAULT_DEMO_OUT = Path("runs/demo")
@@ -43,10 +52,13 @@ def register(subparsers: Any) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    add_robot_args(p, default="fr3")
+    add_robot_args(p)  # optional: the bundle carries its robot
+    add_sensor_arg(p)
     p.add_argument("--source", default="sim", choices=SOURCES, help="where frames come from")
     p.add_argument(
-        "--bundle", metavar="DIR", help="bundle folder (default runs/demo/<robot>/bundle)"
+        "--bundle",
+        metavar="DIR",
+        help="bundle folder (default with --robot NAME: runs/demo/<robot>/bundle)",
     )
     p.add_argument(
         "--filter",
@@ -125,11 +137,31 @@ def run(args: argparse.Namespace) -> int:
     from ..runtime.filters import parse_filter
     from ..runtime.loop import TouchLoop
 
-    robot = robot_from_args(args)
     flt = parse_filter(args.filter)
-    path = Path(args.bundle) if args.bundle else default_bundle(robot.name)
-    if not path.exists():
-        raise BundleError(f"bundle {path} not found: run `unitac demo` first or pass --bundle DIR")
+    if args.bundle:
+        path = Path(args.bundle)
+        if not path.exists():
+            raise BundleError(
+                f"bundle {path} not found: run `unitac demo` first or pass --bundle DIR (a "
+                "folder `unitac train` wrote)"
+            )
+        robot = robot_for_bundle(args, path)
+    elif robot_given(args):
+        robot = robot_from_args(args)
+        path = default_bundle(robot.name)
+        if not path.exists():
+            raise BundleError(
+                f"bundle {path} not found: run `unitac demo` first or pass --bundle DIR"
+            )
+    else:
+        raise ConfigError("give --bundle DIR (the bundle carries its robot), or --robot NAME")
+    if getattr(args, "data", None):
+        name, joints = dataset_robot(args.data)
+        check_same_robot(
+            robot.name, robot.joint_names, name, joints, what="bundle", other=f"dataset {args.data}"
+        )
+    if args.source == "sim":
+        print_sensor(robot)
     # a recording changes posture between configurations: tare again on each (its no-contact
     # episode comes first)
     retare = 0.05 if args.source == "replay" else None

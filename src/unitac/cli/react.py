@@ -18,7 +18,14 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ConfigError
-from ._common import add_robot_args, robot_from_args
+from ._common import (
+    add_robot_args,
+    add_sensor_arg,
+    print_sensor,
+    robot_for_bundle,
+    robot_from_args,
+    robot_given,
+)
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -29,6 +36,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_robot_args(p)
+    add_sensor_arg(p)
     p.add_argument(
         "--source",
         choices=("sim", "spot", "franka"),
@@ -112,17 +120,24 @@ def run(args: argparse.Namespace) -> int:
     from ..behaviors.regions import builtin_map_names, builtin_region_map, load_region_map
     from ..robots.markers import MarkerSet
 
-    robot = robot_from_args(args)
+    if args.bundle and not robot_given(args):
+        robot = robot_for_bundle(args, args.bundle)  # the bundle carries its robot
+    else:
+        robot = robot_from_args(args)
+    default_map = robot.profile.region_map
     if args.map:
         rmap = load_region_map(args.map)
-    elif robot.name in builtin_map_names():
-        rmap = builtin_region_map(robot.name)
+    elif default_map and default_map in builtin_map_names():
+        rmap = builtin_region_map(default_map)
+    elif default_map:
+        rmap = load_region_map(default_map)
     else:
         raise ConfigError(
-            f"robot {robot.name!r} has no built-in region map; give --map YAML "
-            f"(built-in maps: {', '.join(builtin_map_names())})"
+            f"robot {robot.name!r} has no region map; give --map YAML (a list of regions with "
+            "the links or marker ids they cover and an action each; see "
+            "docs/your_own_robot.md), or set region_map in its profile"
         )
-    if rmap.robot != robot.name:
+    if rmap.robot not in (robot.name, robot.profile.family):
         raise ConfigError(
             f"region map is for robot {rmap.robot!r}, not {robot.name!r}",
             path=rmap.source,
@@ -142,7 +157,7 @@ def run(args: argparse.Namespace) -> int:
     from ..sources.sim.source import SimSource
 
     script = load_touch_script(args.script)
-    if script.robot != robot.name:
+    if script.robot not in (robot.name, robot.profile.family):
         raise ConfigError(
             f"touch script is for robot {script.robot!r}, not {robot.name!r}",
             path=script.source,
@@ -150,13 +165,14 @@ def run(args: argparse.Namespace) -> int:
         )
     scene = None
     sim_robot = robot
-    if robot.name == "fr3":
+    if robot.profile.executor == "franka_pick":
         scene = build_pick_scene(robot)
         sim_robot = scene.robot
     print(
         f"unitac react: {robot.name} in the simulator (seed {args.seed}, instance {args.instance})",
         flush=True,
     )
+    print_sensor(robot)
     sim = SimSource(sim_robot, seed=args.seed, instance=args.instance, noise=not args.no_noise)
     classifier = rmap.bind(sim_robot, markers=markers)
     sensor, sensor_name = _sensor(args, robot, sim)
@@ -164,7 +180,7 @@ def run(args: argparse.Namespace) -> int:
     executor: SimActionExecutor
     if scene is not None:
         executor = franka_executor(sim, scene, robot.home, dry_run=args.dry_run, echo=echo)
-    elif robot.name == "spot_arm":
+    elif robot.profile.executor == "spot":
         executor = spot_executor(sim, sim_robot, dry_run=args.dry_run, echo=echo)
     else:
         executor = SimActionExecutor(sim, None, echo=echo)  # no simulated actions: log them

@@ -13,12 +13,19 @@ from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 from typing import Any
 
 from ..errors import ConfigError
 from ..robots.markers import MarkerSet
 from ..robots.model import RobotModel
-from ._common import add_robot_args, robot_from_args
+from ._common import (
+    add_robot_args,
+    robot_for_bundle,
+    robot_for_data,
+    robot_from_args,
+    robot_given,
+)
 
 LAYOUT_CHOICES = ("paper", "random", "none")
 
@@ -31,6 +38,8 @@ def register(subparsers: Any) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_robot_args(p)
+    p.add_argument("--bundle", metavar="DIR", help="show the robot (and markers) of this bundle")
+    p.add_argument("--data", metavar="DIR", help="show the robot (and markers) of this dataset")
     p.add_argument("--markers", metavar="FILE", help="marker file from `unitac markers`")
     p.add_argument(
         "--layout",
@@ -56,8 +65,38 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
+def view_robot(args: argparse.Namespace) -> RobotModel:
+    """The robot to show: named on the command line, else the bundle's, the dataset's, or
+    (with --eval) the bundle the report names."""
+    if robot_given(args) or not (args.bundle or args.data or args.eval):
+        return robot_from_args(args)
+    if args.bundle:
+        return robot_for_bundle(args, args.bundle)
+    if args.data:
+        return robot_for_data(args, [args.data])
+    import json
+
+    try:
+        meta = json.loads(Path(args.eval).read_text()).get("meta", {})
+    except (OSError, ValueError, AttributeError):
+        meta = {}
+    bundle = meta.get("bundle") if isinstance(meta, dict) else None
+    if not isinstance(bundle, str) or not Path(bundle).is_dir():
+        raise ConfigError(
+            "the report names no bundle folder that exists here; give --bundle DIR or --robot "
+            "NAME / --description PATH",
+            path=args.eval,
+        )
+    return robot_for_bundle(args, bundle)
+
+
 def markers_for(args: argparse.Namespace, robot: RobotModel) -> MarkerSet | None:
-    """The marker set to draw: --markers FILE, else --layout (default: paper if available)."""
+    """The marker set to draw: --markers FILE, else --layout (default: the bundle's or dataset's
+    markers, else the paper layout if the robot has one)."""
+    if args.markers is None and args.layout is None:
+        carried = _carried_markers(args)
+        if carried is not None:
+            return carried
     if args.markers:
         if args.layout not in (None, "none"):
             raise ConfigError("give either --markers FILE or --layout, not both")
@@ -76,6 +115,20 @@ def markers_for(args: argparse.Namespace, robot: RobotModel) -> MarkerSet | None
         return None  # no paper layout for this description: show the robot alone
 
 
+def _carried_markers(args: argparse.Namespace) -> MarkerSet | None:
+    if getattr(args, "bundle", None):
+        from ..models.bundle import Bundle
+
+        return Bundle.load(args.bundle).markers
+    if getattr(args, "data", None):
+        from ..data.loader import read_dataset_json
+
+        doc = read_dataset_json(Path(args.data)).get("markers")
+        if doc is not None:
+            return MarkerSet.from_json(doc, source=f"{args.data}/dataset.json markers")
+    return None
+
+
 def _size(text: str) -> tuple[int, int]:
     try:
         w, h = (int(v) for v in text.lower().split("x"))
@@ -89,7 +142,7 @@ def _size(text: str) -> tuple[int, int]:
 def run(args: argparse.Namespace) -> int:
     from ..viewer import Viewer, load_eval_report, screenshot
 
-    robot = robot_from_args(args)
+    robot = view_robot(args)
     size = _size(args.size)
     if (args.split or args.method) and not args.eval:
         raise ConfigError("--split/--method only apply with --eval REPORT")
