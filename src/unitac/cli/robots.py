@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from ..robots import RobotModel, builtin_names, load_robot
-from ._common import add_robot_args, robot_from_args
+from ._common import add_robot_args, robot_from_args, sensor_line
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -32,10 +32,19 @@ def describe(robot: RobotModel) -> str:
     for name, (lo, hi) in zip(robot.joint_names, robot.joint_limits, strict=True):
         lines.append(f"    {name:12s} [{lo:+.4f}, {hi:+.4f}]")
     lines.append(f"  touch links ({len(robot.links)}): {' '.join(robot.links)}")
+    unsensed = robot.unsensed_links
+    if unsensed:
+        lines.append(f"  links no joint can sense ({len(unsensed)}; no markers, points or touches):")
+        lines += [f"    {link}: {why}" for link, why in unsensed.items()]
     lines.append(f"  regions ({len(robot.regions)}): {' '.join(robot.regions)}")
     postures = robot.spec.extra.get("postures")
     if isinstance(postures, dict):
         lines.append(f"  postures: {' '.join(postures)}")
+    prof = robot.profile
+    lines.append(
+        f"  profile: {sensor_line(robot)}; rate {prof.rate_hz:g} Hz; actions {prof.actions}; "
+        f"executor {prof.executor}; region map {prof.region_map or 'none (give --map)'}"
+    )
     return "\n".join(lines)
 
 
@@ -52,6 +61,8 @@ def run(args: argparse.Namespace) -> int:
             f"{name:10s} {r.n:3d}  {base:8s} {r.total_mass:7.2f}  joints: {' '.join(r.joint_names)}"
         )
         print(f"{'':33s}regions: {' '.join(r.regions)}")
+        for link, why in r.unsensed_links.items():
+            print(f"{'':33s}not sensed: {link} ({why})")
     print(
         f"{len(names)} built-in robots; details: unitac robots --robot NAME; "
         "a description file: unitac robots --description PATH [--package-path DIR]"
