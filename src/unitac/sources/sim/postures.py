@@ -107,17 +107,15 @@ def detect_legs(robot: RobotModel) -> Legs:
             and m.geom_bodyid[g] != 0
             and (m.geom_contype[g] or m.geom_conaffinity[g])
         ]
-        if not spheres:
-            raise SourceError(
-                f"robot {robot.name!r}: floating base but no sphere feet found; "
-                "give spec.extra['foot_sites'] (site names at the foot centres)"
-            )
-        low = np.array([d.geom_xpos[g][2] - m.geom_size[g][0] for g in spheres])
-        feet = [g for g, z in zip(spheres, low, strict=True) if z < low.min() + 0.01]
-        for g in feet:
-            links.append(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, int(m.geom_bodyid[g])))
-            points.append(m.geom_pos[g].astype(np.float64).copy())
-        radius = float(np.mean([m.geom_size[g][0] for g in feet]))
+        if spheres:
+            low = np.array([d.geom_xpos[g][2] - m.geom_size[g][0] for g in spheres])
+            feet = [g for g, z in zip(spheres, low, strict=True) if z < low.min() + 0.01]
+            for g in feet:
+                links.append(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, int(m.geom_bodyid[g])))
+                points.append(m.geom_pos[g].astype(np.float64).copy())
+            radius = float(np.mean([m.geom_size[g][0] for g in feet]))
+        else:
+            links, points, radius = _lowest_feet(robot, d)
     joints = tuple(_ancestor_joints(robot, link) for link in links)
     if len(links) < 3 or any(len(j) == 0 for j in joints):
         raise SourceError(
@@ -127,6 +125,59 @@ def detect_legs(robot: RobotModel) -> Legs:
     on_legs = {i for leg in joints for i in leg}
     other = tuple(k for k in range(robot.n) if k not in on_legs)
     return Legs(tuple(links), tuple(points), joints, radius, other)
+
+
+#: radius of the ball that stands in for a foot that is not a sphere (a mesh or box) [m]
+MESH_FOOT_RADIUS = 0.015
+
+
+def _lowest_feet(robot: RobotModel, d: mujoco.MjData) -> tuple[list[str], list[FloatArray], float]:
+    """Feet of a robot without sphere feet: the lowest point at home of every leaf link's
+    collision geometry (meshes: their vertices), within 1 cm of the lowest of all. Each foot is
+    a ball of `MESH_FOOT_RADIUS` resting on that point (centre one radius above it)."""
+    m = robot.model
+    parents = {int(m.body_parentid[b]) for b in range(1, m.nbody)}
+    lows: dict[int, FloatArray] = {}
+    for g in range(m.ngeom):
+        b = int(m.geom_bodyid[g])
+        if b == 0 or b in parents or not (m.geom_contype[g] or m.geom_conaffinity[g]):
+            continue
+        pts = _geom_points_world(m, d, g)
+        p = pts[int(np.argmin(pts[:, 2]))]
+        if b not in lows or p[2] < lows[b][2]:
+            lows[b] = p
+    if not lows:
+        raise SourceError(
+            f"robot {robot.name!r}: floating base but no feet found (no link without children "
+            "has collision geometry); give the feet sphere collision geometry in the description"
+        )
+    z_min = min(float(p[2]) for p in lows.values())
+    links: list[str] = []
+    points: list[FloatArray] = []
+    for b, p in sorted(lows.items()):
+        if p[2] > z_min + 0.01:
+            continue
+        centre = p + np.array([0.0, 0.0, MESH_FOOT_RADIUS])
+        r = d.xmat[b].reshape(3, 3)
+        links.append(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b))
+        points.append(r.T @ (centre - d.xpos[b]))
+    return links, points, MESH_FOOT_RADIUS
+
+
+def _geom_points_world(m: mujoco.MjModel, d: mujoco.MjData, g: int) -> FloatArray:
+    """Points of a geom's surface in the world (mesh vertices; else its bounding-box corners)."""
+    r = d.geom_xmat[g].reshape(3, 3)
+    if int(m.geom_type[g]) == int(mujoco.mjtGeom.mjGEOM_MESH):
+        mid = int(m.geom_dataid[g])
+        a, n = int(m.mesh_vertadr[mid]), int(m.mesh_vertnum[mid])
+        v = m.mesh_vert[a : a + n].astype(np.float64)
+    else:
+        half = m.geom_aabb[g][3:].astype(np.float64)
+        c = m.geom_aabb[g][:3].astype(np.float64)
+        signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+        v = c + signs * half
+    out: FloatArray = v @ r.T + d.geom_xpos[g]
+    return out
 
 
 def feet_base(robot: RobotModel, legs: Legs, q: FloatArray) -> FloatArray:
