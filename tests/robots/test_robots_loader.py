@@ -348,3 +348,31 @@ def test_mjcf_compile_error_names_file_and_line(tmp_path: Path) -> None:
 def test_package_path_must_be_folder(tmp_path: Path) -> None:
     with pytest.raises(DescriptionError, match=r"package path '.*nothing' is not a folder"):
         find_packages([tmp_path / "nothing"])
+
+
+def test_package_url_with_three_slashes_resolves(pkg_root: Path) -> None:
+    """``package:///NAME/...`` (seen in Talos' public URDF) is ``package://NAME/...``."""
+    pkg = pkg_root / "src" / "toy_pkg"
+    (pkg / "toy3.urdf").write_text(URDF.replace("package://toy_pkg", "package:///toy_pkg"))
+    robot = _load(pkg / "toy3.urdf", package_paths=[pkg_root])
+    assert "arm" in robot.links  # type: ignore[attr-defined]
+
+
+def test_empty_urdf_says_it_has_no_links(tmp_path: Path) -> None:
+    f = tmp_path / "empty.urdf"
+    f.write_text("<robot/>")
+    with pytest.raises(DescriptionError, match=r"empty\.urdf: the URDF has no <link> elements"):
+        load_description(f)
+
+
+def test_bad_inertia_error_says_what_to_fix(tmp_path: Path) -> None:
+    f = tmp_path / "bad.urdf"
+    f.write_text(
+        '<robot name="b"><link name="r"/><link name="a">'
+        '<inertial><mass value="1"/><inertia ixx="0.001" iyy="0.001" izz="0.001" ixy="0.5" '
+        'ixz="0" iyz="0"/></inertial><collision><geometry><box size="0.1 0.1 0.1"/></geometry>'
+        '</collision></link><joint name="j" type="continuous"><parent link="r"/>'
+        '<child link="a"/><axis xyz="0 0 1"/></joint></robot>'
+    )
+    with pytest.raises(DescriptionError, match=r"MuJoCo cannot compile it: .*eigenvalues.*fix ixx"):
+        _load(f)

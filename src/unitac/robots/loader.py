@@ -212,7 +212,7 @@ def _parse_xml(text: str, source: Path) -> ET.Element:
 
 
 def _resolve_mesh(filename: str, *, base_dir: Path, pkgs: _Packages) -> Path:
-    m = re.match(r"package://([^/]+)/(.*)", filename)
+    m = re.match(r"package:///*([^/]+)/(.*)", filename)  # package:///NAME is seen in the wild
     if m:
         return pkgs.get(m.group(1)) / m.group(2)
     if filename.startswith("file://"):
@@ -282,7 +282,8 @@ def prepare_urdf(
             if path.suffix.lower() not in MESH_FORMATS:
                 raise DescriptionError(
                     f"link {lname!r}: collision mesh {fname!r} has format {path.suffix!r}, "
-                    f"which MuJoCo cannot read (valid: {', '.join(MESH_FORMATS)})",
+                    f"which MuJoCo cannot read (valid: {', '.join(MESH_FORMATS)}); convert it "
+                    "(e.g. to .stl) and point the <collision> at the copy",
                     path=str(source),
                 )
             mesh.set("filename", str(path))
@@ -319,6 +320,8 @@ def _urdf_structure(root: ET.Element, source: Path) -> tuple[str, list[str]]:
     links = [lk.get("name", "") for lk in root.findall("link")]
     children = {c.get("link", "") for c in root.findall("joint/child")}
     roots = [lk for lk in links if lk not in children]
+    if not links:
+        raise DescriptionError("the URDF has no <link> elements (an empty robot)", path=str(source))
     if len(roots) != 1:
         raise DescriptionError(f"expected one root link, found {roots or 'none'}", path=str(source))
     movable = [j.get("name", "") for j in root.findall("joint") if j.get("type") in _MOVABLE]
@@ -403,7 +406,10 @@ def _load_urdf(
             spec.body(base).add_freejoint()
         model = spec.compile()
     except ValueError as e:
-        raise DescriptionError(f"MuJoCo cannot compile it: {_one_line(e)}", path=str(src)) from None
+        msg = _one_line(e)
+        raise DescriptionError(
+            f"MuJoCo cannot compile it: {msg}{_hint(msg)}", path=str(src)
+        ) from None
     robot_name = name or root.get("name") or src.stem
     return _make_robot(model, src, robot_name, base, movable, ref=ref, mjcf=_spec_xml(spec))
 
@@ -583,6 +589,25 @@ def _inside_limits(model: mujoco.MjModel, joints: Sequence[str], q: np.ndarray) 
             lo, hi = model.jnt_range[jid]
             out[k] = float(np.clip(out[k], lo, hi))
     return out
+
+
+#: what to do about MuJoCo compile errors that public descriptions run into
+_HINTS = (
+    (
+        "positive eigenvalues",
+        "; that link's <inertial> is not a physical inertia (fix ixx..izz, ixy..iyz in the file)",
+    ),
+    (
+        "mass and inertia of moving bodies",
+        "; give that link (or one of its children) an <inertial> with mass > 0",
+    ),
+    ("mesh volume is too small", "; that mesh is not closed: give the link an explicit <inertial>"),
+    ("number of faces", "; that STL has no triangles (or too many): replace the mesh"),
+)
+
+
+def _hint(msg: str) -> str:
+    return next((h for key, h in _HINTS if key in msg), "")
 
 
 def _one_line(e: BaseException) -> str:
