@@ -316,12 +316,20 @@ def sensor_model_file(path: str | Path) -> SensorModel:
     for k, v in doc.items():
         if k in ("name", "torque_site"):
             continue
-        if not isinstance(v, int | float) or isinstance(v, bool):
-            raise ConfigError(f"must be a number, got {v!r}", path=str(src), field=k)
-        vals[k] = float(v)
+        vals[k] = _number(v, src, k)
     if "torque_site" in doc:
         vals["torque_site"] = doc["torque_site"]
     try:
         return SensorModel(**vals)
     except ConfigError as e:
         raise ConfigError(str(e), path=str(src)) from None
+
+
+def _number(v: Any, src: Path, fld: str) -> float:
+    """A number from JSON/YAML (PyYAML reads ``5e-05`` as a string: accepted too)."""
+    if isinstance(v, bool):
+        raise ConfigError(f"must be a number, got {v!r}", path=str(src), field=fld)
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        raise ConfigError(f"must be a number, got {v!r}", path=str(src), field=fld) from None
