@@ -34,7 +34,8 @@ def describe(robot: RobotModel) -> str:
     lines.append(f"  touch links ({len(robot.links)}): {' '.join(robot.links)}")
     unsensed = robot.unsensed_links
     if unsensed:
-        lines.append(f"  links no joint can sense ({len(unsensed)}; no markers, points or touches):")
+        n = len(unsensed)
+        lines.append(f"  links no joint can sense ({n}; no markers, points or touches):")
         lines += [f"    {link}: {why}" for link, why in unsensed.items()]
     lines.append(f"  regions ({len(robot.regions)}): {' '.join(robot.regions)}")
     postures = robot.spec.extra.get("postures")
