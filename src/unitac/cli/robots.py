@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from ..robots import RobotModel, builtin_names, load_robot
-from ._common import add_robot_args, robot_from_args, sensor_line
+from ._common import add_robot_args, robot_from_args, robot_given, sensor_line
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -50,7 +50,7 @@ def describe(robot: RobotModel) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.description or args.robot:
+    if robot_given(args):
         print(describe(robot_from_args(args)))
         return 0
     names = builtin_names()
