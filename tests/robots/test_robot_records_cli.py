@@ -175,3 +175,21 @@ def test_bundle_and_data_of_different_robots_is_one_line(
         assert len(err.splitlines()) == 1
         assert "bundle is for robot 'two_link' (joints j1, j2)" in err
         assert "is from robot 'fr3'" in err and "use a bundle trained on 'fr3' data" in err
+
+
+def test_scripted_touch_on_an_unsensed_link_is_refused(
+    tmp_path: Path, arm: tuple[str, ...], capsys: pytest.CaptureFixture[str]
+) -> None:
+    (tmp_path / "map.yaml").write_text("robot: two_link\nregions: [{name: any, action: wave}]\n")
+    (tmp_path / "t.yaml").write_text(
+        "robot: two_link\ntouches:\n"
+        "  - {link: base, point: [0.1, 0, 0], normal: [1, 0, 0], force_n: 5, duration_s: 0.5}\n"
+    )
+    rc = main(
+        ["react", *arm, "--map", str(tmp_path / "map.yaml"),
+         "--script", str(tmp_path / "t.yaml"), "--oracle"]
+    )  # fmt: skip
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "t.yaml: touches[0].link: link 'base': no joint can sense it (the fixed base" in err
+    assert "touch one of: l1, l2" in err

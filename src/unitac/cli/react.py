@@ -115,6 +115,21 @@ def _sensor(args: argparse.Namespace, robot: Any, sim: Any, source: Any = None) 
     )
 
 
+def _check_script_links(script: Any, robot: Any) -> None:
+    """Explicit touches only on links a joint can sense (one-line error naming the step)."""
+    for k, step in enumerate(script.steps):
+        link = step.point.link if step.point is not None else None
+        if link is None or link in robot.links:
+            continue
+        why = robot.unsensed_links.get(link)
+        reason = f"no joint can sense it ({why})" if why else "not a touch link"
+        raise ConfigError(
+            f"link {link!r}: {reason}; touch one of: {', '.join(robot.links)}",
+            path=script.source,
+            field=f"touches[{k}].link",
+        )
+
+
 def run(args: argparse.Namespace) -> int:
     from ..behaviors.dispatch import Dispatcher
     from ..behaviors.regions import builtin_map_names, builtin_region_map, load_region_map
@@ -163,6 +178,7 @@ def run(args: argparse.Namespace) -> int:
             path=script.source,
             field="robot",
         )
+    _check_script_links(script, robot)
     scene = None
     sim_robot = robot
     if robot.profile.executor == "franka_pick":
