@@ -281,6 +281,7 @@ FR3_PROFILE = RobotProfile(
     actions="franka",
     executor="franka_pick",
     family="fr3",
+    demo_sizes={"configurations": 12, "duration_s": 2.6, "rate_hz": 30.0, "points": 6},
 )
 SPOT_PROFILE = RobotProfile(
     name="spot_arm",
@@ -304,6 +305,9 @@ SPOT_PROFILE = RobotProfile(
     actions="spot",
     executor="spot",
     family="spot_arm",
+    # Spot at 30 Hz (paper: 60 Hz): half the frames, nearly the same information (consecutive
+    # frames of a held touch are close to identical), so the demo fits its time budget
+    demo_sizes={"configurations": 6, "duration_s": 1.7, "rate_hz": 30.0, "points": 12},
 )
 #: family of a description the loader recognises (official FR3 / Spot joints)
 RECOGNISED_FAMILY = {"fr3": "fr3", "spot": "spot_arm"}
@@ -312,3 +316,5 @@ register_profile(FR3_PROFILE)
 register_profile(SPOT_PROFILE)
 register_builtin("fr3", fr3)
 register_builtin("spot_arm", spot_arm)
+#: the built-in robot tools show by default (the one with the most regions and markers)
+SHOWCASE_ROBOT = SPOT_PROFILE.name

@@ -128,9 +128,7 @@ class RobotModel:
         declared = set(int(j) for j in self._jnt_ids)
         for b in range(1, m.nbody):
             parent = int(m.body_parentid[b])
-            own = any(
-                int(m.jnt_bodyid[j]) == b and j in declared for j in range(m.njnt)
-            )
+            own = any(int(m.jnt_bodyid[j]) == b and j in declared for j in range(m.njnt))
             moving[b] = moving[parent] or own
         out: dict[str, str] = {}
         for b in range(1, m.nbody):

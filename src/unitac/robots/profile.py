@@ -105,9 +105,7 @@ class PaperSetup:
     rate_hz: float
     duration_s: float
     markers: int
-    results: Mapping[str, tuple[float, float]] = field(
-        default_factory=lambda: MappingProxyType({})
-    )
+    results: Mapping[str, tuple[float, float]] = field(default_factory=lambda: MappingProxyType({}))
 
 
 @dataclass(frozen=True)
@@ -125,6 +123,8 @@ class RobotProfile:
     home: joint configuration to hold, (n,) [rad], or None for the model's own.
     postures: named joint configurations, each (n,) [rad].
     family: built-in robot this one is (a copy of / the official description of), or None.
+    demo_sizes: what `unitac demo` collects for it (configurations, duration_s, rate_hz,
+    points), or None: the demo does not run it.
     """
 
     name: str
@@ -138,10 +138,9 @@ class RobotProfile:
     executor: str = "log"
     link_regions: Mapping[str, str] = field(default_factory=lambda: MappingProxyType({}))
     home: tuple[float, ...] | None = None
-    postures: Mapping[str, tuple[float, ...]] = field(
-        default_factory=lambda: MappingProxyType({})
-    )
+    postures: Mapping[str, tuple[float, ...]] = field(default_factory=lambda: MappingProxyType({}))
     family: str | None = None
+    demo_sizes: Mapping[str, float] | None = None
 
     def __post_init__(self) -> None:
         if not self.name:
@@ -231,6 +230,13 @@ _PROFILES: dict[str, RobotProfile] = {}
 def register_profile(profile: RobotProfile) -> None:
     """Register a built-in robot's profile (its name must be a built-in robot name)."""
     _PROFILES[profile.name] = profile
+
+
+def registered_profiles() -> tuple[RobotProfile, ...]:
+    """Every registered (built-in) profile, by name."""
+    from .registry import builtin_names
+
+    return tuple(_PROFILES[n] for n in builtin_names() if n in _PROFILES)
 
 
 def registered_profile(name: str) -> RobotProfile | None:

@@ -54,6 +54,7 @@ _FRICTION_DOF = int(mujoco.mjtConstraint.mjCNSTR_FRICTION_DOF)
 _STATE = int(mujoco.mjtState.mjSTATE_INTEGRATION)
 _PLANE = int(mujoco.mjtGeom.mjGEOM_PLANE)
 
+
 def default_rate(robot: RobotModel) -> float:
     """Sensor rate used when none is given: the robot profile's (FR3 30 Hz, Spot 60 Hz, as the
     paper's libfranka and Spot API streams; 30 Hz for a robot without a profile) [Hz]."""
