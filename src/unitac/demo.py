@@ -154,6 +154,10 @@ def run_demo(opts: DemoOptions, *, log: Callable[[str], None] = print) -> dict[s
     for r in opts.robots:
         if r not in ROBOTS:
             raise UnknownNameError("demo robot", r, ROBOTS)
+    from .data.outputs import claim_output_dir
+
+    # refuse a folder that holds anything but an earlier demo (never write over user files)
+    claim_output_dir(opts.out, kind="demo")
     t_all = time.perf_counter()
     summary: dict[str, Any] = {"robots": {}, "timing_s": {}}
     for name in opts.robots:
@@ -173,7 +177,7 @@ def run_demo(opts: DemoOptions, *, log: Callable[[str], None] = print) -> dict[s
                 "the demo needs at least 2 configurations (held-out split)", field="configurations"
             )
         markers = demo_markers(robot, seed=opts.seed)
-        root = opts.out / name
+        root = claim_output_dir(opts.out / name, kind="demo")
         log(
             f"== {name}: {len(markers)} markers, {int(sizes['configurations'])} configurations x "
             f"{sizes['duration_s']} s at {sizes['rate_hz']:.0f} Hz, {int(sizes['points'])} "
@@ -315,8 +319,9 @@ def _write_summary(opts: DemoOptions, summary: dict[str, Any]) -> None:
         lines.append("Curves: " + ", ".join(f"[{c}]({name}/{c})" for c in curves))
         lines.append("")
     text = "\n".join(lines)
-    opts.out.mkdir(parents=True, exist_ok=True)
-    (opts.out / "results.md").write_text(text)
+    from .data.writer import atomic_write_bytes
+
+    atomic_write_bytes(opts.out / "results.md", text.encode())
     doc = {
         "options": {k: str(v) if isinstance(v, Path) else v for k, v in asdict(opts).items()},
         "timing_s": summary["timing_s"],
@@ -330,7 +335,9 @@ def _write_summary(opts: DemoOptions, summary: dict[str, Any]) -> None:
             for n, d in summary["robots"].items()
         },
     }
-    (opts.out / "results.json").write_text(json.dumps(doc, indent=1, default=lambda o: None))
+    atomic_write_bytes(
+        opts.out / "results.json", json.dumps(doc, indent=1, default=lambda o: None).encode()
+    )
     if opts.docs is not None:
         import shutil
 

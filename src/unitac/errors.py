@@ -94,3 +94,21 @@ class DependencyError(UniTacError):
             f"this needs the optional module {module!r}; "
             f"install it with: pip install 'unitac[{extra}]'"
         )
+
+
+class OutputFolderError(UniTacError):
+    """An output path (``--out``, ``--onnx``) that this tool must not write into or replace:
+    it holds something this tool did not write, or output of another kind."""
+
+    def __init__(self, message: str, *, path: str) -> None:
+        self.path = path
+        super().__init__(f"{path}: {message}")
+
+
+class DatasetLockedError(UniTacError):
+    """A dataset folder that another process is writing (it holds the folder's lock)."""
+
+    def __init__(self, message: str, *, path: str, holder: dict[str, object]) -> None:
+        self.path = path
+        self.holder = holder
+        super().__init__(f"{path}: {message}")

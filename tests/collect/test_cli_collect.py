@@ -140,7 +140,7 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path: Path, spot_markers: 
     )
     assert r.returncode == 0, r.stderr
     assert f"{killed_at} done before" in r.stdout
-    assert not list((part / "episodes").glob(".tmp-*"))
+    assert not list((part / "episodes").glob(".tmp*"))
     _same(load_dataset(full), load_dataset(part))
 
     # --redo re-records one marker in one configuration; the data stays the same (same seed)

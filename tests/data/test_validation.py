@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -208,9 +210,12 @@ def test_writer_refuses_bad_arrays(tmp_path: Path) -> None:
 def test_temporaries_are_ignored_and_cleaned(small: Path) -> None:
     n = len(load_dataset(small).episodes)
     ep = small / "episodes"
-    # what a writer killed before its rename leaves behind
-    (ep / ".tmp-c0000_m005.parquet.abc").write_bytes(b"PAR1 partial")
+    # what a writer of an older unitac, killed before its rename, left behind long ago
+    old = ep / ".tmp-c0000_m005.parquet.abc"
+    old.write_bytes(b"PAR1 partial")
     assert len(load_dataset(small).episodes) == n
+    assert remove_stale_temporaries(ep) == 0  # recent: its writer may still run
+    os.utime(old, (time.time() - 3600, time.time() - 3600))
     assert remove_stale_temporaries(ep) == 1
     assert not list(ep.glob(".tmp-*"))
 

@@ -123,7 +123,11 @@ def test_bundle_save_load_equal(
     _, te = split
     for method, b in trained.items():
         path = b.save(tmp_path / method)
-        assert sorted(p.name for p in path.iterdir()) == ["config.json", "model.safetensors"]
+        assert sorted(p.name for p in path.iterdir()) == [
+            ".unitac-output.json",
+            "config.json",
+            "model.safetensors",
+        ]
         loaded = Bundle.load(path)
         loaded.attach_robot(arm)
         assert json.loads(json.dumps(b.config, default=list)) == json.loads(

@@ -19,7 +19,9 @@ import numpy as np
 
 from ..data.format import EPISODE_SUFFIX, EPISODES_DIR, EpisodeInfo
 from ..data.loader import CACHE_DIR
+from ..data.lock import DatasetLock
 from ..data.manifest import Manifest
+from ..data.outputs import claim_output_dir
 from ..data.writer import (
     dataset_json,
     remove_stale_temporaries,
@@ -335,9 +337,8 @@ class CollectionSession:
         `DatasetError` if it does not load; builds the frame cache so the next load is fast).
         """
         t_start = time.monotonic()
-        cfg = self.config
-        out = Path(cfg.out)
-        manifest: Manifest | None = None
+        out = Path(self.config.out)
+        lock: DatasetLock | None = None
         if not dry_run:
             if self.recorder is None:
                 raise ConfigError("a collection that records needs a source")
@@ -346,10 +347,44 @@ class CollectionSession:
                     f"source joints {list(self.recorder.joint_names)} differ from robot "
                     f"{self.robot.name!r} joints {list(self.robot.joint_names)}"
                 )
+            claim_output_dir(out, kind="dataset")
+            lock = DatasetLock(out)
+            for msg in lock.acquire():
+                self.observer.on_message(msg)
+        try:
+            return self._run_locked(
+                out, dry_run=dry_run, redo=redo, run_info=run_info, validate=validate, t0=t_start
+            )
+        finally:
+            if lock is not None:
+                lock.release()
+
+    def _run_locked(
+        self,
+        out: Path,
+        *,
+        dry_run: bool,
+        redo: Sequence[str],
+        run_info: dict[str, Any] | None,
+        validate: bool,
+        t0: float,
+    ) -> CollectionSummary:
+        t_start = t0
+        cfg = self.config
+        manifest: Manifest | None = None
+        if not dry_run and self.recorder is not None:
             (out / EPISODES_DIR).mkdir(parents=True, exist_ok=True)
+            # only the temporaries of writers that are gone (this process holds the lock)
             remove_stale_temporaries(out / EPISODES_DIR)
             remove_stale_temporaries(out)
             manifest = Manifest.open(out, cfg.fingerprint(self.robot, self.rate_hz))
+            lost = manifest.reconcile(out)
+            if lost:
+                shown = ", ".join(lost[:5]) + (", ..." if len(lost) > 5 else "")
+                self.observer.on_message(
+                    f"{len(lost)} recordings listed in manifest.json have no file in "
+                    f"{EPISODES_DIR}/ ({shown}); recording them again"
+                )
             if not (out / "dataset.json").exists():
                 write_dataset_json(
                     out,

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 from numpy.typing import NDArray
 
@@ -31,14 +32,16 @@ from .format import (
     EPISODE_SUFFIX,
     EPISODES_DIR,
     KIND_CODES,
+    MANIFEST_FILE,
     XYZ,
     EpisodeInfo,
+    episode_key,
     extra_columns,
     q_column,
     tau_column,
 )
 from .validation import check_dataset_json
-from .writer import FILE_MODE, TMP_PREFIX
+from .writer import FILE_MODE, remove_stale_temporaries, temp_prefix
 
 CACHE_DIR = "cache"
 CACHE_FILE = "frames.arrow"
@@ -224,13 +227,14 @@ def _threads() -> int:
 
 
 def _fingerprint(meta_path: Path, files: list[Path]) -> str:
-    """Hash of dataset.json and every episode file's name, size, mtime and inode (cache
+    """Hash of dataset.json and every episode file's name, size, mtime, ctime and inode (cache
     validity)."""
     h = hashlib.sha256(meta_path.read_bytes())
     for f in files:
         st = f.stat()
-        # an atomic rewrite (os.replace) always gives a new inode, even within one mtime tick
-        h.update(f"{f.name}:{st.st_size}:{st.st_mtime_ns}:{st.st_ino};".encode())
+        # an atomic rewrite (os.replace) always gives a new inode, even within one mtime tick;
+        # an edit in place whose mtime was set back still moves ctime (no call sets ctime)
+        h.update(f"{f.name}:{st.st_size}:{st.st_mtime_ns}:{st.st_ctime_ns}:{st.st_ino};".encode())
     return h.hexdigest()
 
 
@@ -239,7 +243,13 @@ def load_dataset(path: str | Path, *, threads: int | None = None, cache: bool = 
 
     Raises `DatasetError` naming the file and field for: a wrong schema version or format, joint
     names or count in an episode that differ from ``dataset.json``, NaN/inf in t/q/tau,
-    non-increasing time, empty episodes, missing columns, unreadable files, no episodes.
+    non-increasing time, empty episodes, missing columns, columns that are not numbers (float32
+    and integers are accepted and read as float64), unreadable files, no episodes; an episode
+    that ``manifest.json`` lists but that is not on disk, or that holds another frame count; a
+    file name that is not the episode's key, or a key that disagrees with its configuration,
+    kind and marker/point index; a rate that differs from ``dataset.json``; a marker id that
+    is not in the dataset's marker set; a marker episode without contact frames; a per-frame
+    ``link`` that differs from the episode's target link.
 
     cache: read/write ``DIR/cache/frames.arrow``, all frames in one uncompressed Arrow IPC file,
     valid while dataset.json and every episode file keep their name, size, mtime and inode
@@ -259,10 +269,12 @@ def load_dataset(path: str | Path, *, threads: int | None = None, cache: bool = 
         got = _read_cache(cache_path, fp, root, files, joint_names)
         if got is not None:
             infos, cols = got
+            check_episodes(root, meta, infos)
             return _finish(root, meta, joint_names, files, infos, cols)
     with ThreadPoolExecutor(max_workers=threads or _threads()) as pool:
         tables = list(pool.map(_read_one, files))
     infos = [_check_table(p, root, t, joint_names) for p, t in zip(files, tables, strict=True)]
+    check_episodes(root, meta, infos)
     cols = _columns(tables, infos, joint_names, files)
     ds = _finish(root, meta, joint_names, files, infos, cols)
     if cache:
@@ -304,11 +316,128 @@ def _check_table(
     names = table.column_names
     _check_columns(path, names, joint_names)
     have = set(names)
+    numeric = ["t", *[q_column(j) for j in joint_names], *[tau_column(j) for j in joint_names]]
+    numeric += [f"{k}.{a}" for k in ("p_base", "f_base") for a in XYZ]
     for name, w in info.extra.items():
         for c in extra_columns(name, w, joint_names):
             if c not in have:
                 raise DatasetError("extra column missing", path=str(path), field=c)
+            numeric.append(c)
+    for c in numeric:
+        typ = table.schema.field(c).type
+        if not (pa.types.is_floating(typ) or pa.types.is_integer(typ)):
+            raise DatasetError(
+                f"has type {typ}; expected float64 (float32 and integers are accepted)",
+                path=str(path),
+                field=c,
+            )
+    if not pa.types.is_boolean(table.schema.field("contact").type):
+        raise DatasetError(
+            f"has type {table.schema.field('contact').type}; expected bool",
+            path=str(path),
+            field="contact",
+        )
+    _check_labels(path, table, info)
     return info
+
+
+def _check_labels(path: Path, table: pa.Table, info: EpisodeInfo) -> None:
+    """The per-frame labels agree with the episode metadata: a marker episode has contact
+    frames, and the ``link`` column names the target's link wherever it names one."""
+    contact = table.column("contact")
+    n_contact = int(pc.sum(pc.cast(contact, pa.int64())).as_py() or 0)
+    if info.kind == "marker" and n_contact == 0:
+        raise DatasetError(
+            f"marker episode (marker {info.marker_id}) has no contact frames",
+            path=str(path),
+            field="contact",
+        )
+    if "link" not in table.column_names or n_contact == 0:
+        return
+    links = table.column("link")
+    if pa.types.is_dictionary(links.type):
+        links = links.cast(pa.string())
+    if not pa.types.is_string(links.type) and not pa.types.is_large_string(links.type):
+        raise DatasetError(f"has type {links.type}; expected string", path=str(path), field="link")
+    named = pc.unique(pc.drop_null(pc.filter(links, contact))).to_pylist()
+    want = info.target.get("link") if isinstance(info.target, dict) else None
+    wrong = sorted(str(v) for v in named if v != want)
+    if wrong:
+        raise DatasetError(
+            f"per-frame link {wrong[0]!r} differs from the episode's target link {want!r} "
+            "(unitac.episode metadata)",
+            path=str(path),
+            field="link",
+        )
+
+
+def check_episodes(root: Path, meta: dict[str, Any], infos: Sequence[EpisodeInfo]) -> None:
+    """Checks across the episodes and the folder: names against keys, rates, marker ids and
+    the manifest (see `load_dataset`). Raises `DatasetError` naming the file and field."""
+    rate = float(meta["rate_hz"])
+    ids: set[int] | None = None
+    markers = meta.get("markers")
+    if isinstance(markers, dict) and isinstance(markers.get("markers"), list):
+        ids = {int(m["id"]) for m in markers["markers"] if isinstance(m, dict) and "id" in m}
+    for info in infos:
+        path = str(root / info.file)
+        stem = Path(info.file).name.removesuffix(EPISODE_SUFFIX)
+        if info.key != stem:
+            raise DatasetError(
+                f"key {info.key!r} differs from the file name {stem!r}", path=path, field="key"
+            )
+        index = info.marker_id if info.kind == "marker" else info.point_index
+        expect = episode_key(info.configuration, info.kind, index)
+        if expect != info.key:
+            raise DatasetError(
+                f"configuration {info.configuration}, kind {info.kind!r} and index {index} make "
+                f"the key {expect!r}, but the file is {stem!r}",
+                path=path,
+                field="configuration",
+            )
+        if abs(info.rate_hz - rate) > 1e-9 * max(1.0, rate):
+            raise DatasetError(
+                f"rate {info.rate_hz} Hz differs from dataset.json rate_hz {rate} Hz",
+                path=path,
+                field="rate_hz",
+            )
+        if ids is not None and info.marker_id is not None and info.marker_id not in ids:
+            raise DatasetError(
+                f"marker id {info.marker_id} is not in the dataset's marker set "
+                f"(ids {min(ids)}..{max(ids)})"
+                if ids
+                else "the dataset's marker set is empty",
+                path=path,
+                field="marker_id",
+            )
+    _check_manifest(root, infos)
+
+
+def _check_manifest(root: Path, infos: Sequence[EpisodeInfo]) -> None:
+    path = root / MANIFEST_FILE
+    if not path.is_file():
+        return  # a folder written by another tool has no manifest
+    from .manifest import Manifest
+
+    done = Manifest.load(path).done
+    have = {i.key: i.n_frames for i in infos}
+    missing = sorted(set(done) - set(have))
+    if missing:
+        shown = ", ".join(f"{EPISODES_DIR}/{k}{EPISODE_SUFFIX}" for k in missing[:3])
+        raise DatasetError(
+            f"lists {len(missing)} finished episodes that are not on disk ({shown}"
+            f"{', ...' if len(missing) > 3 else ''}); run the same `unitac collect` again to "
+            "record them",
+            path=str(path),
+            field="done",
+        )
+    for k, n in sorted(done.items()):
+        if have[k] != n:
+            raise DatasetError(
+                f"lists episode {k} with {n} frames, its file holds {have[k]}",
+                path=str(path),
+                field="done",
+            )
 
 
 def _check_columns(path: Path, names: list[str], joint_names: tuple[str, ...]) -> None:
@@ -375,7 +504,13 @@ def _columns(
     core = ["t", *q_cols, *tau_cols, "contact", *pf_cols]
     # One concatenation of the (validated) core columns, then one conversion per column:
     # per-table conversions would cost ~10 us each, x columns x thousands of episodes.
-    big = pa.concat_tables([tb.select(core).replace_schema_metadata(None) for tb in tables])
+    target = pa.schema([(c, pa.bool_() if c == "contact" else pa.float64()) for c in core])
+
+    def core_of(tb: pa.Table) -> pa.Table:
+        sel = tb.select(core).replace_schema_metadata(None)
+        return sel if sel.schema.equals(target) else sel.cast(target)  # float32, ints
+
+    big = pa.concat_tables([core_of(tb) for tb in tables])
 
     def column(name: str) -> Any:
         return big.column(name).to_numpy()
@@ -428,7 +563,8 @@ def _write_cache(
     table = pa.table(arrays).replace_schema_metadata({CACHE_META_KEY: json.dumps(doc).encode()})
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f"{TMP_PREFIX}{path.name}.", dir=path.parent)
+        remove_stale_temporaries(path.parent)  # what a killed cache write left behind
+        fd, tmp = tempfile.mkstemp(prefix=temp_prefix(path.name), dir=path.parent)
         os.fchmod(fd, FILE_MODE)
         os.close(fd)
         try:

@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ConfigError, DatasetError
-from .format import MANIFEST_FILE
+from .format import EPISODE_SUFFIX, EPISODES_DIR, MANIFEST_FILE
 from .writer import atomic_write_json
 
 MANIFEST_FORMAT = "unitac.manifest"
@@ -119,6 +119,16 @@ class Manifest:
         if out:
             self.save()
         return out
+
+    def missing_files(self, dataset_dir: str | Path) -> list[str]:
+        """Keys the manifest lists as done whose episode file is not on disk (sorted)."""
+        d = Path(dataset_dir) / EPISODES_DIR
+        return sorted(k for k in self.done if not (d / f"{k}{EPISODE_SUFFIX}").is_file())
+
+    def reconcile(self, dataset_dir: str | Path) -> list[str]:
+        """Mark pending again every done recording whose file is gone (resume re-records
+        them); returns their keys."""
+        return self.forget(self.missing_files(dataset_dir))
 
     def add_run(self, info: Mapping[str, Any]) -> None:
         self.runs.append(dict(info))

@@ -2,7 +2,12 @@
 
 Atomic means: write a temporary file in the same folder, flush and fsync it, ``os.replace`` it
 onto the final name, then fsync the folder. A crash leaves either the old file, the new file,
-or a dot-prefixed temporary that the loader ignores and the collector deletes.
+or a dot-prefixed temporary that the loader ignores.
+
+Temporaries carry their writer's identity in their name, ``.tmp~<pid>~<host>~<name>.<random>``,
+so a cleaner removes only the files of a writer that is gone (`remove_stale_temporaries`): a
+process on this host whose pid no longer runs. Files of a live writer, or of another host, are
+never touched.
 """
 
 from __future__ import annotations
@@ -41,7 +46,11 @@ from .format import (
 )
 from .validation import check_dataset_json, check_frames
 
-TMP_PREFIX = ".tmp-"
+#: every temporary this tool writes starts with this (the loader skips dot-files)
+TMP_PREFIX = ".tmp~"
+#: temporaries of versions before writer identities (cleaned once older than this [s])
+LEGACY_TMP_PREFIX = ".tmp-"
+LEGACY_TMP_AGE_S = 600.0
 #: permissions of written files (mkstemp would leave 0600)
 FILE_MODE = 0o644
 
@@ -60,11 +69,49 @@ def fsync_dir(path: str | Path) -> None:
         os.close(fd)
 
 
+def host_name() -> str:
+    """This host's name as temporaries and lock files record it (safe characters only)."""
+    return "".join(c if c.isalnum() or c in ".-_" else "_" for c in socket.gethostname()) or "host"
+
+
+def temp_prefix(name: str) -> str:
+    """Prefix of a temporary for final file name `name`, naming this process and host."""
+    return f"{TMP_PREFIX}{os.getpid()}~{host_name()}~{name}."
+
+
+def temp_owner(name: str) -> tuple[int, str] | None:
+    """(pid, host) of the writer of temporary `name`, or None when it is not one of ours."""
+    if not name.startswith(TMP_PREFIX):
+        return None
+    parts = name[len(TMP_PREFIX) :].split("~", 2)
+    if len(parts) < 3 or not parts[0].isdigit():
+        return None
+    return int(parts[0]), parts[1]
+
+
+def pid_alive(pid: int) -> bool:
+    """Whether process `pid` runs on this host (a pid we may not signal counts as running)."""
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def owner_gone(pid: int, host: str) -> bool:
+    """True only when the writer is known to be gone: this host, and the pid does not run."""
+    return host == host_name() and not pid_alive(pid)
+
+
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     """Write `data` to `path` atomically (tmp in the same folder, fsync, rename, fsync folder)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f"{TMP_PREFIX}{path.name}.", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=temp_prefix(path.name), dir=path.parent)
     try:
         os.fchmod(fd, FILE_MODE)
         with os.fdopen(fd, "wb") as fh:
@@ -85,14 +132,32 @@ def atomic_write_json(path: str | Path, doc: Any, *, indent: int | None = 1) -> 
 
 
 def remove_stale_temporaries(folder: str | Path) -> int:
-    """Delete temporaries a killed writer left behind; returns how many."""
+    """Delete the temporaries that writers which are gone left in `folder`; returns how many.
+
+    A temporary is removed only when its writer (pid, host in its name) is a process of this
+    host that no longer runs; those of running writers and of other hosts are kept. A
+    temporary of an older unitac (``.tmp-*``, no identity) is removed once it is older than
+    `LEGACY_TMP_AGE_S`. Only files are removed (a temporary folder is left alone).
+    """
     folder = Path(folder)
     if not folder.is_dir():
         return 0
     n = 0
-    for p in folder.glob(f"{TMP_PREFIX}*"):
-        p.unlink(missing_ok=True)
-        n += 1
+    now = time.time()
+    for p in folder.iterdir():
+        owner = temp_owner(p.name)
+        if owner is not None:
+            stale = owner_gone(*owner)
+        elif p.name.startswith(LEGACY_TMP_PREFIX):
+            try:
+                stale = now - p.stat().st_mtime > LEGACY_TMP_AGE_S
+            except OSError:
+                continue
+        else:
+            continue
+        if stale and p.is_file() and not p.is_symlink():
+            p.unlink(missing_ok=True)
+            n += 1
     return n
 
 
@@ -158,7 +223,7 @@ def write_episode(
     path = dataset_dir / info.file
     table = episode_table(arrays, info, joint_names)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f"{TMP_PREFIX}{path.name}.", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=temp_prefix(path.name), dir=path.parent)
     os.fchmod(fd, FILE_MODE)
     os.close(fd)
     try:

@@ -30,8 +30,6 @@ Tensors are float32 for network weights, float64 for the rest; integer index arr
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -135,31 +133,32 @@ class Bundle:
 
     # -- save / load ------------------------------------------------------------------------
     def save(self, path: str | Path) -> Path:
-        """Write the folder atomically (a temporary folder renamed into place)."""
+        """Write the folder atomically (a temporary folder renamed into place).
+
+        Refused (`OutputFolderError`) unless `path` is absent, empty or an earlier bundle
+        holding only what this tool wrote (`unitac.data.outputs.replace_output_dir`); a write
+        that fails (full disk, read-only folder) raises `BundleError` naming the path and
+        leaves the earlier bundle as it was.
+        """
         from safetensors.numpy import save_file
 
+        from ..data.outputs import replace_output_dir
+
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
-        try:
-            save_file(
-                {k: np.ascontiguousarray(v) for k, v in self.tensors.items()},
-                str(tmp / WEIGHTS_FILE),
-            )
+
+        def fill(tmp: Path) -> None:
+            try:
+                save_file(
+                    {k: np.ascontiguousarray(v) for k, v in self.tensors.items()},
+                    str(tmp / WEIGHTS_FILE),
+                )
+            except OSError:
+                raise
+            except Exception as e:  # safetensors raises its own error type (full disk...)
+                raise BundleError(f"{path}: cannot write {WEIGHTS_FILE} ({e})") from None
             (tmp / CONFIG_FILE).write_text(json.dumps(self.config, indent=1, default=_json_default))
-            if path.exists():
-                old = path.with_name(f".{path.name}.old")
-                if old.exists():
-                    _rmtree(old)
-                os.replace(path, old)
-                os.replace(tmp, path)
-                _rmtree(old)
-            else:
-                os.replace(tmp, path)
-        except BaseException:
-            _rmtree(tmp)
-            raise
-        return path
+
+        return replace_output_dir(path, kind="bundle", fill=fill)
 
     @staticmethod
     def load(path: str | Path) -> Bundle:
@@ -430,9 +429,3 @@ def _json_default(o: Any) -> Any:
     if isinstance(o, (np.floating, np.integer, np.bool_)):
         return o.item()
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
-
-
-def _rmtree(p: Path) -> None:
-    import shutil
-
-    shutil.rmtree(p, ignore_errors=True)

@@ -12,8 +12,13 @@ from __future__ import annotations
 import warnings
 from pathlib import Path
 
+from ..data.outputs import replace_output_file
 from ..errors import BundleError, DependencyError
 from .bundle import Bundle
+
+#: ONNX metadata entry that marks a file as written by `export_onnx` (safe to replace)
+ONNX_MARKER_KEY = "unitac.format"
+ONNX_MARKER_VALUE = "unitac.onnx"
 
 
 def export_onnx(bundle: Bundle, path: str | Path, *, opset: int = 17) -> Path:
@@ -41,21 +46,39 @@ def export_onnx(bundle: Bundle, path: str | Path, *, opset: int = 17) -> Path:
             out = self.net(x)
             return tuple(out[h] for h in heads)
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     x = torch.zeros(2, int(bundle.config["network"]["in_dim"]))
-    with warnings.catch_warnings():
-        # the TorchScript exporter is deprecated, but the new one needs onnxscript (not a dep)
-        warnings.simplefilter("ignore", DeprecationWarning)
-        torch.onnx.export(
-            _Tuple().eval(),
-            (x,),
-            str(path),
-            input_names=["features"],
-            output_names=heads,
-            dynamic_axes={"features": {0: "N"}, **{h: {0: "N"} for h in heads}},
-            opset_version=opset,
-            dynamo=False,
-        )
-    onnx.checker.check_model(onnx.load(str(path)))
-    return path
+
+    def write(tmp: Path) -> None:
+        with warnings.catch_warnings():
+            # the TorchScript exporter is deprecated, but the new one needs onnxscript (not a dep)
+            warnings.simplefilter("ignore", DeprecationWarning)
+            torch.onnx.export(
+                _Tuple().eval(),
+                (x,),
+                str(tmp),
+                input_names=["features"],
+                output_names=heads,
+                dynamic_axes={"features": {0: "N"}, **{h: {0: "N"} for h in heads}},
+                opset_version=opset,
+                dynamo=False,
+            )
+        model = onnx.load(str(tmp))
+        entry = model.metadata_props.add()
+        entry.key, entry.value = ONNX_MARKER_KEY, ONNX_MARKER_VALUE  # our format marker
+        onnx.checker.check_model(model)
+        onnx.save(model, str(tmp))
+
+    return replace_output_file(path, kind="ONNX export", is_ours=_is_our_onnx, write=write)
+
+
+def _is_our_onnx(path: Path) -> bool:
+    """Whether `path` is an ONNX file this tool exported (its metadata carries our marker)."""
+    import onnx
+
+    try:
+        model = onnx.load(str(path), load_external_data=False)
+    except Exception:  # not ONNX at all (onnx raises DecodeError and others)
+        return False
+    return any(
+        p.key == ONNX_MARKER_KEY and p.value == ONNX_MARKER_VALUE for p in model.metadata_props
+    )

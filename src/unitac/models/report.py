@@ -97,10 +97,13 @@ def plot_curves(robot: str, split: str, by_method: Mapping[str, Metrics], path: 
     import matplotlib
 
     matplotlib.use("Agg")
+    import io
+
     import matplotlib.pyplot as plt
 
+    from ..data.writer import atomic_write_bytes
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     fig, ax = plt.subplots(figsize=(5.5, 3.8), dpi=110)
     for method, m in by_method.items():
         ax.plot(
@@ -118,8 +121,10 @@ def plot_curves(robot: str, split: str, by_method: Mapping[str, Metrics], path: 
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
-    fig.savefig(path)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
     plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
     return path
 
 
@@ -131,9 +136,13 @@ def write_report(
     header: str = "",
     meta: dict[str, Any] | None = None,
 ) -> tuple[Path, Path, list[Path]]:
-    """report.md, report.json and accuracy_vs_eps_<split>.png in out_dir."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    """report.md, report.json and accuracy_vs_eps_<split>.png in out_dir, each written
+    atomically. out_dir must be absent, empty, an earlier report or a demo folder
+    (`unitac.data.outputs.claim_output_dir`; else `OutputFolderError`)."""
+    from ..data.outputs import claim_output_dir
+    from ..data.writer import atomic_write_bytes
+
+    out = claim_output_dir(out_dir, kind="report", accept=("demo",))
     pngs = [
         plot_curves(robot, s, bm, out / f"accuracy_vs_eps_{s}.png") for s, bm in results.items()
     ]
@@ -143,7 +152,7 @@ def write_report(
     md += [table_markdown(robot, results), region_markdown(robot, results)]
     md += ["Curves: " + ", ".join(f"[{p.name}]({p.name})" for p in pngs), ""]
     md_path = out / "report.md"
-    md_path.write_text("\n".join(md))
+    atomic_write_bytes(md_path, "\n".join(md).encode())
     doc = {
         "robot": robot,
         "meta": meta or {},
@@ -151,5 +160,5 @@ def write_report(
         "splits": {s: {m: met.to_json() for m, met in bm.items()} for s, bm in results.items()},
     }
     js_path = out / "report.json"
-    js_path.write_text(json.dumps(doc, indent=1, default=lambda o: None))
+    atomic_write_bytes(js_path, json.dumps(doc, indent=1, default=lambda o: None).encode())
     return md_path, js_path, pngs

@@ -1,0 +1,107 @@
+"""Writing a bundle, a report or an ONNX file never destroys what this tool did not write
+(issue 13, item 1): absent, empty or an earlier output of the same kind only; atomic."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from unitac.data.outputs import MARKER_FILE, claim_output_dir, output_kind
+from unitac.errors import OutputFolderError
+from unitac.models.bundle import Bundle
+from unitac.models.frames import LabeledFrames
+from unitac.models.train import TrainOptions, train
+from unitac.robots.model import RobotModel
+
+
+@pytest.fixture(scope="module")
+def knn(arm: RobotModel, arm_frames: LabeledFrames) -> Bundle:
+    sub = arm_frames.subset(np.arange(0, len(arm_frames), 5))
+    return train("knn-regressor", sub, robot=arm, options=TrainOptions(augment=0))
+
+
+def _dataset(d: Path) -> None:
+    (d / "episodes").mkdir(parents=True)
+    (d / "dataset.json").write_text(json.dumps({"format": "unitac.dataset"}))
+    (d / "episodes" / "c0000_none.parquet").write_bytes(b"PAR1 episode")
+
+
+def test_train_out_onto_a_dataset_is_refused_and_the_dataset_kept(
+    knn: Bundle, tmp_path: Path
+) -> None:
+    d = tmp_path / "D"
+    _dataset(d)
+    with pytest.raises(OutputFolderError, match=r"D: it holds a unitac dataset; refusing"):
+        knn.save(d)
+    assert (d / "episodes" / "c0000_none.parquet").read_bytes() == b"PAR1 episode"
+    assert sorted(p.name for p in d.iterdir()) == ["dataset.json", "episodes"]
+
+
+def test_any_other_folder_is_refused(knn: Bundle, tmp_path: Path) -> None:
+    runs = tmp_path / "runs"
+    (runs / "old").mkdir(parents=True)
+    (runs / "notes.txt").write_text("mine")
+    with pytest.raises(OutputFolderError, match=r"not unitac output \(2 entries: notes.txt, old"):
+        knn.save(runs)
+    assert (runs / "notes.txt").read_text() == "mine" and (runs / "old").is_dir()
+    f = tmp_path / "file"
+    f.write_text("x")
+    with pytest.raises(OutputFolderError, match="is a file, not a folder"):
+        knn.save(f)
+    with pytest.raises(OutputFolderError, match=r"file is a file, not a folder"):
+        knn.save(f / "sub")  # was NotADirectoryError
+
+
+def test_earlier_bundle_is_replaced_but_not_foreign_files(knn: Bundle, tmp_path: Path) -> None:
+    b = tmp_path / "b"
+    b.mkdir()  # empty folder: fine
+    knn.save(b)
+    assert output_kind(b) == "bundle"
+    marker = json.loads((b / MARKER_FILE).read_text())
+    assert marker["kind"] == "bundle" and marker["files"] == ["config.json", "model.safetensors"]
+    cfg = json.loads((b / "config.json").read_text())
+    cfg["training"]["note"] = "second"
+    Bundle(cfg, dict(knn.tensors)).save(b)
+    assert json.loads((b / "config.json").read_text())["training"]["note"] == "second"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["b"]  # no temporaries left
+    (b / "my_notes.md").write_text("mine")
+    with pytest.raises(OutputFolderError, match=r"did not write \(my_notes.md\)"):
+        knn.save(b)
+    assert (b / "my_notes.md").read_text() == "mine"
+    # a bundle from before markers (config.json + model.safetensors only) is replaced
+    (b / "my_notes.md").unlink()
+    (b / MARKER_FILE).unlink()
+    knn.save(b)
+    assert (b / MARKER_FILE).is_file()
+    Bundle.load(b)
+
+
+def test_failed_write_keeps_the_earlier_bundle(knn: Bundle, tmp_path: Path) -> None:
+    b = knn.save(tmp_path / "b")
+    before = (b / "model.safetensors").read_bytes()
+    bad = Bundle({**knn.config, "oops": object()}, dict(knn.tensors))
+    with pytest.raises(TypeError):
+        bad.save(b)
+    assert (b / "model.safetensors").read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["b"]
+
+
+def test_report_folders(tmp_path: Path) -> None:
+    from unitac.models.report import write_report
+
+    md, _js, _ = write_report(tmp_path / "r", "toy", {})
+    assert md.is_file() and output_kind(tmp_path / "r") == "report"
+    write_report(tmp_path / "r", "toy", {})  # an earlier report: fine
+    other = tmp_path / "o"
+    other.mkdir()
+    (other / "a.txt").write_text("x")
+    with pytest.raises(OutputFolderError, match="not unitac output"):
+        write_report(other, "toy", {})
+    assert sorted(p.name for p in other.iterdir()) == ["a.txt"]
+    # a demo folder may hold reports
+    demo = claim_output_dir(tmp_path / "demo", kind="demo")
+    write_report(demo, "toy", {})
+    assert output_kind(demo) == "demo"
