@@ -92,12 +92,14 @@ class ContactEstimate:
     region: str | None = None
 
 
-TouchEventKind = Literal["start", "move", "end", "stale"]
+#: ``clock``: the source's timestamps jumped (see `unitac.runtime.loop`)
+TouchEventKind = Literal["start", "move", "end", "stale", "clock"]
 
 
 @dataclass(frozen=True, slots=True)
 class TouchEvent:
-    """A touch starting, moving to another region, ending, or the stream going stale."""
+    """A touch starting, moving to another region, ending, the stream going stale, or its
+    clock jumping (``clock``)."""
 
     kind: TouchEventKind
     t: float

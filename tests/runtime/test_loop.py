@@ -90,7 +90,7 @@ def test_rate_latency_and_overruns_come_from_the_clock() -> None:
     clock = FakeClock(step=0.002)  # every clock read moves 2 ms: each frame "takes" 2 ms
     loop = TouchLoop(_sensor(), clock=clock, period_s=0.001)
     for i in range(50):
-        loop.feed(_frame(i))
+        loop.feed(_frame(i, rate=1000.0))  # stamps 1 ms apart, as period_s says
     st = loop.stats()
     assert st.frames == 50 and st.estimates == 50
     assert st.overruns == 50
@@ -99,7 +99,7 @@ def test_rate_latency_and_overruns_come_from_the_clock() -> None:
     clock2 = FakeClock(step=0.0005)
     loop2 = TouchLoop(_sensor(), clock=clock2, period_s=0.001)
     for i in range(50):
-        loop2.feed(_frame(i))
+        loop2.feed(_frame(i, rate=1000.0))
     assert loop2.stats().overruns == 0
 
 

@@ -8,6 +8,28 @@ stops yielding is noticed: no frame within ``stale_after`` seconds of the clock 
 The loop measures its rate, the processing time of every frame (latency), and counts an
 *overrun* when a frame took longer than the source's period (1 / rate_hz); it logs by name
 (``unitac.runtime.loop``) when it runs late, at most once a second.
+
+Clock checks. The sensor accepts a frame only when its time is after the last one, so one bad
+stamp would blind it: a single frame at t + 1e6 s, or a clock that steps back 1.45 s (a
+Franka reconnect, a Spot time-sync step). The loop therefore watches the source's stamps: a
+step back, or a step forward of more than ``clock_jump_periods`` periods that the arrival clock
+does not show (frames kept arriving at the usual pace), breaks the timeline. The loop emits one
+``TouchEvent(kind="clock")`` (t = stream time of the last good frame), holds that frame, and
+looks at the next one:
+
+- it continues the old timeline: the held frame was a glitch, dropped (``clock_dropped``);
+- it continues from the held frame: the clock really stepped. The loop re-bases: from now on
+  the sensor sees ``stream time = source stamp + clock_offset_s``, continuing from the last good
+  frame by the arrival time between them (at least one period); the held frame and this one
+  are processed, so no frame is lost.
+
+The frames on both sides of a step are consecutive samples of the same robot (only the stamps
+changed), so the filter, the tare and a touch in progress are kept, and the dwell times, the
+tare window and everything downstream (debounce, cooldowns) stay in one continuous stream
+time. When the stream also went silent (``stale_after``), the stale path has already reset the
+filter and the touch (the robot may have moved meanwhile); the tare is kept either way, since
+it belongs to the posture (``retare_move`` re-tares a new one). After a clock event, estimate
+times are stream times, offset from the source's stamps by `TouchLoop.clock_offset_s`.
 """
 
 from __future__ import annotations
@@ -52,6 +74,9 @@ class LoopStats:
     period_s: float | None = None
     backlog_max: int = 0
     notes: tuple[str, ...] = field(default_factory=tuple)
+    clock_jumps: int = 0
+    clock_dropped: int = 0
+    clock_offset_s: float = 0.0
 
     def summary(self) -> str:
         ev = ", ".join(f"{k} {v}" for k, v in sorted(self.events.items())) or "none"
@@ -60,7 +85,8 @@ class LoopStats:
             f"{self.frames} frames in {self.elapsed_s:.2f} s ({self.rate_hz:,.0f} Hz), "
             f"{self.estimates} estimates, latency p50 {self.latency_p50_us:.1f} us / p99 "
             f"{self.latency_p99_us:.1f} us / max {self.latency_max_us:.1f} us, overruns "
-            f"{self.overruns}, stale {self.stale}, dropped {s.dropped} (nonfinite "
+            f"{self.overruns}, stale {self.stale}, clock jumps {self.clock_jumps} (glitch frames "
+            f"dropped {self.clock_dropped}), dropped {s.dropped} (nonfinite "
             f"{s.dropped_nonfinite}, shape {s.dropped_shape}, time {s.dropped_time}), posture "
             f"refreshes {s.refreshes}; events: {ev}"
         )
@@ -70,8 +96,10 @@ class TouchLoop:
     """Drive a `TouchSensor` from frames, with an injected clock (seconds, monotonic).
 
     clock: default `time.perf_counter`; stale_after: silence [s] that makes the stream stale;
-    period_s: expected frame period [s] for overruns (default: 1 / the source's rate in `run`);
-    on_estimate / on_event: callbacks (kept off the sensor's hot path; they run after it).
+    period_s: expected frame period [s] for overruns and clock checks (default: 1 / the
+    source's rate in `run`; else the stamps' own typical step); clock_jump_periods: a stamp step
+    forward larger than this many periods (beyond the arrival clock's) is a clock jump (see the
+    module docstring); on_estimate / on_event: callbacks (kept off the sensor's hot path).
     """
 
     def __init__(
@@ -81,6 +109,7 @@ class TouchLoop:
         clock: Clock = time.perf_counter,
         stale_after: float = 0.25,
         period_s: float | None = None,
+        clock_jump_periods: float = 5.0,
         on_estimate: Callable[[ContactEstimate], None] | None = None,
         on_event: Callable[[TouchEvent], None] | None = None,
     ) -> None:
@@ -88,8 +117,14 @@ class TouchLoop:
             raise ConfigError(f"stale_after={stale_after} must be > 0 [s]", field="stale_after")
         if period_s is not None and not period_s > 0:
             raise ConfigError(f"period_s={period_s} must be > 0 [s]", field="period_s")
+        if not clock_jump_periods > 1:
+            raise ConfigError(
+                f"clock_jump_periods={clock_jump_periods} must be > 1", field="clock_jump_periods"
+            )
         self.sensor = sensor
         self.clock = clock
+        self.clock_jump_periods = float(clock_jump_periods)
+        self._clock = _ClockCheck()
         self.stale_after = float(stale_after)
         self.period_s = period_s
         self.on_estimate = on_estimate
@@ -124,9 +159,73 @@ class TouchLoop:
         if self._stale:
             self._stale = False  # the stream is back; the sensor restarts from a clean filter
             self.sensor.reset()
-        self._frames += 1
         self._last_arrival = now
+        ck = self._clock
+        t_src = frame.t
+        if t_src == t_src and abs(t_src) != np.inf and ck.last is not None:  # finite, not first
+            dt = t_src - ck.last
+            period = ck.dt if ck.dt is not None else self.period_s
+            if dt < 0.0 or (
+                period is not None and dt > self.clock_jump_periods * period + (now - ck.arrival)
+            ):
+                return events + self._clock_break(frame, now)
+            if ck.held is not None:  # the old timeline goes on: the held frame was a glitch
+                ck.held = None
+                ck.dropped += 1
+        return events + self._process(frame, now)
+
+    def _jump_limit(self) -> float | None:
+        period = self._clock.dt if self._clock.dt is not None else self.period_s
+        return None if period is None else self.clock_jump_periods * period
+
+    def _clock_break(self, frame: JointFrame, now: float) -> list[TouchEvent]:
+        """A frame off the timeline: confirm a clock step with the held frame, or hold it."""
+        ck = self._clock
+        held = ck.held
+        limit = self._jump_limit()
+        if held is not None:
+            dc = frame.t - held[0].t
+            if dc > 0.0 and (limit is None or dc <= limit + (now - held[1])):
+                # the clock stepped: continue the stream time from the last good frame
+                period = ck.dt if ck.dt is not None else (self.period_s or 0.0)
+                step = max(period, held[1] - ck.arrival)
+                last = ck.last if ck.last is not None else held[0].t - step
+                ck.offset = (last + ck.offset + step) - held[0].t
+                ck.last = None  # re-anchored by the held frame
+                ck.held = None
+                out = self._process(held[0], held[1])
+                return out + self._process(frame, now)
+            ck.dropped += 1  # the held frame was on neither timeline
+        ck.held = (frame, now)
+        if held is not None:
+            return []
+        ck.jumps += 1
+        t_stream = (ck.last if ck.last is not None else 0.0) + ck.offset
+        ev = TouchEvent("clock", t_stream, None, None)
+        log.warning(
+            "TouchLoop: source clock jumped from %.6f s to %.6f s; resynchronising",
+            ck.last if ck.last is not None else float("nan"),
+            frame.t,
+        )
+        self._emit(ev)
+        return [ev]
+
+    def _process(self, frame: JointFrame, now: float) -> list[TouchEvent]:
+        """Hand one frame (re-stamped onto the stream time) to the sensor; its events."""
+        events: list[TouchEvent] = []
+        ck = self._clock
+        t_src = frame.t
+        if ck.offset:
+            frame = JointFrame(t_src + ck.offset, frame.q, frame.tau)
+        self._frames += 1
         est = self.sensor.update(frame)
+        if (est is not None or self.sensor.taring) and (ck.last is None or t_src > ck.last):
+            # the sensor took the frame (a dropped one, e.g. NaN torques, moves no clock)
+            if ck.last is not None:
+                d = t_src - ck.last
+                ck.dt = d if ck.dt is None else 0.9 * ck.dt + 0.1 * d
+            ck.last = t_src
+            ck.arrival = now
         done = self.clock()
         dt = done - now
         lat = self._latency
@@ -286,4 +385,27 @@ class TouchLoop:
             sensor=self.sensor.stats,
             period_s=self.period_s,
             backlog_max=self._backlog_max,
+            clock_jumps=self._clock.jumps,
+            clock_dropped=self._clock.dropped,
+            clock_offset_s=self._clock.offset,
         )
+
+    @property
+    def clock_offset_s(self) -> float:
+        """Stream time minus the source's stamp [s] (0 until a clock step)."""
+        return self._clock.offset
+
+
+@dataclass
+class _ClockCheck:
+    """The loop's view of the source's stamps: last [s] and arrival (clock) of the last frame
+    passed on, typical step dt [s], offset [s] of stream time over source time, a held frame
+    (frame, arrival) off the timeline, and counters."""
+
+    last: float | None = None
+    arrival: float = 0.0
+    dt: float | None = None
+    offset: float = 0.0
+    held: tuple[JointFrame, float] | None = None
+    jumps: int = 0
+    dropped: int = 0
