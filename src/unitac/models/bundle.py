@@ -41,23 +41,17 @@ from ..errors import BundleError
 from ..robots.markers import MarkerSet
 from ..types import FloatArray
 from .features import compute_features, needs_tare, parse_features
+from .schema import BUNDLE_FORMAT as BUNDLE_FORMAT
+from .schema import BUNDLE_VERSION as BUNDLE_VERSION
+from .schema import METHODS as METHODS
+from .schema import check_config, check_tensors
 
 if TYPE_CHECKING:
     from ..robots.model import RobotModel
     from .mlp import UniTacNet
 
-BUNDLE_FORMAT = "unitac.bundle"
-BUNDLE_VERSION = 1
 CONFIG_FILE = "config.json"
 WEIGHTS_FILE = "model.safetensors"
-METHODS: tuple[str, ...] = (
-    "paper-regression",
-    "paper-classification",
-    "knn-classifier",
-    "knn-regressor",
-    "model-based",
-    "unitac",
-)
 
 
 @dataclass(frozen=True)
@@ -179,21 +173,14 @@ class Bundle:
             config = json.loads(cfg_path.read_text())
         except json.JSONDecodeError as e:
             raise BundleError(f"{cfg_path}: not valid JSON (line {e.lineno}: {e.msg})") from None
-        if not isinstance(config, dict) or config.get("format") != BUNDLE_FORMAT:
-            raise BundleError(f"{cfg_path}: 'format' must be {BUNDLE_FORMAT!r}")
-        if config.get("version") != BUNDLE_VERSION:
-            raise BundleError(
-                f"{cfg_path}: version {config.get('version')!r} not supported (valid: "
-                f"{BUNDLE_VERSION})"
-            )
-        if config.get("method") not in METHODS:
-            raise BundleError(
-                f"{cfg_path}: unknown method {config.get('method')!r}; valid: {list(METHODS)}"
-            )
+        except (OSError, UnicodeDecodeError) as e:
+            raise BundleError(f"{cfg_path}: cannot read ({e})") from None
+        check_config(config, source=str(cfg_path))
         try:
             tensors = dict(load_file(str(w_path)))
         except Exception as e:  # safetensors raises its own error types
             raise BundleError(f"{w_path}: cannot read safetensors ({e})") from None
+        check_tensors(config, tensors, source=str(w_path))
         return Bundle(config, tensors)
 
     # -- inference ------------------------------------------------------------------------
