@@ -229,7 +229,7 @@ def test_cli_errors(tmp_path: Path, spot_markers: Path) -> None:
     MarkerSet.from_points("fr3", "t", fr3.sample_surface(1, rng=np.random.default_rng(0))).save(
         fr3_markers
     )
-    with pytest.raises(ConfigError, match="not a touchable link of 'spot_arm'") as e:
+    with pytest.raises(ConfigError, match="the markers are for robot 'fr3', not 'spot_arm'") as e:
         collect_cli.run(
             _parse(["collect", "--robot", "spot_arm", "--markers", str(fr3_markers), "--dry-run"])
         )

@@ -84,6 +84,7 @@ def test_joint_names_mismatch(small: Path) -> None:
 def test_joint_count_mismatch(small: Path) -> None:
     doc = json.loads((small / "dataset.json").read_text())
     doc["joint_names"] = ["j1", "j2"]
+    doc.pop("n_joints")  # (with it, dataset.json itself is refused: see test_loader_checks)
     (small / "dataset.json").write_text(json.dumps(doc))
     with pytest.raises(DatasetError, match=r"episode has 3 joints, dataset\.json declares 2"):
         load_dataset(small)

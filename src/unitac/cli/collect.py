@@ -35,7 +35,7 @@ from ..collect.session import (
 from ..errors import ConfigError, SourceError
 from ..robots.markers import MarkerSet
 from ..robots.model import RobotModel
-from ._common import add_robot_args, robot_from_args
+from ._common import add_robot_args, load_markers, robot_from_args
 
 SOURCES = ("sim", "spot", "franka")
 PROTOCOLS = ("paper", "quick")
@@ -145,7 +145,7 @@ def protocol_from_args(args: argparse.Namespace, robot: RobotModel) -> ProtocolS
 
 def markers_from_args(args: argparse.Namespace, robot: RobotModel) -> MarkerSet:
     if args.markers:
-        ms = MarkerSet.load(args.markers)
+        ms = load_markers(args.markers, robot)
     else:
         try:
             from ..robots.layouts import paper_layout  # type: ignore[import-not-found,unused-ignore]

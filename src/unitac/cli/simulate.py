@@ -20,7 +20,7 @@ from ..errors import ConfigError, UnknownNameError
 from ..robots.markers import MarkerSet
 from ..robots.model import RobotModel
 from ..types import EpisodeArrays, SurfacePoint
-from ._common import add_robot_args, robot_from_args
+from ._common import add_robot_args, load_markers, robot_from_args
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -76,7 +76,7 @@ def _marker_point(
             f"--marker must be an integer id or 'none', got {args.marker!r}"
         ) from None
     if args.markers:
-        ms = MarkerSet.load(args.markers)
+        ms = load_markers(args.markers, robot)
         return mid, ms.by_id(mid).point
     try:
         from ..robots.layouts import paper_layout  # type: ignore[import-not-found,unused-ignore]

@@ -5,20 +5,22 @@
     unitac view --robot fr3 --eval runs/demo/fr3/report/report.json   # accuracy curve, error heat
     unitac view --robot spot_arm --screenshot view.png # headless Chromium picture, then exit
 
-Listens on 127.0.0.1:8080 by default (``--host 0.0.0.0`` to reach it from another machine) and
+Listens on 127.0.0.1:8080 by default (``--host 0.0.0.0 --allow-remote`` to reach it from another
+machine: there is no authentication, so it warns) and
 prints the URL; runs until Ctrl-C or ``--seconds``.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from typing import Any
 
 from ..errors import ConfigError
 from ..robots.markers import MarkerSet
 from ..robots.model import RobotModel
-from ._common import add_robot_args, robot_from_args
+from ._common import add_robot_args, check_bind_host, load_markers, robot_from_args
 
 LAYOUT_CHOICES = ("paper", "random", "none")
 
@@ -45,6 +47,11 @@ def register(subparsers: Any) -> None:
     p.add_argument("--split", help="with --eval: which split of the report (default: the first)")
     p.add_argument("--method", help="with --eval: whose per-region errors colour the markers")
     p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
+    p.add_argument(
+        "--allow-remote",
+        action="store_true",
+        help="allow a --host other machines can reach (no authentication: prints a warning)",
+    )
     p.add_argument("--port", type=int, default=8080, help="port (default 8080; 0 = any free port)")
     p.add_argument("--seconds", type=float, help="stop after this many seconds (default: Ctrl-C)")
     p.add_argument(
@@ -61,7 +68,7 @@ def markers_for(args: argparse.Namespace, robot: RobotModel) -> MarkerSet | None
     if args.markers:
         if args.layout not in (None, "none"):
             raise ConfigError("give either --markers FILE or --layout, not both")
-        return MarkerSet.load(args.markers)
+        return load_markers(args.markers, robot)
     from ..robots.layouts import make_layout, paper_layout
 
     if args.layout == "none":
@@ -89,6 +96,7 @@ def _size(text: str) -> tuple[int, int]:
 def run(args: argparse.Namespace) -> int:
     from ..viewer import Viewer, load_eval_report, screenshot
 
+    warning = check_bind_host(args.host, allow_remote=args.allow_remote, command="view")
     robot = robot_from_args(args)
     size = _size(args.size)
     if (args.split or args.method) and not args.eval:
@@ -97,6 +105,8 @@ def run(args: argparse.Namespace) -> int:
     markers = markers_for(args, robot)
     mode = "eval" if view is not None else "browse"
     t0 = time.monotonic()
+    if warning is not None:
+        print(warning, file=sys.stderr, flush=True)
     viewer = Viewer(robot, markers=markers, mode=mode, host=args.host, port=args.port)
     try:
         if view is not None:

@@ -48,6 +48,13 @@ def check_dataset_json(doc: Any, *, path: str) -> dict[str, Any]:
         )
     if len(set(names)) != len(names):
         raise DatasetError(f"has duplicate joint names: {names}", path=path, field="joint_names")
+    n_joints = doc.get("n_joints", len(names))
+    if isinstance(n_joints, bool) or n_joints != len(names):
+        raise DatasetError(
+            f"is {n_joints!r}, but joint_names lists {len(names)} joints",
+            path=path,
+            field="n_joints",
+        )
     if not float(doc["rate_hz"]) > 0:
         raise DatasetError(f"must be > 0, got {doc['rate_hz']}", path=path, field="rate_hz")
     return doc

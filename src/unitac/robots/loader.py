@@ -127,9 +127,11 @@ def expand_xacro(
         substitution_args._eval_find = eval_find
         substitution_args._eval_dict["find"] = eval_find
         xacro._global_symbols = xacro.create_global_symbols()
+        mappings = _SeenArgs(xacro_args or {})
         try:
-            doc = xacro.process_file(str(src), mappings=dict(xacro_args or {}))
+            doc = xacro.process_file(str(src), mappings=mappings)
             text: str = doc.toprettyxml(indent="  ")
+            mappings.check_used(src)
             return text
         except DescriptionError:
             raise
@@ -139,6 +141,34 @@ def expand_xacro(
             substitution_args._eval_find = old_find
             substitution_args._eval_dict["find"] = old_dict_find
             xacro._global_symbols = xacro.create_global_symbols()
+
+
+class _SeenArgs(dict[str, str]):
+    """xacro's argument table, noting which names the description declares or reads, so that
+    a misspelled ``--xacro-arg`` is an error instead of silently ignored."""
+
+    def __init__(self, given: Mapping[str, str]) -> None:
+        super().__init__(given)
+        self.given = tuple(given)
+        self.seen: set[str] = set()
+
+    def __contains__(self, key: object) -> bool:
+        self.seen.add(str(key))
+        return super().__contains__(key)
+
+    def __getitem__(self, key: str) -> str:
+        self.seen.add(key)
+        return super().__getitem__(key)
+
+    def check_used(self, src: Path) -> None:
+        unused = [k for k in self.given if k not in self.seen]
+        if unused:
+            declared = sorted(self.seen - set(unused))
+            raise DescriptionError(
+                f"xacro argument {unused[0]!r} is not an argument of this description "
+                f"(its arguments: {', '.join(declared) or 'none'})",
+                path=str(src),
+            )
 
 
 def _xacro_error(e: Exception, src: Path, xacro: Any) -> DescriptionError:
