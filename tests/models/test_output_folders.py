@@ -105,3 +105,23 @@ def test_report_folders(tmp_path: Path) -> None:
     demo = claim_output_dir(tmp_path / "demo", kind="demo")
     write_report(demo, "toy", {})
     assert output_kind(demo) == "demo"
+
+
+def test_onnx_export_replaces_only_its_own_file(
+    arm: RobotModel, arm_frames: LabeledFrames, tmp_path: Path
+) -> None:
+    pytest.importorskip("onnx", reason="the train extra is not installed")
+    from unitac.models.export import export_onnx
+
+    sub = arm_frames.subset(np.arange(0, len(arm_frames), 5))
+    b = train("paper-regression", sub, robot=arm, options=TrainOptions(epochs=1, augment=0))
+    path = export_onnx(b, tmp_path / "m.onnx")
+    export_onnx(b, path)  # our own earlier export: replaced
+    mine = tmp_path / "thesis.onnx"
+    mine.write_bytes(b"not ours")
+    with pytest.raises(OutputFolderError, match="is not an ONNX export this tool wrote"):
+        export_onnx(b, mine)
+    assert mine.read_bytes() == b"not ours"
+    with pytest.raises(OutputFolderError, match="is a folder"):
+        export_onnx(b, tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.onnx", "thesis.onnx"]

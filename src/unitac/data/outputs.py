@@ -266,10 +266,10 @@ def replace_output_file(
     _check_parent(p)
     if p.exists() or p.is_symlink():
         if p.is_dir():
-            raise OutputFolderError(f"is a folder; the {kind} is one file", path=str(p))
+            raise OutputFolderError(f"is a folder; {kind} is one file", path=str(p))
         if not is_ours(p):
             raise OutputFolderError(
-                f"exists and is not a {kind} this tool wrote; refusing to replace it "
+                f"exists and is not {kind} this tool wrote; refusing to replace it "
                 "(remove it yourself or choose another path)",
                 path=str(p),
             )

@@ -68,7 +68,7 @@ def export_onnx(bundle: Bundle, path: str | Path, *, opset: int = 17) -> Path:
         onnx.checker.check_model(model)
         onnx.save(model, str(tmp))
 
-    return replace_output_file(path, kind="ONNX export", is_ours=_is_our_onnx, write=write)
+    return replace_output_file(path, kind="an ONNX export", is_ours=_is_our_onnx, write=write)
 
 
 def _is_our_onnx(path: Path) -> bool:
