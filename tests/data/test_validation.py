@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -82,6 +84,7 @@ def test_joint_names_mismatch(small: Path) -> None:
 def test_joint_count_mismatch(small: Path) -> None:
     doc = json.loads((small / "dataset.json").read_text())
     doc["joint_names"] = ["j1", "j2"]
+    doc.pop("n_joints")  # (with it, dataset.json itself is refused: see test_loader_checks)
     (small / "dataset.json").write_text(json.dumps(doc))
     with pytest.raises(DatasetError, match=r"episode has 3 joints, dataset\.json declares 2"):
         load_dataset(small)
@@ -208,9 +211,12 @@ def test_writer_refuses_bad_arrays(tmp_path: Path) -> None:
 def test_temporaries_are_ignored_and_cleaned(small: Path) -> None:
     n = len(load_dataset(small).episodes)
     ep = small / "episodes"
-    # what a writer killed before its rename leaves behind
-    (ep / ".tmp-c0000_m005.parquet.abc").write_bytes(b"PAR1 partial")
+    # what a writer of an older unitac, killed before its rename, left behind long ago
+    old = ep / ".tmp-c0000_m005.parquet.abc"
+    old.write_bytes(b"PAR1 partial")
     assert len(load_dataset(small).episodes) == n
+    assert remove_stale_temporaries(ep) == 0  # recent: its writer may still run
+    os.utime(old, (time.time() - 3600, time.time() - 3600))
     assert remove_stale_temporaries(ep) == 1
     assert not list(ep.glob(".tmp-*"))
 

@@ -20,7 +20,7 @@ from ..errors import ConfigError, UnknownNameError
 from ..robots.markers import MarkerSet
 from ..robots.model import RobotModel
 from ..types import EpisodeArrays, SurfacePoint
-from ._common import add_robot_args, add_sensor_arg, print_sensor, robot_from_args
+from ._common import add_robot_args, add_sensor_arg, load_markers, print_sensor, robot_from_args
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -77,7 +77,7 @@ def _marker_point(
             f"--marker must be an integer id or 'none', got {args.marker!r}"
         ) from None
     if args.markers:
-        ms = MarkerSet.load(args.markers)
+        ms = load_markers(args.markers, robot)
         return mid, ms.by_id(mid).point
     try:
         from ..robots.layouts import (  # type: ignore[import-not-found,unused-ignore]
