@@ -292,3 +292,48 @@ def test_random_postures_do_not_self_penetrate(name: str) -> None:
         mujoco.mj_forward(m, d)
         depth = min((float(d.contact[i].dist) for i in range(d.ncon)), default=0.0)
         assert depth > -0.005, (k, depth)
+
+
+def test_quadruped_with_box_feet_stands_on_the_lowest_points() -> None:
+    """No sphere feet (meshes or boxes, as many public URDFs have): the feet are the lowest
+    points of the childless links' collision geometry, and the robot stands on them."""
+    from unitac.sources.sim.postures import MESH_FOOT_RADIUS, detect_legs, feet_base
+
+    xml = QUAD_XML.replace(
+        'type="sphere" pos="0 0 -0.2" size="0.03"',
+        'type="box" pos="0 0 -0.2" size="0.03 0.03 0.03"',
+    )
+    m = mujoco.MjModel.from_xml_string(xml)
+    joints = tuple(f"{n}.{j}" for n in ("fl", "fr", "hl", "hr") for j in ("hx", "hy", "kn"))
+    spec = RobotSpec(
+        "box_feet", joints, joints, "trunk", ("trunk",), ("trunk",), (0.0, 0.7, -1.4) * 4
+    )
+    robot = RobotModel(m, spec)
+    legs = detect_legs(robot)
+    assert len(legs.links) == 4 and legs.radius == MESH_FOOT_RADIUS
+    # each foot ball rests on its box's lowest face: centre one radius above the box bottom
+    d = mujoco.MjData(m)
+    d.qpos[:] = robot.qpos(robot.home)
+    mujoco.mj_kinematics(m, d)
+    for link, p in zip(legs.links, legs.points, strict=True):
+        g = next(
+            g
+            for g in range(m.ngeom)
+            if m.geom_bodyid[g] == robot.body_id(link)
+            and m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX
+        )
+        corners = (
+            d.geom_xpos[g]
+            + (
+                np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+                * m.geom_size[g]
+            )
+            @ d.geom_xmat[g].reshape(3, 3).T
+        )
+        centre_world = d.xmat[robot.body_id(link)].reshape(3, 3) @ p + d.xpos[robot.body_id(link)]
+        assert centre_world[2] == pytest.approx(corners[:, 2].min() + MESH_FOOT_RADIUS, abs=1e-9)
+    assert feet_base(robot, legs, robot.home).shape == (4, 3)
+    sim = SimSource(robot, noise=False)
+    sim.step(60)
+    weight = sim.instance_robot.total_mass * 9.81
+    np.testing.assert_allclose(sim.contact_forces_world()[2], weight, rtol=0.02)
