@@ -251,8 +251,17 @@ def default_profile(
     name: str, description: DescriptionRef, *, family: str | None = None
 ) -> RobotProfile:
     """The profile a loaded description gets: its family's (when the description is a copy or
-    the official description of a built-in), else the generic one (sensor chosen by default)."""
+    the official description of a built-in: sensor, rate, paper setup, region map, actions;
+    actions are logged, not simulated), else the generic one (sensor chosen by default)."""
     base = registered_profile(family) if family else None
     if base is not None:
-        return replace(base, name=name, description=description, family=family)
+        # the simulated executor needs the built-in model's extras (sites, scene): log instead
+        return replace(
+            base,
+            name=name,
+            description=description,
+            family=family,
+            executor="log",
+            demo_sizes=None,
+        )
     return RobotProfile(name=name, description=description)
