@@ -280,3 +280,28 @@ def test_bundle_of_a_robot_built_in_code_still_saves(tmp_path: Path) -> None:
         warnings.simplefilter("error")
         path = _bundle(r, tmp_path / "b")
     assert json.loads((path / "config.json").read_text())["robot"]["model_file"] is None
+
+
+def test_mjcf_with_a_meshdir_is_carried_by_the_bundle(tmp_path: Path) -> None:
+    from unitac.models.bundle import Bundle
+
+    d = tmp_path / "desc"
+    (d / "assets" / "m").mkdir(parents=True)
+    (d / "assets" / "m" / "cube.obj").write_text(CUBE_OBJ)
+    (d / "arm.xml").write_text(
+        '<mujoco model="mesh_arm"><compiler meshdir="assets/m"/>'
+        '<asset><mesh name="cube" file="cube.obj"/></asset><worldbody>'
+        '<body name="base"><geom type="box" size="0.1 0.1 0.05"/>'
+        '<body name="l1" pos="0 0 0.1"><joint name="j1" axis="0 1 0"/>'
+        '<geom type="mesh" mesh="cube" pos="0.2 0 0" mass="1"/></body></body>'
+        "</worldbody></mujoco>"
+    )
+    r = load_robot(str(d / "arm.xml"))
+    assert r.mjcf is not None and str((d / "assets" / "m" / "cube.obj").resolve()) in r.mjcf
+    path = _bundle(r, tmp_path / "b")
+    d.rename(tmp_path / "gone")
+    rb = Bundle.load(path).robot_model()
+    assert rb.links == ("l1",) and rb.unsensed_links.keys() == {"base"}
+    q = np.array([0.4])
+    np.testing.assert_allclose(rb.gravity_torques(q), r.gravity_torques(q), atol=1e-9)
+    assert rb.model.nmeshvert == r.model.nmeshvert
