@@ -83,14 +83,8 @@ def view_robot(args: argparse.Namespace) -> RobotModel:
         return robot_for_bundle(args, args.bundle)
     if args.data:
         return robot_for_data(args, [args.data])
-    import json
-
-    try:
-        meta = json.loads(Path(args.eval).read_text()).get("meta", {})
-    except (OSError, ValueError, AttributeError):
-        meta = {}
-    bundle = meta.get("bundle") if isinstance(meta, dict) else None
-    if not isinstance(bundle, str) or not Path(bundle).is_dir():
+    bundle = _report_bundle(args.eval)
+    if bundle is None:
         raise ConfigError(
             "the report names no bundle folder that exists here; give --bundle DIR or --robot "
             "NAME / --description PATH",
@@ -104,7 +98,7 @@ def markers_for(args: argparse.Namespace, robot: RobotModel) -> MarkerSet | None
     markers, else the paper layout if the robot has one)."""
     if args.markers is None and args.layout is None:
         carried = _carried_markers(args)
-        if carried is not None:
+        if carried is not None and carried.robot in ("", robot.name):
             return carried
     if args.markers:
         if args.layout not in (None, "none"):
@@ -124,11 +118,26 @@ def markers_for(args: argparse.Namespace, robot: RobotModel) -> MarkerSet | None
         return None  # no paper layout for this description: show the robot alone
 
 
+def _report_bundle(report: str) -> str | None:
+    """The bundle folder an eval report names (``meta.bundle``), if it exists here."""
+    import json
+
+    try:
+        meta = json.loads(Path(report).read_text()).get("meta", {})
+    except (OSError, ValueError, AttributeError):
+        return None
+    bundle = meta.get("bundle") if isinstance(meta, dict) else None
+    return bundle if isinstance(bundle, str) and Path(bundle).is_dir() else None
+
+
 def _carried_markers(args: argparse.Namespace) -> MarkerSet | None:
-    if getattr(args, "bundle", None):
+    bundle = getattr(args, "bundle", None)
+    if not bundle and getattr(args, "eval", None) and not getattr(args, "data", None):
+        bundle = _report_bundle(args.eval)
+    if bundle:
         from ..models.bundle import Bundle
 
-        return Bundle.load(args.bundle).markers
+        return Bundle.load(bundle).markers
     if getattr(args, "data", None):
         from ..data.loader import read_dataset_json
 
