@@ -305,3 +305,16 @@ def test_mjcf_with_a_meshdir_is_carried_by_the_bundle(tmp_path: Path) -> None:
     q = np.array([0.4])
     np.testing.assert_allclose(rb.gravity_torques(q), r.gravity_torques(q), atol=1e-9)
     assert rb.model.nmeshvert == r.model.nmeshvert
+
+
+def test_sensor_file_fields_travel_with_the_profile(arm_dir: Path, tmp_path: Path) -> None:
+    from unitac.cli._common import with_sensor
+
+    f = tmp_path / "s.json"
+    f.write_text(json.dumps({**SensorModel.spot().to_json(), "name": "filed", "tau_noise": 0.3}))
+    r = with_sensor(_arm(arm_dir), str(f))
+    assert r.profile.sensor == str(f.resolve()) and r.profile.sensor_params is not None
+    doc = json.loads(json.dumps(r.profile.to_json()))
+    f.unlink()  # the dataset / bundle is read on another machine
+    sm = SensorModel.for_profile(RobotProfile.from_json(doc))
+    assert sm.name == "filed" and sm.tau_noise == 0.3 and sm.torque_site == "motor"

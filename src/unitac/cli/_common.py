@@ -82,8 +82,11 @@ def robot_from_args(args: argparse.Namespace) -> RobotModel:
     """The robot the command line names, with the sensor choice (--sensor) applied."""
     robot = _robot(args)
     choice = getattr(args, "sensor", None)
+    prof = robot.profile
     if choice:
         robot = with_sensor(robot, choice)
+    elif prof.sensor not in SENSOR_PRESETS and prof.sensor_params is None:
+        robot = with_sensor(robot, prof.sensor)  # a profile's sensor file: record its fields
     return robot
 
 
@@ -110,12 +113,13 @@ def _robot(args: argparse.Namespace) -> RobotModel:
 
 def with_sensor(robot: RobotModel, choice: str) -> RobotModel:
     """The robot with the sensor model the user chose (a preset, or a file checked now)."""
-    if choice not in SENSOR_PRESETS:
-        from ..sources.sim.sensors import sensor_model_file
+    if choice in SENSOR_PRESETS:
+        return robot.with_profile(robot.profile.with_sensor(choice))
+    from ..sources.sim.sensors import sensor_model_file
 
-        sensor_model_file(choice)  # raises a one-line error naming the file and field
-        choice = str(Path(choice).expanduser().resolve())
-    return robot.with_profile(robot.profile.with_sensor(choice))
+    params = sensor_model_file(choice).to_json()  # one-line error naming the file and field
+    path = str(Path(choice).expanduser().resolve())
+    return robot.with_profile(robot.profile.with_sensor(path, params=params))
 
 
 def sensor_line(robot: RobotModel) -> str:

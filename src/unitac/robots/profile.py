@@ -116,6 +116,8 @@ class RobotProfile:
     description: where the model comes from.
     sensor: sensor model: a preset of `SENSOR_PRESETS` or a JSON/YAML file with its fields;
     sensor_default: True when nobody chose it (a robot without a preset): commands print so.
+    sensor_params: for a sensor file, its fields as read (so datasets and bundles do not need
+    the file), else None.
     rate_hz: sensor rate [Hz]. paper: the paper's setup, None if the paper did not use it.
     region_map: built-in region map name (``behaviors/maps/<name>.yaml``) or a YAML path.
     actions: action catalogue (`ACTION_CATALOGS`); executor: simulated executor (`EXECUTORS`).
@@ -131,6 +133,7 @@ class RobotProfile:
     description: DescriptionRef = field(default_factory=DescriptionRef)
     sensor: str = "franka"
     sensor_default: bool = True
+    sensor_params: Mapping[str, Any] | None = None
     rate_hz: float = 30.0
     paper: PaperSetup | None = None
     region_map: str | None = None
@@ -152,9 +155,9 @@ class RobotProfile:
         if self.executor not in EXECUTORS:
             raise UnknownNameError("executor", self.executor, EXECUTORS)
 
-    def with_sensor(self, choice: str) -> RobotProfile:
-        """The same profile with the sensor model the user chose."""
-        return replace(self, sensor=choice, sensor_default=False)
+    def with_sensor(self, choice: str, *, params: Mapping[str, Any] | None = None) -> RobotProfile:
+        """The same profile with the sensor model the user chose (params: a file's fields)."""
+        return replace(self, sensor=choice, sensor_default=False, sensor_params=params)
 
     def to_json(self) -> dict[str, Any]:
         """The profile as JSON (what dataset.json and bundles record)."""
@@ -163,6 +166,7 @@ class RobotProfile:
             "description": self.description.to_json(),
             "sensor": self.sensor,
             "sensor_default": self.sensor_default,
+            "sensor_params": None if self.sensor_params is None else dict(self.sensor_params),
             "rate_hz": self.rate_hz,
             "region_map": self.region_map,
             "actions": self.actions,
@@ -186,6 +190,7 @@ class RobotProfile:
                 description=DescriptionRef.from_json(doc.get("description") or {}, source=source),
                 sensor=str(doc.get("sensor", "franka")),
                 sensor_default=bool(doc.get("sensor_default", True)),
+                sensor_params=doc.get("sensor_params") or None,
                 rate_hz=float(doc.get("rate_hz", 30.0)),
                 paper=paper,
                 region_map=_opt_str(doc.get("region_map"), source, "region_map"),

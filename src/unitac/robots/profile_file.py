@@ -95,6 +95,7 @@ def profile_from_dict(doc: Any, *, source: Path) -> RobotModel:
     if "sensor" in doc:
         changes["sensor"] = _sensor(_str(doc, "sensor", where), source)
         changes["sensor_default"] = False
+        changes["sensor_params"] = None  # a file's fields are read by the command (sources)
     if "rate_hz" in doc:
         rate = doc["rate_hz"]
         if not isinstance(rate, int | float) or isinstance(rate, bool) or not rate > 0:

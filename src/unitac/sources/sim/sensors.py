@@ -132,7 +132,15 @@ class SensorModel:
 
     @staticmethod
     def for_profile(profile: RobotProfile) -> SensorModel:
-        """The sensor model a robot's profile names."""
+        """The sensor model a robot's profile names (a file's recorded fields when it has
+        them: the file itself may be on another machine)."""
+        if profile.sensor_params is not None:
+            try:
+                return SensorModel(**dict(profile.sensor_params))
+            except TypeError as e:
+                raise ConfigError(
+                    f"robot profile {profile.name!r}: sensor_params do not fit SensorModel ({e})"
+                ) from None
         return SensorModel.from_choice(profile.sensor)
 
     def ideal(self) -> SensorModel:
