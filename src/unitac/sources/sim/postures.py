@@ -296,13 +296,18 @@ def floating_posture(
     rng: np.random.Generator,
     pm: PostureModel,
 ) -> tuple[FloatArray, BodyPose]:
-    """A random body pose with the feet kept in place, and the other joints perturbed."""
-    for _ in range(20):
+    """A random body pose with the feet kept in place, and the other joints perturbed.
+
+    Legs with fewer than three joints cannot follow a roll or yaw of the body: after 20 failed
+    tries the pose is drawn in the sagittal plane only (height and pitch), then height only.
+    """
+    for k in range(60):
+        planar, height_only = k >= 20, k >= 40
         pose = BodyPose(
             dz=rng.uniform(*pm.dz),
-            roll=rng.uniform(-pm.roll, pm.roll),
-            pitch=rng.uniform(-pm.pitch, pm.pitch),
-            yaw=rng.uniform(-pm.yaw, pm.yaw),
+            roll=0.0 if planar else rng.uniform(-pm.roll, pm.roll),
+            pitch=0.0 if height_only else rng.uniform(-pm.pitch, pm.pitch),
+            yaw=0.0 if planar else rng.uniform(-pm.yaw, pm.yaw),
         )
         q = q_home.copy()
         other = list(legs.other_joints)
@@ -312,4 +317,8 @@ def floating_posture(
             return body_pose_joints(robot, legs, q, pose), pose
         except SourceError:
             continue
-    raise SourceError(f"robot {robot.name!r}: no reachable random body pose in 20 tries")
+    raise SourceError(
+        f"robot {robot.name!r}: no reachable random body pose in 60 tries (feet kept in place); "
+        "its legs cannot lower or tilt the body from the home posture: give a home where the "
+        "knees are bent (profile YAML 'home')"
+    )
