@@ -95,9 +95,11 @@ def embed_robot(robot: RobotModel, folder: Path) -> dict[str, Any]:
     root = ET.fromstring(robot.mjcf)
     out = folder / ROBOT_DIR
     (out / "assets").mkdir(parents=True, exist_ok=True)
-    for comp in root.iter("compiler"):
+    comps = list(root.iter("compiler")) or [ET.SubElement(root, "compiler")]
+    for comp in comps:
         for key in ("meshdir", "texturedir", "assetdir"):
             comp.attrib.pop(key, None)
+    _exact_inertials(root, robot.model)
     copied: dict[str, str] = {}
     for el in root.iter():
         f = el.get("file")
@@ -128,14 +130,53 @@ def embed_robot(robot: RobotModel, folder: Path) -> dict[str, Any]:
         "recognised": spec.extra.get("recognised"),
         "official_joint_names": list(spec.extra.get("official_joint_names") or ()),  # type: ignore[call-overload]
     }
-    check = load_embedded(entry, folder)
-    if check.model.nq != robot.model.nq or check.model.nbody != robot.model.nbody:
-        raise BundleError(
-            f"robot {robot.name!r}: the embedded MJCF does not rebuild the same model "
-            f"(nq {check.model.nq} vs {robot.model.nq}, bodies {check.model.nbody} vs "
-            f"{robot.model.nbody})"
-        )
+    _check_same_model(load_embedded(entry, folder).model, robot.model, robot.name)
     return entry
+
+
+def _check_same_model(got: mujoco.MjModel, want: mujoco.MjModel, name: str) -> None:
+    """Refuse an embedded model that is not the loaded one (sizes, masses, inertias, geoms).
+
+    MuJoCo writes numbers with 6 significant digits: agreement to 1e-4 relative is exact."""
+    import numpy as np
+
+    same = (got.nq, got.nbody, got.ngeom) == (want.nq, want.nbody, want.ngeom)
+    for attr in ("body_mass", "body_inertia", "body_pos", "geom_size", "jnt_axis"):
+        same = same and np.allclose(getattr(got, attr), getattr(want, attr), rtol=1e-4, atol=1e-6)
+    if not same:
+        raise BundleError(
+            f"robot {name!r}: the compiled MJCF MuJoCo wrote does not rebuild the loaded model "
+            f"(bodies {got.nbody} vs {want.nbody}, geoms {got.ngeom} vs {want.ngeom}, or masses / "
+            "inertias / sizes differ); the bundle would not carry the same robot"
+        )
+
+
+def _exact_inertials(root: ET.Element, m: mujoco.MjModel) -> None:
+    """Each body's compiled inertial at full precision: MuJoCo writes 6 significant digits,
+    which can break the triangle inequality of an inertia on its boundary (A + B = C)."""
+    for body in root.iter("body"):
+        name = body.get("name")
+        bid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name) if name else -1
+        if bid <= 0:
+            continue
+        for old in body.findall("inertial"):
+            body.remove(old)
+        if float(m.body_mass[bid]) <= 0.0:
+            continue
+
+        def vec(v: Any) -> str:
+            return " ".join(repr(float(x)) for x in v)
+
+        el = ET.Element(
+            "inertial",
+            {
+                "pos": vec(m.body_ipos[bid]),
+                "quat": vec(m.body_iquat[bid]),
+                "mass": repr(float(m.body_mass[bid])),
+                "diaginertia": vec(m.body_inertia[bid]),
+            },
+        )
+        body.insert(0, el)
 
 
 def load_embedded(entry: Mapping[str, Any], folder: Path) -> RobotModel:
