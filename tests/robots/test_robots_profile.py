@@ -318,3 +318,22 @@ def test_sensor_file_fields_travel_with_the_profile(arm_dir: Path, tmp_path: Pat
     f.unlink()  # the dataset / bundle is read on another machine
     sm = SensorModel.for_profile(RobotProfile.from_json(doc))
     assert sm.name == "filed" and sm.tau_noise == 0.3 and sm.torque_site == "motor"
+
+
+def test_bundle_keeps_an_inertia_on_the_triangle_boundary(tmp_path: Path) -> None:
+    """A + B = C exactly (a thin rod): MuJoCo's 6-digit MJCF writer alone would break it."""
+    from unitac.models.bundle import Bundle
+
+    f = tmp_path / "rod.urdf"
+    f.write_text(
+        '<robot name="rod"><link name="base"/><link name="rod">'
+        '<inertial><mass value="0.1"/><inertia ixx="4.108974e-05" iyy="1.068532e-05" '
+        'izz="5.177506e-05" ixy="0" ixz="0" iyz="0"/></inertial>'
+        '<collision><geometry><box size="0.02 0.05 0.1"/></geometry></collision></link>'
+        '<joint name="j" type="continuous"><parent link="base"/><child link="rod"/>'
+        '<axis xyz="0 0 1"/></joint></robot>'
+    )
+    r = load_robot(str(f))
+    path = _bundle(r, tmp_path / "b")
+    rb = Bundle.load(path).robot_model()
+    np.testing.assert_allclose(rb.model.body_inertia, r.model.body_inertia, rtol=1e-12)
