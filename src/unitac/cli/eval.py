@@ -52,6 +52,10 @@ def run(args: argparse.Namespace) -> int:
     from ..models.report import table_markdown, write_report
     from ..models.splits import make_split
 
+    from ..data.outputs import check_output_dir
+
+    if args.out:
+        check_output_dir(args.out, kind="report", accept=("demo",))  # before, not after, the work
     bundle = Bundle.load(args.bundle)
     data = load_training_data(args.data)
     if data.joint_names != bundle.joint_names:

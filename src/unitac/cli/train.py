@@ -115,7 +115,10 @@ def run(args: argparse.Namespace) -> int:
     from ..models.splits import make_split
     from ..models.train import train
 
+    from ..data.outputs import check_output_dir
+
     t0 = time.perf_counter()
+    check_output_dir(args.out, kind="bundle")  # refuse before training, not after
     data = load_training_data(args.data)
     robot = robot_for(args, data.robot)
     if tuple(robot.joint_names) != data.joint_names:
