@@ -46,13 +46,12 @@ def register(subparsers: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
+    from ..data.outputs import check_output_dir
     from ..models.bundle import Bundle
     from ..models.evaluate import evaluate_bundle, frame_regions
     from ..models.frames import load_training_data, rest_torques
     from ..models.report import table_markdown, write_report
     from ..models.splits import make_split
-
-    from ..data.outputs import check_output_dir
 
     if args.out:
         check_output_dir(args.out, kind="report", accept=("demo",))  # before, not after, the work

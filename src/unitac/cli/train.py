@@ -111,11 +111,10 @@ def robot_for(args: argparse.Namespace, name: str) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..data.outputs import check_output_dir
     from ..models.frames import load_training_data
     from ..models.splits import make_split
     from ..models.train import train
-
-    from ..data.outputs import check_output_dir
 
     t0 = time.perf_counter()
     check_output_dir(args.out, kind="bundle")  # refuse before training, not after
