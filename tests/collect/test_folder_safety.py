@@ -159,3 +159,16 @@ def test_collect_refuses_a_folder_that_is_not_a_dataset(
     (b / "config.json").write_text('{"format": "unitac.bundle"}')
     with pytest.raises(OutputFolderError, match="holds a unitac bundle"):
         _session(fr3, fr3_markers, b).run()
+
+
+def test_collect_never_records_over_another_tools_episodes(
+    fr3: RobotModel, fr3_markers: MarkerSet, tmp_path: Path
+) -> None:
+    out = tmp_path / "d"
+    _session(fr3, fr3_markers, out).run()
+    (out / "manifest.json").unlink()  # now it looks like a folder another tool wrote
+    before = {p.name: p.stat().st_mtime_ns for p in (out / "episodes").iterdir()}
+    with pytest.raises(OutputFolderError, match=r"holds episodes but no manifest\.json"):
+        _session(fr3, fr3_markers, out).run()
+    assert {p.name: p.stat().st_mtime_ns for p in (out / "episodes").iterdir()} == before
+    assert len(load_dataset(out).episodes) == len(before)  # and it still loads

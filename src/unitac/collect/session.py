@@ -17,8 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from ..data.format import EPISODE_SUFFIX, EPISODES_DIR, EpisodeInfo
-from ..data.loader import CACHE_DIR
+from ..data.format import EPISODE_SUFFIX, EPISODES_DIR, MANIFEST_FILE, EpisodeInfo
+from ..data.loader import CACHE_DIR, episode_files
 from ..data.lock import DatasetLock
 from ..data.manifest import Manifest
 from ..data.outputs import claim_output_dir
@@ -28,7 +28,7 @@ from ..data.writer import (
     write_dataset_json,
     write_episode,
 )
-from ..errors import ConfigError, SourceError
+from ..errors import ConfigError, OutputFolderError, SourceError
 from ..robots.markers import MarkerSet
 from ..robots.model import RobotModel
 from ..sources.base import Source
@@ -377,6 +377,13 @@ class CollectionSession:
             # only the temporaries of writers that are gone (this process holds the lock)
             remove_stale_temporaries(out / EPISODES_DIR)
             remove_stale_temporaries(out)
+            if not (out / MANIFEST_FILE).exists() and episode_files(out):
+                # episodes that no unitac collection recorded (another tool's): never overwrite
+                raise OutputFolderError(
+                    f"holds episodes but no {MANIFEST_FILE}, so `unitac collect` did not write "
+                    "them; refusing to record into it (collect into another --out)",
+                    path=str(out),
+                )
             manifest = Manifest.open(out, cfg.fingerprint(self.robot, self.rate_hz))
             lost = manifest.reconcile(out)
             if lost:

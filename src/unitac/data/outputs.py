@@ -74,6 +74,8 @@ def read_marker(folder: Path) -> dict[str, Any] | None:
 def output_kind(folder: str | Path) -> str | None:
     """What kind of unitac output `folder` holds (bundle, dataset, report, demo), or None."""
     p = Path(folder)
+    if not p.is_dir():
+        return None
     marker = read_marker(p)
     if marker is not None:
         return str(marker["kind"])
@@ -85,8 +87,8 @@ def output_kind(folder: str | Path) -> str | None:
         return "dataset"  # a collection killed before it wrote dataset.json
     if (p / ".unitac-lock").is_file():
         return "dataset"  # a dataset folder's lock (unitac.data.lock.LOCK_FILE)
-    if (p / "results.json").is_file() or (p / "data_instance0" / "dataset.json").is_file():
-        return "demo"
+    if (p / "results.json").is_file() or output_kind(p / "data_instance0") == "dataset":
+        return "demo"  # a demo's robot folder holds data_instance0 (and a report, a bundle)
     subs = [e for e in p.iterdir() if not e.name.startswith(".")] if p.is_dir() else []
     if subs and all(e.is_dir() and output_kind(e) == "demo" for e in subs):
         return "demo"  # a demo's top folder: one demo folder per robot
