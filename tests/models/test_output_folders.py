@@ -125,3 +125,31 @@ def test_onnx_export_replaces_only_its_own_file(
     with pytest.raises(OutputFolderError, match="is a folder"):
         export_onnx(b, tmp_path)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m.onnx", "thesis.onnx"]
+
+
+def test_a_killed_replace_is_cleaned_but_foreign_files_stay(knn: Bundle, tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    from unitac.data.writer import host_name
+
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    tag = f".tmp~{int(dead.stdout)}~{host_name()}~b"
+    filling = tmp_path / f"{tag}.x1"  # a new bundle a killed save was writing
+    filling.mkdir()
+    (filling / "model.safetensors").write_bytes(b"half")
+    old = tmp_path / f"{tag}.old.x2"  # an old bundle it had set aside, with a user's file
+    old.mkdir()
+    (old / "config.json").write_text("{}")
+    (old / "mine.txt").write_text("mine")
+    (old / MARKER_FILE).write_text(
+        json.dumps({"format": "unitac.output", "kind": "bundle", "files": ["config.json"]})
+    )
+    knn.save(tmp_path / "b")
+    assert not filling.exists()
+    assert sorted(p.name for p in old.iterdir()) == ["mine.txt"]

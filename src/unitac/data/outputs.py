@@ -211,7 +211,7 @@ def replace_output_dir(path: str | Path, *, kind: str, fill: Callable[[Path], No
     elif p.is_dir():
         remove_stale_temporaries(p)  # an "empty" folder may hold a dead writer's temporaries
     p.parent.mkdir(parents=True, exist_ok=True)
-    _remove_dead_siblings(p)
+    _remove_dead_siblings(p, kind)
     tmp = Path(tempfile.mkdtemp(prefix=temp_prefix(p.name), dir=p.parent))
     try:
         os.chmod(tmp, 0o755)
@@ -243,14 +243,18 @@ def _remove_owned(folder: Path, owned: frozenset[str]) -> None:
             d.rmdir()
 
 
-def _remove_dead_siblings(p: Path) -> None:
-    """Remove temporary siblings (``.tmp~pid~host~NAME.*``) that a killed writer left."""
+def _remove_dead_siblings(p: Path, kind: str) -> None:
+    """Remove temporary siblings (``.tmp~pid~host~NAME.*``) that a killed writer left: a new
+    folder being filled (all of it ours), or an old one set aside (only the files it lists as
+    ours: anything else in it stays)."""
     for q in p.parent.iterdir():
         owner = temp_owner(q.name)
-        if owner is None or not owner_gone(*owner):
+        if owner is None or not owner_gone(*owner) or not q.is_dir() or q.is_symlink():
             continue
         rest = q.name.split("~", 3)[-1]
-        if rest.startswith(p.name + ".") and q.is_dir():
+        if rest.startswith(p.name + ".old."):
+            _remove_owned(q, _owned_files(q, kind))
+        elif rest.startswith(p.name + "."):
             shutil.rmtree(q, ignore_errors=True)
 
 
