@@ -107,8 +107,16 @@ def owner_gone(pid: int, host: str) -> bool:
     return host == host_name() and not pid_alive(pid)
 
 
+def _named(e: OSError, path: Path) -> OSError:
+    """The same OSError, naming `path` when it names no file (a write's ENOSPC, EIO...)."""
+    if e.filename is not None or e.errno is None:
+        return e
+    return type(e)(e.errno, e.strerror or str(e), str(path))
+
+
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:
-    """Write `data` to `path` atomically (tmp in the same folder, fsync, rename, fsync folder)."""
+    """Write `data` to `path` atomically (tmp in the same folder, fsync, rename, fsync folder).
+    An OSError (full disk, read-only folder) names `path`."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=temp_prefix(path.name), dir=path.parent)
@@ -119,6 +127,9 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
+    except OSError as e:
+        Path(tmp).unlink(missing_ok=True)
+        raise _named(e, path) from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
@@ -234,6 +245,9 @@ def write_episode(
         finally:
             os.close(fd2)
         os.replace(tmp, path)
+    except OSError as e:
+        Path(tmp).unlink(missing_ok=True)
+        raise _named(e, path) from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
