@@ -153,3 +153,19 @@ def test_a_killed_replace_is_cleaned_but_foreign_files_stay(knn: Bundle, tmp_pat
     knn.save(tmp_path / "b")
     assert not filling.exists()
     assert sorted(p.name for p in old.iterdir()) == ["mine.txt"]
+
+
+def test_demo_refuses_a_foreign_folder_before_any_work(tmp_path: Path) -> None:
+    from unitac.demo import DemoOptions, run_demo
+
+    out = tmp_path / "runs"
+    out.mkdir()
+    (out / "paper.pdf").write_bytes(b"%PDF")
+    with pytest.raises(OutputFolderError, match=r"runs: it is not empty and not unitac output"):
+        run_demo(DemoOptions(out=out, robots=("fr3",)), log=lambda s: None)
+    assert sorted(p.name for p in out.iterdir()) == ["paper.pdf"]
+    # an earlier demo (from before markers: a robot folder holding its dataset) is accepted
+    legacy = tmp_path / "demo"
+    (legacy / "fr3" / "data_instance0").mkdir(parents=True)
+    (legacy / "fr3" / "data_instance0" / "dataset.json").write_text('{"format": "unitac.dataset"}')
+    assert output_kind(legacy) == "demo" and output_kind(legacy / "fr3") == "demo"
