@@ -156,7 +156,7 @@ def check_config(config: Any, *, source: str) -> dict[str, Any]:
             raise _fail(where, f"has type {type(v).__name__}; valid: {', '.join(names)}")
         if key.check is not None and v is not None:
             key.check(v, where)
-    for need in OUTPUT_NEEDS[config["output"]]:
+    for need in OUTPUT_NEEDS.get(config["output"], ()):
         if config.get(need) is None:
             raise _fail(source, f"output {config['output']!r} needs the key {need!r}")
     if config.get("projection") and "surface_links" not in config:
