@@ -168,7 +168,8 @@ class Dispatcher:
                 self._pending = event
                 return None
             return self._try_fire(event, q, t)
-        # move
+        if event.kind != "move":
+            return None  # "clock": the stream's stamps jumped; no touch, the touch goes on
         if not self._active:
             return None
         if self._gated:
