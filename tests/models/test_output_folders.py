@@ -169,3 +169,12 @@ def test_demo_refuses_a_foreign_folder_before_any_work(tmp_path: Path) -> None:
     (legacy / "fr3" / "data_instance0").mkdir(parents=True)
     (legacy / "fr3" / "data_instance0" / "dataset.json").write_text('{"format": "unitac.dataset"}')
     assert output_kind(legacy) == "demo" and output_kind(legacy / "fr3") == "demo"
+
+
+def test_a_symlinked_bundle_folder_keeps_its_link(knn: Bundle, tmp_path: Path) -> None:
+    real = knn.save(tmp_path / "real")
+    link = tmp_path / "current"
+    link.symlink_to(real)
+    knn.save(link)
+    assert link.is_symlink() and link.resolve() == real.resolve()
+    assert Bundle.load(link).method == "knn-regressor"

@@ -198,6 +198,8 @@ def replace_output_dir(path: str | Path, *, kind: str, fill: Callable[[Path], No
     temporary sibling of this process that the next writer removes.
     """
     p = Path(path)
+    if p.is_symlink() and p.is_dir():
+        p = p.resolve()  # replace the folder the link points to, keep the link
     existed = check_output_dir(p, kind=kind)
     if existed:
         owned = _owned_files(p, kind)
