@@ -178,3 +178,23 @@ def test_a_symlinked_bundle_folder_keeps_its_link(knn: Bundle, tmp_path: Path) -
     knn.save(link)
     assert link.is_symlink() and link.resolve() == real.resolve()
     assert Bundle.load(link).method == "knn-regressor"
+
+
+def test_replace_swaps_in_one_step_and_falls_back_to_two_renames(
+    knn: Bundle, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from unitac.data import outputs
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.mkdir()
+    b.mkdir()
+    (a / "x").write_text("a")
+    (b / "y").write_text("b")
+    assert outputs._exchange(a, b)  # Linux renameat2(RENAME_EXCHANGE)
+    assert [p.name for p in b.iterdir()] == ["x"] and [p.name for p in a.iterdir()] == ["y"]
+    path = knn.save(tmp_path / "bundle")
+    knn.save(path)  # one-step swap
+    monkeypatch.setattr(outputs, "_exchange", lambda x, y: False)
+    knn.save(path)  # two renames
+    assert Bundle.load(path).method == "knn-regressor"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a", "b", "bundle"]

@@ -23,6 +23,8 @@ each file is then written atomically (`atomic_write_bytes`).
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import errno
 import json
 import os
 import shutil
@@ -194,8 +196,10 @@ def replace_output_dir(path: str | Path, *, kind: str, fill: Callable[[Path], No
 
     Refused (`OutputFolderError`, nothing changed) when `path` is not absent, empty, or an
     earlier output of `kind`, or when the earlier output holds entries this tool did not write
-    (they are named). A crash leaves the old folder, or the new one, plus at most a dot-named
-    temporary sibling of this process that the next writer removes.
+    (they are named). On Linux the old and new folders are swapped in one step
+    (`_exchange`); elsewhere with two renames, between which `path` is briefly absent. A crash
+    leaves the old folder or the new one, plus at most dot-named temporary siblings of this
+    process that the next writer removes.
     """
     p = Path(path)
     if p.is_symlink() and p.is_dir():
@@ -220,7 +224,9 @@ def replace_output_dir(path: str | Path, *, kind: str, fill: Callable[[Path], No
         fill(tmp)
         atomic_write_json(tmp / MARKER_FILE, _marker_doc(kind, _tree_files(tmp)))
         fsync_dir(tmp)
-        if existed:
+        if existed and _exchange(tmp, p):
+            _remove_owned(tmp, owned)  # tmp now holds the old folder
+        elif existed:
             old = Path(tempfile.mkdtemp(prefix=temp_prefix(p.name + ".old"), dir=p.parent))
             os.replace(p, old)  # rename onto the empty placeholder folder
             os.replace(tmp, p)
@@ -232,6 +238,25 @@ def replace_output_dir(path: str | Path, *, kind: str, fill: Callable[[Path], No
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return p
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two folders in one step (Linux ``renameat2(RENAME_EXCHANGE)``), so that a reader of
+    `b` sees the old folder or the new one and never none. False where unsupported (then the
+    caller renames twice)."""
+    try:
+        fn = ctypes.CDLL(None, use_errno=True).renameat2
+    except (OSError, AttributeError):
+        return False
+    fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    fn.restype = ctypes.c_int
+    at_fdcwd, rename_exchange = -100, 2
+    if fn(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP, errno.EXDEV):
+        return False
+    raise OSError(err, os.strerror(err), str(b))
 
 
 def _remove_owned(folder: Path, owned: frozenset[str]) -> None:
