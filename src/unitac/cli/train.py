@@ -100,11 +100,13 @@ def options_from_args(args: argparse.Namespace) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..data.outputs import check_output_dir
     from ..models.frames import load_training_data
     from ..models.splits import make_split
     from ..models.train import train
 
     t0 = time.perf_counter()
+    check_output_dir(args.out, kind="bundle")  # refuse before training, not after
     data = load_training_data(args.data)
     robot = robot_for_data(args, data.paths)
     if tuple(robot.joint_names) != data.joint_names:

@@ -23,6 +23,8 @@ each file is then written atomically (`atomic_write_bytes`).
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import errno
 import json
 import os
 import shutil
@@ -74,6 +76,8 @@ def read_marker(folder: Path) -> dict[str, Any] | None:
 def output_kind(folder: str | Path) -> str | None:
     """What kind of unitac output `folder` holds (bundle, dataset, report, demo), or None."""
     p = Path(folder)
+    if not p.is_dir():
+        return None
     marker = read_marker(p)
     if marker is not None:
         return str(marker["kind"])
@@ -85,8 +89,8 @@ def output_kind(folder: str | Path) -> str | None:
         return "dataset"  # a collection killed before it wrote dataset.json
     if (p / ".unitac-lock").is_file():
         return "dataset"  # a dataset folder's lock (unitac.data.lock.LOCK_FILE)
-    if (p / "results.json").is_file() or (p / "data_instance0" / "dataset.json").is_file():
-        return "demo"
+    if (p / "results.json").is_file() or output_kind(p / "data_instance0") == "dataset":
+        return "demo"  # a demo's robot folder holds data_instance0 (and a report, a bundle)
     subs = [e for e in p.iterdir() if not e.name.startswith(".")] if p.is_dir() else []
     if subs and all(e.is_dir() and output_kind(e) == "demo" for e in subs):
         return "demo"  # a demo's top folder: one demo folder per robot
@@ -192,10 +196,14 @@ def replace_output_dir(path: str | Path, *, kind: str, fill: Callable[[Path], No
 
     Refused (`OutputFolderError`, nothing changed) when `path` is not absent, empty, or an
     earlier output of `kind`, or when the earlier output holds entries this tool did not write
-    (they are named). A crash leaves the old folder, or the new one, plus at most a dot-named
-    temporary sibling of this process that the next writer removes.
+    (they are named). On Linux the old and new folders are swapped in one step
+    (`_exchange`); elsewhere with two renames, between which `path` is briefly absent. A crash
+    leaves the old folder or the new one, plus at most dot-named temporary siblings of this
+    process that the next writer removes.
     """
     p = Path(path)
+    if p.is_symlink() and p.is_dir():
+        p = p.resolve()  # replace the folder the link points to, keep the link
     existed = check_output_dir(p, kind=kind)
     if existed:
         owned = _owned_files(p, kind)
@@ -209,14 +217,16 @@ def replace_output_dir(path: str | Path, *, kind: str, fill: Callable[[Path], No
     elif p.is_dir():
         remove_stale_temporaries(p)  # an "empty" folder may hold a dead writer's temporaries
     p.parent.mkdir(parents=True, exist_ok=True)
-    _remove_dead_siblings(p)
+    _remove_dead_siblings(p, kind)
     tmp = Path(tempfile.mkdtemp(prefix=temp_prefix(p.name), dir=p.parent))
     try:
         os.chmod(tmp, 0o755)
         fill(tmp)
         atomic_write_json(tmp / MARKER_FILE, _marker_doc(kind, _tree_files(tmp)))
         fsync_dir(tmp)
-        if existed:
+        if existed and _exchange(tmp, p):
+            _remove_owned(tmp, owned)  # tmp now holds the old folder
+        elif existed:
             old = Path(tempfile.mkdtemp(prefix=temp_prefix(p.name + ".old"), dir=p.parent))
             os.replace(p, old)  # rename onto the empty placeholder folder
             os.replace(tmp, p)
@@ -230,6 +240,25 @@ def replace_output_dir(path: str | Path, *, kind: str, fill: Callable[[Path], No
     return p
 
 
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two folders in one step (Linux ``renameat2(RENAME_EXCHANGE)``), so that a reader of
+    `b` sees the old folder or the new one and never none. False where unsupported (then the
+    caller renames twice)."""
+    try:
+        fn = ctypes.CDLL(None, use_errno=True).renameat2
+    except (OSError, AttributeError):
+        return False
+    fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    fn.restype = ctypes.c_int
+    at_fdcwd, rename_exchange = -100, 2
+    if fn(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP, errno.EXDEV):
+        return False
+    raise OSError(err, os.strerror(err), str(b))
+
+
 def _remove_owned(folder: Path, owned: frozenset[str]) -> None:
     """Remove the files this tool wrote from `folder`, then the folder if that emptied it."""
     for name in owned:
@@ -241,14 +270,18 @@ def _remove_owned(folder: Path, owned: frozenset[str]) -> None:
             d.rmdir()
 
 
-def _remove_dead_siblings(p: Path) -> None:
-    """Remove temporary siblings (``.tmp~pid~host~NAME.*``) that a killed writer left."""
+def _remove_dead_siblings(p: Path, kind: str) -> None:
+    """Remove temporary siblings (``.tmp~pid~host~NAME.*``) that a killed writer left: a new
+    folder being filled (all of it ours), or an old one set aside (only the files it lists as
+    ours: anything else in it stays)."""
     for q in p.parent.iterdir():
         owner = temp_owner(q.name)
-        if owner is None or not owner_gone(*owner):
+        if owner is None or not owner_gone(*owner) or not q.is_dir() or q.is_symlink():
             continue
         rest = q.name.split("~", 3)[-1]
-        if rest.startswith(p.name + ".") and q.is_dir():
+        if rest.startswith(p.name + ".old."):
+            _remove_owned(q, _owned_files(q, kind))
+        elif rest.startswith(p.name + "."):
             shutil.rmtree(q, ignore_errors=True)
 
 
