@@ -193,3 +193,18 @@ def test_scripted_touch_on_an_unsensed_link_is_refused(
     err = capsys.readouterr().err
     assert "t.yaml: touches[0].link: link 'base': no joint can sense it (the fixed base" in err
     assert "touch one of: l1, l2" in err
+
+
+def test_react_without_a_bundle_says_how_to_train_one(
+    tmp_path: Path,
+    arm: tuple[str, ...],
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "map.yaml").write_text("robot: two_link\nregions: [{name: any, action: wave}]\n")
+    (tmp_path / "t.yaml").write_text("robot: two_link\ntouches: [{region: any}]\n")
+    assert main(["react", *arm, "--map", "map.yaml", "--script", "t.yaml"]) == 2
+    err = capsys.readouterr().err
+    assert "no trained bundle at runs/demo/two_link/bundle: train one with `unitac train" in err
+    assert "unitac demo" not in err and "--oracle" in err

@@ -100,10 +100,15 @@ def _sensor(args: argparse.Namespace, robot: Any, sim: Any, source: Any = None) 
         return OracleSensor(sim, robot), "oracle (simulator ground truth)"
     path = Path(args.bundle) if args.bundle else _default_bundle(robot.name)
     if not path.exists():
+        make = (
+            f"make one with `unitac demo` (writes runs/demo/{robot.name}/bundle)"
+            if robot.profile.demo_sizes is not None
+            else f"train one with `unitac train --data DATASET --out {path}` (the dataset from "
+            "`unitac collect`)"
+        )
         raise ConfigError(
-            f"no trained bundle at {path}: make one with `unitac demo` "
-            f"(writes runs/demo/{robot.name}/bundle), "
-            "give --bundle DIR, or use --oracle to check dispatch from the simulator's ground truth"
+            f"no trained bundle at {path}: {make}, give --bundle DIR, or use --oracle to check "
+            "dispatch from the simulator's ground truth"
         )
     from ..behaviors.scenario import calibrated_sensor
 
