@@ -337,3 +337,18 @@ def test_bundle_keeps_an_inertia_on_the_triangle_boundary(tmp_path: Path) -> Non
     path = _bundle(r, tmp_path / "b")
     rb = Bundle.load(path).robot_model()
     np.testing.assert_allclose(rb.model.body_inertia, r.model.body_inertia, rtol=1e-12)
+
+
+def test_unitac_robots_lists_unsensed_links_with_reason_and_hint(
+    arm_dir: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from unitac.cli import main
+
+    desc = ["--description", str(arm_dir / "arm3.urdf"), "--package-path", str(arm_dir.parent)]
+    assert main(["robots", *desc]) == 0
+    out = capsys.readouterr().out
+    assert "links no joint can sense (2; no markers, points or touches):" in out
+    assert "    plate: welded to the fixed base 'base': no joint between it and the world" in out
+    assert "load it with --xacro-arg floating:=true" in out
+    assert "touch links (2): l1 l2" in out
+    assert "sensor model: franka (default: robot 'arm3' has no sensor preset" in out

@@ -37,6 +37,12 @@ def describe(robot: RobotModel) -> str:
         n = len(unsensed)
         lines.append(f"  links no joint can sense ({n}; no markers, points or touches):")
         lines += [f"    {link}: {why}" for link, why in unsensed.items()]
+        path = robot.profile.description.path or ""
+        if robot.base_link in unsensed and path.endswith((".urdf", ".xacro")):
+            lines.append(
+                "    (a robot that stands on its legs is not bolted down: load it with "
+                "--xacro-arg floating:=true)"
+            )
     lines.append(f"  regions ({len(robot.regions)}): {' '.join(robot.regions)}")
     postures = robot.spec.extra.get("postures")
     if isinstance(postures, dict):
