@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -93,18 +92,52 @@ def test_franky_style_state_property() -> None:
     assert fr.t == 5.0 and fr.tau[0] == 2.0
 
 
-@pytest.mark.skipif(
-    importlib.util.find_spec("pylibfranka") is not None
-    or importlib.util.find_spec("franky") is not None,
-    reason="a Franka binding is installed; this checks the message when none is",
-)
-def test_missing_binding_names_the_extra() -> None:
+def test_missing_binding_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
+    import unitac.sources.franka as fmod
+
+    def no_module(name: str) -> None:
+        raise ImportError(name)
+
+    monkeypatch.setattr(fmod.importlib, "import_module", no_module)  # neither binding installed
     with pytest.raises(DependencyError, match=r"pip install 'unitac\[franka\]'"):
         open_robot("192.0.2.1")
     with pytest.raises(
         SourceError, match="unknown Franka backend 'ros'; valid: auto, pylibfranka, franky"
     ):
         open_robot("192.0.2.1", backend="ros")
+    with pytest.raises(SourceError, match="unknown --realtime 'soft'; valid: enforce, ignore"):
+        open_robot("192.0.2.1", realtime="soft")
+
+
+def test_pylibfranka_realtime_config_and_fix_it_message(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The real pylibfranka types: RealtimeConfig passed positionally as the constructor
+    documents it; its RealtimeException becomes one line that says how to fix it."""
+    mod = pytest.importorskip("pylibfranka", reason="pylibfranka is not installed")
+    assert "realtime_config: pylibfranka._pylibfranka.RealtimeConfig" in (
+        mod.Robot.__init__.__doc__ or ""
+    )
+    seen: list[object] = []
+
+    def fake_robot(host: str, rt: object) -> str:
+        seen.append(rt)
+        if rt == mod.RealtimeConfig.kEnforce:
+            raise mod.RealtimeException("libfranka: Running kernel does not have realtime")
+        return "handle"
+
+    monkeypatch.setattr(mod, "Robot", fake_robot)
+    assert open_robot("172.16.0.2", "pylibfranka", realtime="ignore") == ("pylibfranka", "handle")
+    with pytest.raises(SourceError) as ei:
+        FrankaSource(("j",) * 7, hostname="172.16.0.2", backend="pylibfranka")
+    msg = str(ei.value)
+    assert "\n" not in msg and "PREEMPT_RT" in msg and "--realtime ignore" in msg
+    assert seen == [mod.RealtimeConfig.kIgnore, mod.RealtimeConfig.kEnforce]
+
+
+def test_pylibfranka_refuses_a_closed_port_with_one_line() -> None:
+    """A real pylibfranka connection attempt to a port nothing listens on (127.0.0.1 only)."""
+    pytest.importorskip("pylibfranka", reason="pylibfranka is not installed")
+    with pytest.raises(SourceError, match=r"cannot connect to the Franka at '127.0.0.1'"):
+        open_robot("127.0.0.1", "pylibfranka", realtime="ignore")
 
 
 def test_real_binding_attribute_names() -> None:

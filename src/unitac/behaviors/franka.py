@@ -238,21 +238,34 @@ def solve_tcp_ik(
     )
 
 
-def pick_trajectory(scene: PickScene, colour: str, q_home: FloatArray) -> JointTrajectory:
+def pick_trajectory(
+    scene: PickScene,
+    colour: str,
+    q_home: FloatArray,
+    *,
+    p_block: FloatArray | None = None,
+    yaw: float | None = None,
+) -> JointTrajectory:
     """Joint targets to pick up the block `colour`, lift it, set it back and return to q_home.
 
+    p_block: TCP position at the grasp, base frame, (3,) [m] (default: the scene's block centre;
+    a real robot passes its calibrated pose, `unitac.behaviors.franka_robot`); yaw: rotation of
+    the hand about the vertical at the grasp [rad] (default: the hand's yaw at home).
     Events: ``grasp:<colour>`` at the grasp pose, ``release:<colour>`` when it is set down.
     """
     spec = FRANKA_ACTIONS.validate(ActionSpec("pick_block", {"colour": colour}))
     c = spec.get_str("colour", colour)
     q0 = np.asarray(q_home, dtype=np.float64)
     r_home, _ = tcp_pose(scene, q0)
-    # hand pointing straight down, keeping the home yaw of the hand
+    # hand pointing straight down, keeping the home yaw of the hand (or the calibrated one)
     z = np.array([0.0, 0.0, -1.0])
-    x = r_home[:, 0] - z * float(r_home[:, 0] @ z)
-    x /= np.linalg.norm(x)
+    if yaw is None:
+        x = r_home[:, 0] - z * float(r_home[:, 0] @ z)
+        x /= np.linalg.norm(x)
+    else:
+        x = np.array([np.cos(yaw), np.sin(yaw), 0.0])
     r_down = np.column_stack([x, np.cross(z, x), z])
-    block = scene.block_home(c)
+    block = scene.block_home(c) if p_block is None else np.asarray(p_block, dtype=np.float64)
     up = np.array([0.0, 0.0, 1.0])
     q_above = solve_tcp_ik(scene, block + APPROACH_HEIGHT * up, r_down, q0)
     q_grasp = solve_tcp_ik(scene, block, r_down, q_above)

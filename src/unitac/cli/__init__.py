@@ -25,6 +25,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "demo",
     "live",
     "react",
+    "franka_blocks",
     "view",
     "bench",
 )

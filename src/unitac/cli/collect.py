@@ -36,6 +36,7 @@ from ..errors import ConfigError, SourceError
 from ..robots.markers import MarkerSet
 from ..robots.model import RobotModel
 from ._common import add_robot_args, robot_from_args
+from ._realtime import add_realtime_arg, realtime_of
 
 SOURCES = ("sim", "spot", "franka")
 PROTOCOLS = ("paper", "quick")
@@ -100,6 +101,7 @@ def register(subparsers: Any) -> None:
         "--configuration", type=int, metavar="K", help="with --redo: only in configuration K"
     )
     p.add_argument("--hostname", help="robot address (spot, franka)")
+    add_realtime_arg(p)
     p.add_argument(
         "--review", action="store_true", help="real robots: ask keep/redo after each recording"
     )
@@ -186,9 +188,13 @@ def make_recorder(args: argparse.Namespace, robot: RobotModel, spec: ProtocolSpe
 
         if not args.hostname:
             raise ConfigError("--source franka needs --hostname (the robot's address)")
-        return StreamRecorder(
-            FrankaSource(robot, hostname=args.hostname, rate_hz=spec.rate_hz), robot
+        src = FrankaSource(
+            robot,
+            hostname=args.hostname,
+            rate_hz=spec.rate_hz,
+            realtime=realtime_of(args, moving=False),
         )
+        return StreamRecorder(src, robot)
     raise ConfigError(f"--source {args.source!r}; valid: {', '.join(SOURCES)}")
 
 

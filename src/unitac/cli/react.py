@@ -6,7 +6,8 @@ and its action, which the simulated robot then performs. One line per touch, the
 
 Real robots: ``--source spot`` / ``--source franka`` read the robot's joint stream and dispatch
 actions; Spot actions run as Choreography sequences (``--spot-host``, credentials in the
-environment), or are logged with ``--dry-run``; FR3 motions are logged only (``--dry-run``).
+environment), or are logged with ``--dry-run``; FR3 picks run through franky with the block
+poses of ``--blocks YAML`` (``unitac franka-blocks`` records them), or are logged (``--dry-run``).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from typing import Any
 
 from ..errors import ConfigError
 from ._common import add_robot_args, robot_from_args
+from ._realtime import add_realtime_arg, realtime_of
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -74,6 +76,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument(
         "--duration", type=float, default=60.0, help="real robots: how long to listen [s]"
     )
+    p.add_argument(
+        "--blocks", metavar="YAML", help="FR3: block poses (unitac franka-blocks writes them)"
+    )
+    add_realtime_arg(p)
     p.set_defaults(func=run)
 
 
@@ -285,14 +291,22 @@ def _run_real(args: argparse.Namespace, robot: Any, rmap: Any, markers: Any) -> 
         from ..behaviors.franka import FrankaPickExecutor, build_pick_scene
         from ..sources.franka import FrankaSource
 
-        if not args.dry_run:
-            raise ConfigError(
-                "FR3 motions on the real robot are not implemented "
-                "(the Franka adapter reads states "
-                "only); use --dry-run to log the motions"
+        if args.dry_run:
+            source = FrankaSource(robot, hostname=host, realtime=realtime_of(args, moving=False))
+            executor = FrankaPickExecutor(
+                build_pick_scene(robot), robot.home, dry_run=True, echo=print
             )
-        source = FrankaSource(robot, hostname=host)
-        executor = FrankaPickExecutor(build_pick_scene(robot), robot.home, dry_run=True, echo=print)
+        else:
+            from ..behaviors.franka_robot import open_franka_pick
+
+            if not args.blocks:
+                raise ConfigError(
+                    "FR3 picks on a real arm need --blocks YAML (the block poses); record them "
+                    "with `unitac franka-blocks --host ADDRESS --out blocks.yaml`"
+                )
+            source, executor = open_franka_pick(
+                host, robot, args.blocks, realtime=realtime_of(args, moving=True), echo=print
+            )
     print(f"unitac react: {robot.name} at {host}: keep the robot untouched (tare)", flush=True)
     sensor, sensor_name = _sensor(args, robot, None, source)
     dispatcher = Dispatcher(classifier, executor)
@@ -307,6 +321,9 @@ def _run_real(args: argparse.Namespace, robot: Any, rmap: Any, markers: Any) -> 
             echo=lambda line: print("  " + line, flush=True),
         )
     finally:
+        close = getattr(executor, "close", None)
+        if close is not None:
+            close()  # a real arm stops any motion still running
         source.close()
         if session is not None:
             session.__exit__(None, None, None)

@@ -4,7 +4,14 @@
 torque, Nm) and ``tau_ext_hat_filtered`` (libfranka's filtered external torque estimate, Nm),
 which is kept as the extra per-frame signal ``tau_ext_hat_filtered``. With franky the state is
 ``Robot(hostname).state`` with the same attribute names. Neither is installed by default: both
-are imported only when a source is opened.
+are imported only when a source is opened (and only one of them per process: their compiled
+modules both register libfranka's types, so importing the second raises ``ImportError``).
+
+Realtime: both bindings default to *enforcing* realtime scheduling (libfranka's
+``RealtimeConfig::kEnforce``), which fails on a kernel without PREEMPT_RT. ``realtime="ignore"``
+passes ``RealtimeConfig.kIgnore`` (pylibfranka) / ``RealtimeConfig.Ignore`` (franky): fine for
+reading states, which is all a source does; motions are then at the mercy of the scheduler
+(libfranka aborts them with ``communication_constraints_violation`` when a 1 kHz cycle is late).
 """
 
 from __future__ import annotations
@@ -21,7 +28,22 @@ from ..types import FloatArray, JointFrame
 from ._polling import Clock, PolledSource, RateLimiter, SystemClock
 
 BACKENDS = ("auto", "pylibfranka", "franky")
+REALTIME = ("enforce", "ignore")
 EXTRA = "tau_ext_hat_filtered"
+#: each binding's spelling of libfranka's RealtimeConfig values
+_RT_NAMES = {
+    "pylibfranka": {"enforce": "kEnforce", "ignore": "kIgnore"},
+    "franky": {"enforce": "Enforce", "ignore": "Ignore"},
+}
+
+
+def realtime_fix(backend: str, hostname: str, err: BaseException) -> str:
+    """The one-line message for a RealtimeException: what happened and the two ways out."""
+    return (
+        f"{backend} refused to connect to the Franka at {hostname!r} without a realtime kernel "
+        f"({err}); boot a PREEMPT_RT kernel (docs/real_robots.md) or pass --realtime ignore "
+        "(fine for reading states; motions may then stop with communication_constraints_violation)"
+    )
 
 
 def _vec(state: Any, name: str, n: int) -> FloatArray:
@@ -60,18 +82,32 @@ def frame_from_state(
     return JointFrame(t=t if t is not None else t_fallback, q=q, tau=tau), ext
 
 
-def open_robot(hostname: str, backend: str = "auto") -> tuple[str, Any]:
-    """Connect with pylibfranka or franky; returns (backend name, robot handle)."""
+def open_robot(
+    hostname: str, backend: str = "auto", *, realtime: str = "enforce"
+) -> tuple[str, Any]:
+    """Connect with pylibfranka or franky; returns (backend name, robot handle).
+
+    realtime: ``enforce`` (the bindings' default: needs a PREEMPT_RT kernel) or ``ignore``.
+    A RealtimeException becomes a one-line `SourceError` that says how to fix it.
+    """
     if backend not in BACKENDS:
         raise SourceError(f"unknown Franka backend {backend!r}; valid: {', '.join(BACKENDS)}")
+    if realtime not in REALTIME:
+        raise SourceError(f"unknown --realtime {realtime!r}; valid: {', '.join(REALTIME)}")
     order = ("pylibfranka", "franky") if backend == "auto" else (backend,)
     for name in order:
         try:
             mod = importlib.import_module(name)
         except ImportError:
             continue
+        rt = getattr(mod.RealtimeConfig, _RT_NAMES[name][realtime])
+        rt_error: Any = getattr(mod, "RealtimeException", ())  # () catches nothing
         try:
-            return name, mod.Robot(hostname)
+            if name == "pylibfranka":
+                return name, mod.Robot(hostname, rt)
+            return name, mod.Robot(hostname, realtime_config=rt)
+        except rt_error as e:
+            raise SourceError(realtime_fix(name, hostname, e)) from e
         except Exception as e:  # the bindings raise their own network/FCI errors
             raise SourceError(
                 f"cannot connect to the Franka at {hostname!r} with {name}: {e}"
@@ -83,7 +119,9 @@ class FrankaSource(PolledSource):
     """FR3 joint states at `rate_hz` [Hz] (the paper records at 30 Hz).
 
     handle: an object with ``read_once()`` (pylibfranka) or a ``state`` property (franky)
-    returning a RobotState (tests pass a fake); default: connect to `hostname`.
+    returning a RobotState (tests pass a fake); default: connect to `hostname` with `backend`
+    and `realtime` (see `open_robot`). A franky handle keeps reporting states while a motion
+    runs asynchronously on it, so the pick executor and this source share one connection.
     ``last_extra`` holds ``{"tau_ext_hat_filtered": (7,)}`` of the last frame.
     """
 
@@ -94,6 +132,7 @@ class FrankaSource(PolledSource):
         hostname: str | None = None,
         rate_hz: float = 30.0,
         backend: str = "auto",
+        realtime: str = "enforce",
         handle: Any | None = None,
         clock: Clock | None = None,
     ) -> None:
@@ -107,8 +146,9 @@ class FrankaSource(PolledSource):
         if handle is None:
             if not hostname:
                 raise SourceError("FrankaSource needs a hostname (or a robot handle)")
-            self.backend, handle = open_robot(hostname, backend)
+            self.backend, handle = open_robot(hostname, backend, realtime=realtime)
         self.handle = handle
+        self.realtime = realtime
         self.last_extra: dict[str, FloatArray] = {}
         self._closed = False
 
@@ -132,6 +172,7 @@ class FrankaSource(PolledSource):
             "kind": "franka",
             "hostname": self.hostname,
             "backend": self.backend,
+            "realtime": self.realtime,
             "rate_hz": self.rate_hz,
             "tau": "RobotState.tau_J [Nm]",
             "extra": {EXTRA: "RobotState.tau_ext_hat_filtered [Nm]"},
