@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import itertools
 import logging
+from types import SimpleNamespace
 
+import numpy as np
 import pytest
 
 pytest.importorskip("bosdyn.api.spot.choreography_sequence_pb2", reason="needs the spot extra")
 
-from bosdyn.api import lease_pb2
+from bosdyn.api import header_pb2, lease_pb2
 from bosdyn.api.spot import choreography_params_pb2 as cp
 from bosdyn.api.spot import choreography_sequence_pb2 as cs
 from bosdyn.client.lease import Lease, LeaseWallet
@@ -27,6 +29,7 @@ from unitac.errors import ConfigError
 TRACK = {
     "step": "legs",
     "pace_2step": "legs",
+    "turn_2step": "legs",
     "sit": "legs",
     "stand_up": "legs",
     "body_hold": "body",
@@ -63,19 +66,25 @@ def test_every_action_builds_a_valid_sequence(name: str) -> None:
 
 def test_parameters_reach_the_messages() -> None:
     right = build_sequence(ActionSpec("turn_on_forehand", {"direction": "right", "yaw": 0.5}))
-    first = right.moves[0]
-    assert first.type == "step"
-    assert (first.step_params.foot, first.step_params.second_foot) == (
-        cp.LEG_FRONT_LEFT,
-        cp.LEG_FRONT_RIGHT,
-    )
-    assert first.step_params.offset.y.value == pytest.approx(-0.15)  # 0.3 m * 0.5 rad, to the right
+    (turn,) = right.moves
+    # turn_2step, the move that turns with a yaw; it takes TurnParams (MoveParams.turn_params)
+    assert turn.type == "turn_2step" and turn.WhichOneof("params") == "turn_params"
+    assert turn.requested_slices == 8  # "requires 2 beats (8 slices)"
+    p = turn.turn_params
+    assert p.yaw.value == pytest.approx(-0.5)  # to the right
+    assert not p.yaw_is_absolute.value and not p.motion_is_absolute.value
+    # about the shoulders: the front end stays where it was (body frame, 0.3 m ahead)
+    front = np.array([0.3, 0.0])
+    c, s_ = np.cos(-0.5), np.sin(-0.5)
+    moved = np.array([p.motion.x.value, p.motion.y.value]) + np.array([[c, -s_], [s_, c]]) @ front
+    np.testing.assert_allclose(moved, front, atol=1e-12)
     hind = build_sequence(ActionSpec("turn_on_haunches", {"direction": "left"})).moves[0]
-    assert (hind.step_params.foot, hind.step_params.second_foot) == (
-        cp.LEG_HIND_LEFT,
-        cp.LEG_HIND_RIGHT,
-    )
-    assert hind.step_params.offset.y.value > 0
+    assert hind.turn_params.yaw.value == pytest.approx(0.35)
+    back_pt = np.array([-0.3, 0.0])
+    c, s_ = np.cos(0.35), np.sin(0.35)
+    hp = hind.turn_params.motion
+    moved = np.array([hp.x.value, hp.y.value]) + np.array([[c, -s_], [s_, c]]) @ back_pt
+    np.testing.assert_allclose(moved, back_pt, atol=1e-12)
     back = build_sequence(ActionSpec("shift_on_haunches", {"distance": 0.1})).moves[0]
     assert back.type == "body_hold" and back.body_hold_params.translation.x.value == pytest.approx(
         -0.1
@@ -119,6 +128,7 @@ class FakeSpot:
     ) -> None:
         self.estopped = estopped
         self.powered = powered
+        self.time_sync = SimpleNamespace(has_established_time_sync=True)
         self.lease_wallet = LeaseWallet()
         if leased:
             self.lease_wallet.add(Lease(lease_pb2.Lease(resource="body", epoch="e1", sequence=[1])))
@@ -149,7 +159,16 @@ class FakeChoreographyClient:
         self, name: str, client_start_time: float, choreography_starting_slice: int
     ) -> cs.ExecuteChoreographyResponse:
         self.executed.append((name, client_start_time, choreography_starting_slice))
-        return cs.ExecuteChoreographyResponse(status=self.status)
+        resp = cs.ExecuteChoreographyResponse(status=self.status)
+        resp.header.error.code = header_pb2.CommonError.CODE_OK
+        resp.lease_use_result.status = lease_pb2.LeaseUseResult.STATUS_OK
+        # the real client's own mapping of a response to the error it raises
+        from bosdyn.choreography.client.choreography import _execute_choreography_errors
+
+        err = _execute_choreography_errors(resp)
+        if err is not None:
+            raise err
+        return resp
 
 
 class Clock:
@@ -199,10 +218,11 @@ def test_executor_checks_estop_power_and_lease(robot: FakeSpot, message: str) ->
 def test_executor_reports_a_refused_sequence() -> None:
     client = FakeChoreographyClient(status=cs.ExecuteChoreographyResponse.STATUS_LEASE_ERROR)
     ex = SpotChoreographyExecutor(FakeSpot(), client)
-    with pytest.raises(
-        SpotActionError, match=r"Spot refused sequence 'unitac_wiggle': STATUS_LEASE_ERROR"
-    ):
+    with pytest.raises(SpotActionError) as ei:
         ex.start(ActionSpec("wiggle"), t=0.0)
+    msg = str(ei.value)
+    assert msg.startswith("Spot did not run 'unitac_wiggle': LeaseError: ") and "\n" not in msg
+    assert "take the body lease" in msg
 
 
 def test_dry_run_logs_and_needs_no_robot() -> None:
@@ -286,7 +306,7 @@ def test_spot_session_takes_and_returns_the_lease(monkeypatch: pytest.MonkeyPatc
         lambda host: (FakeSpotRobot(FakeLeaseClient(claimed=True)), client),
     )
     with (
-        pytest.raises(SpotActionError, match=r"cannot take Spot's body lease \(.*tablet holds"),
+        pytest.raises(SpotActionError, match=r"cannot take Spot's body lease: .*tablet holds"),
         spot_mod.SpotSession("spot.local"),
     ):
         pass

@@ -9,8 +9,9 @@ this client holds the body lease; with ``dry_run=True`` it only logs what it wou
 Moves used (Choreographer move names; time in slices, 400 slices per minute = 0.15 s a slice):
 
 ============================  ====================================================================
-turn_on_forehand              ``step`` front pair sideways, then ``step`` hind pair in place, x2
-turn_on_haunches              ``step`` hind pair sideways, then ``step`` front pair in place, x2
+turn_on_forehand              ``turn_2step`` (``turn_params``): yaw, with the body moved so the
+                              front end stays put (a turn about the shoulders)
+turn_on_haunches              ``turn_2step`` likewise about the hips (the hind end stays put)
 shift_on_forehand / _haunches ``body_hold`` translated forward / back, held, returned
 sidepass                      ``pace_2step`` with a lateral motion (body kept aligned)
 lift_leg                      ``body_hold`` leaning away from the leg + ``step`` of that leg
@@ -23,22 +24,36 @@ play_bow                      ``body_hold`` pitched nose-down, ``sway``; ``gripp
 
 The step offsets are relative to the nominal stance (Choreographer's convention); stepping moves
 are less robust than body moves: try each sequence on a robot with plenty of space first.
+
+The executor checks the robot is licensed for Choreography (``LicenseClient.
+get_feature_enabled``), schedules each dance `START_DELAY_S` ahead (the SDK's
+upload_choreographed_sequence example: local time + 5 s, converted to the robot's clock by the
+client through time sync, which must be established), and turns every bosdyn error into a
+one-line `SpotActionError`.
 """
 
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Callable
 from typing import Any
 
 from ..errors import DependencyError, UniTacError
+from ..sources.spot import bosdyn_error_line
 from .actions import SPOT_ACTIONS, ActionSpec
 
 log = logging.getLogger("unitac.behaviors.spot")
 
 #: Choreographer's default tempo: 100 beats per minute, 4 slices a beat
 SLICES_PER_MINUTE = 400.0
+#: how far ahead a dance is scheduled [s]: the SDK example's margin (upload_choreographed_
+#: sequence: ``client_start_time = time.time() + 5.0``), room for the upload to settle and for
+#: the robot to walk to the dance's start pose
+START_DELAY_S = 5.0
+#: half the distance between Spot's shoulder and hip axes [m] (the turn pivot's offset)
+HALF_BODY_M = 0.3
 
 
 class SpotActionError(UniTacError):
@@ -87,15 +102,24 @@ def _leg_enum(cp: Any, leg: str) -> int:
     )
 
 
-def _pair_step(tl: _Timeline, cp: Any, front: bool, dy: float, slices: int = 4) -> None:
-    mv = tl.add("legs", "step", slices)
-    p = mv.step_params
-    p.foot = _leg_enum(cp, "fl" if front else "hl")
-    p.second_foot = _leg_enum(cp, "fr" if front else "hr")
-    p.offset.x.value = 0.0
-    p.offset.y.value = dy
-    p.mirror_x.value = False
-    p.mirror_y.value = False  # both feet of the pair step the same way
+def turn_motion(yaw: float, *, about_front: bool) -> tuple[float, float]:
+    """Body-frame displacement (x, y) [m] of the body centre for a turn by `yaw` [rad] (> 0 to
+    the left) about a point `HALF_BODY_M` ahead of (about_front) or behind the centre."""
+    d = HALF_BODY_M if about_front else -HALF_BODY_M
+    return d * (1.0 - math.cos(yaw)), -d * math.sin(yaw)
+
+
+def _turn(tl: _Timeline, yaw: float, *, about_front: bool) -> None:
+    # turn_2step: "take two steps to turn in place", 2 beats (8 slices); it takes TurnParams
+    # (the MoveParams field turn_params), yaw and motion relative to where the move starts.
+    mv = tl.add("legs", "turn_2step", 8)
+    p = mv.turn_params
+    dx, dy = turn_motion(yaw, about_front=about_front)
+    p.yaw.value = yaw
+    p.yaw_is_absolute.value = False
+    p.motion.x.value, p.motion.y.value = dx, dy
+    p.motion_is_absolute.value = False
+    p.absolute.value = False
 
 
 def _body_hold(
@@ -138,12 +162,7 @@ def build_sequence(
     a = spec.name
     sign = 1.0 if spec.get_str("direction", "left") == "left" else -1.0
     if a in ("turn_on_forehand", "turn_on_haunches"):
-        # Feet about 0.3 m from the body centre: a lateral step of 0.3*yaw turns by ~yaw.
-        dy = 0.3 * spec.get_float("yaw", 0.35) * sign
-        moving_front = a == "turn_on_forehand"
-        for _ in range(2):
-            _pair_step(tl, cp, moving_front, dy)
-            _pair_step(tl, cp, not moving_front, 0.0)
+        _turn(tl, spec.get_float("yaw", 0.35) * sign, about_front=a == "turn_on_forehand")
     elif a in ("shift_on_forehand", "shift_on_haunches"):
         dx = spec.get_float("distance", 0.08) * (1.0 if a == "shift_on_forehand" else -1.0)
         _body_hold(tl, slices=16, x=dx)
@@ -242,12 +261,13 @@ def _short(v: Any) -> str:
 class SpotChoreographyExecutor:
     """Runs Spot actions on a real robot through the Choreography service.
 
-    robot: a connected, authenticated ``bosdyn.client.Robot`` with time sync running;
+    robot: a connected, authenticated ``bosdyn.client.Robot`` with time sync established;
     client: its ``ChoreographyClient`` (``robot.ensure_client(ChoreographyClient.
     default_service_name)``); the body lease must be held in ``robot.lease_wallet`` (e.g. inside
     ``LeaseKeepAlive(lease_client, must_acquire=True)``). dry_run: log the sequences instead of
-    sending them (robot and client may then be None). start_delay_s: how far ahead of now the
-    dance is scheduled [s]. clock: wall clock [s] (injected for tests).
+    sending them (robot and client may then be None). start_delay_s: how far ahead of now (local
+    clock) the dance is scheduled [s]; the client converts it to the robot's clock through time
+    sync. clock: local wall clock [s] (``time.time``, injected for tests).
     """
 
     def __init__(
@@ -256,7 +276,7 @@ class SpotChoreographyExecutor:
         client: Any = None,
         *,
         dry_run: bool = False,
-        start_delay_s: float = 0.5,
+        start_delay_s: float = START_DELAY_S,
         clock: Callable[[], float] = time.time,
         echo: Callable[[str], None] | None = None,
     ) -> None:
@@ -274,14 +294,19 @@ class SpotChoreographyExecutor:
         self.sent: list[Any] = []
 
     def check_ready(self) -> None:
-        """Raise `SpotActionError` unless the robot can move: not e-stopped, powered, leased."""
+        """Raise `SpotActionError` unless the robot can move: not e-stopped, powered, leased,
+        time sync established."""
         r = self.robot
-        if r.is_estopped():
+        try:
+            estopped, powered = r.is_estopped(), r.is_powered_on()
+        except Exception as e:  # bosdyn RpcError / ResponseError
+            raise SpotActionError(bosdyn_error_line("cannot read Spot's state", e)) from e
+        if estopped:
             raise SpotActionError(
                 "Spot is e-stopped: release the e-stop (tablet or estop client) "
                 "before running actions"
             )
-        if not r.is_powered_on():
+        if not powered:
             raise SpotActionError(
                 "Spot's motors are off: power on and stand the robot first (robot.power_on())"
             )
@@ -295,9 +320,16 @@ class SpotChoreographyExecutor:
                 "this client holds no body lease: acquire it (LeaseClient.acquire / LeaseKeepAlive"
                 f"(lease_client, must_acquire=True)) or take it from the tablet ({e})"
             ) from None
+        ts = getattr(r, "time_sync", None)
+        if ts is None or not ts.has_established_time_sync:
+            raise SpotActionError(
+                "no time sync with Spot: the dance start time must be on the robot's clock "
+                "(robot.time_sync.wait_for_sync())"
+            )
 
     def start(self, action: ActionSpec, t: float) -> float:
-        """Upload and execute the action's sequence; returns its duration [s]. t: event time."""
+        """Upload and execute the action's sequence; returns the time until it ends [s] (the
+        start delay plus its duration). t: event time (unused: the robot keeps the time)."""
         del t
         seq = build_sequence(action)
         duration = sequence_duration_s(seq)
@@ -310,59 +342,79 @@ class SpotChoreographyExecutor:
             self._busy_until = self.clock() + duration
             return duration
         self.check_ready()
-        up = self.client.upload_choreography(seq, non_strict_parsing=True)
+        try:
+            up = self.client.upload_choreography(seq, non_strict_parsing=True)
+        except Exception as e:  # bosdyn.client.exceptions.Error and its many subclasses
+            raise SpotActionError(
+                bosdyn_error_line(f"Spot refused sequence {seq.name!r}", e)
+            ) from e
         warnings = list(getattr(up, "warnings", []))
         if warnings:
             log.warning("Spot fixed sequence %r on upload: %s", seq.name, "; ".join(warnings))
         start_time = self.clock() + self.start_delay_s
-        resp = self.client.execute_choreography(seq.name, start_time, 0)
-        cs, _ = _pb()
-        status = int(resp.status)
-        if status != cs.ExecuteChoreographyResponse.STATUS_OK:
-            name = cs.ExecuteChoreographyResponse.Status.Name(status)
-            raise SpotActionError(f"Spot refused sequence {seq.name!r}: {name}")
+        try:
+            # raises on any status but STATUS_OK (the client's error_from_response)
+            self.client.execute_choreography(seq.name, start_time, 0)
+        except Exception as e:
+            raise SpotActionError(bosdyn_error_line(f"Spot did not run {seq.name!r}", e)) from e
         self.sent.append(seq)
         self._busy_until = start_time + duration
-        log.info("Spot runs %s for %.2f s", seq.name, duration)
+        log.info("Spot runs %s in %.1f s for %.2f s", seq.name, self.start_delay_s, duration)
         return self.start_delay_s + duration
 
     def busy(self, t: float) -> bool:
-        """Whether the last sequence is still running (wall clock; t is ignored)."""
+        """Whether the last sequence is still pending or running (local clock; t is ignored)."""
         del t
         return self.clock() < self._busy_until
 
 
+def check_choreography_license(robot: Any) -> None:
+    """Raise `SpotActionError` unless the robot's licence enables Choreography
+    (``LicenseClient.get_feature_enabled``, as the SDK's choreography example checks)."""
+    from bosdyn.choreography.client.choreography import ChoreographyClient
+    from bosdyn.client.license import LicenseClient
+
+    name = ChoreographyClient.license_name
+    try:
+        enabled = robot.ensure_client(LicenseClient.default_service_name).get_feature_enabled(
+            [name]
+        )
+    except Exception as e:
+        raise SpotActionError(bosdyn_error_line("cannot read Spot's licence", e)) from e
+    if not enabled.get(name, False):
+        raise SpotActionError(
+            f"this Spot is not licensed for Choreography (feature {name!r}); the actions need it: "
+            "ask Boston Dynamics support for a licence, or use --dry-run"
+        )
+
+
 def connect_choreography(hostname: str, *, client_name: str = "unitac-react") -> tuple[Any, Any]:
-    """Log in to Spot at `hostname` (credentials from BOSDYN_CLIENT_USERNAME /
-    BOSDYN_CLIENT_PASSWORD), start time sync, and return (robot, ChoreographyClient).
+    """Log in to Spot at `hostname` (``host`` or ``host:port``; credentials from
+    BOSDYN_CLIENT_USERNAME / BOSDYN_CLIENT_PASSWORD), establish time sync, check the
+    Choreography licence, and return (robot, ChoreographyClient).
 
     The caller still needs the body lease (``LeaseKeepAlive(robot.ensure_client(
     LeaseClient.default_service_name), must_acquire=True)``) and a powered, standing robot;
-    `SpotChoreographyExecutor.check_ready` says which is missing. Not tested against a robot.
+    `SpotChoreographyExecutor.check_ready` says which is missing. Tested against the local
+    gRPC fake (tests/sources/spot_server), not a robot.
     """
-    import os
-
     try:
-        import bosdyn.client
         from bosdyn.choreography.client.choreography import ChoreographyClient
     except ImportError as e:  # pragma: no cover - the spot extra is installed in CI
         raise DependencyError("bosdyn.choreography.client", "spot") from e
-    user = os.environ.get("BOSDYN_CLIENT_USERNAME")
-    password = os.environ.get("BOSDYN_CLIENT_PASSWORD")
-    if not user or not password:
-        raise SpotActionError(
-            "set BOSDYN_CLIENT_USERNAME and BOSDYN_CLIENT_PASSWORD to log in to Spot at "
-            f"{hostname!r}"
-        )
+    from ..errors import SourceError
+    from ..sources.spot import login
+
     try:
-        sdk = bosdyn.client.create_standard_sdk(client_name, [ChoreographyClient])
-        robot = sdk.create_robot(hostname)
-        robot.authenticate(user, password)
-        robot.time_sync.wait_for_sync()
+        robot = login(hostname, client_name=client_name, clients=[ChoreographyClient])
+    except SourceError as e:
+        raise SpotActionError(str(e)) from e
+    check_choreography_license(robot)
+    try:
         client = robot.ensure_client(ChoreographyClient.default_service_name)
     except Exception as e:  # bosdyn raises many RpcError subclasses
         raise SpotActionError(
-            f"cannot reach the Choreography service of Spot at {hostname!r}: {e}"
+            bosdyn_error_line(f"cannot reach the Choreography service of Spot at {hostname!r}", e)
         ) from e
     return robot, client
 
@@ -372,7 +424,7 @@ class SpotSession:
     (kept alive, returned on exit) and, with ``power_on``, powers the motors and stands.
 
     Use as ``with SpotSession(host) as (robot, client): ...``. Refuses an e-stopped robot with
-    a message that says so. Not tested against a robot (no robot here).
+    a message that says so. Tested against the local gRPC fake, not a robot.
     """
 
     def __init__(self, hostname: str, *, power_on: bool = False) -> None:
@@ -382,7 +434,11 @@ class SpotSession:
 
     def __enter__(self) -> tuple[Any, Any]:
         robot, client = connect_choreography(self.hostname)
-        if robot.is_estopped():
+        try:
+            estopped = robot.is_estopped()
+        except Exception as e:
+            raise SpotActionError(bosdyn_error_line("cannot read Spot's e-stop state", e)) from e
+        if estopped:
             raise SpotActionError(
                 f"Spot at {self.hostname!r} is e-stopped: release the e-stop before running actions"
             )
@@ -393,16 +449,22 @@ class SpotSession:
             self._keepalive = LeaseKeepAlive(lease_client, must_acquire=True, return_at_exit=True)
         except Exception as e:  # ResourceAlreadyClaimedError and other lease errors
             raise SpotActionError(
-                f"cannot take Spot's body lease ({e}): release it on the tablet or take it "
-                "there and hand it over"
+                bosdyn_error_line("cannot take Spot's body lease", e)
+                + ": release it on the tablet or take it there and hand it over"
             ) from e
         if self.power_on:
             from bosdyn.client.robot_command import RobotCommandClient, blocking_stand
 
-            robot.power_on(timeout_sec=20)
-            blocking_stand(
-                robot.ensure_client(RobotCommandClient.default_service_name), timeout_sec=10
-            )
+            try:
+                robot.power_on(timeout_sec=20)
+                blocking_stand(
+                    robot.ensure_client(RobotCommandClient.default_service_name), timeout_sec=10
+                )
+            except Exception as e:
+                self.__exit__(None, None, None)
+                raise SpotActionError(
+                    bosdyn_error_line("Spot did not power on and stand", e)
+                ) from e
         return robot, client
 
     def __exit__(self, *exc: object) -> None:

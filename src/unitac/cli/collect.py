@@ -36,7 +36,7 @@ from ..errors import ConfigError, SourceError
 from ..robots.markers import MarkerSet
 from ..robots.model import RobotModel
 from ._common import add_robot_args, robot_from_args
-from ._realtime import add_realtime_arg, realtime_of
+from ._hardware import add_hardware_args, open_spot, realtime_of
 
 SOURCES = ("sim", "spot", "franka")
 PROTOCOLS = ("paper", "quick")
@@ -101,7 +101,7 @@ def register(subparsers: Any) -> None:
         "--configuration", type=int, metavar="K", help="with --redo: only in configuration K"
     )
     p.add_argument("--hostname", help="robot address (spot, franka)")
-    add_realtime_arg(p)
+    add_hardware_args(p)
     p.add_argument(
         "--review", action="store_true", help="real robots: ask keep/redo after each recording"
     )
@@ -176,13 +176,9 @@ def make_recorder(args: argparse.Namespace, robot: RobotModel, spec: ProtocolSpe
         sim = SimSource(robot, rate_hz=spec.rate_hz, seed=args.seed, instance=args.instance)
         return SimRecorder(sim)
     if args.source == "spot":
-        from ..sources.spot import SpotSource
-
         if not args.hostname:
             raise ConfigError("--source spot needs --hostname (the robot's address)")
-        return StreamRecorder(
-            SpotSource(robot, hostname=args.hostname, rate_hz=spec.rate_hz), robot
-        )
+        return StreamRecorder(open_spot(args, robot, args.hostname, spec.rate_hz), robot)
     if args.source == "franka":
         from ..sources.franka import FrankaSource
 

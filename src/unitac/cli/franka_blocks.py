@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 
 from ..errors import ConfigError
-from ._realtime import add_realtime_arg, realtime_of
+from ._hardware import add_realtime_arg, realtime_of
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:

@@ -26,7 +26,7 @@ import numpy as np
 from ..errors import BundleError, ConfigError
 from ..types import ContactEstimate, FloatArray, SurfacePoint, TouchEvent
 from ._common import add_robot_args, robot_from_args
-from ._realtime import add_realtime_arg, realtime_of
+from ._hardware import add_hardware_args, open_spot, realtime_of
 
 SOURCES = ("sim", "replay", "spot", "franka")
 DEFAULT_DEMO_OUT = Path("runs/demo")
@@ -71,7 +71,7 @@ def register(subparsers: Any) -> None:
         "--realtime", action="store_true", help="replay at the recording's rate (default: fast)"
     )
     p.add_argument("--hostname", help="robot address (spot, franka)")
-    add_realtime_arg(p)
+    add_hardware_args(p)
     p.add_argument("--ip", help="FR3 address (same as --hostname)")
     p.add_argument("--seconds", type=float, default=60.0, help="how long to run on a robot [s]")
     p.add_argument("--tare", type=float, default=0.5, help="rest period for the tare [s]")
@@ -364,9 +364,7 @@ def _run_robot(args: argparse.Namespace, robot: Any, sensor: Any, loop_cls: Any)
         raise ConfigError(f"--source {args.source} needs --hostname (or --ip): the robot's address")
     src: Any
     if args.source == "spot":
-        from ..sources.spot import SpotSource
-
-        src = SpotSource(robot, hostname=host, **({"rate_hz": args.rate} if args.rate else {}))
+        src = open_spot(args, robot, host, args.rate)
     else:
         from ..sources.franka import FrankaSource
 

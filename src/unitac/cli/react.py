@@ -20,7 +20,7 @@ from typing import Any
 
 from ..errors import ConfigError
 from ._common import add_robot_args, robot_from_args
-from ._realtime import add_realtime_arg, realtime_of
+from ._hardware import add_hardware_args, open_spot, realtime_of
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -79,7 +79,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument(
         "--blocks", metavar="YAML", help="FR3: block poses (unitac franka-blocks writes them)"
     )
-    add_realtime_arg(p)
+    add_hardware_args(p)
     p.set_defaults(func=run)
 
 
@@ -273,9 +273,8 @@ def _run_real(args: argparse.Namespace, robot: Any, rmap: Any, markers: Any) -> 
     session: Any = None
     if args.source == "spot":
         from ..behaviors.spot import SpotChoreographyExecutor, SpotSession
-        from ..sources.spot import SpotSource
 
-        source: Any = SpotSource(robot, hostname=host)
+        source: Any = open_spot(args, robot, host, None)
         if args.dry_run:
             executor = SpotChoreographyExecutor(dry_run=True, echo=print)
         else:

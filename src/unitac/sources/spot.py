@@ -8,6 +8,15 @@ state's ``kinematic_state.acquisition_timestamp`` (robot clock) when set.
 
 Authentication: the usual bosdyn environment variables ``BOSDYN_CLIENT_USERNAME`` and
 ``BOSDYN_CLIENT_PASSWORD``.
+
+Address: ``host`` (the robot's TLS port 443) or ``host:port``. The robot's certificate is checked
+against the Boston Dynamics root bundled with bosdyn-client, or against the PEM file(s) that
+``UNITAC_SPOT_ROOT_CERT`` names (a glob): that is how the tests point the real bosdyn-client at
+the local fake robot (tests/sources/spot_server), whose test CA signs a certificate for the
+authorities bosdyn-client asks for (``*.spot.robot``).
+
+`open_spot_source` prefers the joint-state stream (`unitac.sources.spot_stream`) where the robot
+offers it and falls back to polling (this module's `SpotSource`).
 """
 
 from __future__ import annotations
@@ -25,6 +34,64 @@ from ._polling import Clock, PolledSource, RateLimiter, SystemClock
 
 ENV_USER = "BOSDYN_CLIENT_USERNAME"
 ENV_PASSWORD = "BOSDYN_CLIENT_PASSWORD"
+ENV_ROOT_CERT = "UNITAC_SPOT_ROOT_CERT"
+
+
+def bosdyn_error_line(what: str, e: BaseException) -> str:
+    """One line for a bosdyn error: what was being done, the error's kind, its message, and
+    for the kinds a user can fix, how (licence, lease, connection, login)."""
+    text = " ".join(str(e).split()) or type(e).__name__
+    kind = type(e).__name__
+    hint = ""
+    if kind in ("UnauthenticatedError", "LicenseError"):
+        hint = " (is the robot licensed for this? unitac checks LicenseClient first)"
+    elif kind in ("LeaseUseError", "LeaseError", "NoSuchLease", "ResourceAlreadyClaimedError"):
+        hint = " (take the body lease: release it on the tablet first)"
+    elif kind in ("UnableToConnectToRobotError", "TimedOutError", "RetryableUnavailableError"):
+        hint = " (check the network to the robot and the address)"
+    elif kind == "InvalidLoginError":
+        hint = f" (check {ENV_USER} / {ENV_PASSWORD})"
+    return f"{what}: {kind}: {text}{hint}"
+
+
+def split_address(address: str) -> tuple[str, int | None]:
+    """``host`` -> (host, None); ``host:port`` -> (host, port). Raises `SourceError`."""
+    host, sep, port = address.rpartition(":")
+    if not sep or not host or "]" in port:
+        return address, None
+    if not port.isdigit() or not 0 < int(port) < 65536:
+        raise SourceError(f"Spot address {address!r}: port {port!r} is not a number in 1..65535")
+    return host, int(port)
+
+
+def login(address: str, *, client_name: str = "unitac", clients: Sequence[Any] = ()) -> Any:
+    """Log in to Spot at `address` (``host`` or ``host:port``) with the environment
+    credentials and establish time sync; returns the ``bosdyn.client.Robot``.
+
+    clients: extra service client classes to register (e.g. ChoreographyClient). Every
+    bosdyn error becomes a one-line `SourceError`."""
+    try:
+        import bosdyn.client
+    except ImportError:
+        raise DependencyError("bosdyn.client", "spot") from None
+    user, password = os.environ.get(ENV_USER), os.environ.get(ENV_PASSWORD)
+    if not user or not password:
+        raise SourceError(f"set {ENV_USER} and {ENV_PASSWORD} to log in to Spot at {address!r}")
+    host, port = split_address(address)
+    cert = os.environ.get(ENV_ROOT_CERT) or None
+    try:
+        sdk = bosdyn.client.create_standard_sdk(client_name, list(clients), cert_resource_glob=cert)
+    except OSError as e:
+        raise SourceError(f"{ENV_ROOT_CERT}={cert!r}: {e}") from None
+    try:
+        robot = sdk.create_robot(host)
+        if port is not None:
+            robot.update_secure_channel_port(port)
+        robot.authenticate(user, password, timeout=10)
+        robot.time_sync.wait_for_sync(timeout_sec=10)
+    except Exception as e:  # bosdyn raises many error types; report them as one line
+        raise SourceError(bosdyn_error_line(f"cannot log in to Spot at {address!r}", e)) from e
+    return robot
 
 
 def joint_frame_from_state(
@@ -49,22 +116,14 @@ def joint_frame_from_state(
 def connect_state_client(hostname: str, *, client_name: str = "unitac") -> tuple[Any, Any]:
     """Log in to Spot at `hostname` with the environment credentials; returns
     (robot, RobotStateClient)."""
+    from bosdyn.client.robot_state import RobotStateClient, RobotStateStreamingClient
+
+    robot = login(hostname, client_name=client_name, clients=[RobotStateStreamingClient])
+
     try:
-        import bosdyn.client
-        from bosdyn.client.robot_state import RobotStateClient
-    except ImportError:
-        raise DependencyError("bosdyn.client", "spot") from None
-    user, password = os.environ.get(ENV_USER), os.environ.get(ENV_PASSWORD)
-    if not user or not password:
-        raise SourceError(f"set {ENV_USER} and {ENV_PASSWORD} to log in to Spot at {hostname!r}")
-    try:
-        sdk = bosdyn.client.create_standard_sdk(client_name)
-        robot = sdk.create_robot(hostname)
-        robot.authenticate(user, password)
-        robot.time_sync.wait_for_sync()
         client = robot.ensure_client(RobotStateClient.default_service_name)
-    except Exception as e:  # bosdyn raises many error types; report them as one
-        raise SourceError(f"cannot connect to Spot at {hostname!r}: {e}") from e
+    except Exception as e:
+        raise SourceError(bosdyn_error_line(f"no robot-state service at {hostname!r}", e)) from e
     return robot, client
 
 
@@ -100,7 +159,10 @@ class SpotSource(PolledSource):
 
     def read(self) -> JointFrame:
         """One poll of the robot state."""
-        state = self.client.get_robot_state()
+        try:
+            state = self.client.get_robot_state()
+        except Exception as e:  # bosdyn RpcError and subclasses
+            raise SourceError(bosdyn_error_line("Spot robot state poll failed", e)) from e
         return joint_frame_from_state(state, self.joint_names, t_fallback=self.clock.now())
 
     def metadata(self) -> dict[str, Any]:
@@ -109,5 +171,6 @@ class SpotSource(PolledSource):
             "hostname": self.hostname,
             "rate_hz": self.rate_hz,
             "api": "bosdyn RobotStateClient.get_robot_state kinematic_state.joint_states",
+            "mode": "polling",
             "tau": "JointState.load (motor-current torque estimate) [Nm]",
         }
