@@ -262,3 +262,109 @@ def test_live_loop_runs_the_pick_gates_touches_and_retares(scene: Any, fr3: Any)
     assert kinds == [("dispatched", ""), ("ignored", "busy")]
     assert len(robot.motions) == 3 and not ex.busy(0.0)
     assert len(sensor.retares) == 1 and sensor.retares[0] > 80  # once, after the pick
+
+
+# -- the CLI on a "real" FR3: franky's Robot and Gripper replaced by the recording fakes --------
+class SimFrankyRobot(FakeRobot):
+    """A FakeRobot whose ``state`` is the simulated FR3 (joint positions and measured torques),
+    constructed like ``franky.Robot(fci_hostname, realtime_config=...)`` (checked)."""
+
+    instances: list[SimFrankyRobot] = []  # noqa: RUF012 - the test reads what react built
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        check_call(REAL_ROBOT_INIT, args, kwargs)
+        from unitac.sources.sim.source import SimSource
+
+        fr3 = load_robot("fr3")
+        super().__init__(fr3.home)
+        self.init = (args, kwargs)
+        self.sim = SimSource(fr3, seed=0)
+        SimFrankyRobot.instances.append(self)
+
+    @property
+    def state(self) -> Any:
+        fr = self.sim.step()
+        return type("S", (), {"q": fr.q, "tau_J": fr.tau, "tau_ext_hat_filtered": np.zeros(7)})
+
+
+REAL_ROBOT_INIT = franky.Robot.__init__
+REAL_GRIPPER_INIT = franky.Gripper.__init__
+
+
+class CheckedGripper(FakeGripper):
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        check_call(REAL_GRIPPER_INIT, args, kwargs)
+        super().__init__()
+
+
+@pytest.fixture(scope="module")
+def fr3_bundle(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A tiny FR3 bundle (two epochs on planted contacts): for the wiring, not accuracy."""
+    import importlib
+
+    import torch
+
+    from unitac.robots import MarkerSet
+
+    synth = importlib.import_module("unitac.models.synthetic")
+    train_mod = importlib.import_module("unitac.models.train")  # the package re-exports train()
+    torch.set_num_threads(1)
+    fr3 = load_robot("fr3")
+    rng = np.random.default_rng(5)
+    pts = [fr3.sample_surface(1, rng=rng, links=[lk])[0] for lk in ("fr3_link2", "fr3_link4")]
+    markers = MarkerSet.from_points("fr3", "test", pts)
+    frames = synth.synthetic_frames(fr3, pts, n_configurations=2, frames_per_episode=10, seed=5)
+    opts = train_mod.TrainOptions(epochs=2, seed=0, surface_points=100)
+    b = train_mod.train("unitac", frames, robot=fr3, markers=markers, options=opts)
+    out: Path = b.save(tmp_path_factory.mktemp("fr3_bundle") / "unitac")
+    return out
+
+
+def test_react_runs_fr3_without_dry_run(
+    fr3_bundle: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, scene: Any, fr3: Any
+) -> None:
+    from unitac.cli import main
+
+    monkeypatch.setattr(franky, "Robot", SimFrankyRobot)
+    monkeypatch.setattr(franky, "Gripper", CheckedGripper)
+    blocks = tmp_path / "blocks.yaml"
+    save_block_calibration(_cal(scene, fr3), blocks)
+    argv = ["react", "--robot", "fr3", "--source", "franka", "--host", "172.16.0.2"]
+    argv += ["--bundle", str(fr3_bundle), "--blocks", str(blocks), "--duration", "0.5"]
+    SimFrankyRobot.instances.clear()
+    assert main(argv) == 0
+    (bot,) = SimFrankyRobot.instances  # one connection: the source and the pick share it
+    assert bot.init == (("172.16.0.2",), {"realtime_config": franky.RealtimeConfig.Enforce})
+    assert not bot.motions  # untouched: nothing moved
+    assert main([*argv, "--realtime", "ignore"]) == 0
+    assert SimFrankyRobot.instances[-1].init[1] == {"realtime_config": franky.RealtimeConfig.Ignore}
+    with pytest.raises(SystemExit):
+        main(["react", "--robot", "fr3", "--source", "franka", "--realtime", "soft"])
+
+
+def test_react_fr3_needs_the_block_calibration(fr3_bundle: Path, capsys: Any) -> None:
+    from unitac.cli import main
+
+    argv = ["react", "--robot", "fr3", "--source", "franka", "--host", "172.16.0.2"]
+    assert main([*argv, "--bundle", str(fr3_bundle)]) == 2
+    err = capsys.readouterr().err
+    assert "need --blocks YAML" in err and "unitac franka-blocks" in err
+
+
+def test_franka_blocks_records_by_guiding(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: Any
+) -> None:
+    from unitac.cli import main
+
+    monkeypatch.setattr(franky, "Robot", SimFrankyRobot)
+    monkeypatch.setattr("builtins.input", lambda prompt="": "")
+    out = tmp_path / "blocks.yaml"
+    argv = ["franka-blocks", "--host", "172.16.0.2", "--out", str(out), "--backend", "franky"]
+    assert main([*argv, "--colours", "red,green"]) == 0
+    cal = load_block_calibration(out)
+    assert sorted(cal.blocks) == ["green", "red"]
+    # the simulated arm stood at home: both poses are the TCP at home
+    _, p_home = tcp_pose(build_pick_scene(load_robot("fr3")), load_robot("fr3").home)
+    np.testing.assert_allclose(cal.blocks["red"].p_base, p_home, atol=5e-3)
+    assert SimFrankyRobot.instances[-1].init[1] == {"realtime_config": franky.RealtimeConfig.Ignore}
+    assert "2 block poses written" in capsys.readouterr().out

@@ -438,18 +438,20 @@ def record_blocks(
     scene: PickScene,
     colours: list[str],
     *,
-    ask: Callable[[str], str] = input,
+    ask: Callable[[str], str] | None = None,
     gripper: GripperSettings | None = None,
 ) -> BlockCalibration:
     """Guide-and-record: for each colour, ask the user to guide the hand onto the block (grasp
     pose, fingers around it), then read the joint positions (read_q: (7,) [rad]) and keep the
-    TCP pose from the model's kinematics. Returns the calibration (not yet saved)."""
+    TCP pose from the model's kinematics. ask: the prompt (default `input`). Returns the
+    calibration (not yet saved)."""
     unknown = [c for c in colours if c not in BLOCKS]
     if unknown:
         raise ConfigError(f"unknown colours {unknown}; valid: [{', '.join(BLOCKS)}]")
     poses: dict[str, BlockPose] = {}
+    prompt = ask if ask is not None else input
     for c in colours:
-        ask(
+        prompt(
             f"guide the hand onto the {c} block (fingers around it, pointing down), "
             "let go, then press Enter "
         )
