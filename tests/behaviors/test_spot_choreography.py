@@ -5,13 +5,14 @@ from __future__ import annotations
 import itertools
 import logging
 from types import SimpleNamespace
+from typing import Any
 
 import numpy as np
 import pytest
 
 pytest.importorskip("bosdyn.api.spot.choreography_sequence_pb2", reason="needs the spot extra")
 
-from bosdyn.api import header_pb2, lease_pb2
+from bosdyn.api import estop_pb2, header_pb2, lease_pb2
 from bosdyn.api.spot import choreography_params_pb2 as cp
 from bosdyn.api.spot import choreography_sequence_pb2 as cs
 from bosdyn.client.lease import Lease, LeaseWallet
@@ -272,7 +273,11 @@ class FakeSpotRobot(FakeSpot):
         self.lease_client = lease_client
         self.lease_wallet = lease_client.lease_wallet
 
-    def ensure_client(self, name: str) -> FakeLeaseClient:
+    def ensure_client(self, name: str) -> Any:
+        if name == "estop":  # EstopClient.get_status, with the real status message
+            level = estop_pb2.ESTOP_LEVEL_CUT if self.estopped else estop_pb2.ESTOP_LEVEL_NONE
+            status = estop_pb2.EstopSystemStatus(stop_level=level)
+            return SimpleNamespace(get_status=lambda: status)
         assert name == "lease"
         return self.lease_client
 
@@ -296,7 +301,9 @@ def test_spot_session_takes_and_returns_the_lease(monkeypatch: pytest.MonkeyPatc
         lambda host: (FakeSpotRobot(FakeLeaseClient(), estopped=True), client),
     )
     with (
-        pytest.raises(SpotActionError, match=r"Spot at 'spot.local' is e-stopped"),
+        pytest.raises(
+            SpotActionError, match=r"Spot at 'spot.local' is e-stopped \(ESTOP_LEVEL_CUT"
+        ),
         spot_mod.SpotSession("spot.local"),
     ):
         pass

@@ -150,3 +150,39 @@ def test_a_refused_execute_is_one_line(spot_sim: Any, monkeypatch: pytest.Monkey
         msg.startswith("Spot did not run 'unitac_sit': RobotCommandIssuesError") and "\n" not in msg
     )
     assert spot.record.leases[-1] == "return"
+
+
+def test_a_robot_without_a_move_the_actions_use_is_refused(
+    spot_sim: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import spot_server
+    from spot_server import FakeSpot, FakeSpotServer
+
+    monkeypatch.setattr(
+        spot_server, "MOVES", {k: v for k, v in spot_server.MOVES.items() if k != "turn_2step"}
+    )
+    with FakeSpotServer(FakeSpot(spot_sim)) as srv:
+        for k, v in srv.env.items():
+            monkeypatch.setenv(k, v)
+        with (
+            pytest.raises(SpotActionError, match=r"does not know the moves \['turn_2step'\]"),
+            SpotSession(srv.address),
+        ):
+            pass
+
+
+def test_power_on_over_the_wire(spot_sim: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    from bosdyn.api import power_pb2
+    from spot_server import FakeSpot, FakeSpotServer
+
+    spot = FakeSpot(spot_sim, powered=False)
+    with FakeSpotServer(spot) as srv:
+        for k, v in srv.env.items():
+            monkeypatch.setenv(k, v)
+        with SpotSession(srv.address) as (robot, client):
+            ex = SpotChoreographyExecutor(robot, client)
+            with pytest.raises(SpotActionError, match="motors are off: power on"):
+                ex.check_ready()
+            robot.power_on(timeout_sec=5)  # PowerClient over the wire, with our lease
+            ex.check_ready()
+    assert spot.record.power == [power_pb2.PowerCommandRequest.REQUEST_ON_MOTORS]

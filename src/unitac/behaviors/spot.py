@@ -388,6 +388,48 @@ def check_choreography_license(robot: Any) -> None:
         )
 
 
+def used_moves() -> frozenset[str]:
+    """The Choreography move names the Spot actions use."""
+    return frozenset(
+        m.type for a in SPOT_ACTIONS.names for m in build_sequence(ActionSpec(a)).moves
+    )
+
+
+def check_moves(client: Any) -> None:
+    """Raise `SpotActionError` unless the robot's Choreography service knows every move the
+    actions use (``ChoreographyClient.list_all_moves``): an older robot software may not."""
+    try:
+        resp = client.list_all_moves()
+    except Exception as e:
+        raise SpotActionError(bosdyn_error_line("cannot list Spot's Choreography moves", e)) from e
+    known = {m.name for m in resp.moves}
+    missing = sorted(used_moves() - known)
+    if missing:
+        raise SpotActionError(
+            f"Spot's Choreography service does not know the moves {missing} that the actions "
+            f"use (it lists {len(known)} moves): update the robot's software"
+        )
+
+
+def check_estop(robot: Any, hostname: str) -> None:
+    """Raise `SpotActionError` unless the e-stop system is released (``EstopClient.get_status``
+    stop level ``ESTOP_LEVEL_NONE``): no endpoint registered, or one that is stopping, both
+    keep the motors off."""
+    from bosdyn.api import estop_pb2
+    from bosdyn.client.estop import EstopClient
+
+    try:
+        status = robot.ensure_client(EstopClient.default_service_name).get_status()
+    except Exception as e:
+        raise SpotActionError(bosdyn_error_line("cannot read Spot's e-stop status", e)) from e
+    if status.stop_level != estop_pb2.ESTOP_LEVEL_NONE:
+        level = estop_pb2.EstopStopLevel.Name(status.stop_level)
+        raise SpotActionError(
+            f"Spot at {hostname!r} is e-stopped ({level}): register and release an e-stop "
+            "(the tablet, or the SDK's estop client) before running actions"
+        )
+
+
 def connect_choreography(hostname: str, *, client_name: str = "unitac-react") -> tuple[Any, Any]:
     """Log in to Spot at `hostname` (``host`` or ``host:port``; credentials from
     BOSDYN_CLIENT_USERNAME / BOSDYN_CLIENT_PASSWORD), establish time sync, check the
@@ -416,6 +458,7 @@ def connect_choreography(hostname: str, *, client_name: str = "unitac-react") ->
         raise SpotActionError(
             bosdyn_error_line(f"cannot reach the Choreography service of Spot at {hostname!r}", e)
         ) from e
+    check_moves(client)
     return robot, client
 
 
@@ -423,8 +466,9 @@ class SpotSession:
     """A connection to a real Spot for `SpotChoreographyExecutor`: logs in, takes the body lease
     (kept alive, returned on exit) and, with ``power_on``, powers the motors and stands.
 
-    Use as ``with SpotSession(host) as (robot, client): ...``. Refuses an e-stopped robot with
-    a message that says so. Tested against the local gRPC fake, not a robot.
+    Use as ``with SpotSession(host) as (robot, client): ...``. Refuses an e-stopped robot (the
+    e-stop service's stop level) with a message that says so. Tested against the local gRPC
+    fake, not a robot.
     """
 
     def __init__(self, hostname: str, *, power_on: bool = False) -> None:
@@ -434,14 +478,7 @@ class SpotSession:
 
     def __enter__(self) -> tuple[Any, Any]:
         robot, client = connect_choreography(self.hostname)
-        try:
-            estopped = robot.is_estopped()
-        except Exception as e:
-            raise SpotActionError(bosdyn_error_line("cannot read Spot's e-stop state", e)) from e
-        if estopped:
-            raise SpotActionError(
-                f"Spot at {self.hostname!r} is e-stopped: release the e-stop before running actions"
-            )
+        check_estop(robot, self.hostname)
         from bosdyn.client.lease import LeaseClient, LeaseKeepAlive
 
         try:
