@@ -475,9 +475,18 @@ class SpotSession:
         self.hostname = hostname
         self.power_on = power_on
         self._keepalive: Any = None
+        self._robot: Any = None
 
     def __enter__(self) -> tuple[Any, Any]:
         robot, client = connect_choreography(self.hostname)
+        self._robot = robot
+        try:
+            return self._enter(robot, client)
+        except BaseException:
+            self.__exit__(None, None, None)
+            raise
+
+    def _enter(self, robot: Any, client: Any) -> tuple[Any, Any]:
         check_estop(robot, self.hostname)
         from bosdyn.client.lease import LeaseClient, LeaseKeepAlive
 
@@ -508,3 +517,8 @@ class SpotSession:
         if self._keepalive is not None:
             self._keepalive.shutdown()
             self._keepalive = None
+        if self._robot is not None:
+            from ..sources.spot import disconnect
+
+            disconnect(self._robot)
+            self._robot = None

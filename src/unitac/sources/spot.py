@@ -21,6 +21,7 @@ offers it and falls back to polling (this module's `SpotSource`).
 
 from __future__ import annotations
 
+import logging
 import os
 from collections.abc import Sequence
 from typing import Any
@@ -31,6 +32,8 @@ from ..errors import DependencyError, SourceError
 from ..robots.model import RobotModel
 from ..types import JointFrame
 from ._polling import Clock, PolledSource, RateLimiter, SystemClock
+
+log = logging.getLogger("unitac.sources.spot")
 
 ENV_USER = "BOSDYN_CLIENT_USERNAME"
 ENV_PASSWORD = "BOSDYN_CLIENT_PASSWORD"
@@ -80,9 +83,11 @@ def login(address: str, *, client_name: str = "unitac", clients: Sequence[Any] =
     host, port = split_address(address)
     cert = os.environ.get(ENV_ROOT_CERT) or None
     try:
-        sdk = bosdyn.client.create_standard_sdk(client_name, list(clients), cert_resource_glob=cert)
+        sdk = bosdyn.client.create_standard_sdk(client_name, cert_resource_glob=cert)
     except OSError as e:
         raise SourceError(f"{ENV_ROOT_CERT}={cert!r}: {e}") from None
+    for cls in clients:  # not through create_standard_sdk, which appends to the SDK's own list
+        sdk.register_service_client(cls)
     try:
         robot = sdk.create_robot(host)
         if port is not None:
@@ -111,6 +116,18 @@ def joint_frame_from_state(
     ts = state.kinematic_state.acquisition_timestamp
     t = ts.seconds + ts.nanos * 1e-9 if (ts.seconds or ts.nanos) else t_fallback
     return JointFrame(t=float(t), q=q, tau=tau)
+
+
+def disconnect(robot: Any) -> None:
+    """Stop a logged-in robot's background threads (time sync, token refresh) and close its
+    channels. Safe to call twice; never raises (it runs on the way out)."""
+    if robot is None:
+        return
+    try:
+        robot.__exit__(None, None, None)
+        robot.shutdown()
+    except Exception as e:  # a connection already gone
+        log.debug("Spot disconnect: %s", e)
 
 
 def connect_state_client(hostname: str, *, client_name: str = "unitac") -> tuple[Any, Any]:
@@ -164,6 +181,11 @@ class SpotSource(PolledSource):
         except Exception as e:  # bosdyn RpcError and subclasses
             raise SourceError(bosdyn_error_line("Spot robot state poll failed", e)) from e
         return joint_frame_from_state(state, self.joint_names, t_fallback=self.clock.now())
+
+    def close(self) -> None:
+        super().close()
+        disconnect(self._robot)
+        self._robot = None
 
     def metadata(self) -> dict[str, Any]:
         return {

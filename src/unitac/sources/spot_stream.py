@@ -27,7 +27,7 @@ from ..errors import SourceError
 from ..robots.model import RobotModel
 from ..types import JointFrame
 from .base import Source
-from .spot import SpotSource, bosdyn_error_line, connect_state_client
+from .spot import SpotSource, bosdyn_error_line, connect_state_client, disconnect
 
 log = logging.getLogger("unitac.sources.spot_stream")
 
@@ -47,7 +47,8 @@ class SpotStreamSource(Source):
     stream: a started ``GetRobotStateStream`` call (an iterator of RobotStateStreamResponse,
     with ``cancel()``); reported_names: the robot's joint names in its own order (from a
     RobotState); check_state: that RobotState, to check the order on the first message
-    (None: skip the check).
+    (None: skip the check). robot_handle: the logged-in ``bosdyn.client.Robot``, disconnected
+    on `close`.
     """
 
     def __init__(
@@ -60,6 +61,7 @@ class SpotStreamSource(Source):
         rate_hz: float = 60.0,
         hostname: str | None = None,
         clock: Callable[[], float] | None = None,
+        robot_handle: Any = None,
     ) -> None:
         names = robot.joint_names if isinstance(robot, RobotModel) else tuple(robot)
         self.joint_names = tuple(names)
@@ -76,6 +78,7 @@ class SpotStreamSource(Source):
         self._check = check_state
         self._closed = False
         self._clock = clock
+        self._robot = robot_handle
         self.messages = 0  # stream messages read (before decimation)
 
     def _arrays(self, msg: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -131,6 +134,8 @@ class SpotStreamSource(Source):
         cancel = getattr(self._stream, "cancel", None)
         if callable(cancel):
             cancel()
+        disconnect(self._robot)
+        self._robot = None
 
     def metadata(self) -> dict[str, Any]:
         return {
@@ -158,8 +163,31 @@ def open_spot_source(
     if stream not in STREAM_MODES:
         raise SourceError(f"unknown stream mode {stream!r}; valid: {', '.join(STREAM_MODES)}")
     bot, state_client = connect_state_client(hostname)
+    try:
+        return _open(robot, hostname, bot, state_client, rate_hz=rate_hz, stream=stream, echo=echo)
+    except BaseException:
+        disconnect(bot)
+        raise
+
+
+def _polling(robot: RobotModel, hostname: str, bot: Any, client: Any, rate_hz: float) -> Source:
+    src = SpotSource(robot, hostname=hostname, rate_hz=rate_hz, client=client)
+    src._robot = bot  # disconnected on close
+    return src
+
+
+def _open(
+    robot: RobotModel,
+    hostname: str,
+    bot: Any,
+    state_client: Any,
+    *,
+    rate_hz: float,
+    stream: str,
+    echo: Callable[[str], None] | None,
+) -> Source:
     if stream == "off":
-        return SpotSource(robot, hostname=hostname, rate_hz=rate_hz, client=state_client)
+        return _polling(robot, hostname, bot, state_client, rate_hz)
     why = _try_stream(bot)
     if isinstance(why, str):
         if stream == "on":
@@ -168,7 +196,7 @@ def open_spot_source(
         log.info("%s", note)
         if echo is not None:
             echo(note)
-        return SpotSource(robot, hostname=hostname, rate_hz=rate_hz, client=state_client)
+        return _polling(robot, hostname, bot, state_client, rate_hz)
     try:
         state = state_client.get_robot_state()
     except Exception as e:
@@ -182,6 +210,7 @@ def open_spot_source(
         check_state=state,
         rate_hz=rate_hz,
         hostname=hostname,
+        robot_handle=bot,
     )
 
 
