@@ -368,3 +368,16 @@ def test_franka_blocks_records_by_guiding(
     np.testing.assert_allclose(cal.blocks["red"].p_base, p_home, atol=5e-3)
     assert SimFrankyRobot.instances[-1].init[1] == {"realtime_config": franky.RealtimeConfig.Ignore}
     assert "2 block poses written" in capsys.readouterr().out
+
+
+def test_a_pick_only_starts_from_home(scene: Any, fr3: Any) -> None:
+    away = fr3.home.copy()
+    away[3] += 0.2
+    ex = FrankyPickExecutor(
+        scene, fr3.home, FakeRobot(away), FakeGripper(), _cal(scene, fr3), franky=franky
+    )
+    with pytest.raises(FrankaActionError, match=r"not at its home posture \(joint 4 is 0.20 rad"):
+        ex.check_at_home()
+    FrankyPickExecutor(
+        scene, fr3.home, FakeRobot(fr3.home), FakeGripper(), _cal(scene, fr3), franky=franky
+    ).check_at_home()

@@ -290,6 +290,20 @@ class FrankyPickExecutor:
         self._current = _Step("open")
         self.log: list[str] = []  # what was done, step by step (and why a pick was cut short)
 
+    def check_at_home(self, *, tol_rad: float = 0.05) -> None:
+        """Raise `FrankaActionError` unless the arm stands at q_home (every joint within tol_rad
+        [rad]): each pick is planned from and back to it, so starting elsewhere would end
+        elsewhere than the arm was left."""
+        q = np.asarray(self.robot.state.q, dtype=np.float64).reshape(-1)
+        off = np.abs(q - self.q_home)
+        if q.shape != self.q_home.shape or float(off.max()) > tol_rad:
+            k = int(np.argmax(off)) if q.shape == self.q_home.shape else 0
+            raise FrankaActionError(
+                f"the FR3 is not at its home posture (joint {k + 1} is {float(off[k]):.2f} rad "
+                f"off; home: {np.round(self.q_home, 3).tolist()} rad): move it there (Desk, or "
+                "guiding) before starting"
+            )
+
     def plan(self, action: ActionSpec) -> JointTrajectory:
         colour = FRANKA_ACTIONS.validate(action).get_str("colour", "green")
         if colour not in self._cache:
@@ -430,6 +444,11 @@ def open_franka_pick(
         franky=fk,
         echo=echo,
     )
+    try:
+        ex.check_at_home()
+    except FrankaActionError:
+        source.close()
+        raise
     return source, ex
 
 
