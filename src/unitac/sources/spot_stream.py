@@ -26,8 +26,9 @@ import numpy as np
 from ..errors import SourceError
 from ..robots.model import RobotModel
 from ..types import JointFrame
+from . import spot as _spot
 from .base import Source
-from .spot import SpotSource, bosdyn_error_line, connect_state_client, disconnect
+from .spot import SpotSource, bosdyn_error_line, disconnect
 
 log = logging.getLogger("unitac.sources.spot_stream")
 
@@ -162,7 +163,7 @@ def open_spot_source(
     there). ``on`` refuses to fall back."""
     if stream not in STREAM_MODES:
         raise SourceError(f"unknown stream mode {stream!r}; valid: {', '.join(STREAM_MODES)}")
-    bot, state_client = connect_state_client(hostname)
+    bot, state_client = _spot.connect_state_client(hostname)  # module lookup: tests replace it
     try:
         return _open(robot, hostname, bot, state_client, rate_hz=rate_hz, stream=stream, echo=echo)
     except BaseException:
