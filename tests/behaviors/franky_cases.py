@@ -348,7 +348,7 @@ def test_react_fr3_needs_the_block_calibration(fr3_bundle: Path, capsys: Any) ->
     argv = ["react", "--robot", "fr3", "--source", "franka", "--host", "172.16.0.2"]
     assert main([*argv, "--bundle", str(fr3_bundle)]) == 2
     err = capsys.readouterr().err
-    assert "need --blocks YAML" in err and "unitac franka-blocks" in err
+    assert "need --blocks YAML" in err and "unitac blocks" in err
 
 
 def test_franka_blocks_records_by_guiding(
@@ -359,7 +359,7 @@ def test_franka_blocks_records_by_guiding(
     monkeypatch.setattr(franky, "Robot", SimFrankyRobot)
     monkeypatch.setattr("builtins.input", lambda prompt="": "")
     out = tmp_path / "blocks.yaml"
-    argv = ["franka-blocks", "--host", "172.16.0.2", "--out", str(out), "--backend", "franky"]
+    argv = ["blocks", "--host", "172.16.0.2", "--out", str(out), "--backend", "franky"]
     assert main([*argv, "--colours", "red,green"]) == 0
     cal = load_block_calibration(out)
     assert sorted(cal.blocks) == ["green", "red"]

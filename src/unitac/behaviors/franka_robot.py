@@ -1,8 +1,8 @@
 """The FR3 pick on a real arm: block calibration (YAML), franky motions, the Franka Hand.
 
-Calibration file (``unitac franka-blocks`` writes it by guiding the hand to each block)::
+Calibration file (``unitac blocks`` writes it by guiding the hand to each block)::
 
-    format: unitac-franka-blocks
+    format: unitac-blocks
     version: 1
     robot: fr3
     frame: fr3_link0            # the robot base frame
@@ -46,7 +46,7 @@ from .trajectory import JointTrajectory
 
 log = logging.getLogger("unitac.behaviors.franka_robot")
 
-FORMAT = "unitac-franka-blocks"
+FORMAT = "unitac-blocks"
 VERSION = 1
 #: FR3 reach from the base's shoulder axis (datasheet 855 mm), with a margin [m]
 REACH_M = 0.85
@@ -103,7 +103,7 @@ class BlockCalibration:
         if colour not in self.blocks:
             raise FrankaActionError(
                 f"{self.source}: no calibrated pose for the {colour} block; "
-                f"calibrated: [{', '.join(sorted(self.blocks))}] (record it: unitac franka-blocks)"
+                f"calibrated: [{', '.join(sorted(self.blocks))}] (record it: unitac blocks)"
             )
         return self.blocks[colour]
 

@@ -25,7 +25,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "demo",
     "live",
     "react",
-    "franka_blocks",
+    "blocks",
     "view",
     "bench",
 )

@@ -1,10 +1,10 @@
-"""Options of the commands that open a real robot (collect, live, react, franka-blocks).
+"""Options of the commands that open a real robot (collect, live, react, blocks).
 
 ``--spot-stream auto|on|off``: Spot joint states from the robot-state stream where the robot
 offers it (auto), only from it (on), or by polling (off). See `unitac.sources.spot_stream`.
 
 ``--realtime enforce|ignore`` (also spelled ``--franka-realtime``) for the commands that open a
-Franka (collect, react, franka-blocks; live, whose ``--realtime`` already paces a replay, takes
+Franka (collect, react, blocks; live, whose ``--realtime`` already paces a replay, takes
 ``--franka-realtime``).
 
 Default (option left out): ``ignore`` when the command only reads states (collect, live,

@@ -7,7 +7,7 @@ and its action, which the simulated robot then performs. One line per touch, the
 Real robots: ``--source spot`` / ``--source franka`` read the robot's joint stream and dispatch
 actions; Spot actions run as Choreography sequences (``--spot-host``, credentials in the
 environment), or are logged with ``--dry-run``; FR3 picks run through franky with the block
-poses of ``--blocks YAML`` (``unitac franka-blocks`` records them), or are logged (``--dry-run``).
+poses of ``--blocks YAML`` (``unitac blocks`` records them), or are logged (``--dry-run``).
 """
 
 from __future__ import annotations
@@ -76,9 +76,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument(
         "--duration", type=float, default=60.0, help="real robots: how long to listen [s]"
     )
-    p.add_argument(
-        "--blocks", metavar="YAML", help="FR3: block poses (unitac franka-blocks writes them)"
-    )
+    p.add_argument("--blocks", metavar="YAML", help="FR3: block poses (unitac blocks writes them)")
     add_hardware_args(p)
     p.set_defaults(func=run)
 
@@ -301,7 +299,7 @@ def _run_real(args: argparse.Namespace, robot: Any, rmap: Any, markers: Any) -> 
             if not args.blocks:
                 raise ConfigError(
                     "FR3 picks on a real arm need --blocks YAML (the block poses); record them "
-                    "with `unitac franka-blocks --host ADDRESS --out blocks.yaml`"
+                    "with `unitac blocks --host ADDRESS --out blocks.yaml`"
                 )
             source, executor = open_franka_pick(
                 host, robot, args.blocks, realtime=realtime_of(args, moving=True), echo=print

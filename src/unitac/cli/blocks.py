@@ -1,6 +1,6 @@
-"""``unitac franka-blocks``: record the FR3 pick's block poses by guiding the hand to each block.
+"""``unitac blocks``: record the FR3 pick's block poses by guiding the hand to each block.
 
-    unitac franka-blocks --host 172.16.0.2 --out blocks.yaml
+    unitac blocks --host 172.16.0.2 --out blocks.yaml
     unitac react --robot fr3 --source franka --host 172.16.0.2 --blocks blocks.yaml ...
 
 Put the arm in guiding mode (the pilot's guide button, or Desk's "programming" mode), move the
@@ -19,7 +19,7 @@ from ._hardware import add_realtime_arg, realtime_of
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser(
-        "franka-blocks",
+        "blocks",
         help="FR3: record the pick's block poses by guiding the hand to each block",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -64,5 +64,5 @@ def run(args: argparse.Namespace) -> int:
     for c, b in cal.blocks.items():
         p = ", ".join(f"{v:.3f}" for v in b.p_base)
         print(f"  {c}: TCP at [{p}] m (base frame), yaw {b.yaw:.2f} rad")
-    print(f"unitac franka-blocks: {len(cal.blocks)} block poses written to {args.out}")
+    print(f"unitac blocks: {len(cal.blocks)} block poses written to {args.out}")
     return 0
