@@ -147,3 +147,20 @@ def test_real_binding_attribute_names() -> None:
     assert hasattr(mod, "Robot") and hasattr(mod, "RobotState")
     for name in ("q", "tau_J", "tau_ext_hat_filtered"):
         assert hasattr(mod.RobotState, name)
+
+
+def test_realtime_option_and_its_default_per_command() -> None:
+    """``--realtime`` (``--franka-realtime`` in live, whose --realtime paces replays): ignore
+    when the command only reads states, enforce when react moves the arm."""
+    from unitac.cli import build_parser
+    from unitac.cli._hardware import realtime_of
+
+    p = build_parser()
+    a = p.parse_args(["collect", "--source", "franka", "--realtime", "enforce"])
+    assert realtime_of(a, moving=False) == "enforce"
+    a = p.parse_args(["live", "--source", "franka", "--franka-realtime", "enforce", "--realtime"])
+    assert realtime_of(a, moving=False) == "enforce" and a.realtime is True  # replay pacing kept
+    a = p.parse_args(["react", "--source", "franka"])
+    assert realtime_of(a, moving=False) == "ignore" and realtime_of(a, moving=True) == "enforce"
+    a = p.parse_args(["blocks", "--host", "h", "--out", "b.yaml"])
+    assert realtime_of(a, moving=False) == "ignore"
