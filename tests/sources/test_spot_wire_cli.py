@@ -186,3 +186,45 @@ def test_power_on_over_the_wire(spot_sim: Any, monkeypatch: pytest.MonkeyPatch) 
             robot.power_on(timeout_sec=5)  # PowerClient over the wire, with our lease
             ex.check_ready()
     assert spot.record.power == [power_pb2.PowerCommandRequest.REQUEST_ON_MOTORS]
+
+
+def test_a_touch_on_the_streamed_spot_makes_it_dance(fake_spot: Any, spot_model: Any) -> None:
+    """The whole real-robot path over the wire: the simulated Spot is touched on the top, the
+    stream carries it, the dispatcher maps it to its region, and the action's sequence is
+    uploaded and executed on the fake robot. The sensor is the simulator's ground truth (the
+    oracle), so this checks the wiring, not the learned sensor."""
+    from unitac.behaviors.dispatch import Dispatcher
+    from unitac.behaviors.regions import builtin_region_map
+    from unitac.behaviors.scenario import OracleSensor, live_loop
+    from unitac.behaviors.script import region_touch_points
+    from unitac.sources.sim.toucher import TouchSpec
+    from unitac.sources.spot_stream import SpotStreamSource, open_spot_source
+
+    sim = fake_spot.spot.sim
+    classifier = builtin_region_map("spot_arm").bind(spot_model)
+    point = region_touch_points(classifier, sim.config.q_target)["top_middle"]
+    with SpotSession(fake_spot.address) as (robot, client):
+        executor = SpotChoreographyExecutor(robot, client)
+        source = open_spot_source(spot_model, fake_spot.address, rate_hz=60.0)
+        assert isinstance(source, SpotStreamSource)
+        with fake_spot.spot.lock:
+            sim.set_script(
+                [TouchSpec("none", 0.3), TouchSpec("press", 1.5, target=point, force_n=25.0)]
+            )
+        dispatcher = Dispatcher(classifier, executor)
+        n = [0]
+
+        def until(_frame: Any) -> bool:
+            n[0] += 1
+            return bool(executor.sent) or n[0] > 400
+
+        decisions = live_loop(
+            source.frames(), OracleSensor(sim, spot_model), dispatcher, until=until
+        )
+        source.close()
+    assert [(d.kind, d.region) for d in decisions if d.kind == "dispatched"] == [
+        ("dispatched", "top_middle")
+    ]
+    rec = fake_spot.spot.record
+    assert [s.name for s in rec.uploaded] == ["unitac_lie_down"]
+    assert [r.choreography_sequence_name for r in rec.executed] == ["unitac_lie_down"]
