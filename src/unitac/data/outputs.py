@@ -74,6 +74,8 @@ def read_marker(folder: Path) -> dict[str, Any] | None:
 def output_kind(folder: str | Path) -> str | None:
     """What kind of unitac output `folder` holds (bundle, dataset, report, demo), or None."""
     p = Path(folder)
+    if not p.is_dir():
+        return None
     marker = read_marker(p)
     if marker is not None:
         return str(marker["kind"])
@@ -85,8 +87,8 @@ def output_kind(folder: str | Path) -> str | None:
         return "dataset"  # a collection killed before it wrote dataset.json
     if (p / ".unitac-lock").is_file():
         return "dataset"  # a dataset folder's lock (unitac.data.lock.LOCK_FILE)
-    if (p / "results.json").is_file() or (p / "data_instance0" / "dataset.json").is_file():
-        return "demo"
+    if (p / "results.json").is_file() or output_kind(p / "data_instance0") == "dataset":
+        return "demo"  # a demo's robot folder holds data_instance0 (and a report, a bundle)
     subs = [e for e in p.iterdir() if not e.name.startswith(".")] if p.is_dir() else []
     if subs and all(e.is_dir() and output_kind(e) == "demo" for e in subs):
         return "demo"  # a demo's top folder: one demo folder per robot
@@ -209,7 +211,7 @@ def replace_output_dir(path: str | Path, *, kind: str, fill: Callable[[Path], No
     elif p.is_dir():
         remove_stale_temporaries(p)  # an "empty" folder may hold a dead writer's temporaries
     p.parent.mkdir(parents=True, exist_ok=True)
-    _remove_dead_siblings(p)
+    _remove_dead_siblings(p, kind)
     tmp = Path(tempfile.mkdtemp(prefix=temp_prefix(p.name), dir=p.parent))
     try:
         os.chmod(tmp, 0o755)
@@ -241,14 +243,18 @@ def _remove_owned(folder: Path, owned: frozenset[str]) -> None:
             d.rmdir()
 
 
-def _remove_dead_siblings(p: Path) -> None:
-    """Remove temporary siblings (``.tmp~pid~host~NAME.*``) that a killed writer left."""
+def _remove_dead_siblings(p: Path, kind: str) -> None:
+    """Remove temporary siblings (``.tmp~pid~host~NAME.*``) that a killed writer left: a new
+    folder being filled (all of it ours), or an old one set aside (only the files it lists as
+    ours: anything else in it stays)."""
     for q in p.parent.iterdir():
         owner = temp_owner(q.name)
-        if owner is None or not owner_gone(*owner):
+        if owner is None or not owner_gone(*owner) or not q.is_dir() or q.is_symlink():
             continue
         rest = q.name.split("~", 3)[-1]
-        if rest.startswith(p.name + ".") and q.is_dir():
+        if rest.startswith(p.name + ".old."):
+            _remove_owned(q, _owned_files(q, kind))
+        elif rest.startswith(p.name + "."):
             shutil.rmtree(q, ignore_errors=True)
 
 
