@@ -314,7 +314,7 @@ def fr3_bundle(tmp_path_factory: pytest.TempPathFactory) -> Path:
     pts = [fr3.sample_surface(1, rng=rng, links=[lk])[0] for lk in ("fr3_link2", "fr3_link4")]
     markers = MarkerSet.from_points("fr3", "test", pts)
     frames = synth.synthetic_frames(fr3, pts, n_configurations=2, frames_per_episode=10, seed=5)
-    opts = train_mod.TrainOptions(epochs=2, seed=0, surface_points=100)
+    opts = train_mod.TrainOptions(epochs=2, seed=0, surface_points=100, augment=500)
     b = train_mod.train("unitac", frames, robot=fr3, markers=markers, options=opts)
     out: Path = b.save(tmp_path_factory.mktemp("fr3_bundle") / "unitac")
     return out
