@@ -28,6 +28,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "demo",
     "live",
     "react",
+    "blocks",
     "view",
     "bench",
 )

@@ -35,6 +35,7 @@ from ._common import (
     robot_from_args,
     robot_given,
 )
+from ._hardware import add_hardware_args, open_spot, realtime_of
 
 SOURCES = ("sim", "replay", "spot", "franka")
 DEFAULT_DEMO_OUT = Path("runs/demo")
@@ -82,6 +83,7 @@ def register(subparsers: Any) -> None:
         "--realtime", action="store_true", help="replay at the recording's rate (default: fast)"
     )
     p.add_argument("--hostname", help="robot address (spot, franka)")
+    add_hardware_args(p)
     p.add_argument("--ip", help="FR3 address (same as --hostname)")
     p.add_argument("--seconds", type=float, default=60.0, help="how long to run on a robot [s]")
     p.add_argument("--tare", type=float, default=0.5, help="rest period for the tare [s]")
@@ -394,13 +396,16 @@ def _run_robot(args: argparse.Namespace, robot: Any, sensor: Any, loop_cls: Any)
         raise ConfigError(f"--source {args.source} needs --hostname (or --ip): the robot's address")
     src: Any
     if args.source == "spot":
-        from ..sources.spot import SpotSource
-
-        src = SpotSource(robot, hostname=host, **({"rate_hz": args.rate} if args.rate else {}))
+        src = open_spot(args, robot, host, args.rate)
     else:
         from ..sources.franka import FrankaSource
 
-        src = FrankaSource(robot, hostname=host, **({"rate_hz": args.rate} if args.rate else {}))
+        src = FrankaSource(
+            robot,
+            hostname=host,
+            realtime=realtime_of(args, moving=False),
+            **({"rate_hz": args.rate} if args.rate else {}),
+        )
 
     def on_event(ev: TouchEvent) -> None:
         if not args.quiet:
