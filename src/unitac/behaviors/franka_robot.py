@@ -112,7 +112,7 @@ class BlockCalibration:
         return {
             "format": FORMAT,
             "version": VERSION,
-            "robot": "fr3",
+            "robot": _pick_robot(),
             "frame": "fr3_link0",
             "blocks": {
                 c: {"p_base": [round(float(x), 5) for x in b.p_base], "yaw": round(b.yaw, 5)}
@@ -126,6 +126,13 @@ class BlockCalibration:
                 "epsilon": g.epsilon,
             },
         }
+
+
+def _pick_robot() -> str:
+    """The built-in robot the pick scene is for (its profile's executor is ``franka_pick``)."""
+    from ..robots.profile import builtin_with_executor
+
+    return builtin_with_executor("franka_pick").name
 
 
 def _block(src: str, colour: str, doc: Any) -> BlockPose:
@@ -161,8 +168,9 @@ def load_block_calibration(path: str | Path) -> BlockCalibration:
     if not isinstance(doc, dict):
         raise ConfigError("must be a YAML mapping (format, blocks, gripper)", path=src)
     check_format_header(doc, fmt=FORMAT, version=VERSION, source=src)
-    if doc.get("robot", "fr3") != "fr3":
-        raise ConfigError(f"is for robot {doc['robot']!r}, not 'fr3'", path=src, field="robot")
+    robot = _pick_robot()
+    if doc.get("robot", robot) != robot:
+        raise ConfigError(f"is for robot {doc['robot']!r}, not {robot!r}", path=src, field="robot")
     if doc.get("frame", "fr3_link0") != "fr3_link0":
         raise ConfigError(
             f"frame {doc['frame']!r}: block poses must be in fr3_link0", path=src, field="frame"

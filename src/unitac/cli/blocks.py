@@ -42,12 +42,13 @@ def run(args: argparse.Namespace) -> int:
     from ..behaviors.franka import build_pick_scene
     from ..behaviors.franka_robot import mean_q, record_blocks, save_block_calibration
     from ..robots import load_robot
+    from ..robots.profile import builtin_with_executor
     from ..sources.franka import FrankaSource
 
     colours = [c.strip() for c in str(args.colours).split(",") if c.strip()]
     if not colours:
         raise ConfigError("--colours: give at least one colour (green, red, yellow)")
-    robot = load_robot("fr3")
+    robot = load_robot(builtin_with_executor("franka_pick").name)
     scene = build_pick_scene(robot)
     src = FrankaSource(
         robot,

@@ -244,6 +244,16 @@ def registered_profiles() -> tuple[RobotProfile, ...]:
     return tuple(_PROFILES[n] for n in builtin_names() if n in _PROFILES)
 
 
+def builtin_with_executor(executor: str) -> RobotProfile:
+    """The built-in robot whose profile has this simulated executor (e.g. ``franka_pick``)."""
+    for prof in registered_profiles():
+        if prof.executor == executor:
+            return prof
+    raise UnknownNameError(
+        "built-in executor", executor, [p.executor for p in registered_profiles()]
+    )
+
+
 def registered_profile(name: str) -> RobotProfile | None:
     """The registered profile of a built-in robot, or None."""
     from .registry import builtin_names
