@@ -51,7 +51,7 @@ def test_any_other_folder_is_refused(knn: Bundle, tmp_path: Path) -> None:
     f.write_text("x")
     with pytest.raises(OutputFolderError, match="is a file, not a folder"):
         knn.save(f)
-    with pytest.raises(OutputFolderError, match=r"file is a file, not a folder"):
+    with pytest.raises(OutputFolderError, match=r"file: is a file where a folder is needed"):
         knn.save(f / "sub")  # was NotADirectoryError
 
 

@@ -96,9 +96,22 @@ def _robot(args: argparse.Namespace) -> RobotModel:
             raise ConfigError("give one of --profile YAML, --description PATH, --robot NAME")
         from ..robots.profile_file import load_profile_file
 
+        _no_description_options(args, f"--profile {args.profile}")
         return load_profile_file(args.profile)
     if args.description:
-        return load_robot(
+        if args.robot:
+            raise ConfigError("give one of --description PATH, --robot NAME, --profile YAML")
+        from ..robots.loader import load_description
+
+        for d in args.package_path:
+            if not Path(d).expanduser().is_dir():
+                raise ConfigError(
+                    "no such folder (a --package-path is a folder holding ROS packages)",
+                    path=str(d),
+                    field="--package-path",
+                )
+        # a path, always: never looked up as a built-in name
+        return load_description(
             args.description,
             package_paths=args.package_path,
             xacro_args=parse_xacro_args(args.xacro_arg),
@@ -108,7 +121,26 @@ def _robot(args: argparse.Namespace) -> RobotModel:
             f"give --robot NAME ({', '.join(builtin_names())}), --description PATH or "
             "--profile YAML"
         )
+    _no_description_options(args, f"--robot {args.robot}")
     return load_robot(args.robot)
+
+
+def _no_description_options(args: argparse.Namespace, given: str) -> None:
+    """--package-path and --xacro-arg apply to --description only: refuse them elsewhere
+    rather than ignore them."""
+    extra = [
+        opt
+        for opt, val in (
+            ("--package-path", getattr(args, "package_path", None)),
+            ("--xacro-arg", getattr(args, "xacro_arg", None)),
+        )
+        if val
+    ]
+    if extra:
+        raise ConfigError(
+            f"{' and '.join(extra)} only apply with --description PATH; {given} does not take "
+            "them (a profile YAML holds its own package_paths and xacro_args)"
+        )
 
 
 def with_sensor(robot: RobotModel, choice: str) -> RobotModel:
@@ -145,7 +177,17 @@ def robot_for_data(args: argparse.Namespace, data_paths: Sequence[str | Path]) -
     from ..robots.record import robot_from_profile_json
 
     if robot_given(args):
-        return robot_from_args(args)
+        robot = robot_from_args(args)
+        for d in data_paths:
+            name, joints = dataset_robot(d)
+            if joints and tuple(joints) != tuple(robot.joint_names):
+                raise ConfigError(
+                    f"dataset is from robot {name!r} (joints {', '.join(joints)}), not the "
+                    f"robot given, {robot.name!r} (joints {', '.join(robot.joint_names)}); give "
+                    "the robot the data was recorded from, or none (the dataset records it)",
+                    path=str(d),
+                )
+        return robot
     first = Path(data_paths[0])
     meta = read_dataset_json(first)
     where = str(first / "dataset.json")

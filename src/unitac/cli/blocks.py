@@ -12,7 +12,9 @@ same model the pick plans with). Reads states only: ``--realtime`` defaults to i
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
+from ..data.outputs import check_output_file
 from ..errors import ConfigError
 from ._hardware import add_realtime_arg, realtime_of
 
@@ -38,6 +40,17 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.set_defaults(func=run)
 
 
+def _is_calibration(path: Path) -> bool:
+    """Whether `path` is a block calibration (``format: unitac-blocks``)."""
+    import yaml
+
+    try:
+        doc = yaml.safe_load(path.read_text())
+    except (OSError, ValueError, yaml.YAMLError):
+        return False
+    return isinstance(doc, dict) and doc.get("format") == "unitac-blocks"
+
+
 def run(args: argparse.Namespace) -> int:
     from ..behaviors.franka import build_pick_scene
     from ..behaviors.franka_robot import mean_q, record_blocks, save_block_calibration
@@ -48,6 +61,8 @@ def run(args: argparse.Namespace) -> int:
     colours = [c.strip() for c in str(args.colours).split(",") if c.strip()]
     if not colours:
         raise ConfigError("--colours: give at least one colour (green, red, yellow)")
+    # refused before connecting and guiding: a calibration replaces only an earlier one
+    check_output_file(args.out, kind="a block calibration", is_ours=_is_calibration)
     robot = load_robot(builtin_with_executor("franka_pick").name)
     scene = build_pick_scene(robot)
     src = FrankaSource(

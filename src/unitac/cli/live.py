@@ -134,12 +134,23 @@ class Step:
     link: str | None
 
 
+def _check_numbers(args: argparse.Namespace) -> None:
+    """--seconds and --rate must be > 0, --tare >= 0: one line each, before anything runs."""
+    if not args.seconds > 0:
+        raise ConfigError(f"must be > 0 s, got {args.seconds}", field="--seconds")
+    if args.rate is not None and not args.rate > 0:
+        raise ConfigError(f"must be > 0 Hz, got {args.rate}", field="--rate")
+    if not args.tare >= 0:
+        raise ConfigError(f"must be >= 0 s, got {args.tare}", field="--tare")
+
+
 def run(args: argparse.Namespace) -> int:
     from ..runtime.estimator import TouchSensor
     from ..runtime.filters import parse_filter
     from ..runtime.loop import TouchLoop
 
     flt = parse_filter(args.filter)
+    _check_numbers(args)
     if args.bundle:
         path = Path(args.bundle)
         if not path.exists():

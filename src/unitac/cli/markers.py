@@ -46,6 +46,10 @@ def run(args: argparse.Namespace) -> int:
     ):
         print(f"  {region:16s} {counts[region]:7d}")
     if args.out:
+        from ..data.outputs import check_output_file, json_has_keys
+
+        # replace only a marker file (ours or the user's own marker file), never another file
+        check_output_file(args.out, kind="a marker file", is_ours=json_has_keys("markers"))
         markers.save(args.out)
         print(f"wrote {args.out}")
     return 0

@@ -18,10 +18,12 @@ import time
 from pathlib import Path
 from typing import Any
 
+from ..data.outputs import check_output_file, json_has_keys, write_output_text
 from ..errors import ConfigError
 from ._common import (
     add_robot_args,
     add_sensor_arg,
+    load_markers,
     print_sensor,
     robot_for_bundle,
     robot_from_args,
@@ -139,10 +141,13 @@ def _check_script_links(script: Any, robot: Any) -> None:
         )
 
 
+#: what a `--json` result file holds (so that an earlier one may be replaced)
+_is_result = json_has_keys("robot", "touches", "unprompted", "measured")
+
+
 def run(args: argparse.Namespace) -> int:
     from ..behaviors.dispatch import Dispatcher
     from ..behaviors.regions import builtin_map_names, builtin_region_map, load_region_map
-    from ..robots.markers import MarkerSet
 
     if args.bundle and not robot_given(args):
         robot = robot_for_bundle(args, args.bundle)  # the bundle carries its robot
@@ -167,7 +172,11 @@ def run(args: argparse.Namespace) -> int:
             path=rmap.source,
             field="robot",
         )
-    markers = MarkerSet.load(args.markers) if args.markers else None
+    markers = load_markers(args.markers, robot) if args.markers else None
+    if args.json:  # refuse a path that is not ours before the run, not after it
+        check_output_file(args.json, kind="a react result file", is_ours=_is_result)
+    if args.duration is not None and not args.duration > 0:
+        raise ConfigError(f"must be > 0 s, got {args.duration}", field="--duration")
     if args.source != "sim":
         return _run_real(args, robot, rmap, markers)
     if not args.script:
@@ -282,8 +291,9 @@ def run(args: argparse.Namespace) -> int:
             "notes": list(res.notes),
             "measured": {k: v for k, v in measured},
         }
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(out, indent=1))
+        write_output_text(
+            args.json, json.dumps(out, indent=1), kind="a react result file", is_ours=_is_result
+        )
     return 0 if res.n_ok == len(res.outcomes) and not res.unprompted else 1
 
 

@@ -99,10 +99,16 @@ def _marker_point(
 
 
 def write_episode_file(
-    path: Path, ep: EpisodeArrays, joint_names: tuple[str, ...], meta: dict[str, object]
+    path: Path,
+    ep: EpisodeArrays,
+    joint_names: tuple[str, ...],
+    meta: dict[str, object],
+    *,
+    suffix: str | None = None,
 ) -> None:
-    """A recording as .npz (plain arrays, no pickles) or .parquet (one row per frame)."""
-    suffix = path.suffix.lower()
+    """A recording as .npz (plain arrays, no pickles) or .parquet (one row per frame); the
+    format follows `suffix` (default: the path's)."""
+    suffix = (suffix or path.suffix).lower()
     path.parent.mkdir(parents=True, exist_ok=True)
     if suffix == ".npz":
         arrays: dict[str, np.ndarray] = {
@@ -117,7 +123,8 @@ def write_episode_file(
             "metadata": np.array(json.dumps(meta)),
         }
         arrays.update({f"extra.{k}": v for k, v in ep.extra.items()})
-        np.savez(path, **arrays)  # type: ignore[arg-type]
+        with open(path, "wb") as fh:  # a file object: savez would add ".npz" to a temp name
+            np.savez(fh, **arrays)  # type: ignore[arg-type]
         return
     if suffix == ".parquet":
         import pyarrow as pa
@@ -140,11 +147,29 @@ def write_episode_file(
     raise ConfigError(f"--out {str(path)!r}: the file must end in .npz or .parquet")
 
 
+def _is_recording(path: Path) -> bool:
+    """Whether `path` is a recording `unitac simulate` wrote (so it may be replaced)."""
+    try:
+        if path.suffix.lower() == ".npz":
+            with np.load(path, allow_pickle=False) as z:
+                return {"metadata", "joint_names", "tau"} <= set(z.files)
+        import pyarrow.parquet as pq
+
+        meta = pq.read_schema(path).metadata or {}
+        return b"unitac.simulate" in meta
+    except Exception:  # unreadable: not ours
+        return False
+
+
 def run(args: argparse.Namespace) -> int:
     from ..sources.sim import SimSource
 
-    if args.out and Path(args.out).suffix.lower() not in (".npz", ".parquet"):
-        raise ConfigError(f"--out {args.out!r}: the file must end in .npz or .parquet")
+    if args.out:
+        from ..data.outputs import check_output_file
+
+        if Path(args.out).suffix.lower() not in (".npz", ".parquet"):
+            raise ConfigError(f"--out {args.out!r}: the file must end in .npz or .parquet")
+        check_output_file(args.out, kind="a simulated recording", is_ours=_is_recording)
     robot = robot_from_args(args)
     marker_id, point = _marker_point(args, robot)
     print_sensor(robot)
@@ -188,6 +213,16 @@ def run(args: argparse.Namespace) -> int:
         f"({args.duration / max(t2 - t1, 1e-9):.0f}x real time)"
     )
     if args.out:
-        write_episode_file(Path(args.out), ep, robot.joint_names, meta)
+        from ..data.outputs import replace_output_file
+
+        out = Path(args.out)
+        replace_output_file(
+            out,
+            kind="a simulated recording",
+            is_ours=_is_recording,
+            write=lambda tmp: write_episode_file(
+                tmp, ep, robot.joint_names, meta, suffix=out.suffix
+            ),
+        )
         print(f"  wrote {args.out}")
     return 0

@@ -72,6 +72,24 @@ def add_training_args(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _check_training_args(args: argparse.Namespace) -> None:
+    """One line per bad training option (before torch sees it and raises its own error)."""
+    import math
+    import re
+
+    if not (math.isfinite(args.lr) and args.lr > 0):
+        raise ConfigError(f"must be a finite number > 0, got {args.lr}", field="--lr")
+    if args.threads is not None and args.threads < 1:
+        raise ConfigError(f"must be >= 1, got {args.threads}", field="--threads")
+    if getattr(args, "augment", None) is not None and args.augment < 0:
+        raise ConfigError(f"must be >= 0 (0: off), got {args.augment}", field="--augment")
+    if not re.fullmatch(r"cpu|cuda(:\d+)?|mps", str(args.device)):
+        raise ConfigError(
+            f"unknown torch device {args.device!r}; valid: cpu, cuda, cuda:K, mps",
+            field="--device",
+        )
+
+
 def options_from_args(args: argparse.Namespace) -> Any:
     from ..models.train import TrainOptions
 
@@ -79,6 +97,7 @@ def options_from_args(args: argparse.Namespace) -> Any:
     feats = (
         tuple(f.strip() for f in args.features.split(",") if f.strip()) if args.features else None
     )
+    _check_training_args(args)
     if args.threads:
         import torch
 

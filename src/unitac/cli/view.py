@@ -15,9 +15,11 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+import zlib
 from pathlib import Path
 from typing import Any
 
+from ..data.outputs import check_output_file, replace_output_file
 from ..errors import ConfigError
 from ..robots.markers import MarkerSet
 from ..robots.model import RobotModel
@@ -77,12 +79,15 @@ def register(subparsers: Any) -> None:
 def view_robot(args: argparse.Namespace) -> RobotModel:
     """The robot to show: named on the command line, else the bundle's, the dataset's, or
     (with --eval) the bundle the report names."""
-    if robot_given(args) or not (args.bundle or args.data or args.eval):
+    if not (args.bundle or args.data or args.eval):
         return robot_from_args(args)
+    # with --robot too, these check that the bundle / dataset is of that robot
     if args.bundle:
         return robot_for_bundle(args, args.bundle)
     if args.data:
         return robot_for_data(args, [args.data])
+    if robot_given(args):
+        return robot_from_args(args)
     bundle = _report_bundle(args.eval)
     if bundle is None:
         raise ConfigError(
@@ -157,10 +162,40 @@ def _size(text: str) -> tuple[int, int]:
     return w, h
 
 
+_PNG = b"\x89PNG\r\n\x1a\n"
+#: the tEXt chunk that marks a screenshot as written by unitac (so it may be replaced)
+_PNG_MARK = b"Software\x00unitac view"
+
+
+def _mark_png(path: Path) -> None:
+    """Insert the unitac tEXt chunk after the IHDR chunk of the PNG at `path`."""
+    data = path.read_bytes()
+    if not data.startswith(_PNG):
+        return
+    end_ihdr = 8 + 8 + int.from_bytes(data[8:12], "big") + 4
+    crc = zlib.crc32(b"tEXt" + _PNG_MARK)
+    chunk = len(_PNG_MARK).to_bytes(4, "big") + b"tEXt" + _PNG_MARK + crc.to_bytes(4, "big")
+    path.write_bytes(data[:end_ihdr] + chunk + data[end_ihdr:])
+
+
+def _is_our_png(path: Path) -> bool:
+    """Whether `path` is a PNG that `_mark_png` marked."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(4096)
+    except OSError:
+        return False
+    return head.startswith(_PNG) and b"tEXt" + _PNG_MARK in head
+
+
 def run(args: argparse.Namespace) -> int:
     from ..viewer import Viewer, load_eval_report, screenshot
 
     warning = check_bind_host(args.host, allow_remote=args.allow_remote, command="view")
+    if args.screenshot:  # refuse a user's file before starting anything
+        check_output_file(args.screenshot, kind="a unitac screenshot", is_ours=_is_our_png)
+    if args.seconds is not None and not args.seconds >= 0:  # 0: start, draw, stop
+        raise ConfigError(f"must be >= 0 s, got {args.seconds}", field="--seconds")
     robot = view_robot(args)
     size = _size(args.size)
     if (args.split or args.method) and not args.eval:
@@ -184,8 +219,12 @@ def run(args: argparse.Namespace) -> int:
         if args.screenshot:
             viewer.wait_until_drawn(frames=2)
             host = "127.0.0.1" if args.host in ("0.0.0.0", "::") else args.host
-            out = screenshot(
-                f"http://{host}:{viewer.port}/", args.screenshot, width=size[0], height=size[1]
+            url = f"http://{host}:{viewer.port}/"
+            out = replace_output_file(
+                args.screenshot,
+                kind="a unitac screenshot",
+                is_ours=_is_our_png,
+                write=lambda tmp: _mark_png(screenshot(url, tmp, width=size[0], height=size[1])),
             )
             print(f"unitac view: wrote {out}")
             return 0

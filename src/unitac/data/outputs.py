@@ -113,8 +113,9 @@ def _check_parent(path: Path) -> None:
     for parent in path.parents:
         if parent.exists():
             if not parent.is_dir():
+                # the same line as the OSError a write under it gives (docs/reliability.md)
                 raise OutputFolderError(
-                    f"cannot create it: {parent} is a file, not a folder", path=str(path)
+                    "is a file where a folder is needed (ENOTDIR)", path=str(parent)
                 )
             return
 
@@ -295,17 +296,7 @@ def replace_output_file(
     """Write one output file atomically: `write(tmp)` writes a temporary in the same folder,
     renamed onto `path`. Refused unless `path` is absent or `is_ours(path)` (an earlier output
     of `kind`, e.g. an ONNX file whose metadata names unitac)."""
-    p = Path(path)
-    _check_parent(p)
-    if p.exists() or p.is_symlink():
-        if p.is_dir():
-            raise OutputFolderError(f"is a folder; {kind} is one file", path=str(p))
-        if not is_ours(p):
-            raise OutputFolderError(
-                f"exists and is not {kind} this tool wrote; refusing to replace it "
-                "(remove it yourself or choose another path)",
-                path=str(p),
-            )
+    p = check_output_file(path, kind=kind, is_ours=is_ours)
     p.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp_name = tempfile.mkstemp(prefix=temp_prefix(p.name), dir=p.parent)
     os.close(fd)
@@ -319,3 +310,48 @@ def replace_output_file(
         tmp.unlink(missing_ok=True)
         raise
     return p
+
+
+def check_output_file(path: str | Path, *, kind: str, is_ours: Callable[[Path], bool]) -> Path:
+    """Raise `OutputFolderError` unless one output file of `kind` may be written at `path`: it
+    is absent, or `is_ours(path)` (an earlier output of `kind`). Call it before long work, so
+    that a refusal comes before the work, not after."""
+    p = Path(path)
+    _check_parent(p)
+    if p.exists() or p.is_symlink():
+        if p.is_dir():
+            raise OutputFolderError(f"is a folder; {kind} is one file", path=str(p))
+        if not is_ours(p):
+            raise OutputFolderError(
+                f"exists and is not {kind} this tool wrote; refusing to replace it "
+                "(remove it yourself or choose another path)",
+                path=str(p),
+            )
+    return p
+
+
+def json_has_keys(*keys: str, fmt: str | None = None) -> Callable[[Path], bool]:
+    """An `is_ours` test for a JSON output: a JSON object holding `keys` (and, if `fmt` is
+    given, ``"format": fmt``)."""
+
+    def is_ours(path: Path) -> bool:
+        doc = _json(path)
+        if not isinstance(doc, dict) or any(k not in doc for k in keys):
+            return False
+        return fmt is None or doc.get("format") == fmt
+
+    return is_ours
+
+
+def write_output_text(
+    path: str | Path, text: str, *, kind: str, is_ours: Callable[[Path], bool]
+) -> Path:
+    """Write a text output file atomically, replacing only an earlier output of `kind`."""
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+
+    return replace_output_file(path, kind=kind, is_ours=is_ours, write=write)

@@ -375,6 +375,23 @@ def _recognise(spec_joints: list[str]) -> tuple[str, tuple[str, ...], tuple[str,
 
 
 # -- the entry point ------------------------------------------------------------------------------
+_TRUE = ("1", "true", "yes", "on")
+_FALSE = ("0", "false", "no", "off")
+
+
+def _parse_floating(value: str, *, source: str) -> bool:
+    """The xacro argument ``floating:=VALUE`` as a bool; anything but a yes/no word is refused
+    (a typo must not silently bolt a legged robot to the world)."""
+    v = value.strip().lower()
+    if v in _TRUE or v in _FALSE:
+        return v in _TRUE
+    raise DescriptionError(
+        f"xacro argument floating:={value!r} is not a yes/no value (valid: "
+        f"{', '.join(_TRUE)} | {', '.join(_FALSE)})",
+        path=source,
+    )
+
+
 def load_description(
     path: str | Path,
     *,
@@ -390,12 +407,17 @@ def load_description(
     name: robot name (default: the file's robot/model name).
     """
     src = Path(path).expanduser()
+    if src.is_dir():
+        raise DescriptionError(
+            "is a folder; give the description file in it (.urdf, .xacro, or .xml MJCF)",
+            path=str(src),
+        )
     if not src.is_file():
         raise DescriptionError("description file not found", path=str(src))
     src = src.resolve()
     args = dict(xacro_args or {})
     if floating is None and "floating" in args:  # --xacro-arg floating:=true, any URDF
-        floating = args.pop("floating").strip().lower() in ("1", "true", "yes")
+        floating = _parse_floating(args.pop("floating"), source=str(src))
     suffix = src.suffix.lower()
     ref = DescriptionRef.for_file(
         src, package_paths=package_paths, xacro_args=xacro_args, floating=floating
