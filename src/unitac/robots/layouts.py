@@ -19,6 +19,7 @@ Layouts are deterministic for a given seed.
 
 from __future__ import annotations
 
+import shlex
 from collections.abc import Sequence
 
 import mujoco
@@ -88,10 +89,11 @@ def robot_args_hint(robot: RobotModel) -> str:
     if ref.builtin:
         return f"--robot {ref.builtin}"
     if ref.path:
-        parts = [f"--description {ref.path}"]
-        parts += [f"--package-path {p}" for p in ref.package_paths]
-        parts += [f"--xacro-arg {k}:={v}" for k, v in ref.xacro_args]
-        if ref.floating:
+        # quoted, so that the command can be pasted as is (paths with spaces)
+        parts = [f"--description {shlex.quote(str(ref.path))}"]
+        parts += [f"--package-path {shlex.quote(str(p))}" for p in ref.package_paths]
+        parts += [f"--xacro-arg {shlex.quote(f'{k}:={v}')}" for k, v in ref.xacro_args]
+        if ref.floating and "floating" not in dict(ref.xacro_args):
             parts.append("--xacro-arg floating:=true")
         return " ".join(parts)
     return "--description FILE"

@@ -354,8 +354,38 @@ def _urdf_structure(root: ET.Element, source: Path) -> tuple[str, list[str]]:
         raise DescriptionError("the URDF has no <link> elements (an empty robot)", path=str(source))
     if len(roots) != 1:
         raise DescriptionError(f"expected one root link, found {roots or 'none'}", path=str(source))
+    _check_urdf_names(root, links, source)
     movable = [j.get("name", "") for j in root.findall("joint") if j.get("type") in _MOVABLE]
     return roots[0], movable
+
+
+#: URDF joint types MuJoCo reads as they are (``floating``: a free joint, on the root only)
+_KNOWN_JOINTS = (*_MOVABLE, "fixed", "floating")
+
+
+def _check_urdf_names(root: ET.Element, links: list[str], source: Path) -> None:
+    """Duplicate link or joint names, and joint types that would not be sensed as written
+    (``planar``: MuJoCo dropped it, and its links became unsensed), are refused."""
+    for kind, names in (
+        ("link", links),
+        ("joint", [j.get("name", "") for j in root.findall("joint")]),
+    ):
+        seen: set[str] = set()
+        for n in names:
+            if n in seen:
+                raise DescriptionError(
+                    f"two {kind}s are named {n!r}; every {kind} needs its own name",
+                    path=str(source),
+                )
+            seen.add(n)
+    for j in root.findall("joint"):
+        if j.get("type") not in _KNOWN_JOINTS:
+            raise DescriptionError(
+                f"joint {j.get('name')!r} has type {j.get('type')!r}; valid: "
+                f"{', '.join(_KNOWN_JOINTS)} (a planar joint: write it as two prismatic joints "
+                "and a revolute one)",
+                path=str(source),
+            )
 
 
 # -- recognised robots ----------------------------------------------------------------------------
@@ -497,6 +527,48 @@ def _mjcf_with_absolute_assets(src: Path) -> str | None:
         return None
 
 
+def _refuse_other_joints(model: mujoco.MjModel, free: list[int], src: Path) -> None:
+    """Ball joints, and free joints beyond the base's, are refused: each sensed joint is one
+    scalar q and tau (a ball joint was dropped from the joint list, so the arm hung limp and
+    collect failed with "did not settle")."""
+    for j in range(model.njnt):
+        jn = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) or f"#{j}"
+        if int(model.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_BALL):
+            raise DescriptionError(
+                f"joint {jn!r} is a ball joint: each joint needs one position and one torque "
+                "(hinge or slide); write it as three hinge joints",
+                path=str(src),
+            )
+    if len(free) > 1:
+        names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) or f"#{j}" for j in free]
+        raise DescriptionError(
+            f"{len(free)} free joints ({', '.join(names)}); only the robot's base may float "
+            "(remove loose objects from the robot's description)",
+            path=str(src),
+        )
+    if free and not _carries_joints(model, int(model.jnt_bodyid[free[0]])):
+        body = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, int(model.jnt_bodyid[free[0]]))
+        raise DescriptionError(
+            f"the free joint is on body {body!r}, which carries none of the robot's hinge or "
+            "slide joints: a loose object, not the robot's base (remove it from the description)",
+            path=str(src),
+        )
+
+
+def _carries_joints(model: mujoco.MjModel, body: int) -> bool:
+    """Whether a hinge or slide joint sits on `body` or a body below it."""
+    kinds = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+    for j in range(model.njnt):
+        if int(model.jnt_type[j]) not in kinds:
+            continue
+        b = int(model.jnt_bodyid[j])
+        while b > 0:
+            if b == body:
+                return True
+            b = int(model.body_parentid[b])
+    return False
+
+
 def _load_mjcf(src: Path, *, name: str | None, ref: DescriptionRef) -> RobotModel:
     try:
         model = mujoco.MjModel.from_xml_path(str(src))
@@ -518,6 +590,7 @@ def _load_mjcf(src: Path, *, name: str | None, ref: DescriptionRef) -> RobotMode
         raise DescriptionError(
             "the base body (first body under the world) needs a name", path=str(src)
         )
+    _refuse_other_joints(model, free, src)
     hinge_slide = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
     joints: list[str] = []
     for j in range(model.njnt):
