@@ -10,6 +10,7 @@ robot name.
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -114,3 +115,29 @@ def test_the_hint_command_quotes_paths_with_spaces(tmp_path: Path) -> None:
     d.mkdir()
     robot = load_description(_write(d, "a.xml", ARM_MJCF.format(q1="hinge", extra="")))
     assert robot_args_hint(robot) == f"--description '{d / 'a.xml'}'"
+
+
+@pytest.mark.parametrize(
+    ("home", "words"),
+    [
+        ("{j1: 99}", "home: joint 'j1': 99 is outside its limits [-1, 1]"),
+        ("{j1: .nan}", "home: joint 'j1': must be a finite number, got nan"),
+        ("{j2: abc}", "home: joint 'j2': must be a finite number, got 'abc'"),
+        ("[0, true]", "home: joint 'j2': must be a finite number, got True"),
+    ],
+)
+def test_profile_postures_are_finite_and_within_limits(
+    tmp_path: Path, home: str, words: str
+) -> None:
+    """A home out of the joint's range, NaN or a word was taken (a word: a ValueError that the
+    CLI showed as 'unexpected')."""
+    from unitac.errors import ConfigError
+    from unitac.robots.profile_file import load_profile_file
+
+    _write(tmp_path, "a.urdf", ARM_URDF.format(j1="revolute", j2="j2"))
+    head = "format: unitac.robot_profile\nversion: 1\ndescription: a.urdf\n"
+    ok = _write(tmp_path, "ok.yaml", head + "home: {j1: 0.5}\npostures: {up: [1, -1]}\n")
+    assert tuple(load_profile_file(ok).home) == (0.5, 0.0)
+    bad = _write(tmp_path, "bad.yaml", head + f"home: {home}\n")
+    with pytest.raises(ConfigError, match=re.escape(f"bad.yaml: {words}")):
+        load_profile_file(bad)

@@ -22,6 +22,7 @@ file's folder::
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import replace
 from pathlib import Path
@@ -198,8 +199,10 @@ def _sensor(choice: str, source: Path) -> str:
 
 
 def _joint_values(v: Any, robot: RobotModel, where: str, fld: str) -> tuple[float, ...]:
+    """A posture [rad] (m for slide joints): all joints as a list, or some as a mapping (the
+    others at home). Each value must be a finite number within its joint's limits."""
     if isinstance(v, dict):
-        q = [float(x) for x in robot.home]
+        q: list[Any] = [float(x) for x in robot.home]
         for k, val in v.items():
             if k not in robot.joint_names:
                 raise ConfigError(
@@ -207,21 +210,30 @@ def _joint_values(v: Any, robot: RobotModel, where: str, fld: str) -> tuple[floa
                     path=where,
                     field=fld,
                 )
-            q[robot.joint_index(k)] = float(val)
-        return tuple(q)
-    if not isinstance(v, list) or len(v) != robot.n:
+            q[robot.joint_index(k)] = val
+    elif isinstance(v, list) and len(v) == robot.n:
+        q = list(v)
+    else:
         raise ConfigError(
             f"must be {robot.n} joint values [rad] ({', '.join(robot.joint_names)}) or a "
             "mapping joint -> value",
             path=where,
             field=fld,
         )
-    try:
-        return tuple(float(x) for x in v)
-    except (TypeError, ValueError):
-        raise ConfigError(
-            f"joint values must be numbers, got {v!r}", path=where, field=fld
-        ) from None
+    limits = robot.joint_limits
+    for k, (name, val) in enumerate(zip(robot.joint_names, q, strict=True)):
+        lo, hi = float(limits[k, 0]), float(limits[k, 1])
+        if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
+            raise ConfigError(
+                f"joint {name!r}: must be a finite number, got {val!r}", path=where, field=fld
+            )
+        if not lo - 1e-9 <= float(val) <= hi + 1e-9:
+            raise ConfigError(
+                f"joint {name!r}: {val} is outside its limits [{lo:g}, {hi:g}]",
+                path=where,
+                field=fld,
+            )
+    return tuple(float(x) for x in q)
 
 
 def _link_regions(v: Any, robot: RobotModel, where: str) -> dict[str, str]:
