@@ -141,3 +141,17 @@ def test_profile_postures_are_finite_and_within_limits(
     bad = _write(tmp_path, "bad.yaml", head + f"home: {home}\n")
     with pytest.raises(ConfigError, match=re.escape(f"bad.yaml: {words}")):
         load_profile_file(bad)
+
+
+@pytest.mark.parametrize("content", [b'<mujoco model="x"><worldbody>', b"\xff\xfe\x00"])
+def test_a_bundles_broken_robot_model_is_one_line(tmp_path: Path, content: bytes) -> None:
+    """A truncated or binary robot/model.xml in a bundle was an 'unexpected' ParseError."""
+    from unitac.errors import BundleError
+    from unitac.robots.record import load_embedded
+
+    (tmp_path / "robot").mkdir()
+    (tmp_path / "robot" / "model.xml").write_bytes(content)
+    with pytest.raises(
+        BundleError, match=r"robot/model.xml: the bundle's robot model is not valid XML"
+    ):
+        load_embedded({"model_file": "robot/model.xml", "spec": {}}, tmp_path)

@@ -191,7 +191,13 @@ def load_embedded(entry: Mapping[str, Any], folder: Path) -> RobotModel:
     path = folder / mf
     if not path.is_file():
         raise BundleError(f"{path}: missing; the bundle's robot model file (robot.model_file)")
-    root = ET.fromstring(path.read_text())
+    try:
+        root = ET.fromstring(path.read_text())
+    except (ET.ParseError, UnicodeDecodeError) as e:
+        raise BundleError(
+            f"{path}: the bundle's robot model is not valid XML ({e}); copy the bundle again or "
+            "train it again"
+        ) from None
     for el in root.iter():
         f = el.get("file")
         if el.tag in _ASSET_TAGS and f and not Path(f).is_absolute():
