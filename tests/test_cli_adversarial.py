@@ -99,6 +99,9 @@ CASES: list[tuple[str, str, int, str]] = [
     ("view-eval-truncated", "view --robot fr3 --eval {trunc_json} --port 0 --seconds 0", 2, "not valid JSON"),
     ("blocks-over-user-file", "blocks --host 127.0.0.1 --out {F}", 2, "is not a block calibration this tool wrote"),
     ("demo-user-folder", "demo --out {U}", 2, "not unitac output"),
+    ("demo-docs-over-user-file", "demo --out {x}/dm --docs {U}", 2, "results.md: exists and is not a demo results page"),
+    ("demo-docs-file", "demo --out {x}/dm --docs {F}", 2, "is a file; --docs needs a folder"),
+    ("demo-threads", "demo --out {x}/dm --threads -1", 2, "--threads: must be >= 1"),
 ]
 # fmt: on
 
@@ -197,6 +200,7 @@ def user(tmp_path: Path) -> Path:
     u.mkdir()
     (u / "thesis.txt").write_text(USER_TEXT)
     (u / "mine.npz").write_bytes(b"not numpy")
+    (u / "results.md").write_text("# My results\n")
     return u
 
 

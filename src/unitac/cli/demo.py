@@ -15,6 +15,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from ..errors import ConfigError
+
 
 def register(subparsers: Any) -> None:
     p: argparse.ArgumentParser = subparsers.add_parser(
@@ -60,11 +62,38 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
+def check_docs_dir(docs: Path) -> None:
+    """Refuse a --docs folder whose results.md or results/results.json is not an earlier demo's
+    (before the demo runs: it would overwrite them). A file the demo wrote starts with its
+    title; the results.json holds the demo's ``options``."""
+    from ..data.outputs import check_output_file, json_has_keys
+
+    def demo_text(p: Path) -> bool:
+        try:
+            with open(p, encoding="utf-8") as fh:
+                return fh.read(64).startswith("# UniTac demo results")
+        except (OSError, UnicodeDecodeError):
+            return False
+
+    if docs.exists() and not docs.is_dir():
+        raise ConfigError("is a file; --docs needs a folder", path=str(docs))
+    check_output_file(docs / "results.md", kind="a demo results page", is_ours=demo_text)
+    check_output_file(
+        docs / "results" / "results.json",
+        kind="a demo results file",
+        is_ours=json_has_keys("options"),
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     from ..demo import ROBOTS, DemoOptions, parse_list, run_demo
     from ..models.bundle import METHODS
     from ..models.splits import SPLITS
 
+    if args.threads is not None and args.threads < 1:
+        raise ConfigError(f"must be >= 1, got {args.threads}", field="--threads")
+    if args.docs:
+        check_docs_dir(Path(args.docs))
     if args.threads:
         import torch
 
