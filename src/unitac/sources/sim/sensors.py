@@ -24,6 +24,24 @@ from ...types import FloatArray
 TorqueSite = Literal["link", "motor"]
 
 
+#: upper bounds of plausible sensor figures (field, bound, unit): far above any real joint
+#: sensor, low enough that the simulator's arithmetic stays finite (1e300 Nm overflowed)
+_CAPS: tuple[tuple[str, float, str], ...] = (
+    ("tau_noise", 1e3, "Nm"),
+    ("tau_noise_rel", 1.0, "(fraction)"),
+    ("tau_resolution", 1e3, "Nm"),
+    ("tau_gain_instance", 1.0, "(fraction)"),
+    ("tau_offset_instance", 1e3, "Nm"),
+    ("tau_offset_session", 1e3, "Nm"),
+    ("tau_drift", 1e3, "Nm"),
+    ("tau_drift_time", 1e9, "s"),
+    ("q_noise", 1.0, "rad"),
+    ("q_resolution", 1.0, "rad"),
+    ("q_offset_instance", 1.0, "rad"),
+    ("latency_s", 1.0, "s"),
+)
+
+
 @dataclass(frozen=True)
 class SensorModel:
     """Parameters of a robot's joint sensors. All torques [Nm], angles [rad], times [s].
@@ -65,6 +83,13 @@ class SensorModel:
             if isinstance(v, float) and (not math.isfinite(v) or v < 0.0):
                 raise ConfigError(
                     f"sensor model {self.name!r}: {f.name} must be a finite value >= 0, got {v}"
+                )
+        for name, cap, unit in _CAPS:
+            v = getattr(self, name)
+            if v > cap:
+                raise ConfigError(
+                    f"sensor model {self.name!r}: {name} must be <= {cap:g} {unit}, got {v:g} "
+                    "(not a joint sensor's figure)"
                 )
         if self.tau_drift_time <= 0.0:
             raise ConfigError(
