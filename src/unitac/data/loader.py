@@ -40,7 +40,7 @@ from .format import (
     q_column,
     tau_column,
 )
-from .validation import check_dataset_json
+from .validation import MAX_READING, check_dataset_json
 from .writer import FILE_MODE, remove_stale_temporaries, temp_prefix
 
 CACHE_DIR = "cache"
@@ -693,6 +693,16 @@ def _validate_all(
         if bad.any():
             f, r = where(int(np.argmax(bad)))
             raise DatasetError(f"NaN or inf at frame {r}", path=f, field=name)
+    for name, arr in (("q", q), ("tau", tau)):
+        big = (np.abs(arr) > MAX_READING).reshape(arr.shape[0], -1).any(axis=1)
+        if big.any():
+            f, r = where(int(np.argmax(big)))
+            raise DatasetError(
+                f"|{name}| = {np.abs(arr[int(np.argmax(big))]).max():g} at frame {r} is not a "
+                f"joint reading (valid: |{name}| <= {MAX_READING:g})",
+                path=f,
+                field=name,
+            )
     if len(t) > 1:
         ok = np.diff(t) > 0
         ok[offsets[1:-1] - 1] = True  # episode boundaries: time restarts

@@ -13,6 +13,10 @@ from numpy.typing import NDArray
 from ..errors import DatasetError
 from .format import DATASET_FORMAT, SCHEMA_VERSION
 
+#: the largest |q| [rad or m] and |tau| [Nm or N] a recording may hold: far beyond any joint,
+#: low enough that squares and distances stay finite (q = 1e300 made the KNN index out of range)
+MAX_READING = 1e6
+
 
 def check_dataset_json(doc: Any, *, path: str) -> dict[str, Any]:
     """Validate the top level of ``dataset.json``; returns it."""
@@ -84,6 +88,16 @@ def check_frames(
         if bad.any():
             row = int(np.argwhere(bad)[0][0])
             raise DatasetError(f"NaN or inf at frame {row}", path=path, field=name)
+    for name, arr in (("q", q), ("tau", tau)):
+        big = np.abs(arr) > MAX_READING
+        if big.any():
+            row = int(np.argwhere(big)[0][0])
+            raise DatasetError(
+                f"|{name}| = {np.abs(arr[row]).max():g} at frame {row} is not a joint reading "
+                f"(valid: |{name}| <= {MAX_READING:g})",
+                path=path,
+                field=name,
+            )
     if n > 1:
         dt = np.diff(t)
         if not (dt > 0).all():
