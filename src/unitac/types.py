@@ -82,7 +82,9 @@ class ContactEstimate:
     """What the touch sensor says about one frame.
 
     p_contact: estimated contact point in the robot base frame, (3,) [m];
-    in_contact: contact probability in [0, 1].
+    in_contact: contact probability in [0, 1]; force: estimated force applied on the robot at
+    the contact, robot base frame, (3,) [N] (None when the sensor has no force estimate;
+    meaningful while in contact).
     """
 
     t: float
@@ -90,6 +92,7 @@ class ContactEstimate:
     in_contact: float
     link: str | None = None
     region: str | None = None
+    force: FloatArray | None = None
 
 
 TouchEventKind = Literal["start", "move", "end", "stale"]

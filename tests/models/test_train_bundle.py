@@ -20,7 +20,7 @@ from unitac.models.train import TrainOptions, class_labels, train
 from unitac.robots.markers import MarkerSet
 from unitac.robots.model import RobotModel
 
-FAST = TrainOptions(epochs=30, surface_points=300, augment=0)
+FAST = TrainOptions(epochs=30, surface_points=300, augment=0, press=False)
 
 
 @pytest.fixture(scope="module")

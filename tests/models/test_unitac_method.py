@@ -22,6 +22,7 @@ OPTS = TrainOptions(
     features=("tau_minus_tare_unit", "tau_minus_tare_norm", "q"),
     projection=False,
     augment=0,
+    press=False,
 )
 
 
@@ -52,9 +53,9 @@ def test_tare_norm_detector(detector_bundle: Bundle, arm_frames: LabeledFrames) 
 def test_augmentation_is_planted_physics(arm: RobotModel, arm_frames: LabeledFrames) -> None:
     specs = [{"kind": "tau_minus_tare"}, {"kind": "q"}]
     opts = TrainOptions(augment=300, augment_force_n=(5.0, 10.0), seed=2)
-    x, p = _augment(arm, arm_frames, specs, opts)
+    x, p, _ = _augment(arm, arm_frames, specs, opts)
     assert x.shape == (300, 2 * arm.n) and p.shape == (300, 3)
-    x2, p2 = _augment(arm, arm_frames, specs, opts)
+    x2, p2, _ = _augment(arm, arm_frames, specs, opts)
     np.testing.assert_array_equal(x, x2)
     np.testing.assert_array_equal(p, p2)
     q = x[:, arm.n :]

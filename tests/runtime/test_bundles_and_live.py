@@ -44,7 +44,9 @@ def bundles(
     frames, markers = frames_and_markers
     out: dict[str, Path] = {}
     root = tmp_path_factory.mktemp("bundles")
-    opts = train_mod.TrainOptions(epochs=2, seed=0, surface_points=150)
+    # per-frame features (press=False): this file compares single frames with the torch module;
+    # tests/runtime/test_press.py compares the press path, live against batch
+    opts = train_mod.TrainOptions(epochs=2, seed=0, surface_points=150, press=False)
     for method in ("unitac", "paper-regression", "paper-classification", "knn-regressor"):
         b = train_mod.train(method, frames, robot=fr3, markers=markers, options=opts)
         out[method] = b.save(root / method)

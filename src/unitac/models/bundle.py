@@ -65,11 +65,13 @@ METHODS: tuple[str, ...] = (
 @dataclass(frozen=True)
 class Prediction:
     """Per-frame outputs: p_base (N, 3) [m] robot base frame; p_contact (N,) in [0, 1];
-    cls (N,) predicted class (0 = no contact, k = k-th marker of ``classes.marker_ids``) or None."""
+    cls (N,) predicted class (0 = no contact, k = k-th marker of ``classes.marker_ids``) or None;
+    force (N, 3) force on the robot at the contact, base frame [N], or None (no force head)."""
 
     p_base: FloatArray
     p_contact: FloatArray
     cls: NDArray[np.int64] | None = None
+    force: FloatArray | None = None
 
 
 @dataclass
@@ -213,19 +215,35 @@ class Bundle:
         return compute_features(specs, q, tau, tare=tare, robot=robot)
 
     def forward_numpy(
-        self, q: FloatArray, tau: FloatArray, *, tare: FloatArray | None = None
+        self,
+        q: FloatArray,
+        tau: FloatArray,
+        *,
+        tare: FloatArray | None = None,
+        t: FloatArray | None = None,
+        episode: NDArray[Any] | None = None,
     ) -> tuple[FloatArray, FloatArray]:
         """Pure-numpy reference inference: p_base (N, 3) [m], p_contact (N,) in [0, 1].
 
         q, tau: (N, n) or (n,) in `joint_names` order [rad], [Nm]; tare: rest torques (n,) or
-        (N, n) [Nm] for bundles whose features need it.
+        (N, n) [Nm] for bundles whose features need it; t, episode: see `predict`.
         """
-        pred = self.predict(q, tau, tare=tare)
+        pred = self.predict(q, tau, tare=tare, t=t, episode=episode)
         return pred.p_base, pred.p_contact
 
     def predict(
-        self, q: FloatArray, tau: FloatArray, *, tare: FloatArray | None = None
+        self,
+        q: FloatArray,
+        tau: FloatArray,
+        *,
+        tare: FloatArray | None = None,
+        t: FloatArray | None = None,
+        episode: NDArray[Any] | None = None,
     ) -> Prediction:
+        """Outputs for frames q, tau (N, n). tare: rest torques (n,) or (N, n) [Nm]; t: (N,)
+        times [s] and episode: (N,) recording ids, for bundles on the press torque (``press``
+        in the config): the frames must then be in time order per recording, and are run
+        causally as a live stream would (`unitac.runtime.press`)."""
         q = np.atleast_2d(np.asarray(q, dtype=np.float64))
         tau = np.atleast_2d(np.asarray(tau, dtype=np.float64))
         n = len(self.joint_names)
@@ -235,28 +253,65 @@ class Bundle:
                 f"{list(self.joint_names)}"
             )
         output = self.config["output"]
+        det = self.config.get("detector")
+        z_press: FloatArray | None = None
+        tau_in = tau
+        if self.config.get("press") and det is not None:
+            tau_in, z_press = self._press(tau, tare, t, episode)
         if output == "model_based":
             pred = self._model_based(q, tau)
         else:
-            x = self.input_features(q, tau, tare=tare)
+            x = self.input_features(q, tau_in, tare=tare)
             x_n = x * self.tensor("in_scale").astype(np.float64) + self.tensor("in_offset").astype(
                 np.float64
             )
             pred = self._knn(q, x_n) if output.startswith("knn_") else self._mlp(q, x_n)
-        det = self.config.get("detector")
         if det is not None:
             if tare is None:
                 raise BundleError(
                     "this bundle's contact detector needs tare= (rest torques, (n,) [Nm])"
                 )
             sigma = self.tensor(det["sigma"]).astype(np.float64)
-            z = np.sqrt(np.mean(((tau - np.asarray(tare, dtype=np.float64)) / sigma) ** 2, axis=1))
+            if z_press is not None:
+                z = z_press
+            else:
+                z = np.sqrt(
+                    np.mean(((tau - np.asarray(tare, dtype=np.float64)) / sigma) ** 2, axis=1)
+                )
             ratio = float(det["threshold"]) / np.maximum(z, 1e-12)
-            pred = Prediction(pred.p_base, 1.0 / (1.0 + ratio ** float(det["slope"])), pred.cls)
+            pred = Prediction(
+                pred.p_base, 1.0 / (1.0 + ratio ** float(det["slope"])), pred.cls, pred.force
+            )
         if self.config.get("projection"):
             p, _ = self._projector().project(q, pred.p_base)
-            pred = Prediction(p, pred.p_contact, pred.cls)
+            pred = Prediction(p, pred.p_contact, pred.cls, pred.force)
         return pred
+
+    def _press(
+        self,
+        tau: FloatArray,
+        tare: FloatArray | None,
+        t: FloatArray | None,
+        episode: NDArray[Any] | None,
+    ) -> tuple[FloatArray, FloatArray]:
+        """Press torques (N, n) [Nm] and smoothed detector scores (N,) (`unitac.runtime.press`)."""
+        from ..runtime.press import PressSpec, press_batch
+
+        det = self.config["detector"]
+        if tare is None or t is None:
+            raise BundleError(
+                "this bundle estimates from the press so far: pass tare= (rest torques [Nm]) and "
+                "t= (frame times [s], with episode= the recording of each frame)"
+            )
+        return press_batch(
+            tau,
+            tare,
+            t,
+            sigma=self.tensor(det["sigma"]).astype(np.float64),
+            threshold=float(det["threshold"]),
+            spec=PressSpec.from_json(self.config["press"]),
+            episode=episode,
+        )
 
     def _mlp(self, q: FloatArray, x_n: FloatArray) -> Prediction:
         net = self.config["network"]
@@ -293,8 +348,9 @@ class Bundle:
                 np.float64
             )
             return Prediction(p, contact)
-        if output == "point_detector":
-            return Prediction(lin("point"), np.ones(h.shape[0]))  # contact from the detector
+        if output == "point_detector":  # contact from the detector
+            force = lin("force") if "force" in heads else None
+            return Prediction(lin("point"), np.ones(h.shape[0]), None, force)
         if output == "point_contact":
             p = lin("point")
             logit = lin("contact")[:, 0]

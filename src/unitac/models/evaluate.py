@@ -25,7 +25,12 @@ CURVE_EPS_M: tuple[float, ...] = tuple(float(e) for e in np.round(np.arange(0.0,
 class Metrics:
     """Scores on one test set. l2_* in cm over contact frames; acc in % within eps_cm;
     precision/recall/f1 of contact detection (p_contact > 0.5) over all test frames, in %;
-    curve: accuracy [%] at CURVE_EPS_M; per_region: region -> {frames, l2_cm, acc}."""
+    curve: accuracy [%] at CURVE_EPS_M; per_region: region -> {frames, l2_cm, acc};
+    l2_late_cm / recall_late / precision_late: L2 [cm] and contact recall [%] on contact frames
+    0.2 s or more after their press started (``LATE_S``), precision [%] over those frames and
+    every no-contact frame (NaN when the frames carry no times); force_err_median: median of
+    |f̂ − f| / |f| [%] over contact frames with a known force of at least 1 N (NaN without a
+    force estimate); force_frames: how many."""
 
     n_frames: int
     n_contact: int
@@ -39,6 +44,11 @@ class Metrics:
     curve_eps_cm: list[float]
     curve_acc: list[float]
     per_region: dict[str, dict[str, float]] = field(default_factory=dict)
+    l2_late_cm: float = float("nan")
+    recall_late: float = float("nan")
+    precision_late: float = float("nan")
+    force_err_median: float = float("nan")
+    force_frames: int = 0
 
     def to_json(self) -> dict[str, Any]:
         return asdict(self)
@@ -74,7 +84,26 @@ def score(
                 "l2_cm": 100.0 * float(err[sel].mean()),
                 "acc": 100.0 * float(np.mean(err[sel] <= eps_m)),
             }
+    late = late_contact(frames)
+    err_all = np.linalg.norm(pred.p_base - frames.p_base, axis=1)
+    det_late = det[late]
+    tp_l = float(np.sum(det_late))
+    fp_l = float(np.sum(det & ~c))
+    extra: dict[str, Any] = {}
+    if np.any(late):
+        extra["l2_late_cm"] = 100.0 * float(err_all[late].mean())
+        extra["recall_late"] = 100.0 * tp_l / late.sum()
+        extra["precision_late"] = 100.0 * tp_l / (tp_l + fp_l) if tp_l + fp_l > 0 else float("nan")
+    if pred.force is not None:
+        f = np.asarray(frames.f_base)
+        fn_ = np.linalg.norm(f, axis=1)
+        ok = c & np.isfinite(fn_) & (fn_ >= 1.0)
+        if np.any(ok):
+            rel = np.linalg.norm(pred.force[ok] - f[ok], axis=1) / fn_[ok]
+            extra["force_err_median"] = 100.0 * float(np.median(rel))
+            extra["force_frames"] = int(ok.sum())
     return Metrics(
+        **extra,
         n_frames=len(frames),
         n_contact=int(c.sum()),
         eps_cm=100.0 * eps_m,
@@ -88,6 +117,26 @@ def score(
         curve_acc=curve,
         per_region=per_region,
     )
+
+
+#: "late" frames: 0.2 s or more after their press started [s] (the issue's recall target)
+LATE_S = 0.2
+
+
+def late_contact(frames: LabeledFrames, *, after_s: float = LATE_S) -> NDArray[np.bool_]:
+    """Contact frames at least `after_s` [s] after the first contact frame of their episode."""
+    out = np.zeros(len(frames), dtype=bool)
+    c = frames.contact
+    if not np.any(c):
+        return out
+    idx = np.nonzero(c)[0]
+    ep = frames.episode[idx]
+    first_t: dict[int, float] = {}
+    for i, e in zip(idx, ep, strict=True):
+        first_t.setdefault(int(e), float(frames.t[i]))
+    t0 = np.array([first_t[int(e)] for e in ep])
+    out[idx] = frames.t[idx] - t0 >= after_s - 1e-9
+    return out
 
 
 def frame_regions(
@@ -142,5 +191,5 @@ def evaluate_bundle(
     frames' no-contact episodes, see `rest_torques`)."""
     if tare is None and bundle.needs_tare:
         tare = rest_torques(frames)
-    pred = bundle.predict(frames.q, frames.tau, tare=tare)
+    pred = bundle.predict(frames.q, frames.tau, tare=tare, t=frames.t, episode=frames.episode)
     return score(pred, frames, eps_m=eps_m, regions=regions), pred

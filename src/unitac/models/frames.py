@@ -35,7 +35,8 @@ class LabeledFrames:
     posture index; episode: (N,) recording index; instance: (N,) robot instance; kind: (N,)
     episode kind ("marker", "no_contact", "point"); t: (N,) time within the episode [s];
     link: (N,) touched link name, "" without contact; region: (N,) body region of the
-    episode's target ("" for no-contact episodes or when unknown).
+    episode's target ("" for no-contact episodes or when unknown); f_base: (N, 3) force applied
+    on the robot, base frame [N], NaN where none or unknown (default: all NaN).
     """
 
     q: FloatArray
@@ -50,9 +51,17 @@ class LabeledFrames:
     t: FloatArray
     link: NDArray[np.str_]
     region: NDArray[np.str_]
+    f_base: FloatArray | None = None
 
     def __post_init__(self) -> None:
         n_frames = self.q.shape[0]
+        if self.f_base is None:
+            object.__setattr__(self, "f_base", np.full((n_frames, 3), np.nan))
+        elif np.shape(self.f_base) != (n_frames, 3):
+            raise DatasetError(
+                f"f_base has shape {np.shape(self.f_base)}, expected ({n_frames}, 3)",
+                field="f_base",
+            )
         if self.q.ndim != 2 or self.tau.shape != self.q.shape:
             raise DatasetError(
                 f"q {self.q.shape} and tau {self.tau.shape} must both be (N, n)", field="tau"
@@ -175,6 +184,7 @@ class LabeledFrames:
             t=t,
             link=link.astype(str),
             region=region.astype(str),
+            f_base=np.asarray(get("f_base"), dtype=np.float64) if has("f_base") else None,
         )
 
 

@@ -2,7 +2,9 @@
 
 Heads (any subset): ``point`` (3, linear: the contact point in the robot base frame [m], after an
 affine de-normalisation ``p = out * point_scale + point_offset``), ``contact`` (1, a logit of the
-contact probability), ``classes`` (C logits: class 0 = no contact, class k = the k-th marker).
+contact probability), ``classes`` (C logits: class 0 = no contact, class k = the k-th marker),
+``force`` (3, linear: the force on the robot at the contact, base frame [N], de-normalised by
+``force_scale`` / ``force_offset``, buffers that exist only with this head).
 The input normalisation is part of the module (buffers ``in_scale``/``in_offset``), so the module
 maps raw features to outputs; that is also what ONNX export writes.
 """
@@ -17,7 +19,7 @@ from torch import nn
 
 from .paper import PAPER_DROPOUT, PAPER_HIDDEN
 
-HEAD_SIZES = {"point": 3, "contact": 1}
+HEAD_SIZES = {"point": 3, "contact": 1, "force": 3}
 
 
 class UniTacNet(nn.Module):
@@ -27,6 +29,8 @@ class UniTacNet(nn.Module):
     in_offset: torch.Tensor
     point_scale: torch.Tensor
     point_offset: torch.Tensor
+    force_scale: torch.Tensor  # only with a force head
+    force_offset: torch.Tensor
 
     def __init__(
         self,
@@ -56,6 +60,9 @@ class UniTacNet(nn.Module):
         self.register_buffer("in_offset", torch.zeros(in_dim))
         self.register_buffer("point_scale", torch.ones(3))
         self.register_buffer("point_offset", torch.zeros(3))
+        if "force" in self.head_names:
+            self.register_buffer("force_scale", torch.ones(3))
+            self.register_buffer("force_offset", torch.zeros(3))
 
     def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
         h = self.trunk(x * self.in_scale + self.in_offset)
@@ -66,6 +73,8 @@ class UniTacNet(nn.Module):
                 y = y * self.point_scale + self.point_offset
             elif name == "contact":
                 y = y[:, 0]
+            elif name == "force":
+                y = y * self.force_scale + self.force_offset
             out[name] = y
         return out
 

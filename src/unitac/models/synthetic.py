@@ -33,8 +33,10 @@ def synthetic_frames(
     instance: int = 0,
     instance_offset_nm: float = 0.0,
     points: Sequence[SurfacePoint] = (),
+    rate_hz: float = 30.0,
 ) -> LabeledFrames:
-    """Frames of `n_configurations` postures; marker ids are the indices into `markers`."""
+    """Frames of `n_configurations` postures; marker ids are the indices into `markers`; each
+    episode's times run from 0 at `rate_hz`; f_base holds the planted forces [N]."""
     rng = np.random.default_rng(seed)
     n = robot.n
     lim = robot.joint_limits
@@ -43,7 +45,7 @@ def synthetic_frames(
     offset = rng.normal(0.0, instance_offset_nm, size=n) if instance_offset_nm > 0 else np.zeros(n)
     cols: dict[str, list[object]] = {
         k: []
-        for k in ("q", "tau", "contact", "p", "marker", "conf", "ep", "kind", "link", "region")
+        for k in ("q", "tau", "contact", "p", "f", "marker", "conf", "ep", "kind", "link", "region")
     }
     episode = 0
     targets: list[tuple[str, int, SurfacePoint | None]] = [("no_contact", -1, None)]
@@ -57,6 +59,7 @@ def synthetic_frames(
             q = np.tile(q0, (t, 1))
             tau = np.tile(g + offset, (t, 1)) + rng.normal(0.0, noise_nm, size=(t, n))
             p = np.full((t, 3), np.nan)
+            fb = np.full((t, 3), np.nan)
             if sp is not None:
                 jac = robot.point_jacobian(sp.link, sp.p_link, q0)
                 p_b = robot.point_base(sp.link, sp.p_link, q0)
@@ -64,11 +67,13 @@ def synthetic_frames(
                 for i in range(t):
                     f = _cone_force(rng, -n_b, force_n)
                     tau[i] -= jac.T @ f
+                    fb[i] = f
                 p[:] = p_b
             cols["q"].append(q)
             cols["tau"].append(tau)
             cols["contact"].append(np.full(t, sp is not None))
             cols["p"].append(p)
+            cols["f"].append(fb)
             cols["marker"].append(np.full(t, mid, dtype=np.int64))
             cols["conf"].append(np.full(t, c, dtype=np.int64))
             cols["ep"].append(np.full(t, episode, dtype=np.int64))
@@ -91,9 +96,12 @@ def synthetic_frames(
         episode=cat("ep"),
         instance=np.full(n_frames, instance, dtype=np.int64),
         kind=cat("kind").astype(str),
-        t=np.zeros(n_frames),
+        t=np.concatenate(
+            [np.arange(len(e), dtype=np.float64) / rate_hz for e in cols["ep"]]  # type: ignore[arg-type]
+        ),
         link=cat("link").astype(str),
         region=cat("region").astype(str),
+        f_base=cat("f"),
     )
 
 

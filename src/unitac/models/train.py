@@ -68,7 +68,12 @@ class TrainOptions:
     robot model, τ_ext = −J_p(q)ᵀ f at postures near the training ones (± augment_spread_rad)
     and random surface points, with forces in the friction cone (see `_augment`);
     surface_points: samples of the surface for projection; candidates: surface samples the
-    model-based localiser searches.
+    model-based localiser searches; press (``unitac`` with the tare-norm detector): features of
+    the press torque (the tared torque averaged since the detected onset, restarted on a slide;
+    `unitac.runtime.press`) and the detector on the tared torque smoothed over press_smooth_s
+    [s]; press_reset_k, press_max_frames: its restart threshold (noise units) and frame cap (0:
+    none); force (``unitac``): a force head trained on the frames' true force (f_base, where
+    the dataset has it; simulated datasets do) and on the augmentation's forces.
     """
 
     epochs: int = 30
@@ -94,6 +99,11 @@ class TrainOptions:
     augment: int = 20000
     augment_spread_rad: float = 0.15
     augment_force_n: tuple[float, float] = (3.0, 30.0)
+    press: bool = True
+    press_smooth_s: float = 0.1
+    press_reset_k: float = 4.0
+    press_max_frames: int = 0
+    force: bool = True
     extra: dict[str, Any] = field(default_factory=dict)
 
     def validate(self) -> None:
@@ -227,16 +237,38 @@ def train(
         else:  # unitac
             mask = frames.contact
             targets: dict[str, Any] = {"point": np.nan_to_num(frames.p_base)}
+            press = None
             if opts.detector == "tare_norm":
                 if tare is None:
                     raise ConfigError("detector 'tare_norm' needs tared features", field="detector")
-                z = _fit_detector(frames, tare, config, tensors)
+                if opts.press:
+                    from ..runtime.press import PressSpec
+
+                    press = PressSpec(
+                        smooth_s=opts.press_smooth_s,
+                        reset_k=opts.press_reset_k,
+                        max_frames=opts.press_max_frames,
+                    )
+                z = _fit_detector(frames, tare, config, tensors, press=press)
+                if press is not None:
+                    x = compute_features(
+                        specs,
+                        frames.q,
+                        _press_torque(frames, tare, config, tensors, press),
+                        tare=tare,
+                    )
+                    config["press"] = press.to_json()
                 if opts.point_frames == "detected":
                     mask = mask & (z > float(config["detector"]["threshold"]))
                 config["output"] = "point_detector"
             else:
                 targets["contact"] = frames.contact.astype(np.float64)
                 config["output"] = "point_contact"
+            f_true = np.asarray(frames.f_base)
+            force_mask = mask & np.all(np.isfinite(f_true), axis=1)
+            use_force = opts.force and "contact" not in targets and bool(np.any(force_mask))
+            if use_force:
+                targets["force"] = np.nan_to_num(f_true)
             if opts.augment > 0:
                 if robot is None:
                     raise ConfigError("augmentation needs the robot model", field="augment")
@@ -246,15 +278,29 @@ def train(
                         "why": "floating base: J^T f model does not hold",
                     }
                 else:
-                    x_aug, p_aug = _augment(robot, frames, specs, opts, points=surface)
+                    x_aug, p_aug, f_aug = _augment(
+                        robot, frames, specs, opts, points=surface, press=press is not None
+                    )
                     x = np.concatenate([x, x_aug])
-                    targets = {"point": np.concatenate([targets["point"], p_aug])}
+                    new_targets = {"point": np.concatenate([targets["point"], p_aug])}
+                    if use_force:
+                        new_targets["force"] = np.concatenate([targets["force"], f_aug])
+                        force_mask = np.concatenate([force_mask, np.ones(len(p_aug), dtype=bool)])
+                    targets = new_targets
                     mask = np.concatenate([mask, np.ones(len(p_aug), dtype=bool)])
                     config["augment"] = {
                         "frames": len(p_aug),
                         "spread_rad": opts.augment_spread_rad,
                     }
-            _fit_mlp(x, targets, opts, config, tensors, point_mask=mask)
+            _fit_mlp(
+                x,
+                targets,
+                opts,
+                config,
+                tensors,
+                point_mask=mask,
+                force_mask=force_mask if use_force else None,
+            )
         project = bool(opts.projection)
         if project:
             if robot is None:
@@ -283,13 +329,16 @@ def _augment(
     opts: TrainOptions,
     *,
     points: list[SurfacePoint] | None = None,
-) -> tuple[FloatArray, FloatArray]:
-    """Model-based training frames: features (A, d) and contact points (A, 3) [m].
+    press: bool = False,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Model-based training frames: features (A, d), contact points (A, 3) [m] and forces on the
+    robot (A, 3) [N], base frame.
 
     Postures: training postures plus uniform noise of ± augment_spread_rad; points: random
     surface points; forces: magnitude uniform in augment_force_n [N], direction uniform in a
     cone of half-angle atan(0.5) around the inward normal; τ_ext = −J_p(q)ᵀ f plus noise of
-    the size of the rest-torque noise. The robot model is the nominal one (what a user has).
+    the size of the rest-torque noise (press: divided by √c, c uniform in 1..30, as a mean over
+    c frames of a press). The robot model is the nominal one (what a user has).
     """
     from .features import gravity_batch
 
@@ -313,6 +362,8 @@ def _augment(
     )
     ext = np.empty((n, robot.n))
     p = np.empty((n, 3))
+    forces = np.empty((n, 3))
+    shrink = 1.0 / np.sqrt(rng.integers(1, 31, size=n)) if press else np.ones(n)
     for i in range(n):
         sp = pts[pick[i]]
         jac = robot.point_jacobian(sp.link, sp.p_link, q[i])
@@ -324,10 +375,11 @@ def _augment(
         r, th = 0.5 * np.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi)
         d = inward + r * (np.cos(th) * t1 + np.sin(th) * t2)
         f = rng.uniform(*opts.augment_force_n) * d / np.linalg.norm(d)
-        ext[i] = -jac.T @ f + rng.normal(0.0, noise)
+        ext[i] = -jac.T @ f + rng.normal(0.0, noise) * shrink[i]
+        forces[i] = f
     g = gravity_batch(robot, q)
     x = compute_features(specs, q, g + ext, tare=g, gravity=g)
-    return x, p
+    return x, p, forces
 
 
 DETECTOR_SLOPE = 6.0
@@ -344,11 +396,36 @@ def detector_score(tau: FloatArray, tare: FloatArray, sigma: FloatArray) -> Floa
     return out
 
 
+def _press_torque(
+    frames: LabeledFrames,
+    tare: FloatArray,
+    config: dict[str, Any],
+    tensors: dict[str, NDArray[Any]],
+    press: Any,
+) -> FloatArray:
+    """The press torque of every frame (N, n) [Nm], causal per recording, with the fitted
+    detector's onset (what the live sensor computes)."""
+    from ..runtime.press import press_batch
+
+    teff, _ = press_batch(
+        frames.tau,
+        tare,
+        frames.t,
+        sigma=tensors["detector.sigma"],
+        threshold=float(config["detector"]["threshold"]),
+        spec=press,
+        episode=frames.episode,
+    )
+    return teff
+
+
 def _fit_detector(
     frames: LabeledFrames,
     tare: FloatArray,
     config: dict[str, Any],
     tensors: dict[str, NDArray[Any]],
+    *,
+    press: Any = None,
 ) -> FloatArray:
     """Contact iff z > threshold, with σ the per-joint std of τ − τ_rest at rest and the
     threshold the one of best F1 on the training frames at or above a floor that puts the still
@@ -367,7 +444,20 @@ def _fit_detector(
             "the detector needs contact and no-contact training frames", field="contact"
         )
     sigma = np.maximum((frames.tau[rest] - tare[rest]).std(axis=0), 1e-3)
-    z = detector_score(frames.tau, tare, sigma)
+    if press is not None:  # the score of the smoothed tared torque, causal per recording
+        from ..runtime.press import press_batch
+
+        _, z = press_batch(
+            frames.tau,
+            tare,
+            frames.t,
+            sigma=sigma,
+            threshold=np.inf,
+            spec=press,
+            episode=frames.episode,
+        )
+    else:
+        z = detector_score(frames.tau, tare, sigma)
     slope = DETECTOR_SLOPE
     quiet = frames.kind == "no_contact"
     if not np.any(quiet):
@@ -397,6 +487,7 @@ def _fit_detector(
         "score": "z = sqrt(mean_j(((tau_j - tare_j) / sigma_j)^2)); "
         "p = 1 / (1 + (threshold / z)^slope)",
         "train_f1": best,
+        "smoothed": press is not None,
     }
     return z
 
@@ -543,6 +634,7 @@ def _fit_mlp(
     *,
     n_classes: int = 0,
     point_mask: NDArray[np.bool_] | None = None,
+    force_mask: NDArray[np.bool_] | None = None,
 ) -> None:
     import torch
     from torch.nn import functional
@@ -569,6 +661,13 @@ def _fit_mlp(
             net.point_scale.copy_(
                 torch.as_tensor(np.maximum(pts.std(axis=0), 1e-3), dtype=torch.float32)
             )
+        if "force" in targets:
+            fm = force_mask if force_mask is not None else np.ones(len(x), dtype=bool)
+            fts = np.asarray(targets["force"])[fm]
+            net.force_offset.copy_(torch.as_tensor(fts.mean(axis=0), dtype=torch.float32))
+            net.force_scale.copy_(
+                torch.as_tensor(np.maximum(fts.std(axis=0), 1e-3), dtype=torch.float32)
+            )
         net.to(device)
         xt = torch.as_tensor(x, dtype=torch.float32, device=device)
         yt: dict[str, torch.Tensor] = {}
@@ -576,6 +675,8 @@ def _fit_mlp(
             dtype = torch.int64 if k == "classes" else torch.float32
             yt[k] = torch.as_tensor(np.asarray(v), dtype=dtype, device=device)
         mask_t = torch.as_tensor(point_mask, device=device) if point_mask is not None else None
+        fmask_t = torch.as_tensor(force_mask, device=device) if force_mask is not None else None
+        f_scale = net.force_scale if "force" in targets else None
         opt = torch.optim.Adam(net.parameters(), lr=opts.lr, weight_decay=opts.weight_decay)
         gen = torch.Generator(device="cpu").manual_seed(opts.seed)
         p_scale = net.point_scale
@@ -591,6 +692,10 @@ def _fit_mlp(
                     loss = loss + (err.pow(2).sum(1) * m).sum() / (3.0 * m.sum().clamp(min=1.0))
                 else:
                     loss = loss + err.pow(2).mean()
+            if "force" in out and f_scale is not None:
+                ferr = (out["force"] - yt["force"][idx]) / f_scale
+                fm = fmask_t[idx].float() if fmask_t is not None else torch.ones_like(ferr[:, 0])
+                loss = loss + (ferr.pow(2).sum(1) * fm).sum() / (3.0 * fm.sum().clamp(min=1.0))
             if "contact" in out:
                 loss = loss + functional.binary_cross_entropy_with_logits(
                     out["contact"], yt["contact"][idx]
@@ -624,6 +729,8 @@ def _fit_mlp(
         hd: dict[str, Any] = {"weight": f"heads.{h}.weight", "bias": f"heads.{h}.bias"}
         if h == "point":
             hd.update(scale="point_scale", offset="point_offset")
+        elif h == "force":
+            hd.update(scale="force_scale", offset="force_offset")
         head_cfg[h] = hd
     config["network"] = {
         "in_dim": int(x.shape[1]),

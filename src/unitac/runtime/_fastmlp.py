@@ -31,6 +31,7 @@ from ..errors import UniTacError
 from ..types import FloatArray
 from .filters import EmaReset, EmaWindow, FilterConfig, NoFilter, OneEuro
 from .network import NetworkSpec
+from .press import PS_COUNT, PS_HDR, press_step_numpy, state_size
 
 _SRC = Path(__file__).with_name("_kernel.c")
 _CFLAGS = (
@@ -45,19 +46,22 @@ _CFLAGS = (
 
 # Layouts: keep in sync with _kernel.c
 (I_N, I_NIN, I_NLAYERS, I_FILTER, I_WINDOW, I_NCLOUD, I_NCLASS, I_OFF_POINT, I_OFF_CONTACT,
- I_OFF_CLASS, I_CACHE, I_GRAV, I_DET, I_DIMS) = range(14)  # fmt: skip
+ I_OFF_CLASS, I_CACHE, I_GRAV, I_DET, I_PRESS, I_OFF_FORCE, I_DIMS) = range(16)  # fmt: skip
 (D_ALPHA, D_BW, D_R0, D_R1, D_ON, D_OFF, D_MINCUT, D_BETA, D_DCUT, D_TOL) = range(10)  # fmt: skip
 D_PSCALE = 10
 D_POFF = 13
-D_DTHR, D_DSLOPE = 16, 17
-D_COUNT = 18
+D_DTHR, D_DSLOPE, D_PSMOOTH, D_PRESETK, D_PMAX = 16, 17, 18, 19, 20
+D_FSCALE = 21
+D_FOFF = 24
+D_COUNT = 27
 S_COUNT, S_POS, S_ZSUM, S_EDGE, S_TPREV, S_HAVE = range(6)
 S_SUM, S_XPREV, S_DXPREV, S_RING = 8, 12, 16, 20
-O_P, O_PROB, O_RAWP, O_RAWPROB, O_IDX, O_DIST, O_CLASS, O_COUNT = 0, 3, 4, 7, 8, 9, 10, 11
+O_P, O_PROB, O_RAWP, O_RAWPROB, O_IDX, O_DIST, O_CLASS = 0, 3, 4, 7, 8, 9, 10
+O_FORCE, O_Z, O_PRESSN, O_COUNT = 11, 14, 15, 16
 K_Q, K_TAU, K_TAU_MINUS_GRAVITY, K_TAU_MINUS_TARE, K_TARE_NORM, K_TARE_UNIT = range(6)
 (P_INTS, P_DBL, P_STATE, P_RAW, P_OUT, P_INKIND, P_INJ, P_INSCALE, P_INOFF, P_TARE, P_QCACHE,
- P_G0, P_GJAC, P_GRAV, P_CLOUD, P_MARKERS, P_H0, P_H1, P_CLOUDSOA, P_SIGMA,
- P_LAYERS) = range(21)  # fmt: skip
+ P_G0, P_GJAC, P_GRAV, P_CLOUD, P_MARKERS, P_H0, P_H1, P_CLOUDSOA, P_SIGMA, P_PRESS,
+ P_LAYERS) = range(22)  # fmt: skip
 
 UT_OK, UT_NONFINITE, UT_STALE_CACHE = 0, 1, 2
 FILTER_CODE = {"none": 0, "ema": 1, "ema-reset": 2, "one-euro": 3}
@@ -109,6 +113,8 @@ class KernelBuffers:
         self.ints[I_CACHE] = int(self.uses_cache)
         self.ints[I_GRAV] = int(spec.needs_gravity)
         self.ints[I_DET] = int(spec.detector is not None)
+        self.ints[I_PRESS] = int(spec.press is not None)
+        self.ints[I_OFF_FORCE] = offsets.get("force", -1)
         self.ints[I_DIMS:] = dims
 
         self.dbl: FloatArray = np.zeros(D_COUNT)
@@ -131,6 +137,14 @@ class KernelBuffers:
             self.sigma[:] = spec.detector.sigma
             self.dbl[D_DTHR] = spec.detector.threshold
             self.dbl[D_DSLOPE] = spec.detector.slope
+        if spec.press is not None:
+            self.dbl[D_PSMOOTH] = spec.press.smooth_s
+            self.dbl[D_PRESETK] = spec.press.reset_k
+            self.dbl[D_PMAX] = float(spec.press.max_frames)
+        self.dbl[D_FSCALE : D_FSCALE + 3] = spec.force_scale
+        self.dbl[D_FOFF : D_FOFF + 3] = spec.force_offset
+        #: press state (see `unitac.runtime.press`): [count, t_prev, have, sum, smooth, teff]
+        self.press: FloatArray = np.zeros(state_size(n))
 
         self.state: FloatArray = np.zeros(S_RING + 4 * window)
         self.raw: FloatArray = np.zeros(2 * n + 1)
@@ -163,7 +177,7 @@ class KernelBuffers:
         out: list[np.ndarray] = [
             self.ints, self.dbl, self.state, self.raw, self.out, self.inkind, self.inj,
             self.inscale, self.inoff, self.tare, self.qcache, self.g0, self.gjac, self.grav,
-            self.cloud, self.markers, self.h0, self.h1, self.cloud_soa, self.sigma,
+            self.cloud, self.markers, self.h0, self.h1, self.cloud_soa, self.sigma, self.press,
         ]  # fmt: skip
         for w, b in self.packed:
             out += [w, b]
@@ -176,7 +190,9 @@ class KernelBuffers:
         self.cloud_soa[:, :m] = points.T
 
     def reset_filter(self) -> None:
+        """Clear the output filter and the press state (a new stream)."""
         self.state[:] = 0.0
+        self.press[:] = 0.0
 
 
 def panel_width(dout_padded: int) -> int:
@@ -299,6 +315,8 @@ def load_library() -> ctypes.CDLL | None:
             lib.ut_bias_act.restype = ctypes.c_int
             lib.ut_tau_q.argtypes = [vp, vp, i64, i64, vp, vp, vp]
             lib.ut_tau_q.restype = ctypes.c_int
+            lib.ut_press_batch.argtypes = [vp, vp, vp, vp, i64, i64, vp, vp, vp, vp, vp]
+            lib.ut_press_batch.restype = ctypes.c_int
             _LIB = lib
         except (UniTacError, OSError, subprocess.SubprocessError) as e:
             _LIB_ERROR = str(e)
@@ -367,6 +385,13 @@ class NumpyKernel:
             return UT_STALE_CACHE
         if b.ints[I_GRAV]:
             b.grav[:] = b.g0 + b.gjac @ (q - b.qcache)
+        zdet = -1.0
+        if b.ints[I_PRESS] and b.spec.press is not None:
+            zdet = press_step_numpy(
+                b.press, tau, b.tare, b.sigma, t, float(b.dbl[D_DTHR]), b.spec.press
+            )
+            tau = b.press[PS_HDR + 2 * n :]
+            b.out[O_PRESSN] = b.press[PS_COUNT]
         vals = np.empty(b.inkind.shape[0])
         for code, src in (
             (K_Q, q),
@@ -411,9 +436,16 @@ class NumpyKernel:
             else:
                 v[3] = min(max((r - b.dbl[D_R0]) / (b.dbl[D_R1] - b.dbl[D_R0]), 0.0), 1.0)
         if b.ints[I_DET]:
-            zd = max(float(np.sqrt(np.mean(((tau - b.tare) / b.sigma) ** 2))), 1e-12)
+            zd = zdet if zdet >= 0.0 else float(np.sqrt(np.mean(((tau - b.tare) / b.sigma) ** 2)))
+            b.out[O_Z] = zd
+            zd = max(zd, 1e-12)
             v[3] = 1.0 / (1.0 + (b.dbl[D_DTHR] / zd) ** b.dbl[D_DSLOPE])
         b.out[O_RAWP : O_RAWP + 4] = v
+        of = int(b.ints[I_OFF_FORCE])
+        if of >= 0:
+            b.out[O_FORCE : O_FORCE + 3] = (
+                y[of : of + 3] * b.dbl[D_FSCALE : D_FSCALE + 3] + b.dbl[D_FOFF : D_FOFF + 3]
+            )
         b.out[O_CLASS] = float((0 if p_none >= 0.5 else best) if ok >= 0 else -1)
 
         st = b.state

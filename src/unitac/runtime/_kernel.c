@@ -28,6 +28,8 @@ enum {
     I_CACHE,        /* 1: posture cache in use (surface cloud, gravity, marker positions) */
     I_GRAV,         /* 1: some input needs g(q) */
     I_DET,          /* 1: contact probability from the tare-norm detector (overrides the heads') */
+    I_PRESS,        /* 1: inputs from the press torque (see press_step), detector on its smoothed z */
+    I_OFF_FORCE,    /* offset of the force head in the last layer (-1: none) */
     I_DIMS          /* dims[0..L] follow: inputs, then each layer's padded outputs */
 };
 
@@ -43,7 +45,12 @@ enum {
     D_POFF = D_PSCALE + 3,
     D_DTHR = D_POFF + 3, /* detector: p = 1 / (1 + (threshold / z)^slope) */
     D_DSLOPE,
-    D_COUNT
+    D_PSMOOTH,      /* press: smoothing time constant of the tared torque [s] (0: none) */
+    D_PRESETK,      /* press: restart when the frame departs from the mean by this (noise units) */
+    D_PMAX,         /* press: most frames in the mean (0: no limit) */
+    D_FSCALE,       /* 3: force de-normalisation f = y * scale + offset [N] */
+    D_FOFF = D_FSCALE + 3,
+    D_COUNT = D_FOFF + 3
 };
 
 /* state[] layout (float64): filter state */
@@ -64,7 +71,10 @@ enum {
     O_IDX = 8,      /* nearest surface point index (-1: none) */
     O_DIST = 9,     /* its distance [m] */
     O_CLASS = 10,   /* arg-max class (classification head), -1 otherwise */
-    O_COUNT = 11
+    O_FORCE = 11,   /* force head: force on the robot at the contact, base frame, 3 [N] */
+    O_Z = 14,       /* detector score z of this frame (smoothed when I_PRESS) */
+    O_PRESSN = 15,  /* frames in the press mean (0: not in a press) */
+    O_COUNT = 16
 };
 
 /* input kinds (P_INKIND) */
@@ -88,6 +98,7 @@ enum {
     P_CLOUDSOA,     /* double (3, mpad): the cloud as x[], y[], z[], padded to a multiple of 8
                        with 1e300 (never nearest) */
     P_SIGMA,        /* double (n): detector noise per joint [Nm] */
+    P_PRESS,        /* double (3 + 3n): press state, see press_step */
     P_LAYERS        /* then W0, b0, W1, b1, ...: W packed (see dense), b padded, float32 */
 };
 
@@ -215,6 +226,77 @@ int ut_project(void **ptrs) {
 
 /* One frame. Returns UT_OK, UT_NONFINITE (nothing written) or UT_STALE_CACHE (q left the
  * posture cache: refresh it at this q and call again; nothing written). */
+/* The press torque of one frame.
+ *
+ * ps = [count, t_prev, have, sum (n), smooth (n), teff (n)]. smooth: the tared torque e = tau -
+ * tare low-passed with time constant ts [s] (exact exponential over the frame's dt); z = RMS over
+ * joints of smooth / sigma. While z > thr (a press), teff = tare + the mean of e over the press
+ * so far; the mean restarts at this frame when e's part orthogonal to the mean (in noise units,
+ * RMS over joints) exceeds k (a slide moved the contact), and holds at most maxf frames (older
+ * frames fade as (maxf - 1) / maxf per frame). Outside a press teff = tare + smooth. Returns z. */
+static double press_step(int n, const double *restrict tau, const double *restrict tare,
+                         const double *restrict sig, double t, double thr, double ts, double k,
+                         double maxf, double *restrict ps) {
+    double *sum = ps + 3, *sm = ps + 3 + n, *te = ps + 3 + 2 * n;
+    double a = 0.0;
+    if (ps[2] != 0.0 && t > ps[1] && ts > 0.0) a = exp(-(t - ps[1]) / ts);
+    if (ps[2] == 0.0) a = 0.0;
+    double zs = 0.0;
+    for (int j = 0; j < n; ++j) {
+        const double e = tau[j] - tare[j];
+        sm[j] = a * sm[j] + (1.0 - a) * e;
+        const double u = sm[j] / sig[j];
+        zs += u * u;
+    }
+    ps[1] = t;
+    ps[2] = 1.0;
+    const double z = sqrt(zs / n);
+    if (!(z > thr)) {
+        ps[0] = 0.0;
+        for (int j = 0; j < n; ++j) te[j] = tare[j] + sm[j];
+        return z;
+    }
+    double cnt = ps[0];
+    if (cnt > 0.0 && k > 0.0) {
+        double uu = 0.0, um = 0.0, mm = 0.0;
+        for (int j = 0; j < n; ++j) {
+            const double u = (tau[j] - tare[j]) / sig[j], m = sum[j] / (cnt * sig[j]);
+            uu += u * u; um += u * m; mm += m * m;
+        }
+        const double r2 = mm > 0.0 ? uu - um * um / mm : uu;
+        if (r2 > k * k * n) cnt = 0.0;
+    }
+    if (cnt == 0.0) for (int j = 0; j < n; ++j) sum[j] = 0.0;
+    if (maxf > 0.0 && cnt >= maxf) {
+        const double f = (maxf - 1.0) / maxf;
+        for (int j = 0; j < n; ++j) sum[j] *= f;
+        cnt = maxf - 1.0;
+    }
+    cnt += 1.0;
+    for (int j = 0; j < n; ++j) {
+        sum[j] += tau[j] - tare[j];
+        te[j] = tare[j] + sum[j] / cnt;
+    }
+    ps[0] = cnt;
+    return z;
+}
+
+/* The press torque of many frames (BatchEstimator, training): rows of tau, tare (rows, n) [Nm]
+ * and t (rows,) [s]; start[i] != 0 begins a new stream at row i (a recording). prm = [thr, ts, k,
+ * maxf]; ps scratch (3 + 3n). Writes teff (rows, n) and z (rows,). */
+int ut_press_batch(const double *restrict tau, const double *restrict tare,
+                   const double *restrict t, const uint8_t *restrict start, int64_t rows,
+                   int64_t n, const double *restrict sig, const double *restrict prm,
+                   double *restrict ps, double *restrict teff, double *restrict zout) {
+    for (int64_t i = 0; i < rows; ++i) {
+        if (i == 0 || start[i]) { ps[0] = 0.0; ps[2] = 0.0; }
+        zout[i] = press_step((int)n, tau + i * n, tare + i * n, sig, t[i], prm[0], prm[1], prm[2],
+                             prm[3], ps);
+        memcpy(teff + i * n, ps + 3 + 2 * n, (size_t)n * sizeof(double));
+    }
+    return 0;
+}
+
 int ut_step(void **ptrs) {
     const int64_t *ints = (const int64_t *)ptrs[P_INTS];
     const double *dbl = (const double *)ptrs[P_DBL];
@@ -255,6 +337,16 @@ int ut_step(void **ptrs) {
     const double *off = (const double *)ptrs[P_INOFF];
     const double *tare = (const double *)ptrs[P_TARE];
     float *h0 = (float *)ptrs[P_H0], *h1 = (float *)ptrs[P_H1];
+    const double *sig = (const double *)ptrs[P_SIGMA];
+    double zdet = -1.0;
+    if (ints[I_PRESS]) {
+        /* inputs from the press torque; the detector from the smoothed z */
+        double *ps = (double *)ptrs[P_PRESS];
+        zdet = press_step(n, tau, tare, sig, raw[2 * n], dbl[D_DTHR], dbl[D_PSMOOTH],
+                          dbl[D_PRESETK], dbl[D_PMAX], ps);
+        tau = ps + 3 + 2 * n;
+        out[O_PRESSN] = ps[0];
+    }
     double tnorm = -1.0; /* |tau - tare| [Nm], computed when an input needs it */
     for (int i = 0; i < nin; ++i) {
         const int64_t j = jix[i];
@@ -323,17 +415,24 @@ int ut_step(void **ptrs) {
     }
     if (ints[I_DET]) {
         /* z = sqrt(mean_j(((tau_j - tare_j) / sigma_j)^2)): the tared torque in noise units */
-        const double *sig = (const double *)ptrs[P_SIGMA];
-        double zs = 0.0;
-        for (int j = 0; j < n; ++j) {
-            const double e = (tau[j] - tare[j]) / sig[j];
-            zs += e * e;
+        double z = zdet;
+        if (z < 0.0) {
+            double zs = 0.0;
+            for (int j = 0; j < n; ++j) {
+                const double e = (tau[j] - tare[j]) / sig[j];
+                zs += e * e;
+            }
+            z = sqrt(zs / n);
         }
-        double z = sqrt(zs / n);
+        out[O_Z] = z;
         z = z > 1e-12 ? z : 1e-12;
         v[3] = 1.0 / (1.0 + pow(dbl[D_DTHR] / z, dbl[D_DSLOPE]));
     }
     for (int c = 0; c < 4; ++c) out[O_RAWP + c] = v[c];
+    const int64_t of = ints[I_OFF_FORCE];
+    if (of >= 0)
+        for (int c = 0; c < 3; ++c)
+            out[O_FORCE + c] = (double)x[of + c] * dbl[D_FSCALE + c] + dbl[D_FOFF + c];
     out[O_CLASS] = ok >= 0 ? (double)(p_none >= 0.5 ? 0 : best) : -1.0;
 
     /* filter over (point, probability) */

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..errors import BundleError, ConfigError
 from ..types import ContactEstimate, FloatArray, JointFrame, TouchEvent
@@ -27,9 +28,12 @@ from ._fastmlp import (
     I_CACHE,
     O_CLASS,
     O_DIST,
+    O_FORCE,
     O_IDX,
     O_P,
+    O_PRESSN,
     O_RAWP,
+    O_Z,
     UT_NONFINITE,
     UT_STALE_CACHE,
     KernelBuffers,
@@ -38,6 +42,7 @@ from ._fastmlp import (
 from .events import EventConfig, TouchEventDetector
 from .filters import EmaWindow, FilterConfig
 from .network import Detector, Head, NetworkSpec
+from .press import PressSpec, press_batch
 from .projection import PostureCache, SurfaceTable, marker_table
 
 if TYPE_CHECKING:
@@ -45,13 +50,16 @@ if TYPE_CHECKING:
     from ..robots.model import RobotModel
 
 _CE: Any = ContactEstimate  # its slot descriptors (typed as the fields on the class)
-#: the slot-setting fast path knows these fields; if ContactEstimate changes, use its __init__
-_FAST_ESTIMATE = tuple(f.name for f in fields(ContactEstimate)) == (
+#: the slot-setting fast path knows these fields (any further ones get their defaults); if
+#: ContactEstimate changes them, it uses its __init__
+_CE_FIELDS = fields(ContactEstimate)
+_FAST_ESTIMATE = tuple(f.name for f in _CE_FIELDS[:6]) == (
     "t",
     "p_contact",
     "in_contact",
     "link",
     "region",
+    "force",
 ) and hasattr(ContactEstimate, "__slots__")
 _new_estimate = ContactEstimate.__new__
 _set_t = _CE.t.__set__
@@ -59,6 +67,9 @@ _set_p = _CE.p_contact.__set__
 _set_prob = _CE.in_contact.__set__
 _set_link = _CE.link.__set__
 _set_region = _CE.region.__set__
+_set_force = _CE.force.__set__
+#: fields after `force` (added by others), set to their defaults: (setter, default)
+_CE_EXTRA = tuple((getattr(_CE, f.name).__set__, f.default) for f in _CE_FIELDS[6:])
 
 #: fewest frames in a tare window for its steadiness check (each half's mean from >= 5)
 _TARE_MIN_FRAMES = 10
@@ -221,6 +232,8 @@ class TouchSensor:
         self._ev_on = self._detector.config.on
         self._ev_off = self._detector.config.off
         self._p_view = self._buf.out[O_P : O_P + 3]  # the filtered point, copied per estimate
+        self._f_view = self._buf.out[O_FORCE : O_FORCE + 3]  # the force head's output [N]
+        self._has_force = "force" in spec.head_kinds
         self._mv = self._buf.out.data  # memoryview: item reads give Python floats, fast
         self.event: TouchEvent | None = None
         self._t_last = -np.inf
@@ -339,6 +352,16 @@ class TouchSensor:
     def last_class(self) -> int:
         """Arg-max class of the last frame (classification heads; 0 = no contact; -1: none)."""
         return int(self._out[O_CLASS])
+
+    @property
+    def press_frames(self) -> int:
+        """Frames in the current press mean (0: not in a press, or no press estimation)."""
+        return int(self._out[O_PRESSN])
+
+    @property
+    def last_score(self) -> float:
+        """The detector score z of the last frame (noise units; smoothed with press estimation)."""
+        return float(self._out[O_Z])
 
     @property
     def last_surface_distance(self) -> float:
@@ -466,8 +489,13 @@ class TouchSensor:
             _set_prob(est, prob)
             _set_link(est, link)
             _set_region(est, region)
-        else:  # pragma: no cover  (ContactEstimate gained fields)
-            est = ContactEstimate(t, p, prob, link, region)
+            _set_force(est, self._f_view.copy() if self._has_force else None)
+            for setter, default in _CE_EXTRA:
+                setter(est, default)
+        else:  # pragma: no cover  (ContactEstimate changed its fields)
+            est = ContactEstimate(
+                t, p, prob, link, region, self._f_view.copy() if self._has_force else None
+            )
         # most frames change nothing in the event state machine: skip the call then
         det = self._detector
         if det.touching:
@@ -570,6 +598,8 @@ class BatchEstimator:
         self.spec = spec
         self.robot = robot
         self.chunk = int(chunk)
+        #: the force head's output of the last `run`, (N, 3) [N] (None without a force head)
+        self.force: FloatArray | None = None
         w_last, b_last, self._offsets = spec.last_layer()
         layers = [*spec.trunk, (w_last, b_last)]
         self._wt = [np.ascontiguousarray(w.T, dtype=np.float32) for w, _ in layers]
@@ -599,14 +629,42 @@ class BatchEstimator:
         return int(sum(2 * w.shape[0] * w.shape[1] for w in self._wt))
 
     def run(
-        self, q: FloatArray, tau: FloatArray, *, tare: FloatArray | None = None
+        self,
+        q: FloatArray,
+        tau: FloatArray,
+        *,
+        tare: FloatArray | None = None,
+        t: FloatArray | None = None,
+        episode: NDArray[Any] | None = None,
     ) -> tuple[FloatArray, FloatArray]:
+        """Points (N, 3) [m] and contact probabilities (N,); the force head's output, (N, 3)
+        [N], is in `force` afterwards (None without one). t: (N,) [s] and episode: (N,)
+        recording ids, for networks on the press torque (frames in time order; see
+        `unitac.runtime.press`)."""
         spec = self.spec
         q = np.asarray(q, dtype=np.float64)
         tau = np.asarray(tau, dtype=np.float64)
         n_frames = q.shape[0]
         p_out = np.empty((n_frames, 3))
         prob = np.empty(n_frames)
+        of = self._offsets.get("force", -1)
+        f_out = np.empty((n_frames, 3)) if of >= 0 else None
+        z_press: FloatArray | None = None
+        if spec.press is not None and spec.detector is not None:
+            if t is None or tare is None:
+                raise ConfigError(
+                    "a network on the press torque needs t= [s] and tare= [Nm]", field="t"
+                )
+            tau, z_press = press_batch(
+                tau,
+                tare,
+                t,
+                sigma=spec.detector.sigma,
+                threshold=spec.detector.threshold,
+                spec=spec.press,
+                episode=episode,
+                backend="numpy" if self._lib is None else "auto",
+            )
         op = self._offsets.get("point", -1)
         oc = self._offsets.get("contact", -1)
         ok = self._offsets.get("classes", -1)
@@ -653,6 +711,8 @@ class BatchEstimator:
                         np.maximum(y, 0.0, out=y)
                 h = y
             p_out[s:e] = h[:, op : op + 3] * spec.point_scale + spec.point_offset
+            if f_out is not None:
+                f_out[s:e] = h[:, of : of + 3] * spec.force_scale + spec.force_offset
             if oc >= 0:
                 prob[s:e] = 0.5 * (1.0 + np.tanh(0.5 * h[:, oc].astype(np.float64)))
             elif ok >= 0 and nc > 1:
@@ -665,8 +725,13 @@ class BatchEstimator:
             if spec.detector is not None:
                 if tare is None:
                     raise ConfigError("the tare-norm detector needs tare= [Nm]", field="tare")
-                t_tare = tare if np.ndim(tare) == 1 else np.asarray(tare)[s:e]
-                prob[s:e] = spec.detector.probability(tau[s:e], t_tare)
+                if z_press is not None:
+                    zc = np.maximum(z_press[s:e], 1e-12)
+                    prob[s:e] = 1.0 / (1.0 + (spec.detector.threshold / zc) ** spec.detector.slope)
+                else:
+                    t_tare = tare if np.ndim(tare) == 1 else np.asarray(tare)[s:e]
+                    prob[s:e] = spec.detector.probability(tau[s:e], t_tare)
+        self.force = f_out
         return p_out, prob
 
 
@@ -720,6 +785,7 @@ def spec_from_bundle(b: Bundle) -> NetworkSpec:
         )
     heads: list[Head] = []
     pscale, poff = np.ones(3), np.zeros(3)
+    fscale, foff = np.ones(3), np.zeros(3)
     for name, hd in net.get("heads", {}).items():
         w = np.asarray(b.tensor(hd["weight"]), dtype=np.float32)
         bias = np.asarray(b.tensor(hd["bias"]), dtype=np.float32)
@@ -727,6 +793,9 @@ def spec_from_bundle(b: Bundle) -> NetworkSpec:
         if name == "point" and "scale" in hd:
             pscale = np.asarray(b.tensor(hd["scale"]), dtype=np.float64).ravel()
             poff = np.asarray(b.tensor(hd["offset"]), dtype=np.float64).ravel()
+        if name == "force" and "scale" in hd:
+            fscale = np.asarray(b.tensor(hd["scale"]), dtype=np.float64).ravel()
+            foff = np.asarray(b.tensor(hd["offset"]), dtype=np.float64).ravel()
     output = b.config.get("output")
     valid_outputs = ("point_zero", "point_contact", "point_detector", "classes")
     if output not in valid_outputs:
@@ -744,7 +813,7 @@ def spec_from_bundle(b: Bundle) -> NetworkSpec:
     for k in use:
         if k not in kinds:
             raise BundleError(f"bundle output {output!r} needs head {k!r}; the network has {kinds}")
-    heads = [h for h in heads if h.kind in use]
+    heads = [h for h in heads if h.kind in use or h.kind == "force"]
     radius = (0.05, 0.05)
     if output == "point_zero":
         r = float(b.config.get("contact_radius", 0.05))
@@ -759,6 +828,7 @@ def spec_from_bundle(b: Bundle) -> NetworkSpec:
             float(det["threshold"]),
             float(det["slope"]),
         )
+    press = PressSpec.from_json(b.config["press"]) if b.config.get("press") else None
     return NetworkSpec(
         n_joints=len(b.joint_names),
         features=tuple(s["kind"] for s in b.features),
@@ -770,6 +840,9 @@ def spec_from_bundle(b: Bundle) -> NetworkSpec:
         point_offset=poff,
         no_contact_radius=radius,
         detector=detector,
+        press=press,
+        force_scale=fscale,
+        force_offset=foff,
     )
 
 

@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 
 from ..errors import BundleError
 from ..types import FloatArray
+from .press import PressSpec
 
 F32 = NDArray[np.float32]
 
@@ -29,12 +30,15 @@ FEATURE_KINDS: tuple[str, ...] = (
 )
 #: input codes of the kernel, one per feature kind (same order as FEATURE_KINDS)
 _KIND_CODE = {k: i for i, k in enumerate(FEATURE_KINDS)}
-HEAD_KINDS: tuple[str, ...] = ("point", "contact", "classes")
+HEAD_KINDS: tuple[str, ...] = ("point", "contact", "classes", "force")
 
 
 @dataclass(frozen=True)
 class Head:
-    """One output head: kind (point, contact or classes), weight (out, in) and bias (out,)."""
+    """One output head: kind (point, contact, classes or force), weight (out, in), bias (out,).
+
+    ``force``: the force on the robot at the contact, base frame [N], de-normalised by the spec's
+    force_scale / force_offset."""
 
     kind: str
     weight: F32
@@ -71,7 +75,10 @@ class NetworkSpec:
     de-normalisation of the point head, p_base = y * scale + offset [m];
     no_contact_radius: (r0, r1) [m] for networks with a point head only (the paper's, which
     outputs the origin for "no contact"): contact probability clip((|p| - r0) / (r1 - r0), 0, 1),
-    or 1 if |p| > r0 else 0 when r1 == r0 (the bundle's ``contact_radius`` rule).
+    or 1 if |p| > r0 else 0 when r1 == r0 (the bundle's ``contact_radius`` rule);
+    press: the inputs come from the press torque (`unitac.runtime.press`) and the detector from
+    its smoothed score (needs the detector); force_scale, force_offset: (3,) de-normalisation of
+    the force head, f_base = y * scale + offset [N].
     """
 
     n_joints: int
@@ -84,8 +91,13 @@ class NetworkSpec:
     point_offset: FloatArray = field(default_factory=lambda: np.zeros(3))
     no_contact_radius: tuple[float, float] = (0.05, 0.10)
     detector: Detector | None = None
+    press: PressSpec | None = None
+    force_scale: FloatArray = field(default_factory=lambda: np.ones(3))
+    force_offset: FloatArray = field(default_factory=lambda: np.zeros(3))
 
     def __post_init__(self) -> None:
+        if self.press is not None and self.detector is None:
+            raise BundleError("press estimation needs the tare-norm detector (its onset)")
         for k in self.features:
             if k not in _KIND_CODE:
                 raise BundleError(f"unknown feature kind {k!r}; valid kinds: {list(FEATURE_KINDS)}")
@@ -112,7 +124,7 @@ class NetworkSpec:
                     f"trunk layer {i}: weight {w.shape}, bias {b.shape} do not follow width {width}"
                 )
             width = w.shape[0]
-        sizes = {"point": 3, "contact": 1}
+        sizes = {"point": 3, "contact": 1, "force": 3}
         for h in self.heads:
             if (
                 h.weight.ndim != 2
@@ -262,6 +274,8 @@ class NetworkSpec:
                 out["point"] = y * self.point_scale + self.point_offset
             elif hd.kind == "contact":
                 out["contact"] = y[:, 0]
+            elif hd.kind == "force":
+                out["force"] = y * self.force_scale + self.force_offset
             else:
                 out["classes"] = y
         return out

@@ -1,0 +1,210 @@
+"""Whole-press estimation: the tared torque of the press so far, per frame and causal.
+
+A touch lasts 0.4-3 s; one frame's torque carries the full sensor noise. `press_batch` (and the
+live kernel, ``press_step`` in `_kernel.c`, the same maths) turns each frame's torque into the
+*press torque* the network sees:
+
+- the tared torque e = τ − τ_rest, low-passed with time constant ``smooth_s`` [s] (exact
+  exponential over each frame's dt), gives the detector score z = RMS_j(ē_j / σ_j);
+- while z > threshold (a press), the press torque is τ_rest + the mean of e since the detected
+  onset (noise falls as 1/√frames); the mean restarts at the current frame when e departs from
+  it, orthogonally to its direction, by more than ``reset_k`` noise units (RMS over joints): a
+  slide moved the contact (a change of magnitude along the same direction does not restart it);
+  ``max_frames`` caps the frames in the mean (older ones fade), 0 for no cap;
+- outside a press it is τ_rest + ē.
+
+Everything is computed from the stream alone (no labels), so recorded data and a live stream
+give the same numbers (`tests/runtime/test_press.py` compares live and batch).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import ConfigError
+from ..types import FloatArray
+
+#: press state layout: [count, t_prev, have, sum (n), smooth (n), teff (n)]
+PS_COUNT, PS_TPREV, PS_HAVE, PS_HDR = 0, 1, 2, 3
+
+
+@dataclass(frozen=True)
+class PressSpec:
+    """How the press torque is formed (see the module docstring).
+
+    smooth_s: time constant of the smoothing of the tared torque [s] (0: none); reset_k: restart
+    threshold in noise units (0: never restart); max_frames: most frames in the mean (0: all).
+    """
+
+    smooth_s: float = 0.1
+    reset_k: float = 4.0
+    max_frames: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("smooth_s", "reset_k"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ConfigError(f"must be a finite number >= 0, got {v!r}", field=f"press.{name}")
+        if not isinstance(self.max_frames, int) or self.max_frames < 0:
+            raise ConfigError(
+                f"must be an integer >= 0, got {self.max_frames!r}", field="press.max_frames"
+            )
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "kind": "onset_mean",
+            "smooth_s": float(self.smooth_s),
+            "reset_k": float(self.reset_k),
+            "max_frames": int(self.max_frames),
+        }
+
+    @staticmethod
+    def from_json(d: Any) -> PressSpec:
+        if not isinstance(d, dict) or d.get("kind", "onset_mean") != "onset_mean":
+            raise ConfigError(f"must be an object with kind 'onset_mean', got {d!r}", field="press")
+        return PressSpec(
+            smooth_s=float(d.get("smooth_s", 0.1)),
+            reset_k=float(d.get("reset_k", 4.0)),
+            max_frames=int(d.get("max_frames", 0)),
+        )
+
+
+def state_size(n: int) -> int:
+    """Length of the press state of n joints."""
+    return PS_HDR + 3 * n
+
+
+def press_step_numpy(
+    ps: FloatArray,
+    tau: FloatArray,
+    tare: FloatArray,
+    sigma: FloatArray,
+    t: float,
+    threshold: float,
+    spec: PressSpec,
+) -> float:
+    """One frame of ``press_step`` (`_kernel.c`) in numpy: updates `ps` (the press torque in
+    ``ps[3 + 2n:]``) and returns the detector score z of the smoothed tared torque."""
+    n = tau.shape[0]
+    s_sum = ps[PS_HDR : PS_HDR + n]
+    s_sm = ps[PS_HDR + n : PS_HDR + 2 * n]
+    s_te = ps[PS_HDR + 2 * n : PS_HDR + 3 * n]
+    a = 0.0
+    if ps[PS_HAVE] != 0.0 and t > ps[PS_TPREV] and spec.smooth_s > 0.0:
+        a = math.exp(-(t - ps[PS_TPREV]) / spec.smooth_s)
+    e = tau - tare
+    s_sm[:] = a * s_sm + (1.0 - a) * e
+    ps[PS_TPREV] = t
+    ps[PS_HAVE] = 1.0
+    z = math.sqrt(float(np.sum((s_sm / sigma) ** 2)) / n)
+    if not z > threshold:
+        ps[PS_COUNT] = 0.0
+        s_te[:] = tare + s_sm
+        return z
+    cnt = float(ps[PS_COUNT])
+    if cnt > 0.0 and spec.reset_k > 0.0:
+        u = e / sigma
+        m = s_sum / (cnt * sigma)
+        uu, um, mm = float(u @ u), float(u @ m), float(m @ m)
+        r2 = uu - um * um / mm if mm > 0.0 else uu
+        if r2 > spec.reset_k**2 * n:
+            cnt = 0.0
+    if cnt == 0.0:
+        s_sum[:] = 0.0
+    mf = float(spec.max_frames)
+    if mf > 0.0 and cnt >= mf:
+        s_sum *= (mf - 1.0) / mf
+        cnt = mf - 1.0
+    cnt += 1.0
+    s_sum += e
+    s_te[:] = tare + s_sum / cnt
+    ps[PS_COUNT] = cnt
+    return z
+
+
+def stream_starts(episode: NDArray[Any] | None, t: FloatArray) -> NDArray[np.uint8]:
+    """Where a new stream begins, (N,) uint8: the first row, each change of `episode` and each
+    time that does not increase (a recording restarts its clock)."""
+    n = t.shape[0]
+    out = np.zeros(n, dtype=np.uint8)
+    if n == 0:
+        return out
+    out[0] = 1
+    new = t[1:] <= t[:-1]
+    if episode is not None:
+        ep = np.asarray(episode)
+        new = new | (ep[1:] != ep[:-1])
+    out[1:] = new
+    return out
+
+
+def press_batch(
+    tau: FloatArray,
+    tare: FloatArray,
+    t: FloatArray,
+    *,
+    sigma: FloatArray,
+    threshold: float,
+    spec: PressSpec,
+    episode: NDArray[Any] | None = None,
+    backend: str = "auto",
+) -> tuple[FloatArray, FloatArray]:
+    """Press torques (N, n) [Nm] and detector scores z (N,) of N frames in time order.
+
+    tau: (N, n) [Nm]; tare: (n,) or (N, n) [Nm]; t: (N,) [s]; sigma: (n,) torque noise [Nm];
+    threshold: detector z of a press; episode: (N,) recording id (a change restarts the state;
+    so does a time that does not increase); backend: ``auto`` (compiled helper when it builds),
+    ``c`` or ``numpy``.
+    """
+    tau = np.ascontiguousarray(np.atleast_2d(np.asarray(tau, dtype=np.float64)))
+    n_rows, n = tau.shape
+    tare_a = np.ascontiguousarray(
+        np.broadcast_to(np.asarray(tare, dtype=np.float64), tau.shape), dtype=np.float64
+    )
+    t = np.ascontiguousarray(np.asarray(t, dtype=np.float64).reshape(-1))
+    if t.shape != (n_rows,):
+        raise ConfigError(f"t has shape {t.shape}, expected ({n_rows},)", field="t")
+    sig = np.ascontiguousarray(np.asarray(sigma, dtype=np.float64).reshape(-1))
+    if sig.shape != (n,):
+        raise ConfigError(f"sigma has shape {sig.shape}, expected ({n},)", field="sigma")
+    starts = stream_starts(episode, t)
+    teff = np.empty_like(tau)
+    z = np.empty(n_rows)
+    ps = np.zeros(state_size(n))
+    lib = None
+    if backend != "numpy":
+        from ._fastmlp import load_library
+
+        lib = load_library()
+        if lib is None and backend == "c":
+            raise ConfigError(
+                "backend 'c' was asked for but the kernel cannot be built", field="backend"
+            )
+    if lib is not None and n_rows:
+        prm = np.array([threshold, spec.smooth_s, spec.reset_k, float(spec.max_frames)])
+        lib.ut_press_batch(
+            tau.ctypes.data,
+            tare_a.ctypes.data,
+            t.ctypes.data,
+            starts.ctypes.data,
+            n_rows,
+            n,
+            sig.ctypes.data,
+            prm.ctypes.data,
+            ps.ctypes.data,
+            teff.ctypes.data,
+            z.ctypes.data,
+        )
+        return teff, z
+    for i in range(n_rows):
+        if starts[i]:
+            ps[PS_COUNT] = 0.0
+            ps[PS_HAVE] = 0.0
+        z[i] = press_step_numpy(ps, tau[i], tare_a[i], sig, float(t[i]), threshold, spec)
+        teff[i] = ps[PS_HDR + 2 * n :]
+    return teff, z

@@ -1,0 +1,174 @@
+"""Whole-press estimation: the press torque (C and numpy agree, noise falls as 1/sqrt(frames),
+a slide restarts the mean), the live sensor equals the batch path, and a trained bundle's
+location error falls with the press length under noise."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from unitac.errors import ConfigError
+from unitac.runtime._fastmlp import load_library
+from unitac.runtime.press import PressSpec, press_batch, stream_starts
+
+train_mod = pytest.importorskip("unitac.models.train")
+synth = pytest.importorskip("unitac.models.synthetic")
+
+from unitac.robots import MarkerSet, load_robot  # noqa: E402
+from unitac.runtime.estimator import TouchSensor  # noqa: E402
+from unitac.runtime.filters import NoFilter  # noqa: E402
+from unitac.types import JointFrame  # noqa: E402
+
+N = 6
+SIGMA = np.full(N, 0.3)
+
+
+def _press_stream(rng: np.random.Generator, *, frames: int = 60) -> tuple[Any, Any, Any]:
+    """Rest, a press along d1 ramping in, then (a slide) along d2; tau (T, n), t (T,), true e."""
+    d1 = rng.normal(size=N)
+    d2 = rng.normal(size=N)
+    e = np.zeros((frames, N))
+    e[10:35] = 4.0 * d1 / np.linalg.norm(d1) * np.minimum(1.0, np.arange(25)[:, None] / 5 + 0.2)
+    e[35:50] = 4.0 * d2 / np.linalg.norm(d2)
+    tare = rng.normal(size=N)
+    tau = tare + e + rng.normal(0.0, 0.3, size=e.shape)
+    return tau, tare, e
+
+
+def test_press_batch_c_equals_numpy_and_restarts_on_a_slide() -> None:
+    if load_library() is None:
+        pytest.skip("no C compiler: the numpy path is the only one")
+    rng = np.random.default_rng(3)
+    tau, tare, e = _press_stream(rng)
+    t = np.arange(len(tau)) / 30.0
+    spec = PressSpec(smooth_s=0.1, reset_k=4.0)
+    a, za = press_batch(tau, tare, t, sigma=SIGMA, threshold=2.0, spec=spec, backend="c")
+    b, zb = press_batch(tau, tare, t, sigma=SIGMA, threshold=2.0, spec=spec, backend="numpy")
+    np.testing.assert_allclose(a, b, atol=1e-12)
+    np.testing.assert_allclose(za, zb, atol=1e-12)
+    # the held press: the press torque is nearer the truth than the frame's torque
+    held = slice(20, 35)
+    assert np.linalg.norm(a[held] - tare - e[held]) < 0.5 * np.linalg.norm(
+        tau[held] - tare - e[held]
+    )
+    # after the slide (frame 35) the press torque follows the new direction within a few frames
+    d2 = e[40] / np.linalg.norm(e[40])
+    after = (a[40:50] - tare) @ d2 / np.linalg.norm(a[40:50] - tare, axis=1)
+    assert np.all(after > 0.9)
+    # without the restart, the old direction lingers in the mean
+    c, _ = press_batch(tau, tare, t, sigma=SIGMA, threshold=2.0, spec=PressSpec(reset_k=0.0))
+    stuck = (c[40:50] - tare) @ d2 / np.linalg.norm(c[40:50] - tare, axis=1)
+    assert np.mean(stuck) < np.mean(after) - 0.1
+
+
+def test_press_noise_falls_with_press_length() -> None:
+    rng = np.random.default_rng(5)
+    n_frames, trials = 40, 200
+    errs = np.zeros((trials, n_frames))
+    spec = PressSpec(smooth_s=0.0, reset_k=4.0)
+    t = np.arange(n_frames) / 30.0
+    for k in range(trials):
+        d = rng.normal(size=N)
+        e = np.tile(3.0 * d / np.linalg.norm(d), (n_frames, 1))
+        tau = e + rng.normal(0.0, 0.3, size=e.shape)
+        te, _ = press_batch(tau, np.zeros(N), t, sigma=SIGMA, threshold=1.5, spec=spec)
+        errs[k] = np.linalg.norm(te - e, axis=1)
+    rms = np.sqrt(np.mean(errs**2, axis=0))
+    # mean over k frames: error ~ 1/sqrt(k)
+    assert rms[0] / rms[15] == pytest.approx(4.0, rel=0.25)
+    assert rms[35] < rms[8] < rms[1]
+
+
+def test_stream_starts_and_spec_validation() -> None:
+    t = np.array([0.0, 0.1, 0.2, 0.0, 0.1, 0.2])
+    np.testing.assert_array_equal(stream_starts(None, t), [1, 0, 0, 1, 0, 0])
+    ep = np.array([0, 0, 1, 1, 1, 1])
+    np.testing.assert_array_equal(stream_starts(ep, t), [1, 0, 1, 1, 0, 0])
+    with pytest.raises(ConfigError, match=r"press\.reset_k"):
+        PressSpec(reset_k=-1.0)
+    with pytest.raises(ConfigError, match=r"press\.max_frames"):
+        PressSpec(max_frames=-2)
+    assert PressSpec.from_json(PressSpec(smooth_s=0.2).to_json()) == PressSpec(smooth_s=0.2)
+
+
+@pytest.fixture(scope="module")
+def noisy_fr3() -> tuple[Any, Any, Any]:
+    fr3 = load_robot("fr3")
+    rng = np.random.default_rng(11)
+    pts = [fr3.sample_surface(1, rng=rng, links=[lk])[0] for lk in fr3.links[2:8]]
+    markers = MarkerSet.from_points("fr3", "test", pts)
+    frames = synth.synthetic_frames(
+        fr3, pts, n_configurations=3, frames_per_episode=30, seed=11, noise_nm=1.5,
+        spread_rad=0.2, force_n=(8.0, 12.0),
+    )  # fmt: skip
+    return fr3, markers, frames
+
+
+@pytest.fixture(scope="module")
+def press_bundle(noisy_fr3: tuple[Any, Any, Any]) -> Any:
+    import torch
+
+    torch.set_num_threads(1)
+    fr3, markers, frames = noisy_fr3
+    opts = train_mod.TrainOptions(epochs=40, seed=0, augment=0, surface_points=150)
+    return train_mod.train("unitac", frames, robot=fr3, markers=markers, options=opts)
+
+
+@pytest.mark.parametrize("backend", ["c", "numpy"])
+def test_live_sensor_equals_the_batch_path(
+    backend: str, noisy_fr3: tuple[Any, Any, Any], press_bundle: Any
+) -> None:
+    from unitac.models.frames import rest_torques
+
+    if backend == "c" and load_library() is None:
+        pytest.skip("no C compiler")
+    _, _, frames = noisy_fr3
+    b = press_bundle
+    assert b.config["press"]["kind"] == "onset_mean" and "force" in b.config["network"]["heads"]
+    sel = np.nonzero(frames.configuration == 1)[0]
+    sub = frames.subset(sel)
+    tare = rest_torques(frames)[sel]
+    pred = b.predict(sub.q, sub.tau, tare=tare, t=sub.t, episode=sub.episode)
+    sensor = TouchSensor.from_bundle(
+        b, filter=NoFilter(), tare=tare[0], project=False, backend=backend
+    )
+    pts, probs, forces, pressed = [], [], [], []
+    for i in range(len(sub)):
+        if i and sub.episode[i] != sub.episode[i - 1]:
+            sensor.reset()  # a new recording: the batch path restarts its state there too
+        est = sensor.update(JointFrame(_t(sub, i), sub.q[i], sub.tau[i]))
+        assert est is not None and est.force is not None
+        p_raw, prob = sensor.raw
+        pts.append(p_raw)
+        probs.append(prob)
+        forces.append(est.force)
+        pressed.append(sensor.press_frames)
+    assert np.max(np.abs(np.array(pts) - pred.p_base)) < 1e-5
+    assert np.max(np.abs(np.array(probs) - pred.p_contact)) < 1e-6
+    assert pred.force is not None
+    assert np.max(np.abs(np.array(forces) - pred.force)) < 1e-4
+    assert max(pressed) > 10  # the presses were averaged over many frames
+
+
+def _t(sub: Any, i: int) -> float:
+    """A strictly increasing stream clock over the recordings (each starts 1 s after the last)."""
+    return float(sub.episode[i]) * 10.0 + float(sub.t[i])
+
+
+def test_location_error_falls_with_press_length(
+    noisy_fr3: tuple[Any, Any, Any], press_bundle: Any
+) -> None:
+    from unitac.models.frames import rest_torques
+
+    _, _, frames = noisy_fr3
+    tare = rest_torques(frames)
+    pred = press_bundle.predict(frames.q, frames.tau, tare=tare, t=frames.t, episode=frames.episode)
+    c = frames.contact & (pred.p_contact > 0.5)
+    err = np.linalg.norm(pred.p_base - frames.p_base, axis=1)
+    k = np.round(frames.t * 30.0).astype(int)  # frames since the press began (all contact)
+    early = c & (k <= 3)
+    late = c & (k >= 15)
+    assert early.sum() > 15 and late.sum() > 40
+    assert err[late].mean() < 0.85 * err[early].mean()
