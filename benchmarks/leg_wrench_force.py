@@ -29,7 +29,10 @@ def main() -> None:
     feet = find_feet(robot)
     tare = rest_torques(fr)
     rest = fr.kind == "no_contact"
-    q_rest = {int(c): fr.q[rest & (fr.configuration == c)].mean(axis=0) for c in np.unique(fr.configuration)}
+    q_rest = {
+        int(c): fr.q[rest & (fr.configuration == c)].mean(axis=0)
+        for c in np.unique(fr.configuration)
+    }
     f = fr.f_base
     fn = np.linalg.norm(f, axis=1)
     idx = np.nonzero(fr.contact & (fn >= 3.0))[0][:: args.every]
@@ -37,14 +40,21 @@ def main() -> None:
         est = np.array(
             [
                 touch_wrench(
-                    robot, feet, fr.q[i], fr.tau[i], q_rest=q_rest[int(fr.configuration[i])],
-                    tau_rest=tare[i], tilt=tilt,
+                    robot,
+                    feet,
+                    fr.q[i],
+                    fr.tau[i],
+                    q_rest=q_rest[int(fr.configuration[i])],
+                    tau_rest=tare[i],
+                    tilt=tilt,
                 ).force
                 for i in idx
             ]
         )
         rel = np.linalg.norm(est - f[idx], axis=1) / fn[idx]
-        hxy = np.linalg.norm(est[:, :2], axis=1) / np.maximum(np.linalg.norm(f[idx, :2], axis=1), 1e-6)
+        hxy = np.linalg.norm(est[:, :2], axis=1) / np.maximum(
+            np.linalg.norm(f[idx, :2], axis=1), 1e-6
+        )
         big = np.linalg.norm(f[idx, :2], axis=1) > 3.0
         print(
             f"tilt={tilt}: frames {len(idx)}, median force error {100 * np.median(rel):.0f} %, "

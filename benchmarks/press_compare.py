@@ -16,10 +16,16 @@ import time
 from pathlib import Path
 
 VARIANTS = {
-    "per-frame": {"press": False},
+    "per-frame": {"press": False, "leg_wrench": False},
+    "press no-legs": {"leg_wrench": False},
     "press": {},
     "press k0": {"press_reset_k": 0.0},
     "press smooth0": {"press_smooth_s": 0.0},
+    "press q": {"features": ("tau_minus_tare_unit", "tau_minus_tare_norm", "q")},
+    "press smooth0 q": {
+        "press_smooth_s": 0.0,
+        "features": ("tau_minus_tare_unit", "tau_minus_tare_norm", "q"),
+    },
 }
 
 
@@ -53,7 +59,8 @@ def main() -> None:
             print(
                 f"| {split_name} | {name} | {m.l2_cm:.1f} | {m.l2_late_cm:.1f} | {m.acc:.1f} | "
                 f"{m.precision:.1f} | {m.recall:.1f} | {m.recall_late:.1f} | "
-                f"{m.precision_late:.1f} | {m.force_err_median:.0f} |  ({time.perf_counter() - t0:.0f} s)",
+                f"{m.precision_late:.1f} | {m.force_err_median:.0f} |"
+                f"  ({time.perf_counter() - t0:.0f} s)",
                 flush=True,
             )
 

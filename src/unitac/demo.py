@@ -137,7 +137,7 @@ def run_demo(opts: DemoOptions, *, log: Callable[[str], None] = print) -> dict[s
 
     from .models.bundle import METHODS
     from .models.evaluate import evaluate_bundle, frame_regions
-    from .models.frames import load_training_data, rest_torques
+    from .models.frames import load_training_data, rest_postures, rest_torques
     from .models.report import table_markdown, write_report
     from .models.splits import SPLITS, make_split
     from .models.train import TrainOptions, train
@@ -198,6 +198,7 @@ def run_demo(opts: DemoOptions, *, log: Callable[[str], None] = print) -> dict[s
         data = load_training_data(dirs)
         frames = data.frames
         tare = rest_torques(frames)
+        q_rest = rest_postures(frames)
         t0 = time.perf_counter()
         surface = robot.sample_surface(1500, rng=np.random.default_rng([opts.seed, 7919]))
         regions = frame_regions(frames, markers=markers, robot=robot, surface=surface)
@@ -229,7 +230,11 @@ def run_demo(opts: DemoOptions, *, log: Callable[[str], None] = print) -> dict[s
                 )
                 t1 = time.perf_counter()
                 metrics, _ = evaluate_bundle(
-                    bundle, te, tare=tare[split.test], regions=regions[split.test]
+                    bundle,
+                    te,
+                    tare=tare[split.test],
+                    regions=regions[split.test],
+                    q_rest=q_rest[split.test],
                 )
                 t2 = time.perf_counter()
                 results[split_name][method] = metrics
@@ -288,7 +293,7 @@ def run_demo(opts: DemoOptions, *, log: Callable[[str], None] = print) -> dict[s
 
 
 def _write_summary(opts: DemoOptions, summary: dict[str, Any]) -> None:
-    from .models.report import region_markdown, table_markdown
+    from .models.report import region_markdown, sensing_markdown, table_markdown
 
     lines = ["# UniTac demo results", ""]
     lines.append(
@@ -310,6 +315,7 @@ def _write_summary(opts: DemoOptions, summary: dict[str, Any]) -> None:
         )
         lines.append("")
         lines.append(table_markdown(name, doc["results"]))
+        lines.append(sensing_markdown(name, doc["results"]))
         lines.append(region_markdown(name, doc["results"]))
         curves = sorted(p.name for p in (opts.out / name).glob("accuracy_vs_eps_*.png"))
         lines.append("Curves: " + ", ".join(f"[{c}]({name}/{c})" for c in curves))

@@ -42,7 +42,7 @@ from numpy.typing import NDArray
 from ..errors import BundleError
 from ..robots.markers import MarkerSet
 from ..types import FloatArray
-from .features import compute_features, needs_tare, parse_features
+from .features import compute_features, leg_wrench_batch, needs_legs, needs_tare, parse_features
 
 if TYPE_CHECKING:
     from ..robots.model import RobotModel
@@ -201,11 +201,25 @@ class Bundle:
 
     # -- inference ------------------------------------------------------------------------
     def input_features(
-        self, q: FloatArray, tau: FloatArray, *, tare: FloatArray | None = None
+        self,
+        q: FloatArray,
+        tau: FloatArray,
+        *,
+        tare: FloatArray | None = None,
+        q_rest: FloatArray | None = None,
     ) -> FloatArray:
-        """Raw (unnormalised) features (N, d) of frames q, tau (N, n)."""
+        """Raw (unnormalised) features (N, d) of frames q, tau (N, n); q_rest: the tare's
+        posture (n,) or (N, n) [rad], for the ``leg_wrench`` feature."""
         specs = self.features
         robot = self.robot_model() if any(s["kind"] == "tau_minus_gravity" for s in specs) else None
+        if needs_legs(specs):
+            if tare is None or q_rest is None:
+                raise BundleError(
+                    "this bundle's 'leg_wrench' feature needs tare= (rest torques [Nm]) and "
+                    "q_rest= (the tare's posture [rad])"
+                )
+            lw = leg_wrench_batch(self.robot_model(), q, tau, np.asarray(tare), q_rest)
+            return compute_features(specs, q, tau, tare=tare, robot=robot, leg_wrench=lw)
         if needs_tare(specs) and tare is None:
             raise BundleError(
                 f"bundle method {self.method!r} uses features {[s['kind'] for s in specs]}: pass "
@@ -239,11 +253,13 @@ class Bundle:
         tare: FloatArray | None = None,
         t: FloatArray | None = None,
         episode: NDArray[Any] | None = None,
+        q_rest: FloatArray | None = None,
     ) -> Prediction:
         """Outputs for frames q, tau (N, n). tare: rest torques (n,) or (N, n) [Nm]; t: (N,)
         times [s] and episode: (N,) recording ids, for bundles on the press torque (``press``
         in the config): the frames must then be in time order per recording, and are run
-        causally as a live stream would (`unitac.runtime.press`)."""
+        causally as a live stream would (`unitac.runtime.press`); q_rest: the tare's posture
+        (n,) or (N, n) [rad] for bundles with the ``leg_wrench`` feature."""
         q = np.atleast_2d(np.asarray(q, dtype=np.float64))
         tau = np.atleast_2d(np.asarray(tau, dtype=np.float64))
         n = len(self.joint_names)
@@ -261,7 +277,7 @@ class Bundle:
         if output == "model_based":
             pred = self._model_based(q, tau)
         else:
-            x = self.input_features(q, tau_in, tare=tare)
+            x = self.input_features(q, tau_in, tare=tare, q_rest=q_rest)
             x_n = x * self.tensor("in_scale").astype(np.float64) + self.tensor("in_offset").astype(
                 np.float64
             )

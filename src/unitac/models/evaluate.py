@@ -14,7 +14,7 @@ from ..robots.markers import MarkerSet
 from ..robots.model import RobotModel
 from ..types import FloatArray, SurfacePoint
 from .bundle import Bundle, Prediction
-from .frames import LabeledFrames, rest_torques
+from .frames import LabeledFrames, rest_postures, rest_torques
 
 DEFAULT_EPS_M = 0.12
 #: ε grid of the accuracy curve [m]
@@ -186,10 +186,16 @@ def evaluate_bundle(
     tare: FloatArray | None = None,
     eps_m: float = DEFAULT_EPS_M,
     regions: NDArray[np.str_] | None = None,
+    q_rest: FloatArray | None = None,
 ) -> tuple[Metrics, Prediction]:
     """Run the bundle on `frames` and score it. tare: (N, n) rest torques (default: from the
-    frames' no-contact episodes, see `rest_torques`)."""
+    frames' no-contact episodes, see `rest_torques`); q_rest: (N, n) the tare's postures
+    (default `rest_postures` of the frames; used by ``leg_wrench`` features)."""
     if tare is None and bundle.needs_tare:
         tare = rest_torques(frames)
-    pred = bundle.predict(frames.q, frames.tau, tare=tare, t=frames.t, episode=frames.episode)
+    if q_rest is None and any(s["kind"] == "leg_wrench" for s in bundle.features):
+        q_rest = rest_postures(frames)
+    pred = bundle.predict(
+        frames.q, frames.tau, tare=tare, t=frames.t, episode=frames.episode, q_rest=q_rest
+    )
     return score(pred, frames, eps_m=eps_m, regions=regions), pred

@@ -13,6 +13,9 @@ Every kind is computable from one frame's (q, tau) plus a small per-stream state
 - ``tau_minus_tare_norm``: ‖τ − τ_rest‖ as one column, (1,) [Nm].
 - ``tau_minus_tare_unit``: (τ − τ_rest) / max(‖τ − τ_rest‖, 0.01 Nm), (n,): the direction of
   the external torque, free of the touch's force magnitude.
+- ``leg_wrench``: floating bases: the touch wrench [f (3) N, m (3) Nm] on the body carried by
+  the legs, L (τ − τ_rest) + B (q − q_rest) with the maps of `unitac.models.leg_wrench.
+  wrench_map` at the tare's posture q_rest, (6,); needs the robot model and q_rest.
 """
 
 from __future__ import annotations
@@ -33,7 +36,10 @@ FEATURE_KINDS: tuple[str, ...] = (
     "tau_minus_tare",
     "tau_minus_tare_norm",
     "tau_minus_tare_unit",
+    "leg_wrench",
 )
+#: columns of the leg-wrench feature: force (3) [N], moment about the base origin (3) [Nm]
+LEG_WRENCH_DIM = 6
 
 
 def parse_features(specs: Sequence[Any], *, source: str = "features") -> list[dict[str, str]]:
@@ -60,7 +66,31 @@ def needs_tare(specs: Sequence[dict[str, str]]) -> bool:
 
 
 def needs_robot(specs: Sequence[dict[str, str]]) -> bool:
-    return any(s["kind"] == "tau_minus_gravity" for s in specs)
+    return any(s["kind"] in ("tau_minus_gravity", "leg_wrench") for s in specs)
+
+
+def needs_legs(specs: Sequence[dict[str, str]]) -> bool:
+    return any(s["kind"] == "leg_wrench" for s in specs)
+
+
+def leg_wrench_batch(
+    robot: RobotModel, q: FloatArray, tau: FloatArray, tare: FloatArray, q_rest: FloatArray
+) -> FloatArray:
+    """The ``leg_wrench`` feature of N frames, (N, 6): q, tau, tare, q_rest (N, n) (tare and
+    q_rest may be (n,)); the maps are computed once per distinct rest posture."""
+    from .leg_wrench import find_feet, wrench_map
+
+    q = np.atleast_2d(q)
+    ext = np.atleast_2d(tau) - tare
+    qr = np.broadcast_to(np.asarray(q_rest, dtype=np.float64), q.shape)
+    feet = find_feet(robot)
+    out = np.empty((q.shape[0], LEG_WRENCH_DIM))
+    keys, inv = np.unique(qr, axis=0, return_inverse=True)
+    for k, q_ref in enumerate(keys):
+        sel = inv.reshape(-1) == k
+        lmap, bmap = wrench_map(robot, feet, q_ref)
+        out[sel] = ext[sel] @ lmap.T + (q[sel] - q_ref) @ bmap.T
+    return out
 
 
 def gravity_batch(robot: RobotModel, q: FloatArray) -> FloatArray:
@@ -72,7 +102,8 @@ def gravity_batch(robot: RobotModel, q: FloatArray) -> FloatArray:
 
 
 def feature_dim(specs: Sequence[dict[str, str]], n_joints: int) -> int:
-    return sum(1 if s["kind"] == "tau_minus_tare_norm" else n_joints for s in specs)
+    dims = {"tau_minus_tare_norm": 1, "leg_wrench": LEG_WRENCH_DIM}
+    return sum(dims.get(s["kind"], n_joints) for s in specs)
 
 
 def compute_features(
@@ -83,11 +114,13 @@ def compute_features(
     tare: FloatArray | None = None,
     robot: RobotModel | None = None,
     gravity: FloatArray | None = None,
+    leg_wrench: FloatArray | None = None,
 ) -> FloatArray:
     """The network input for N frames, (N, d).
 
     q, tau: (N, n) [rad], [Nm]; tare: (N, n) or (n,) rest torques [Nm] (needed by the
-    ``tau_minus_tare*`` kinds); robot: for ``tau_minus_gravity`` (or pass `gravity` (N, n)).
+    ``tau_minus_tare*`` kinds); robot: for ``tau_minus_gravity`` (or pass `gravity` (N, n));
+    leg_wrench: (N, 6) the ``leg_wrench`` columns (`leg_wrench_batch`).
     """
     q = np.atleast_2d(np.asarray(q, dtype=np.float64))
     tau = np.atleast_2d(np.asarray(tau, dtype=np.float64))
@@ -111,6 +144,13 @@ def compute_features(
                     )
                 gravity = gravity_batch(robot, q)
             cols.append(tau - gravity)
+        elif kind == "leg_wrench":
+            if leg_wrench is None:
+                raise ConfigError(
+                    "feature 'leg_wrench' needs the leg wrench (N, 6): see leg_wrench_batch",
+                    field="features",
+                )
+            cols.append(np.asarray(leg_wrench, dtype=np.float64).reshape(q.shape[0], -1))
         elif kind in ("tau_minus_tare", "tau_minus_tare_norm", "tau_minus_tare_unit"):
             if tare is None:
                 raise ConfigError(

@@ -221,6 +221,26 @@ def rest_torques(frames: LabeledFrames) -> FloatArray:
     return out
 
 
+def rest_postures(frames: LabeledFrames) -> FloatArray:
+    """The posture of every frame's tare, (N, n) [rad]: the mean q of the frames `rest_torques`
+    averages (the no-contact episodes of the same instance and configuration, else the
+    episode's own frames without a touch)."""
+    out = np.full_like(frames.q, np.nan)
+    rest = frames.kind == "no_contact"
+    keys = frames.instance * 1_000_003 + frames.configuration
+    for key in np.unique(keys):
+        sel = keys == key
+        ref = sel & rest
+        if np.any(ref):
+            out[sel] = frames.q[ref].mean(axis=0)
+            continue
+        for ep in np.unique(frames.episode[sel]):
+            eps = sel & (frames.episode == ep)
+            free = eps & ~frames.contact
+            out[eps] = frames.q[free if np.any(free) else eps].mean(axis=0)
+    return out
+
+
 @dataclass(frozen=True)
 class TrainingData:
     """Frames of one or more dataset folders of one robot, with the robot name and markers."""

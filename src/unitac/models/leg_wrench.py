@@ -48,7 +48,9 @@ def find_feet(robot: RobotModel) -> Feet:
 
 def foot_positions(robot: RobotModel, feet: Feet, q: FloatArray) -> FloatArray:
     """Foot centres in the body frame (k, 3) [m] at posture q (n,) [rad]."""
-    return np.array([robot.point_base(lk, p, q) for lk, p in zip(feet.links, feet.points, strict=True)])
+    return np.array(
+        [robot.point_base(lk, p, q) for lk, p in zip(feet.links, feet.points, strict=True)]
+    )
 
 
 def up_from_feet(p_feet: FloatArray) -> FloatArray:
@@ -121,3 +123,38 @@ def touch_wrench(
         if com is not None:
             moment = moment - np.cross(com, dw)
     return TouchWrench(force, moment)
+
+
+def wrench_map(
+    robot: RobotModel, feet: Feet, q_ref: FloatArray, *, tilt: bool = True, dq: float = 1e-5
+) -> tuple[FloatArray, FloatArray]:
+    """The touch wrench as a linear map around the rest posture q_ref (n,) [rad]:
+
+    [f; m] ≈ L (τ − τ_rest) + B (q − q_ref), L, B: (6, n); f [N], m [Nm] body frame, moment
+    about the base origin. L holds pinv(J_kᵀ) and [p_k]× pinv(J_kᵀ) at q_ref per leg; B the
+    tilt term M g ∂up/∂q (central differences of the feet-plane normal; zero without `tilt`).
+    `touch_wrench` is the same computation at the frame's own posture.
+    """
+    n = robot.n
+    lmap = np.zeros((6, n))
+    p = foot_positions(robot, feet, q_ref)
+    for k, (lk, pt, jix) in enumerate(zip(feet.links, feet.points, feet.joints, strict=True)):
+        cols = list(jix)
+        jac = robot.point_jacobian(lk, pt, q_ref)[:, cols]
+        pinv = np.linalg.pinv(jac.T)  # (3, m_k): Δf_k = -pinv Δτ_k
+        px, py, pz = p[k]
+        cross = np.array([[0.0, -pz, py], [pz, 0.0, -px], [-py, px, 0.0]])
+        lmap[:3, cols] += pinv
+        lmap[3:, cols] += cross @ pinv
+    bmap = np.zeros((6, n))
+    if tilt:
+        scale = robot.total_mass * GRAVITY
+        for j in sorted({i for leg in feet.joints for i in leg}):
+            qp, qm = q_ref.copy(), q_ref.copy()
+            qp[j] += dq
+            qm[j] -= dq
+            d_up = up_from_feet(foot_positions(robot, feet, qp)) - up_from_feet(
+                foot_positions(robot, feet, qm)
+            )
+            bmap[:3, j] = scale * d_up / (2 * dq)
+    return lmap, bmap

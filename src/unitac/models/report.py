@@ -62,6 +62,42 @@ def table_markdown(robot: str, results: Results) -> str:
     return "\n".join(lines)
 
 
+#: issue 11's targets for our method: L2 [cm] per split, late recall / precision [%], force [%]
+SENSING_TARGETS: dict[str, dict[str, float]] = {
+    "spot_arm": {"configuration": 7.0, "instance": 7.0, "points": 10.0},
+    "fr3": {"configuration": 5.0, "instance": 5.0, "points": 6.0},
+}
+TARGET_RECALL, TARGET_PRECISION, TARGET_FORCE = 95.0, 98.0, 25.0
+
+
+def sensing_markdown(robot: str, results: Results, *, method: str = "unitac") -> str:
+    """Our method's whole-press and force numbers per split beside issue 11's targets: L2 over
+    all contact frames and over frames >= 0.2 s after the press started, contact recall and
+    precision on those frames, median force error (% of |f|)."""
+    rows = [(s, bm[method]) for s, bm in results.items() if method in bm]
+    if not rows:
+        return ""
+    tg = SENSING_TARGETS.get(robot, {})
+    lines = [
+        f"**{robot}, {METHOD_LABELS.get(method, method)}: whole press and force** (late = contact "
+        f"frames 0.2 s or more after the press started; targets: L2 per split, recall >= "
+        f"{TARGET_RECALL:.0f} % at precision >= {TARGET_PRECISION:.0f} % late, force <= "
+        f"{TARGET_FORCE:.0f} % of |f| on `configuration`)",
+        "",
+        "| split | L2 [cm] | target [cm] | L2 late [cm] | recall late [%] | precision late [%] | "
+        "force error median [% of abs f] |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for split, m in rows:
+        t = tg.get(split)
+        lines.append(
+            f"| {split} | {_f(m.l2_cm)} | {_f(t) if t is not None else ''} | {_f(m.l2_late_cm)} | "
+            f"{_f(m.recall_late)} | {_f(m.precision_late)} | {_f(m.force_err_median, 0)} |"
+        )
+    lines.append("")
+    return "\n".join(lines)
+
+
 def region_markdown(
     robot: str, results: Results, *, methods: tuple[str, ...] = ("paper-regression", "unitac")
 ) -> str:

@@ -40,8 +40,15 @@ from ..robots.markers import MarkerSet
 from ..robots.model import RobotModel
 from ..types import FloatArray, SurfacePoint
 from .bundle import BUNDLE_FORMAT, BUNDLE_VERSION, METHODS, Bundle
-from .features import compute_features, needs_robot, needs_tare, parse_features
-from .frames import LabeledFrames, rest_torques
+from .features import (
+    compute_features,
+    leg_wrench_batch,
+    needs_legs,
+    needs_robot,
+    needs_tare,
+    parse_features,
+)
+from .frames import LabeledFrames, rest_postures, rest_torques
 from .normalize import MinMaxNormalizer
 from .paper import PAPER_DROPOUT, PAPER_HIDDEN
 
@@ -73,7 +80,9 @@ class TrainOptions:
     `unitac.runtime.press`) and the detector on the tared torque smoothed over press_smooth_s
     [s]; press_reset_k, press_max_frames: its restart threshold (noise units) and frame cap (0:
     none); force (``unitac``): a force head trained on the frames' true force (f_base, where
-    the dataset has it; simulated datasets do) and on the augmentation's forces.
+    the dataset has it; simulated datasets do) and on the augmentation's forces; leg_wrench
+    (``unitac``, floating bases, default features): add the touch wrench the legs carry
+    (`unitac.models.leg_wrench`) as a feature.
     """
 
     epochs: int = 30
@@ -104,6 +113,7 @@ class TrainOptions:
     press_reset_k: float = 4.0
     press_max_frames: int = 0
     force: bool = True
+    leg_wrench: bool = True
     extra: dict[str, Any] = field(default_factory=dict)
 
     def validate(self) -> None:
@@ -192,12 +202,28 @@ def train(
         _train_model_based(frames, robot, opts, config, tensors, surface=surface)
     else:
         default = UNITAC_FEATURES if method == "unitac" else PAPER_FEATURES
+        if (
+            method == "unitac"
+            and opts.leg_wrench
+            and robot is not None
+            and robot.floating_base
+            and opts.features is None
+        ):
+            default = (*default, "leg_wrench")
         specs = parse_features([{"kind": k} for k in (opts.features or default)])
         if needs_robot(specs) and robot is None:
             raise ConfigError("feature 'tau_minus_gravity' needs the robot model", field="features")
         use_tare = needs_tare(specs) or (method == "unitac" and opts.detector == "tare_norm")
         tare = rest_torques(frames) if use_tare else None
-        x = compute_features(specs, frames.q, frames.tau, tare=tare, robot=robot)
+        q_rest = rest_postures(frames) if needs_legs(specs) else None
+
+        def features(tau_in: FloatArray) -> FloatArray:
+            lw = None
+            if q_rest is not None and robot is not None and tare is not None:
+                lw = leg_wrench_batch(robot, frames.q, tau_in, tare, q_rest)
+            return compute_features(specs, frames.q, tau_in, tare=tare, robot=robot, leg_wrench=lw)
+
+        x = features(frames.tau)
         norm = MinMaxNormalizer.fit(x)
         config["features"] = specs
         config["needs"] = {"tare": use_tare, "robot_model": needs_robot(specs)}
@@ -251,12 +277,7 @@ def train(
                     )
                 z = _fit_detector(frames, tare, config, tensors, press=press)
                 if press is not None:
-                    x = compute_features(
-                        specs,
-                        frames.q,
-                        _press_torque(frames, tare, config, tensors, press),
-                        tare=tare,
-                    )
+                    x = features(_press_torque(frames, tare, config, tensors, press))
                     config["press"] = press.to_json()
                 if opts.point_frames == "detected":
                     mask = mask & (z > float(config["detector"]["threshold"]))
@@ -386,6 +407,8 @@ DETECTOR_SLOPE = 6.0
 """Steepness of the detector's p(z) (see `_fit_detector`)."""
 DETECTOR_REST_QUANTILE = 0.995
 """Quantile of z at rest the threshold floor is fitted on."""
+DETECTOR_MIN_PRECISION = 0.985
+"""Contact precision on the training frames the threshold must keep (issue 11: >= 98 %)."""
 DETECTOR_REST_ODDS = 4.0
 """(1 - p) / p at that quantile: 4 gives p = 0.2 there, under the events' off (0.4)."""
 
@@ -428,8 +451,9 @@ def _fit_detector(
     press: Any = None,
 ) -> FloatArray:
     """Contact iff z > threshold, with σ the per-joint std of τ − τ_rest at rest and the
-    threshold the one of best F1 on the training frames at or above a floor that puts the still
-    robot well below contact; p = sigmoid(slope · ln(z / threshold)).
+    threshold the one of best F1 on the training frames, among those of training precision >=
+    DETECTOR_MIN_PRECISION (the most precise one when none is), at or above a floor that puts
+    the still robot well below contact; p = sigmoid(slope · ln(z / threshold)).
 
     The floor: the 99.5th percentile of z over the no-contact episodes (the still robot, what a
     live tare sees; all no-contact frames if there is none) times ``4^(1/slope)``, so that
@@ -469,13 +493,22 @@ def _fit_detector(
     if cands.size == 0:
         cands = np.array([floor])
     best, thr = -1.0, float(cands[0])
+    best_prec, thr_prec = -1.0, float(cands[-1])
     c = frames.contact
     for t in cands:
         det = z > t
         tp = float(np.sum(det & c))
-        f1 = 2 * tp / (2 * tp + float(np.sum(det & ~c)) + float(np.sum(~det & c)))
+        fp = float(np.sum(det & ~c))
+        prec = tp / (tp + fp) if tp + fp > 0 else 0.0
+        if prec > best_prec:
+            best_prec, thr_prec = prec, float(t)
+        if prec < DETECTOR_MIN_PRECISION:
+            continue  # a wrong "touch" is worse than a missed one
+        f1 = 2 * tp / (2 * tp + fp + float(np.sum(~det & c)))
         if f1 > best:
             best, thr = f1, float(t)
+    if best < 0.0:  # no threshold reaches the precision: the most precise one
+        thr = thr_prec
     tensors["detector.sigma"] = sigma
     config["detector"] = {
         "kind": "tare_norm",

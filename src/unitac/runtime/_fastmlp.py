@@ -58,10 +58,10 @@ S_COUNT, S_POS, S_ZSUM, S_EDGE, S_TPREV, S_HAVE = range(6)
 S_SUM, S_XPREV, S_DXPREV, S_RING = 8, 12, 16, 20
 O_P, O_PROB, O_RAWP, O_RAWPROB, O_IDX, O_DIST, O_CLASS = 0, 3, 4, 7, 8, 9, 10
 O_FORCE, O_Z, O_PRESSN, O_COUNT = 11, 14, 15, 16
-K_Q, K_TAU, K_TAU_MINUS_GRAVITY, K_TAU_MINUS_TARE, K_TARE_NORM, K_TARE_UNIT = range(6)
+K_Q, K_TAU, K_TAU_MINUS_GRAVITY, K_TAU_MINUS_TARE, K_TARE_NORM, K_TARE_UNIT, K_LEGW = range(7)
 (P_INTS, P_DBL, P_STATE, P_RAW, P_OUT, P_INKIND, P_INJ, P_INSCALE, P_INOFF, P_TARE, P_QCACHE,
- P_G0, P_GJAC, P_GRAV, P_CLOUD, P_MARKERS, P_H0, P_H1, P_CLOUDSOA, P_SIGMA, P_PRESS,
- P_LAYERS) = range(22)  # fmt: skip
+ P_G0, P_GJAC, P_GRAV, P_CLOUD, P_MARKERS, P_H0, P_H1, P_CLOUDSOA, P_SIGMA, P_PRESS, P_LEGW,
+ P_LAYERS) = range(23)  # fmt: skip
 
 UT_OK, UT_NONFINITE, UT_STALE_CACHE = 0, 1, 2
 FILTER_CODE = {"none": 0, "ema": 1, "ema-reset": 2, "one-euro": 3}
@@ -145,6 +145,8 @@ class KernelBuffers:
         self.dbl[D_FOFF : D_FOFF + 3] = spec.force_offset
         #: press state (see `unitac.runtime.press`): [count, t_prev, have, sum, smooth, teff]
         self.press: FloatArray = np.zeros(state_size(n))
+        #: leg wrench maps: L (6, n), B (6, n), q_ref (n): wrench = L (tau - tare) + B (q - q_ref)
+        self.legw: FloatArray = np.zeros(13 * n)
 
         self.state: FloatArray = np.zeros(S_RING + 4 * window)
         self.raw: FloatArray = np.zeros(2 * n + 1)
@@ -178,6 +180,7 @@ class KernelBuffers:
             self.ints, self.dbl, self.state, self.raw, self.out, self.inkind, self.inj,
             self.inscale, self.inoff, self.tare, self.qcache, self.g0, self.gjac, self.grav,
             self.cloud, self.markers, self.h0, self.h1, self.cloud_soa, self.sigma, self.press,
+            self.legw,
         ]  # fmt: skip
         for w, b in self.packed:
             out += [w, b]
@@ -405,6 +408,12 @@ class NumpyKernel:
         vals[b.inkind == K_TARE_NORM] = tnorm
         sel = b.inkind == K_TARE_UNIT
         vals[sel] = (tau - b.tare)[b.inj[sel]] / max(tnorm, 0.01)
+        sel = b.inkind == K_LEGW
+        if np.any(sel):
+            lw = b.legw[: 6 * n].reshape(6, n)
+            lb = b.legw[6 * n : 12 * n].reshape(6, n)
+            wr = lw @ (tau - b.tare) + lb @ (q - b.legw[12 * n :])
+            vals[sel] = wr[b.inj[sel]]
         h = (vals * b.inscale + b.inoff).astype(np.float32)
         nl = len(b.weights_t)
         for i, (w, bias) in enumerate(zip(b.weights_t, b.biases, strict=True)):

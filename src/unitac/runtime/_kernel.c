@@ -78,7 +78,7 @@ enum {
 };
 
 /* input kinds (P_INKIND) */
-enum { K_Q = 0, K_TAU, K_TAU_MINUS_GRAVITY, K_TAU_MINUS_TARE, K_TARE_NORM, K_TARE_UNIT };
+enum { K_Q = 0, K_TAU, K_TAU_MINUS_GRAVITY, K_TAU_MINUS_TARE, K_TARE_NORM, K_TARE_UNIT, K_LEGW };
 
 /* ptrs[] layout */
 enum {
@@ -99,6 +99,8 @@ enum {
                        with 1e300 (never nearest) */
     P_SIGMA,        /* double (n): detector noise per joint [Nm] */
     P_PRESS,        /* double (3 + 3n): press state, see press_step */
+    P_LEGW,         /* double (13n): leg wrench maps L (6, n), B (6, n) and their posture q_ref (n):
+                       wrench = L (tau - tare) + B (q - q_ref) */
     P_LAYERS        /* then W0, b0, W1, b1, ...: W packed (see dense), b padded, float32 */
 };
 
@@ -348,9 +350,26 @@ int ut_step(void **ptrs) {
         out[O_PRESSN] = ps[0];
     }
     double tnorm = -1.0; /* |tau - tare| [Nm], computed when an input needs it */
+    double wr[6];
+    int have_wr = 0;
     for (int i = 0; i < nin; ++i) {
         const int64_t j = jix[i];
         double v;
+        if (kind[i] == K_LEGW) {
+            if (!have_wr) {
+                const double *lw = (const double *)ptrs[P_LEGW];
+                const double *lb = lw + 6 * n, *qr = lw + 12 * n;
+                for (int r = 0; r < 6; ++r) {
+                    double s = 0.0;
+                    for (int k = 0; k < n; ++k)
+                        s += lw[r * n + k] * (tau[k] - tare[k]) + lb[r * n + k] * (q[k] - qr[k]);
+                    wr[r] = s;
+                }
+                have_wr = 1;
+            }
+            h0[i] = (float)(wr[j] * scale[i] + off[i]);
+            continue;
+        }
         if ((kind[i] == K_TARE_NORM || kind[i] == K_TARE_UNIT) && tnorm < 0.0) {
             double s = 0.0;
             for (int k = 0; k < n; ++k) { const double e = tau[k] - tare[k]; s += e * e; }

@@ -147,7 +147,7 @@ class TouchSensor:
                 f"{len(self.joint_names)} joint names for a network of {n} joints",
                 field="joint_names",
             )
-        if robot is None and (spec.needs_gravity or class_points is not None):
+        if robot is None and (spec.needs_gravity or spec.needs_legs or class_points is not None):
             raise ConfigError(
                 "this network needs the robot model (gravity features or class markers)",
                 field="robot",
@@ -253,6 +253,13 @@ class TouchSensor:
         if retare_move is not None and not self._buf.ints[I_CACHE]:
             self._buf.ints[I_CACHE] = 1  # the kernel reports posture moves beyond cache_tol
             self._buf.qcache[:] = np.inf
+        self._feet: Any = None
+        self._legw_pending = False  # leg-wrench maps to compute at the next frame's posture
+        if spec.needs_legs and robot is not None:
+            from ..models.leg_wrench import find_feet
+
+            self._feet = find_feet(robot)
+            self._legw_pending = True
         if tare is not None:
             self.set_tare(tare)
 
@@ -292,7 +299,10 @@ class TouchSensor:
         if robot is not None:
             b.attach_robot(robot)
         need_robot = (
-            project or spec.needs_gravity or b.config.get("classes", {}).get("points") == "fk"
+            project
+            or spec.needs_gravity
+            or spec.needs_legs
+            or b.config.get("classes", {}).get("points") == "fk"
         )
         rob = b.robot_model() if need_robot else None
         surface = bundle_surface(b, rob) if (project and rob is not None) else None
@@ -395,6 +405,24 @@ class TouchSensor:
             )
         self._buf.tare[:] = tr
         self._needs_tare = False
+        if self._feet is not None:
+            if q is None:
+                self._legw_pending = True
+            else:
+                self._set_leg_maps(np.asarray(q, dtype=np.float64))
+
+    def _set_leg_maps(self, q_ref: FloatArray) -> None:
+        """The leg-wrench maps at the tare's posture q_ref (n,) [rad] into the kernel."""
+        from ..models.leg_wrench import wrench_map
+
+        if self.robot is None or self._feet is None:  # pragma: no cover  (checked in __init__)
+            return
+        lmap, bmap = wrench_map(self.robot, self._feet, q_ref)
+        n = self._n
+        self._buf.legw[: 6 * n] = lmap.ravel()
+        self._buf.legw[6 * n : 12 * n] = bmap.ravel()
+        self._buf.legw[12 * n :] = q_ref
+        self._legw_pending = False
 
     def retare(self) -> None:
         """Capture a new tare from the next `tare_s` seconds of frames (after a posture change)."""
@@ -446,6 +474,8 @@ class TouchSensor:
         if self._needs_tare:
             self._accumulate_tare(t)
             return None
+        if self._legw_pending:
+            self._set_leg_maps(self._rq.copy())
         rc = self._step()
         if rc:
             if rc == UT_STALE_CACHE:
@@ -593,6 +623,11 @@ class BatchEstimator:
             )
         if spec.needs_gravity and robot is None:
             raise ConfigError("feature 'tau_minus_gravity' needs the robot model", field="robot")
+        if spec.needs_legs:
+            raise ConfigError(
+                "BatchEstimator does not run the 'leg_wrench' feature; use Bundle.predict",
+                field="features",
+            )
         if chunk < 1:
             raise ConfigError(f"chunk={chunk} must be >= 1", field="chunk")
         self.spec = spec

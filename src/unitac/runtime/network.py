@@ -27,6 +27,7 @@ FEATURE_KINDS: tuple[str, ...] = (
     "tau_minus_tare",
     "tau_minus_tare_norm",
     "tau_minus_tare_unit",
+    "leg_wrench",
 )
 #: input codes of the kernel, one per feature kind (same order as FEATURE_KINDS)
 _KIND_CODE = {k: i for i, k in enumerate(FEATURE_KINDS)}
@@ -152,7 +153,8 @@ class NetworkSpec:
     # -- shapes ---------------------------------------------------------------------------
     @property
     def in_dim(self) -> int:
-        return sum(1 if k == "tau_minus_tare_norm" else self.n_joints for k in self.features)
+        dims = {"tau_minus_tare_norm": 1, "leg_wrench": 6}
+        return sum(dims.get(k, self.n_joints) for k in self.features)
 
     @property
     def head_kinds(self) -> tuple[str, ...]:
@@ -179,6 +181,11 @@ class NetworkSpec:
     def needs_gravity(self) -> bool:
         return "tau_minus_gravity" in self.features
 
+    @property
+    def needs_legs(self) -> bool:
+        """Inputs include the leg wrench (a floating base's legs as a force sensor)."""
+        return "leg_wrench" in self.features
+
     def input_columns(self) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
         """Per network input: kernel kind code and joint index, both (d,)."""
         kinds: list[int] = []
@@ -187,6 +194,9 @@ class NetworkSpec:
             if k == "tau_minus_tare_norm":
                 kinds.append(_KIND_CODE[k])
                 joints.append(0)
+            elif k == "leg_wrench":
+                kinds += [_KIND_CODE[k]] * 6
+                joints += list(range(6))
             else:
                 kinds += [_KIND_CODE[k]] * self.n_joints
                 joints += list(range(self.n_joints))
@@ -213,6 +223,7 @@ class NetworkSpec:
         *,
         tare: FloatArray | None = None,
         gravity: FloatArray | None = None,
+        leg_wrench: FloatArray | None = None,
     ) -> FloatArray:
         """Raw (unnormalised) network inputs for N frames, (N, d).
 
@@ -229,6 +240,10 @@ class NetworkSpec:
                 cols.append(q)
             elif k == "tau":
                 cols.append(tau)
+            elif k == "leg_wrench":
+                if leg_wrench is None:
+                    raise BundleError("feature 'leg_wrench' needs the leg wrench, (N, 6)")
+                cols.append(np.asarray(leg_wrench, dtype=np.float64))
             elif k == "tau_minus_gravity":
                 if gravity is None:
                     raise BundleError(
