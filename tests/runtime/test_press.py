@@ -172,3 +172,40 @@ def test_location_error_falls_with_press_length(
     late = c & (k >= 15)
     assert early.sum() > 15 and late.sum() > 40
     assert err[late].mean() < 0.85 * err[early].mean()
+
+
+def test_spot_leg_wrench_feature_live_equals_batch() -> None:
+    """A floating-base bundle with the legs' touch wrench as inputs: the kernel's linear maps
+    at the tare posture give the batch path's numbers, both backends."""
+    import torch
+
+    from unitac.models.frames import rest_postures, rest_torques
+
+    torch.set_num_threads(1)
+    spot = load_robot("spot_arm")
+    rng = np.random.default_rng(2)
+    pts = spot.sample_surface(4, rng=rng, regions=["left", "top", "front", "arm"])
+    frames = synth.synthetic_frames(
+        spot, pts, n_configurations=2, frames_per_episode=12, seed=2, spread_rad=0.05
+    )
+    opts = train_mod.TrainOptions(epochs=3, seed=0, surface_points=100)
+    b = train_mod.train("unitac", frames, robot=spot, options=opts)
+    assert [s["kind"] for s in b.features][-1] == "leg_wrench"
+    tare, q_rest = rest_torques(frames), rest_postures(frames)
+    sel = np.nonzero(frames.configuration == 1)[0]
+    sub = frames.subset(sel)
+    pred = b.predict(
+        sub.q, sub.tau, tare=tare[sel], t=sub.t, episode=sub.episode, q_rest=q_rest[sel]
+    )
+    for backend in ("c", "numpy"):
+        if backend == "c" and load_library() is None:
+            continue
+        sensor = TouchSensor.from_bundle(b, filter=NoFilter(), project=False, backend=backend)
+        sensor.set_tare(tare[sel][0], q=q_rest[sel][0])
+        pts_live = []
+        for i in range(len(sub)):
+            if i and sub.episode[i] != sub.episode[i - 1]:
+                sensor.reset()
+            assert sensor.update(JointFrame(_t(sub, i), sub.q[i], sub.tau[i])) is not None
+            pts_live.append(sensor.raw[0])
+        assert np.max(np.abs(np.array(pts_live) - pred.p_base)) < 1e-5, backend
