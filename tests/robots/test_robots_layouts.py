@@ -135,3 +135,20 @@ def test_no_paper_layout_for_other_robots(tmp_path: object) -> None:
     r = RobotModel(m, RobotSpec("toy", ("j",), ("j",), "b", ("b",), ("b",), (0.0,)))
     with pytest.raises(ConfigError, match=r"robot 'toy' has no paper layout.*--n N"):
         paper_layout(r)
+
+
+def test_unitac_layout_adds_arm_and_gripper_markers(spot_paper: MarkerSet) -> None:
+    from collections import Counter
+
+    from unitac.robots.layouts import SPOT_UNITAC_EXTRA, unitac_layout
+
+    spot = load_robot("spot_arm")
+    ours = unitac_layout(spot)
+    assert len(ours) == len(spot_paper) + sum(SPOT_UNITAC_EXTRA.values())
+    # the paper's markers keep their ids and points; ours follow
+    for a, b in zip(spot_paper, ours, strict=False):
+        assert a.id == b.id and np.array_equal(a.point.p_link, b.point.p_link)
+    extra = Counter(m.region for m in list(ours)[len(spot_paper) :])
+    assert extra == Counter(SPOT_UNITAC_EXTRA)
+    fr3 = load_robot("fr3")
+    assert [m.point.link for m in unitac_layout(fr3)] == [m.point.link for m in paper_layout(fr3)]

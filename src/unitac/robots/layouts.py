@@ -15,6 +15,11 @@ probes inside primitives; e.g. the top of Spot's body under the stowed arm), and
 Layouts are deterministic for a given seed.
 
 ``random_layout`` gives n area-uniform random points on chosen links / regions.
+
+``unitac_layout`` is our own protocol's: the paper layout (same ids, same points) plus markers
+where the region map acts but the paper marks little or nothing: on Spot 8 more on the arm
+(``arm``: the paper has 4) and 8 on the gripper (``gripper``: the paper has none), ids 104-119;
+on FR3 it is the paper layout (the paper's 10 markers cover every link the region map uses).
 """
 
 from __future__ import annotations
@@ -43,7 +48,9 @@ FR3_PAPER_COUNT = 10
 FR3_PAPER_LINKS = (*(f"fr3_link{i}" for i in range(1, 8)), "fr3_hand")
 #: clearance a fingertip needs along the outward normal [m]
 REACH_CLEARANCE = 0.05
-LAYOUTS = ("paper", "random")
+LAYOUTS = ("paper", "random", "unitac")
+#: markers our protocol adds to the paper layout on Spot, per region
+SPOT_UNITAC_EXTRA: dict[str, int] = {"arm": 8, "gripper": 8}
 
 
 def paper_layout(robot: RobotModel, *, seed: int = 0, candidates: int = 6000) -> MarkerSet:
@@ -77,6 +84,22 @@ def paper_layout(robot: RobotModel, *, seed: int = 0, candidates: int = 6000) ->
     )
 
 
+def unitac_layout(robot: RobotModel, *, seed: int = 0, candidates: int = 6000) -> MarkerSet:
+    """Our protocol's layout: `paper_layout` plus, on Spot, SPOT_UNITAC_EXTRA markers on the arm
+    and gripper (spread like the paper's, after its ids); see the module docstring."""
+    base = paper_layout(robot, seed=seed, candidates=candidates)
+    if not set(SPOT_UNITAC_EXTRA) <= set(robot.regions) or "body" not in robot.links:
+        return MarkerSet.from_points(robot.name, "unitac", [m.point for m in base])
+    rng = np.random.default_rng([seed, 0x756E6974])
+    arm_links = [lk for lk in robot.links if robot.region_of(lk, _Z, _Z) in SPOT_UNITAC_EXTRA]
+    pool = _candidates(robot, arm_links, candidates // 2, rng)
+    points = [m.point for m in base]
+    for region, k in SPOT_UNITAC_EXTRA.items():
+        sub = [sp for sp in pool if sp.region == region]
+        points += _spread(robot, sub, k, rng=rng, where=f"region {region!r}")
+    return MarkerSet.from_points(robot.name, "unitac", points)
+
+
 def random_layout(
     robot: RobotModel,
     n: int,
@@ -102,7 +125,14 @@ def make_layout(
     regions: Sequence[str] | None = None,
     seed: int = 0,
 ) -> MarkerSet:
-    """A layout by name: ``paper`` or ``random`` (which needs n)."""
+    """A layout by name: ``paper``, ``unitac`` (paper + arm/gripper markers) or ``random``
+    (which needs n)."""
+    if layout == "unitac":
+        if n is not None or links or regions:
+            raise ConfigError(
+                "the unitac layout is fixed; --n/--links/--regions need --layout random"
+            )
+        return unitac_layout(robot, seed=seed)
     if layout == "paper":
         if n is not None or links or regions:
             raise ConfigError(
