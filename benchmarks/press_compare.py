@@ -18,6 +18,8 @@ from pathlib import Path
 VARIANTS = {
     "per-frame": {"press": False, "leg_wrench": False},
     "press no-legs": {"leg_wrench": False},
+    "press no-force": {"force": False},
+    "press joint-force": {"force_head": "joint"},
     "press": {},
     "press k0": {"press_reset_k": 0.0},
     "press smooth0": {"press_smooth_s": 0.0},

@@ -29,7 +29,7 @@ import contextlib
 import os
 import time
 from collections.abc import Iterator, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -78,9 +78,12 @@ class TrainOptions:
     model-based localiser searches; press (``unitac`` with the tare-norm detector): features of
     the press torque (the tared torque averaged since the detected onset, restarted on a slide;
     `unitac.runtime.press`) and the detector on the tared torque smoothed over press_smooth_s
-    [s]; press_reset_k, press_max_frames: its restart threshold (noise units) and frame cap (0:
-    none); force (``unitac``): a force head trained on the frames' true force (f_base, where
-    the dataset has it; simulated datasets do) and on the augmentation's forces; leg_wrench
+    [s] (or unsmoothed, when that fits the detector better on the training frames: best F1 at
+    the precision floor); press_reset_k, press_max_frames: its restart threshold (noise units)
+    and frame cap (0: none); force (``unitac``): a force head trained on the frames' true force (f_base, where
+    the dataset has it; simulated datasets do) and on the augmentation's forces, fitted after
+    the point head on its trained trunk (``force_head="probe"``, ridge) or with it (``"joint"``,
+    the default, its loss weighted by force_weight); leg_wrench
     (``unitac``, floating bases, default features): add the touch wrench the legs carry
     (`unitac.models.leg_wrench`) as a feature.
     """
@@ -113,6 +116,8 @@ class TrainOptions:
     press_reset_k: float = 4.0
     press_max_frames: int = 0
     force: bool = True
+    force_head: str = "joint"
+    force_weight: float = 1.0
     leg_wrench: bool = True
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -127,6 +132,8 @@ class TrainOptions:
             raise UnknownNameError("training loop", self.loop, LOOPS)
         if self.detector not in DETECTORS:
             raise UnknownNameError("detector", self.detector, DETECTORS)
+        if self.force_head not in ("probe", "joint"):
+            raise UnknownNameError("force head fit", self.force_head, ("probe", "joint"))
         if self.point_frames not in ("contact", "detected"):
             raise UnknownNameError(
                 "point_frames choice", self.point_frames, ("contact", "detected")
@@ -276,6 +283,24 @@ def train(
                         max_frames=opts.press_max_frames,
                     )
                 z = _fit_detector(frames, tare, config, tensors, press=press)
+                if press is not None and press.smooth_s > 0:
+                    # smoothing pays where the rest noise is white (Spot's); where slow offsets
+                    # dominate it (FR3's) it only lags: keep the detector that fits better
+                    flat = replace(press, smooth_s=0.0)
+                    cfg2: dict[str, Any] = {}
+                    ten2: dict[str, NDArray[Any]] = {}
+                    z2 = _fit_detector(frames, tare, cfg2, ten2, press=flat)
+                    f1_s = float(config["detector"]["train_f1"])
+                    f1_0 = float(cfg2["detector"]["train_f1"])
+                    if f1_0 > f1_s:
+                        press, z = flat, z2
+                        config.update(cfg2)
+                        tensors.update(ten2)
+                    config["detector"]["smoothing_choice"] = {
+                        "train_f1_smoothed": f1_s,
+                        "train_f1_unsmoothed": f1_0,
+                        "chosen_smooth_s": press.smooth_s,
+                    }
                 if press is not None:
                     x = features(_press_torque(frames, tare, config, tensors, press))
                     config["press"] = press.to_json()
@@ -407,8 +432,8 @@ DETECTOR_SLOPE = 6.0
 """Steepness of the detector's p(z) (see `_fit_detector`)."""
 DETECTOR_REST_QUANTILE = 0.995
 """Quantile of z at rest the threshold floor is fitted on."""
-DETECTOR_MIN_PRECISION = 0.985
-"""Contact precision on the training frames the threshold must keep (issue 11: >= 98 %)."""
+DETECTOR_MIN_PRECISION = 0.98
+"""Contact precision on the training frames the threshold must keep (issue 11's target)."""
 DETECTOR_REST_ODDS = 4.0
 """(1 - p) / p at that quantile: 4 gives p = 0.2 there, under the events' off (0.4)."""
 
@@ -520,7 +545,7 @@ def _fit_detector(
         "score": "z = sqrt(mean_j(((tau_j - tare_j) / sigma_j)^2)); "
         "p = 1 / (1 + (threshold / z)^slope)",
         "train_f1": best,
-        "smoothed": press is not None,
+        "smoothed": press is not None and press.smooth_s > 0,
     }
     return z
 
@@ -709,6 +734,10 @@ def _fit_mlp(
             yt[k] = torch.as_tensor(np.asarray(v), dtype=dtype, device=device)
         mask_t = torch.as_tensor(point_mask, device=device) if point_mask is not None else None
         fmask_t = torch.as_tensor(force_mask, device=device) if force_mask is not None else None
+        # "probe": the force head is fitted afterwards on the trained trunk (ridge), costing the
+        # point head nothing; "joint" (default): trained with it, loss weighted (at weight 1 it
+        # cost FR3 0.6 cm on `configuration`; the probe's force error was 78 % against 43 %)
+        probe = opts.force_head == "probe"
         f_scale = net.force_scale if "force" in targets else None
         opt = torch.optim.Adam(net.parameters(), lr=opts.lr, weight_decay=opts.weight_decay)
         gen = torch.Generator(device="cpu").manual_seed(opts.seed)
@@ -725,10 +754,12 @@ def _fit_mlp(
                     loss = loss + (err.pow(2).sum(1) * m).sum() / (3.0 * m.sum().clamp(min=1.0))
                 else:
                     loss = loss + err.pow(2).mean()
-            if "force" in out and f_scale is not None:
+            if "force" in out and f_scale is not None and not probe:
                 ferr = (out["force"] - yt["force"][idx]) / f_scale
                 fm = fmask_t[idx].float() if fmask_t is not None else torch.ones_like(ferr[:, 0])
-                loss = loss + (ferr.pow(2).sum(1) * fm).sum() / (3.0 * fm.sum().clamp(min=1.0))
+                loss = loss + opts.force_weight * (ferr.pow(2).sum(1) * fm).sum() / (
+                    3.0 * fm.sum().clamp(min=1.0)
+                )
             if "contact" in out:
                 loss = loss + functional.binary_cross_entropy_with_logits(
                     out["contact"], yt["contact"][idx]
@@ -755,6 +786,8 @@ def _fit_mlp(
             if opts.progress and hasattr(epochs, "set_postfix"):
                 epochs.set_postfix(loss=f"{last:.4f}")
         net.eval()
+        if "force" in targets and probe:
+            _fit_force_probe(net, xt, yt["force"], force_mask, opts.seed)
     state = {k: v.detach().cpu().numpy().astype(np.float32) for k, v in net.state_dict().items()}
     tensors.update(state)
     head_cfg: dict[str, Any] = {}
@@ -774,6 +807,29 @@ def _fit_mlp(
         "input": "raw features; in_scale/in_offset applied first",
         "final_loss": last,
     }
+
+
+def _fit_force_probe(
+    net: Any, xt: Any, ft: Any, force_mask: NDArray[np.bool_] | None, seed: int
+) -> None:
+    """Ridge regression of the standardised force on the trained trunk's last features (at most
+    60,000 frames of `force_mask`, seeded), into the force head."""
+    import torch
+
+    rows = np.nonzero(force_mask if force_mask is not None else np.ones(len(xt), dtype=bool))[0]
+    if rows.size > 60000:
+        rows = np.sort(np.random.default_rng(seed + 31).choice(rows, 60000, replace=False))
+    idx = torch.as_tensor(rows, device=xt.device)
+    with torch.no_grad():
+        h = net.trunk(xt[idx] * net.in_scale + net.in_offset).double()
+        y = ((ft[idx] - net.force_offset) / net.force_scale).double()
+        a = torch.cat([h, torch.ones_like(h[:, :1])], dim=1)
+        reg = 1e-3 * float(a.shape[0]) * torch.eye(a.shape[1], dtype=a.dtype, device=a.device)
+        reg[-1, -1] = 0.0
+        w = torch.linalg.solve(a.T @ a + reg, a.T @ y)  # (d + 1, 3)
+        head = net.heads["force"]
+        head.weight.copy_(w[:-1].T.float())
+        head.bias.copy_(w[-1].float())
 
 
 def _batches_slice(n: int, batch: int, gen: Any, device: Any) -> Iterator[Any]:
