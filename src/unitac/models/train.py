@@ -80,10 +80,10 @@ class TrainOptions:
     `unitac.runtime.press`) and the detector on the tared torque smoothed over press_smooth_s
     [s] (or unsmoothed, when that fits the detector better on the training frames: best F1 at
     the precision floor); press_reset_k, press_max_frames: its restart threshold (noise units)
-    and frame cap (0: none); force (``unitac``): a force head trained on the frames' true force (f_base, where
-    the dataset has it; simulated datasets do) and on the augmentation's forces, fitted after
-    the point head on its trained trunk (``force_head="probe"``, ridge) or with it (``"joint"``,
-    the default, its loss weighted by force_weight); leg_wrench
+    and frame cap (0: none); force (``unitac``): a force head trained on the frames' true force
+    (f_base, where the dataset has it; simulated datasets do) and on the augmentation's forces,
+    trained with the point head (``force_head="joint"``, the default, its loss weighted by
+    force_weight) or fitted after it on its trained trunk (``"probe"``, ridge); leg_wrench
     (``unitac``, floating bases, default features): add the touch wrench the legs carry
     (`unitac.models.leg_wrench`) as a feature.
     """
