@@ -100,6 +100,9 @@ def plot(results: list[dict[str, Any]], path: Path) -> None:
         for method, style in zip(METHODS, ("o--", "s-"), strict=True):
             ax.plot(mins, [p[method] for p in res["points"]], style, label=method)
         ax.set_xscale("log")
+        ax.set_xticks(mins)
+        ax.set_xticklabels([f"{m:.1f}" for m in mins])
+        ax.minorticks_off()
         ax.set_xlabel("minutes of touching (contact time in training)")
         ax.set_ylabel("mean L2, held-out configurations [cm]")
         paper = PAPER_MIN.get(res["robot"])
@@ -121,10 +124,15 @@ def main() -> None:
     ap.add_argument("--robots", default="fr3,spot_arm")
     ap.add_argument("--epochs", type=int, default=30)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--replot", action="store_true", help="only redraw from the JSON beside --out")
     args = ap.parse_args()
-    results = [
-        run_robot(args.dir / r, epochs=args.epochs, seed=args.seed) for r in args.robots.split(",")
-    ]
+    if args.replot:
+        results = json.loads(args.out.with_suffix(".json").read_text())
+    else:
+        results = [
+            run_robot(args.dir / r, epochs=args.epochs, seed=args.seed)
+            for r in args.robots.split(",")
+        ]
     plot(results, args.out)
     args.out.with_suffix(".json").write_text(json.dumps(results, indent=1))
     print(f"wrote {args.out}")
