@@ -6,7 +6,8 @@ and its action, which the simulated robot then performs. One line per touch, the
 
 Real robots: ``--source spot`` / ``--source franka`` read the robot's joint stream and dispatch
 actions; Spot actions run as Choreography sequences (``--spot-host``, credentials in the
-environment), or are logged with ``--dry-run``; FR3 motions are logged only (``--dry-run``).
+environment), or are logged with ``--dry-run``; FR3 picks run through franky with the block
+poses of ``--blocks YAML`` (``unitac blocks`` records them), or are logged (``--dry-run``).
 """
 
 from __future__ import annotations
@@ -18,7 +19,15 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ConfigError
-from ._common import add_robot_args, robot_from_args
+from ._common import (
+    add_robot_args,
+    add_sensor_arg,
+    print_sensor,
+    robot_for_bundle,
+    robot_from_args,
+    robot_given,
+)
+from ._hardware import add_hardware_args, open_spot, realtime_of
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -29,6 +38,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_robot_args(p)
+    add_sensor_arg(p)
     p.add_argument(
         "--source",
         choices=("sim", "spot", "franka"),
@@ -74,6 +84,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument(
         "--duration", type=float, default=60.0, help="real robots: how long to listen [s]"
     )
+    p.add_argument("--blocks", metavar="YAML", help="FR3: block poses (unitac blocks writes them)")
+    add_hardware_args(p)
     p.set_defaults(func=run)
 
 
@@ -92,10 +104,15 @@ def _sensor(args: argparse.Namespace, robot: Any, sim: Any, source: Any = None) 
         return OracleSensor(sim, robot), "oracle (simulator ground truth)"
     path = Path(args.bundle) if args.bundle else _default_bundle(robot.name)
     if not path.exists():
+        make = (
+            f"make one with `unitac demo` (writes runs/demo/{robot.name}/bundle)"
+            if robot.profile.demo_sizes is not None
+            else f"train one with `unitac train --data DATASET --out {path}` (the dataset from "
+            "`unitac collect`)"
+        )
         raise ConfigError(
-            f"no trained bundle at {path}: make one with `unitac demo` "
-            f"(writes runs/demo/{robot.name}/bundle), "
-            "give --bundle DIR, or use --oracle to check dispatch from the simulator's ground truth"
+            f"no trained bundle at {path}: {make}, give --bundle DIR, or use --oracle to check "
+            "dispatch from the simulator's ground truth"
         )
     from ..behaviors.scenario import calibrated_sensor
 
@@ -107,22 +124,44 @@ def _sensor(args: argparse.Namespace, robot: Any, sim: Any, source: Any = None) 
     )
 
 
+def _check_script_links(script: Any, robot: Any) -> None:
+    """Explicit touches only on links a joint can sense (one-line error naming the step)."""
+    for k, step in enumerate(script.steps):
+        link = step.point.link if step.point is not None else None
+        if link is None or link in robot.links:
+            continue
+        why = robot.unsensed_links.get(link)
+        reason = f"no joint can sense it ({why})" if why else "not a touch link"
+        raise ConfigError(
+            f"link {link!r}: {reason}; touch one of: {', '.join(robot.links)}",
+            path=script.source,
+            field=f"touches[{k}].link",
+        )
+
+
 def run(args: argparse.Namespace) -> int:
     from ..behaviors.dispatch import Dispatcher
     from ..behaviors.regions import builtin_map_names, builtin_region_map, load_region_map
     from ..robots.markers import MarkerSet
 
-    robot = robot_from_args(args)
+    if args.bundle and not robot_given(args):
+        robot = robot_for_bundle(args, args.bundle)  # the bundle carries its robot
+    else:
+        robot = robot_from_args(args)
+    default_map = robot.profile.region_map
     if args.map:
         rmap = load_region_map(args.map)
-    elif robot.name in builtin_map_names():
-        rmap = builtin_region_map(robot.name)
+    elif default_map and default_map in builtin_map_names():
+        rmap = builtin_region_map(default_map)
+    elif default_map:
+        rmap = load_region_map(default_map)
     else:
         raise ConfigError(
-            f"robot {robot.name!r} has no built-in region map; give --map YAML "
-            f"(built-in maps: {', '.join(builtin_map_names())})"
+            f"robot {robot.name!r} has no region map; give --map YAML (a list of regions with "
+            "the links or marker ids they cover and an action each; see "
+            "docs/your_own_robot.md), or set region_map in its profile"
         )
-    if rmap.robot != robot.name:
+    if rmap.robot not in (robot.name, robot.profile.family):
         raise ConfigError(
             f"region map is for robot {rmap.robot!r}, not {robot.name!r}",
             path=rmap.source,
@@ -142,21 +181,23 @@ def run(args: argparse.Namespace) -> int:
     from ..sources.sim.source import SimSource
 
     script = load_touch_script(args.script)
-    if script.robot != robot.name:
+    if script.robot not in (robot.name, robot.profile.family):
         raise ConfigError(
             f"touch script is for robot {script.robot!r}, not {robot.name!r}",
             path=script.source,
             field="robot",
         )
+    _check_script_links(script, robot)
     scene = None
     sim_robot = robot
-    if robot.name == "fr3":
+    if robot.profile.executor == "franka_pick":
         scene = build_pick_scene(robot)
         sim_robot = scene.robot
     print(
         f"unitac react: {robot.name} in the simulator (seed {args.seed}, instance {args.instance})",
         flush=True,
     )
+    print_sensor(robot)
     sim = SimSource(sim_robot, seed=args.seed, instance=args.instance, noise=not args.no_noise)
     classifier = rmap.bind(sim_robot, markers=markers)
     sensor, sensor_name = _sensor(args, robot, sim)
@@ -164,7 +205,7 @@ def run(args: argparse.Namespace) -> int:
     executor: SimActionExecutor
     if scene is not None:
         executor = franka_executor(sim, scene, robot.home, dry_run=args.dry_run, echo=echo)
-    elif robot.name == "spot_arm":
+    elif robot.profile.executor == "spot":
         executor = spot_executor(sim, sim_robot, dry_run=args.dry_run, echo=echo)
     else:
         executor = SimActionExecutor(sim, None, echo=echo)  # no simulated actions: log them
@@ -267,9 +308,8 @@ def _run_real(args: argparse.Namespace, robot: Any, rmap: Any, markers: Any) -> 
     session: Any = None
     if args.source == "spot":
         from ..behaviors.spot import SpotChoreographyExecutor, SpotSession
-        from ..sources.spot import SpotSource
 
-        source: Any = SpotSource(robot, hostname=host)
+        source: Any = open_spot(args, robot, host, None)
         if args.dry_run:
             executor = SpotChoreographyExecutor(dry_run=True, echo=print)
         else:
@@ -285,14 +325,22 @@ def _run_real(args: argparse.Namespace, robot: Any, rmap: Any, markers: Any) -> 
         from ..behaviors.franka import FrankaPickExecutor, build_pick_scene
         from ..sources.franka import FrankaSource
 
-        if not args.dry_run:
-            raise ConfigError(
-                "FR3 motions on the real robot are not implemented "
-                "(the Franka adapter reads states "
-                "only); use --dry-run to log the motions"
+        if args.dry_run:
+            source = FrankaSource(robot, hostname=host, realtime=realtime_of(args, moving=False))
+            executor = FrankaPickExecutor(
+                build_pick_scene(robot), robot.home, dry_run=True, echo=print
             )
-        source = FrankaSource(robot, hostname=host)
-        executor = FrankaPickExecutor(build_pick_scene(robot), robot.home, dry_run=True, echo=print)
+        else:
+            from ..behaviors.franka_robot import open_franka_pick
+
+            if not args.blocks:
+                raise ConfigError(
+                    "FR3 picks on a real arm need --blocks YAML (the block poses); record them "
+                    "with `unitac blocks --host ADDRESS --out blocks.yaml`"
+                )
+            source, executor = open_franka_pick(
+                host, robot, args.blocks, realtime=realtime_of(args, moving=True), echo=print
+            )
     print(f"unitac react: {robot.name} at {host}: keep the robot untouched (tare)", flush=True)
     sensor, sensor_name = _sensor(args, robot, None, source)
     dispatcher = Dispatcher(classifier, executor)
@@ -307,6 +355,9 @@ def _run_real(args: argparse.Namespace, robot: Any, rmap: Any, markers: Any) -> 
             echo=lambda line: print("  " + line, flush=True),
         )
     finally:
+        close = getattr(executor, "close", None)
+        if close is not None:
+            close()  # a real arm stops any motion still running
         source.close()
         if session is not None:
             session.__exit__(None, None, None)

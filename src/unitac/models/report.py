@@ -11,13 +11,22 @@ from typing import Any
 
 from .evaluate import Metrics
 
-#: the paper's Table 1 (80/20 random frame split): method -> robot -> (acc % at ε = 12 cm, L2 cm)
-PUBLISHED: dict[str, dict[str, tuple[float, float]]] = {
-    "knn-classifier": {"spot_arm": (34.3, 24.1), "fr3": (55.8, 20.3)},
-    "knn-regressor": {"spot_arm": (45.9, 19.4), "fr3": (43.3, 17.2)},
-    "paper-classification": {"spot_arm": (54.9, 13.7), "fr3": (53.7, 14.8)},
-    "paper-regression": {"spot_arm": (86.5, 7.2), "fr3": (83.5, 8.0)},
-}
+
+def _published() -> dict[str, dict[str, tuple[float, float]]]:
+    """The paper's Table 1 (80/20 random frame split): method -> robot -> (acc % at ε = 12 cm,
+    L2 cm), from the profiles of the robots the paper used."""
+    from ..robots.profile import registered_profiles
+
+    out: dict[str, dict[str, tuple[float, float]]] = {}
+    for prof in registered_profiles():
+        if prof.paper is None:
+            continue
+        for method, res in prof.paper.results.items():
+            out.setdefault(method, {})[prof.name] = res
+    return out
+
+
+PUBLISHED: dict[str, dict[str, tuple[float, float]]] = _published()
 METHOD_LABELS: dict[str, str] = {
     "knn-classifier": "KNN Classifier",
     "knn-regressor": "KNN Regressor",
@@ -133,10 +142,13 @@ def plot_curves(robot: str, split: str, by_method: Mapping[str, Metrics], path: 
     import matplotlib
 
     matplotlib.use("Agg")
+    import io
+
     import matplotlib.pyplot as plt
 
+    from ..data.writer import atomic_write_bytes
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     fig, ax = plt.subplots(figsize=(5.5, 3.8), dpi=110)
     for method, m in by_method.items():
         ax.plot(
@@ -154,8 +166,10 @@ def plot_curves(robot: str, split: str, by_method: Mapping[str, Metrics], path: 
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
-    fig.savefig(path)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
     plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
     return path
 
 
@@ -167,9 +181,13 @@ def write_report(
     header: str = "",
     meta: dict[str, Any] | None = None,
 ) -> tuple[Path, Path, list[Path]]:
-    """report.md, report.json and accuracy_vs_eps_<split>.png in out_dir."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    """report.md, report.json and accuracy_vs_eps_<split>.png in out_dir, each written
+    atomically. out_dir must be absent, empty, an earlier report or a demo folder
+    (`unitac.data.outputs.claim_output_dir`; else `OutputFolderError`)."""
+    from ..data.outputs import claim_output_dir
+    from ..data.writer import atomic_write_bytes
+
+    out = claim_output_dir(out_dir, kind="report", accept=("demo",))
     pngs = [
         plot_curves(robot, s, bm, out / f"accuracy_vs_eps_{s}.png") for s, bm in results.items()
     ]
@@ -179,7 +197,7 @@ def write_report(
     md += [table_markdown(robot, results), region_markdown(robot, results)]
     md += ["Curves: " + ", ".join(f"[{p.name}]({p.name})" for p in pngs), ""]
     md_path = out / "report.md"
-    md_path.write_text("\n".join(md))
+    atomic_write_bytes(md_path, "\n".join(md).encode())
     doc = {
         "robot": robot,
         "meta": meta or {},
@@ -187,5 +205,5 @@ def write_report(
         "splits": {s: {m: met.to_json() for m, met in bm.items()} for s, bm in results.items()},
     }
     js_path = out / "report.json"
-    js_path.write_text(json.dumps(doc, indent=1, default=lambda o: None))
+    atomic_write_bytes(js_path, json.dumps(doc, indent=1, default=lambda o: None).encode())
     return md_path, js_path, pngs
