@@ -55,12 +55,16 @@ CASES: list[tuple[str, str, int, str]] = [
     ("simulate-over-user-npz", "simulate --robot fr3 --duration 0.2 --out {U}/mine.npz", 2, "is not a simulated recording this tool wrote"),
     ("simulate-markers-empty", "simulate --robot fr3 --markers {empty_json}", 2, "not valid JSON"),
     ("simulate-sensor-bad", "simulate --robot fr3 --sensor {bad_yaml}", 2, "not valid JSON/YAML"),
+    ("simulate-duration-huge", "simulate --robot fr3 --duration 1e9", 2, "--duration: must be <= 3600 s"),
     ("simulate-suffix", "simulate --robot fr3 --out {x}/s.txt", 2, "must end in .npz or .parquet"),
     # collect
     ("collect-user-folder", "collect --robot fr3 --points 0 --out {U}", 2, "not unitac output"),
     ("collect-wrong-robot-markers", "collect --robot spot_arm --markers {M} --out {x}/c", 2, "the markers are for robot 'fr3', not 'spot_arm'"),
     ("collect-markers-truncated", "collect --robot fr3 --markers {trunc_json} --out {x}/c", 2, "not valid JSON"),
     ("collect-configurations-zero", "collect --robot fr3 --configurations 0 --out {x}/c", 2, "configurations: must be >= 1"),
+    ("collect-configurations-huge", "collect --robot fr3 --configurations 100000000 --dry-run", 2, "--configurations: must be <= 10000, got 1e+08"),
+    ("collect-duration-huge", "collect --robot fr3 --duration 1e9 --out {x}/c", 2, "--duration: must be <= 3600 s"),
+    ("collect-points-huge", "collect --robot fr3 --points 100000000 --out {x}/c", 2, "--points: must be <= 10000"),
     # train
     ("train-no-dataset", "train --data {x}/nope --out {x}/b", 2, "no dataset.json here"),
     ("train-truncated-parquet", "train --data {trunc_data} --method knn-regressor --out {x}/b", 2, "cannot read Parquet file"),
@@ -101,6 +105,7 @@ CASES: list[tuple[str, str, int, str]] = [
     ("demo-user-folder", "demo --out {U}", 2, "not unitac output"),
     ("demo-docs-over-user-file", "demo --out {x}/dm --docs {U}", 2, "results.md: exists and is not a demo results page"),
     ("demo-docs-file", "demo --out {x}/dm --docs {F}", 2, "is a file; --docs needs a folder"),
+    ("demo-configurations-huge", "demo --out {x}/dm --configurations 100000000", 2, "--configurations: must be <= 10000"),
     ("demo-threads", "demo --out {x}/dm --threads -1", 2, "--threads: must be >= 1"),
 ]
 # fmt: on

@@ -120,6 +120,24 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
+#: the largest sizes a collection may ask for (option, bound, unit): far beyond any protocol
+#: (the paper: 50 configurations of 1.7 s), small enough to plan in a moment (--configurations
+#: 100000000 hung planning, --duration 1e9 ran out of memory)
+SIZE_CAPS: tuple[tuple[str, str, float, str], ...] = (
+    ("configurations", "--configurations", 10_000, ""),
+    ("duration", "--duration", 3600.0, " s"),
+    ("points", "--points", 10_000, ""),
+)
+
+
+def check_sizes(args: argparse.Namespace) -> None:
+    """One line for a --configurations, --duration or --points beyond `SIZE_CAPS`."""
+    for attr, opt, cap, unit in SIZE_CAPS:
+        v = getattr(args, attr, None)
+        if v is not None and not v <= cap:
+            raise ConfigError(f"must be <= {cap:g}{unit}, got {v:g}", field=opt)
+
+
 def protocol_from_args(args: argparse.Namespace, robot: RobotModel) -> ProtocolSpec:
     if args.protocol == "paper" and robot.profile.paper is not None:
         spec = paper_protocol(robot)
@@ -134,6 +152,7 @@ def protocol_from_args(args: argparse.Namespace, robot: RobotModel) -> ProtocolS
             rate_hz=default_rate(robot),
             duration_s=float(QUICK["duration_s"]),
         )
+    check_sizes(args)
     changes: dict[str, Any] = {}
     if args.configurations is not None:
         changes["configurations"] = args.configurations

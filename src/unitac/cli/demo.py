@@ -94,6 +94,9 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"must be >= 1, got {args.threads}", field="--threads")
     if args.docs:
         check_docs_dir(Path(args.docs))
+    from .collect import check_sizes
+
+    check_sizes(args)
     if args.threads:
         import torch
 

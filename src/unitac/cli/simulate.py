@@ -163,7 +163,9 @@ def _is_recording(path: Path) -> bool:
 
 def run(args: argparse.Namespace) -> int:
     from ..sources.sim import SimSource
+    from .collect import check_sizes
 
+    check_sizes(args)
     if args.out:
         from ..data.outputs import check_output_file
 
