@@ -5,6 +5,8 @@
 
 Re-running the same command resumes at the next pending recording; ``--redo MARKER``
 re-records one marker (in every configuration, or only ``--configuration K``).
+In simulation the configurations are recorded in one worker process per core (``--workers N``),
+or on a Ray cluster (``--ray auto|ADDRESS``); the dataset is the same either way.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from ..collect.parallel import ParallelOptions, default_workers
 from ..collect.prompts import (
     AutoOperator,
     CollectionObserver,
@@ -112,6 +115,19 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--view-port", type=int, metavar="PORT", help="viewer port (default: the viewer's)"
     )
+    p.add_argument(
+        "--workers",
+        type=int,
+        metavar="N",
+        help="simulator: record configurations in N worker processes (default: one per core; "
+        "real robots and --view: 1); the dataset is the same for any N",
+    )
+    p.add_argument(
+        "--ray",
+        metavar="auto|ADDRESS",
+        help="simulator: run the configurations on a Ray cluster (pip install 'unitac[ray]'); "
+        "auto: the cluster Ray finds (RAY_ADDRESS, or `ray start` here), else a local one",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--quiet", action="store_true", help="do not print every target")
     p.set_defaults(func=run)
@@ -165,6 +181,44 @@ def markers_from_args(args: argparse.Namespace, robot: RobotModel) -> MarkerSet:
     return ms
 
 
+def parallel_from_args(args: argparse.Namespace) -> ParallelOptions | None:
+    """--workers / --ray as options (None: record in this process). Real robots and --view
+    record in this process; asking for more there is refused in one line."""
+    real = args.source != "sim"
+    if args.ray is not None:
+        if real:
+            raise ConfigError(
+                f"--ray runs the simulator on a cluster; --source {args.source} records a real "
+                "robot in this process"
+            )
+        if args.workers is not None:
+            raise ConfigError(
+                "give --workers or --ray, not both (on Ray the cluster decides how many run at "
+                "once)"
+            )
+        if args.view:
+            raise ConfigError("--view shows each recording as it is made: not with --ray")
+        return ParallelOptions(ray=args.ray)
+    if args.workers is not None:
+        if args.workers < 1:
+            raise ConfigError(f"must be >= 1, got {args.workers}", field="--workers")
+        if args.workers > 1 and real:
+            raise ConfigError(
+                f"--workers {args.workers}: a real robot records one configuration at a time, "
+                f"with a person touching it; --source {args.source} takes --workers 1"
+            )
+        if args.workers > 1 and args.view:
+            raise ConfigError(
+                f"--workers {args.workers}: --view shows each recording as it is made; use "
+                "--workers 1 with it"
+            )
+        return ParallelOptions(workers=args.workers) if args.workers > 1 else None
+    if real or args.view or args.dry_run:
+        return None
+    n = default_workers()
+    return ParallelOptions(workers=n) if n > 1 else None
+
+
 def make_recorder(args: argparse.Namespace, robot: RobotModel, spec: ProtocolSpec) -> Recorder:
     if args.source == "sim":
         try:
@@ -208,6 +262,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("--configuration K only applies with --redo MARKER")
     if not args.out and not args.dry_run:
         raise ConfigError("give --out DIR (the dataset folder), or --dry-run")
+    parallel = parallel_from_args(args)
     if (
         args.protocol == "paper"
         and robot.name in PAPER_MARKERS
@@ -250,7 +305,10 @@ def run(args: argparse.Namespace) -> int:
         for m in args.redo:
             redo += redo_keys(session.recordings, m, args.configuration)
         summary = session.run(
-            dry_run=args.dry_run, redo=redo, run_info={"command": " ".join(sys.argv)}
+            dry_run=args.dry_run,
+            redo=redo,
+            run_info={"command": " ".join(sys.argv)},
+            parallel=parallel,
         )
     finally:
         if recorder is not None:

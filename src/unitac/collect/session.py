@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from ..data.format import EPISODE_SUFFIX, EPISODES_DIR, EpisodeInfo
+from ..data.format import EPISODES_DIR, EpisodeInfo
 from ..data.loader import CACHE_DIR
 from ..data.lock import DatasetLock
 from ..data.manifest import Manifest
@@ -33,6 +33,8 @@ from ..robots.markers import MarkerSet
 from ..robots.model import RobotModel
 from ..sources.base import Source
 from ..types import EpisodeArrays, JointFrame, SurfacePoint
+from .episode import episode_info, fixed_recorded_at, recorded_at_now
+from .parallel import ParallelOptions, WorkerContext, record_in_parallel
 from .prompts import (
     AutoOperator,
     CollectionObserver,
@@ -294,32 +296,13 @@ class CollectionSession:
         return self.recorder.rate_hz if self.recorder is not None else self.config.spec.rate_hz
 
     def _episode_info(self, rec: Recording, arrays: EpisodeArrays) -> EpisodeInfo:
-        target = None
-        if rec.target is not None:
-            target = {
-                "link": rec.target.link,
-                "p_link": [float(v) for v in rec.target.p_link],
-                "normal_link": [float(v) for v in rec.target.normal_link],
-                "region": rec.target.region,
-            }
-        extra = {
-            k: int(np.asarray(v).reshape(len(arrays), -1).shape[1]) for k, v in arrays.extra.items()
-        }
-        return EpisodeInfo(
-            file=f"{EPISODES_DIR}/{rec.key}{EPISODE_SUFFIX}",
-            key=rec.key,
+        return episode_info(
+            rec,
+            arrays,
             session=self.config.session,
-            configuration=rec.configuration,
-            kind=rec.kind,
-            marker_id=rec.marker_id,
-            point_index=rec.point_index,
             instance=self.config.instance,
-            n_frames=len(arrays),
             rate_hz=self.rate_hz,
-            episode_seed=rec.episode_seed,
-            target=target,
-            extra=extra,
-            recorded_at=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            recorded_at=recorded_at_now(fixed_recorded_at()),
         )
 
     def run(
@@ -329,12 +312,16 @@ class CollectionSession:
         redo: Sequence[str] = (),
         run_info: dict[str, Any] | None = None,
         validate: bool = True,
+        parallel: ParallelOptions | None = None,
     ) -> CollectionSummary:
         """Record every pending recording (``redo``: keys to record again first marked pending).
 
         dry_run: walk the protocol (observer) without recording, writing or waiting for anyone.
         validate: when something was recorded, load the folder once at the end (raises
         `DatasetError` if it does not load; builds the frame cache so the next load is fast).
+        parallel: record configurations in worker processes or on Ray (simulated sources only;
+        `unitac.collect.parallel`); the dataset is the same as without. Observers then get no
+        ``on_frames`` and no per-recording ``on_recording`` fractions.
         """
         t_start = time.monotonic()
         out = Path(self.config.out)
@@ -347,13 +334,26 @@ class CollectionSession:
                     f"source joints {list(self.recorder.joint_names)} differ from robot "
                     f"{self.robot.name!r} joints {list(self.robot.joint_names)}"
                 )
+            if parallel is not None and parallel.active and self.recorder.real:
+                raise ConfigError(
+                    "a real robot records one configuration at a time, with a person touching "
+                    "it: --workers and --ray are for the simulator (use --workers 1)",
+                    field="workers",
+                )
             claim_output_dir(out, kind="dataset")
             lock = DatasetLock(out)
             for msg in lock.acquire():
                 self.observer.on_message(msg)
         try:
             return self._run_locked(
-                out, dry_run=dry_run, redo=redo, run_info=run_info, validate=validate, t0=t_start
+                out,
+                dry_run=dry_run,
+                redo=redo,
+                run_info=run_info,
+                validate=validate,
+                t0=t_start,
+                parallel=parallel if parallel is not None and parallel.active else None,
+                token=lock.token if lock is not None else None,
             )
         finally:
             if lock is not None:
@@ -368,6 +368,8 @@ class CollectionSession:
         run_info: dict[str, Any] | None,
         validate: bool,
         t0: float,
+        parallel: ParallelOptions | None = None,
+        token: str | None = None,
     ) -> CollectionSummary:
         t_start = t0
         cfg = self.config
@@ -413,7 +415,10 @@ class CollectionSession:
         tally = _Tally()
         interrupted = False
         try:
-            self._walk(pending, tally, manifest, dry_run=dry_run, real=real, t_start=t_start)
+            if parallel is not None and not dry_run:
+                self._walk_parallel(pending, tally, manifest, parallel, token=token)
+            else:
+                self._walk(pending, tally, manifest, dry_run=dry_run, real=real, t_start=t_start)
         except KeyboardInterrupt:
             # Ctrl-C: every finished recording is on disk; say so, then let the caller stop
             interrupted = True
@@ -498,6 +503,57 @@ class CollectionSession:
                     tally.quit = True
                     return
                 break
+
+    def _walk_parallel(
+        self,
+        pending: Sequence[Recording],
+        tally: _Tally,
+        manifest: Manifest | None,
+        options: ParallelOptions,
+        *,
+        token: str | None,
+    ) -> None:
+        """The configurations in worker processes (or on Ray); this process keeps the manifest."""
+        if self.recorder is None:
+            raise ConfigError("a collection that records needs a source")
+        cfg = self.config
+        ctx = WorkerContext(
+            recorder=self.recorder,
+            out=str(cfg.out),
+            token=token,
+            joint_names=tuple(self.robot.joint_names),
+            session=cfg.session,
+            instance=cfg.instance,
+            rate_hz=self.rate_hz,
+            duration_s=cfg.spec.duration_s,
+            recorded_at=fixed_recorded_at(),
+            write=options.ray is None,
+        )
+        n_conf = cfg.spec.configurations
+
+        def started(k: int) -> None:
+            self.observer.on_configuration(k, n_conf, real=False)
+
+        def recorded(rec: Recording, info: EpisodeInfo) -> None:
+            if manifest is not None:
+                manifest.mark_done(rec.key, n_frames=info.n_frames)
+            self.observer.on_target(rec)
+            self.observer.on_recorded(rec, info)
+            tally.recorded += 1
+            tally.frames += info.n_frames
+
+        try:
+            record_in_parallel(
+                pending, ctx, options, on_configuration=started, on_recorded=recorded
+            )
+        finally:
+            if manifest is not None:
+                # protocol order, as a one-process run leaves it (workers finish in any order)
+                rank = {r.key: i for i, r in enumerate(self.recordings)}
+                order = sorted(manifest.done, key=lambda key: rank.get(key, len(rank)))
+                if order != list(manifest.done):
+                    manifest.done = {key: manifest.done[key] for key in order}
+                    manifest.save()
 
     def _record_one(self, rec: Recording, done: int, total: int, t_start: float) -> EpisodeInfo:
         if self.recorder is None:

@@ -1,0 +1,410 @@
+"""A simulated collection spread over worker processes, on this machine or on a Ray cluster.
+
+The unit of work is one configuration: a worker settles the posture once, then records that
+configuration's pending recordings in protocol order. Every recording's arrays depend only on
+(seed, instance, configuration, episode seed) (`unitac.sources.sim.SimSource.record`), so the
+files are the same whichever worker records them, in whatever order: the dataset is
+byte-identical to a one-process run apart from each episode's ``recorded_at`` stamp (set
+``SOURCE_DATE_EPOCH`` to fix that too).
+
+Local workers (``--workers N``) are spawned processes that get a pickled copy of the parent's
+recorder. The parent holds the dataset-folder lock for the whole run (`unitac.data.lock`) and
+hands the workers its token; a worker checks that its parent is alive and still holds the lock
+(`verify_lock`) before it writes each episode, atomically, under its own pid (the temporary-file
+scheme of `unitac.data.writer`), then reports it; the parent alone writes ``manifest.json``
+(after the file is in place), so a resume after a kill anywhere records again exactly what is
+missing. On Linux a worker is killed with its parent (``PR_SET_PDEATHSIG``), so an orphan never
+writes into a folder a later run has locked.
+
+On Ray (``--ray auto|ADDRESS``) the tasks run where the cluster puts them, which need not share
+this machine's disk: a task returns its episodes as Parquet bytes, and this process writes them
+(atomically, under the lock) and marks them done. Every node needs the same unitac installed;
+the robot travels inside the pickled recorder, so no description files are needed there.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import multiprocessing
+import os
+import pickle
+import queue
+import signal
+import sys
+import traceback
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from ..data.format import EpisodeInfo
+from ..data.lock import verify_lock
+from ..data.writer import atomic_write_bytes, episode_table, write_episode
+from ..errors import ConfigError, DependencyError, SourceError, UniTacError
+from ..types import EpisodeArrays
+from .episode import episode_info, recorded_at_now
+from .protocol import Recording
+
+if TYPE_CHECKING:
+    from .session import Recorder
+
+#: how long the parent waits for a worker's next message before checking that all still run [s]
+POLL_S = 0.5
+#: Linux prctl option: signal this process when its parent dies
+_PR_SET_PDEATHSIG = 1
+
+
+def default_workers() -> int:
+    """One worker per core this process may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # pragma: no cover  (not Linux)
+        return max(1, os.cpu_count() or 1)
+
+
+@dataclass(frozen=True)
+class ParallelOptions:
+    """How a simulated collection spreads out.
+
+    workers: local worker processes (1: record in this process, as before); ray: run on a Ray
+    cluster instead of local processes: ``"auto"`` (the cluster Ray finds: ``RAY_ADDRESS``, or
+    the latest ``ray start`` on this machine; else a new local Ray instance) or an address such
+    as ``ray://head:10001`` (None: local).
+    """
+
+    workers: int = 1
+    ray: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.workers < 1:
+            raise ConfigError(f"must be >= 1, got {self.workers}", field="workers")
+        if self.ray is not None and not self.ray.strip():
+            raise ConfigError("give 'auto' or a cluster address", field="ray")
+
+    @property
+    def active(self) -> bool:
+        """Whether recording leaves this process."""
+        return self.ray is not None or self.workers > 1
+
+
+@dataclass(frozen=True)
+class WorkerContext:
+    """What every job of one run shares.
+
+    recorder: the (simulated) recorder, pickled to each worker; out: dataset folder; token: the
+    parent's lock token (checked before each write); duration_s: recording length [s];
+    rate_hz: sample rate [Hz]; recorded_at: fixed stamp (None: wall clock); write: the worker
+    writes episode files itself (local), else it returns their bytes (Ray).
+    """
+
+    recorder: Recorder
+    out: str
+    token: str | None
+    joint_names: tuple[str, ...]
+    session: str
+    instance: int
+    rate_hz: float
+    duration_s: float
+    recorded_at: str | None
+    write: bool
+
+
+@dataclass(frozen=True)
+class ConfigurationJob:
+    """The pending recordings of one configuration, in protocol order."""
+
+    configuration: int
+    recordings: tuple[Recording, ...]
+
+
+@dataclass(frozen=True)
+class EpisodeDone:
+    """A finished recording: its metadata, and its Parquet file when the worker did not write it."""
+
+    info: EpisodeInfo
+    data: bytes | None = None
+
+
+def plan_jobs(pending: Sequence[Recording]) -> list[ConfigurationJob]:
+    """Group pending recordings by configuration (first-seen order, protocol order inside)."""
+    groups: dict[int, list[Recording]] = {}
+    for rec in pending:
+        groups.setdefault(rec.configuration, []).append(rec)
+    return [ConfigurationJob(k, tuple(v)) for k, v in groups.items()]
+
+
+def episode_bytes(arrays: EpisodeArrays, info: EpisodeInfo, joint_names: Sequence[str]) -> bytes:
+    """The bytes `unitac.data.writer.write_episode` would write for this episode."""
+    sink = pa.BufferOutputStream()
+    pq.write_table(episode_table(arrays, info, joint_names), sink, compression="snappy")
+    data: bytes = sink.getvalue().to_pybytes()
+    return data
+
+
+def run_job(
+    ctx: WorkerContext,
+    job: ConfigurationJob,
+    emit: Callable[[EpisodeDone], None],
+    *,
+    parent_pid: int | None = None,
+) -> int:
+    """Record one configuration's recordings (in a worker); returns how many.
+
+    parent_pid: the process this worker writes for; each write first checks that it still
+    runs and holds the lock (`SourceError` / `DatasetLockedError` otherwise, nothing written).
+    """
+    rec_ = ctx.recorder
+    rec_.set_configuration(job.configuration)
+    for rec in job.recordings:
+        arrays = rec_.record(ctx.duration_s, target=rec.target, episode_seed=rec.episode_seed)
+        info = episode_info(
+            rec,
+            arrays,
+            session=ctx.session,
+            instance=ctx.instance,
+            rate_hz=ctx.rate_hz,
+            recorded_at=recorded_at_now(ctx.recorded_at),
+        )
+        if not ctx.write:
+            emit(EpisodeDone(info, episode_bytes(arrays, info, ctx.joint_names)))
+            continue
+        if parent_pid is not None and os.getppid() != parent_pid:
+            raise SourceError(f"the collection (pid {parent_pid}) is gone; not writing {rec.key}")
+        if ctx.token is not None:
+            verify_lock(ctx.out, ctx.token)
+        write_episode(ctx.out, arrays, info, ctx.joint_names)
+        emit(EpisodeDone(info))
+    return len(job.recordings)
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """Linux: have the kernel kill this worker when its parent dies; leave if it already has."""
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+        except (OSError, AttributeError):  # pragma: no cover  (no prctl)
+            pass
+    if os.getppid() != parent_pid:
+        os._exit(1)
+
+
+def _worker_main(inbox: Any, tasks: Any, events: Any, parent_pid: int) -> None:
+    """A local worker: its context (pickled) from `inbox`, then jobs from `tasks` until None;
+    messages to `events`: ("start", k, None), ("episode", k, EpisodeDone), ("job", k, n),
+    ("error", k, (text, ours))."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    _die_with_parent(parent_pid)
+    # the context (~1 MB: robot model, simulator state) comes through a queue, not the spawn
+    # arguments: a worker that dies while the parent writes those would block the parent
+    ctx: WorkerContext = pickle.loads(inbox.get())
+    try:
+        while (job := tasks.get()) is not None:
+            k = job.configuration
+            events.put(("start", k, None))
+
+            def emit(done: EpisodeDone, k: int = k) -> None:
+                events.put(("episode", k, done))
+
+            try:
+                n = run_job(ctx, job, emit, parent_pid=parent_pid)
+            except UniTacError as e:
+                events.put(("error", k, (str(e), True)))
+                return
+            except Exception:
+                events.put(("error", k, (traceback.format_exc(), False)))
+                return
+            events.put(("job", k, n))
+    finally:
+        ctx.recorder.close()
+        events.close()
+        events.join_thread()  # every message is in the pipe before this process ends
+
+
+def _exit_text(code: int | None) -> str:
+    if code is not None and code < 0:
+        try:
+            return f"signal {signal.Signals(-code).name}"
+        except ValueError:
+            return f"signal {-code}"
+    return f"exit code {code}"
+
+
+def _failure(k: int, text: str, ours: bool) -> Exception:
+    if ours:
+        return SourceError(f"configuration {k}: {text}")
+    return RuntimeError(f"collection worker failed in configuration {k}:\n{text}")
+
+
+Message = tuple[str, int, Any]
+
+
+def _run_local(
+    jobs: Sequence[ConfigurationJob], ctx: WorkerContext, workers: int
+) -> Iterator[Message]:
+    """Run `jobs` on `workers` spawned processes; yields their messages as they come."""
+    try:
+        blob = pickle.dumps(ctx)
+    except (pickle.PicklingError, TypeError, AttributeError) as e:
+        raise ConfigError(
+            f"this source cannot be sent to worker processes ({e}); use --workers 1",
+            field="workers",
+        ) from None
+    mp = multiprocessing.get_context("spawn")
+    tasks: Any = mp.Queue()
+    events: Any = mp.Queue()
+    for job in jobs:
+        tasks.put(job)
+    n = max(1, min(workers, len(jobs)))
+    inboxes: list[Any] = [mp.Queue() for _ in range(n)]
+    procs = [
+        mp.Process(
+            target=_worker_main,
+            args=(inboxes[i], tasks, events, os.getpid()),
+            name=f"unitac-collect-{i}",
+            daemon=True,
+        )
+        for i in range(n)
+    ]
+    for inbox in inboxes:
+        inbox.put(blob)
+        tasks.put(None)
+    try:
+        for p in procs:
+            p.start()
+        finished = 0
+        while finished < len(jobs):
+            try:
+                msg: Message = events.get(timeout=POLL_S)
+            except queue.Empty:
+                for p in procs:
+                    if p.exitcode not in (None, 0):
+                        raise SourceError(
+                            f"collection worker {p.name} (pid {p.pid}) died with "
+                            f"{_exit_text(p.exitcode)}; finished recordings are kept, run the "
+                            "same command again to resume"
+                        ) from None
+                if all(p.exitcode is not None for p in procs):
+                    raise SourceError(
+                        "the collection workers ended before every job was done"
+                    ) from None
+                continue
+            if msg[0] == "error":
+                raise _failure(msg[1], *msg[2])
+            if msg[0] == "job":
+                finished += 1
+            yield msg
+    finally:
+        for p in procs:
+            if p.is_alive():
+                p.terminate()
+        for p in procs:
+            p.join(timeout=10)
+        for q in (tasks, events, *inboxes):
+            q.cancel_join_thread()  # a dead worker's unread messages must not hold us
+            q.close()
+
+
+def _ray_job(ctx: WorkerContext, job: ConfigurationJob) -> list[EpisodeDone]:
+    """One configuration on a Ray worker: its episodes as Parquet bytes."""
+    out: list[EpisodeDone] = []
+    try:
+        run_job(ctx, job, out.append)
+    except UniTacError as e:
+        # our errors carry keyword-only fields that do not unpickle: send the text
+        raise SourceError(str(e)) from None
+    finally:
+        ctx.recorder.close()
+    return out
+
+
+def _run_ray(
+    jobs: Sequence[ConfigurationJob], ctx: WorkerContext, address: str
+) -> Iterator[Message]:
+    """Run `jobs` as Ray tasks (one CPU each); yields messages as tasks finish."""
+    try:
+        import ray  # type: ignore[import-not-found,unused-ignore]
+    except ImportError:
+        raise DependencyError("ray", "ray") from None
+    started = False
+    if not ray.is_initialized():
+        ray.init(address=None if address == "auto" else address, log_to_driver=False)
+        started = True
+    refs: dict[Any, ConfigurationJob] = {}
+    try:
+        task = ray.remote(num_cpus=1, max_retries=0)(_ray_job)
+        ctx_ref = ray.put(ctx)
+        refs = {task.remote(ctx_ref, job): job for job in jobs}
+        waiting = list(refs)
+        while waiting:
+            ready, waiting = ray.wait(waiting, num_returns=1)
+            for ref in ready:
+                k = refs[ref].configuration
+                try:
+                    done: list[EpisodeDone] = ray.get(ref)
+                except ray.exceptions.RayTaskError as e:
+                    cause = e.cause if isinstance(e.cause, UniTacError) else None
+                    if cause is not None:
+                        raise _failure(k, str(cause), True) from None
+                    raise _failure(k, str(e), False) from None
+                yield ("start", k, None)
+                for d in done:
+                    yield ("episode", k, d)
+                yield ("job", k, len(done))
+    finally:
+        for ref in refs:
+            if not _ready(ray, ref):  # interrupted or failed: stop what still runs
+                ray.cancel(ref, force=True)
+        if started:
+            ray.shutdown()
+
+
+def _ready(ray: Any, ref: Any) -> bool:
+    ready, _ = ray.wait([ref], timeout=0)
+    return bool(ready)
+
+
+def record_in_parallel(
+    pending: Sequence[Recording],
+    ctx: WorkerContext,
+    options: ParallelOptions,
+    *,
+    on_configuration: Callable[[int], None],
+    on_recorded: Callable[[Recording, EpisodeInfo], None],
+) -> None:
+    """Record `pending` as `options` says; calls `on_configuration(k)` when a configuration
+    starts and `on_recorded(rec, info)` once each episode file is in place (from a worker, or
+    written here from the bytes a Ray task returned)."""
+    jobs = plan_jobs(pending)
+    if not jobs:
+        return
+    by_key = {r.key: r for r in pending}
+    messages = (
+        _run_ray(jobs, ctx, options.ray)
+        if options.ray is not None
+        else _run_local(jobs, ctx, options.workers)
+    )
+    for kind, k, payload in messages:
+        if kind == "start":
+            on_configuration(k)
+        elif kind == "episode":
+            done: EpisodeDone = payload
+            if done.data is not None:
+                atomic_write_bytes(Path(ctx.out) / done.info.file, done.data)
+            on_recorded(by_key[done.info.key], done.info)
+
+
+__all__ = [
+    "ConfigurationJob",
+    "EpisodeDone",
+    "ParallelOptions",
+    "WorkerContext",
+    "default_workers",
+    "episode_bytes",
+    "plan_jobs",
+    "record_in_parallel",
+    "run_job",
+]
