@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install -q --upgrade pip
 	# torch first and exactly pinned: a range would pull a multi-GB CUDA build.
 	$(BIN)/python -m pip install -q "torch==2.13.0"
-	$(BIN)/python -m pip install -q -e ".[train,viewer,spot,dev]"
+	$(BIN)/python -m pip install -q -e ".[train,viewer,spot,ray,dev]"
 	touch $(STAMP)
 
 demo: $(STAMP)
