@@ -131,6 +131,19 @@ def collect(
     return out
 
 
+def demo_steps(robots: Sequence[str], methods: Sequence[str], splits: Sequence[str]) -> int:
+    """Steps of the demo's overall progress: per robot two collections, one training per
+    split and method (model-based: fixed-base arms only), the final bundle."""
+    from .robots import load_robot
+
+    n = 0
+    for name in robots:
+        floating = load_robot(name).floating_base
+        per_split = sum(1 for m in methods if not (m == "model-based" and floating))
+        n += 2 + len(splits) * per_split + 1
+    return n
+
+
 def run_demo(opts: DemoOptions, *, log: Callable[[str], None] = print) -> dict[str, Any]:
     """Run everything; returns {robot: {split: {method: Metrics}}} plus timings."""
     import torch
@@ -160,6 +173,16 @@ def run_demo(opts: DemoOptions, *, log: Callable[[str], None] = print) -> dict[s
     claim_output_dir(opts.out, kind="demo")
     t_all = time.perf_counter()
     summary: dict[str, Any] = {"robots": {}, "timing_s": {}}
+    from ._progress import progress_bar
+
+    # one overall bar with the time left (a line per step when stderr is a log)
+    overall = progress_bar(
+        demo_steps(opts.robots, methods, splits),
+        desc="demo",
+        unit="step",
+        enabled=opts.progress,
+        each=True,
+    )
     for name in opts.robots:
         t_robot = time.perf_counter()
         robot = load_robot(name)
@@ -198,6 +221,7 @@ def run_demo(opts: DemoOptions, *, log: Callable[[str], None] = print) -> dict[s
                 progress=opts.progress,
             )
             dirs.append(d)
+            overall.update(1, what=f"{name} instance {instance} collected")
         t_collect = time.perf_counter() - t_robot
         data = load_training_data(dirs)
         frames = data.frames
@@ -238,6 +262,7 @@ def run_demo(opts: DemoOptions, *, log: Callable[[str], None] = print) -> dict[s
                 t2 = time.perf_counter()
                 results[split_name][method] = metrics
                 train_s[f"{split_name}/{method}"] = round(t1 - t0, 2)
+                overall.update(1, what=f"{name} {split_name} {method}")
                 log(
                     f"   {split_name:13s} {method:21s} acc {metrics.acc:5.1f} %  L2 "
                     f"{metrics.l2_cm:5.1f} cm  "
@@ -256,6 +281,7 @@ def run_demo(opts: DemoOptions, *, log: Callable[[str], None] = print) -> dict[s
             info={"data": [str(d) for d in dirs], "frames_used": "instance 0, marker + no_contact"},
         )
         bundle_path = final.save(root / "bundle")
+        overall.update(1, what=f"{name} bundle")
         t_robot = time.perf_counter() - t_robot
         meta = {
             "command": " ".join(["unitac", *sys.argv[1:]])
@@ -285,6 +311,7 @@ def run_demo(opts: DemoOptions, *, log: Callable[[str], None] = print) -> dict[s
         log(table_markdown(name, results))
         log(f"   bundle for `unitac live`: {bundle_path}   ({t_robot:.0f} s for {name})")
         summary["robots"][name] = {"results": results, "meta": meta}
+    overall.close()
     summary["timing_s"]["total"] = round(time.perf_counter() - t_all, 1)
     _write_summary(opts, summary)
     log(f"unitac demo: done in {summary['timing_s']['total']:.0f} s; reports under {opts.out}/")

@@ -44,8 +44,7 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
+    from .._progress import progress_bar
     from ..models.bundle import Bundle
     from ..models.evaluate import evaluate_bundle, frame_regions
     from ..models.frames import load_training_data, rest_torques
@@ -70,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
         idx = np.arange(len(frames))
     test = frames.subset(idx)
     tare = tare_all[idx] if tare_all is not None else None
-    with tqdm(total=1, desc="eval", disable=len(test) < 5000) as bar:
+    with progress_bar(1, desc="eval", unit="step", enabled=len(test) >= 5000) as bar:
         regions = frame_regions(test, markers=bundle.markers, robot=bundle.robot_model())
         metrics, _ = evaluate_bundle(bundle, test, tare=tare, eps_m=args.eps, regions=regions)
         bar.update(1)

@@ -16,6 +16,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import IO, TYPE_CHECKING, Any
 
+from .._progress import ProgressBar, progress_bar
 from ..errors import UniTacError
 
 if TYPE_CHECKING:
@@ -151,7 +152,8 @@ class ObserverGroup(CollectionObserver):
 
 class TerminalObserver(CollectionObserver):
     """Prints the protocol to a terminal: targets, configurations, the summary; with
-    ``progress=True`` a tqdm bar counts recordings (lines are written above it)."""
+    ``progress=True`` a tqdm bar on stderr counts recordings (lines are written above it), or,
+    when stderr is not a terminal, one line at the end (`unitac._progress`)."""
 
     def __init__(
         self, *, stream: IO[str] | None = None, progress: bool = True, verbose: bool = True
@@ -159,7 +161,7 @@ class TerminalObserver(CollectionObserver):
         self.stream = stream or sys.stdout
         self.progress = progress
         self.verbose = verbose
-        self._bar: Any = None
+        self._bar: ProgressBar | None = None
 
     def _print(self, text: str) -> None:
         if self._bar is not None:
@@ -174,9 +176,7 @@ class TerminalObserver(CollectionObserver):
             f"{pending} to do{' (dry run)' if dry_run else ''}"
         )
         if self.progress and not dry_run and pending:
-            from tqdm import tqdm
-
-            self._bar = tqdm(total=pending, unit="rec", file=sys.stderr, dynamic_ncols=True)
+            self._bar = progress_bar(pending, desc="collect", unit="rec", stream=sys.stderr)
 
     def on_configuration(self, index: int, total: int, *, real: bool) -> None:
         how = "move the robot to a new posture" if real else "posture randomised"

@@ -598,15 +598,16 @@ def _fit_mlp(
             return loss
 
         n = xt.shape[0]
-        epochs: Any = range(opts.epochs)
-        if opts.progress:
-            from tqdm import tqdm
+        from .._progress import progress_bar
 
-            epochs = tqdm(epochs, desc="train", unit="epoch", leave=False)
+        # a bar on a terminal, one line at the end in a log
+        bar = progress_bar(
+            opts.epochs, desc="train", unit="epoch", enabled=opts.progress, leave=False
+        )
         net.train()
         batches = _batches_slice if opts.loop == "slice" else _batches_dataloader
         last = float("nan")
-        for _ in epochs:
+        for _ in range(opts.epochs):
             for idx in batches(n, opts.batch_size, gen, device):
                 out = net(xt[idx])
                 loss = loss_fn(out, idx)
@@ -614,8 +615,9 @@ def _fit_mlp(
                 loss.backward()  # type: ignore[no-untyped-call]
                 opt.step()
             last = float(loss.detach())
-            if opts.progress and hasattr(epochs, "set_postfix"):
-                epochs.set_postfix(loss=f"{last:.4f}")
+            bar.update(1)
+            bar.set_postfix(loss=f"{last:.4f}")
+        bar.close()
         net.eval()
     state = {k: v.detach().cpu().numpy().astype(np.float32) for k, v in net.state_dict().items()}
     tensors.update(state)
