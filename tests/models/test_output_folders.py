@@ -125,3 +125,76 @@ def test_onnx_export_replaces_only_its_own_file(
     with pytest.raises(OutputFolderError, match="is a folder"):
         export_onnx(b, tmp_path)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m.onnx", "thesis.onnx"]
+
+
+def test_a_killed_replace_is_cleaned_but_foreign_files_stay(knn: Bundle, tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    from unitac.data.writer import host_name
+
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    tag = f".tmp~{int(dead.stdout)}~{host_name()}~b"
+    filling = tmp_path / f"{tag}.x1"  # a new bundle a killed save was writing
+    filling.mkdir()
+    (filling / "model.safetensors").write_bytes(b"half")
+    old = tmp_path / f"{tag}.old.x2"  # an old bundle it had set aside, with a user's file
+    old.mkdir()
+    (old / "config.json").write_text("{}")
+    (old / "mine.txt").write_text("mine")
+    (old / MARKER_FILE).write_text(
+        json.dumps({"format": "unitac.output", "kind": "bundle", "files": ["config.json"]})
+    )
+    knn.save(tmp_path / "b")
+    assert not filling.exists()
+    assert sorted(p.name for p in old.iterdir()) == ["mine.txt"]
+
+
+def test_demo_refuses_a_foreign_folder_before_any_work(tmp_path: Path) -> None:
+    from unitac.demo import DemoOptions, run_demo
+
+    out = tmp_path / "runs"
+    out.mkdir()
+    (out / "paper.pdf").write_bytes(b"%PDF")
+    with pytest.raises(OutputFolderError, match=r"runs: it is not empty and not unitac output"):
+        run_demo(DemoOptions(out=out, robots=("fr3",)), log=lambda s: None)
+    assert sorted(p.name for p in out.iterdir()) == ["paper.pdf"]
+    # an earlier demo (from before markers: a robot folder holding its dataset) is accepted
+    legacy = tmp_path / "demo"
+    (legacy / "fr3" / "data_instance0").mkdir(parents=True)
+    (legacy / "fr3" / "data_instance0" / "dataset.json").write_text('{"format": "unitac.dataset"}')
+    assert output_kind(legacy) == "demo" and output_kind(legacy / "fr3") == "demo"
+
+
+def test_a_symlinked_bundle_folder_keeps_its_link(knn: Bundle, tmp_path: Path) -> None:
+    real = knn.save(tmp_path / "real")
+    link = tmp_path / "current"
+    link.symlink_to(real)
+    knn.save(link)
+    assert link.is_symlink() and link.resolve() == real.resolve()
+    assert Bundle.load(link).method == "knn-regressor"
+
+
+def test_replace_swaps_in_one_step_and_falls_back_to_two_renames(
+    knn: Bundle, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from unitac.data import outputs
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.mkdir()
+    b.mkdir()
+    (a / "x").write_text("a")
+    (b / "y").write_text("b")
+    assert outputs._exchange(a, b)  # Linux renameat2(RENAME_EXCHANGE)
+    assert [p.name for p in b.iterdir()] == ["x"] and [p.name for p in a.iterdir()] == ["y"]
+    path = knn.save(tmp_path / "bundle")
+    knn.save(path)  # one-step swap
+    monkeypatch.setattr(outputs, "_exchange", lambda x, y: False)
+    knn.save(path)  # two renames
+    assert Bundle.load(path).method == "knn-regressor"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a", "b", "bundle"]

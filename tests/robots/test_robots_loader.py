@@ -90,7 +90,10 @@ def test_urdf_loads_with_file_order_joints_and_root_base(pkg_root: Path) -> None
     assert r.joint_names == ("j_b", "j_a")  # movable joints in file order, not tree order
     assert r.base_link == "root"
     assert not r.floating_base
-    assert set(r.links) == {"root", "arm", "finger"}  # links with collision geometry
+    # links with collision geometry that a joint can feel: the fixed root is bolted to the world
+    assert set(r.links) == {"arm", "finger"}
+    assert set(r.unsensed_links) == {"root"}
+    assert "fixed base" in r.unsensed_links["root"]
     assert r.regions == r.links
     # links without <inertial> are massless (URDF semantics), so the total is the listed masses
     assert r.total_mass == pytest.approx(3.1)
@@ -204,9 +207,44 @@ def test_missing_package_names_package_and_paths(pkg_root: Path, tmp_path: Path)
     empty = tmp_path / "empty"
     empty.mkdir()
     with pytest.raises(
-        DescriptionError, match=r"package 'toy_pkg' not found; searched package paths \[.*empty"
+        DescriptionError,
+        match=r"package 'toy_pkg' not found; tried: a package\.xml naming 'toy_pkg' under \[.*empty.*"
+        r"then a folder named 'toy_pkg' .*give --package-path DIR",
     ):
         _load(urdf, package_paths=[empty])
+
+
+def test_missing_package_without_paths_says_give_package_path(pkg_root: Path) -> None:
+    urdf = pkg_root / "src" / "toy_pkg" / "toy.urdf"
+    with pytest.raises(
+        DescriptionError,
+        match=r"package 'toy_pkg' not found: no package path given; give --package-path",
+    ):
+        _load(urdf)
+
+
+@pytest.mark.parametrize("where", ["folder", "parent", "grandparent"])
+def test_package_resolves_by_folder_name_without_package_xml(pkg_root: Path, where: str) -> None:
+    """``package://toy_pkg/...`` finds a folder named toy_pkg when no package.xml names it
+    (here the package.xml names another package, as example-robot-data's does)."""
+    pkg = pkg_root / "src" / "toy_pkg"
+    (pkg / "package.xml").write_text("<package><name>another_name</name></package>")
+    path = {"folder": pkg, "parent": pkg.parent, "grandparent": pkg_root}[where]
+    robot = _load(pkg / "toy.urdf", package_paths=[path])
+    assert "arm" in robot.links  # type: ignore[attr-defined]
+    (pkg / "package.xml").unlink()
+    robot = _load(pkg / "toy.urdf", package_paths=[path])
+    assert "arm" in robot.links  # type: ignore[attr-defined]
+
+
+def test_package_xml_name_wins_over_folder_name(tmp_path: Path, pkg_root: Path) -> None:
+    """A folder named toy_pkg without the mesh loses to the package.xml that names toy_pkg."""
+    decoy = tmp_path / "decoy" / "toy_pkg"
+    decoy.mkdir(parents=True)
+    robot = _load(
+        pkg_root / "src" / "toy_pkg" / "toy.urdf", package_paths=[tmp_path / "decoy", pkg_root]
+    )
+    assert "arm" in robot.links  # type: ignore[attr-defined]
 
 
 def test_missing_package_in_xacro_find(tmp_path: Path) -> None:
@@ -310,3 +348,31 @@ def test_mjcf_compile_error_names_file_and_line(tmp_path: Path) -> None:
 def test_package_path_must_be_folder(tmp_path: Path) -> None:
     with pytest.raises(DescriptionError, match=r"package path '.*nothing' is not a folder"):
         find_packages([tmp_path / "nothing"])
+
+
+def test_package_url_with_three_slashes_resolves(pkg_root: Path) -> None:
+    """``package:///NAME/...`` (seen in Talos' public URDF) is ``package://NAME/...``."""
+    pkg = pkg_root / "src" / "toy_pkg"
+    (pkg / "toy3.urdf").write_text(URDF.replace("package://toy_pkg", "package:///toy_pkg"))
+    robot = _load(pkg / "toy3.urdf", package_paths=[pkg_root])
+    assert "arm" in robot.links  # type: ignore[attr-defined]
+
+
+def test_empty_urdf_says_it_has_no_links(tmp_path: Path) -> None:
+    f = tmp_path / "empty.urdf"
+    f.write_text("<robot/>")
+    with pytest.raises(DescriptionError, match=r"empty\.urdf: the URDF has no <link> elements"):
+        load_description(f)
+
+
+def test_bad_inertia_error_says_what_to_fix(tmp_path: Path) -> None:
+    f = tmp_path / "bad.urdf"
+    f.write_text(
+        '<robot name="b"><link name="r"/><link name="a">'
+        '<inertial><mass value="1"/><inertia ixx="0.001" iyy="0.001" izz="0.001" ixy="0.5" '
+        'ixz="0" iyz="0"/></inertial><collision><geometry><box size="0.1 0.1 0.1"/></geometry>'
+        '</collision></link><joint name="j" type="continuous"><parent link="r"/>'
+        '<child link="a"/><axis xyz="0 0 1"/></joint></robot>'
+    )
+    with pytest.raises(DescriptionError, match=r"MuJoCo cannot compile it: .*eigenvalues.*fix ixx"):
+        _load(f)

@@ -1,8 +1,9 @@
 """Loading external robot descriptions: MJCF (.xml), URDF (.urdf) and xacro (.xacro).
 
 No ROS is needed. ``$(find NAME)`` (xacro) and ``package://NAME/...`` (meshes) are resolved from
-``package_paths``: each entry is a package folder (it holds ``package.xml``) or a folder that
-contains packages (searched three levels deep). xacro is expanded in-process with the ``xacro``
+``package_paths``: NAME is the folder whose ``package.xml`` names NAME (a package path itself,
+or a folder under one, searched three levels deep); failing that, a folder named NAME (a package
+path itself, or under one, three levels deep). xacro is expanded in-process with the ``xacro``
 package from PyPI; ``xacro_args`` are its ``NAME:=VALUE`` arguments.
 
 URDF is compiled by MuJoCo's URDF importer. Mesh paths are made absolute; visual meshes MuJoCo
@@ -30,6 +31,7 @@ import threading
 import warnings
 import xml.etree.ElementTree as ET
 from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -38,6 +40,7 @@ import numpy as np
 
 from ..errors import DescriptionError, UnknownNameError
 from .model import RobotModel, RobotSpec
+from .profile import DescriptionRef, default_profile
 
 #: mesh formats MuJoCo reads
 MESH_FORMATS = (".stl", ".obj", ".msh")
@@ -86,22 +89,62 @@ def _package_name(pkg_xml: Path) -> str:
 
 
 class _Packages:
-    """Package lookup that names what it searched when a package is missing."""
+    """Package lookup (``package://NAME`` / ``$(find NAME)``) that says what it tried.
+
+    NAME resolves to the folder whose ``package.xml`` names NAME; failing that, to a folder
+    named NAME: a package path itself, or a folder under one (up to three levels deep), as
+    Pinocchio's ``package_dirs`` and yourdfpy do.
+    """
 
     def __init__(self, package_paths: Sequence[str | Path], *, source: Path) -> None:
-        self.paths = [str(Path(p).expanduser().resolve()) for p in package_paths]
+        self.roots = [Path(p).expanduser().resolve() for p in package_paths]
+        self.paths = [str(p) for p in self.roots]
         self.found = find_packages(package_paths)
         self.source = source
+        self._by_folder: dict[str, Path | None] = {}
 
     def get(self, name: str) -> Path:
         if name in self.found:
             return self.found[name]
+        if name not in self._by_folder:
+            self._by_folder[name] = _folder_named(self.roots, name)
+        hit = self._by_folder[name]
+        if hit is not None:
+            return hit
+        if not self.roots:
+            raise DescriptionError(
+                f"package {name!r} not found: no package path given; give --package-path DIR "
+                f"(the folder {name!r}, or a folder that holds it)",
+                path=str(self.source),
+            )
         raise DescriptionError(
-            f"package {name!r} not found; searched package paths "
-            f"{self.paths or '[] (give --package-path DIR)'}"
-            f"; packages found: [{', '.join(sorted(self.found))}]",
+            f"package {name!r} not found; tried: a package.xml naming {name!r} under "
+            f"{self.paths} (package.xml names found: [{', '.join(sorted(self.found))}]), "
+            f"then a folder named {name!r} at or under those paths (3 levels); give "
+            f"--package-path DIR where DIR is the folder {name!r} or a folder that holds it",
             path=str(self.source),
         )
+
+
+def _folder_named(roots: Sequence[Path], name: str, *, depth: int = 3) -> Path | None:
+    """The first folder called `name` that is a root or lies under one (breadth first)."""
+    for root in roots:
+        if root.name == name and root.is_dir():
+            return root
+    level = [r for r in roots if r.is_dir()]
+    for _ in range(depth):
+        nxt: list[Path] = []
+        for folder in level:
+            if (folder / name).is_dir():
+                return folder / name
+            try:
+                nxt += sorted(
+                    p for p in folder.iterdir() if p.is_dir() and not p.name.startswith(".")
+                )
+            except OSError:
+                continue
+        level = nxt
+    return None
 
 
 # -- xacro ----------------------------------------------------------------------------------------
@@ -199,7 +242,7 @@ def _parse_xml(text: str, source: Path) -> ET.Element:
 
 
 def _resolve_mesh(filename: str, *, base_dir: Path, pkgs: _Packages) -> Path:
-    m = re.match(r"package://([^/]+)/(.*)", filename)
+    m = re.match(r"package:///*([^/]+)/(.*)", filename)  # package:///NAME is seen in the wild
     if m:
         return pkgs.get(m.group(1)) / m.group(2)
     if filename.startswith("file://"):
@@ -269,7 +312,8 @@ def prepare_urdf(
             if path.suffix.lower() not in MESH_FORMATS:
                 raise DescriptionError(
                     f"link {lname!r}: collision mesh {fname!r} has format {path.suffix!r}, "
-                    f"which MuJoCo cannot read (valid: {', '.join(MESH_FORMATS)})",
+                    f"which MuJoCo cannot read (valid: {', '.join(MESH_FORMATS)}); convert it "
+                    "(e.g. to .stl) and point the <collision> at the copy",
                     path=str(source),
                 )
             mesh.set("filename", str(path))
@@ -306,6 +350,8 @@ def _urdf_structure(root: ET.Element, source: Path) -> tuple[str, list[str]]:
     links = [lk.get("name", "") for lk in root.findall("link")]
     children = {c.get("link", "") for c in root.findall("joint/child")}
     roots = [lk for lk in links if lk not in children]
+    if not links:
+        raise DescriptionError("the URDF has no <link> elements (an empty robot)", path=str(source))
     if len(roots) != 1:
         raise DescriptionError(f"expected one root link, found {roots or 'none'}", path=str(source))
     movable = [j.get("name", "") for j in root.findall("joint") if j.get("type") in _MOVABLE]
@@ -351,11 +397,14 @@ def load_description(
     if floating is None and "floating" in args:  # --xacro-arg floating:=true, any URDF
         floating = args.pop("floating").strip().lower() in ("1", "true", "yes")
     suffix = src.suffix.lower()
+    ref = DescriptionRef.for_file(
+        src, package_paths=package_paths, xacro_args=xacro_args, floating=floating
+    )
     if suffix in (".xml", ".mjcf"):
         text = src.read_text()
         head = text.lstrip()[:2000]
         if "<robot" not in head or "<mujoco" in head.split("<robot")[0]:
-            return _load_mjcf(src, name=name)
+            return _load_mjcf(src, name=name, ref=ref)
     if suffix == ".xacro":
         text = expand_xacro(src, package_paths=package_paths, xacro_args=args)
     elif suffix in (".urdf", ".xml"):
@@ -365,11 +414,19 @@ def load_description(
             f"unknown description format {suffix!r} (valid: .xml/.mjcf MJCF, .urdf, .xacro)",
             path=str(src),
         )
-    return _load_urdf(text, src, package_paths=package_paths, floating=bool(floating), name=name)
+    return _load_urdf(
+        text, src, package_paths=package_paths, floating=bool(floating), name=name, ref=ref
+    )
 
 
 def _load_urdf(
-    text: str, src: Path, *, package_paths: Sequence[str | Path], floating: bool, name: str | None
+    text: str,
+    src: Path,
+    *,
+    package_paths: Sequence[str | Path],
+    floating: bool,
+    name: str | None,
+    ref: DescriptionRef,
 ) -> RobotModel:
     prepared, root = prepare_urdf(text, source=src, package_paths=package_paths)
     base, movable = _urdf_structure(root, src)
@@ -379,12 +436,46 @@ def _load_urdf(
             spec.body(base).add_freejoint()
         model = spec.compile()
     except ValueError as e:
-        raise DescriptionError(f"MuJoCo cannot compile it: {_one_line(e)}", path=str(src)) from None
+        msg = _one_line(e)
+        raise DescriptionError(
+            f"MuJoCo cannot compile it: {msg}{_hint(msg)}", path=str(src)
+        ) from None
     robot_name = name or root.get("name") or src.stem
-    return _make_robot(model, src, robot_name, base, movable)
+    return _make_robot(model, src, robot_name, base, movable, ref=ref, mjcf=_spec_xml(spec))
 
 
-def _load_mjcf(src: Path, *, name: str | None) -> RobotModel:
+def _spec_xml(spec: mujoco.MjSpec) -> str | None:
+    """MJCF text of a compiled spec (asset paths as the spec holds them), None if MuJoCo
+    cannot write it."""
+    try:
+        return str(spec.to_xml())
+    except Exception:  # MuJoCo raises ValueError / RuntimeError for models it cannot save
+        return None
+
+
+def _mjcf_with_absolute_assets(src: Path) -> str | None:
+    """The MJCF file's text as MuJoCo writes it, with every asset file path made absolute."""
+    try:
+        spec = mujoco.MjSpec.from_file(str(src))
+        for kind, folder in (
+            ("meshes", spec.meshdir),
+            ("textures", spec.texturedir),
+            ("hfields", spec.meshdir),
+            ("skins", spec.meshdir),
+        ):
+            for asset in getattr(spec, kind, []):
+                f = getattr(asset, "file", "")
+                if f and not Path(f).is_absolute():
+                    asset.file = str((src.parent / (folder or "") / f).resolve())
+        spec.meshdir = ""
+        spec.texturedir = ""
+        spec.compile()
+        return str(spec.to_xml())
+    except Exception:  # the model loaded; only its re-export failed: bundles say so later
+        return None
+
+
+def _load_mjcf(src: Path, *, name: str | None, ref: DescriptionRef) -> RobotModel:
     try:
         model = mujoco.MjModel.from_xml_path(str(src))
     except ValueError as e:
@@ -417,11 +508,19 @@ def _load_mjcf(src: Path, *, name: str | None) -> RobotModel:
             joints.append(jn)
     model_name = bytes(model.names).split(b"\0", 1)[0].decode()  # <mujoco model="...">
     robot_name = name or model_name or src.stem
-    return _make_robot(model, src, robot_name, base, joints)
+    mjcf = _mjcf_with_absolute_assets(src)
+    return _make_robot(model, src, robot_name, base, joints, ref=ref, mjcf=mjcf)
 
 
 def _make_robot(
-    model: mujoco.MjModel, src: Path, robot_name: str, base: str, joints: list[str]
+    model: mujoco.MjModel,
+    src: Path,
+    robot_name: str,
+    base: str,
+    joints: list[str],
+    *,
+    ref: DescriptionRef,
+    mjcf: str | None,
 ) -> RobotModel:
     from . import builtin
 
@@ -470,6 +569,7 @@ def _make_robot(
         else:
             home = np.zeros(len(joints))
             home[: len(builtin.FR3_HOME)] = builtin.FR3_HOME
+    family = builtin.RECOGNISED_FAMILY.get(str(extra.get("recognised", "")))
     spec = RobotSpec(
         name=robot_name,
         joint_names=sdk_names,
@@ -481,11 +581,33 @@ def _make_robot(
         region_of=region_of,
         description=f"loaded from {src}",
         extra=extra,
+        profile=default_profile(robot_name, ref, family=family),
     )
     try:
-        return RobotModel(model, spec)
+        robot = RobotModel(model, spec, mjcf=mjcf)
     except UnknownNameError as e:
         raise DescriptionError(str(e), path=str(src)) from None
+    return _without_unsensed(robot)
+
+
+def _without_unsensed(robot: RobotModel) -> RobotModel:
+    """The robot with links no joint can sense removed from its touch links (and regions)."""
+    unsensed = robot.unsensed_links
+    if not unsensed:
+        return robot
+    touch = tuple(lk for lk in robot.spec.touch_links if lk not in unsensed)
+    if not touch:
+        raise DescriptionError(
+            f"no link can be sensed: every link with collision geometry is fixed to the world "
+            f"({', '.join(unsensed)}); is a joint missing, or should the base float "
+            "(--xacro-arg floating:=true)?",
+            path=str(robot.spec.extra.get("source", "")),
+        )
+    regions = robot.spec.regions
+    if robot.spec.region_of is None:
+        regions = tuple(r for r in regions if r not in unsensed)
+    spec = replace(robot.spec, touch_links=touch, regions=regions)
+    return RobotModel(robot.model, spec, mjcf=robot.mjcf)
 
 
 def _inside_limits(model: mujoco.MjModel, joints: Sequence[str], q: np.ndarray) -> np.ndarray:
@@ -497,6 +619,25 @@ def _inside_limits(model: mujoco.MjModel, joints: Sequence[str], q: np.ndarray) 
             lo, hi = model.jnt_range[jid]
             out[k] = float(np.clip(out[k], lo, hi))
     return out
+
+
+#: what to do about MuJoCo compile errors that public descriptions run into
+_HINTS = (
+    (
+        "positive eigenvalues",
+        "; that link's <inertial> is not a physical inertia (fix ixx..izz, ixy..iyz in the file)",
+    ),
+    (
+        "mass and inertia of moving bodies",
+        "; give that link (or one of its children) an <inertial> with mass > 0",
+    ),
+    ("mesh volume is too small", "; that mesh is not closed: give the link an explicit <inertial>"),
+    ("number of faces", "; that STL has no triangles (or too many): replace the mesh"),
+)
+
+
+def _hint(msg: str) -> str:
+    return next((h for key, h in _HINTS if key in msg), "")
 
 
 def _one_line(e: BaseException) -> str:
