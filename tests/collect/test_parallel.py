@@ -351,7 +351,15 @@ def _is_worker(pid: int) -> bool:
 @pytest.fixture(scope="module")
 def local_ray() -> Any:
     ray = pytest.importorskip("ray", reason="the 'ray' extra is not installed")
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    with pytest.MonkeyPatch.context() as mp:
+        # Ray's workers inherit this environment: our source, and this folder (the recorders
+        # defined here travel by reference)
+        here = str(Path(__file__).parent)
+        mp.setenv(
+            "PYTHONPATH",
+            os.pathsep.join([str(REPO / "src"), here, os.environ.get("PYTHONPATH", "")]),
+        )
+        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     yield ray
     ray.shutdown()
 
@@ -371,9 +379,7 @@ def test_ray_with_two_workers_gives_the_same_bytes(
     assert summary.recorded == len(reference["episodes"])
     assert folder_digest(out) == reference
     assert local_ray.is_initialized()  # an instance we did not start is left running
-    # a failing task: one line naming the configuration (the recorder class below travels by
-    # value: Ray's workers cannot import this test module)
-    local_ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    # a failing task: one line naming the configuration
     out2 = tmp_path / "d2"
     rec = BrokenRecorder(SimSource(fr3, rate_hz=SPEC.rate_hz, seed=SEED))
     cfg = CollectionConfig(out=out2, spec=SPEC, markers=fr3_markers, seed=SEED, source="sim")
@@ -388,3 +394,24 @@ class BrokenRecorder(SimRecorder):
         if index == 1:
             raise SourceError("robot 'fr3': simulation diverged while settling configuration 1")
         super().set_configuration(index)
+
+
+def test_context_with_read_only_mappings_travels(fr3: RobotModel) -> None:
+    """A robot profile's actions hold MappingProxyType params, which plain pickle refuses; the
+    workers' context carries them as copies, and pickling elsewhere is left as it was."""
+    import pickle
+    from types import MappingProxyType
+
+    from unitac.collect.parallel import WorkerContext, dumps_context
+
+    rec = SimRecorder(SimSource(fr3, rate_hz=30.0, seed=1))
+    rec.extra_params = MappingProxyType({"speed": 0.2})  # type: ignore[attr-defined]
+    ctx = WorkerContext(rec, "out", None, tuple(fr3.joint_names), "s", 0, 30.0, 0.5, None, True)
+    back = pickle.loads(dumps_context(ctx))
+    assert dict(back.recorder.extra_params) == {"speed": 0.2}
+    assert isinstance(back.recorder.extra_params, MappingProxyType)
+    assert back.recorder.sim.robot.joint_names == fr3.joint_names
+    with pytest.raises(TypeError):
+        pickle.dumps(MappingProxyType({}))
+    with pytest.raises(ConfigError, match="cannot be sent to worker processes"):
+        dumps_context(WorkerContext(lambda: 0, "o", None, (), "s", 0, 30.0, 0.5, None, True))  # type: ignore[arg-type]

@@ -24,7 +24,9 @@ the robot travels inside the pickled recorder, so no description files are neede
 
 from __future__ import annotations
 
+import copyreg
 import ctypes
+import io
 import multiprocessing
 import os
 import pickle
@@ -35,6 +37,7 @@ import traceback
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
 import pyarrow as pa
@@ -126,6 +129,33 @@ class EpisodeDone:
 
     info: EpisodeInfo
     data: bytes | None = None
+
+
+def _mapping_proxy(items: dict[Any, Any]) -> MappingProxyType[Any, Any]:
+    return MappingProxyType(items)
+
+
+def _reduce_mapping_proxy(m: MappingProxyType[Any, Any]) -> tuple[Any, tuple[Any, ...]]:
+    return _mapping_proxy, (dict(m),)
+
+
+def dumps_context(ctx: WorkerContext) -> bytes:
+    """`ctx` pickled for the workers. Read-only mappings (``MappingProxyType``, e.g. in a
+    robot profile's actions) travel as copies; the table is this pickler's own, so pickling
+    elsewhere in the process is unchanged. Raises `ConfigError` when the source cannot travel."""
+    buf = io.BytesIO()
+    pickler = pickle.Pickler(buf, protocol=pickle.HIGHEST_PROTOCOL)
+    table = copyreg.dispatch_table.copy()
+    table[MappingProxyType] = _reduce_mapping_proxy
+    pickler.dispatch_table = table
+    try:
+        pickler.dump(ctx)
+    except (pickle.PicklingError, TypeError, AttributeError) as e:
+        raise ConfigError(
+            f"this source cannot be sent to worker processes ({e}); use --workers 1",
+            field="workers",
+        ) from None
+    return buf.getvalue()
 
 
 def plan_jobs(pending: Sequence[Recording]) -> list[ConfigurationJob]:
@@ -246,13 +276,7 @@ def _run_local(
     jobs: Sequence[ConfigurationJob], ctx: WorkerContext, workers: int
 ) -> Iterator[Message]:
     """Run `jobs` on `workers` spawned processes; yields their messages as they come."""
-    try:
-        blob = pickle.dumps(ctx)
-    except (pickle.PicklingError, TypeError, AttributeError) as e:
-        raise ConfigError(
-            f"this source cannot be sent to worker processes ({e}); use --workers 1",
-            field="workers",
-        ) from None
+    blob = dumps_context(ctx)
     mp = multiprocessing.get_context("spawn")
     tasks: Any = mp.Queue()
     events: Any = mp.Queue()
@@ -308,8 +332,10 @@ def _run_local(
             q.close()
 
 
-def _ray_job(ctx: WorkerContext, job: ConfigurationJob) -> list[EpisodeDone]:
-    """One configuration on a Ray worker: its episodes as Parquet bytes."""
+def _ray_job(blob: bytes, job: ConfigurationJob) -> list[EpisodeDone]:
+    """One configuration on a Ray worker (`blob`: the pickled `WorkerContext`): its episodes
+    as Parquet bytes."""
+    ctx: WorkerContext = pickle.loads(blob)
     out: list[EpisodeDone] = []
     try:
         run_job(ctx, job, out.append)
@@ -325,6 +351,7 @@ def _run_ray(
     jobs: Sequence[ConfigurationJob], ctx: WorkerContext, address: str
 ) -> Iterator[Message]:
     """Run `jobs` as Ray tasks (one CPU each); yields messages as tasks finish."""
+    blob = dumps_context(ctx)
     try:
         import ray  # type: ignore[import-not-found,unused-ignore]
     except ImportError:
@@ -336,7 +363,7 @@ def _run_ray(
     refs: dict[Any, ConfigurationJob] = {}
     try:
         task = ray.remote(num_cpus=1, max_retries=0)(_ray_job)
-        ctx_ref = ray.put(ctx)
+        ctx_ref = ray.put(blob)
         refs = {task.remote(ctx_ref, job): job for job in jobs}
         waiting = list(refs)
         while waiting:
