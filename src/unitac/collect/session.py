@@ -423,7 +423,11 @@ class CollectionSession:
         tally = _Tally()
         interrupted = False
         try:
-            if parallel is not None and not dry_run:
+            # one configuration (or a resume inside one) gains nothing from local workers
+            many = len({r.configuration for r in pending}) > 1 or (
+                parallel is not None and parallel.ray is not None
+            )
+            if parallel is not None and not dry_run and many:
                 self._walk_parallel(pending, tally, manifest, parallel, token=token)
             else:
                 self._walk(pending, tally, manifest, dry_run=dry_run, real=real, t_start=t_start)
