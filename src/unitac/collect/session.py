@@ -436,6 +436,9 @@ class CollectionSession:
             interrupted = True
             tally.quit = True
             self.observer.on_message("interrupted: the recording in progress was not kept")
+        finally:
+            if manifest is not None:
+                self._manifest_in_protocol_order(manifest)
         if validate and not dry_run and not interrupted and tally.recorded:
             # read everything back once: proves the folder loads and builds the frame cache
             # that makes the next load (training) fast
@@ -554,18 +557,16 @@ class CollectionSession:
             tally.recorded += 1
             tally.frames += info.n_frames
 
-        try:
-            record_in_parallel(
-                pending, ctx, options, on_configuration=started, on_recorded=recorded
-            )
-        finally:
-            if manifest is not None:
-                # protocol order, as a one-process run leaves it (workers finish in any order)
-                rank = {r.key: i for i, r in enumerate(self.recordings)}
-                order = sorted(manifest.done, key=lambda key: rank.get(key, len(rank)))
-                if order != list(manifest.done):
-                    manifest.done = {key: manifest.done[key] for key in order}
-                    manifest.save()
+        record_in_parallel(pending, ctx, options, on_configuration=started, on_recorded=recorded)
+
+    def _manifest_in_protocol_order(self, manifest: Manifest) -> None:
+        """List done recordings in protocol order (workers, resumes and redos finish in any
+        order), so the same dataset always has the same manifest."""
+        rank = {r.key: i for i, r in enumerate(self.recordings)}
+        order = sorted(manifest.done, key=lambda key: rank.get(key, len(rank)))
+        if order != list(manifest.done):
+            manifest.done = {key: manifest.done[key] for key in order}
+            manifest.save()
 
     def _record_one(self, rec: Recording, done: int, total: int, t_start: float) -> EpisodeInfo:
         if self.recorder is None:
