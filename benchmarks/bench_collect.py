@@ -93,14 +93,26 @@ def extrapolate(rows: list[dict[str, Any]], *, robot: str, instances: int) -> di
     bytes_per_config = rows[0]["episode_bytes"] / configs_measured
     configs = instances * spec.configurations
     core_h = cpu_per_config * configs / 3600.0
+    recordings = configs * rows[0]["recordings"] / configs_measured
+    ray = [r for r in rows if r["workers"] == "ray"]
+    driver: dict[str, Any] = {}
+    if ray:
+        # on Ray this process writes every episode and the manifest: its CPU per recording
+        per_rec = min(r["cpu_s"] for r in ray) / ray[0]["recordings"]
+        driver = {
+            "driver_cpu_ms_per_recording": round(1e3 * per_rec, 2),
+            "one_driver_h": round(per_rec * recordings / 3600.0, 2),
+            "per_instance_driver_s": round(per_rec * recordings / instances, 1),
+        }
     return {
         "job": f"{instances} instances x {spec.configurations} configurations of {robot}",
         "configurations": configs,
-        "recordings": int(configs * rows[0]["recordings"] / configs_measured),
+        "recordings": int(recordings),
         "cpu_s_per_configuration": round(cpu_per_config, 2),
         "core_hours": round(core_h, 2),
         "wall_h_on_64_cores": round(core_h / 64.0, 3),
         "episode_gb": round(bytes_per_config * configs / 1e9, 2),
+        **driver,
         "extrapolated": True,
     }
 

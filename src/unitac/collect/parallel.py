@@ -33,6 +33,7 @@ import pickle
 import queue
 import signal
 import sys
+import time
 import traceback
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
@@ -254,6 +255,20 @@ def _worker_main(inbox: Any, tasks: Any, events: Any, parent_pid: int) -> None:
         events.join_thread()  # every message is in the pipe before this process ends
 
 
+def _dead_worker(procs: Sequence[Any], *, all_gone_is_error: bool) -> SourceError | None:
+    """The error to stop with when a worker died (and, with nothing more to read, when all
+    ended); None while all is well."""
+    for p in procs:
+        if p.exitcode not in (None, 0):
+            return SourceError(
+                f"collection worker {p.name} (pid {p.pid}) died with {_exit_text(p.exitcode)}; "
+                "finished recordings are kept, run the same command again to resume"
+            )
+    if all_gone_is_error and all(p.exitcode is not None for p in procs):
+        return SourceError("the collection workers ended before every job was done")
+    return None
+
+
 def _exit_text(code: int | None) -> str:
     if code is not None and code < 0:
         try:
@@ -300,22 +315,19 @@ def _run_local(
         for p in procs:
             p.start()
         finished = 0
+        checked = time.monotonic()
+        failure: SourceError | None = None  # a worker died: take what was sent, then stop
         while finished < len(jobs):
             try:
-                msg: Message = events.get(timeout=POLL_S)
+                msg: Message = events.get(timeout=POLL_S if failure is None else 0.1)
             except queue.Empty:
-                for p in procs:
-                    if p.exitcode not in (None, 0):
-                        raise SourceError(
-                            f"collection worker {p.name} (pid {p.pid}) died with "
-                            f"{_exit_text(p.exitcode)}; finished recordings are kept, run the "
-                            "same command again to resume"
-                        ) from None
-                if all(p.exitcode is not None for p in procs):
-                    raise SourceError(
-                        "the collection workers ended before every job was done"
-                    ) from None
+                if failure is not None:
+                    raise failure from None
+                failure = _dead_worker(procs, all_gone_is_error=True)
                 continue
+            if failure is None and time.monotonic() - checked > POLL_S:
+                failure = _dead_worker(procs, all_gone_is_error=False)  # also while others talk
+                checked = time.monotonic()
             if msg[0] == "error":
                 raise _failure(msg[1], *msg[2])
             if msg[0] == "job":
