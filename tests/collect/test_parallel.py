@@ -149,8 +149,8 @@ def test_resume_after_a_worker_dies(
         CollectionSession(fr3, rec, cfg).run(parallel=ParallelOptions(workers=2))
     done = json.loads((out / "manifest.json").read_text())["done"]
     assert 2 <= len(done) < len(reference["episodes"])
-    # what the dead worker finished before it died was reported and is listed
-    assert {"c0001_none", "c0001_m000"} <= set(done)
+    # (an episode the worker wrote but had not yet reported when it died is not listed: the
+    # resume records it again, to the same bytes)
     summary = _session(fr3, fr3_markers, out).run(parallel=ParallelOptions(workers=2))
     assert summary.already_done == len(done)
     assert folder_digest(out) == reference
