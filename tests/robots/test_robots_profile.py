@@ -280,3 +280,75 @@ def test_bundle_of_a_robot_built_in_code_still_saves(tmp_path: Path) -> None:
         warnings.simplefilter("error")
         path = _bundle(r, tmp_path / "b")
     assert json.loads((path / "config.json").read_text())["robot"]["model_file"] is None
+
+
+def test_mjcf_with_a_meshdir_is_carried_by_the_bundle(tmp_path: Path) -> None:
+    from unitac.models.bundle import Bundle
+
+    d = tmp_path / "desc"
+    (d / "assets" / "m").mkdir(parents=True)
+    (d / "assets" / "m" / "cube.obj").write_text(CUBE_OBJ)
+    (d / "arm.xml").write_text(
+        '<mujoco model="mesh_arm"><compiler meshdir="assets/m"/>'
+        '<asset><mesh name="cube" file="cube.obj"/></asset><worldbody>'
+        '<body name="base"><geom type="box" size="0.1 0.1 0.05"/>'
+        '<body name="l1" pos="0 0 0.1"><joint name="j1" axis="0 1 0"/>'
+        '<geom type="mesh" mesh="cube" pos="0.2 0 0" mass="1"/></body></body>'
+        "</worldbody></mujoco>"
+    )
+    r = load_robot(str(d / "arm.xml"))
+    assert r.mjcf is not None and str((d / "assets" / "m" / "cube.obj").resolve()) in r.mjcf
+    path = _bundle(r, tmp_path / "b")
+    d.rename(tmp_path / "gone")
+    rb = Bundle.load(path).robot_model()
+    assert rb.links == ("l1",) and rb.unsensed_links.keys() == {"base"}
+    q = np.array([0.4])
+    np.testing.assert_allclose(rb.gravity_torques(q), r.gravity_torques(q), atol=1e-9)
+    assert rb.model.nmeshvert == r.model.nmeshvert
+
+
+def test_sensor_file_fields_travel_with_the_profile(arm_dir: Path, tmp_path: Path) -> None:
+    from unitac.cli._common import with_sensor
+
+    f = tmp_path / "s.json"
+    f.write_text(json.dumps({**SensorModel.spot().to_json(), "name": "filed", "tau_noise": 0.3}))
+    r = with_sensor(_arm(arm_dir), str(f))
+    assert r.profile.sensor == str(f.resolve()) and r.profile.sensor_params is not None
+    doc = json.loads(json.dumps(r.profile.to_json()))
+    f.unlink()  # the dataset / bundle is read on another machine
+    sm = SensorModel.for_profile(RobotProfile.from_json(doc))
+    assert sm.name == "filed" and sm.tau_noise == 0.3 and sm.torque_site == "motor"
+
+
+def test_bundle_keeps_an_inertia_on_the_triangle_boundary(tmp_path: Path) -> None:
+    """A + B = C exactly (a thin rod): MuJoCo's 6-digit MJCF writer alone would break it."""
+    from unitac.models.bundle import Bundle
+
+    f = tmp_path / "rod.urdf"
+    f.write_text(
+        '<robot name="rod"><link name="base"/><link name="rod">'
+        '<inertial><mass value="0.1"/><inertia ixx="4.108974e-05" iyy="1.068532e-05" '
+        'izz="5.177506e-05" ixy="0" ixz="0" iyz="0"/></inertial>'
+        '<collision><geometry><box size="0.02 0.05 0.1"/></geometry></collision></link>'
+        '<joint name="j" type="continuous"><parent link="base"/><child link="rod"/>'
+        '<axis xyz="0 0 1"/></joint></robot>'
+    )
+    r = load_robot(str(f))
+    path = _bundle(r, tmp_path / "b")
+    rb = Bundle.load(path).robot_model()
+    np.testing.assert_allclose(rb.model.body_inertia, r.model.body_inertia, rtol=1e-12)
+
+
+def test_unitac_robots_lists_unsensed_links_with_reason_and_hint(
+    arm_dir: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from unitac.cli import main
+
+    desc = ["--description", str(arm_dir / "arm3.urdf"), "--package-path", str(arm_dir.parent)]
+    assert main(["robots", *desc]) == 0
+    out = capsys.readouterr().out
+    assert "links no joint can sense (2; no markers, points or touches):" in out
+    assert "    plate: welded to the fixed base 'base': no joint between it and the world" in out
+    assert "load it with --xacro-arg floating:=true" in out
+    assert "touch links (2): l1 l2" in out
+    assert "sensor model: franka (default: robot 'arm3' has no sensor preset" in out
