@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 from pathlib import Path
 from typing import Any
@@ -28,10 +30,27 @@ def demo(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]
         epochs=2,
         methods=("paper-regression", "knn-regressor", "unitac"),
         docs=out / "docs",
-        progress=False,
+        progress=True,
         augment=500,
     )
-    return out, run_demo(opts, log=lambda s: None)
+    err = io.StringIO()  # not a terminal: progress comes as lines
+    with contextlib.redirect_stderr(err):
+        summary = run_demo(opts, log=lambda s: None)
+    summary["progress_log"] = err.getvalue()
+    return out, summary
+
+
+@pytest.mark.slow
+def test_demo_progress_is_one_line_per_step_with_time_left(
+    demo: tuple[Path, dict[str, Any]],
+) -> None:
+    log = demo[1]["progress_log"]
+    assert "\r" not in log  # no bar frames in a log
+    steps = [ln for ln in log.splitlines() if ln.startswith("demo: ")]
+    # fr3: 2 collections + 4 splits x 3 methods + the bundle
+    assert len(steps) == 15 and steps[-1].startswith("demo: 15/15 step (fr3 bundle); ")
+    assert all("left" in ln for ln in steps) and steps[-1].endswith("about 0 s left")
+    assert sum(ln.startswith("collect: ") for ln in log.splitlines()) == 2  # one per collection
 
 
 @pytest.mark.slow
