@@ -117,6 +117,29 @@ def extrapolate(rows: list[dict[str, Any]], *, robot: str, instances: int) -> di
     }
 
 
+def manifest_cost(entries: int, *, saves: int = 50) -> dict[str, Any]:
+    """Wall and CPU ms of one `Manifest.mark_done` (JSON rewrite + fsync) once the manifest
+    lists `entries` recordings: the parent does one per episode, whatever the workers."""
+    from unitac.data.manifest import Manifest
+
+    with tempfile.TemporaryDirectory() as tmp:
+        m = Manifest.open(tmp, {"bench": True})
+        for i in range(entries):
+            m.done[f"c{i // 105:04d}_m{i % 105:03d}"] = 102
+        t0, c0 = time.perf_counter(), time.process_time()
+        for i in range(saves):
+            m.mark_done(f"extra{i}", n_frames=1)
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        size = m.path.stat().st_size
+    return {
+        "manifest_entries": entries,
+        "mark_done_wall_ms": round(1e3 * wall / saves, 2),
+        "mark_done_cpu_ms": round(1e3 * cpu / saves, 2),
+        "manifest_bytes": size,
+        "load": round(os.getloadavg()[0], 2),
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--robot", default="spot_arm", choices=sorted(PAPER_PROTOCOLS))
@@ -125,7 +148,14 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=1, help="pairs of (1, N) runs")
     ap.add_argument("--ray", action="store_true", help="also run on a local Ray instance")
     ap.add_argument("--instances", type=int, default=100, help="size of the extrapolated job")
+    ap.add_argument(
+        "--manifest-only", action="store_true", help="only the parent's manifest cost per episode"
+    )
     args = ap.parse_args()
+    if args.manifest_only:
+        for entries in (100, 1000, 5250):
+            print(json.dumps(manifest_cost(entries)))
+        return
     os.environ[SOURCE_DATE_EPOCH] = "1700000000"
     root = Path(tempfile.mkdtemp(prefix="bench_collect_"))
     rows: list[dict[str, Any]] = []
