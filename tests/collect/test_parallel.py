@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import importlib.util
 import json
 import os
 import signal
@@ -33,7 +34,7 @@ from unitac.collect.episode import SOURCE_DATE_EPOCH, episode_info, fixed_record
 from unitac.collect.parallel import ParallelOptions, episode_bytes, plan_jobs
 from unitac.collect.protocol import plan_recordings
 from unitac.data.writer import write_episode
-from unitac.errors import ConfigError, SourceError
+from unitac.errors import ConfigError, DependencyError, SourceError
 from unitac.robots import MarkerSet, RobotModel, load_robot
 from unitac.sources.sim import SimSource
 
@@ -241,7 +242,12 @@ def test_real_robots_and_bad_options_are_refused(
     assert collect_cli.parallel_from_args(parse("--source", "franka")) is None
     assert collect_cli.parallel_from_args(parse("--workers", "1")) is None
     assert collect_cli.parallel_from_args(parse("--workers", "3")) == ParallelOptions(workers=3)
-    assert collect_cli.parallel_from_args(parse("--ray", "auto")) == ParallelOptions(ray="auto")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setitem(sys.modules, "ray", None)  # as if the extra were not installed
+        with pytest.raises(DependencyError, match=r"pip install 'unitac\[ray\]'"):
+            collect_cli.parallel_from_args(parse("--ray", "auto"))
+    if importlib.util.find_spec("ray") is not None:
+        assert collect_cli.parallel_from_args(parse("--ray", "auto")) == ParallelOptions(ray="auto")
 
 
 # --- the CLI, killed with SIGKILL mid-run, then resumed ----------------------------------------

@@ -12,6 +12,7 @@ or on a Ray cluster (``--ray auto|ADDRESS``); the dataset is the same either way
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -35,7 +36,7 @@ from ..collect.session import (
     StreamRecorder,
     redo_keys,
 )
-from ..errors import ConfigError, SourceError
+from ..errors import ConfigError, DependencyError, SourceError
 from ..robots.markers import MarkerSet
 from ..robots.model import RobotModel
 from ._common import add_robot_args, add_sensor_arg, load_markers, print_sensor, robot_from_args
@@ -213,6 +214,8 @@ def parallel_from_args(args: argparse.Namespace) -> ParallelOptions | None:
             )
         if args.view:
             raise ConfigError("--view shows each recording as it is made: not with --ray")
+        if importlib.util.find_spec("ray") is None:
+            raise DependencyError("ray", "ray")  # before anything is written
         return ParallelOptions(ray=args.ray)
     if args.workers is not None:
         if args.workers < 1:
