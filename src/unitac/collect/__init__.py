@@ -1,5 +1,7 @@
 """The guided collection: protocol, session (record, resume, redo), operator prompts."""
 
+from .parallel import ParallelOptions as ParallelOptions
+from .parallel import default_workers as default_workers
 from .prompts import AutoOperator as AutoOperator
 from .prompts import CollectionObserver as CollectionObserver
 from .prompts import CollectionSummary as CollectionSummary
