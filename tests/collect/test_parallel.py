@@ -343,6 +343,47 @@ def test_sigkill_with_workers_then_resume_gives_the_same_bytes(tmp_path: Path) -
     assert not list((part / "episodes").glob(".tmp*"))
 
 
+@pytest.mark.slow
+def test_ctrl_c_with_workers_stops_them_and_resumes(tmp_path: Path) -> None:
+    """SIGINT to the whole process group (what Ctrl-C does): one line, exit 130, the workers
+    gone, the lock released, and the same command resumes to the same bytes."""
+    robot = load_robot("spot_arm")
+    pts = robot.sample_surface(4, rng=np.random.default_rng(2), links=["body", "arm_link_wr1"])
+    markers = tmp_path / "markers.json"
+    MarkerSet.from_points("spot_arm", "test", pts).save(markers)
+    full, part = tmp_path / "full", tmp_path / "part"
+    r = subprocess.run(
+        _cli(full, markers, 1), env=_env(), capture_output=True, text=True, timeout=300
+    )
+    assert r.returncode == 0, r.stderr
+    proc = subprocess.Popen(
+        _cli(part, markers, 2),
+        env=_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,  # its own process group, as a shell gives a job
+    )
+    deadline = time.monotonic() + 300
+    workers: set[int] = set()
+    while _done(part) < 3 and time.monotonic() < deadline and proc.poll() is None:
+        workers.update(p for p in _children(proc.pid) if _is_worker(p))
+        time.sleep(0.002)
+    os.killpg(proc.pid, signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "interrupted" in out + err
+    assert "Traceback" not in err
+    if sys.platform.startswith("linux"):
+        assert workers and not [p for p in workers if _is_worker(p)]
+    assert (part / ".unitac-lock").read_text() == ""
+    r = subprocess.run(
+        _cli(part, markers, 2), env=_env(), capture_output=True, text=True, timeout=300
+    )
+    assert r.returncode == 0, r.stderr
+    assert folder_digest(part) == folder_digest(full)
+
+
 def _is_worker(pid: int) -> bool:
     """A running (not zombie) spawned multiprocessing worker."""
     try:
