@@ -47,7 +47,7 @@ import pyarrow.parquet as pq
 from ..data.format import EpisodeInfo
 from ..data.lock import verify_lock
 from ..data.writer import atomic_write_bytes, episode_table, write_episode
-from ..errors import ConfigError, DependencyError, SourceError, UniTacError
+from ..errors import ConfigError, SourceError, UniTacError
 from ..types import EpisodeArrays
 from .episode import episode_info, recorded_at_now
 from .protocol import Recording
@@ -278,12 +278,15 @@ def _exit_text(code: int | None) -> str:
     return f"exit code {code}"
 
 
-def _failure(k: int, text: str, ours: bool) -> Exception:
+def job_failure(k: int, text: str, ours: bool) -> Exception:
+    """The error a failed job raises here: ours (`UniTacError`) as one `SourceError` line naming
+    the configuration, anything else (a bug) with the worker's traceback."""
     if ours:
         return SourceError(f"configuration {k}: {text}")
     return RuntimeError(f"collection worker failed in configuration {k}:\n{text}")
 
 
+#: (kind, configuration, payload): see `_worker_main`
 Message = tuple[str, int, Any]
 
 
@@ -329,7 +332,7 @@ def _run_local(
                 failure = _dead_worker(procs, all_gone_is_error=False)  # also while others talk
                 checked = time.monotonic()
             if msg[0] == "error":
-                raise _failure(msg[1], *msg[2])
+                raise job_failure(msg[1], *msg[2])
             if msg[0] == "job":
                 finished += 1
             yield msg
@@ -342,68 +345,6 @@ def _run_local(
         for q in (tasks, events, *inboxes):
             q.cancel_join_thread()  # a dead worker's unread messages must not hold us
             q.close()
-
-
-def _ray_job(blob: bytes, job: ConfigurationJob) -> list[EpisodeDone]:
-    """One configuration on a Ray worker (`blob`: the pickled `WorkerContext`): its episodes
-    as Parquet bytes."""
-    ctx: WorkerContext = pickle.loads(blob)
-    out: list[EpisodeDone] = []
-    try:
-        run_job(ctx, job, out.append)
-    except UniTacError as e:
-        # our errors carry keyword-only fields that do not unpickle: send the text
-        raise SourceError(str(e)) from None
-    finally:
-        ctx.recorder.close()
-    return out
-
-
-def _run_ray(
-    jobs: Sequence[ConfigurationJob], ctx: WorkerContext, address: str
-) -> Iterator[Message]:
-    """Run `jobs` as Ray tasks (one CPU each); yields messages as tasks finish."""
-    blob = dumps_context(ctx)
-    try:
-        import ray  # type: ignore[import-not-found,unused-ignore]
-    except ImportError:
-        raise DependencyError("ray", "ray") from None
-    started = False
-    if not ray.is_initialized():
-        ray.init(address=None if address == "auto" else address, log_to_driver=False)
-        started = True
-    refs: dict[Any, ConfigurationJob] = {}
-    try:
-        task = ray.remote(num_cpus=1, max_retries=0)(_ray_job)
-        ctx_ref = ray.put(blob)
-        refs = {task.remote(ctx_ref, job): job for job in jobs}
-        waiting = list(refs)
-        while waiting:
-            ready, waiting = ray.wait(waiting, num_returns=1)
-            for ref in ready:
-                k = refs[ref].configuration
-                try:
-                    done: list[EpisodeDone] = ray.get(ref)
-                except ray.exceptions.RayTaskError as e:
-                    cause = e.cause if isinstance(e.cause, UniTacError) else None
-                    if cause is not None:
-                        raise _failure(k, str(cause), True) from None
-                    raise _failure(k, str(e), False) from None
-                yield ("start", k, None)
-                for d in done:
-                    yield ("episode", k, d)
-                yield ("job", k, len(done))
-    finally:
-        for ref in refs:
-            if not _ready(ray, ref):  # interrupted or failed: stop what still runs
-                ray.cancel(ref, force=True)
-        if started:
-            ray.shutdown()
-
-
-def _ready(ray: Any, ref: Any) -> bool:
-    ready, _ = ray.wait([ref], timeout=0)
-    return bool(ready)
 
 
 def record_in_parallel(
@@ -421,11 +362,12 @@ def record_in_parallel(
     if not jobs:
         return
     by_key = {r.key: r for r in pending}
-    messages = (
-        _run_ray(jobs, ctx, options.ray)
-        if options.ray is not None
-        else _run_local(jobs, ctx, options.workers)
-    )
+    if options.ray is not None:
+        from .on_ray import run_on_ray
+
+        messages = run_on_ray(jobs, ctx, options.ray)
+    else:
+        messages = _run_local(jobs, ctx, options.workers)
     for kind, k, payload in messages:
         if kind == "start":
             on_configuration(k)
