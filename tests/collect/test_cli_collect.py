@@ -70,6 +70,11 @@ def _args(out: Path, markers: Path) -> list[str]:
         "11",
         "--out",
         str(out),
+        # one process: with workers the files run ahead of the manifest, and this small a
+        # collection is finished on disk before the kill lands (tests/collect/test_parallel.py
+        # kills a parallel collection)
+        "--workers",
+        "1",
         "--no-progress",
         "--quiet",
     ]
