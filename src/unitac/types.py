@@ -6,6 +6,7 @@ link, Spot body frame x forward / y left / z up). Joint vectors are in the robot
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -82,7 +83,12 @@ class ContactEstimate:
     """What the touch sensor says about one frame.
 
     p_contact: estimated contact point in the robot base frame, (3,) [m];
-    in_contact: contact probability in [0, 1].
+    in_contact: contact probability in [0, 1];
+    force: estimated force applied ON the robot at the contact, robot base frame, (3,) [N]
+    (None: not estimated);
+    region_probs: calibrated probability of each region of a region map (sums to <= 1, the
+    rest is "no region / unsure"); None where not computed (it is computed only while a touch
+    is being decided, off the per-frame path).
     """
 
     t: float
@@ -90,6 +96,8 @@ class ContactEstimate:
     in_contact: float
     link: str | None = None
     region: str | None = None
+    force: FloatArray | None = None
+    region_probs: Mapping[str, float] | None = None
 
 
 TouchEventKind = Literal["start", "move", "end", "stale"]
@@ -97,12 +105,19 @@ TouchEventKind = Literal["start", "move", "end", "stale"]
 
 @dataclass(frozen=True, slots=True)
 class TouchEvent:
-    """A touch starting, moving to another region, ending, or the stream going stale."""
+    """A touch starting, moving to another region, ending, or the stream going stale.
+
+    force: estimated force on the robot at the contact when the event fired, base frame, (3,)
+    [N] (None: not estimated); confidence: the probability of the most probable region of the
+    region map when the event fired (None: not computed).
+    """
 
     kind: TouchEventKind
     t: float
     region: str | None = None
     point: FloatArray | None = field(default=None)
+    force: FloatArray | None = None
+    confidence: float | None = None
 
 
 @dataclass(frozen=True)

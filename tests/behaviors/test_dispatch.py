@@ -142,8 +142,8 @@ def test_decision_text(two_link: RobotModel) -> None:
     d, _ = _dispatcher(two_link)
     _touch(d, 0.0, 0.2, NEAR)
     d.handle(TouchEvent("start", 5.0, "base", NOWHERE), Q)
-    assert str(d.decisions[0]) == "t=  0.000 s  near                 -> wave"
-    assert str(d.decisions[-1]).endswith("unmapped (base)      -- ignored: unmapped")
+    assert str(d.decisions[0]) == "t=  0.000 s  near                 -> wave (p 1.00)"
+    assert str(d.decisions[-1]).endswith("unmapped (base)      -- ignored: unmapped (p 1.00)")
 
 
 def test_bad_settings_are_refused(two_link: RobotModel) -> None:
@@ -176,8 +176,8 @@ def test_confirm_decides_once_on_the_settled_estimate(two_link: RobotModel) -> N
     assert d.observe(2.3, NOWHERE, "base", Q).reason == "unmapped"  # type: ignore[union-attr]
     assert d.handle(TouchEvent("move", 2.5, "l1", NEAR), Q) is None
     d.handle(TouchEvent("end", 2.7, "l1", NEAR), Q)
-    # a pat shorter than confirm_s is decided at its end, on its last estimate
-    d.handle(TouchEvent("start", 4.0, "l1", NOWHERE), Q)
+    # a pat shorter than confirm_s is decided at its end, on its estimates so far
+    d.handle(TouchEvent("start", 4.0, "l1", NEAR), Q)
     d.observe(4.1, NEAR, "l1", Q)
     last = d.handle(TouchEvent("end", 4.15, "l1", NOWHERE), Q)
     assert last is not None and last.region == "near"

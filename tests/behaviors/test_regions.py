@@ -230,7 +230,7 @@ def test_unknown_link_names_the_touchable_links(two_link: RobotModel) -> None:
         (
             "robot: x\ndispatch: {wait: 1}\nregions: [{name: a, action: b}]\n",
             r"dispatch: unknown key 'wait'; valid keys: "
-            r"\[debounce_s, cooldown_s, settle_s, confirm_s\]",
+            r"\[debounce_s, cooldown_s, settle_s, confirm_s, min_confidence, sustain_s\]",
         ),
         (
             "robot: x\ndispatch: 3\nregions: [{name: a, action: b}]\n",

@@ -11,6 +11,12 @@ The rules, in the order they are checked for each touch:
    event whose point falls in a mapped region (its ``start``, or a later ``move`` into one).
 4. **Cooldown.** No action within ``cooldown_s`` of the previous one; such a touch is dropped.
 5. **Unmapped** touches are ignored and logged.
+6. **Confidence.** A touch fires only when one region's probability (`RegionProbs`: the
+   calibrated ``RegionConfidence``, or, without one, the region of the point estimate with
+   probability 1) averaged over the last ``sustain_s`` of the press reaches ``min_confidence``.
+   A touch that never gets there is logged as ``unsure`` and fires nothing: a wrong action is
+   worse than none. Confidently unmapped (the probability of no region >= ``min_confidence``)
+   is ``unmapped``.
 
 With ``confirm_s`` > 0 a touch is decided once, when it has lasted ``confirm_s`` (or when it
 ends, if shorter), on the sensor's estimate of that moment (fed through `Dispatcher.observe`),
@@ -25,7 +31,8 @@ dispatcher with synthetic events and no wall clock.
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from typing import Literal, Protocol
 
 import numpy as np
@@ -38,6 +45,31 @@ from .regions import DispatchSettings, Region, RegionClassifier
 log = logging.getLogger("unitac.behaviors")
 
 DecisionKind = Literal["dispatched", "ignored"]
+
+
+class RegionProbs(Protocol):
+    """Probability of each region of the map for one estimated contact point."""
+
+    def region_probs(
+        self, point: FloatArray, q: FloatArray, label: str | None
+    ) -> Mapping[str, float]:
+        """point: estimate (3,) [m] base frame; q: (n,) [rad]; label: the sensor's region label.
+        Returns region name -> probability (sum <= 1; the rest: no region)."""
+        ...
+
+
+class PointRegions:
+    """The region of the point estimate (with the sensor's label), with probability 1: no
+    error model (the simulator's ground truth, or a sensor without calibration)."""
+
+    def __init__(self, classifier: RegionClassifier) -> None:
+        self.classifier = classifier
+
+    def region_probs(
+        self, point: FloatArray, q: FloatArray, label: str | None
+    ) -> Mapping[str, float]:
+        r = self.classifier.classify(point, q, label=label)
+        return {} if r is None else {r.name: 1.0}
 
 
 class Executor(Protocol):
@@ -57,9 +89,11 @@ class Decision:
     """What the dispatcher did with one touch event.
 
     kind: dispatched or ignored; reason: why it was ignored (``busy``, ``bounce``,
-    ``unmapped``, ``cooldown``, ``already fired``; empty when dispatched); region: the mapped
-    region (None if unmapped); label: the sensor's region label; point: estimated contact point
-    in the base frame, (3,) [m].
+    ``unmapped``, ``unsure``, ``cooldown``, ``already fired``; empty when dispatched); region:
+    the mapped region (None if unmapped; for ``unsure``, the most probable one); label: the
+    sensor's region label; point: estimated contact point in the base frame, (3,) [m];
+    confidence: the region's probability, averaged over the last ``sustain_s`` (None: not
+    computed); probs: those averaged probabilities of every region.
     """
 
     t: float
@@ -71,19 +105,23 @@ class Decision:
     action: ActionSpec | None = None
     point: FloatArray | None = None
     duration_s: float = 0.0
+    confidence: float | None = None
+    probs: Mapping[str, float] = field(default_factory=dict)
 
     def __str__(self) -> str:
         where = self.region or f"unmapped ({self.label or 'no label'})"
+        p = f" (p {self.confidence:.2f})" if self.confidence is not None else ""
         if self.kind == "dispatched":
-            return f"t={self.t:7.3f} s  {where:<20} -> {self.action}"
-        return f"t={self.t:7.3f} s  {where:<20} -- ignored: {self.reason}"
+            return f"t={self.t:7.3f} s  {where:<20} -> {self.action}{p}"
+        return f"t={self.t:7.3f} s  {where:<20} -- ignored: {self.reason}{p}"
 
 
 class Dispatcher:
     """Touch events in, actions out (see the module docstring for the rules).
 
     classifier: region map bound to the robot; executor: runs the actions; settings: timing
-    (default: the map's ``dispatch:`` block).
+    and confidence (default: the map's ``dispatch:`` block); confidence: the region
+    probabilities to decide on (default `PointRegions`: the point estimate's region, p = 1).
     """
 
     def __init__(
@@ -92,31 +130,48 @@ class Dispatcher:
         executor: Executor,
         *,
         settings: DispatchSettings | None = None,
+        confidence: RegionProbs | None = None,
     ) -> None:
         self.classifier = classifier
         self.executor = executor
         s = settings if settings is not None else classifier.map.dispatch
-        for name in ("debounce_s", "cooldown_s", "settle_s", "confirm_s"):
+        for name in ("debounce_s", "cooldown_s", "settle_s", "confirm_s", "sustain_s"):
             v = getattr(s, name)
             if not np.isfinite(v) or v < 0:
                 raise ConfigError(
                     f"must be a finite number >= 0, got {v!r}", field=f"dispatch.{name}"
                 )
+        if not 0.0 < s.min_confidence <= 1.0:
+            raise ConfigError(
+                f"must be in (0, 1], got {s.min_confidence!r}", field="dispatch.min_confidence"
+            )
         self.settings = s
+        self.confidence: RegionProbs = (
+            confidence if confidence is not None else PointRegions(classifier)
+        )
         self.decisions: list[Decision] = []
+        #: region probabilities of the last frame the dispatcher looked at (for viewers/logs)
+        self.last_probs: Mapping[str, float] | None = None
         self._busy_until = -np.inf  # end of the last action + settle_s
         self._last_fire = -np.inf
         self._last_end = -np.inf
         self._active = False
         self._gated = False  # this touch started while the robot moved
-        self._fired = False  # this touch already fired (or was dropped by the cooldown)
+        self._fired = False  # this touch is decided (fired, unmapped, unsure or cooldown)
         self._pending: TouchEvent | None = None  # latest estimate of a touch awaiting confirm_s
+        self._unsure: Decision | None = None  # confirm_s = 0: last unsure event of this touch
+        self._hist: list[tuple[float, Mapping[str, float]]] = []  # (t, probs) of this touch
         self._start_t = -np.inf
 
     # -- state ---------------------------------------------------------------------------------
     def gated(self, t: float) -> bool:
         """Whether touches starting at time t [s] are ignored (action running or settling)."""
         return self.executor.busy(t) or t < self._busy_until
+
+    @property
+    def deciding(self) -> bool:
+        """True while a touch is on and not decided yet (region probabilities are wanted)."""
+        return self._active and not self._fired and not self._gated
 
     @property
     def dispatched(self) -> list[Decision]:
@@ -133,8 +188,10 @@ class Dispatcher:
             out = None
             if self._active:
                 if self._pending is not None:
-                    # a pat shorter than confirm_s: decide on the last estimate of it
-                    out = self._confirm(self._pending, q)
+                    # a pat shorter than confirm_s (or never sure): decide on what it gave
+                    out = self._confirm(self._pending, q, final=True)
+                elif self._unsure is not None and not self._fired:
+                    out = self._keep(self._unsure)
                 self._active = False
                 self._last_end = t
             return out
@@ -142,6 +199,7 @@ class Dispatcher:
             # The stream stopped: whatever touch was going on is over (no bounce merge).
             self._active = False
             self._pending = None
+            self._unsure = None
             self._last_end = -np.inf
             return None
         if event.kind == "start":
@@ -161,11 +219,14 @@ class Dispatcher:
             else:
                 self._fired = False
                 self._gated = self.gated(t)
+                self._hist = []
+                self._unsure = None
             if self._gated:
                 return self._record(event, t, "ignored", "busy", q, region=self._name(event, q))
             if self.settings.confirm_s > 0.0 and not self._fired:
                 self._start_t = t
                 self._pending = event
+                self._add(event, q)
                 return None
             return self._try_fire(event, q, t)
         # move
@@ -178,28 +239,71 @@ class Dispatcher:
         return self._try_fire(event, q, t)
 
     def observe(
-        self, t: float, point: FloatArray | None, label: str | None, q: FloatArray
+        self,
+        t: float,
+        point: FloatArray | None,
+        label: str | None,
+        q: FloatArray,
+        *,
+        probs: Mapping[str, float] | None = None,
     ) -> Decision | None:
         """The sensor's estimate of one frame while a touch is on (t [s], point (3,) [m] base
-        frame, region label). With ``confirm_s`` > 0 a touch fires once it has lasted
-        confirm_s, on the estimate of that moment (the first frames of a touch, during the
-        ramp-in, are the least accurate); without, this does nothing."""
+        frame, region label; probs: its region probabilities if already computed). With
+        ``confirm_s`` > 0 a touch fires once it has lasted confirm_s and one region's
+        probability over the last ``sustain_s`` reaches ``min_confidence`` (the first frames
+        of a touch, during the ramp-in, are the least accurate); without, this does nothing."""
         if self._pending is None or not self._active:
             return None
         self._pending = TouchEvent("move", float(t), label, point)
+        self._add(self._pending, q, probs)
         if float(t) - self._start_t >= self.settings.confirm_s:
-            return self._confirm(self._pending, q)
+            return self._confirm(self._pending, q, final=False)
         return None
 
-    def _confirm(self, event: TouchEvent, q: FloatArray) -> Decision | None:
+    def _add(
+        self, event: TouchEvent, q: FloatArray, probs: Mapping[str, float] | None = None
+    ) -> Mapping[str, float]:
+        if probs is None:
+            probs = (
+                self.confidence.region_probs(event.point, q, event.region)
+                if event.point is not None
+                else {}
+            )
+        self.last_probs = probs
+        self._hist.append((float(event.t), probs))
+        return probs
+
+    def _sustained(self, t: float) -> tuple[str | None, float, float, dict[str, float]]:
+        """Most probable region over the last sustain_s before t [s]: (name, p, p_none, all)."""
+        t0 = t - self.settings.sustain_s
+        window = [p for tt, p in self._hist if tt >= t0 - 1e-9] or [p for _, p in self._hist[-1:]]
+        mean: dict[str, float] = {}
+        for p in window:
+            for k, v in p.items():
+                mean[k] = mean.get(k, 0.0) + float(v) / len(window)
+        if not mean:
+            return None, 0.0, 1.0 if window else 0.0, mean
+        best = max(mean, key=lambda k: mean[k])
+        return best, mean[best], max(0.0, 1.0 - sum(mean.values())), mean
+
+    def _confirm(self, event: TouchEvent, q: FloatArray, *, final: bool) -> Decision | None:
+        t = float(event.t)
+        best, p, p_none, mean = self._sustained(t)
+        thr = self.settings.min_confidence
+        if p < thr and p_none < thr and not final:
+            return None  # not sure yet: wait for more of the press
         self._pending = None
-        d = self._try_fire(event, q, float(event.t))
         # One decision per confirmed touch: the estimate drifts as the touch is released (the
         # sensor's filter lags), so a later move must not fire the touch after all.
         self._fired = True
-        return d
+        if p >= thr and best is not None:
+            return self._fire(event, q, t, self.classifier.map.region(best), p, mean)
+        if p_none >= thr or best is None:
+            return self._record(event, t, "ignored", "unmapped", q, confidence=p_none, probs=mean)
+        return self._record(event, t, "ignored", "unsure", q, region=best, confidence=p, probs=mean)
 
     def _try_fire(self, event: TouchEvent, q: FloatArray, t: float) -> Decision | None:
+        """confirm_s = 0: decide on this one event's estimate."""
         if self._fired:
             if event.kind == "move":
                 return None
@@ -207,16 +311,56 @@ class Dispatcher:
         if self.gated(t):
             self._gated = True
             return self._record(event, t, "ignored", "busy", q, region=self._name(event, q))
-        region = self._classify(event, q)
-        if region is None:
-            return self._record(event, t, "ignored", "unmapped", q)
-        if t - self._last_fire < self.settings.cooldown_s:
-            self._fired = True
-            return self._record(
-                event, t, "ignored", "cooldown", q, region=region.name, action=region.action
-            )
-        duration = float(self.executor.start(region.action, t))
+        self._hist = []
+        self._add(event, q)
+        best, p, p_none, mean = self._sustained(t)
+        thr = self.settings.min_confidence
+        if best is not None and p >= thr:
+            self._unsure = None
+            return self._fire(event, q, t, self.classifier.map.region(best), p, mean)
+        if p_none >= thr or best is None:
+            return self._record(event, t, "ignored", "unmapped", q, confidence=p_none, probs=mean)
+        # unsure: logged if the touch ends without a sure estimate
+        self._unsure = Decision(
+            t,
+            "ignored",
+            "unsure",
+            event.kind,
+            best,
+            event.region,
+            None,
+            event.point,
+            confidence=p,
+            probs=mean,
+        )
+        return None
+
+    def _fire(
+        self,
+        event: TouchEvent,
+        q: FloatArray,
+        t: float,
+        region: Region,
+        p: float,
+        probs: Mapping[str, float],
+    ) -> Decision:
         self._fired = True
+        if t - self._last_fire < self.settings.cooldown_s:
+            return self._record(
+                event,
+                t,
+                "ignored",
+                "cooldown",
+                q,
+                region=region.name,
+                action=region.action,
+                confidence=p,
+                probs=probs,
+            )
+        if self.gated(t):
+            self._gated = True
+            return self._record(event, t, "ignored", "busy", q, region=region.name)
+        duration = float(self.executor.start(region.action, t))
         self._last_fire = t
         self._busy_until = t + max(duration, 0.0) + self.settings.settle_s
         return self._record(
@@ -228,7 +372,16 @@ class Dispatcher:
             region=region.name,
             action=region.action,
             duration_s=duration,
+            confidence=p,
+            probs=probs,
         )
+
+    def _keep(self, d: Decision) -> Decision:
+        self._unsure = None
+        self._fired = True
+        self.decisions.append(d)
+        log.info("unsure touch ignored: %s", d)
+        return d
 
     def _name(self, event: TouchEvent, q: FloatArray) -> str | None:
         """The region an ignored touch is in (for the record only)."""
@@ -251,16 +404,30 @@ class Dispatcher:
         region: str | None = None,
         action: ActionSpec | None = None,
         duration_s: float = 0.0,
+        confidence: float | None = None,
+        probs: Mapping[str, float] | None = None,
     ) -> Decision:
         del q
         d = Decision(
-            t, kind, reason, event.kind, region, event.region, action, event.point, duration_s
+            t,
+            kind,
+            reason,
+            event.kind,
+            region,
+            event.region,
+            action,
+            event.point,
+            duration_s,
+            confidence,
+            dict(probs) if probs else {},
         )
         self.decisions.append(d)
         if kind == "dispatched":
             log.info("%s", d)
         elif reason == "unmapped":
             log.info("touch in an unmapped region (label %s) ignored at t=%.3f s", event.region, t)
+        elif reason == "unsure":
+            log.info("unsure touch ignored: %s", d)
         else:
             log.debug("%s", d)
         return d

@@ -54,7 +54,14 @@ REGIONS_VERSION = 1
 _TOP_KEYS = ("format", "version", "robot", "dispatch", "regions", "doc")
 _REGION_KEYS = ("name", "action", "link", "box", "halfspace", "sphere", "markers", "label", "doc")
 _SHAPE_KEYS = ("box", "halfspace", "sphere", "markers")
-_DISPATCH_KEYS = ("debounce_s", "cooldown_s", "settle_s", "confirm_s")
+_DISPATCH_KEYS = (
+    "debounce_s",
+    "cooldown_s",
+    "settle_s",
+    "confirm_s",
+    "min_confidence",
+    "sustain_s",
+)
 
 
 # -- shapes (all in the region's link frame, metres) -----------------------------------------
@@ -124,12 +131,17 @@ class DispatchSettings:
 
     debounce_s: a touch starting this soon after the previous one ended is the same touch;
     cooldown_s: least time between two actions; settle_s: gating after an action ends;
-    confirm_s: decide on the estimate this long after the touch started (0: at once)."""
+    confirm_s: decide on the estimate this long after the touch started (0: at once);
+    min_confidence: least probability of a region, averaged over the last ``sustain_s`` of
+    the press, for its action to fire (else the touch is ``unsure`` and fires nothing; a
+    sensor without an error model gives 1 or 0, see `PointRegions`)."""
 
     debounce_s: float = 0.3
     cooldown_s: float = 1.0
     settle_s: float = 0.8
     confirm_s: float = 0.0
+    min_confidence: float = 0.8
+    sustain_s: float = 0.25
 
 
 @dataclass(frozen=True)
@@ -357,6 +369,12 @@ def _dispatch(raw: Any, source: str) -> DispatchSettings:
             if isinstance(v, bool) or not isinstance(v, int | float) or v < 0 or not np.isfinite(v):
                 raise ConfigError(
                     f"must be a number >= 0, got {v!r}", path=source, field=f"dispatch.{key}"
+                )
+            if key == "min_confidence" and not 0.0 < v <= 1.0:
+                raise ConfigError(
+                    f"must be a probability in (0, 1], got {v!r}",
+                    path=source,
+                    field=f"dispatch.{key}",
                 )
             vals[key] = float(v)
     return DispatchSettings(**vals)

@@ -13,9 +13,9 @@ simulator's ground truth and is only for checking dispatch, never for judging se
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING, Literal, Protocol
 
 import numpy as np
 
@@ -261,13 +261,22 @@ def franka_executor(
     return ex
 
 
+#: what one touch came to: the right action (or rightly none), no action where one was asked
+#: for, or a wrong action (another region's, or one where none was asked for)
+Outcome = Literal["right", "missed", "wrong"]
+OUTCOMES: tuple[Outcome, ...] = ("right", "missed", "wrong")
+
+
 @dataclass(frozen=True)
 class TouchOutcome:
     """What happened to one scripted touch.
 
-    label: the sensor's region label at the touch's start event; region: the mapped region;
+    label: the sensor's region label at the decision; region: the mapped region;
     action: the dispatched action (None: nothing fired; reason says why); error_m: distance
-    between the estimated and the true contact point at the start event [m] (None: no event).
+    between the estimated and the true contact point at the decision [m] (None: no event);
+    expect_action: the action of the expected region (None: no action expected); fired: how
+    many actions were dispatched during the touch (more than one is a wrong action too);
+    confidence: the region probability the decision was taken on (None: not known).
     """
 
     index: int
@@ -282,15 +291,38 @@ class TouchOutcome:
     error_m: float | None
     during_action: bool
     moving: bool = False
+    expect_action: str | None = None
+    fired: int = 0
+    confidence: float | None = None
+
+    @property
+    def expects_action(self) -> bool:
+        """Whether an action was asked for: a touch on a mapped region of the robot at rest."""
+        return not self.moving and self.expect is not None
+
+    @property
+    def outcome(self) -> Outcome:
+        """``right``: the expected region's action fired once (or nothing fired where nothing
+        was asked for: a touch while the robot moved or settled, or an unmapped one);
+        ``missed``: an action was asked for and nothing fired; ``wrong``: any other action, or
+        more than one. The same action from a neighbouring region (both lower fronts shift
+        onto the haunches) is the right action."""
+        if self.fired > 1:
+            return "wrong"
+        if not self.expects_action:
+            return "right" if self.action is None else "wrong"
+        if self.action is None:
+            return "missed"
+        if self.region == self.expect or (
+            self.expect_action is not None and str(self.action) == self.expect_action
+        ):
+            return "right"
+        return "wrong"
 
     @property
     def ok(self) -> bool:
-        """Nothing fired for a touch while the robot moved (or was settling) or an expected
-        unmapped one; else the expected region fired. (A ``during_action`` touch that found the
-        robot still, because the touch before fired nothing, counts as an ordinary touch.)"""
-        if self.moving or self.expect is None:
-            return self.action is None
-        return self.region == self.expect and self.action is not None
+        """The touch went as asked (`outcome` is ``right``)."""
+        return self.outcome == "right"
 
     def line(self, total: int) -> str:
         est = (
@@ -300,13 +332,17 @@ class TouchOutcome:
         )
         act = str(self.action) if self.action is not None else f"nothing ({self.reason})"
         err = f"{self.error_m * 100:5.1f} cm" if self.error_m is not None else "   -   "
-        flag = "ok " if self.ok else "BAD"
+        conf = f"p {self.confidence:4.2f}" if self.confidence is not None else "p   - "
+        flag = {"right": "right ", "missed": "MISSED", "wrong": "WRONG "}[self.outcome]
         head = f"{flag} touch {self.index + 1:2d}/{total}  {self.target:<22}"
-        return f"{head} est {est:<30} err {err}  -> {act}"
+        return f"{head} est {est:<30} err {err}  {conf}  -> {act}"
 
 
 @dataclass(frozen=True)
 class ScenarioResult:
+    """All touches of one scenario; unprompted: actions dispatched outside every touch (each
+    one a wrong action nobody asked for)."""
+
     outcomes: tuple[TouchOutcome, ...]
     decisions: tuple[Decision, ...]
     unprompted: tuple[Decision, ...]
@@ -316,6 +352,16 @@ class ScenarioResult:
     @property
     def n_ok(self) -> int:
         return sum(o.ok for o in self.outcomes)
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """``right``, ``missed``, ``wrong`` touches (unprompted actions counted as wrong), plus
+        ``touches`` and ``unprompted``."""
+        out: dict[str, int] = {k: sum(o.outcome == k for o in self.outcomes) for k in OUTCOMES}
+        out["wrong"] += len(self.unprompted)
+        out["touches"] = len(self.outcomes)
+        out["unprompted"] = len(self.unprompted)
+        return out
 
     @property
     def dispatched(self) -> tuple[Decision, ...]:
@@ -360,17 +406,14 @@ def run_scenario(
         t = frame.t
         est = sensor.update(frame)
         ev = sensor.event
+        n0 = len(dispatcher.decisions)
+        est, ev, _ = feed(dispatcher, frame, est, ev)
         if observer is not None:
             observer(frame, est, ev)
         if clock is not None and sleep is not None:
             ahead = (t - sim0) - (clock() - wall0)
             if ahead > 0:
                 sleep(ahead)
-        n0 = len(dispatcher.decisions)
-        if ev is not None:
-            dispatcher.handle(ev, frame.q)
-        elif est is not None and est.in_contact >= 0.5:
-            dispatcher.observe(frame.t, est.p_contact, est.region, frame.q)
         if len(dispatcher.decisions) > n0 and sim.last_truth.p_base is not None:
             truth_at[len(dispatcher.decisions) - 1] = sim.last_truth.p_base.copy()
         retarer.tick(t, frame.q)
@@ -440,6 +483,9 @@ def run_scenario(
                 error_m=err,
                 during_action=st.during_action,
                 moving=moving[k],
+                expect_action=_expected_action(dispatcher, st.expect),
+                fired=len(fired),
+                confidence=d.confidence if d else None,
             )
         )
         if echo is not None:
@@ -448,6 +494,43 @@ def run_scenario(
         d for i, d in enumerate(decisions) if i not in used and d.kind == "dispatched"
     )
     return ScenarioResult(tuple(outcomes), decisions, unprompted, t, tuple(executor.notes))
+
+
+def feed(
+    dispatcher: Dispatcher,
+    frame: JointFrame,
+    est: ContactEstimate | None,
+    ev: TouchEvent | None,
+) -> tuple[ContactEstimate | None, TouchEvent | None, Decision | None]:
+    """One frame's estimate and touch event into the dispatcher.
+
+    Region probabilities are computed only while the dispatcher is deciding a touch (a start
+    event, or frames with contact probability >= 0.5 of an undecided touch): idle frames cost
+    nothing. Returns the estimate with its ``region_probs`` (when computed), the event with its
+    ``force`` (the estimate's) and ``confidence`` (the most probable region's probability),
+    and the decision taken (or None)."""
+    d: Decision | None = None
+    probs = None
+    if ev is not None:
+        dispatcher.last_probs = None
+        d = dispatcher.handle(ev, frame.q)
+        probs = dispatcher.last_probs
+        force = ev.force if ev.force is not None else (est.force if est is not None else None)
+        conf = max(probs.values(), default=0.0) if probs is not None else None
+        if force is not None or conf is not None:
+            ev = replace(ev, force=force, confidence=conf)
+    elif est is not None and est.in_contact >= 0.5 and dispatcher.deciding:
+        probs = dispatcher.confidence.region_probs(est.p_contact, frame.q, est.region)
+        d = dispatcher.observe(frame.t, est.p_contact, est.region, frame.q, probs=probs)
+    if probs is not None and est is not None:
+        est = replace(est, region_probs=probs)
+    return est, ev, d
+
+
+def _expected_action(dispatcher: Dispatcher, expect: str | None) -> str | None:
+    if expect is None or expect not in dispatcher.classifier.map.names:
+        return None
+    return str(dispatcher.classifier.map.region(expect).action)
 
 
 def live_loop(
@@ -465,12 +548,7 @@ def live_loop(
     retarer = Retare(sensor, dispatcher)
     for frame in frames:
         est = sensor.update(frame)
-        ev = sensor.event
-        d: Decision | None = None
-        if ev is not None:
-            d = dispatcher.handle(ev, frame.q)
-        elif est is not None and est.in_contact >= 0.5:
-            d = dispatcher.observe(frame.t, est.p_contact, est.region, frame.q)
+        _, _, d = feed(dispatcher, frame, est, sensor.event)
         if d is not None:
             out.append(d)
             if echo is not None:

@@ -60,9 +60,15 @@ class TouchEventDetector:
         self._cand_since = 0.0
 
     def update(
-        self, t: float, prob: float, region: str | None, point: FloatArray
+        self,
+        t: float,
+        prob: float,
+        region: str | None,
+        point: FloatArray,
+        force: FloatArray | None = None,
     ) -> TouchEvent | None:
-        """One frame: t [s], contact probability, region (or None), point (3,) [m] base frame."""
+        """One frame: t [s], contact probability, region (or None), point (3,) [m] base frame,
+        estimated force on the robot (3,) [N] base frame (None: not estimated)."""
         c = self.config
         if not self.touching:
             if prob >= c.on:
@@ -73,7 +79,7 @@ class TouchEventDetector:
                     self._pending = None
                     self.region = region
                     self._cand = None
-                    return TouchEvent("start", t, region, np.array(point, dtype=np.float64))
+                    return TouchEvent("start", t, region, _copy(point), _copy(force))
             elif prob <= c.off:
                 self._pending = None
             return None
@@ -84,7 +90,7 @@ class TouchEventDetector:
                 self.touching = False
                 self._pending = None
                 ended, self.region = self.region, None
-                return TouchEvent("end", t, ended, np.array(point, dtype=np.float64))
+                return TouchEvent("end", t, ended, _copy(point), _copy(force))
             return None
         if prob < c.on:
             # between the thresholds (a touch ramping in or out): the point is unreliable, no move
@@ -98,7 +104,7 @@ class TouchEventDetector:
             if t - self._cand_since >= c.move_dwell:
                 self.region = region
                 self._cand = None
-                return TouchEvent("move", t, region, np.array(point, dtype=np.float64))
+                return TouchEvent("move", t, region, _copy(point), _copy(force))
         else:
             self._cand = None
         return None
@@ -109,6 +115,8 @@ class TouchEventDetector:
             return None
         ended = self.region
         self.reset()
-        return TouchEvent(
-            "end", t, ended, None if point is None else np.array(point, dtype=np.float64)
-        )
+        return TouchEvent("end", t, ended, _copy(point))
+
+
+def _copy(v: FloatArray | None) -> FloatArray | None:
+    return None if v is None else np.array(v, dtype=np.float64)

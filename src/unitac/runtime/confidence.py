@@ -1,0 +1,265 @@
+"""How far off a touch sensor is, measured on held-out touches: the bundle's ``calibration``.
+
+A behaviour needs the *region* of a touch, and how sure the sensor is of it. The point estimate
+alone does not say; its error distribution does. `measure_calibration` streams held-out
+recordings (touches the bundle never trained on) through the live `TouchSensor`, exactly as a
+robot would, and keeps pairs (estimated point, true point) of frames at least ``skip_s`` into a
+press on which the sensor reports contact. They are stored in the bundle (config
+``calibration`` + tensors ``calibration.p_est`` / ``calibration.p_true``, (M, 3) [m], base
+frame). The region map is not involved: the same calibration serves any region map, which turns
+it into region probabilities at run time (`unitac.behaviors.confidence.RegionConfidence`).
+
+Why pairs and not one error radius: the errors are neither isotropic nor the same everywhere
+(Spot's front-side touches are pulled towards the middle of the side), so the local residuals
+around an estimate say where the true touch likely was.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import BundleError, ConfigError
+from ..types import FloatArray, JointFrame
+
+if TYPE_CHECKING:
+    from ..models.bundle import Bundle
+    from ..models.frames import LabeledFrames
+    from ..robots.model import RobotModel
+
+CALIBRATION_KIND = "residuals"
+CALIBRATION_VERSION = 1
+#: config key and tensor names of the calibration in a bundle
+CALIBRATION_KEY = "calibration"
+T_EST = "calibration.p_est"
+T_TRUE = "calibration.p_true"
+T_Q = "calibration.q"
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Held-out (estimated, true) contact points of one sensor.
+
+    p_est, p_true: (M, 3) [m], robot base frame; episode: (M,) recording index of each pair
+    (pairs of one recording are alike: neighbour searches count recordings, not frames);
+    k: neighbours used per estimate at run time; source: where the pairs came from;
+    q: (M, n) joint positions of each pair [rad] (None: unknown; then neighbours are searched
+    in the base frame only).
+    """
+
+    p_est: FloatArray
+    p_true: FloatArray
+    episode: NDArray[np.int64]
+    k: int = 48
+    source: str = ""
+    q: FloatArray | None = None
+
+    def __post_init__(self) -> None:
+        m = self.p_est.shape[0]
+        if self.p_est.shape != (m, 3) or self.p_true.shape != (m, 3) or m == 0:
+            raise ConfigError(
+                f"calibration needs (M, 3) p_est and p_true with M > 0, got "
+                f"{self.p_est.shape} and {self.p_true.shape}",
+                field="calibration",
+            )
+        if self.episode.shape != (m,):
+            raise ConfigError("calibration episode must be (M,)", field="calibration")
+        if self.q is not None and (self.q.ndim != 2 or self.q.shape[0] != m):
+            raise ConfigError("calibration q must be (M, n)", field="calibration")
+        if self.k < 1:
+            raise ConfigError(f"calibration k={self.k} must be >= 1", field="calibration.k")
+
+    @property
+    def residuals(self) -> FloatArray:
+        """True minus estimated point, (M, 3) [m]."""
+        out: FloatArray = self.p_true - self.p_est
+        return out
+
+    @property
+    def errors_m(self) -> FloatArray:
+        """|true - estimated|, (M,) [m]."""
+        out: FloatArray = np.linalg.norm(self.residuals, axis=1)
+        return out
+
+    @staticmethod
+    def exact() -> Calibration:
+        """A sensor without error (the simulator's ground truth): one zero residual."""
+        z = np.zeros((1, 3))
+        return Calibration(z, z.copy(), np.zeros(1, dtype=np.int64), k=1, source="exact")
+
+    # -- in a bundle ------------------------------------------------------------------------
+    @staticmethod
+    def from_bundle(bundle: Bundle) -> Calibration | None:
+        """The bundle's calibration, or None when it has none."""
+        cfg = bundle.config.get(CALIBRATION_KEY)
+        if cfg is None:
+            return None
+        if not isinstance(cfg, dict) or cfg.get("kind") != CALIBRATION_KIND:
+            raise BundleError(
+                f"config 'calibration' must be an object with kind {CALIBRATION_KIND!r}, "
+                f"got {cfg!r:.80}"
+            )
+        if cfg.get("version") != CALIBRATION_VERSION:
+            raise BundleError(
+                f"calibration version {cfg.get('version')!r} not supported "
+                f"(valid: {CALIBRATION_VERSION})"
+            )
+        p_est = np.asarray(bundle.tensor(T_EST), dtype=np.float64)
+        p_true = np.asarray(bundle.tensor(T_TRUE), dtype=np.float64)
+        ep = np.asarray(bundle.tensor("calibration.episode"), dtype=np.int64)
+        q = np.asarray(bundle.tensors[T_Q], dtype=np.float64) if T_Q in bundle.tensors else None
+        return Calibration(
+            p_est, p_true, ep, k=int(cfg.get("k", 48)), source=str(cfg["source"]), q=q
+        )
+
+    def store(self, bundle: Bundle, *, report: dict[str, Any] | None = None) -> None:
+        """Write this calibration into `bundle` (config + tensors; saved with the bundle)."""
+        bundle.config[CALIBRATION_KEY] = {
+            "kind": CALIBRATION_KIND,
+            "version": CALIBRATION_VERSION,
+            "k": self.k,
+            "pairs": int(self.p_est.shape[0]),
+            "recordings": int(np.unique(self.episode).size),
+            "median_error_m": round(float(np.median(self.errors_m)), 4),
+            "source": self.source,
+            **({"report": report} if report else {}),
+        }
+        bundle.tensors[T_EST] = self.p_est.astype(np.float32)
+        bundle.tensors[T_TRUE] = self.p_true.astype(np.float32)
+        bundle.tensors["calibration.episode"] = self.episode.astype(np.int64)
+        if self.q is not None:
+            bundle.tensors[T_Q] = self.q.astype(np.float32)
+
+
+@dataclass(frozen=True)
+class HeldOutPairs:
+    """What `stream_pairs` keeps: p_est, p_true (M, 3) [m] base frame; q (M, n) [rad];
+    episode (M,); label (M,) the episode target's region label ("" when unknown)."""
+
+    p_est: FloatArray
+    p_true: FloatArray
+    q: FloatArray
+    episode: NDArray[np.int64]
+    label: NDArray[np.str_]
+
+
+def stream_pairs(
+    bundle: Bundle,
+    frames: LabeledFrames,
+    *,
+    robot: RobotModel | None = None,
+    skip_s: float = 0.2,
+    per_recording: int = 6,
+) -> HeldOutPairs:
+    """Stream every recording of `frames` with a touch through the bundle's live sensor and
+    keep (estimate, truth) pairs.
+
+    Each recording is played from its start with the tare of its posture (the mean of the
+    posture's no-contact recording, `rest_torques`), the sensor reset in between. Kept: frames
+    in contact for at least `skip_s` [s] on which the sensor's contact probability is >= 0.5
+    (what the dispatcher decides on), at most `per_recording` of them, evenly spread.
+    """
+    from ..models.frames import rest_torques
+    from .estimator import TouchSensor
+
+    if per_recording < 1:
+        raise ConfigError(f"per_recording={per_recording} must be >= 1", field="per_recording")
+    tare = rest_torques(frames)
+    sensor = TouchSensor.from_bundle(bundle, robot=robot, tare=tare[0], tare_steady=None)
+    rows_kept: list[int] = []
+    est_all: list[FloatArray] = []
+    t_off = 0.0
+    for ep in np.unique(frames.episode[frames.contact]):
+        rows = np.flatnonzero(frames.episode == ep)
+        sensor.reset()
+        sensor.set_tare(tare[rows[0]])
+        onset: float | None = None
+        keep: list[tuple[int, FloatArray]] = []
+        for i in rows:
+            t = float(frames.t[i]) + t_off
+            est = sensor.update(JointFrame(t, frames.q[i], frames.tau[i]))
+            if not frames.contact[i]:
+                onset = None
+                continue
+            onset = t if onset is None else onset
+            if est is None or t - onset < skip_s or est.in_contact < 0.5:
+                continue
+            keep.append((int(i), np.asarray(est.p_contact, dtype=np.float64)))
+        t_off += float(frames.t[rows[-1]]) + 1.0
+        if not keep:
+            continue
+        pick = np.unique(np.linspace(0, len(keep) - 1, min(per_recording, len(keep))).round())
+        for j in pick.astype(int):
+            rows_kept.append(keep[j][0])
+            est_all.append(keep[j][1])
+    if not est_all:
+        raise ConfigError(
+            "no held-out frame in contact that the sensor detected: cannot calibrate "
+            "(give recordings with touches the bundle did not train on)",
+            field="calibration",
+        )
+    r = np.array(rows_kept, dtype=np.int64)
+    return HeldOutPairs(
+        np.array(est_all),
+        frames.p_base[r].copy(),
+        frames.q[r].copy(),
+        frames.episode[r].astype(np.int64),
+        frames.region[r].astype(str),
+    )
+
+
+def measure_calibration(
+    bundle: Bundle,
+    frames: LabeledFrames,
+    *,
+    robot: RobotModel | None = None,
+    skip_s: float = 0.2,
+    per_recording: int = 6,
+    k: int = 48,
+    source: str = "",
+) -> Calibration:
+    """The bundle's `Calibration` from held-out recordings (`stream_pairs`)."""
+    pairs = stream_pairs(bundle, frames, robot=robot, skip_s=skip_s, per_recording=per_recording)
+    return Calibration(pairs.p_est, pairs.p_true, pairs.episode, k=k, source=source, q=pairs.q)
+
+
+def calibrate_bundle(
+    bundle_dir: str | Path,
+    data: Sequence[str | Path],
+    *,
+    out: str | Path | None = None,
+    select: str = "held-out",
+    k: int = 48,
+) -> tuple[Path, Calibration]:
+    """Measure a bundle's calibration on recordings and save the bundle with it.
+
+    data: dataset folders; select: ``held-out`` keeps what the demo's bundle never trains on
+    (instance 0's ``point`` recordings, touches at non-marker points; other instances are left
+    for measuring), ``all`` keeps every recording (give only recordings the bundle did not
+    train on). out: where to write the calibrated bundle (default: in place; the original
+    bundle folder is then rewritten atomically)."""
+    from ..models.bundle import Bundle
+    from ..models.frames import load_training_data
+
+    if select not in ("held-out", "all"):
+        raise ConfigError(f"select={select!r}; valid: held-out, all", field="select")
+    b = Bundle.load(bundle_dir)
+    td = load_training_data(list(data))
+    fr = td.frames
+    if select == "held-out":
+        keep = (fr.instance == 0) & ((fr.kind == "point") | (fr.kind == "no_contact"))
+        fr = fr.subset(np.flatnonzero(keep))
+    src = f"{select} recordings of {', '.join(str(d) for d in data)}"
+    cal = measure_calibration(b, fr, k=k, source=src)
+    cal.store(b)
+    dest = Path(out) if out is not None else Path(bundle_dir)
+    if dest.exists() and not (dest / "config.json").is_file():
+        raise ConfigError(
+            f"{dest} exists and is not a bundle folder: not overwriting it", field="out"
+        )
+    return b.save(dest), cal
