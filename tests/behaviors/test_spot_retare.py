@@ -42,8 +42,9 @@ def _detector_sensor(n: int, sigma: np.ndarray, **kw: object) -> TouchSensor:
 def test_spot_at_rest_after_an_action_and_its_retare_reports_no_contact(spot: RobotModel) -> None:
     sim = SimSource(spot, seed=0)
     n = len(spot.joint_names)
-    sigma = np.array([0.36, 0.41, 0.46, 0.35, 0.40, 0.48, 0.28, 0.26, 0.45, 0.28, 0.26, 0.44]
-                     + [0.15] * 7)  # the demo bundle's rest noise [Nm]
+    sigma = np.array(
+        [0.36, 0.41, 0.46, 0.35, 0.40, 0.48, 0.28, 0.26, 0.45, 0.28, 0.26, 0.44] + [0.15] * 7
+    )  # the demo bundle's rest noise [Nm]
     sensor = _detector_sensor(n, sigma)
     ex = spot_executor(sim, spot)
     dispatcher = Dispatcher(builtin_region_map("spot_arm").bind(spot), ex)

@@ -17,6 +17,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ..errors import ConfigError
 from ._common import add_robot_args, robot_from_args
 
@@ -65,6 +67,18 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--port", type=int, default=8080, help="viewer port (default 8080)")
     p.add_argument("--json", metavar="PATH", help="write the per-touch results as JSON")
     p.add_argument(
+        "--min-confidence",
+        type=float,
+        metavar="P",
+        help="least region probability for an action (default: the map's dispatch block)",
+    )
+    p.add_argument(
+        "--no-confidence",
+        action="store_true",
+        help="act on the point estimate's region, without the bundle's calibration "
+        "(the behaviour before confidence gating; not recommended)",
+    )
+    p.add_argument(
         "--spot-host", metavar="HOST", help="Spot to run Choreography on (--source spot)"
     )
     p.add_argument("--host", metavar="HOST", help="robot address for --source spot/franka")
@@ -105,6 +119,45 @@ def _sensor(args: argparse.Namespace, robot: Any, sim: Any, source: Any = None) 
         f"bundle {path} (at rest p95 contact probability {rest:.2f}: "
         f"touch events on {ev.on:.2f} / off {ev.off:.2f})"
     )
+
+
+def _confidence(args: argparse.Namespace, classifier: Any, seed: int) -> tuple[Any, str]:
+    """The region probabilities the dispatcher decides on, and a line saying which."""
+    from ..behaviors.confidence import RegionConfidence
+    from ..runtime.confidence import Calibration
+
+    if args.oracle:
+        return RegionConfidence(classifier, Calibration.exact(), seed=seed), "exact (oracle)"
+    if args.no_confidence:
+        return None, "none (--no-confidence: the point estimate's region)"
+    from ..models.bundle import Bundle
+
+    path = Path(args.bundle) if args.bundle else _default_bundle(classifier.model.name)
+    cal = Calibration.from_bundle(Bundle.load(path))
+    if cal is None:
+        raise ConfigError(
+            f"bundle {path} has no calibration (its errors on held-out touches), so the robot "
+            f"cannot know how sure a touch is: run `unitac calibrate {path} --data DATASET...` "
+            "with recordings it did not train on, or pass --no-confidence"
+        )
+    return RegionConfidence(classifier, cal, seed=seed), (
+        f"calibrated on {cal.p_est.shape[0]} held-out estimates "
+        f"(median error {100 * float(np.median(cal.errors_m)):.1f} cm)"
+    )
+
+
+def _settings(args: argparse.Namespace, rmap: Any) -> Any:
+    from dataclasses import replace
+
+    s = rmap.dispatch
+    if args.min_confidence is not None:
+        if not 0.0 < args.min_confidence <= 1.0:
+            raise ConfigError(
+                f"--min-confidence must be in (0, 1], got {args.min_confidence}",
+                field="min_confidence",
+            )
+        s = replace(s, min_confidence=float(args.min_confidence))
+    return s
 
 
 def run(args: argparse.Namespace) -> int:
@@ -168,11 +221,18 @@ def run(args: argparse.Namespace) -> int:
         executor = spot_executor(sim, sim_robot, dry_run=args.dry_run, echo=echo)
     else:
         executor = SimActionExecutor(sim, None, echo=echo)  # no simulated actions: log them
-    dispatcher = Dispatcher(classifier, executor)
+    confidence, conf_name = _confidence(args, classifier, args.seed)
+    settings = _settings(args, rmap)
+    dispatcher = Dispatcher(classifier, executor, settings=settings, confidence=confidence)
     t0 = time.perf_counter()
     points = region_touch_points(classifier, sim.config.q_target, seed=args.seed)
     print(
         f"  sensor: {sensor_name}; region map: {rmap.source} ({len(rmap.regions)} regions)",
+        flush=True,
+    )
+    print(
+        f"  confidence: {conf_name}; acts at p >= {settings.min_confidence:.2f} "
+        f"over {settings.sustain_s:.2f} s",
         flush=True,
     )
     observer = None
@@ -211,9 +271,11 @@ def run(args: argparse.Namespace) -> int:
     measured = executor.measured
     for name, value in measured:
         print(f"  measured: {name} = {value:.3f}")
+    c = res.counts
     print(
-        f"unitac react: {res.n_ok}/{len(res.outcomes)} touches as expected, "
-        f"{len(res.dispatched)} actions dispatched, {len(res.unprompted)} unprompted; "
+        f"unitac react: {c['touches']} touches: {c['right']} right, {c['missed']} missed, "
+        f"{c['wrong']} wrong ({c['unprompted']} of them unprompted); "
+        f"{len(res.dispatched)} actions dispatched; "
         f"{res.sim_time_s:.1f} s simulated in {wall:.1f} s"
     )
     if args.json:
@@ -222,6 +284,10 @@ def run(args: argparse.Namespace) -> int:
             "sensor": sensor_name,
             "seed": args.seed,
             "instance": args.instance,
+            "script": str(args.script),
+            "confidence": conf_name,
+            "min_confidence": settings.min_confidence,
+            "counts": c,
             "touches": [
                 {
                     "target": o.target,
@@ -232,6 +298,9 @@ def run(args: argparse.Namespace) -> int:
                     "reason": o.reason,
                     "error_m": o.error_m,
                     "ok": o.ok,
+                    "outcome": o.outcome,
+                    "expect_action": o.expect_action,
+                    "confidence": o.confidence,
                     "during_action": o.during_action,
                     "robot_moving": o.moving,
                 }
@@ -243,7 +312,7 @@ def run(args: argparse.Namespace) -> int:
         }
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(out, indent=1))
-    return 0 if res.n_ok == len(res.outcomes) and not res.unprompted else 1
+    return 0 if c["right"] == c["touches"] and not res.unprompted else 1
 
 
 def _run_real(args: argparse.Namespace, robot: Any, rmap: Any, markers: Any) -> int:
@@ -295,7 +364,11 @@ def _run_real(args: argparse.Namespace, robot: Any, rmap: Any, markers: Any) -> 
         executor = FrankaPickExecutor(build_pick_scene(robot), robot.home, dry_run=True, echo=print)
     print(f"unitac react: {robot.name} at {host}: keep the robot untouched (tare)", flush=True)
     sensor, sensor_name = _sensor(args, robot, None, source)
-    dispatcher = Dispatcher(classifier, executor)
+    confidence, conf_name = _confidence(args, classifier, 0)
+    dispatcher = Dispatcher(
+        classifier, executor, settings=_settings(args, rmap), confidence=confidence
+    )
+    print(f"unitac react: confidence {conf_name}", flush=True)
     print(f"unitac react: sensor {sensor_name}; Ctrl-C to stop", flush=True)
     t_end = time.monotonic() + float(args.duration)
     try:
