@@ -447,7 +447,11 @@ def run_scenario(
                 f"touch {k + 1}: link {target.link!r} is not touchable; "
                 f"links: [{', '.join(robot.links)}]"
             )
-        sim.set_script([TouchSpec("press", st.duration_s, target=target, force_n=st.force_n)])
+        if st.slide_to is not None:
+            spec = TouchSpec("slide", st.duration_s, path=(target, st.slide_to), force_n=st.force_n)
+        else:
+            spec = TouchSpec("press", st.duration_s, target=target, force_n=st.force_n)
+        sim.set_script([spec])
         t0 = t
         moving.append(executor.busy(t) or dispatcher.gated(t))
         run_until(lambda: False, st.duration_s + tail_s)

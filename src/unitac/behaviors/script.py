@@ -15,6 +15,9 @@ File format (YAML)::
         point: [0.0, 0.06, -0.1]
         normal: [0.0, 1.0, 0.0]
         expect: none              # the region the touch should map to ('none': unmapped)
+        slide_to:                 # optional: slide from `point` to here (same link) while held
+          point: [0.05, 0.06, -0.1]
+          normal: [0.0, 1.0, 0.0]
       - region: arm
         during_action: true       # start while the previous action still runs (must be ignored)
 
@@ -47,6 +50,7 @@ _STEP = (
     "pause_s",
     "during_action",
     "expect",
+    "slide_to",
     "doc",
 )
 
@@ -54,7 +58,8 @@ _STEP = (
 @dataclass(frozen=True)
 class TouchStep:
     """One scripted touch: where (a region name or an explicit surface point), force [N],
-    duration [s] (ramps included), pause after the robot is still [s], and what is expected."""
+    duration [s] (ramps included), pause after the robot is still [s], and what is expected;
+    slide_to: where a slide ends (same link as `point`; None: a press)."""
 
     region: str | None
     point: SurfacePoint | None
@@ -63,13 +68,14 @@ class TouchStep:
     pause_s: float = 1.0
     during_action: bool = False
     expect: str | None = None
+    slide_to: SurfacePoint | None = None
 
     @property
     def target_name(self) -> str:
         if self.region is not None:
             return self.region
         assert self.point is not None
-        return self.point.link
+        return f"{self.point.link}:{self.expect or 'none'}"
 
 
 @dataclass(frozen=True)
@@ -180,6 +186,25 @@ def _step(item: Any, source: str, where: str) -> TouchStep:
         raise ConfigError(
             "'expect' must be a region name or 'none'", path=source, field=f"{where}.expect"
         )
+    slide_to: SurfacePoint | None = None
+    if "slide_to" in item:
+        raw = item["slide_to"]
+        if point is None or not isinstance(raw, dict) or set(raw) != {"point", "normal"}:
+            raise ConfigError(
+                "'slide_to' needs an explicit touch (link, point, normal) and is "
+                "{point: [x, y, z], normal: [x, y, z]} on the same link",
+                path=source,
+                field=f"{where}.slide_to",
+            )
+        n2 = _vec3(raw["normal"], source, f"{where}.slide_to.normal")
+        if float(np.linalg.norm(n2)) < 1e-9:
+            raise ConfigError("normal must not be zero", path=source, field=f"{where}.slide_to")
+        slide_to = SurfacePoint(
+            point.link,
+            _vec3(raw["point"], source, f"{where}.slide_to.point"),
+            n2 / float(np.linalg.norm(n2)),
+            point.link,
+        )
     during = item.get("during_action", False)
     if not isinstance(during, bool):
         raise ConfigError(
@@ -197,6 +222,7 @@ def _step(item: Any, source: str, where: str) -> TouchStep:
         pause_s=_num(item.get("pause_s", 1.0), source, f"{where}.pause_s", lo=0.0, hi=60.0),
         during_action=during,
         expect=None if expect in (None, "none") else expect,
+        slide_to=slide_to,
     )
 
 

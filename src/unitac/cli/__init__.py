@@ -21,6 +21,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "collect",
     "train",
     "eval",
+    "calibrate",
     "export",
     "demo",
     "live",

@@ -1,0 +1,102 @@
+"""``unitac calibrate``: measure a bundle's errors on held-out touches and store them in it.
+
+The calibration is what lets a robot know how sure a touch is (`unitac react` acts only on
+region probabilities of at least the map's ``min_confidence``). Give recordings the bundle did
+not train on: ``--select held-out`` (default) keeps the ``point`` recordings of instance 0,
+touches at non-marker points, which the demo's bundle never sees.
+
+``--check DIR...`` then measures how well calibrated the region probabilities are on other
+held-out recordings (e.g. another robot instance), with the robot's region map (``--map``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import ConfigError
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser(
+        "calibrate",
+        help="store a bundle's held-out errors in it (region confidence for `unitac react`)",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("bundle", metavar="BUNDLE", help="trained bundle folder")
+    p.add_argument("--data", metavar="DIR", nargs="+", required=True, help="dataset folders")
+    p.add_argument(
+        "--select",
+        choices=("held-out", "all"),
+        default="held-out",
+        help="held-out: instance 0's point recordings (default); all: every recording given",
+    )
+    p.add_argument(
+        "--out", metavar="DIR", help="write the calibrated bundle here (default: in place)"
+    )
+    p.add_argument("--k", type=int, default=48, help="neighbours per estimate (default 48)")
+    p.add_argument("--check", metavar="DIR", nargs="+", help="recordings to measure reliability on")
+    p.add_argument("--map", metavar="YAML", help="region map for --check (default: built-in)")
+    p.add_argument("--json", metavar="PATH", help="write the reliability report as JSON")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..runtime.confidence import calibrate_bundle
+
+    if args.k < 1:
+        raise ConfigError(f"--k must be >= 1, got {args.k}", field="k")
+    path, cal = calibrate_bundle(args.bundle, args.data, out=args.out, select=args.select, k=args.k)
+    err = cal.errors_m
+    print(
+        f"unitac calibrate: {cal.p_est.shape[0]} held-out estimates from "
+        f"{np.unique(cal.episode).size} recordings; error median {100 * np.median(err):.1f} cm, "
+        f"90th percentile {100 * np.percentile(err, 90):.1f} cm -> {path}"
+    )
+    if args.check:
+        rep = check(path, args.check, map_path=args.map)
+        print_reliability(rep)
+        if args.json:
+            Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+            Path(args.json).write_text(json.dumps(rep, indent=1))
+    return 0
+
+
+def check(bundle: str | Path, data: list[str], *, map_path: str | None = None) -> dict[str, Any]:
+    """Reliability of the calibrated region probabilities on held-out recordings `data`."""
+    from ..behaviors.confidence import RegionConfidence, reliability, true_regions
+    from ..behaviors.regions import builtin_region_map, load_region_map
+    from ..models.bundle import Bundle
+    from ..models.frames import load_training_data
+    from ..runtime.confidence import Calibration, stream_pairs
+
+    b = Bundle.load(bundle)
+    cal = Calibration.from_bundle(b)
+    if cal is None:
+        raise ConfigError(f"bundle {bundle} has no calibration", field="calibration")
+    robot = b.robot_model()
+    rmap = load_region_map(map_path) if map_path else builtin_region_map(robot.name)
+    conf = RegionConfidence(rmap.bind(robot), cal)
+    pairs = stream_pairs(b, load_training_data(data).frames)
+    probs = [conf.region_probs(p, q) for p, q in zip(pairs.p_est, pairs.q, strict=True)]
+    truth = true_regions(conf, pairs.p_true, pairs.q, pairs.label)
+    rep = reliability(probs, truth)
+    rep["data"] = list(data)
+    rep["map"] = rmap.source
+    return rep
+
+
+def print_reliability(rep: dict[str, Any]) -> None:
+    print(f"  reliability on {rep['n']} held-out estimates ({rep['map']}): ECE {rep['ece']:.3f}")
+    print("  predicted p   n     mean p  observed")
+    for lo, hi, n, mp, acc in rep["bins"]:
+        print(f"  {lo:.1f}-{hi:.1f}    {n:5d}  {mp:6.3f}  {acc:6.3f}")
+    print("  act at p >=  share acted  accuracy")
+    for thr, g in rep["gates"].items():
+        acc = "-" if g["accuracy"] is None else f"{g['accuracy']:.3f}"
+        print(f"  {thr:>10}  {g['acted']:11.3f}  {acc:>8}")
