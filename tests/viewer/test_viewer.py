@@ -95,6 +95,35 @@ def test_estimate_position_colour_and_region(viewer: Viewer, arm: RobotModel) ->
     assert not h.visible
 
 
+def test_force_arrow_ends_at_the_contact_along_the_force(viewer: Viewer, arm: RobotModel) -> None:
+    p = arm.point_base("l3", np.array([0.2, 0.0, 0.03]), arm.home)
+    f = np.array([0.0, -6.0, -8.0])  # 10 N pushing the link down and sideways
+    viewer.update_estimate(ContactEstimate(2.0, p, 0.9, "l3", "l3", force=f))
+    viewer.step()
+    arrow = viewer.force_arrow
+    assert arrow is not None and viewer._force_handle.visible
+    np.testing.assert_allclose(arrow[1], p)  # the tip touches the robot at the contact
+    np.testing.assert_allclose(arrow[1] - arrow[0], f * viewer.force_m_per_n)  # 10 cm along f
+    assert "force 10.0 N" in viewer._gui["estimate"].content
+    # no force estimated, or not in contact: no arrow
+    viewer.update_estimate(ContactEstimate(2.1, p, 0.9, "l3", "l3"))
+    viewer.step()
+    assert viewer.force_arrow is None and not viewer._force_handle.visible
+    viewer.update_estimate(ContactEstimate(2.2, p, 0.1, "l3", "l3", force=f))
+    viewer.step()
+    assert viewer.force_arrow is None
+
+
+def test_force_arrow_maths() -> None:
+    from unitac.viewer._geometry import force_arrow
+
+    a = force_arrow(np.array([1.0, 2.0, 3.0]), np.array([20.0, 0.0, 0.0]), m_per_n=0.005)
+    assert a is not None
+    np.testing.assert_allclose(a, [[0.9, 2.0, 3.0], [1.0, 2.0, 3.0]])
+    assert force_arrow(np.zeros(3), np.array([0.1, 0.0, 0.0]), m_per_n=0.01) is None
+    assert force_arrow(np.zeros(3), np.array([np.nan, 0.0, 0.0]), m_per_n=0.01) is None
+
+
 def test_events_and_torque_traces_reach_the_panel(viewer: Viewer, arm: RobotModel) -> None:
     for k in range(60):
         tau = np.array([0.0, 2.0 * (k >= 30), -1.0 * (k >= 30)])

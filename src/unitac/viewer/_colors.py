@@ -15,6 +15,7 @@ DONE_RGB: RGB = (20, 210, 60)  # markers already recorded: green
 REGION_RGB: RGB = (0, 200, 220)  # touched region highlight: cyan
 EST_LOW_RGB: RGB = (150, 150, 160)  # estimate at contact probability 0: grey
 EST_HIGH_RGB: RGB = (230, 0, 200)  # estimate at contact probability 1: magenta
+FORCE_RGB: RGB = (255, 110, 0)  # estimated force on the robot at the contact: orange arrow
 BACKGROUND_RGB: RGB = (255, 255, 255)
 
 # perceptually ordered heat ramp (low error → high error): dark blue, teal, yellow, red

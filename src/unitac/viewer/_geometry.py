@@ -319,3 +319,18 @@ def quat_to_mat(wxyz: FloatArray) -> FloatArray:
 def bounds(points: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Axis-aligned bounds (lo (3,), hi (3,)) of points (N, 3)."""
     return points.min(axis=0), points.max(axis=0)
+
+
+def force_arrow(
+    p_contact: FloatArray, force: FloatArray, *, m_per_n: float, min_n: float = 0.5
+) -> FloatArray | None:
+    """The arrow drawn for a force on the robot at a contact: (2, 3) [m] tail and tip in the
+    base frame, the tip at the contact and the arrow along the force (it pushes the robot
+    there), |force| * m_per_n long; None for forces under `min_n` [N] or not finite."""
+    f = np.asarray(force, dtype=np.float64).reshape(3)
+    mag = float(np.linalg.norm(f))
+    if not np.isfinite(mag) or mag < min_n:
+        return None
+    tip = np.asarray(p_contact, dtype=np.float64).reshape(3)
+    out: FloatArray = np.stack([tip - f * m_per_n, tip])
+    return out

@@ -7,7 +7,10 @@
   Record button (`unitac.collect.viewer_link`), photographed while it waits on a marker;
 - live: the simulator's scripted press on a marker through the demo's bundle (`TouchSensor`
   in a `TouchLoop`), photographed during the press;
-- eval: the demo's ``report.json`` (accuracy-vs-ε curves, per-region error heat on the markers).
+- eval: the demo's ``report.json`` (accuracy-vs-ε curves, per-region error heat on the markers);
+- live_force: a press on the top through the demo's bundle, its estimated force drawn
+  as an arrow at the estimated contact (``ContactEstimate.force``); a bundle that estimates no
+  force gets the simulator's applied force instead, and the panel says so.
 
 live and eval need ``unitac demo`` to have run (its ``OUT/<robot>/bundle`` and ``report.json``).
 """
@@ -29,7 +32,7 @@ from .stream import ViewedSource, live_callbacks
 from .viewer import Viewer
 
 SIZE = (1280, 760)
-VIEWS = ("browse", "collect", "live", "eval")
+VIEWS = ("browse", "collect", "live", "eval", "live_force")
 
 
 def _shoot(viewer: Viewer, out: Path) -> Path:
@@ -119,6 +122,51 @@ def live(robot: RobotModel, markers: MarkerSet, bundle: Path, out: Path, *, seed
         return path
 
 
+def live_force(
+    robot: RobotModel, markers: MarkerSet, bundle: Path, out: Path, *, seed: int = 0
+) -> Path:
+    """A rest, then a 15 N press on the top: photographed 0.7 s into the press, with
+    the force arrow (the estimate's force, else the simulator's, marked as such)."""
+    from dataclasses import replace
+
+    from ..runtime.estimator import TouchSensor
+    from ..sources.sim import SimSource
+    from ..sources.sim.toucher import TouchSpec
+
+    if not bundle.exists():
+        raise ConfigError(f"bundle {bundle} not found: run `unitac demo` first", path=str(bundle))
+    rate = 200.0
+    sensor = TouchSensor.from_bundle(bundle, robot=robot)
+    src = SimSource(robot, rate_hz=rate, seed=seed)
+    src.set_configuration(-1)
+    # a press on the top, where the camera sees the arrow from the side
+    top = [mk for mk in markers if mk.region == "top"] or list(markers)
+    target = top[len(top) // 2]
+    src.set_script(
+        [TouchSpec("none", 1.0), TouchSpec("press", 1.4, target=target.point, force_n=15.0)]
+    )
+    with Viewer(
+        robot, markers=markers, mode="live", port=0, torque_window_s=4.0, force_m_per_n=0.02
+    ) as v:
+        frames = src.frames()
+        for _ in range(int(rate * 1.7)):
+            frame = next(frames)
+            v.update_frame(frame)
+            est = sensor.update(frame)
+            if est is None:
+                continue
+            truth = src.last_truth
+            if est.force is None and truth.f_base is not None:
+                est = replace(est, force=truth.f_base.copy())
+                v.force_label = "simulator's applied force (the bundle estimates none)"
+            v.update_estimate(est)
+            if sensor.event is not None:
+                v.add_event(sensor.event)
+        path = _shoot(v, out)
+        src.close()
+        return path
+
+
 def eval_view(
     robot: RobotModel, markers: MarkerSet, report: Path, out: Path, *, split: str | None
 ) -> Path:
@@ -135,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="docs", help="folder for viewer_<view>.png")
     p.add_argument("--demo", default="runs/demo", help="`unitac demo` output folder")
     p.add_argument("--robot", default="spot_arm")
-    p.add_argument("--views", default="browse,collect,live,eval")
+    p.add_argument("--views", default="browse,collect,live,eval,live_force")
     p.add_argument("--split", help="report split for the eval view (default: the first)")
     args = p.parse_args(argv)
     views = args.views.split(",")
@@ -159,6 +207,8 @@ def main(argv: list[str] | None = None) -> int:
             live(robot, markers, demo / "bundle", target)
         elif view == "eval":
             eval_view(robot, markers, demo / "report.json", target, split=args.split)
+        elif view == "live_force":
+            live_force(robot, markers, demo / "bundle", target)
     return 0
 
 

@@ -30,7 +30,14 @@ from ..robots.markers import MarkerSet
 from ..robots.model import RobotModel
 from ..types import ContactEstimate, FloatArray, JointFrame, Marker, SurfacePoint, TouchEvent
 from . import _colors as C
-from ._geometry import GeomShape, LinkPoses, cylinder_mesh, quat_to_mat, robot_shapes
+from ._geometry import (
+    GeomShape,
+    LinkPoses,
+    cylinder_mesh,
+    force_arrow,
+    quat_to_mat,
+    robot_shapes,
+)
 from ._slot import LatestValue
 from ._trace import TorqueTrace
 from .eval_view import EvalView
@@ -110,7 +117,8 @@ class Viewer:
     colour (0..255) for every geom instead of the model's; geoms: "auto", "visual" or
     "collision" (see `robot_shapes`); marker_size: marker dot diameter [m];
     show_marker_ids: label markers with their ids (default: when there are at most 80);
-    torque_window_s: history of the torque traces [s]; shadows: cast shadows (off renders
+    torque_window_s: history of the torque traces [s]; force_m_per_n: length of the force
+    arrow per newton of the estimate's ``force`` [m/N]; shadows: cast shadows (off renders
     faster in software WebGL); clock: monotonic time source [s];
     start: start the drawing thread now (else call `step()` yourself).
 
@@ -133,6 +141,7 @@ class Viewer:
         marker_size: float = 0.03,
         show_marker_ids: bool | None = None,
         torque_window_s: float = 10.0,
+        force_m_per_n: float = 0.01,
         shadows: bool = True,
         clock: Callable[[], float] = time.monotonic,
         start: bool = True,
@@ -228,6 +237,14 @@ class Viewer:
             visible=False,
             cast_shadow=False,
         )
+        if not (np.isfinite(force_m_per_n) and force_m_per_n > 0):
+            raise ConfigError(f"force_m_per_n must be > 0 [m/N], got {force_m_per_n}")
+        self.force_m_per_n = float(force_m_per_n)
+        #: the force arrow drawn now: (2, 3) tail and tip [m] base frame, None when hidden
+        self.force_arrow: FloatArray | None = None
+        #: what the panel calls the arrow's force (e.g. when it is not an estimate)
+        self.force_label = "force"
+        self._force_handle: Any = None
         self._gui: dict[str, Any] = {}
         self._build_gui()
         if markers is not None:
@@ -797,14 +814,41 @@ class Viewer:
         self._est_handle.visible = True
         self._region_wanted = est.region if p >= 0.5 else None
         self._show_region(self._region_wanted)
+        force = est.force if p >= 0.5 else None
+        self._draw_force(est.p_contact, force)
         if "estimate" in self._gui:
             x, y, z = (float(v) for v in est.p_contact)
             region = est.region or "?"
             state = "**in contact**" if p >= 0.5 else "no contact"
+            f_txt = ""
+            if force is not None and np.all(np.isfinite(force)):
+                f_txt = f"  \n{self.force_label} {float(np.linalg.norm(force)):.1f} N (arrow)"
+            conf = ""
+            if est.region_probs:
+                best = max(est.region_probs, key=lambda k: est.region_probs[k])  # type: ignore[index]
+                conf = f"  \nmost likely **{best}** (p {est.region_probs[best]:.2f})"
             self._gui["estimate"].content = (
                 f"{state} · p = {p:.2f}  \nregion **{region}** · link `{est.link or '?'}`  \n"
-                f"p = ({x:+.3f}, {y:+.3f}, {z:+.3f}) m"
+                f"p = ({x:+.3f}, {y:+.3f}, {z:+.3f}) m{f_txt}{conf}"
             )
+
+    def _draw_force(self, p_contact: FloatArray, force: FloatArray | None) -> None:
+        """The estimated force as an arrow ending at the contact (hidden without one)."""
+        arrow = None if force is None else force_arrow(p_contact, force, m_per_n=self.force_m_per_n)
+        self.force_arrow = arrow
+        if arrow is None:
+            if self._force_handle is not None:
+                self._force_handle.visible = False
+            return
+        # viser arrows take their points only when added: re-adding the node replaces it
+        self._force_handle = self._server.scene.add_arrows(
+            "/robot/force",
+            points=arrow[None].astype(np.float32),
+            colors=C.FORCE_RGB,
+            shaft_radius=0.012,
+            head_radius=0.03,
+            head_length=0.06,
+        )
 
     def _draw_events(self) -> None:
         if self._events_count == self._events_drawn or "events" not in self._gui:
