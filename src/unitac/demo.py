@@ -252,6 +252,15 @@ def run_demo(opts: DemoOptions, *, log: Callable[[str], None] = print) -> dict[s
             info={"data": [str(d) for d in dirs], "frames_used": "instance 0, marker + no_contact"},
         )
         bundle_path = final.save(root / "bundle")
+        # its errors on touches it never trained on (instance 0's point recordings), for the
+        # region confidence of `unitac react` (issue 11; unitac.runtime.confidence)
+        from .runtime.confidence import calibrate_bundle
+
+        _, cal = calibrate_bundle(bundle_path, [dirs[0]])
+        log(
+            f"   bundle calibrated on {cal.p_est.shape[0]} held-out estimates (median error "
+            f"{100 * float(np.median(cal.errors_m)):.1f} cm)"
+        )
         t_robot = time.perf_counter() - t_robot
         meta = {
             "command": " ".join(["unitac", *sys.argv[1:]])
