@@ -83,9 +83,9 @@ class ContactEstimate:
     """What the touch sensor says about one frame.
 
     p_contact: estimated contact point in the robot base frame, (3,) [m];
-    in_contact: contact probability in [0, 1];
-    force: estimated force applied ON the robot at the contact, robot base frame, (3,) [N]
-    (None: not estimated);
+    in_contact: contact probability in [0, 1]; force: estimated force applied on the robot at
+    the contact, robot base frame, (3,) [N] (None when the sensor has no force estimate;
+    meaningful while in contact);
     region_probs: calibrated probability of each region of a region map (sums to <= 1, the
     rest is "no region / unsure"); None where not computed (it is computed only while a touch
     is being decided, off the per-frame path).

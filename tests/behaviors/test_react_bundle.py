@@ -20,6 +20,7 @@ synth = pytest.importorskip("unitac.models.synthetic")
 from unitac.behaviors.scenario import calibrated_sensor  # noqa: E402
 from unitac.cli import react  # noqa: E402
 from unitac.robots import MarkerSet, load_robot  # noqa: E402
+from unitac.runtime.confidence import measure_calibration  # noqa: E402
 from unitac.sources.sim.source import SimSource  # noqa: E402
 
 
@@ -38,11 +39,20 @@ def bundle(fr3: Any, tmp_path_factory: pytest.TempPathFactory) -> Path:
         fr3.sample_surface(1, rng=rng, links=[lk])[0]
         for lk in ("fr3_link2", "fr3_link4", "fr3_link7")
     ]
+    others = [fr3.sample_surface(1, rng=rng, links=[lk])[0] for lk in ("fr3_link3", "fr3_link5")]
     markers = MarkerSet.from_points("fr3", "test", pts)
-    frames = synth.synthetic_frames(fr3, pts, n_configurations=3, frames_per_episode=15, seed=5)
+    frames = synth.synthetic_frames(
+        fr3, pts, n_configurations=3, frames_per_episode=15, seed=5, points=others
+    )
     opts = train_mod.TrainOptions(epochs=2, seed=0, surface_points=150)
-    b = train_mod.train("unitac", frames, robot=fr3, markers=markers, options=opts)
-    out: Path = b.save(tmp_path_factory.mktemp("bundle") / "unitac")
+    train_part = frames.subset(np.flatnonzero(frames.kind != "point"))
+    b = train_mod.train("unitac", train_part, robot=fr3, markers=markers, options=opts)
+    root = tmp_path_factory.mktemp("bundle")
+    b.save(root / "uncalibrated")
+    # its errors on the held-out point recordings (what `unitac calibrate` stores)
+    held = frames.subset(np.flatnonzero(frames.kind != "marker"))
+    measure_calibration(b, held, robot=fr3, skip_s=0.0, k=8).store(b)
+    out: Path = b.save(root / "unitac")
     return out
 
 
@@ -73,5 +83,20 @@ def test_react_runs_with_a_bundle(
     text = capsys.readouterr().out
     assert f"sensor: bundle {bundle} (at rest p95 contact probability" in text
     assert "touch  1/1  red_button" in text
-    assert re.search(r"unitac react: [01]/1 touches as expected, [01] actions dispatched", text)
-    assert code == (0 if "unitac react: 1/1" in text and ", 0 unprompted" in text else 1)
+    assert "confidence: calibrated on" in text
+    m = re.search(r"unitac react: 1 touches: ([01]) right, ([01]) missed, ([01]) wrong", text)
+    assert m is not None and sum(int(x) for x in m.groups()) == 1
+    assert code == (0 if m.group(1) == "1" else 1)
+
+
+def test_react_refuses_a_bundle_without_calibration(tmp_path: Path, bundle: Path) -> None:
+    from unitac.errors import ConfigError
+
+    script = tmp_path / "t.yaml"
+    script.write_text("robot: fr3\ntouches:\n  - {region: red_button}\n")
+    p = argparse.ArgumentParser(prog="unitac")
+    react.register(p.add_subparsers(dest="command"))
+    raw = str(bundle.parent / "uncalibrated")
+    args = p.parse_args(["react", "--robot", "fr3", "--script", str(script), "--bundle", raw])
+    with pytest.raises(ConfigError, match=r"has no calibration .* run `unitac calibrate"):
+        args.func(args)

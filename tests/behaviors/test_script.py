@@ -40,7 +40,7 @@ def test_explicit_point_is_normalised() -> None:
     )
     st = sc.steps[0]
     assert st.point is not None and np.allclose(st.point.normal_link, [0, 0, 1])
-    assert st.expect == "tip" and st.force_n == 5.0 and st.target_name == "l1"
+    assert st.expect == "tip" and st.force_n == 5.0 and st.target_name == "l1:tip"
     assert (st.duration_s, st.pause_s, st.during_action) == (0.8, 1.0, False)
 
 
