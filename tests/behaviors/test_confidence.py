@@ -139,6 +139,8 @@ def test_an_unsure_press_is_logged_and_fires_nothing(
     (dec,) = d.decisions
     assert dec.reason == "unsure" and dec.region == "far"
     assert dec.confidence == pytest.approx(0.6)
+    # decided when the touch ended, and it says which touch it was about
+    assert dec.t >= 0.3 and dec.t_touch == 0.0
     assert "unsure" in caplog.text
     # the same press acts when the map accepts less certainty
     _, ex2 = _press(two_link, [{"far": 0.6, "near": 0.3}], thr=0.55)

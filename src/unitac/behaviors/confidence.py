@@ -194,7 +194,7 @@ def reliability(
     most probable outcome is "no region" counts as right when the truth is None).
     Returns ``bins`` (lo, hi, n, mean predicted, observed accuracy), ``ece`` (expected
     calibration error: n-weighted |predicted - observed|), ``n``, and for each threshold in
-    (0.5, 0.6, 0.7, 0.8, 0.9) the share of pairs above it (``acted``) and their accuracy."""
+    (0.5, 0.6, 0.7, 0.8, 0.9, 0.95) the share of pairs above it (``acted``) and their accuracy."""
     top_p: list[float] = []
     right: list[bool] = []
     for pr, tr in zip(probs, truth, strict=True):
@@ -219,9 +219,9 @@ def reliability(
             ece += n * abs(mp - acc)
             rows.append((float(lo), float(hi), n, round(mp, 3), round(acc, 3)))
     gates = {}
-    for thr in (0.5, 0.6, 0.7, 0.8, 0.9):
+    for thr in (0.5, 0.6, 0.7, 0.8, 0.9, 0.95):
         sel = p_a >= thr
-        gates[f"{thr:.1f}"] = {
+        gates[f"{thr:g}"] = {
             "acted": round(float(sel.mean()), 3) if p_a.size else 0.0,
             "accuracy": round(float(r_a[sel].mean()), 3) if sel.any() else None,
         }

@@ -107,6 +107,8 @@ class Decision:
     duration_s: float = 0.0
     confidence: float | None = None
     probs: Mapping[str, float] = field(default_factory=dict)
+    #: start time of the touch this decision is about [s] (an unsure touch is decided at its end)
+    t_touch: float | None = None
 
     def __str__(self) -> str:
         where = self.region or f"unmapped ({self.label or 'no label'})"
@@ -162,6 +164,7 @@ class Dispatcher:
         self._unsure: Decision | None = None  # confirm_s = 0: last unsure event of this touch
         self._hist: list[tuple[float, Mapping[str, float]]] = []  # (t, probs) of this touch
         self._start_t = -np.inf
+        self._touch_t0: float | None = None  # start event time of the current touch [s]
 
     # -- state ---------------------------------------------------------------------------------
     def gated(self, t: float) -> bool:
@@ -188,8 +191,10 @@ class Dispatcher:
             out = None
             if self._active:
                 if self._pending is not None:
-                    # a pat shorter than confirm_s (or never sure): decide on what it gave
-                    out = self._confirm(self._pending, q, final=True)
+                    # never sure while it lasted: unsure. Only a pat shorter than confirm_s,
+                    # never looked at, may still fire now (on its frames before the release)
+                    short = t - self._start_t < self.settings.confirm_s
+                    out = self._confirm(self._pending, q, final=True, fire=short)
                 elif self._unsure is not None and not self._fired:
                     out = self._keep(self._unsure)
                 self._active = False
@@ -203,6 +208,8 @@ class Dispatcher:
             self._last_end = -np.inf
             return None
         if event.kind == "start":
+            if not self._active:
+                self._touch_t0 = t
             if self._active:
                 # A start inside a touch (missed end): treat as a move of the same touch.
                 if self._gated:
@@ -286,7 +293,9 @@ class Dispatcher:
         best = max(mean, key=lambda k: mean[k])
         return best, mean[best], max(0.0, 1.0 - sum(mean.values())), mean
 
-    def _confirm(self, event: TouchEvent, q: FloatArray, *, final: bool) -> Decision | None:
+    def _confirm(
+        self, event: TouchEvent, q: FloatArray, *, final: bool, fire: bool = True
+    ) -> Decision | None:
         t = float(event.t)
         best, p, p_none, mean = self._sustained(t)
         thr = self.settings.min_confidence
@@ -296,7 +305,7 @@ class Dispatcher:
         # One decision per confirmed touch: the estimate drifts as the touch is released (the
         # sensor's filter lags), so a later move must not fire the touch after all.
         self._fired = True
-        if p >= thr and best is not None:
+        if p >= thr and best is not None and fire:
             return self._fire(event, q, t, self.classifier.map.region(best), p, mean)
         if p_none >= thr or best is None:
             return self._record(event, t, "ignored", "unmapped", q, confidence=p_none, probs=mean)
@@ -332,6 +341,7 @@ class Dispatcher:
             event.point,
             confidence=p,
             probs=mean,
+            t_touch=self._touch_t0,
         )
         return None
 
@@ -420,6 +430,7 @@ class Dispatcher:
             duration_s,
             confidence,
             dict(probs) if probs else {},
+            self._touch_t0,
         )
         self.decisions.append(d)
         if kind == "dispatched":

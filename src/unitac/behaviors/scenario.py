@@ -463,7 +463,11 @@ def run_scenario(
     outcomes: list[TouchOutcome] = []
     used: set[int] = set()
     for k, (st, (t0, t1)) in enumerate(zip(script.steps, windows, strict=True)):
-        mine = [i for i, d in enumerate(decisions) if t0 <= d.t <= t1 + 0.2 and i not in used]
+        mine = [
+            i
+            for i, d in enumerate(decisions)
+            if t0 <= (d.t if d.t_touch is None else d.t_touch) <= t1 + 0.2 and i not in used
+        ]
         used.update(mine)
         fired = [i for i in mine if decisions[i].kind == "dispatched"]
         first = fired[0] if fired else (mine[0] if mine else None)
