@@ -100,12 +100,14 @@ class ContactEstimate:
     region_probs: Mapping[str, float] | None = None
 
 
-TouchEventKind = Literal["start", "move", "end", "stale"]
+#: ``clock``: the source's timestamps jumped (see `unitac.runtime.loop`)
+TouchEventKind = Literal["start", "move", "end", "stale", "clock"]
 
 
 @dataclass(frozen=True, slots=True)
 class TouchEvent:
-    """A touch starting, moving to another region, ending, or the stream going stale.
+    """A touch starting, moving to another region, ending, the stream going stale, or its
+    clock jumping (``clock``).
 
     force: estimated force on the robot at the contact when the event fired, base frame, (3,)
     [N] (None: not estimated); confidence: the probability of the most probable region of the

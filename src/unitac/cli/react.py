@@ -6,7 +6,8 @@ and its action, which the simulated robot then performs. One line per touch, the
 
 Real robots: ``--source spot`` / ``--source franka`` read the robot's joint stream and dispatch
 actions; Spot actions run as Choreography sequences (``--spot-host``, credentials in the
-environment), or are logged with ``--dry-run``; FR3 motions are logged only (``--dry-run``).
+environment), or are logged with ``--dry-run``; FR3 picks run through franky with the block
+poses of ``--blocks YAML`` (``unitac blocks`` records them), or are logged (``--dry-run``).
 """
 
 from __future__ import annotations
@@ -20,7 +21,15 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
-from ._common import add_robot_args, robot_from_args
+from ._common import (
+    add_robot_args,
+    add_sensor_arg,
+    print_sensor,
+    robot_for_bundle,
+    robot_from_args,
+    robot_given,
+)
+from ._hardware import add_hardware_args, open_spot, realtime_of
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -31,6 +40,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_robot_args(p)
+    add_sensor_arg(p)
     p.add_argument(
         "--source",
         choices=("sim", "spot", "franka"),
@@ -97,6 +107,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument(
         "--duration", type=float, default=60.0, help="real robots: how long to listen [s]"
     )
+    p.add_argument("--blocks", metavar="YAML", help="FR3: block poses (unitac blocks writes them)")
+    add_hardware_args(p)
     p.set_defaults(func=run)
 
 
@@ -190,22 +202,44 @@ def _settings(args: argparse.Namespace, rmap: Any) -> Any:
     return s
 
 
+def _check_script_links(script: Any, robot: Any) -> None:
+    """Explicit touches only on links a joint can sense (one-line error naming the step)."""
+    for k, step in enumerate(script.steps):
+        link = step.point.link if step.point is not None else None
+        if link is None or link in robot.links:
+            continue
+        why = robot.unsensed_links.get(link)
+        reason = f"no joint can sense it ({why})" if why else "not a touch link"
+        raise ConfigError(
+            f"link {link!r}: {reason}; touch one of: {', '.join(robot.links)}",
+            path=script.source,
+            field=f"touches[{k}].link",
+        )
+
+
 def run(args: argparse.Namespace) -> int:
     from ..behaviors.dispatch import Dispatcher
     from ..behaviors.regions import builtin_map_names, builtin_region_map, load_region_map
     from ..robots.markers import MarkerSet
 
-    robot = robot_from_args(args)
+    if args.bundle and not robot_given(args):
+        robot = robot_for_bundle(args, args.bundle)  # the bundle carries its robot
+    else:
+        robot = robot_from_args(args)
+    default_map = robot.profile.region_map
     if args.map:
         rmap = load_region_map(args.map)
-    elif robot.name in builtin_map_names():
-        rmap = builtin_region_map(robot.name)
+    elif default_map and default_map in builtin_map_names():
+        rmap = builtin_region_map(default_map)
+    elif default_map:
+        rmap = load_region_map(default_map)
     else:
         raise ConfigError(
-            f"robot {robot.name!r} has no built-in region map; give --map YAML "
-            f"(built-in maps: {', '.join(builtin_map_names())})"
+            f"robot {robot.name!r} has no region map; give --map YAML (a list of regions with "
+            "the links or marker ids they cover and an action each; see "
+            "docs/your_own_robot.md), or set region_map in its profile"
         )
-    if rmap.robot != robot.name:
+    if rmap.robot not in (robot.name, robot.profile.family):
         raise ConfigError(
             f"region map is for robot {rmap.robot!r}, not {robot.name!r}",
             path=rmap.source,
@@ -228,21 +262,24 @@ def run(args: argparse.Namespace) -> int:
     from ..sources.sim.source import SimSource
 
     script = load_touch_script(args.script) if args.script else None
-    if script is not None and script.robot != robot.name:
+    if script is not None and script.robot not in (robot.name, robot.profile.family):
         raise ConfigError(
             f"touch script is for robot {script.robot!r}, not {robot.name!r}",
             path=script.source,
             field="robot",
         )
+    if script is not None:
+        _check_script_links(script, robot)
     scene = None
     sim_robot = robot
-    if robot.name == "fr3":
+    if robot.profile.executor == "franka_pick":
         scene = build_pick_scene(robot)
         sim_robot = scene.robot
     print(
         f"unitac react: {robot.name} in the simulator (seed {args.seed}, instance {args.instance})",
         flush=True,
     )
+    print_sensor(robot)
     sim = SimSource(sim_robot, seed=args.seed, instance=args.instance, noise=not args.no_noise)
     classifier = rmap.bind(sim_robot, markers=markers)
     if script is None:
@@ -252,7 +289,7 @@ def run(args: argparse.Namespace) -> int:
     executor: SimActionExecutor
     if scene is not None:
         executor = franka_executor(sim, scene, robot.home, dry_run=args.dry_run, echo=echo)
-    elif robot.name == "spot_arm":
+    elif robot.profile.executor == "spot":
         executor = spot_executor(sim, sim_robot, dry_run=args.dry_run, echo=echo)
     else:
         executor = SimActionExecutor(sim, None, echo=echo)  # no simulated actions: log them
@@ -371,9 +408,8 @@ def _run_real(args: argparse.Namespace, robot: Any, rmap: Any, markers: Any) -> 
     session: Any = None
     if args.source == "spot":
         from ..behaviors.spot import SpotChoreographyExecutor, SpotSession
-        from ..sources.spot import SpotSource
 
-        source: Any = SpotSource(robot, hostname=host)
+        source: Any = open_spot(args, robot, host, None)
         if args.dry_run:
             executor = SpotChoreographyExecutor(dry_run=True, echo=print)
         else:
@@ -389,14 +425,22 @@ def _run_real(args: argparse.Namespace, robot: Any, rmap: Any, markers: Any) -> 
         from ..behaviors.franka import FrankaPickExecutor, build_pick_scene
         from ..sources.franka import FrankaSource
 
-        if not args.dry_run:
-            raise ConfigError(
-                "FR3 motions on the real robot are not implemented "
-                "(the Franka adapter reads states "
-                "only); use --dry-run to log the motions"
+        if args.dry_run:
+            source = FrankaSource(robot, hostname=host, realtime=realtime_of(args, moving=False))
+            executor = FrankaPickExecutor(
+                build_pick_scene(robot), robot.home, dry_run=True, echo=print
             )
-        source = FrankaSource(robot, hostname=host)
-        executor = FrankaPickExecutor(build_pick_scene(robot), robot.home, dry_run=True, echo=print)
+        else:
+            from ..behaviors.franka_robot import open_franka_pick
+
+            if not args.blocks:
+                raise ConfigError(
+                    "FR3 picks on a real arm need --blocks YAML (the block poses); record them "
+                    "with `unitac blocks --host ADDRESS --out blocks.yaml`"
+                )
+            source, executor = open_franka_pick(
+                host, robot, args.blocks, realtime=realtime_of(args, moving=True), echo=print
+            )
     print(f"unitac react: {robot.name} at {host}: keep the robot untouched (tare)", flush=True)
     sensor, sensor_name = _sensor(args, robot, None, source)
     confidence, conf_name = _confidence(args, classifier, 0)
@@ -415,6 +459,9 @@ def _run_real(args: argparse.Namespace, robot: Any, rmap: Any, markers: Any) -> 
             echo=lambda line: print("  " + line, flush=True),
         )
     finally:
+        close = getattr(executor, "close", None)
+        if close is not None:
+            close()  # a real arm stops any motion still running
         source.close()
         if session is not None:
             session.__exit__(None, None, None)

@@ -5,20 +5,31 @@
     unitac view --robot fr3 --eval runs/demo/fr3/report/report.json   # accuracy curve, error heat
     unitac view --robot spot_arm --screenshot view.png # headless Chromium picture, then exit
 
-Listens on 127.0.0.1:8080 by default (``--host 0.0.0.0`` to reach it from another machine) and
+Listens on 127.0.0.1:8080 by default (``--host 0.0.0.0 --allow-remote`` to reach it from another
+machine: there is no authentication, so it warns) and
 prints the URL; runs until Ctrl-C or ``--seconds``.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 from typing import Any
 
 from ..errors import ConfigError
 from ..robots.markers import MarkerSet
 from ..robots.model import RobotModel
-from ._common import add_robot_args, robot_from_args
+from ._common import (
+    add_robot_args,
+    check_bind_host,
+    load_markers,
+    robot_for_bundle,
+    robot_for_data,
+    robot_from_args,
+    robot_given,
+)
 
 LAYOUT_CHOICES = ("paper", "random", "none")
 
@@ -31,6 +42,8 @@ def register(subparsers: Any) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_robot_args(p)
+    p.add_argument("--bundle", metavar="DIR", help="show the robot (and markers) of this bundle")
+    p.add_argument("--data", metavar="DIR", help="show the robot (and markers) of this dataset")
     p.add_argument("--markers", metavar="FILE", help="marker file from `unitac markers`")
     p.add_argument(
         "--layout",
@@ -45,6 +58,11 @@ def register(subparsers: Any) -> None:
     p.add_argument("--split", help="with --eval: which split of the report (default: the first)")
     p.add_argument("--method", help="with --eval: whose per-region errors colour the markers")
     p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
+    p.add_argument(
+        "--allow-remote",
+        action="store_true",
+        help="allow a --host other machines can reach (no authentication: prints a warning)",
+    )
     p.add_argument("--port", type=int, default=8080, help="port (default 8080; 0 = any free port)")
     p.add_argument("--seconds", type=float, help="stop after this many seconds (default: Ctrl-C)")
     p.add_argument(
@@ -56,12 +74,42 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
+def view_robot(args: argparse.Namespace) -> RobotModel:
+    """The robot to show: named on the command line, else the bundle's, the dataset's, or
+    (with --eval) the bundle the report names."""
+    if robot_given(args) or not (args.bundle or args.data or args.eval):
+        return robot_from_args(args)
+    if args.bundle:
+        return robot_for_bundle(args, args.bundle)
+    if args.data:
+        return robot_for_data(args, [args.data])
+    import json
+
+    try:
+        meta = json.loads(Path(args.eval).read_text()).get("meta", {})
+    except (OSError, ValueError, AttributeError):
+        meta = {}
+    bundle = meta.get("bundle") if isinstance(meta, dict) else None
+    if not isinstance(bundle, str) or not Path(bundle).is_dir():
+        raise ConfigError(
+            "the report names no bundle folder that exists here; give --bundle DIR or --robot "
+            "NAME / --description PATH",
+            path=args.eval,
+        )
+    return robot_for_bundle(args, bundle)
+
+
 def markers_for(args: argparse.Namespace, robot: RobotModel) -> MarkerSet | None:
-    """The marker set to draw: --markers FILE, else --layout (default: paper if available)."""
+    """The marker set to draw: --markers FILE, else --layout (default: the bundle's or dataset's
+    markers, else the paper layout if the robot has one)."""
+    if args.markers is None and args.layout is None:
+        carried = _carried_markers(args)
+        if carried is not None:
+            return carried
     if args.markers:
         if args.layout not in (None, "none"):
             raise ConfigError("give either --markers FILE or --layout, not both")
-        return MarkerSet.load(args.markers)
+        return load_markers(args.markers, robot)
     from ..robots.layouts import make_layout, paper_layout
 
     if args.layout == "none":
@@ -74,6 +122,20 @@ def markers_for(args: argparse.Namespace, robot: RobotModel) -> MarkerSet | None
         return paper_layout(robot)
     except ConfigError:
         return None  # no paper layout for this description: show the robot alone
+
+
+def _carried_markers(args: argparse.Namespace) -> MarkerSet | None:
+    if getattr(args, "bundle", None):
+        from ..models.bundle import Bundle
+
+        return Bundle.load(args.bundle).markers
+    if getattr(args, "data", None):
+        from ..data.loader import read_dataset_json
+
+        doc = read_dataset_json(Path(args.data)).get("markers")
+        if doc is not None:
+            return MarkerSet.from_json(doc, source=f"{args.data}/dataset.json markers")
+    return None
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -89,7 +151,8 @@ def _size(text: str) -> tuple[int, int]:
 def run(args: argparse.Namespace) -> int:
     from ..viewer import Viewer, load_eval_report, screenshot
 
-    robot = robot_from_args(args)
+    warning = check_bind_host(args.host, allow_remote=args.allow_remote, command="view")
+    robot = view_robot(args)
     size = _size(args.size)
     if (args.split or args.method) and not args.eval:
         raise ConfigError("--split/--method only apply with --eval REPORT")
@@ -97,6 +160,8 @@ def run(args: argparse.Namespace) -> int:
     markers = markers_for(args, robot)
     mode = "eval" if view is not None else "browse"
     t0 = time.monotonic()
+    if warning is not None:
+        print(warning, file=sys.stderr, flush=True)
     viewer = Viewer(robot, markers=markers, mode=mode, host=args.host, port=args.port)
     try:
         if view is not None:

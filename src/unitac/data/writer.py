@@ -2,7 +2,12 @@
 
 Atomic means: write a temporary file in the same folder, flush and fsync it, ``os.replace`` it
 onto the final name, then fsync the folder. A crash leaves either the old file, the new file,
-or a dot-prefixed temporary that the loader ignores and the collector deletes.
+or a dot-prefixed temporary that the loader ignores.
+
+Temporaries carry their writer's identity in their name, ``.tmp~<pid>~<host>~<name>.<random>``,
+so a cleaner removes only the files of a writer that is gone (`remove_stale_temporaries`): a
+process on this host whose pid no longer runs. Files of a live writer, or of another host, are
+never touched.
 """
 
 from __future__ import annotations
@@ -41,7 +46,11 @@ from .format import (
 )
 from .validation import check_dataset_json, check_frames
 
-TMP_PREFIX = ".tmp-"
+#: every temporary this tool writes starts with this (the loader skips dot-files)
+TMP_PREFIX = ".tmp~"
+#: temporaries of versions before writer identities (cleaned once older than this [s])
+LEGACY_TMP_PREFIX = ".tmp-"
+LEGACY_TMP_AGE_S = 600.0
 #: permissions of written files (mkstemp would leave 0600)
 FILE_MODE = 0o644
 
@@ -60,11 +69,57 @@ def fsync_dir(path: str | Path) -> None:
         os.close(fd)
 
 
+def host_name() -> str:
+    """This host's name as temporaries and lock files record it (safe characters only)."""
+    return "".join(c if c.isalnum() or c in ".-_" else "_" for c in socket.gethostname()) or "host"
+
+
+def temp_prefix(name: str) -> str:
+    """Prefix of a temporary for final file name `name`, naming this process and host."""
+    return f"{TMP_PREFIX}{os.getpid()}~{host_name()}~{name}."
+
+
+def temp_owner(name: str) -> tuple[int, str] | None:
+    """(pid, host) of the writer of temporary `name`, or None when it is not one of ours."""
+    if not name.startswith(TMP_PREFIX):
+        return None
+    parts = name[len(TMP_PREFIX) :].split("~", 2)
+    if len(parts) < 3 or not parts[0].isdigit():
+        return None
+    return int(parts[0]), parts[1]
+
+
+def pid_alive(pid: int) -> bool:
+    """Whether process `pid` runs on this host (a pid we may not signal counts as running)."""
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def owner_gone(pid: int, host: str) -> bool:
+    """True only when the writer is known to be gone: this host, and the pid does not run."""
+    return host == host_name() and not pid_alive(pid)
+
+
+def _named(e: OSError, path: Path) -> OSError:
+    """The same OSError, naming `path` when it names no file (a write's ENOSPC, EIO...)."""
+    if e.filename is not None or e.errno is None:
+        return e
+    return type(e)(e.errno, e.strerror or str(e), str(path))
+
+
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:
-    """Write `data` to `path` atomically (tmp in the same folder, fsync, rename, fsync folder)."""
+    """Write `data` to `path` atomically (tmp in the same folder, fsync, rename, fsync folder).
+    An OSError (full disk, read-only folder) names `path`."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f"{TMP_PREFIX}{path.name}.", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=temp_prefix(path.name), dir=path.parent)
     try:
         os.fchmod(fd, FILE_MODE)
         with os.fdopen(fd, "wb") as fh:
@@ -72,6 +127,9 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
+    except OSError as e:
+        Path(tmp).unlink(missing_ok=True)
+        raise _named(e, path) from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
@@ -85,14 +143,32 @@ def atomic_write_json(path: str | Path, doc: Any, *, indent: int | None = 1) -> 
 
 
 def remove_stale_temporaries(folder: str | Path) -> int:
-    """Delete temporaries a killed writer left behind; returns how many."""
+    """Delete the temporaries that writers which are gone left in `folder`; returns how many.
+
+    A temporary is removed only when its writer (pid, host in its name) is a process of this
+    host that no longer runs; those of running writers and of other hosts are kept. A
+    temporary of an older unitac (``.tmp-*``, no identity) is removed once it is older than
+    `LEGACY_TMP_AGE_S`. Only files are removed (a temporary folder is left alone).
+    """
     folder = Path(folder)
     if not folder.is_dir():
         return 0
     n = 0
-    for p in folder.glob(f"{TMP_PREFIX}*"):
-        p.unlink(missing_ok=True)
-        n += 1
+    now = time.time()
+    for p in folder.iterdir():
+        owner = temp_owner(p.name)
+        if owner is not None:
+            stale = owner_gone(*owner)
+        elif p.name.startswith(LEGACY_TMP_PREFIX):
+            try:
+                stale = now - p.stat().st_mtime > LEGACY_TMP_AGE_S
+            except OSError:
+                continue
+        else:
+            continue
+        if stale and p.is_file() and not p.is_symlink():
+            p.unlink(missing_ok=True)
+            n += 1
     return n
 
 
@@ -158,7 +234,7 @@ def write_episode(
     path = dataset_dir / info.file
     table = episode_table(arrays, info, joint_names)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f"{TMP_PREFIX}{path.name}.", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=temp_prefix(path.name), dir=path.parent)
     os.fchmod(fd, FILE_MODE)
     os.close(fd)
     try:
@@ -169,6 +245,9 @@ def write_episode(
         finally:
             os.close(fd2)
         os.replace(tmp, path)
+    except OSError as e:
+        Path(tmp).unlink(missing_ok=True)
+        raise _named(e, path) from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
@@ -199,9 +278,15 @@ def dataset_json(
     seeds: Mapping[str, int],
     collection: Mapping[str, Any],
     extra_signals: Mapping[str, int] | None = None,
+    robot_profile: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """The ``dataset.json`` document (see docs/dataset.md)."""
-    return {
+    """The ``dataset.json`` document (see docs/dataset.md).
+
+    robot_profile: the robot's profile as JSON (`unitac.robots.RobotProfile.to_json`: where
+    the description was, package paths, xacro args, content hash, sensor choice), so that
+    commands reading the dataset rebuild the robot without being told it again.
+    """
+    doc = {
         "format": DATASET_FORMAT,
         "schema_version": SCHEMA_VERSION,
         "robot": robot,
@@ -219,6 +304,9 @@ def dataset_json(
         "extra_signals": dict(extra_signals or {}),
         "provenance": provenance(),
     }
+    if robot_profile is not None:
+        doc["robot_profile"] = dict(robot_profile)
+    return doc
 
 
 def write_dataset_json(dataset_dir: str | Path, doc: Mapping[str, Any]) -> Path:

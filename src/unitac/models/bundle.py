@@ -3,8 +3,11 @@
 ``config.json`` (format ``unitac.bundle``, version 1) holds, declaratively, all a runtime needs:
 
 - ``method``: paper-regression | paper-classification | knn-classifier | knn-regressor |
-  model-based | unitac; ``robot``, ``joint_names`` (the input order), ``markers`` (marker-set
-  JSON, or null);
+  model-based | unitac; ``robot``: ``{"name", "profile", "model_file", "spec",
+  "mujoco_version"}`` (see `unitac.robots.record`: the robot's profile and, for a description
+  file, its compiled MJCF under ``robot/`` so the bundle rebuilds it without the original
+  folder; an old bundle's plain robot name still loads), ``joint_names`` (the input order),
+  ``markers`` (marker-set JSON, or null);
 - ``features``: list of ``{"kind": ...}`` (see `unitac.models.features`): the input is their
   concatenation; ``needs``: ``{"tare": bool, "robot_model": bool}``;
 - ``normalization``: ``{"kind": "minmax", "range": [-1, 1], "scale": "in_scale", "offset":
@@ -30,8 +33,6 @@ Tensors are float32 for network weights, float64 for the rest; integer index arr
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -43,23 +44,17 @@ from ..errors import BundleError
 from ..robots.markers import MarkerSet
 from ..types import FloatArray
 from .features import compute_features, needs_tare, parse_features
+from .schema import BUNDLE_FORMAT as BUNDLE_FORMAT
+from .schema import BUNDLE_VERSION as BUNDLE_VERSION
+from .schema import METHODS as METHODS
+from .schema import check_config, check_tensors
 
 if TYPE_CHECKING:
     from ..robots.model import RobotModel
     from .mlp import UniTacNet
 
-BUNDLE_FORMAT = "unitac.bundle"
-BUNDLE_VERSION = 1
 CONFIG_FILE = "config.json"
 WEIGHTS_FILE = "model.safetensors"
-METHODS: tuple[str, ...] = (
-    "paper-regression",
-    "paper-classification",
-    "knn-classifier",
-    "knn-regressor",
-    "model-based",
-    "unitac",
-)
 
 
 @dataclass(frozen=True)
@@ -82,6 +77,7 @@ class Bundle:
     tensors: dict[str, NDArray[Any]]
     _robot: RobotModel | None = field(default=None, repr=False)
     _cache: dict[str, Any] = field(default_factory=dict, repr=False)
+    _path: Path | None = field(default=None, repr=False)
 
     # -- properties -----------------------------------------------------------------------
     @property
@@ -90,7 +86,8 @@ class Bundle:
 
     @property
     def robot_name(self) -> str:
-        return str(self.config["robot"])
+        entry = self.config["robot"]
+        return str(entry.get("name", "") if isinstance(entry, dict) else entry)
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -121,9 +118,9 @@ class Bundle:
 
     def robot_model(self) -> RobotModel:
         if self._robot is None:
-            from ..robots.registry import load_robot
+            from ..robots.record import robot_from_entry
 
-            robot = load_robot(self.robot_name)
+            robot = robot_from_entry(self.config["robot"], self._path or Path("."))
             self.attach_robot(robot)
             return robot
         return self._robot
@@ -137,31 +134,36 @@ class Bundle:
 
     # -- save / load ------------------------------------------------------------------------
     def save(self, path: str | Path) -> Path:
-        """Write the folder atomically (a temporary folder renamed into place)."""
+        """Write the folder atomically (a temporary folder renamed into place).
+
+        Refused (`OutputFolderError`) unless `path` is absent, empty or an earlier bundle
+        holding only what this tool wrote (`unitac.data.outputs.replace_output_dir`); a write
+        that fails (full disk, read-only folder) raises `BundleError` naming the path and
+        leaves the earlier bundle as it was.
+        """
         from safetensors.numpy import save_file
 
+        from ..data.outputs import replace_output_dir
+
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
-        try:
-            save_file(
-                {k: np.ascontiguousarray(v) for k, v in self.tensors.items()},
-                str(tmp / WEIGHTS_FILE),
-            )
+
+        def fill(tmp: Path) -> None:
+            if self._robot is not None and isinstance(self.config.get("robot"), dict):
+                from ..robots.record import embed_robot
+
+                self.config["robot"] = embed_robot(self._robot, tmp)
+            try:
+                save_file(
+                    {k: np.ascontiguousarray(v) for k, v in self.tensors.items()},
+                    str(tmp / WEIGHTS_FILE),
+                )
+            except OSError:
+                raise
+            except Exception as e:  # safetensors raises its own error type (full disk...)
+                raise BundleError(f"{path}: cannot write {WEIGHTS_FILE} ({e})") from None
             (tmp / CONFIG_FILE).write_text(json.dumps(self.config, indent=1, default=_json_default))
-            if path.exists():
-                old = path.with_name(f".{path.name}.old")
-                if old.exists():
-                    _rmtree(old)
-                os.replace(path, old)
-                os.replace(tmp, path)
-                _rmtree(old)
-            else:
-                os.replace(tmp, path)
-        except BaseException:
-            _rmtree(tmp)
-            raise
-        return path
+
+        return replace_output_dir(path, kind="bundle", fill=fill)
 
     @staticmethod
     def load(path: str | Path) -> Bundle:
@@ -182,22 +184,15 @@ class Bundle:
             config = json.loads(cfg_path.read_text())
         except json.JSONDecodeError as e:
             raise BundleError(f"{cfg_path}: not valid JSON (line {e.lineno}: {e.msg})") from None
-        if not isinstance(config, dict) or config.get("format") != BUNDLE_FORMAT:
-            raise BundleError(f"{cfg_path}: 'format' must be {BUNDLE_FORMAT!r}")
-        if config.get("version") != BUNDLE_VERSION:
-            raise BundleError(
-                f"{cfg_path}: version {config.get('version')!r} not supported (valid: "
-                f"{BUNDLE_VERSION})"
-            )
-        if config.get("method") not in METHODS:
-            raise BundleError(
-                f"{cfg_path}: unknown method {config.get('method')!r}; valid: {list(METHODS)}"
-            )
+        except (OSError, UnicodeDecodeError) as e:
+            raise BundleError(f"{cfg_path}: cannot read ({e})") from None
+        check_config(config, source=str(cfg_path))
         try:
             tensors = dict(load_file(str(w_path)))
         except Exception as e:  # safetensors raises its own error types
             raise BundleError(f"{w_path}: cannot read safetensors ({e})") from None
-        return Bundle(config, tensors)
+        check_tensors(config, tensors, source=str(w_path))
+        return Bundle(config, tensors, _path=path)
 
     # -- inference ------------------------------------------------------------------------
     def input_features(
@@ -486,9 +481,3 @@ def _json_default(o: Any) -> Any:
     if isinstance(o, (np.floating, np.integer, np.bool_)):
         return o.item()
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
-
-
-def _rmtree(p: Path) -> None:
-    import shutil
-
-    shutil.rmtree(p, ignore_errors=True)
