@@ -200,6 +200,9 @@ def test_calibration_round_trips_through_a_bundle(tmp_path: Path) -> None:
     assert back is not None and back.k == cal.k
     np.testing.assert_allclose(back.residuals, cal.residuals, atol=1e-6)
     assert back.q is not None and back.q.shape == (cal.p_est.shape[0], 1)
+    both = cal.merged(_planted(1, 1, np.array([0.0, 0.2, 0.0]), q=True))
+    assert both.p_est.shape[0] == cal.p_est.shape[0] + 80 and both.q is not None
+    np.testing.assert_allclose(both.residuals[-1], [0.0, 0.2, 0.0])
     b.config["calibration"]["version"] = 9
     with pytest.raises(Exception, match="calibration version 9 not supported"):
         Calibration.from_bundle(b)

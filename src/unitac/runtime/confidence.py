@@ -86,6 +86,22 @@ class Calibration:
         out: FloatArray = np.linalg.norm(self.residuals, axis=1)
         return out
 
+    def merged(self, other: Calibration) -> Calibration:
+        """Both sets of pairs (postures kept only if both have them); k and source joined."""
+        q = (
+            np.concatenate([self.q, other.q])
+            if self.q is not None and other.q is not None
+            else None
+        )
+        return Calibration(
+            np.concatenate([self.p_est, other.p_est]),
+            np.concatenate([self.p_true, other.p_true]),
+            np.concatenate([self.episode, other.episode]),
+            k=self.k,
+            source=f"{self.source}; {other.source}",
+            q=q,
+        )
+
     @staticmethod
     def exact() -> Calibration:
         """A sensor without error (the simulator's ground truth): one zero residual."""
@@ -235,6 +251,7 @@ def calibrate_bundle(
     out: str | Path | None = None,
     select: str = "held-out",
     k: int = 48,
+    extra: Calibration | None = None,
 ) -> tuple[Path, Calibration]:
     """Measure a bundle's calibration on recordings and save the bundle with it.
 
@@ -242,7 +259,8 @@ def calibrate_bundle(
     (instance 0's ``point`` recordings, touches at non-marker points; other instances are left
     for measuring), ``all`` keeps every recording (give only recordings the bundle did not
     train on). out: where to write the calibrated bundle (default: in place; the original
-    bundle folder is then rewritten atomically)."""
+    bundle folder is then rewritten atomically). extra: more held-out pairs to store with them
+    (e.g. a cross-validation sibling's errors on held-out configurations, see `unitac demo`)."""
     from ..models.bundle import Bundle
     from ..models.frames import load_training_data
 
@@ -256,6 +274,8 @@ def calibrate_bundle(
         fr = fr.subset(np.flatnonzero(keep))
     src = f"{select} recordings of {', '.join(str(d) for d in data)}"
     cal = measure_calibration(b, fr, k=k, source=src)
+    if extra is not None:
+        cal = cal.merged(extra)
     cal.store(b)
     dest = Path(out) if out is not None else Path(bundle_dir)
     if dest.exists() and not (dest / "config.json").is_file():
