@@ -29,7 +29,7 @@ import contextlib
 import os
 import time
 from collections.abc import Iterator, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -41,8 +41,15 @@ from ..robots.model import RobotModel
 from ..robots.record import robot_entry
 from ..types import FloatArray, SurfacePoint
 from .bundle import BUNDLE_FORMAT, BUNDLE_VERSION, METHODS, Bundle
-from .features import compute_features, needs_robot, needs_tare, parse_features
-from .frames import LabeledFrames, rest_torques
+from .features import (
+    compute_features,
+    leg_wrench_batch,
+    needs_legs,
+    needs_robot,
+    needs_tare,
+    parse_features,
+)
+from .frames import LabeledFrames, rest_postures, rest_torques
 from .normalize import MinMaxNormalizer
 from .paper import PAPER_DROPOUT, PAPER_HIDDEN
 
@@ -72,9 +79,14 @@ class TrainOptions:
     model-based localiser searches; press (``unitac`` with the tare-norm detector): features of
     the press torque (the tared torque averaged since the detected onset, restarted on a slide;
     `unitac.runtime.press`) and the detector on the tared torque smoothed over press_smooth_s
-    [s]; press_reset_k, press_max_frames: its restart threshold (noise units) and frame cap (0:
-    none); force (``unitac``): a force head trained on the frames' true force (f_base, where
-    the dataset has it; simulated datasets do) and on the augmentation's forces.
+    [s] (or unsmoothed, when that fits the detector better on the training frames: best F1 at
+    the precision floor); press_reset_k, press_max_frames: its restart threshold (noise units)
+    and frame cap (0: none); force (``unitac``): a force head trained on the frames' true force
+    (f_base, where the dataset has it; simulated datasets do) and on the augmentation's forces,
+    trained with the point head (``force_head="joint"``, the default, its loss weighted by
+    force_weight) or fitted after it on its trained trunk (``"probe"``, ridge); leg_wrench
+    (``unitac``, floating bases, default features): add the touch wrench the legs carry
+    (`unitac.models.leg_wrench`) as a feature.
     """
 
     epochs: int = 30
@@ -105,6 +117,9 @@ class TrainOptions:
     press_reset_k: float = 4.0
     press_max_frames: int = 0
     force: bool = True
+    force_head: str = "joint"
+    force_weight: float = 1.0
+    leg_wrench: bool = True
     extra: dict[str, Any] = field(default_factory=dict)
 
     def validate(self) -> None:
@@ -118,6 +133,8 @@ class TrainOptions:
             raise UnknownNameError("training loop", self.loop, LOOPS)
         if self.detector not in DETECTORS:
             raise UnknownNameError("detector", self.detector, DETECTORS)
+        if self.force_head not in ("probe", "joint"):
+            raise UnknownNameError("force head fit", self.force_head, ("probe", "joint"))
         if self.point_frames not in ("contact", "detected"):
             raise UnknownNameError(
                 "point_frames choice", self.point_frames, ("contact", "detected")
@@ -193,12 +210,28 @@ def train(
         _train_model_based(frames, robot, opts, config, tensors, surface=surface)
     else:
         default = UNITAC_FEATURES if method == "unitac" else PAPER_FEATURES
+        if (
+            method == "unitac"
+            and opts.leg_wrench
+            and robot is not None
+            and robot.floating_base
+            and opts.features is None
+        ):
+            default = (*default, "leg_wrench")
         specs = parse_features([{"kind": k} for k in (opts.features or default)])
         if needs_robot(specs) and robot is None:
             raise ConfigError("feature 'tau_minus_gravity' needs the robot model", field="features")
         use_tare = needs_tare(specs) or (method == "unitac" and opts.detector == "tare_norm")
         tare = rest_torques(frames) if use_tare else None
-        x = compute_features(specs, frames.q, frames.tau, tare=tare, robot=robot)
+        q_rest = rest_postures(frames) if needs_legs(specs) else None
+
+        def features(tau_in: FloatArray) -> FloatArray:
+            lw = None
+            if q_rest is not None and robot is not None and tare is not None:
+                lw = leg_wrench_batch(robot, frames.q, tau_in, tare, q_rest)
+            return compute_features(specs, frames.q, tau_in, tare=tare, robot=robot, leg_wrench=lw)
+
+        x = features(frames.tau)
         norm = MinMaxNormalizer.fit(x)
         config["features"] = specs
         config["needs"] = {"tare": use_tare, "robot_model": needs_robot(specs)}
@@ -251,13 +284,26 @@ def train(
                         max_frames=opts.press_max_frames,
                     )
                 z = _fit_detector(frames, tare, config, tensors, press=press)
+                if press is not None and press.smooth_s > 0:
+                    # smoothing pays where the rest noise is white (Spot's); where slow offsets
+                    # dominate it (FR3's) it only lags: keep the detector that fits better
+                    flat = replace(press, smooth_s=0.0)
+                    cfg2: dict[str, Any] = {}
+                    ten2: dict[str, NDArray[Any]] = {}
+                    z2 = _fit_detector(frames, tare, cfg2, ten2, press=flat)
+                    f1_s = float(config["detector"]["train_f1"])
+                    f1_0 = float(cfg2["detector"]["train_f1"])
+                    if f1_0 > f1_s:
+                        press, z = flat, z2
+                        config.update(cfg2)
+                        tensors.update(ten2)
+                    config["detector"]["smoothing_choice"] = {
+                        "train_f1_smoothed": f1_s,
+                        "train_f1_unsmoothed": f1_0,
+                        "chosen_smooth_s": press.smooth_s,
+                    }
                 if press is not None:
-                    x = compute_features(
-                        specs,
-                        frames.q,
-                        _press_torque(frames, tare, config, tensors, press),
-                        tare=tare,
-                    )
+                    x = features(_press_torque(frames, tare, config, tensors, press))
                     config["press"] = press.to_json()
                 if opts.point_frames == "detected":
                     mask = mask & (z > float(config["detector"]["threshold"]))
@@ -387,6 +433,8 @@ DETECTOR_SLOPE = 6.0
 """Steepness of the detector's p(z) (see `_fit_detector`)."""
 DETECTOR_REST_QUANTILE = 0.995
 """Quantile of z at rest the threshold floor is fitted on."""
+DETECTOR_MIN_PRECISION = 0.98
+"""Contact precision on the training frames the threshold must keep (issue 11's target)."""
 DETECTOR_REST_ODDS = 4.0
 """(1 - p) / p at that quantile: 4 gives p = 0.2 there, under the events' off (0.4)."""
 
@@ -429,8 +477,9 @@ def _fit_detector(
     press: Any = None,
 ) -> FloatArray:
     """Contact iff z > threshold, with σ the per-joint std of τ − τ_rest at rest and the
-    threshold the one of best F1 on the training frames at or above a floor that puts the still
-    robot well below contact; p = sigmoid(slope · ln(z / threshold)).
+    threshold the one of best F1 on the training frames, among those of training precision >=
+    DETECTOR_MIN_PRECISION (the most precise one when none is), at or above a floor that puts
+    the still robot well below contact; p = sigmoid(slope · ln(z / threshold)).
 
     The floor: the 99.5th percentile of z over the no-contact episodes (the still robot, what a
     live tare sees; all no-contact frames if there is none) times ``4^(1/slope)``, so that
@@ -470,13 +519,22 @@ def _fit_detector(
     if cands.size == 0:
         cands = np.array([floor])
     best, thr = -1.0, float(cands[0])
+    best_prec, thr_prec = -1.0, float(cands[-1])
     c = frames.contact
     for t in cands:
         det = z > t
         tp = float(np.sum(det & c))
-        f1 = 2 * tp / (2 * tp + float(np.sum(det & ~c)) + float(np.sum(~det & c)))
+        fp = float(np.sum(det & ~c))
+        prec = tp / (tp + fp) if tp + fp > 0 else 0.0
+        if prec > best_prec:
+            best_prec, thr_prec = prec, float(t)
+        if prec < DETECTOR_MIN_PRECISION:
+            continue  # a wrong "touch" is worse than a missed one
+        f1 = 2 * tp / (2 * tp + fp + float(np.sum(~det & c)))
         if f1 > best:
             best, thr = f1, float(t)
+    if best < 0.0:  # no threshold reaches the precision: the most precise one
+        thr = thr_prec
     tensors["detector.sigma"] = sigma
     config["detector"] = {
         "kind": "tare_norm",
@@ -488,7 +546,7 @@ def _fit_detector(
         "score": "z = sqrt(mean_j(((tau_j - tare_j) / sigma_j)^2)); "
         "p = 1 / (1 + (threshold / z)^slope)",
         "train_f1": best,
-        "smoothed": press is not None,
+        "smoothed": press is not None and press.smooth_s > 0,
     }
     return z
 
@@ -677,6 +735,10 @@ def _fit_mlp(
             yt[k] = torch.as_tensor(np.asarray(v), dtype=dtype, device=device)
         mask_t = torch.as_tensor(point_mask, device=device) if point_mask is not None else None
         fmask_t = torch.as_tensor(force_mask, device=device) if force_mask is not None else None
+        # "probe": the force head is fitted afterwards on the trained trunk (ridge), costing the
+        # point head nothing; "joint" (default): trained with it, loss weighted (at weight 1 it
+        # cost FR3 0.6 cm on `configuration`; the probe's force error was 78 % against 43 %)
+        probe = opts.force_head == "probe"
         f_scale = net.force_scale if "force" in targets else None
         opt = torch.optim.Adam(net.parameters(), lr=opts.lr, weight_decay=opts.weight_decay)
         gen = torch.Generator(device="cpu").manual_seed(opts.seed)
@@ -693,10 +755,12 @@ def _fit_mlp(
                     loss = loss + (err.pow(2).sum(1) * m).sum() / (3.0 * m.sum().clamp(min=1.0))
                 else:
                     loss = loss + err.pow(2).mean()
-            if "force" in out and f_scale is not None:
+            if "force" in out and f_scale is not None and not probe:
                 ferr = (out["force"] - yt["force"][idx]) / f_scale
                 fm = fmask_t[idx].float() if fmask_t is not None else torch.ones_like(ferr[:, 0])
-                loss = loss + (ferr.pow(2).sum(1) * fm).sum() / (3.0 * fm.sum().clamp(min=1.0))
+                loss = loss + opts.force_weight * (ferr.pow(2).sum(1) * fm).sum() / (
+                    3.0 * fm.sum().clamp(min=1.0)
+                )
             if "contact" in out:
                 loss = loss + functional.binary_cross_entropy_with_logits(
                     out["contact"], yt["contact"][idx]
@@ -723,6 +787,8 @@ def _fit_mlp(
             if opts.progress and hasattr(epochs, "set_postfix"):
                 epochs.set_postfix(loss=f"{last:.4f}")
         net.eval()
+        if "force" in targets and probe:
+            _fit_force_probe(net, xt, yt["force"], force_mask, opts.seed)
     state = {k: v.detach().cpu().numpy().astype(np.float32) for k, v in net.state_dict().items()}
     tensors.update(state)
     head_cfg: dict[str, Any] = {}
@@ -742,6 +808,29 @@ def _fit_mlp(
         "input": "raw features; in_scale/in_offset applied first",
         "final_loss": last,
     }
+
+
+def _fit_force_probe(
+    net: Any, xt: Any, ft: Any, force_mask: NDArray[np.bool_] | None, seed: int
+) -> None:
+    """Ridge regression of the standardised force on the trained trunk's last features (at most
+    60,000 frames of `force_mask`, seeded), into the force head."""
+    import torch
+
+    rows = np.nonzero(force_mask if force_mask is not None else np.ones(len(xt), dtype=bool))[0]
+    if rows.size > 60000:
+        rows = np.sort(np.random.default_rng(seed + 31).choice(rows, 60000, replace=False))
+    idx = torch.as_tensor(rows, device=xt.device)
+    with torch.no_grad():
+        h = net.trunk(xt[idx] * net.in_scale + net.in_offset).double()
+        y = ((ft[idx] - net.force_offset) / net.force_scale).double()
+        a = torch.cat([h, torch.ones_like(h[:, :1])], dim=1)
+        reg = 1e-3 * float(a.shape[0]) * torch.eye(a.shape[1], dtype=a.dtype, device=a.device)
+        reg[-1, -1] = 0.0
+        w = torch.linalg.solve(a.T @ a + reg, a.T @ y)  # (d + 1, 3)
+        head = net.heads["force"]
+        head.weight.copy_(w[:-1].T.float())
+        head.bias.copy_(w[-1].float())
 
 
 def _batches_slice(n: int, batch: int, gen: Any, device: Any) -> Iterator[Any]:
