@@ -187,7 +187,6 @@ def run_demo(opts: DemoOptions, *, log: Callable[[str], None] = print) -> dict[s
         )
         results: dict[str, dict[str, Any]] = {}
         train_s: dict[str, float] = {}
-        cv_cal = None
         train_opts = TrainOptions(epochs=opts.epochs, seed=opts.seed, device=opts.device)
         if opts.augment is not None:
             train_opts = replace(train_opts, augment=opts.augment)
@@ -215,14 +214,6 @@ def run_demo(opts: DemoOptions, *, log: Callable[[str], None] = print) -> dict[s
                     regions=regions[split.test],
                     q_rest=q_rest[split.test],
                 )
-                if split_name == "configuration" and method == "unitac":
-                    # cross-validation for the live bundle's calibration (issue 11): this
-                    # sibling's errors on the postures it never saw, marker touches included
-                    from .runtime.confidence import measure_calibration
-
-                    cv_cal = measure_calibration(
-                        bundle, te, robot=robot, source="configuration-split sibling, held out"
-                    )
                 t2 = time.perf_counter()
                 results[split_name][method] = metrics
                 train_s[f"{split_name}/{method}"] = round(t1 - t0, 2)
@@ -248,7 +239,7 @@ def run_demo(opts: DemoOptions, *, log: Callable[[str], None] = print) -> dict[s
         # region confidence of `unitac react` (issue 11; unitac.runtime.confidence)
         from .runtime.confidence import calibrate_bundle
 
-        _, cal = calibrate_bundle(bundle_path, [dirs[0]], extra=cv_cal)
+        _, cal = calibrate_bundle(bundle_path, [dirs[0]])
         log(
             f"   bundle calibrated on {cal.p_est.shape[0]} held-out estimates (median error "
             f"{100 * float(np.median(cal.errors_m)):.1f} cm)"

@@ -206,3 +206,21 @@ def test_calibration_round_trips_through_a_bundle(tmp_path: Path) -> None:
     b.config["calibration"]["version"] = 9
     with pytest.raises(Exception, match="calibration version 9 not supported"):
         Calibration.from_bundle(b)
+
+
+def test_release_frames_decide_nothing(two_link: RobotModel) -> None:
+    # unsure while pressed (p 0.5), then the release: contact falls from 1 to 0.6 while the
+    # drifting estimate looks sure of "near"; those frames must not fire it
+    ex = Recorder()
+    settings = DispatchSettings(confirm_s=0.25, sustain_s=0.25, min_confidence=0.8)
+    seq: list[Mapping[str, float]] = [{"far": 0.5}] * 12 + [{"near": 0.99}] * 12
+    d = Dispatcher(
+        parse_region_map(MAP).bind(two_link), ex, settings=settings, confidence=Planted(seq)
+    )
+    d.handle(TouchEvent("start", 0.0, "l1", NEAR), Q)
+    for k in range(1, 24):
+        contact = 1.0 if k < 12 else 0.7
+        d.observe(k / 30, NEAR, "l1", Q, contact=contact)
+    assert not d.deciding  # released: no region probabilities wanted any more
+    d.handle(TouchEvent("end", 0.9, "l1", NEAR), Q)
+    assert ex.started == [] and d.decisions[-1].reason == "unsure"

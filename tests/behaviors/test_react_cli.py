@@ -125,9 +125,7 @@ def test_react_on_a_user_robot_logs_its_actions(
     text = capsys.readouterr().out
     assert "[dry-run] would run wave" in text  # no simulated actions for a user robot: logged
     assert "-> wave" in text and "1 touches: 1 right, 0 missed, 0 wrong" in text
-    with pytest.raises(
-        ConfigError, match=r"robot 'two_link' has no region map; give --map YAML"
-    ):
+    with pytest.raises(ConfigError, match=r"robot 'two_link' has no region map; give --map YAML"):
         a = _args(*base)
         a.func(a)
 

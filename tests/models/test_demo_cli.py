@@ -50,7 +50,7 @@ def test_demo_writes_reports_and_bundle(demo: tuple[Path, dict[str, Any]]) -> No
     # the bundle carries its held-out errors (region confidence of `unitac react`)
     cfg = json.loads((out / "fr3" / "bundle" / "config.json").read_text())
     assert cfg["calibration"]["kind"] == "residuals" and cfg["calibration"]["pairs"] > 0
-    assert "configuration-split sibling" in cfg["calibration"]["source"]
+    assert "held-out recordings" in cfg["calibration"]["source"]
     md = (out / "docs" / "results.md").read_text()
     assert "| Regression |" in md and "83.5" in md  # measured beside the published FR3 number
     assert (out / "docs" / "results" / "fr3_accuracy_vs_eps_points.png").is_file()

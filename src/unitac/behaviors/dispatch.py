@@ -123,7 +123,10 @@ class Dispatcher:
 
     classifier: region map bound to the robot; executor: runs the actions; settings: timing
     and confidence (default: the map's ``dispatch:`` block); confidence: the region
-    probabilities to decide on (default `PointRegions`: the point estimate's region, p = 1).
+    probabilities to decide on (default `PointRegions`: the point estimate's region, p = 1);
+    release_drop: once a touch's contact probability (given to `observe`) has fallen this far
+    below its peak, the touch is being released: its estimate drifts (measured on Spot: sure,
+    wrong sidepasses decided on release frames), so it is decided no more.
     """
 
     def __init__(
@@ -133,8 +136,10 @@ class Dispatcher:
         *,
         settings: DispatchSettings | None = None,
         confidence: RegionProbs | None = None,
+        release_drop: float = 0.25,
     ) -> None:
         self.classifier = classifier
+        self.release_drop = float(release_drop)
         self.executor = executor
         s = settings if settings is not None else classifier.map.dispatch
         for name in ("debounce_s", "cooldown_s", "settle_s", "confirm_s", "sustain_s"):
@@ -165,6 +170,8 @@ class Dispatcher:
         self._hist: list[tuple[float, Mapping[str, float]]] = []  # (t, probs) of this touch
         self._start_t = -np.inf
         self._touch_t0: float | None = None  # start event time of the current touch [s]
+        self._peak = 0.0  # highest contact probability of this touch
+        self._releasing = False
 
     # -- state ---------------------------------------------------------------------------------
     def gated(self, t: float) -> bool:
@@ -174,7 +181,7 @@ class Dispatcher:
     @property
     def deciding(self) -> bool:
         """True while a touch is on and not decided yet (region probabilities are wanted)."""
-        return self._active and not self._fired and not self._gated
+        return self._active and not self._fired and not self._gated and not self._releasing
 
     @property
     def dispatched(self) -> list[Decision]:
@@ -228,6 +235,8 @@ class Dispatcher:
                 self._gated = self.gated(t)
                 self._hist = []
                 self._unsure = None
+                self._peak = 0.0
+                self._releasing = False
             if self._gated:
                 return self._record(event, t, "ignored", "busy", q, region=self._name(event, q))
             if self.settings.confirm_s > 0.0 and not self._fired:
@@ -254,14 +263,21 @@ class Dispatcher:
         q: FloatArray,
         *,
         probs: Mapping[str, float] | None = None,
+        contact: float | None = None,
     ) -> Decision | None:
         """The sensor's estimate of one frame while a touch is on (t [s], point (3,) [m] base
-        frame, region label; probs: its region probabilities if already computed). With
+        frame, region label; probs: its region probabilities if already computed; contact: its
+        contact probability, to notice the release, see ``release_drop``). With
         ``confirm_s`` > 0 a touch fires once it has lasted confirm_s and one region's
         probability over the last ``sustain_s`` reaches ``min_confidence`` (the first frames
         of a touch, during the ramp-in, are the least accurate); without, this does nothing."""
-        if self._pending is None or not self._active:
+        if self._pending is None or not self._active or self._releasing:
             return None
+        if contact is not None:
+            self._peak = max(self._peak, float(contact))
+            if float(contact) < self._peak - self.release_drop:
+                self._releasing = True  # decided at the end, on the frames before
+                return None
         self._pending = TouchEvent("move", float(t), label, point)
         self._add(self._pending, q, probs)
         if float(t) - self._start_t >= self.settings.confirm_s:

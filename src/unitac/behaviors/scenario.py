@@ -529,7 +529,9 @@ def feed(
             ev = replace(ev, force=force, confidence=conf)
     elif est is not None and est.in_contact >= 0.5 and dispatcher.deciding:
         probs = dispatcher.confidence.region_probs(est.p_contact, frame.q, est.region)
-        d = dispatcher.observe(frame.t, est.p_contact, est.region, frame.q, probs=probs)
+        d = dispatcher.observe(
+            frame.t, est.p_contact, est.region, frame.q, probs=probs, contact=est.in_contact
+        )
     if probs is not None and est is not None:
         est = replace(est, region_probs=probs)
     return est, ev, d
