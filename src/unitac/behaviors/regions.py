@@ -140,7 +140,7 @@ class DispatchSettings:
     cooldown_s: float = 1.0
     settle_s: float = 0.8
     confirm_s: float = 0.0
-    min_confidence: float = 0.8
+    min_confidence: float = 0.9
     sustain_s: float = 0.25
 
 
