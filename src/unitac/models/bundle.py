@@ -43,13 +43,7 @@ from numpy.typing import NDArray
 from ..errors import BundleError
 from ..robots.markers import MarkerSet
 from ..types import FloatArray
-from .features import (
-    compute_features,
-    leg_wrench_batch,
-    needs_legs,
-    needs_tare,
-    parse_features,
-)
+from .features import compute_features, leg_wrench_batch, needs_legs, needs_tare, parse_features
 from .schema import BUNDLE_FORMAT as BUNDLE_FORMAT
 from .schema import BUNDLE_VERSION as BUNDLE_VERSION
 from .schema import METHODS as METHODS
