@@ -239,11 +239,14 @@ def run_demo(opts: DemoOptions, *, log: Callable[[str], None] = print) -> dict[s
         # region confidence of `unitac react` (issue 11; unitac.runtime.confidence)
         from .runtime.confidence import calibrate_bundle
 
-        _, cal = calibrate_bundle(bundle_path, [dirs[0]])
-        log(
-            f"   bundle calibrated on {cal.p_est.shape[0]} held-out estimates (median error "
-            f"{100 * float(np.median(cal.errors_m)):.1f} cm)"
-        )
+        try:
+            _, cal = calibrate_bundle(bundle_path, [dirs[0]])
+            log(
+                f"   bundle calibrated on {cal.p_est.shape[0]} held-out estimates (median error "
+                f"{100 * float(np.median(cal.errors_m)):.1f} cm)"
+            )
+        except ConfigError as e:  # e.g. --points 0: no held-out touch to measure errors on
+            log(f"   bundle NOT calibrated ({e}); `unitac react` needs `unitac calibrate`")
         t_robot = time.perf_counter() - t_robot
         meta = {
             "command": " ".join(["unitac", *sys.argv[1:]])
