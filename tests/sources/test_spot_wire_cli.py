@@ -44,6 +44,11 @@ def spot_bundle(tmp_path_factory: pytest.TempPathFactory) -> Path:
     frames = synth.synthetic_frames(spot, pts, n_configurations=2, frames_per_episode=10, seed=3)
     opts = train_mod.TrainOptions(epochs=2, seed=0, surface_points=100)
     b = train_mod.train("unitac", frames, robot=spot, markers=markers, options=opts)
+    # react acts only with a calibrated bundle (issue 11): errors on other planted touches
+    from unitac.runtime.confidence import measure_calibration
+
+    held = synth.synthetic_frames(spot, pts, n_configurations=1, frames_per_episode=10, seed=4)
+    measure_calibration(b, held, robot=spot, skip_s=0.0, k=4).store(b)
     out: Path = b.save(tmp_path_factory.mktemp("spot_bundle") / "unitac")
     return out
 
