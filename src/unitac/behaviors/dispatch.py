@@ -16,7 +16,8 @@ The rules, in the order they are checked for each touch:
    probability 1) averaged over the last ``sustain_s`` of the press reaches ``min_confidence``.
    A touch that never gets there is logged as ``unsure`` and fires nothing: a wrong action is
    worse than none. Confidently unmapped (the probability of no region >= ``min_confidence``)
-   is ``unmapped``.
+   is ``unmapped``. The frames of a release (contact probability ``release_drop`` below the
+   touch's peak) and, for a touch longer than ``confirm_s``, its end decide nothing.
 
 With ``confirm_s`` > 0 a touch is decided once, when it has lasted ``confirm_s`` (or when it
 ends, if shorter), on the sensor's estimate of that moment (fed through `Dispatcher.observe`),
