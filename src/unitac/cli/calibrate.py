@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import time
 from pathlib import Path
 from typing import Any
 
@@ -83,16 +84,22 @@ def check(bundle: str | Path, data: list[str], *, map_path: str | None = None) -
     rmap = load_region_map(map_path) if map_path else builtin_region_map(robot.name)
     conf = RegionConfidence(rmap.bind(robot), cal)
     pairs = stream_pairs(b, load_training_data(data).frames)
+    t0 = time.perf_counter()
     probs = [conf.region_probs(p, q) for p, q in zip(pairs.p_est, pairs.q, strict=True)]
+    ms = 1e3 * (time.perf_counter() - t0) / max(1, len(probs))
     truth = true_regions(conf, pairs.p_true, pairs.q, pairs.label)
     rep = reliability(probs, truth)
+    rep["ms_per_estimate"] = round(ms, 3)
     rep["data"] = list(data)
     rep["map"] = rmap.source
     return rep
 
 
 def print_reliability(rep: dict[str, Any]) -> None:
-    print(f"  reliability on {rep['n']} held-out estimates ({rep['map']}): ECE {rep['ece']:.3f}")
+    print(
+        f"  reliability on {rep['n']} held-out estimates ({rep['map']}): ECE {rep['ece']:.3f}; "
+        f"region probabilities {rep['ms_per_estimate']:.2f} ms per estimate"
+    )
     print("  predicted p   n     mean p  observed")
     for lo, hi, n, mp, acc in rep["bins"]:
         print(f"  {lo:.1f}-{hi:.1f}    {n:5d}  {mp:6.3f}  {acc:6.3f}")
