@@ -100,3 +100,16 @@ def test_react_refuses_a_bundle_without_calibration(tmp_path: Path, bundle: Path
     args = p.parse_args(["react", "--robot", "fr3", "--script", str(script), "--bundle", raw])
     with pytest.raises(ConfigError, match=r"has no calibration .* run `unitac calibrate"):
         args.func(args)
+
+
+def test_calibrate_command_errors_name_the_problem(bundle: Path, tmp_path: Path) -> None:
+    from unitac.cli import calibrate
+    from unitac.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"has no calibration"):
+        calibrate.check(bundle.parent / "uncalibrated", [str(tmp_path)])
+    p = argparse.ArgumentParser(prog="unitac")
+    calibrate.register(p.add_subparsers(dest="command"))
+    args = p.parse_args(["calibrate", str(bundle), "--data", str(tmp_path), "--k", "0"])
+    with pytest.raises(ConfigError, match=r"--k must be >= 1, got 0"):
+        args.func(args)
