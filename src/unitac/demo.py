@@ -124,7 +124,7 @@ def run_demo(opts: DemoOptions, *, log: Callable[[str], None] = print) -> dict[s
 
     from .models.bundle import METHODS
     from .models.evaluate import evaluate_bundle, frame_regions
-    from .models.frames import load_training_data, rest_torques
+    from .models.frames import load_training_data, rest_postures, rest_torques
     from .models.report import table_markdown, write_report
     from .models.splits import SPLITS, make_split
     from .models.train import TrainOptions, train
@@ -200,6 +200,7 @@ def run_demo(opts: DemoOptions, *, log: Callable[[str], None] = print) -> dict[s
         data = load_training_data(dirs)
         frames = data.frames
         tare = rest_torques(frames)
+        q_rest = rest_postures(frames)
         t0 = time.perf_counter()
         surface = robot.sample_surface(1500, rng=np.random.default_rng([opts.seed, 7919]))
         regions = frame_regions(frames, markers=markers, robot=robot, surface=surface)
@@ -231,7 +232,11 @@ def run_demo(opts: DemoOptions, *, log: Callable[[str], None] = print) -> dict[s
                 )
                 t1 = time.perf_counter()
                 metrics, _ = evaluate_bundle(
-                    bundle, te, tare=tare[split.test], regions=regions[split.test]
+                    bundle,
+                    te,
+                    tare=tare[split.test],
+                    regions=regions[split.test],
+                    q_rest=q_rest[split.test],
                 )
                 t2 = time.perf_counter()
                 results[split_name][method] = metrics
@@ -255,6 +260,18 @@ def run_demo(opts: DemoOptions, *, log: Callable[[str], None] = print) -> dict[s
             info={"data": [str(d) for d in dirs], "frames_used": "instance 0, marker + no_contact"},
         )
         bundle_path = final.save(root / "bundle")
+        # its errors on touches it never trained on (instance 0's point recordings), for the
+        # region confidence of `unitac react` (issue 11; unitac.runtime.confidence)
+        from .runtime.confidence import calibrate_bundle
+
+        try:
+            _, cal = calibrate_bundle(bundle_path, [dirs[0]])
+            log(
+                f"   bundle calibrated on {cal.p_est.shape[0]} held-out estimates (median error "
+                f"{100 * float(np.median(cal.errors_m)):.1f} cm)"
+            )
+        except ConfigError as e:  # e.g. --points 0: no held-out touch to measure errors on
+            log(f"   bundle NOT calibrated ({e}); `unitac react` needs `unitac calibrate`")
         overall.update(1, what=f"{name} bundle")
         t_robot = time.perf_counter() - t_robot
         meta = {
@@ -293,7 +310,7 @@ def run_demo(opts: DemoOptions, *, log: Callable[[str], None] = print) -> dict[s
 
 
 def _write_summary(opts: DemoOptions, summary: dict[str, Any]) -> None:
-    from .models.report import region_markdown, table_markdown
+    from .models.report import region_markdown, sensing_markdown, table_markdown
 
     lines = ["# UniTac demo results", ""]
     lines.append(
@@ -315,6 +332,7 @@ def _write_summary(opts: DemoOptions, summary: dict[str, Any]) -> None:
         )
         lines.append("")
         lines.append(table_markdown(name, doc["results"]))
+        lines.append(sensing_markdown(name, doc["results"]))
         lines.append(region_markdown(name, doc["results"]))
         curves = sorted(p.name for p in (opts.out / name).glob("accuracy_vs_eps_*.png"))
         lines.append("Curves: " + ", ".join(f"[{c}]({name}/{c})" for c in curves))

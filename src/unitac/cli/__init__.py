@@ -24,6 +24,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "collect",
     "train",
     "eval",
+    "calibrate",
     "export",
     "demo",
     "live",

@@ -81,6 +81,15 @@ def _robot(v: Any, where: str) -> None:
         raise _fail(where, f"must be a robot name or an object, got {type(v).__name__}")
 
 
+def _press(v: Any, where: str) -> None:
+    from ..runtime.press import PressSpec
+
+    try:
+        PressSpec.from_json(v)
+    except ConfigError as e:
+        raise _fail(where, str(e)) from None
+
+
 def _positive(v: Any, where: str) -> None:
     if isinstance(v, bool) or not (np.isfinite(v) and v > 0):
         raise _fail(where, f"must be a finite number > 0, got {v!r}")
@@ -118,7 +127,10 @@ BUNDLE_KEYS: tuple[Key, ...] = (
     Key("surface_links", (list,), False, _names),
     Key("projection", (dict, NONE)),
     Key("augment", (dict,)),
+    Key("press", (dict, NONE), False, _press),  # issue 11: whole-press estimation
     Key("training", (dict,)),
+    Key("press", (dict, NONE)),  # issue 11: whole-press estimate (unitac.runtime.press)
+    Key("calibration", (dict,)),  # issue 11: held-out errors (unitac.runtime.confidence)
 )
 KEYS_BY_NAME: dict[str, Key] = {k.name: k for k in BUNDLE_KEYS}
 
@@ -232,7 +244,7 @@ def _check_network(config: Mapping[str, Any], shapes: _Shapes, d: int) -> None:
     heads = net.get("heads")
     if not isinstance(heads, dict) or not heads:
         raise _fail(shapes.source, "network.heads must name at least one head")
-    rows = {"point": 3, "contact": 1, "classes": None}
+    rows = {"point": 3, "contact": 1, "classes": None, "force": 3}
     for h, hd in heads.items():
         if h not in rows or not isinstance(hd, dict):
             raise _fail(shapes.source, f"network.heads: unknown head {h!r}; valid: {list(rows)}")
