@@ -46,6 +46,8 @@ from .prompts import (
 from .protocol import ProtocolSpec, Recording, plan_recordings
 
 ProgressFn = Callable[[float], None]
+#: with worker processes, how often the parent saves the manifest [s]
+MANIFEST_SAVE_S = 0.25
 
 
 class Recorder(abc.ABC):
@@ -549,15 +551,30 @@ class CollectionSession:
         def started(k: int) -> None:
             self.observer.on_configuration(k, n_conf, real=False)
 
+        saved = [time.monotonic()]
+
         def recorded(rec: Recording, info: EpisodeInfo) -> None:
             if manifest is not None:
-                manifest.mark_done(rec.key, n_frames=info.n_frames)
+                # the file is in place; with workers the manifest is saved at most every
+                # MANIFEST_SAVE_S: one save per episode (~20 ms of fsync) caps the whole
+                # collection (docs/benchmarks.md). A kill loses only the listing of the last
+                # episodes: the resume records them again, to the same bytes.
+                manifest.done[rec.key] = int(info.n_frames)
+                if time.monotonic() - saved[0] >= MANIFEST_SAVE_S:
+                    manifest.save()
+                    saved[0] = time.monotonic()
             self.observer.on_target(rec)
             self.observer.on_recorded(rec, info)
             tally.recorded += 1
             tally.frames += info.n_frames
 
-        record_in_parallel(pending, ctx, options, on_configuration=started, on_recorded=recorded)
+        try:
+            record_in_parallel(
+                pending, ctx, options, on_configuration=started, on_recorded=recorded
+            )
+        finally:
+            if manifest is not None:
+                manifest.save()
 
     def _manifest_in_protocol_order(self, manifest: Manifest) -> None:
         """List done recordings in protocol order (workers, resumes and redos finish in any
