@@ -1,4 +1,5 @@
-"""The public API and the CLI shell: every exported name imports; errors are one line."""
+"""The public API and the CLI shell: the exported names are the documented ones, each with a
+docstring; every command has help; errors are one line."""
 
 from __future__ import annotations
 
@@ -8,14 +9,23 @@ import sys
 import pytest
 
 import unitac
+from public_api import check_public_api
 from unitac.cli import COMMAND_MODULES, build_parser, main
 
+#: the top-level API (docs/architecture.md): a name added or lost here is an API change
+PUBLIC = {
+    "Bundle", "BundleError", "ConfigError", "ContactEstimate", "Dataset", "DatasetError",
+    "DescriptionError", "Dispatcher", "EpisodeArrays", "FrameArrays", "GroundTruth", "JointFrame",
+    "Marker", "MarkerSet", "RegionMap", "RobotModel", "SimSource", "SourceError", "SurfacePoint",
+    "TouchEvent", "TouchLoop", "TouchSensor", "TouchSpec", "TrainOptions", "UniTacError",
+    "UnknownNameError", "Viewer", "load_dataset", "load_datasets", "load_region_map",
+    "load_robot", "train",
+}  # fmt: skip
 
-def test_every_public_name_imports() -> None:
-    names = [n for n in dir(unitac) if not n.startswith("_")]
-    assert "RobotModel" in names and "UniTacError" in names
-    for n in names:
-        assert getattr(unitac, n) is not None
+
+def test_public_api_is_the_documented_list() -> None:
+    check_public_api(unitac, PUBLIC)
+    assert isinstance(unitac.__version__, str) and unitac.__version__.count(".") == 2
 
 
 @pytest.mark.parametrize("command", COMMAND_MODULES)

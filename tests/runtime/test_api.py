@@ -1,24 +1,19 @@
-"""Every public name of unitac.runtime imports; TouchSensor is exported at the top level."""
+"""unitac.runtime exports exactly its documented names; TouchSensor is exported at the top level."""
 
 from __future__ import annotations
 
 import unitac
 import unitac.runtime as rt
+from public_api import check_public_api
+
+PUBLIC = {
+    "BatchEstimator", "EmaReset", "EmaWindow", "EventConfig", "LoopStats", "NetworkSpec",
+    "NoFilter", "OneEuro", "SensorStats", "SurfaceTable", "TouchEventDetector", "TouchLoop",
+    "TouchSensor", "parse_filter", "spec_from_bundle",
+}  # fmt: skip
 
 
 def test_runtime_public_names() -> None:
-    names = [n for n in dir(rt) if not n.startswith("_") and n[0].isupper()]
-    for n in (
-        "TouchSensor",
-        "TouchLoop",
-        "BatchEstimator",
-        "EmaWindow",
-        "EmaReset",
-        "OneEuro",
-        "EventConfig",
-    ):
-        assert n in names
-    for n in names:
-        assert getattr(rt, n) is not None
+    check_public_api(rt, PUBLIC)
     assert unitac.TouchSensor is rt.TouchSensor
     assert unitac.TouchLoop is rt.TouchLoop

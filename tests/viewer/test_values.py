@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from public_api import check_public_api
 from unitac.errors import ConfigError
 from unitac.viewer import EvalView, LatestValue, TorqueTrace, eval_view_from_json, load_eval_report
 from unitac.viewer import _colors as C
@@ -233,16 +234,17 @@ def test_eval_view_validates_directly() -> None:
         EvalView(np.array([0.1]), {})
 
 
-def test_every_public_viewer_name_imports() -> None:
+VIEWER_PUBLIC = {
+    "BrowserError", "DEFAULT_HOST", "DEFAULT_PORT", "EvalView", "GeomShape", "HeadlessBrowser",
+    "LatestValue", "LinkPoses", "OPERATOR_COMMANDS", "TargetState", "TorqueTrace", "VIEW_MODES",
+    "ViewedSource", "Viewer", "eval_view_from_json", "find_chromium", "live_callbacks",
+    "load_eval_report", "open_viewer", "read_png", "robot_shapes", "screenshot",
+}  # fmt: skip
+
+
+def test_viewer_public_api_is_the_documented_list() -> None:
     import unitac
     import unitac.viewer as uv
 
-    names = [
-        n
-        for n in dir(uv)
-        if (not n.startswith("_") and n[0].isupper()) or n in ("screenshot", "find_chromium")
-    ]
-    assert {"Viewer", "EvalView", "HeadlessBrowser", "ViewedSource", "TorqueTrace"} <= set(names)
-    for n in names:
-        assert getattr(uv, n) is not None
+    check_public_api(uv, VIEWER_PUBLIC)
     assert unitac.Viewer is uv.Viewer

@@ -3,6 +3,7 @@ thread, its controls, and its errors. (The browser test is test_browser.py.)"""
 
 from __future__ import annotations
 
+import socket
 import threading
 import time
 from collections.abc import Iterator
@@ -349,7 +350,28 @@ def test_quit_button_stops_the_collection(
         assert summary.quit and summary.recorded == 0
 
 
-def test_close_twice_is_harmless(arm: RobotModel) -> None:
+def _serving(port: int) -> bool:
+    try:
+        with socket.create_connection(("127.0.0.1", port), timeout=2.0):
+            return True
+    except OSError:
+        return False
+
+
+def test_close_twice_is_harmless(arm: RobotModel, monkeypatch: pytest.MonkeyPatch) -> None:
     v = Viewer(arm, port=0)
+    port, thread = v.port, v._thread
+    assert thread is not None and thread.is_alive() and _serving(port)
+    stops: list[int] = []
+    real_stop = v.server.stop
+
+    def counted_stop() -> None:
+        stops.append(1)
+        real_stop()
+
+    monkeypatch.setattr(v.server, "stop", counted_stop)
     v.close()
-    v.close()
+    # the first close stops the drawing thread and the server: the port no longer answers
+    assert not thread.is_alive() and stops == [1] and not _serving(port)
+    v.close()  # the second is a no-op: no error, the server is not stopped again
+    assert stops == [1] and not thread.is_alive()
