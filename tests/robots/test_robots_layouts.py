@@ -43,20 +43,34 @@ def test_spot_paper_layout_counts(spot_paper: MarkerSet) -> None:
     _on_surface("spot_arm", spot_paper)
 
 
+#: where the markers of each body face lie in Spot's body frame: (axis, sign, bound [m]), i.e.
+#: sign * p_link[axis] > bound (left: y > 5 cm, rear: x < -25 cm, ...)
+FACE_RULES = {
+    "left": (1, 1.0, 0.05),
+    "right": (1, -1.0, 0.05),
+    "front": (0, 1.0, 0.3),
+    "rear": (0, -1.0, 0.25),
+    "top": (2, 1.0, 0.05),
+}
+
+
 def test_spot_paper_layout_faces_match_positions(spot_paper: MarkerSet) -> None:
-    """Left markers lie on the +y side, front ones ahead of the centre, top ones high, etc."""
+    """Left markers lie on the +y side, front ones ahead of the centre, top ones high, etc.;
+    every marker is on a known face or on the arm, and every face has markers."""
+    seen: set[str] = set()
     for mk in spot_paper:
-        p = mk.point.p_link
-        if mk.region == "left":
-            assert p[1] > 0.05
-        elif mk.region == "right":
-            assert p[1] < -0.05
-        elif mk.region == "front":
-            assert p[0] > 0.3
-        elif mk.region == "rear":
-            assert p[0] < -0.25
-        elif mk.region == "top":
-            assert p[2] > 0.05
+        seen.add(mk.region)
+        if mk.region == "arm":
+            assert mk.link.startswith("arm"), (mk.id, mk.link)
+            continue
+        assert mk.region in FACE_RULES, f"marker {mk.id}: unknown region {mk.region!r}"
+        axis, sign, bound = FACE_RULES[mk.region]
+        assert mk.link == "body" and sign * mk.point.p_link[axis] > bound, (
+            mk.id,
+            mk.region,
+            mk.point.p_link,
+        )
+    assert seen == {*FACE_RULES, "arm"}
 
 
 def test_spot_paper_layout_is_spread_and_reachable(spot_paper: MarkerSet) -> None:
