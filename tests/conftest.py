@@ -8,6 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from unitac.robots import RobotModel, load_robot
+
 os.environ.setdefault("MUJOCO_GL", "disable")
 
 REPO = Path(__file__).resolve().parents[1]
@@ -17,6 +19,19 @@ SHARED_ROBOTS = REPO.parent / "shared" / "robots"
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(1234)
+
+
+@pytest.fixture(scope="session")
+def fr3() -> RobotModel:
+    """The built-in Franka FR3, loaded once per run (RobotModel's state is only scratch: every
+    call sets the joint positions it reads, and the simulator works on copies of its model)."""
+    return load_robot("fr3")
+
+
+@pytest.fixture(scope="session")
+def spot() -> RobotModel:
+    """The built-in Spot with arm, loaded once per run."""
+    return load_robot("spot_arm")
 
 
 @pytest.fixture(scope="session")

@@ -31,11 +31,6 @@ from unitac.errors import ConfigError, SourceError
 
 
 @pytest.fixture(scope="module")
-def fr3() -> Any:
-    return load_robot("fr3")
-
-
-@pytest.fixture(scope="module")
 def scene(fr3: Any) -> Any:
     return build_pick_scene(fr3)
 

@@ -6,7 +6,6 @@ import mujoco
 import numpy as np
 import pytest
 
-from unitac import load_robot
 from unitac.behaviors.actions import ActionSpec
 from unitac.behaviors.franka import (
     BLOCK_HALF,
@@ -25,11 +24,6 @@ from unitac.robots.model import RobotModel
 
 KP = np.array((600.0, 600.0, 600.0, 600.0, 250.0, 150.0, 50.0))
 KD = np.array((50.0, 50.0, 50.0, 50.0, 30.0, 25.0, 15.0))
-
-
-@pytest.fixture(scope="module")
-def fr3() -> RobotModel:
-    return load_robot("fr3")
 
 
 @pytest.fixture(scope="module")

@@ -14,23 +14,17 @@ from typing import Any
 import numpy as np
 import pytest
 
-train_mod = pytest.importorskip("unitac.models.train")
-synth = pytest.importorskip("unitac.models.synthetic")
-
-from unitac.behaviors.scenario import calibrated_sensor  # noqa: E402
-from unitac.cli import react  # noqa: E402
-from unitac.robots import MarkerSet, load_robot  # noqa: E402
-from unitac.sources.sim.source import SimSource  # noqa: E402
-
-
-@pytest.fixture(scope="module")
-def fr3() -> Any:
-    return load_robot("fr3")
+from unitac.behaviors.scenario import calibrated_sensor
+from unitac.cli import react
+from unitac.models import TrainOptions, train
+from unitac.models.synthetic import synthetic_frames
+from unitac.robots import MarkerSet
+from unitac.sources.sim.source import SimSource
 
 
 @pytest.fixture(scope="module")
 def bundle(fr3: Any, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    import torch
+    torch = pytest.importorskip("torch", reason="training needs the train extra")
 
     torch.set_num_threads(1)
     rng = np.random.default_rng(5)
@@ -39,9 +33,9 @@ def bundle(fr3: Any, tmp_path_factory: pytest.TempPathFactory) -> Path:
         for lk in ("fr3_link2", "fr3_link4", "fr3_link7")
     ]
     markers = MarkerSet.from_points("fr3", "test", pts)
-    frames = synth.synthetic_frames(fr3, pts, n_configurations=3, frames_per_episode=15, seed=5)
-    opts = train_mod.TrainOptions(epochs=2, seed=0, surface_points=150)
-    b = train_mod.train("unitac", frames, robot=fr3, markers=markers, options=opts)
+    frames = synthetic_frames(fr3, pts, n_configurations=3, frames_per_episode=15, seed=5)
+    opts = TrainOptions(epochs=2, seed=0, surface_points=150)
+    b = train("unitac", frames, robot=fr3, markers=markers, options=opts)
     out: Path = b.save(tmp_path_factory.mktemp("bundle") / "unitac")
     return out
 

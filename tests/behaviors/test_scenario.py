@@ -10,7 +10,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from unitac import load_robot
 from unitac.behaviors.actions import SPOT_ACTIONS
 from unitac.behaviors.dispatch import Dispatcher
 from unitac.behaviors.franka import PickScene, build_pick_scene
@@ -21,16 +20,6 @@ from unitac.robots.model import RobotModel
 from unitac.runtime.events import TouchEventDetector
 from unitac.sources.sim.source import SimSource
 from unitac.types import ContactEstimate, JointFrame, SurfacePoint, TouchEvent
-
-
-@pytest.fixture(scope="module")
-def spot() -> RobotModel:
-    return load_robot("spot_arm")
-
-
-@pytest.fixture(scope="module")
-def fr3() -> RobotModel:
-    return load_robot("fr3")
 
 
 @pytest.fixture(scope="module")

@@ -7,7 +7,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from unitac import load_robot
 from unitac.behaviors.regions import Sphere, builtin_region_map, parse_region_map
 from unitac.behaviors.script import (
     load_touch_script,
@@ -120,11 +119,6 @@ def test_script_errors_name_file_and_field(text: str, message: str) -> None:
 def test_missing_script_file(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match=r"gone.yaml: touch script not found"):
         load_touch_script(tmp_path / "gone.yaml")
-
-
-@pytest.fixture(scope="module")
-def fr3() -> RobotModel:
-    return load_robot("fr3")
 
 
 def test_region_touch_points_lie_in_their_regions(fr3: RobotModel) -> None:

@@ -5,9 +5,7 @@ press gives one start and one end."""
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
-from unitac import load_robot
 from unitac.behaviors.actions import ActionSpec
 from unitac.behaviors.dispatch import Dispatcher
 from unitac.behaviors.regions import builtin_region_map
@@ -18,11 +16,6 @@ from unitac.runtime.estimator import TouchSensor
 from unitac.runtime.network import Detector, Head, NetworkSpec
 from unitac.sources.sim.source import SimSource
 from unitac.sources.sim.toucher import TouchSpec
-
-
-@pytest.fixture(scope="module")
-def spot() -> RobotModel:
-    return load_robot("spot_arm")
 
 
 def _detector_sensor(n: int, sigma: np.ndarray, **kw: object) -> TouchSensor:
@@ -42,8 +35,9 @@ def _detector_sensor(n: int, sigma: np.ndarray, **kw: object) -> TouchSensor:
 def test_spot_at_rest_after_an_action_and_its_retare_reports_no_contact(spot: RobotModel) -> None:
     sim = SimSource(spot, seed=0)
     n = len(spot.joint_names)
-    sigma = np.array([0.36, 0.41, 0.46, 0.35, 0.40, 0.48, 0.28, 0.26, 0.45, 0.28, 0.26, 0.44]
-                     + [0.15] * 7)  # the demo bundle's rest noise [Nm]
+    sigma = np.array(
+        [0.36, 0.41, 0.46, 0.35, 0.40, 0.48, 0.28, 0.26, 0.45, 0.28, 0.26, 0.44] + [0.15] * 7
+    )  # the demo bundle's rest noise [Nm]
     sensor = _detector_sensor(n, sigma)
     ex = spot_executor(sim, spot)
     dispatcher = Dispatcher(builtin_region_map("spot_arm").bind(spot), ex)

@@ -5,18 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from unitac import load_robot
 from unitac.behaviors.actions import SPOT_ACTIONS, ActionSpec
 from unitac.behaviors.spot_sim import spot_trajectory
 from unitac.behaviors.trajectory import Keyframe, trajectory
 from unitac.errors import UniTacError
 from unitac.robots.model import RobotModel
 from unitac.sources.sim.postures import detect_legs, feet_base
-
-
-@pytest.fixture(scope="module")
-def spot() -> RobotModel:
-    return load_robot("spot_arm")
 
 
 @pytest.mark.parametrize("name", SPOT_ACTIONS.names)

@@ -1,16 +1,11 @@
-"""Fixtures of the collector tests: the FR3 model, a few markers, the fake simulator."""
+"""Fixtures of the collector tests: a few FR3 markers (the FR3 itself is tests/conftest.py's)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from unitac.robots import MarkerSet, RobotModel, load_robot
-
-
-@pytest.fixture(scope="session")
-def fr3() -> RobotModel:
-    return load_robot("fr3")
+from unitac.robots import MarkerSet, RobotModel
 
 
 @pytest.fixture(scope="session")

@@ -5,21 +5,18 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from unitac.collect import CollectionConfig, CollectionSession, ProtocolSpec, SimRecorder
 from unitac.data import KIND_CODES, load_dataset, load_datasets
-from unitac.data.splits import held_out_instance, held_out_points
+from unitac.models.frames import LabeledFrames
+from unitac.models.splits import make_split
 from unitac.robots import MarkerSet, RobotModel
-
-sim_mod = pytest.importorskip(
-    "unitac.sources.sim", reason="the simulator source is not in this build"
-)
+from unitac.sources.sim import SimSource
 
 
 def _collect(fr3: RobotModel, markers: MarkerSet, out: Path, instance: int) -> None:
     spec = ProtocolSpec("e2e", configurations=2, rate_hz=30.0, duration_s=1.5, points=1)
-    sim = sim_mod.SimSource(fr3, rate_hz=spec.rate_hz, seed=4, instance=instance)
+    sim = SimSource(fr3, rate_hz=spec.rate_hz, seed=4, instance=instance)
     cfg = CollectionConfig(
         out=out, spec=spec, markers=markers, seed=4, instance=instance, marker_ids=(0, 1)
     )
@@ -55,7 +52,8 @@ def test_two_instances_on_the_simulator(
     a = fa.tau[(fa.instance == 0) & free]
     b = fa.tau[(fa.instance == 1) & free]
     assert np.abs(a.mean(axis=0) - b.mean(axis=0)).max() > 1e-3
-    tr, te = held_out_instance(fa, test_instance=1)
-    assert tr.any() and te.any()
-    tr, te = held_out_points(fa)
-    assert (fa.marker[te] == -1).all() and te.sum() > 0
+    frames = LabeledFrames.from_arrays(fa)
+    s = make_split(frames, "instance")
+    assert s.train.size and s.test.size and (frames.instance[s.test] == 1).all()
+    s = make_split(frames, "points")
+    assert s.test.size and (frames.marker[s.test] == -1).all()

@@ -12,14 +12,15 @@ from unitac.collect import CollectionConfig, CollectionSession, ProtocolSpec, Si
 from unitac.collect.viewer_link import ViewerObserver, ViewerOperator
 from unitac.data import load_dataset
 from unitac.robots import MarkerSet, RobotModel
+from unitac.viewer import Viewer
 
 SPEC = ProtocolSpec("test", configurations=1, rate_hz=30.0, duration_s=0.3)
 
 
 @pytest.fixture
 def viewer(fr3: RobotModel, fr3_markers: MarkerSet) -> Any:
-    mod = pytest.importorskip("unitac.viewer", reason="the viewer (viser) is not available")
-    v = mod.Viewer(fr3, markers=fr3_markers, mode="collect", port=0, start=False)
+    pytest.importorskip("viser", reason="needs the viewer extra")
+    v = Viewer(fr3, markers=fr3_markers, mode="collect", port=0, start=False)
     yield v
     v.close()
 

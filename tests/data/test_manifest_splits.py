@@ -1,4 +1,4 @@
-"""The session manifest (resume bookkeeping) and the train/test split masks."""
+"""The session manifest (resume bookkeeping), and the train/test splits of loaded datasets."""
 
 from __future__ import annotations
 
@@ -9,14 +9,10 @@ import numpy as np
 import pytest
 from datasynth import make_dataset
 
-from unitac.data import KIND_CODES, Manifest, load_dataset, load_datasets
-from unitac.data.splits import (
-    held_out_configurations,
-    held_out_instance,
-    held_out_points,
-    random_frames,
-)
+from unitac.data import Manifest, load_dataset, load_datasets
 from unitac.errors import ConfigError, DatasetError
+from unitac.models.frames import LabeledFrames
+from unitac.models.splits import SPLITS, make_split
 
 
 def test_manifest_roundtrip_and_forget(tmp_path: Path) -> None:
@@ -58,42 +54,23 @@ def two_instances(tmp_path: Path):  # type: ignore[no-untyped-def]
     return load_datasets([tmp_path / "a", tmp_path / "b"])
 
 
-def test_random_frames_split(two_instances) -> None:  # type: ignore[no-untyped-def]
-    fa = two_instances
-    tr, te = random_frames(fa, test_fraction=0.25, seed=1)
-    assert not (tr & te).any() and (tr | te).all()
-    assert abs(te.sum() - 0.25 * len(fa)) <= 1
-    tr2, _ = random_frames(fa, test_fraction=0.25, seed=1)
-    np.testing.assert_array_equal(tr, tr2)
-    with pytest.raises(ConfigError, match=r"test_fraction must be in \(0, 1\)"):
-        random_frames(fa, test_fraction=1.0)
-
-
-def test_held_out_configurations(two_instances) -> None:  # type: ignore[no-untyped-def]
-    fa = two_instances
-    tr, te = held_out_configurations(fa, configurations=[1, 3])
-    assert not (tr & te).any()
-    assert set(np.unique(fa.configuration[te])) == {1, 3}
-    assert not np.isin(fa.configuration[tr], [1, 3]).any()
-    assert not (fa.kind[tr | te] == KIND_CODES["point"]).any()
-    tr, te = held_out_configurations(fa, test_fraction=0.2, seed=0)
-    assert set(np.unique(fa.configuration[te])).isdisjoint(np.unique(fa.configuration[tr]))
-    with pytest.raises(ConfigError, match=r"configurations \[9\] not in the data"):
-        held_out_configurations(fa, configurations=[9])
-
-
-def test_held_out_instance_and_points(two_instances, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    fa = two_instances
-    tr, te = held_out_instance(fa, test_instance=1)
-    assert (fa.instance[te] == 1).all() and (fa.instance[tr] == 0).all()
-    with pytest.raises(ConfigError, match=r"instance 5 not in the data \(have \[0, 1\]\)"):
-        held_out_instance(fa, test_instance=5)
-    tr, te = held_out_points(fa)
-    assert (fa.kind[te] == KIND_CODES["point"]).all() and te.any()
-    assert not (fa.kind[tr] == KIND_CODES["point"]).any()
+def test_splits_of_loaded_datasets(two_instances, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """Datasets loaded from disk split as unitac.models.splits says (its own tests cover each
+    split in detail): held-out configurations share no posture with training, instance 1 is
+    only tested on, point episodes only tested on; a dataset without them names the fix."""
+    f = LabeledFrames.from_arrays(two_instances)
+    for name in SPLITS:
+        s = make_split(f, name, seed=1)
+        assert s.test.size and s.train.size and not np.intersect1d(s.train, s.test).size
+        assert (f.instance[s.train] == 0).all() and (f.kind[s.train] != "point").all()
+    s = make_split(f, "configuration", seed=0)
+    assert set(f.configuration[s.test]).isdisjoint(f.configuration[s.train])
+    assert (f.instance[make_split(f, "instance").test] == 1).all()
+    s = make_split(f, "points")
+    assert (f.kind[s.test] == "point").all() and (f.marker[s.test] == -1).all()
     make_dataset(tmp_path / "nop", points=0)
-    one = load_dataset(tmp_path / "nop").arrays()
-    with pytest.raises(ConfigError, match="collect with --points N"):
-        held_out_points(one)
-    with pytest.raises(ConfigError, match="need at least two robot instances"):
-        held_out_instance(one, test_instance=0)
+    one = LabeledFrames.from_arrays(load_dataset(tmp_path / "nop").arrays())
+    with pytest.raises(DatasetError, match="needs 'point' episodes of instance 0"):
+        make_split(one, "points")
+    with pytest.raises(DatasetError, match="needs frames of robot instance 1"):
+        make_split(one, "instance")

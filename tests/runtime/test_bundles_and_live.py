@@ -10,19 +10,14 @@ from typing import Any
 import numpy as np
 import pytest
 
-train_mod = pytest.importorskip("unitac.models.train")
-synth = pytest.importorskip("unitac.models.synthetic")
-
-from unitac.errors import BundleError  # noqa: E402
-from unitac.robots import MarkerSet, load_robot  # noqa: E402
-from unitac.runtime.estimator import TouchSensor  # noqa: E402
-from unitac.runtime.filters import NoFilter  # noqa: E402
-from unitac.types import JointFrame  # noqa: E402
-
-
-@pytest.fixture(scope="module")
-def fr3() -> Any:
-    return load_robot("fr3")
+import unitac.data as data
+from unitac.errors import BundleError
+from unitac.models import TrainOptions, train
+from unitac.models.synthetic import synthetic_frames
+from unitac.robots import MarkerSet, load_robot
+from unitac.runtime.estimator import TouchSensor
+from unitac.runtime.filters import NoFilter
+from unitac.types import JointFrame
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +25,7 @@ def frames_and_markers(fr3: Any) -> tuple[Any, MarkerSet]:
     rng = np.random.default_rng(7)
     pts = [fr3.sample_surface(1, rng=rng, links=[lk])[0] for lk in fr3.links[:6]]
     markers = MarkerSet.from_points("fr3", "test", pts)
-    frames = synth.synthetic_frames(fr3, pts, n_configurations=3, frames_per_episode=15, seed=7)
+    frames = synthetic_frames(fr3, pts, n_configurations=3, frames_per_episode=15, seed=7)
     return frames, markers
 
 
@@ -44,9 +39,9 @@ def bundles(
     frames, markers = frames_and_markers
     out: dict[str, Path] = {}
     root = tmp_path_factory.mktemp("bundles")
-    opts = train_mod.TrainOptions(epochs=2, seed=0, surface_points=150)
+    opts = TrainOptions(epochs=2, seed=0, surface_points=150)
     for method in ("unitac", "paper-regression", "paper-classification", "knn-regressor"):
-        b = train_mod.train(method, frames, robot=fr3, markers=markers, options=opts)
+        b = train(method, frames, robot=fr3, markers=markers, options=opts)
         out[method] = b.save(root / method)
     return out
 
@@ -230,7 +225,6 @@ def test_live_replays_a_recording(
 ) -> None:
     """``--source replay``: a recording of three postures plays through the sensor, which tares
     again on each posture's no-contact episode."""
-    data = pytest.importorskip("unitac.data")
     from unitac.types import EpisodeArrays
 
     frames, _ = frames_and_markers

@@ -81,13 +81,6 @@ def test_tare_is_captured_from_the_first_frames_at_rest() -> None:
         s.set_tare(np.zeros(3))
 
 
-@pytest.fixture(scope="module")
-def fr3():  # type: ignore[no-untyped-def]
-    from unitac.robots import load_robot
-
-    return load_robot("fr3")
-
-
 def _point_net(target: np.ndarray) -> NetworkSpec:
     """A network that outputs `target` (3,) [m] whatever the input, with contact prob ~1."""
     z = np.zeros((3, 14), np.float32)
@@ -182,7 +175,6 @@ def test_constructor_errors_name_the_problem(fr3) -> None:  # type: ignore[no-un
 
 
 def test_missing_bundle_says_what_a_bundle_is(tmp_path: Path) -> None:
-    pytest.importorskip("unitac.models.bundle")
     with pytest.raises(BundleError, match="not a bundle folder"):
         TouchSensor.from_bundle(tmp_path / "nope")
 

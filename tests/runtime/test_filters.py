@@ -68,7 +68,7 @@ def test_kernel_filter_equals_reference(flt: FilterConfig, backend: str) -> None
 
 
 def test_paper_ema_is_pandas_ewm_over_the_last_40() -> None:
-    pd = pytest.importorskip("pandas")
+    pd = pytest.importorskip("pandas", reason="needs the dev extra")
     rng = np.random.default_rng(0)
     x = rng.normal(size=(120, 4))
     y = filter_series(EmaWindow(alpha=0.1, window=40), np.arange(120.0), x)

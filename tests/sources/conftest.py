@@ -8,18 +8,11 @@ from typing import Any
 import pytest
 
 
-@pytest.fixture(scope="session")
-def spot_model() -> Any:
-    from unitac.robots import load_robot
-
-    return load_robot("spot_arm")
-
-
 @pytest.fixture
-def spot_sim(spot_model: Any) -> Any:
+def spot_sim(spot: Any) -> Any:
     from unitac.sources.sim.source import SimSource
 
-    return SimSource(spot_model, seed=0, rate_hz=300.0)
+    return SimSource(spot, seed=0, rate_hz=300.0)
 
 
 @pytest.fixture

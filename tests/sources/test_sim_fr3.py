@@ -8,15 +8,10 @@ import numpy as np
 import pytest
 
 from unitac.errors import ConfigError, UnknownNameError
-from unitac.robots import RobotModel, load_robot
+from unitac.robots import RobotModel
 from unitac.sources.sim import SensorModel, SimSource, TouchSpec
 from unitac.sources.sim.postures import end_effector
 from unitac.types import SurfacePoint
-
-
-@pytest.fixture(scope="module")
-def fr3() -> RobotModel:
-    return load_robot("fr3")
 
 
 @pytest.fixture(scope="module")

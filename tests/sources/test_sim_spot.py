@@ -4,17 +4,11 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
-import pytest
 
-from unitac.robots import RobotModel, load_robot
+from unitac.robots import RobotModel
 from unitac.sources.sim import BodyPose, SimSource
 from unitac.sources.sim.postures import feet_base
 from unitac.types import SurfacePoint
-
-
-@pytest.fixture(scope="module")
-def spot() -> RobotModel:
-    return load_robot("spot_arm")
 
 
 def _top_point(spot: RobotModel) -> SurfacePoint:

@@ -25,25 +25,23 @@ from unitac.behaviors.spot import (
     SpotSession,
 )
 from unitac.cli import main
+from unitac.models import TrainOptions, train
+from unitac.models.synthetic import synthetic_frames
+from unitac.robots import MarkerSet
 
 
 @pytest.fixture(scope="module")
-def spot_bundle(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def spot_bundle(spot: Any, tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A tiny bundle for spot_arm (two epochs on planted contacts): wiring, not accuracy."""
-    train_mod = pytest.importorskip("unitac.models.train")
-    synth = pytest.importorskip("unitac.models.synthetic")
-    import torch
-
-    from unitac.robots import MarkerSet, load_robot
+    torch = pytest.importorskip("torch", reason="training needs the train extra")
 
     torch.set_num_threads(1)
-    spot = load_robot("spot_arm")
     rng = np.random.default_rng(3)
     pts = [spot.sample_surface(1, rng=rng, links=[lk])[0] for lk in ("body", "arm_link_wr1")]
     markers = MarkerSet.from_points("spot_arm", "test", pts)
-    frames = synth.synthetic_frames(spot, pts, n_configurations=2, frames_per_episode=10, seed=3)
-    opts = train_mod.TrainOptions(epochs=2, seed=0, surface_points=100)
-    b = train_mod.train("unitac", frames, robot=spot, markers=markers, options=opts)
+    frames = synthetic_frames(spot, pts, n_configurations=2, frames_per_episode=10, seed=3)
+    opts = TrainOptions(epochs=2, seed=0, surface_points=100)
+    b = train("unitac", frames, robot=spot, markers=markers, options=opts)
     out: Path = b.save(tmp_path_factory.mktemp("spot_bundle") / "unitac")
     return out
 
@@ -188,7 +186,7 @@ def test_power_on_over_the_wire(spot_sim: Any, monkeypatch: pytest.MonkeyPatch) 
     assert spot.record.power == [power_pb2.PowerCommandRequest.REQUEST_ON_MOTORS]
 
 
-def test_a_touch_on_the_streamed_spot_makes_it_dance(fake_spot: Any, spot_model: Any) -> None:
+def test_a_touch_on_the_streamed_spot_makes_it_dance(fake_spot: Any, spot: Any) -> None:
     """The whole real-robot path over the wire: the simulated Spot is touched on the top, the
     stream carries it, the dispatcher maps it to its region, and the action's sequence is
     uploaded and executed on the fake robot. The sensor is the simulator's ground truth (the
@@ -201,11 +199,11 @@ def test_a_touch_on_the_streamed_spot_makes_it_dance(fake_spot: Any, spot_model:
     from unitac.sources.spot_stream import SpotStreamSource, open_spot_source
 
     sim = fake_spot.spot.sim
-    classifier = builtin_region_map("spot_arm").bind(spot_model)
+    classifier = builtin_region_map("spot_arm").bind(spot)
     point = region_touch_points(classifier, sim.config.q_target)["top_middle"]
     with SpotSession(fake_spot.address) as (robot, client):
         executor = SpotChoreographyExecutor(robot, client)
-        source = open_spot_source(spot_model, fake_spot.address, rate_hz=60.0)
+        source = open_spot_source(spot, fake_spot.address, rate_hz=60.0)
         assert isinstance(source, SpotStreamSource)
         with fake_spot.spot.lock:
             sim.set_script(
@@ -218,9 +216,7 @@ def test_a_touch_on_the_streamed_spot_makes_it_dance(fake_spot: Any, spot_model:
             n[0] += 1
             return bool(executor.sent) or n[0] > 400
 
-        decisions = live_loop(
-            source.frames(), OracleSensor(sim, spot_model), dispatcher, until=until
-        )
+        decisions = live_loop(source.frames(), OracleSensor(sim, spot), dispatcher, until=until)
         source.close()
     assert [(d.kind, d.region) for d in decisions if d.kind == "dispatched"] == [
         ("dispatched", "top_middle")
