@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import pytest
-from runtime_helpers import FakeClock
+
+from unitac.sources._polling import FakeClock
 
 
 @pytest.fixture

@@ -1,4 +1,4 @@
-"""Helpers of the runtime tests: small seeded networks, a PyTorch twin and a fake clock."""
+"""Helpers of the runtime tests: small seeded networks and a PyTorch twin."""
 
 from __future__ import annotations
 
@@ -10,25 +10,9 @@ import pytest
 from unitac.runtime.network import NetworkSpec, random_spec
 
 
-class FakeClock:
-    """A clock that only moves when told to (seconds)."""
-
-    def __init__(self, t: float = 0.0, *, step: float = 0.0) -> None:
-        self.t = t
-        self.step = step
-
-    def __call__(self) -> float:
-        now = self.t
-        self.t += self.step
-        return now
-
-    def advance(self, dt: float) -> None:
-        self.t += dt
-
-
 def torch_forward(spec: NetworkSpec, x_raw: np.ndarray) -> dict[str, np.ndarray]:
     """The network in PyTorch eager (float32), written independently of the runtime code."""
-    torch = pytest.importorskip("torch")
+    torch = pytest.importorskip("torch", reason="needs the train extra")
     torch.set_num_threads(1)
     layers: list[object] = []
     for w, b in spec.trunk:

@@ -7,12 +7,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from runtime_helpers import FakeClock, make_spec
+from runtime_helpers import make_spec
 
 from unitac.runtime.estimator import TouchSensor
 from unitac.runtime.events import EventConfig
 from unitac.runtime.filters import NoFilter
 from unitac.runtime.loop import TouchLoop
+from unitac.sources._polling import FakeClock
 from unitac.types import JointFrame, TouchEvent
 
 NAMES = ["a", "b", "c", "d"]

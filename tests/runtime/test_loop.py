@@ -8,13 +8,14 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
-from runtime_helpers import FakeClock, make_spec
+from runtime_helpers import make_spec
 
 from unitac.errors import ConfigError, SourceError
 from unitac.runtime.estimator import TouchSensor
 from unitac.runtime.events import EventConfig
 from unitac.runtime.filters import NoFilter
 from unitac.runtime.loop import TouchLoop
+from unitac.sources._polling import FakeClock
 from unitac.sources.base import Source
 from unitac.types import JointFrame, TouchEvent
 

@@ -35,14 +35,26 @@ class SystemClock:
 
 
 class FakeClock:
-    """A clock that only moves when slept on (or advanced): for tests."""
+    """A clock that only moves when slept on, advanced, or (with `step`) read: for tests.
 
-    def __init__(self, start: float = 0.0) -> None:
+    It serves both clock shapes of the tree: a `Clock` (``now()``/``sleep()``, the polling
+    sources) and a plain ``() -> float`` callable (the runtime's `TouchLoop`). t: the time [s];
+    slept: the total slept [s]; step: how far each call ``clock()`` moves it afterwards [s]
+    (so that every frame of a loop "takes" that long).
+    """
+
+    def __init__(self, start: float = 0.0, *, step: float = 0.0) -> None:
         self.t = float(start)
+        self.step = float(step)
         self.slept = 0.0
 
     def now(self) -> float:
         return self.t
+
+    def __call__(self) -> float:
+        now = self.t
+        self.t += self.step
+        return now
 
     def sleep(self, dt: float) -> None:
         if dt > 0:
