@@ -1,4 +1,4 @@
-"""Small robots built inline for the behaviour tests."""
+"""Small robots built inline for the behaviour tests, and the FR3 pick scene."""
 
 from __future__ import annotations
 
@@ -6,6 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from unitac.behaviors.franka import PickScene, build_pick_scene
 from unitac.robots.markers import MarkerSet
 from unitac.robots.model import RobotModel, RobotSpec
 from unitac.types import SurfacePoint
@@ -55,3 +56,9 @@ def two_link_markers() -> MarkerSet:
         SurfacePoint("l1", np.array([0.45, 0.0, 0.04]), np.array([0.0, 0.0, 1.0]), "l1"),
     ]
     return MarkerSet.from_points("two_link", "test", pts)
+
+
+@pytest.fixture(scope="module")
+def scene(fr3: RobotModel) -> PickScene:
+    """The FR3 pick scene (table, blocks), one per test module: its simulation state moves."""
+    return build_pick_scene(fr3)

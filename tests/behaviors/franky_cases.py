@@ -30,11 +30,6 @@ from unitac.behaviors.franka_robot import (
 from unitac.errors import ConfigError, SourceError
 
 
-@pytest.fixture(scope="module")
-def scene(fr3: Any) -> Any:
-    return build_pick_scene(fr3)
-
-
 def _cal(scene: Any, fr3: Any) -> BlockCalibration:
     # a red block 3 cm off the simulated table's spot, turned by 0.3 rad
     pose = BlockPose(scene.block_home("red") + np.array([0.03, -0.02, 0.0]), 0.3)

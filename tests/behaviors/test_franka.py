@@ -13,7 +13,6 @@ from unitac.behaviors.franka import (
     FrankaActionError,
     FrankaPickExecutor,
     PickScene,
-    build_pick_scene,
     pick_trajectory,
     set_grasp,
     solve_tcp_ik,
@@ -24,11 +23,6 @@ from unitac.robots.model import RobotModel
 
 KP = np.array((600.0, 600.0, 600.0, 600.0, 250.0, 150.0, 50.0))
 KD = np.array((50.0, 50.0, 50.0, 50.0, 30.0, 25.0, 15.0))
-
-
-@pytest.fixture(scope="module")
-def scene(fr3: RobotModel) -> PickScene:
-    return build_pick_scene(fr3)
 
 
 def test_scene_adds_table_blocks_and_inactive_welds(fr3: RobotModel, scene: PickScene) -> None:

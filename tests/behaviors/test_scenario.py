@@ -12,7 +12,7 @@ import pytest
 
 from unitac.behaviors.actions import SPOT_ACTIONS
 from unitac.behaviors.dispatch import Dispatcher
-from unitac.behaviors.franka import PickScene, build_pick_scene
+from unitac.behaviors.franka import PickScene
 from unitac.behaviors.regions import builtin_region_map
 from unitac.behaviors.scenario import OracleSensor, franka_executor, run_scenario, spot_executor
 from unitac.behaviors.script import TouchScript, TouchStep, region_touch_points
@@ -20,11 +20,6 @@ from unitac.robots.model import RobotModel
 from unitac.runtime.events import TouchEventDetector
 from unitac.sources.sim.source import SimSource
 from unitac.types import ContactEstimate, JointFrame, SurfacePoint, TouchEvent
-
-
-@pytest.fixture(scope="module")
-def scene(fr3: RobotModel) -> PickScene:
-    return build_pick_scene(fr3)
 
 
 def _steps(*regions: str, **kw: object) -> tuple[TouchStep, ...]:
