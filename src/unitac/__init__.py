@@ -1,5 +1,6 @@
 """UniTac: whole-body touch sensing from the joint sensors a robot already has."""
 
+from ._version import __version__ as __version__
 from .behaviors import Dispatcher as Dispatcher
 from .behaviors import RegionMap as RegionMap
 from .behaviors import load_region_map as load_region_map
@@ -32,5 +33,3 @@ from .types import Marker as Marker
 from .types import SurfacePoint as SurfacePoint
 from .types import TouchEvent as TouchEvent
 from .viewer import Viewer as Viewer
-
-__version__ = "0.1.0"

@@ -26,6 +26,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from .._version import __version__
 from ..errors import DatasetError
 from ..robots.markers import MarkerSet
 from ..types import EpisodeArrays
@@ -256,8 +257,6 @@ def write_episode(
 
 
 def provenance() -> dict[str, Any]:
-    from .. import __version__
-
     return {
         "unitac_version": __version__,
         "command": " ".join(sys.argv),
