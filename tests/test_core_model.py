@@ -6,6 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from inline_robot import inline_robot
 from unitac.errors import UniTacError, UnknownNameError
 from unitac.robots.model import RobotModel, RobotSpec
 from unitac.robots.surface import signed_distance
@@ -38,17 +39,14 @@ ARM = """
 
 @pytest.fixture(scope="module")
 def arm() -> RobotModel:
-    m = mujoco.MjModel.from_xml_string(ARM)
-    spec = RobotSpec(
+    return inline_robot(
+        ARM,
         name="arm",
-        joint_names=("a1", "a2", "a3"),
-        mj_joint_names=("j1", "j2", "j3"),
-        base_link="base",
-        touch_links=("l1", "l2", "l3"),
-        regions=("l1", "l2", "l3"),
+        joints=("a1", "a2", "a3"),
+        mj_joints=("j1", "j2", "j3"),
         home=(0.0, 0.4, -0.3),
+        links=("l1", "l2", "l3"),
     )
-    return RobotModel(m, spec)
 
 
 def test_point_jacobian_matches_finite_differences(

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import mujoco
 import numpy as np
 import pytest
 
+from inline_robot import inline_robot
 from unitac.behaviors.franka import PickScene, build_pick_scene
 from unitac.robots.markers import MarkerSet
-from unitac.robots.model import RobotModel, RobotSpec
+from unitac.robots.model import RobotModel
 from unitac.types import SurfacePoint
 
 TWO_LINK = """
@@ -36,17 +36,9 @@ def two_link_xml() -> str:
 @pytest.fixture
 def two_link() -> RobotModel:
     """A base and one link along x, turned about z by joint j1."""
-    m = mujoco.MjModel.from_xml_string(TWO_LINK)
-    spec = RobotSpec(
-        name="two_link",
-        joint_names=("j1",),
-        mj_joint_names=("j1",),
-        base_link="base",
-        touch_links=("base", "l1"),
-        regions=("base", "l1"),
-        home=(0.0,),
+    return inline_robot(
+        TWO_LINK, name="two_link", joints=("j1",), home=(0.0,), links=("base", "l1")
     )
-    return RobotModel(m, spec)
 
 
 @pytest.fixture

@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
-import mujoco
 import numpy as np
 import pytest
 import torch
 
+from inline_robot import inline_robot
 from unitac.models.frames import LabeledFrames
 from unitac.models.synthetic import synthetic_frames
 from unitac.robots.markers import MarkerSet
-from unitac.robots.model import RobotModel, RobotSpec
+from unitac.robots.model import RobotModel
 
 ARM = """
 <mujoco>
@@ -42,17 +42,14 @@ ARM = """
 
 
 def make_arm() -> RobotModel:
-    m = mujoco.MjModel.from_xml_string(ARM)
-    spec = RobotSpec(
+    return inline_robot(
+        ARM,
         name="toy_arm",
-        joint_names=("a1", "a2", "a3", "a4"),
-        mj_joint_names=("j1", "j2", "j3", "j4"),
-        base_link="base",
-        touch_links=("l1", "l2", "l3", "l4"),
-        regions=("l1", "l2", "l3", "l4"),
+        joints=("a1", "a2", "a3", "a4"),
+        mj_joints=("j1", "j2", "j3", "j4"),
         home=(0.0, -0.5, 0.9, 0.0),
+        links=("l1", "l2", "l3", "l4"),
     )
-    return RobotModel(m, spec)
 
 
 @pytest.fixture(scope="session")

@@ -11,8 +11,9 @@ import mujoco
 import numpy as np
 import pytest
 
+from inline_robot import inline_robot
 from unitac.errors import ConfigError, SourceError
-from unitac.robots import RobotModel, RobotSpec
+from unitac.robots import RobotModel
 from unitac.sources.sim import SensorModel, SimSource, TouchSpec, default_gains
 from unitac.sources.sim.sensors import SensorInstance, SensorState
 from unitac.sources.sim.toucher import ToucherModel, random_plan, script_plan
@@ -83,35 +84,28 @@ QUAD_XML = f"""
 """
 
 
+def _quad(xml: str, name: str) -> RobotModel:
+    """A quadruped of QUAD_XML's joints (fl, fr, hl, hr x hx, hy, kn), standing at home."""
+    joints = tuple(f"{n}.{j}" for n in ("fl", "fr", "hl", "hr") for j in ("hx", "hy", "kn"))
+    return inline_robot(
+        xml, name=name, joints=joints, home=(0.0, 0.7, -1.4) * 4, links=("trunk",), base="trunk"
+    )
+
+
 @pytest.fixture(scope="module")
 def arm() -> RobotModel:
-    m = mujoco.MjModel.from_xml_string(ARM_XML)
-    spec = RobotSpec(
+    return inline_robot(
+        ARM_XML,
         name="test_arm",
-        joint_names=("j1", "j2", "j3"),
-        mj_joint_names=("j1", "j2", "j3"),
-        base_link="base",
-        touch_links=("l1", "l2", "l3"),
-        regions=("l1", "l2", "l3"),
+        joints=("j1", "j2", "j3"),
         home=(0.2, 0.6, -0.9),
+        links=("l1", "l2", "l3"),
     )
-    return RobotModel(m, spec)
 
 
 @pytest.fixture(scope="module")
 def quad() -> RobotModel:
-    m = mujoco.MjModel.from_xml_string(QUAD_XML)
-    joints = tuple(f"{n}.{j}" for n in ("fl", "fr", "hl", "hr") for j in ("hx", "hy", "kn"))
-    spec = RobotSpec(
-        name="test_quad",
-        joint_names=joints,
-        mj_joint_names=joints,
-        base_link="trunk",
-        touch_links=("trunk",),
-        regions=("trunk",),
-        home=(0.0, 0.7, -1.4) * 4,
-    )
-    return RobotModel(m, spec)
+    return _quad(QUAD_XML, "test_quad")
 
 
 def test_generic_arm_static_torque(arm: RobotModel) -> None:
@@ -147,13 +141,8 @@ def test_generic_quadruped_stands_on_its_sphere_feet(quad: RobotModel) -> None:
 
 def test_floating_robot_without_floor_is_refused() -> None:
     xml = QUAD_XML.replace('<geom name="floor" type="plane" size="0 0 0.05"/>', "")
-    m = mujoco.MjModel.from_xml_string(xml)
-    joints = tuple(f"{n}.{j}" for n in ("fl", "fr", "hl", "hr") for j in ("hx", "hy", "kn"))
-    spec = RobotSpec(
-        "floorless", joints, joints, "trunk", ("trunk",), ("trunk",), (0.0, 0.7, -1.4) * 4
-    )
     with pytest.raises(SourceError, match="no ground plane"):
-        SimSource(RobotModel(m, spec))
+        SimSource(_quad(xml, "floorless"))
 
 
 def test_drift_path_is_the_ou_recursion() -> None:
@@ -303,12 +292,8 @@ def test_quadruped_with_box_feet_stands_on_the_lowest_points() -> None:
         'type="sphere" pos="0 0 -0.2" size="0.03"',
         'type="box" pos="0 0 -0.2" size="0.03 0.03 0.03"',
     )
-    m = mujoco.MjModel.from_xml_string(xml)
-    joints = tuple(f"{n}.{j}" for n in ("fl", "fr", "hl", "hr") for j in ("hx", "hy", "kn"))
-    spec = RobotSpec(
-        "box_feet", joints, joints, "trunk", ("trunk",), ("trunk",), (0.0, 0.7, -1.4) * 4
-    )
-    robot = RobotModel(m, spec)
+    robot = _quad(xml, "box_feet")
+    m = robot.model
     legs = detect_legs(robot)
     assert len(legs.links) == 4 and legs.radius == MESH_FOOT_RADIUS
     # each foot ball rests on its box's lowest face: centre one radius above the box bottom
