@@ -274,56 +274,76 @@ def prepare_urdf(
         base_dir = base_dir / str(meshdir.get("meshdir"))
     dropped: list[str] = []
     for link in root.findall("link"):
-        lname = link.get("name", "?")
-        has_collision = link.find("collision") is not None
-        for vis in list(link.findall("visual")):
-            mesh = vis.find("geometry/mesh")
-            if mesh is None:
-                continue
-            fname = mesh.get("filename", "")
-            try:
-                path = _resolve_mesh(fname, base_dir=base_dir, pkgs=pkgs)
-            except DescriptionError as e:
-                dropped.append(f"{lname}: {fname} ({e})")
-                link.remove(vis)
-                continue
-            if path.suffix.lower() not in MESH_FORMATS or not path.is_file():
-                why = (
-                    "missing"
-                    if not path.is_file()
-                    else f"format {path.suffix} not readable by MuJoCo"
-                )
-                note = "" if has_collision else "; the link has no collision geometry either"
-                dropped.append(f"{lname}: {Path(fname).name} ({why}{note})")
-                link.remove(vis)
-                continue
-            mesh.set("filename", str(path))
-        for col in link.findall("collision"):
-            mesh = col.find("geometry/mesh")
-            if mesh is None:
-                continue
-            fname = mesh.get("filename", "")
-            path = _resolve_mesh(fname, base_dir=base_dir, pkgs=pkgs)
-            if not path.is_file():
-                raise DescriptionError(
-                    f"link {lname!r}: collision mesh {fname!r} not found (looked at {path})",
-                    path=str(source),
-                )
-            if path.suffix.lower() not in MESH_FORMATS:
-                raise DescriptionError(
-                    f"link {lname!r}: collision mesh {fname!r} has format {path.suffix!r}, "
-                    f"which MuJoCo cannot read (valid: {', '.join(MESH_FORMATS)}); convert it "
-                    "(e.g. to .stl) and point the <collision> at the copy",
-                    path=str(source),
-                )
-            mesh.set("filename", str(path))
+        dropped += _resolve_visual_meshes(link, base_dir=base_dir, pkgs=pkgs)
+        _resolve_collision_meshes(link, base_dir=base_dir, pkgs=pkgs, source=source)
     if dropped:
         warnings.warn(
             f"{source}: {len(dropped)} visual meshes dropped (visuals only; collision kept): "
             + "; ".join(dropped),
             stacklevel=3,
         )
-    # MuJoCo's URDF extension: our compiler settings win over any in the file.
+    _set_compiler(root)
+    return ET.tostring(root, encoding="unicode"), root
+
+
+def _resolve_visual_meshes(link: ET.Element, *, base_dir: Path, pkgs: _Packages) -> list[str]:
+    """Make the link's visual mesh paths absolute; drop (and describe, one string each) the
+    visuals whose mesh cannot be found or read: they only change how the robot looks."""
+    lname = link.get("name", "?")
+    has_collision = link.find("collision") is not None
+    dropped: list[str] = []
+    for vis in list(link.findall("visual")):
+        mesh = vis.find("geometry/mesh")
+        if mesh is None:
+            continue
+        fname = mesh.get("filename", "")
+        try:
+            path = _resolve_mesh(fname, base_dir=base_dir, pkgs=pkgs)
+        except DescriptionError as e:
+            dropped.append(f"{lname}: {fname} ({e})")
+            link.remove(vis)
+            continue
+        if path.suffix.lower() not in MESH_FORMATS or not path.is_file():
+            why = (
+                "missing" if not path.is_file() else f"format {path.suffix} not readable by MuJoCo"
+            )
+            note = "" if has_collision else "; the link has no collision geometry either"
+            dropped.append(f"{lname}: {Path(fname).name} ({why}{note})")
+            link.remove(vis)
+            continue
+        mesh.set("filename", str(path))
+    return dropped
+
+
+def _resolve_collision_meshes(
+    link: ET.Element, *, base_dir: Path, pkgs: _Packages, source: Path
+) -> None:
+    """Make the link's collision mesh paths absolute; a missing or unreadable one is an error
+    (collision geometry is the touch surface)."""
+    lname = link.get("name", "?")
+    for col in link.findall("collision"):
+        mesh = col.find("geometry/mesh")
+        if mesh is None:
+            continue
+        fname = mesh.get("filename", "")
+        path = _resolve_mesh(fname, base_dir=base_dir, pkgs=pkgs)
+        if not path.is_file():
+            raise DescriptionError(
+                f"link {lname!r}: collision mesh {fname!r} not found (looked at {path})",
+                path=str(source),
+            )
+        if path.suffix.lower() not in MESH_FORMATS:
+            raise DescriptionError(
+                f"link {lname!r}: collision mesh {fname!r} has format {path.suffix!r}, "
+                f"which MuJoCo cannot read (valid: {', '.join(MESH_FORMATS)}); convert it "
+                "(e.g. to .stl) and point the <collision> at the copy",
+                path=str(source),
+            )
+        mesh.set("filename", str(path))
+
+
+def _set_compiler(root: ET.Element) -> None:
+    """MuJoCo's URDF extension: our compiler settings win over any in the file."""
     ext = root.find("mujoco")
     if ext is None:
         ext = ET.Element("mujoco")
@@ -342,7 +362,6 @@ def prepare_urdf(
             "angle": "radian",
         }
     )
-    return ET.tostring(root, encoding="unicode"), root
 
 
 def _urdf_structure(root: ET.Element, source: Path) -> tuple[str, list[str]]:
