@@ -23,6 +23,13 @@ DOC = REPO / "docs" / "architecture.md"
 KNOWN_VIOLATIONS = {
     ("viewer/screenshots.py", "collect"),
     ("viewer/screenshots.py", "runtime"),
+    # the press maths (runtime/press.py) is shared by training and the live sensor, so models
+    # imports runtime, which imports models.bundle: a cycle (lazy imports keep it working)
+    ("models/bundle.py", "runtime"),
+    ("models/schema.py", "runtime"),
+    ("models/train.py", "runtime"),
+    # leg detection lives in the simulator (sources/sim/postures.py), training needs it
+    ("models/leg_wrench.py", "sources"),
 }
 
 #: modules a package must not import even where it may import their package, with why

@@ -35,7 +35,8 @@ class LabeledFrames:
     posture index; episode: (N,) recording index; instance: (N,) robot instance; kind: (N,)
     episode kind ("marker", "no_contact", "point"); t: (N,) time within the episode [s];
     link: (N,) touched link name, "" without contact; region: (N,) body region of the
-    episode's target ("" for no-contact episodes or when unknown).
+    episode's target ("" for no-contact episodes or when unknown); f_base: (N, 3) force applied
+    on the robot, base frame [N], NaN where none or unknown (default: all NaN).
     """
 
     q: FloatArray
@@ -50,9 +51,17 @@ class LabeledFrames:
     t: FloatArray
     link: NDArray[np.str_]
     region: NDArray[np.str_]
+    f_base: FloatArray | None = None
 
     def __post_init__(self) -> None:
         n_frames = self.q.shape[0]
+        if self.f_base is None:
+            object.__setattr__(self, "f_base", np.full((n_frames, 3), np.nan))
+        elif np.shape(self.f_base) != (n_frames, 3):
+            raise DatasetError(
+                f"f_base has shape {np.shape(self.f_base)}, expected ({n_frames}, 3)",
+                field="f_base",
+            )
         if self.q.ndim != 2 or self.tau.shape != self.q.shape:
             raise DatasetError(
                 f"q {self.q.shape} and tau {self.tau.shape} must both be (N, n)", field="tau"
@@ -175,6 +184,7 @@ class LabeledFrames:
             t=t,
             link=link.astype(str),
             region=region.astype(str),
+            f_base=np.asarray(get("f_base"), dtype=np.float64) if has("f_base") else None,
         )
 
 
@@ -208,6 +218,26 @@ def rest_torques(frames: LabeledFrames) -> FloatArray:
                     field="kind",
                 )
             out[eps] = frames.tau[free].mean(axis=0)
+    return out
+
+
+def rest_postures(frames: LabeledFrames) -> FloatArray:
+    """The posture of every frame's tare, (N, n) [rad]: the mean q of the frames `rest_torques`
+    averages (the no-contact episodes of the same instance and configuration, else the
+    episode's own frames without a touch)."""
+    out = np.full_like(frames.q, np.nan)
+    rest = frames.kind == "no_contact"
+    keys = frames.instance * 1_000_003 + frames.configuration
+    for key in np.unique(keys):
+        sel = keys == key
+        ref = sel & rest
+        if np.any(ref):
+            out[sel] = frames.q[ref].mean(axis=0)
+            continue
+        for ep in np.unique(frames.episode[sel]):
+            eps = sel & (frames.episode == ep)
+            free = eps & ~frames.contact
+            out[eps] = frames.q[free if np.any(free) else eps].mean(axis=0)
     return out
 
 

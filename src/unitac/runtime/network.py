@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 
 from ..errors import BundleError
 from ..types import FloatArray
+from .press import PressSpec
 
 F32 = NDArray[np.float32]
 
@@ -26,15 +27,19 @@ FEATURE_KINDS: tuple[str, ...] = (
     "tau_minus_tare",
     "tau_minus_tare_norm",
     "tau_minus_tare_unit",
+    "leg_wrench",
 )
 #: input codes of the kernel, one per feature kind (same order as FEATURE_KINDS)
 _KIND_CODE = {k: i for i, k in enumerate(FEATURE_KINDS)}
-HEAD_KINDS: tuple[str, ...] = ("point", "contact", "classes")
+HEAD_KINDS: tuple[str, ...] = ("point", "contact", "classes", "force")
 
 
 @dataclass(frozen=True)
 class Head:
-    """One output head: kind (point, contact or classes), weight (out, in) and bias (out,)."""
+    """One output head: kind (point, contact, classes or force), weight (out, in), bias (out,).
+
+    ``force``: the force on the robot at the contact, base frame [N], de-normalised by the spec's
+    force_scale / force_offset."""
 
     kind: str
     weight: F32
@@ -71,7 +76,10 @@ class NetworkSpec:
     de-normalisation of the point head, p_base = y * scale + offset [m];
     no_contact_radius: (r0, r1) [m] for networks with a point head only (the paper's, which
     outputs the origin for "no contact"): contact probability clip((|p| - r0) / (r1 - r0), 0, 1),
-    or 1 if |p| > r0 else 0 when r1 == r0 (the bundle's ``contact_radius`` rule).
+    or 1 if |p| > r0 else 0 when r1 == r0 (the bundle's ``contact_radius`` rule);
+    press: the inputs come from the press torque (`unitac.runtime.press`) and the detector from
+    its smoothed score (needs the detector); force_scale, force_offset: (3,) de-normalisation of
+    the force head, f_base = y * scale + offset [N].
     """
 
     n_joints: int
@@ -84,8 +92,13 @@ class NetworkSpec:
     point_offset: FloatArray = field(default_factory=lambda: np.zeros(3))
     no_contact_radius: tuple[float, float] = (0.05, 0.10)
     detector: Detector | None = None
+    press: PressSpec | None = None
+    force_scale: FloatArray = field(default_factory=lambda: np.ones(3))
+    force_offset: FloatArray = field(default_factory=lambda: np.zeros(3))
 
     def __post_init__(self) -> None:
+        if self.press is not None and self.detector is None:
+            raise BundleError("press estimation needs the tare-norm detector (its onset)")
         for k in self.features:
             if k not in _KIND_CODE:
                 raise BundleError(f"unknown feature kind {k!r}; valid kinds: {list(FEATURE_KINDS)}")
@@ -112,7 +125,7 @@ class NetworkSpec:
                     f"trunk layer {i}: weight {w.shape}, bias {b.shape} do not follow width {width}"
                 )
             width = w.shape[0]
-        sizes = {"point": 3, "contact": 1}
+        sizes = {"point": 3, "contact": 1, "force": 3}
         for h in self.heads:
             if (
                 h.weight.ndim != 2
@@ -140,7 +153,8 @@ class NetworkSpec:
     # -- shapes ---------------------------------------------------------------------------
     @property
     def in_dim(self) -> int:
-        return sum(1 if k == "tau_minus_tare_norm" else self.n_joints for k in self.features)
+        dims = {"tau_minus_tare_norm": 1, "leg_wrench": 6}
+        return sum(dims.get(k, self.n_joints) for k in self.features)
 
     @property
     def head_kinds(self) -> tuple[str, ...]:
@@ -167,6 +181,11 @@ class NetworkSpec:
     def needs_gravity(self) -> bool:
         return "tau_minus_gravity" in self.features
 
+    @property
+    def needs_legs(self) -> bool:
+        """Inputs include the leg wrench (a floating base's legs as a force sensor)."""
+        return "leg_wrench" in self.features
+
     def input_columns(self) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
         """Per network input: kernel kind code and joint index, both (d,)."""
         kinds: list[int] = []
@@ -175,6 +194,9 @@ class NetworkSpec:
             if k == "tau_minus_tare_norm":
                 kinds.append(_KIND_CODE[k])
                 joints.append(0)
+            elif k == "leg_wrench":
+                kinds += [_KIND_CODE[k]] * 6
+                joints += list(range(6))
             else:
                 kinds += [_KIND_CODE[k]] * self.n_joints
                 joints += list(range(self.n_joints))
@@ -201,6 +223,7 @@ class NetworkSpec:
         *,
         tare: FloatArray | None = None,
         gravity: FloatArray | None = None,
+        leg_wrench: FloatArray | None = None,
     ) -> FloatArray:
         """Raw (unnormalised) network inputs for N frames, (N, d).
 
@@ -217,6 +240,10 @@ class NetworkSpec:
                 cols.append(q)
             elif k == "tau":
                 cols.append(tau)
+            elif k == "leg_wrench":
+                if leg_wrench is None:
+                    raise BundleError("feature 'leg_wrench' needs the leg wrench, (N, 6)")
+                cols.append(np.asarray(leg_wrench, dtype=np.float64))
             elif k == "tau_minus_gravity":
                 if gravity is None:
                     raise BundleError(
@@ -262,6 +289,8 @@ class NetworkSpec:
                 out["point"] = y * self.point_scale + self.point_offset
             elif hd.kind == "contact":
                 out["contact"] = y[:, 0]
+            elif hd.kind == "force":
+                out["force"] = y * self.force_scale + self.force_offset
             else:
                 out["classes"] = y
         return out
