@@ -306,6 +306,12 @@ def fr3_bundle(tmp_path_factory: pytest.TempPathFactory) -> Path:
     frames = synth.synthetic_frames(fr3, pts, n_configurations=2, frames_per_episode=10, seed=5)
     opts = train_mod.TrainOptions(epochs=2, seed=0, surface_points=100, augment=500)
     b = train_mod.train("unitac", frames, robot=fr3, markers=markers, options=opts)
+    # react acts only with a calibrated bundle (issue 11): its errors on touches it did not
+    # train on (here: other seeded planted contacts)
+    from unitac.runtime.confidence import measure_calibration
+
+    held = synth.synthetic_frames(fr3, pts, n_configurations=1, frames_per_episode=10, seed=6)
+    measure_calibration(b, held, robot=fr3, skip_s=0.0, k=4).store(b)
     out: Path = b.save(tmp_path_factory.mktemp("fr3_bundle") / "unitac")
     return out
 

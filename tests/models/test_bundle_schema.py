@@ -65,7 +65,7 @@ def test_missing_key(bundles: dict[str, Path], tmp_path: Path, key: str) -> None
         ("features", [{"kind": "torque"}], "unknown feature kind 'torque'"),
         ("robot", 3, "'robot': has type int"),
         ("contact_radius", float("nan"), "finite number > 0"),
-        ("calibration", {}, r"unknown key 'calibration'; valid keys: \["),
+        ("colour", {}, r"unknown key 'colour'; valid keys: \["),
     ],
 )
 def test_wrong_values(

@@ -129,6 +129,8 @@ BUNDLE_KEYS: tuple[Key, ...] = (
     Key("augment", (dict,)),
     Key("press", (dict, NONE), False, _press),  # issue 11: whole-press estimation
     Key("training", (dict,)),
+    Key("press", (dict, NONE)),  # issue 11: whole-press estimate (unitac.runtime.press)
+    Key("calibration", (dict,)),  # issue 11: held-out errors (unitac.runtime.confidence)
 )
 KEYS_BY_NAME: dict[str, Key] = {k.name: k for k in BUNDLE_KEYS}
 
