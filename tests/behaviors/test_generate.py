@@ -5,17 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from unitac import load_robot
 from unitac.behaviors.generate import GenerateOptions, generate_script, script_yaml
 from unitac.behaviors.regions import builtin_region_map
 from unitac.behaviors.script import parse_touch_script
 from unitac.errors import ConfigError
 from unitac.robots.model import RobotModel
-
-
-@pytest.fixture(scope="module")
-def spot() -> RobotModel:
-    return load_robot("spot_arm")
 
 
 def test_generated_touches_are_seeded_in_range_and_labelled_by_the_map(spot: RobotModel) -> None:

@@ -5,9 +5,7 @@ press gives one start and one end."""
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
-from unitac import load_robot
 from unitac.behaviors.actions import ActionSpec
 from unitac.behaviors.dispatch import Dispatcher
 from unitac.behaviors.regions import builtin_region_map
@@ -18,11 +16,6 @@ from unitac.runtime.estimator import TouchSensor
 from unitac.runtime.network import Detector, Head, NetworkSpec
 from unitac.sources.sim.source import SimSource
 from unitac.sources.sim.toucher import TouchSpec
-
-
-@pytest.fixture(scope="module")
-def spot() -> RobotModel:
-    return load_robot("spot_arm")
 
 
 def _detector_sensor(n: int, sigma: np.ndarray, **kw: object) -> TouchSensor:

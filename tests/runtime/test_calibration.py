@@ -7,35 +7,34 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-train_mod = pytest.importorskip("unitac.models.train")  # needs torch
-
-from unitac import load_robot  # noqa: E402
-from unitac.errors import ConfigError  # noqa: E402
-from unitac.models import synthetic as synth  # noqa: E402
-from unitac.models.bundle import Bundle  # noqa: E402
-from unitac.robots.markers import MarkerSet  # noqa: E402
-from unitac.runtime.confidence import (  # noqa: E402
+from unitac.errors import ConfigError
+from unitac.models import TrainOptions, train
+from unitac.models.bundle import Bundle
+from unitac.models.synthetic import synthetic_frames
+from unitac.robots.markers import MarkerSet
+from unitac.robots.model import RobotModel
+from unitac.runtime.confidence import (
     Calibration,
     measure_calibration,
     stream_pairs,
 )
 
 
-def test_held_out_pairs_are_the_sensors_estimates_of_true_contacts(tmp_path: Path) -> None:
-    import torch
-
+def test_held_out_pairs_are_the_sensors_estimates_of_true_contacts(
+    tmp_path: Path, fr3: RobotModel
+) -> None:
+    torch = pytest.importorskip("torch", reason="training needs the train extra")
     torch.set_num_threads(1)
-    fr3 = load_robot("fr3")
     rng = np.random.default_rng(3)
     pts = [fr3.sample_surface(1, rng=rng, links=[lk])[0] for lk in fr3.links[:5]]
     others = [fr3.sample_surface(1, rng=rng, links=[lk])[0] for lk in fr3.links[1:4]]
     markers = MarkerSet.from_points("fr3", "test", pts)
-    frames = synth.synthetic_frames(
+    frames = synthetic_frames(
         fr3, pts, n_configurations=2, frames_per_episode=20, seed=3, points=others
     )
-    opts = train_mod.TrainOptions(epochs=2, seed=0, surface_points=150)
+    opts = TrainOptions(epochs=2, seed=0, surface_points=150)
     keep = np.flatnonzero(frames.kind != "point")
-    b = train_mod.train("unitac", frames.subset(keep), robot=fr3, markers=markers, options=opts)
+    b = train("unitac", frames.subset(keep), robot=fr3, markers=markers, options=opts)
     held = frames.subset(np.flatnonzero(frames.kind != "marker"))
     pairs = stream_pairs(b, held, robot=fr3, skip_s=0.0, per_recording=4)
     # every kept pair is a frame in contact; its truth is that frame's contact point
