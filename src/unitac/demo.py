@@ -105,6 +105,19 @@ def collect(
     return out
 
 
+def demo_steps(robots: Sequence[str], methods: Sequence[str], splits: Sequence[str]) -> int:
+    """Steps of the demo's overall progress: per robot two collections, one training per
+    split and method (model-based: fixed-base arms only), the final bundle."""
+    from .robots import load_robot
+
+    n = 0
+    for name in robots:
+        floating = load_robot(name).floating_base
+        per_split = sum(1 for m in methods if not (m == "model-based" and floating))
+        n += 2 + len(splits) * per_split + 1
+    return n
+
+
 def run_demo(opts: DemoOptions, *, log: Callable[[str], None] = print) -> dict[str, Any]:
     """Run everything; returns {robot: {split: {method: Metrics}}} plus timings."""
     import torch
@@ -134,6 +147,16 @@ def run_demo(opts: DemoOptions, *, log: Callable[[str], None] = print) -> dict[s
     claim_output_dir(opts.out, kind="demo")
     t_all = time.perf_counter()
     summary: dict[str, Any] = {"robots": {}, "timing_s": {}}
+    from ._progress import progress_bar
+
+    # one overall bar with the time left (a line per step when stderr is a log)
+    overall = progress_bar(
+        demo_steps(opts.robots, methods, splits),
+        desc="demo",
+        unit="step",
+        enabled=opts.progress,
+        each=True,
+    )
     for name in opts.robots:
         t_robot = time.perf_counter()
         robot = load_robot(name)
@@ -172,6 +195,7 @@ def run_demo(opts: DemoOptions, *, log: Callable[[str], None] = print) -> dict[s
                 progress=opts.progress,
             )
             dirs.append(d)
+            overall.update(1, what=f"{name} instance {instance} collected")
         t_collect = time.perf_counter() - t_robot
         data = load_training_data(dirs)
         frames = data.frames
@@ -217,6 +241,7 @@ def run_demo(opts: DemoOptions, *, log: Callable[[str], None] = print) -> dict[s
                 t2 = time.perf_counter()
                 results[split_name][method] = metrics
                 train_s[f"{split_name}/{method}"] = round(t1 - t0, 2)
+                overall.update(1, what=f"{name} {split_name} {method}")
                 log(
                     f"   {split_name:13s} {method:21s} acc {metrics.acc:5.1f} %  L2 "
                     f"{metrics.l2_cm:5.1f} cm  "
@@ -235,6 +260,19 @@ def run_demo(opts: DemoOptions, *, log: Callable[[str], None] = print) -> dict[s
             info={"data": [str(d) for d in dirs], "frames_used": "instance 0, marker + no_contact"},
         )
         bundle_path = final.save(root / "bundle")
+        # its errors on touches it never trained on (instance 0's point recordings), for the
+        # region confidence of `unitac react` (issue 11; unitac.runtime.confidence)
+        from .runtime.confidence import calibrate_bundle
+
+        try:
+            _, cal = calibrate_bundle(bundle_path, [dirs[0]])
+            log(
+                f"   bundle calibrated on {cal.p_est.shape[0]} held-out estimates (median error "
+                f"{100 * float(np.median(cal.errors_m)):.1f} cm)"
+            )
+        except ConfigError as e:  # e.g. --points 0: no held-out touch to measure errors on
+            log(f"   bundle NOT calibrated ({e}); `unitac react` needs `unitac calibrate`")
+        overall.update(1, what=f"{name} bundle")
         t_robot = time.perf_counter() - t_robot
         meta = {
             "command": " ".join(["unitac", *sys.argv[1:]])
@@ -264,6 +302,7 @@ def run_demo(opts: DemoOptions, *, log: Callable[[str], None] = print) -> dict[s
         log(table_markdown(name, results))
         log(f"   bundle for `unitac live`: {bundle_path}   ({t_robot:.0f} s for {name})")
         summary["robots"][name] = {"results": results, "meta": meta}
+    overall.close()
     summary["timing_s"]["total"] = round(time.perf_counter() - t_all, 1)
     _write_summary(opts, summary)
     log(f"unitac demo: done in {summary['timing_s']['total']:.0f} s; reports under {opts.out}/")

@@ -1,13 +1,14 @@
-"""Small robots built inline for the behaviour tests."""
+"""Small robots built inline for the behaviour tests, and the FR3 pick scene."""
 
 from __future__ import annotations
 
-import mujoco
 import numpy as np
 import pytest
 
+from inline_robot import inline_robot
+from unitac.behaviors.franka import PickScene, build_pick_scene
 from unitac.robots.markers import MarkerSet
-from unitac.robots.model import RobotModel, RobotSpec
+from unitac.robots.model import RobotModel
 from unitac.types import SurfacePoint
 
 TWO_LINK = """
@@ -35,17 +36,9 @@ def two_link_xml() -> str:
 @pytest.fixture
 def two_link() -> RobotModel:
     """A base and one link along x, turned about z by joint j1."""
-    m = mujoco.MjModel.from_xml_string(TWO_LINK)
-    spec = RobotSpec(
-        name="two_link",
-        joint_names=("j1",),
-        mj_joint_names=("j1",),
-        base_link="base",
-        touch_links=("base", "l1"),
-        regions=("base", "l1"),
-        home=(0.0,),
+    return inline_robot(
+        TWO_LINK, name="two_link", joints=("j1",), home=(0.0,), links=("base", "l1")
     )
-    return RobotModel(m, spec)
 
 
 @pytest.fixture
@@ -55,3 +48,9 @@ def two_link_markers() -> MarkerSet:
         SurfacePoint("l1", np.array([0.45, 0.0, 0.04]), np.array([0.0, 0.0, 1.0]), "l1"),
     ]
     return MarkerSet.from_points("two_link", "test", pts)
+
+
+@pytest.fixture(scope="module")
+def scene(fr3: RobotModel) -> PickScene:
+    """The FR3 pick scene (table, blocks), one per test module: its simulation state moves."""
+    return build_pick_scene(fr3)

@@ -14,23 +14,18 @@ from typing import Any
 import numpy as np
 import pytest
 
-train_mod = pytest.importorskip("unitac.models.train")
-synth = pytest.importorskip("unitac.models.synthetic")
-
-from unitac.behaviors.scenario import calibrated_sensor  # noqa: E402
-from unitac.cli import react  # noqa: E402
-from unitac.robots import MarkerSet, load_robot  # noqa: E402
-from unitac.sources.sim.source import SimSource  # noqa: E402
-
-
-@pytest.fixture(scope="module")
-def fr3() -> Any:
-    return load_robot("fr3")
+from unitac.behaviors.scenario import calibrated_sensor
+from unitac.cli import react
+from unitac.models import TrainOptions, train
+from unitac.models.synthetic import synthetic_frames
+from unitac.robots import MarkerSet
+from unitac.runtime.confidence import measure_calibration
+from unitac.sources.sim.source import SimSource
 
 
 @pytest.fixture(scope="module")
 def bundle(fr3: Any, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    import torch
+    torch = pytest.importorskip("torch", reason="training needs the train extra")
 
     torch.set_num_threads(1)
     rng = np.random.default_rng(5)
@@ -38,11 +33,20 @@ def bundle(fr3: Any, tmp_path_factory: pytest.TempPathFactory) -> Path:
         fr3.sample_surface(1, rng=rng, links=[lk])[0]
         for lk in ("fr3_link2", "fr3_link4", "fr3_link7")
     ]
+    others = [fr3.sample_surface(1, rng=rng, links=[lk])[0] for lk in ("fr3_link3", "fr3_link5")]
     markers = MarkerSet.from_points("fr3", "test", pts)
-    frames = synth.synthetic_frames(fr3, pts, n_configurations=3, frames_per_episode=15, seed=5)
-    opts = train_mod.TrainOptions(epochs=2, seed=0, surface_points=150)
-    b = train_mod.train("unitac", frames, robot=fr3, markers=markers, options=opts)
-    out: Path = b.save(tmp_path_factory.mktemp("bundle") / "unitac")
+    frames = synthetic_frames(
+        fr3, pts, n_configurations=3, frames_per_episode=15, seed=5, points=others
+    )
+    opts = TrainOptions(epochs=2, seed=0, surface_points=150)
+    train_part = frames.subset(np.flatnonzero(frames.kind != "point"))
+    b = train("unitac", train_part, robot=fr3, markers=markers, options=opts)
+    root = tmp_path_factory.mktemp("bundle")
+    b.save(root / "uncalibrated")
+    # its errors on the held-out point recordings (what `unitac calibrate` stores)
+    held = frames.subset(np.flatnonzero(frames.kind != "marker"))
+    measure_calibration(b, held, robot=fr3, skip_s=0.0, k=8).store(b)
+    out: Path = b.save(root / "unitac")
     return out
 
 
@@ -73,5 +77,33 @@ def test_react_runs_with_a_bundle(
     text = capsys.readouterr().out
     assert f"sensor: bundle {bundle} (at rest p95 contact probability" in text
     assert "touch  1/1  red_button" in text
-    assert re.search(r"unitac react: [01]/1 touches as expected, [01] actions dispatched", text)
-    assert code == (0 if "unitac react: 1/1" in text and ", 0 unprompted" in text else 1)
+    assert "confidence: calibrated on" in text
+    m = re.search(r"unitac react: 1 touches: ([01]) right, ([01]) missed, ([01]) wrong", text)
+    assert m is not None and sum(int(x) for x in m.groups()) == 1
+    assert code == (0 if m.group(1) == "1" else 1)
+
+
+def test_react_refuses_a_bundle_without_calibration(tmp_path: Path, bundle: Path) -> None:
+    from unitac.errors import ConfigError
+
+    script = tmp_path / "t.yaml"
+    script.write_text("robot: fr3\ntouches:\n  - {region: red_button}\n")
+    p = argparse.ArgumentParser(prog="unitac")
+    react.register(p.add_subparsers(dest="command"))
+    raw = str(bundle.parent / "uncalibrated")
+    args = p.parse_args(["react", "--robot", "fr3", "--script", str(script), "--bundle", raw])
+    with pytest.raises(ConfigError, match=r"has no calibration .* run `unitac calibrate"):
+        args.func(args)
+
+
+def test_calibrate_command_errors_name_the_problem(bundle: Path, tmp_path: Path) -> None:
+    from unitac.cli import calibrate
+    from unitac.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"has no calibration"):
+        calibrate.check(bundle.parent / "uncalibrated", [str(tmp_path)])
+    p = argparse.ArgumentParser(prog="unitac")
+    calibrate.register(p.add_subparsers(dest="command"))
+    args = p.parse_args(["calibrate", str(bundle), "--data", str(tmp_path), "--k", "0"])
+    with pytest.raises(ConfigError, match=r"--k must be >= 1, got 0"):
+        args.func(args)

@@ -119,7 +119,9 @@ def _flow(
     react += ("--script", str(d / "t.yaml"), "--dry-run")
     # the ground-truth sensor checks the map and dispatch; the tiny bundle only has to run
     assert _run(*react, "--oracle") == 0
-    assert "1/1 touches as expected" in capsys.readouterr().out
+    assert "1 touches: 1 right, 0 missed, 0 wrong" in capsys.readouterr().out
+    # react acts only with a calibrated bundle (for the wiring: its own recordings)
+    assert _run("calibrate", str(d / "b"), "--data", str(d / "data"), "--select", "all") == 0
     assert _run(*react, "--json", str(d / "react.json")) in (0, 1)
     assert json.loads((d / "react.json").read_text())["robot"] == robot
     assert _run("view", "--bundle", str(d / "b"), "--seconds", "0.2", "--port", "0") == 0
