@@ -91,6 +91,7 @@ CASES: list[tuple[str, str, int, str]] = [
     ("live-filter", "live --bundle {B} --filter kalman", 2, "valid filters"),
     # react
     ("react-json-over-user-file", "react --bundle {B} --map {MAP} --script {SCRIPT} --oracle --json {F}", 2, "is not a react result file this tool wrote"),
+    ("react-write-script-over-user-file", "react --bundle {B} --map {MAP} --generate 1 --write-script {F} --oracle", 2, "is not a generated touch script this tool wrote"),
     ("react-wrong-robot-markers", "react --bundle {B} --map {MAP} --script {SCRIPT} --oracle --markers {SM}", 2, "the markers are for robot 'spot_arm', not 'fr3'"),
     ("react-duration", "react --bundle {B} --map {MAP} --script {SCRIPT} --oracle --duration -1", 2, "--duration: must be > 0 s"),
     ("react-map-empty", "react --bundle {B} --map {empty_yaml} --script {SCRIPT}", 2, "expected a mapping"),
