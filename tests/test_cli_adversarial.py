@@ -97,6 +97,8 @@ CASES: list[tuple[str, str, int, str]] = [
     ("react-map-empty", "react --bundle {B} --map {empty_yaml} --script {SCRIPT}", 2, "expected a mapping"),
     ("react-script-as-map", "react --bundle {B} --map {SCRIPT} --script {SCRIPT}", 2, "unknown key 'start_s'"),
     ("react-map-folder", "react --bundle {B} --map {dir} --script {SCRIPT}", 2, "Is a directory"),
+    ("calibrate-json-over-user-file", "calibrate {B} --data {D} --check {D} --json {F}", 2, "is not a reliability report this tool wrote"),
+    ("calibrate-no-bundle", "calibrate {x}/nope --data {D}", 2, "not a bundle folder"),
     # view, blocks, demo
     ("view-wrong-robot-data", "view --robot spot_arm --data {D} --port 0 --seconds 0", 2, "dataset is from robot 'fr3'"),
     ("view-screenshot-over-user-file", "view --robot fr3 --screenshot {F}", 2, "is not a unitac screenshot this tool wrote"),

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from ..data.outputs import check_output_file, json_has_keys, write_output_text
 from ..errors import ConfigError
 
 
@@ -47,11 +48,17 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.set_defaults(func=run)
 
 
+#: what a --json reliability report holds (so that an earlier one may be replaced)
+_is_report = json_has_keys("n", "ece", "ms_per_estimate", "data", "map")
+
+
 def run(args: argparse.Namespace) -> int:
     from ..runtime.confidence import calibrate_bundle
 
     if args.k < 1:
         raise ConfigError(f"--k must be >= 1, got {args.k}", field="k")
+    if args.json:  # before the work: replace only an earlier reliability report
+        check_output_file(args.json, kind="a reliability report", is_ours=_is_report)
     path, cal = calibrate_bundle(args.bundle, args.data, out=args.out, select=args.select, k=args.k)
     err = cal.errors_m
     print(
@@ -63,8 +70,12 @@ def run(args: argparse.Namespace) -> int:
         rep = check(path, args.check, map_path=args.map)
         print_reliability(rep)
         if args.json:
-            Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-            Path(args.json).write_text(json.dumps(rep, indent=1))
+            write_output_text(
+                args.json,
+                json.dumps(rep, indent=1),
+                kind="a reliability report",
+                is_ours=_is_report,
+            )
     return 0
 
 
