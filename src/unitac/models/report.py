@@ -9,6 +9,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from ..robots.builtin import SENSING_TARGETS
 from .evaluate import Metrics
 
 
@@ -71,11 +72,8 @@ def table_markdown(robot: str, results: Results) -> str:
     return "\n".join(lines)
 
 
-#: issue 11's targets for our method: L2 [cm] per split, late recall / precision [%], force [%]
-SENSING_TARGETS: dict[str, dict[str, float]] = {
-    "spot_arm": {"configuration": 7.0, "instance": 7.0, "points": 10.0},
-    "fr3": {"configuration": 5.0, "instance": 5.0, "points": 6.0},
-}
+#: issue 11's targets for our method: late recall / precision [%], force [%] (L2 per split:
+#: `SENSING_TARGETS`, kept with the built-in robots)
 TARGET_RECALL, TARGET_PRECISION, TARGET_FORCE = 95.0, 98.0, 25.0
 
 

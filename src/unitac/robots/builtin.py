@@ -108,6 +108,12 @@ def fr3() -> RobotModel:
 
 
 # -- Spot with arm ------------------------------------------------------------------------------
+#: the sensing targets of our method on the built-ins (issue 11): split -> mean L2 [cm]
+SENSING_TARGETS: dict[str, dict[str, float]] = {
+    "spot_arm": {"configuration": 7.0, "instance": 7.0, "points": 10.0},
+    "fr3": {"configuration": 5.0, "instance": 5.0, "points": 6.0},
+}
+
 SPOT_LEGS = ("fl", "fr", "hl", "hr")
 SPOT_LEG_LINK_PREFIX = {
     "fl": "front_left",
