@@ -111,13 +111,18 @@ def allowed_table() -> dict[str, set[str]]:
     start = text.index("<!-- layers:")
     body = text[start : text.index("<!-- end layers -->", start)]
     rows = [r for r in body.splitlines() if r.startswith("| `")]
+    leaf_line = next(r for r in body.splitlines() if r.startswith("Leaves"))
+    leaves = set(re.findall(r"`([a-z_]+)`", leaf_line))
     every = units()
     table: dict[str, set[str]] = {}
     for row in rows:
         cells = [c.strip() for c in row.strip("|").split("|")]
         name = cells[0].strip("`")
         listed = set(re.findall(r"`([a-z_]+)`", cells[1]))
-        table[name] = (every - listed) if cells[1].startswith("every package") else listed
+        if cells[1].startswith("every package"):
+            table[name] = every - listed
+        else:
+            table[name] = listed | (set() if name in leaves else leaves)
     return table
 
 
