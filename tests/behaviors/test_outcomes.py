@@ -7,9 +7,7 @@ action), nothing (missed), or a point in another region (wrong action).
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
-from unitac import load_robot
 from unitac.behaviors.actions import ActionSpec
 from unitac.behaviors.dispatch import Dispatcher
 from unitac.behaviors.regions import builtin_region_map
@@ -24,11 +22,6 @@ from unitac.behaviors.script import TouchScript, TouchStep, region_touch_points
 from unitac.robots.model import RobotModel
 from unitac.sources.sim.source import SimSource
 from unitac.types import ContactEstimate, JointFrame
-
-
-@pytest.fixture(scope="module")
-def spot() -> RobotModel:
-    return load_robot("spot_arm")
 
 
 class PlantedSensor(OracleSensor):

@@ -10,16 +10,14 @@ import numpy as np
 import pytest
 
 from unitac.errors import ConfigError
+from unitac.models import TrainOptions, train
+from unitac.models.synthetic import synthetic_frames
+from unitac.robots import MarkerSet
 from unitac.runtime._fastmlp import load_library
+from unitac.runtime.estimator import TouchSensor
+from unitac.runtime.filters import NoFilter
 from unitac.runtime.press import PressSpec, press_batch, stream_starts
-
-train_mod = pytest.importorskip("unitac.models.train")
-synth = pytest.importorskip("unitac.models.synthetic")
-
-from unitac.robots import MarkerSet, load_robot  # noqa: E402
-from unitac.runtime.estimator import TouchSensor  # noqa: E402
-from unitac.runtime.filters import NoFilter  # noqa: E402
-from unitac.types import JointFrame  # noqa: E402
+from unitac.types import JointFrame
 
 N = 6
 SIGMA = np.full(N, 0.3)
@@ -94,12 +92,11 @@ def test_stream_starts_and_spec_validation() -> None:
 
 
 @pytest.fixture(scope="module")
-def noisy_fr3() -> tuple[Any, Any, Any]:
-    fr3 = load_robot("fr3")
+def noisy_fr3(fr3: Any) -> tuple[Any, Any, Any]:
     rng = np.random.default_rng(11)
     pts = [fr3.sample_surface(1, rng=rng, links=[lk])[0] for lk in fr3.links[2:8]]
     markers = MarkerSet.from_points("fr3", "test", pts)
-    frames = synth.synthetic_frames(
+    frames = synthetic_frames(
         fr3, pts, n_configurations=3, frames_per_episode=30, seed=11, noise_nm=1.5,
         spread_rad=0.2, force_n=(8.0, 12.0),
     )  # fmt: skip
@@ -112,8 +109,8 @@ def press_bundle(noisy_fr3: tuple[Any, Any, Any]) -> Any:
 
     torch.set_num_threads(1)
     fr3, markers, frames = noisy_fr3
-    opts = train_mod.TrainOptions(epochs=40, seed=0, augment=0, surface_points=150)
-    return train_mod.train("unitac", frames, robot=fr3, markers=markers, options=opts)
+    opts = TrainOptions(epochs=40, seed=0, augment=0, surface_points=150)
+    return train("unitac", frames, robot=fr3, markers=markers, options=opts)
 
 
 @pytest.mark.parametrize("backend", ["c", "numpy"])
@@ -174,7 +171,7 @@ def test_location_error_falls_with_press_length(
     assert err[late].mean() < 0.85 * err[early].mean()
 
 
-def test_spot_leg_wrench_feature_live_equals_batch() -> None:
+def test_spot_leg_wrench_feature_live_equals_batch(spot: Any) -> None:
     """A floating-base bundle with the legs' touch wrench as inputs: the kernel's linear maps
     at the tare posture give the batch path's numbers, both backends."""
     import torch
@@ -182,14 +179,13 @@ def test_spot_leg_wrench_feature_live_equals_batch() -> None:
     from unitac.models.frames import rest_postures, rest_torques
 
     torch.set_num_threads(1)
-    spot = load_robot("spot_arm")
     rng = np.random.default_rng(2)
     pts = spot.sample_surface(4, rng=rng, regions=["left", "top", "front", "arm"])
-    frames = synth.synthetic_frames(
+    frames = synthetic_frames(
         spot, pts, n_configurations=2, frames_per_episode=12, seed=2, spread_rad=0.05
     )
-    opts = train_mod.TrainOptions(epochs=3, seed=0, surface_points=100)
-    b = train_mod.train("unitac", frames, robot=spot, options=opts)
+    opts = TrainOptions(epochs=3, seed=0, surface_points=100)
+    b = train("unitac", frames, robot=spot, options=opts)
     assert [s["kind"] for s in b.features][-1] == "leg_wrench"
     tare, q_rest = rest_torques(frames), rest_postures(frames)
     sel = np.nonzero(frames.configuration == 1)[0]
