@@ -253,6 +253,11 @@ def test_real_robots_and_bad_options_are_refused(
 # --- the CLI, killed with SIGKILL mid-run, then resumed ----------------------------------------
 
 
+#: long enough that a signal sent once 3 recordings are listed lands mid-run on a fast, quiet
+#: machine too (with 4 configurations the whole run could finish before the signal arrived)
+_CONFIGURATIONS = 16
+
+
 def _cli(out: Path, markers: Path, workers: int) -> list[str]:
     return [
         sys.executable,
@@ -264,7 +269,7 @@ def _cli(out: Path, markers: Path, workers: int) -> list[str]:
         "--markers",
         str(markers),
         "--configurations",
-        "4",
+        str(_CONFIGURATIONS),
         "--duration",
         "1",
         "--seed",
@@ -307,7 +312,7 @@ def test_sigkill_with_workers_then_resume_gives_the_same_bytes(tmp_path: Path) -
     pts = robot.sample_surface(4, rng=np.random.default_rng(2), links=["body", "arm_link_wr1"])
     markers = tmp_path / "markers.json"
     MarkerSet.from_points("spot_arm", "test", pts).save(markers)
-    total = 4 * (1 + 4)
+    total = _CONFIGURATIONS * (1 + 4)
     full, part = tmp_path / "full", tmp_path / "part"
     r = subprocess.run(
         _cli(full, markers, 1), env=_env(), capture_output=True, text=True, timeout=300
