@@ -368,6 +368,10 @@ def test_ctrl_c_with_workers_stops_them_and_resumes(tmp_path: Path) -> None:
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,  # its own process group, as a shell gives a job
+        # a terminal's job gets SIGINT at its default; a background job of a non-interactive
+        # shell (CI run under nohup ... &) inherits it ignored, and then Python never raises
+        # KeyboardInterrupt: give the child what a user's Ctrl-C meets
+        preexec_fn=_default_sigint,
     )
     deadline = time.monotonic() + 300
     workers: set[int] = set()
@@ -387,6 +391,10 @@ def test_ctrl_c_with_workers_stops_them_and_resumes(tmp_path: Path) -> None:
     )
     assert r.returncode == 0, r.stderr
     assert folder_digest(part) == folder_digest(full)
+
+
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def _is_worker(pid: int) -> bool:
