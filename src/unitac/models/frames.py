@@ -199,45 +199,42 @@ def rest_torques(frames: LabeledFrames) -> FloatArray:
     posture without a no-contact episode falls back to the frames of the same episode that
     carry no touch.
     """
-    out = np.full_like(frames.tau, np.nan)
-    rest = frames.kind == "no_contact"
-    keys = frames.instance * 1_000_003 + frames.configuration
-    for key in np.unique(keys):
-        sel = keys == key
-        ref = sel & rest
-        if np.any(ref):
-            out[sel] = frames.tau[ref].mean(axis=0)
-            continue
-        for ep in np.unique(frames.episode[sel]):
-            eps = sel & (frames.episode == ep)
-            free = eps & ~frames.contact
-            if not np.any(free):
-                raise DatasetError(
-                    f"episode {int(ep)} (configuration {int(frames.configuration[eps][0])}) has no "
-                    "frame at rest to tare from: record a no-contact episode per configuration",
-                    field="kind",
-                )
-            out[eps] = frames.tau[free].mean(axis=0)
-    return out
+    return _rest_mean(frames, frames.tau, strict=True)
 
 
 def rest_postures(frames: LabeledFrames) -> FloatArray:
     """The posture of every frame's tare, (N, n) [rad]: the mean q of the frames `rest_torques`
     averages (the no-contact episodes of the same instance and configuration, else the
     episode's own frames without a touch)."""
-    out = np.full_like(frames.q, np.nan)
+    return _rest_mean(frames, frames.q, strict=False)
+
+
+def _rest_mean(frames: LabeledFrames, values: FloatArray, *, strict: bool) -> FloatArray:
+    """`values` (N, k) averaged over each frame's rest frames (see `rest_torques`). An episode
+    of a posture with no no-contact episode and no frame without a touch is refused when
+    `strict`, else averaged over all its frames."""
+    out = np.full_like(values, np.nan)
     rest = frames.kind == "no_contact"
     keys = frames.instance * 1_000_003 + frames.configuration
     for key in np.unique(keys):
         sel = keys == key
         ref = sel & rest
         if np.any(ref):
-            out[sel] = frames.q[ref].mean(axis=0)
+            out[sel] = values[ref].mean(axis=0)
             continue
         for ep in np.unique(frames.episode[sel]):
             eps = sel & (frames.episode == ep)
             free = eps & ~frames.contact
-            out[eps] = frames.q[free if np.any(free) else eps].mean(axis=0)
+            if not np.any(free):
+                if strict:
+                    raise DatasetError(
+                        f"episode {int(ep)} (configuration {int(frames.configuration[eps][0])}) "
+                        "has no frame at rest to tare from: record a no-contact episode per "
+                        "configuration",
+                        field="kind",
+                    )
+                free = eps
+            out[eps] = values[free].mean(axis=0)
     return out
 
 
