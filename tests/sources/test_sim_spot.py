@@ -7,6 +7,7 @@ import numpy as np
 
 from unitac.robots import RobotModel
 from unitac.sources.sim import BodyPose, SimSource
+from unitac.sources.sim.legged_base import LeggedBase
 from unitac.sources.sim.postures import feet_base
 from unitac.types import SurfacePoint
 
@@ -163,6 +164,8 @@ def test_stands_still_for_a_minute(spot: RobotModel) -> None:
 
 def test_configurations_vary_body_pose_and_arm(spot: RobotModel) -> None:
     sim = SimSource(spot, noise=False, seed=0)
+    assert isinstance(sim.base_kind, LeggedBase)
+    stand_height = sim.base_kind.stand_height
     heights, pitches, arms = [], [], []
     for k in range(4):
         sim.set_configuration(k)
@@ -172,7 +175,7 @@ def test_configurations_vary_body_pose_and_arm(spot: RobotModel) -> None:
         arms.append(sim.config.q_target[12:18])
         pose = sim.config.body_pose
         assert pose is not None
-        assert abs(x[2] - (sim._stand_height + pose.dz)) < 0.01
+        assert abs(x[2] - (stand_height + pose.dz)) < 0.01
         assert abs(pitches[-1] - pose.pitch) < 0.01
     assert np.ptp(heights) > 0.02 and np.ptp(pitches) > 0.02
     assert np.ptp(np.array(arms), axis=0).max() > 0.1

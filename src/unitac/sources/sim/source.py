@@ -27,18 +27,12 @@ from ...errors import ConfigError, SourceError
 from ...robots.model import RobotModel
 from ...types import EpisodeArrays, FloatArray, GroundTruth, JointFrame, SurfacePoint
 from ..base import Source
-from .controllers import JointGains, configure_model, default_gains, gravity_torques
+from .base_kind import BaseKind
+from .controllers import JointGains, configure_model, default_gains
+from .fixed_base import FixedBase
 from .instances import InstanceModel, RobotInstance, draw_instance
-from .postures import (
-    BodyPose,
-    Legs,
-    PostureModel,
-    body_pose_joints,
-    detect_legs,
-    feet_base,
-    fixed_base_posture,
-    floating_posture,
-)
+from .legged_base import LeggedBase
+from .postures import BodyPose, Legs, PostureModel, detect_legs
 from .sensors import SensorModel, SensorState
 from .toucher import (
     ConstantForce,
@@ -122,6 +116,13 @@ def _model_with_floor(robot: RobotModel) -> mujoco.MjModel:
     return out
 
 
+def base_kind_for(robot: RobotModel) -> BaseKind:
+    """The base kind of a robot: legged when it has a floating base, else fixed."""
+    if robot.floating_base:
+        return LeggedBase(robot, detect_legs(robot), robot.home.copy())
+    return FixedBase(robot)
+
+
 class SimSource(Source):
     """A simulated robot as a joint-data source (FR3: 30 Hz, Spot: 60 Hz by default).
 
@@ -175,33 +176,7 @@ class SimSource(Source):
         self.posture_model = posture_model or PostureModel()
         self.instance_model = instance_model or InstanceModel()
 
-        # Nominal model (+ floor) -> this instance's true model -> the simulated model.
-        base_model = _model_with_floor(robot)
-        self.instance: RobotInstance = draw_instance(
-            robot,
-            instance,
-            sensor=base_sensor if noise else self.sensor_model,
-            model=self.instance_model,
-        )
-        true_model = self.instance.apply(base_model)
-        check_model = copy.copy(true_model)
-        check_model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
-        #: the robot as this instance really is (true masses); for physics checks
-        self.instance_robot = RobotModel(check_model, robot.spec)
-        self.gains = gains or default_gains(robot)
-        self.model = copy.copy(true_model)
-        self.legs: Legs | None = detect_legs(robot) if robot.floating_base else None
-        ground: list[int] | None = None
-        if self.legs is not None:
-            feet = [robot.body_id(lk) for lk in self.legs.links]
-            ground = [
-                robot.body_id(robot.base_link),
-                *feet,
-                *(int(true_model.body_parentid[b]) for b in feet),
-            ]
-        configure_model(self.model, robot, self.gains, timestep=self.dt, ground_bodies=ground)
-        self.data = mujoco.MjData(self.model)
-        self._nominal_scratch = mujoco.MjData(robot.model)
+        self._build_physics(robot, instance, base_sensor, gains)
         self.sensors = SensorState(
             self.sensor_model,
             self.instance.sensors,
@@ -216,7 +191,6 @@ class SimSource(Source):
         self._kp = self.gains.kp
         self._kd = self.gains.kd
         self._home = robot.home.copy()
-        self._stand_height = self._standing_height(self.legs) if self.legs is not None else 0.0
         self._state_size = mujoco.mj_stateSize(self.model, _STATE)
         # live state
         self._live_plan = TouchPlan()
@@ -229,23 +203,47 @@ class SimSource(Source):
         self.last_frame: JointFrame | None = None
         self.set_configuration(-1)
 
-    # -- configurations ----------------------------------------------------------------------
-    def _standing_height(self, legs: Legs) -> float:
-        z = feet_base(self.robot, legs, self._home)[:, 2]
-        return float(legs.radius - z.min())
+    def _build_physics(
+        self,
+        robot: RobotModel,
+        instance: int,
+        base_sensor: SensorModel,
+        gains: JointGains | None,
+    ) -> None:
+        """Nominal model (+ floor) -> this instance's true model -> the simulated model, with
+        the base kind that decides the ground contacts and the controller's feed-forward."""
+        base_model = _model_with_floor(robot)
+        self.instance: RobotInstance = draw_instance(
+            robot,
+            instance,
+            sensor=base_sensor if self.noise else self.sensor_model,
+            model=self.instance_model,
+        )
+        true_model = self.instance.apply(base_model)
+        check_model = copy.copy(true_model)
+        check_model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+        #: the robot as this instance really is (true masses); for physics checks
+        self.instance_robot = RobotModel(check_model, robot.spec)
+        self.gains = gains or default_gains(robot)
+        self.model = copy.copy(true_model)
+        #: what the base changes (fixed or legged), chosen once here
+        self.base_kind: BaseKind = base_kind_for(robot)
+        #: the feet of a legged robot, None for a fixed base
+        self.legs: Legs | None = self.base_kind.legs
+        ground = self.base_kind.ground_bodies(true_model)
+        configure_model(self.model, robot, self.gains, timestep=self.dt, ground_bodies=ground)
+        self.data = mujoco.MjData(self.model)
 
+    # -- configurations ----------------------------------------------------------------------
     def posture(self, index: int) -> tuple[FloatArray, BodyPose | None]:
         """The deterministic posture of configuration `index` (-1: home) for this seed and
         instance: joint targets (n,) [rad] and, for a floating base, the body pose target."""
         if index < -1:
             raise ConfigError(f"configuration index must be >= -1 (-1 = home), got {index}")
         if index == -1:
-            return self._home.copy(), (BodyPose() if self.legs is not None else None)
+            return self._home.copy(), self.base_kind.home_pose()
         rng = np.random.default_rng([self.seed, self.instance.index, 31, index])
-        if self.legs is None:
-            return fixed_base_posture(self.robot, self._home, rng, self.posture_model), None
-        q, pose = floating_posture(self.robot, self.legs, self._home, rng, self.posture_model)
-        return q, pose
+        return self.base_kind.random_posture(self._home, rng, self.posture_model)
 
     def set_configuration(self, index: int) -> None:
         """Move to configuration `index` (deterministic per seed/instance/index; -1 = home) and
@@ -260,22 +258,9 @@ class SimSource(Source):
         """Settle at an explicit posture: joint targets q (n,) [rad]; for a floating base the
         leg joints are recomputed from `body_pose` (default: the nominal stand) with the feet
         where q's stand puts them."""
-        qv = self.robot._check_q(q).copy()
-        pose = None
-        if self.legs is not None:
-            pose = body_pose or BodyPose()
-            qv = body_pose_joints(self.robot, self.legs, qv, pose)
+        qv, pose = self.base_kind.explicit_posture(self.robot._check_q(q).copy(), body_pose)
         key = 1_000_000 + (zlib.crc32(qv.tobytes()) & 0x7FFFFFFF)
         self._settle(Configuration(-1, qv, pose, key))
-
-    def _base_pose(self, pose: BodyPose | None) -> FloatArray:
-        if pose is None or self.legs is None:
-            return np.zeros(7)
-        r = pose.rotation()
-        quat = np.zeros(4)
-        mujoco.mju_mat2Quat(quat, r.reshape(-1))
-        pos = np.array([pose.dx, pose.dy, self._stand_height + pose.dz])
-        return np.concatenate([pos, quat])
 
     def _set_target(self, q_target: FloatArray, ff: FloatArray) -> None:
         self.model.qpos_spring[self._qadr] = q_target
@@ -295,22 +280,10 @@ class SimSource(Source):
     def _settle(self, cfg: Configuration) -> None:
         m, d, robot = self.model, self.data, self.robot
         mujoco.mj_resetData(m, d)
-        if self.legs is None:
-            d.qpos[:] = robot.qpos(cfg.q_target)
-            ff = gravity_torques(robot.model, self._nominal_scratch, robot, cfg.q_target)
-            self._set_target(cfg.q_target, ff)
-            mujoco.mj_step(m, d, nstep=round(2.0 / self.dt))
-        else:
-            d.qpos[:] = robot.qpos(cfg.q_target, base_pose=self._base_pose(cfg.body_pose))
-            r_wb = (cfg.body_pose or BodyPose()).rotation()
-            self._set_target(cfg.q_target, self._stand_feedforward(cfg.q_target, r_wb))
-            # Slippery feet first: the legs' squeeze (PD error from sag and contact penetration)
-            # would otherwise stay locked in by friction and creep out during recordings.
-            friction = m.geom_friction[:, 0].copy()
-            m.geom_friction[:, 0] = friction * 0.05
-            mujoco.mj_step(m, d, nstep=round(2.0 / self.dt))
-            m.geom_friction[:, 0] = friction
-            mujoco.mj_step(m, d, nstep=round(2.0 / self.dt))
+        qpos, ff = self.base_kind.initial_state(cfg.q_target, cfg.body_pose)
+        d.qpos[:] = qpos
+        self._set_target(cfg.q_target, ff)
+        self.base_kind.settle(m, d, round(2.0 / self.dt))
         if not np.all(np.isfinite(d.qpos)):
             raise SourceError(
                 f"robot {robot.name!r}: simulation diverged while settling "
@@ -330,67 +303,6 @@ class SimSource(Source):
         mujoco.mj_getState(m, d, self._snapshot, _STATE)
         self._live_buf.clear()
         self._ramp = None
-
-    def _stand_feedforward(
-        self, q: FloatArray, r_wb: FloatArray, support: Sequence[bool] | None = None
-    ) -> FloatArray:
-        """Quasi-static standing torques on the nominal model, (n,) [Nm]: gravity of the limbs
-        (base held) minus J^T of the minimum-norm foot forces that carry the whole robot
-        (total force = weight, moment about the centre of mass = 0) on the support feet.
-
-        q: joint targets (n,); r_wb: body orientation in the world (3, 3).
-        """
-        legs = self.legs
-        if legs is None:  # pragma: no cover  (floating base only)
-            raise SourceError("standing feed-forward needs a legged robot")
-        robot = self.robot
-        quat = np.zeros(4)
-        mujoco.mju_mat2Quat(quat, np.ascontiguousarray(r_wb).reshape(-1))
-        m0, d0 = robot.model, self._nominal_scratch
-        d0.qpos[:] = robot.qpos(q, base_pose=np.concatenate([np.zeros(3), quat]))
-        d0.qvel[:] = 0.0
-        mujoco.mj_kinematics(m0, d0)
-        mujoco.mj_comPos(m0, d0)
-        mujoco.mj_comVel(m0, d0)
-        bias = np.zeros(m0.nv)
-        mujoco.mj_rne(m0, d0, 0, bias)
-        ff: FloatArray = bias[self._dofs].copy()
-        root = int(m0.body_rootid[self._base_id])
-        com_w = d0.subtree_com[root] - d0.xpos[self._base_id]
-        com_b = r_wb.T @ com_w
-        weight = robot.total_mass * float(-m0.opt.gravity[2])
-        up_b = r_wb.T @ np.array([0.0, 0.0, 1.0])
-        use = [i for i in range(len(legs.links)) if support is None or support[i]]
-        if not use:
-            return ff
-        feet = feet_base(robot, legs, q)
-        a = np.zeros((6, 3 * len(use)))
-        for c, i in enumerate(use):
-            a[:3, 3 * c : 3 * c + 3] = np.eye(3)
-            r = feet[i] - com_b
-            a[3:, 3 * c : 3 * c + 3] = np.array(
-                [[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]]
-            )
-        b = np.concatenate([weight * up_b, np.zeros(3)])
-        forces = a.T @ np.linalg.lstsq(a @ a.T, b, rcond=None)[0]
-        for c, i in enumerate(use):
-            jac = robot.point_jacobian(legs.links[i], legs.points[i], q)
-            ff -= jac.T @ forces[3 * c : 3 * c + 3]
-        return ff
-
-    def _support(self) -> list[bool]:
-        """Which feet touch the ground now (empty for a fixed base)."""
-        if self.legs is None:
-            return []
-        m, d = self.model, self.data
-        feet = [self._body(lk) for lk in self.legs.links]
-        on = [False] * len(feet)
-        for i in range(d.ncon):
-            c = d.contact[i]
-            for b in (int(m.geom_bodyid[c.geom1]), int(m.geom_bodyid[c.geom2])):
-                if b in feet:
-                    on[feet.index(b)] = True
-        return on
 
     def _restore(self) -> None:
         mujoco.mj_setState(self.model, self.data, self._snapshot, _STATE)
@@ -616,16 +528,7 @@ class SimSource(Source):
         elif q_target is not None:
             goal = self.robot._check_q(q_target).copy()
         if body_pose_target is not None:
-            if self.legs is None:
-                raise ConfigError(
-                    f"robot {self.robot.name!r} has a fixed base: "
-                    "body_pose_target needs a legged robot"
-                )
-            # relative to the nominal stand (home legs), other joints as in the goal
-            other = list(self.legs.other_joints)
-            stand = self._home.copy()
-            stand[other] = goal[other]
-            goal = body_pose_joints(self.robot, self.legs, stand, body_pose_target)
+            goal = self.base_kind.body_pose_goal(goal, self._home, body_pose_target)
         if duration_s < 0 or not math.isfinite(duration_s):
             raise ConfigError(f"duration_s must be >= 0 s, got {duration_s}")
         frames = max(1, round(duration_s * self.rate_hz))
@@ -640,11 +543,7 @@ class SimSource(Source):
             q_t = start + s * (goal - start)
             self.model.qpos_spring[self._qadr] = q_t
             self._q_target = q_t
-            if self.legs is None:
-                ff = gravity_torques(self.robot.model, self._nominal_scratch, self.robot, q_t)
-            else:
-                r_wb, _ = self.base_pose_world()
-                ff = self._stand_feedforward(q_t, r_wb, self._support())
+            ff = self.base_kind.live_feedforward(q_t, self.model, self.data)
             self.data.qfrc_applied[self._dofs] = ff
             self._ramp = None if k >= total else (start, goal, k, total)
 
@@ -735,9 +634,7 @@ class SimSource(Source):
             },
             "session_tau_offset": self.sensors.session_offset.tolist(),
             "controller": {
-                "kind": "standing joint PD + learned feed-forward"
-                if self.legs is not None
-                else "joint impedance + nominal gravity compensation",
+                "kind": self.base_kind.controller_kind,
                 **self.gains.to_json(),
             },
             "toucher": {k: v for k, v in vars(self.toucher_model).items()},
