@@ -19,11 +19,11 @@ from ._trace import TorqueTrace as TorqueTrace
 from .eval_view import EvalView as EvalView
 from .eval_view import eval_view_from_json as eval_view_from_json
 from .eval_view import load_eval_report as load_eval_report
+from .panels import OPERATOR_COMMANDS as OPERATOR_COMMANDS
+from .panels import VIEW_MODES as VIEW_MODES
 from .stream import ViewedSource as ViewedSource
 from .stream import live_callbacks as live_callbacks
 from .viewer import DEFAULT_HOST as DEFAULT_HOST
 from .viewer import DEFAULT_PORT as DEFAULT_PORT
-from .viewer import OPERATOR_COMMANDS as OPERATOR_COMMANDS
-from .viewer import VIEW_MODES as VIEW_MODES
 from .viewer import TargetState as TargetState
 from .viewer import Viewer as Viewer

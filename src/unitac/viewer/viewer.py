@@ -17,9 +17,9 @@ import io
 import queue
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
@@ -41,14 +41,11 @@ from ._geometry import (
 from ._slot import LatestValue
 from ._trace import TorqueTrace
 from .eval_view import EvalView
+from .panels import OPERATOR_COMMANDS, PANELS, Panel, PanelContext, ViewMode, view_mode
 
 if TYPE_CHECKING:
     import viser
 
-ViewMode = Literal["browse", "collect", "live", "eval"]
-VIEW_MODES: tuple[str, ...] = ("browse", "collect", "live", "eval")
-#: operator commands the collection controls emit
-OPERATOR_COMMANDS: tuple[str, ...] = ("record", "next", "redo", "quit")
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8080
 MAX_RATE_HZ = 30.0
@@ -60,29 +57,6 @@ REGION_SAMPLES = 3000
 MARKER_THICKNESS_M = 0.0015
 #: length of the pin that marks the collection target [m]
 TARGET_PIN_M = 0.10
-
-_JOINT_PALETTE = (
-    "#1f77b4",
-    "#ff7f0e",
-    "#2ca02c",
-    "#d62728",
-    "#9467bd",
-    "#8c564b",
-    "#e377c2",
-    "#7f7f7f",
-    "#bcbd22",
-    "#17becf",
-    "#393b79",
-    "#637939",
-    "#8c6d31",
-    "#843c39",
-    "#7b4173",
-    "#3182bd",
-    "#e6550d",
-    "#31a354",
-    "#756bb1",
-    "#636363",
-)
 
 
 @dataclass(frozen=True)
@@ -110,8 +84,9 @@ class Viewer:
     """A web viewer of one robot (viser server on `host`:`port`).
 
     robot: the model to draw; markers: marker set shown as dots on the surface;
-    mode: which panel to show: "browse" (joint sliders), "collect" (target, record/next/redo),
-    "live" (estimate, touch events, torque traces) or "eval" (accuracy curve, error heat);
+    mode: which panel to show (a `ViewMode` or its name): "browse" (joint sliders), "collect"
+    (target, record/next/redo), "live" (estimate, touch events, torque traces) or "eval"
+    (accuracy curve, error heat), each a class of `unitac.viewer.panels`;
     host/port: where to listen (127.0.0.1 by default; port 0 picks a free port; a busy port is
     replaced by the next free one); rate_hz: drawing rate, at most 30 Hz; robot_color: one RGB
     colour (0..255) for every geom instead of the model's; geoms: "auto", "visual" or
@@ -147,14 +122,8 @@ class Viewer:
         start: bool = True,
         verbose: bool = False,
     ) -> None:
-        if mode not in VIEW_MODES:
-            raise ConfigError(
-                f"view mode {mode!r} is not valid; choose one of {', '.join(VIEW_MODES)}"
-            )
-        if not 0.0 < rate_hz <= MAX_RATE_HZ:
-            raise ConfigError(f"viewer rate_hz must be in (0, {MAX_RATE_HZ:g}] Hz, got {rate_hz}")
-        if not 0 <= port <= 65535:
-            raise ConfigError(f"port must be in 0..65535, got {port}")
+        self.mode: ViewMode = view_mode(mode)
+        _check_options(rate_hz=rate_hz, port=port, force_m_per_n=force_m_per_n)
         if markers is not None:
             _check_markers(robot, markers)
         try:
@@ -163,7 +132,6 @@ class Viewer:
             raise DependencyError("viser", "viewer") from None
 
         self.robot = robot
-        self.mode: str = mode
         self.period = 1.0 / float(rate_hz)
         self.clock = clock
         #: ticks that took longer than one period
@@ -172,8 +140,36 @@ class Viewer:
         self.frames_drawn = 0
         self._robot = robot.copy()  # own scratch data: sampling runs on the viewer's thread
         self._marker_size = float(marker_size)
+        self.force_m_per_n = float(force_m_per_n)
+        #: the force arrow drawn now: (2, 3) tail and tip [m] base frame, None when hidden
+        self.force_arrow: FloatArray | None = None
+        #: what the panel calls the arrow's force (e.g. when it is not an estimate)
+        self.force_label = "force"
+        self._init_inputs(torque_window_s=torque_window_s)
+        # viser prints its own banner; the caller prints `url` (verbose=True keeps viser's)
+        with contextlib.nullcontext() if verbose else contextlib.redirect_stdout(io.StringIO()):
+            self._server = viser.ViserServer(
+                host=host, port=port, label=title or f"UniTac · {robot.name}", verbose=verbose
+            )
+        self._shadows = bool(shadows)
+        self._init_scene(
+            geoms=geoms, robot_color=robot_color, markers=markers, show_marker_ids=show_marker_ids
+        )
+        self.panel: Panel = self._build_gui()
+        if markers is not None:
+            self.set_markers(markers)
+        self._q.put(robot.home.copy())
 
-        # -- producer side: slots and bounded queues ------------------------------------------
+        self._stop = threading.Event()
+        self._lock = threading.Lock()  # only the viewer's own threads (tick vs. step) take it
+        self._thread: threading.Thread | None = None
+        self.step()
+        if start:
+            self._thread = threading.Thread(target=self._run, name="unitac-viewer", daemon=True)
+            self._thread.start()
+
+    def _init_inputs(self, *, torque_window_s: float) -> None:
+        """The producer side: latest-value slots and bounded queues (any thread writes)."""
         self._q = LatestValue[FloatArray]()
         self._estimate = LatestValue[ContactEstimate | None]()
         self._target = LatestValue[TargetState]()
@@ -182,25 +178,29 @@ class Viewer:
         self._events: collections.deque[TouchEvent] = collections.deque(maxlen=12)
         self._events_count = 0
         self._events_drawn = 0
-        self.torque = TorqueTrace(robot.n, window_s=torque_window_s)
+        self.torque = TorqueTrace(self.robot.n, window_s=torque_window_s)
         self._torque_drawn = -1
         self.commands: queue.Queue[str] = queue.Queue()
         self._command_listeners: list[Callable[[str], None]] = []
 
-        # -- scene, sent once -----------------------------------------------------------------
-        # viser prints its own banner; the caller prints `url` (verbose=True keeps viser's)
-        with contextlib.nullcontext() if verbose else contextlib.redirect_stdout(io.StringIO()):
-            self._server = viser.ViserServer(
-                host=host, port=port, label=title or f"UniTac · {robot.name}", verbose=verbose
-            )
+    def _init_scene(
+        self,
+        *,
+        geoms: str,
+        robot_color: tuple[int, int, int] | None,
+        markers: MarkerSet | None,
+        show_marker_ids: bool | None,
+    ) -> None:
+        """The scene, sent once: lights, robot meshes, ground, camera; the drawing state of
+        markers, target, region highlight, estimate and force arrow."""
+        robot = self.robot
         self._server.gui.configure_theme(show_share_button=False, brand_color=(40, 110, 230))
         self._server.scene.set_up_direction("+z")
         # plain lights instead of an environment map: colours stay saturated and software
         # WebGL (headless browsers, no GPU) renders in seconds instead of tens of seconds
         self._server.scene.configure_environment_map(None)
         self._server.scene.add_light_ambient("/lights/ambient", intensity=AMBIENT_LIGHT)
-        self._shadows = bool(shadows)
-        if not shadows:
+        if not self._shadows:
             self._server.scene.configure_default_lights(cast_shadow=False)
         self._shapes = robot_shapes(robot, geoms=geoms, color=robot_color)
         links = {s.link for s in self._shapes} | set(robot.links)
@@ -225,7 +225,7 @@ class Viewer:
         self._region_shown: str | None = None
         self._region_wanted: str | None = None
         self._region_samples: dict[str, dict[str, NDArray[np.float32]]] | None = None
-        if mode == "live":
+        if PANELS[self.mode].highlights_regions:
             threading.Thread(
                 target=self._sample_regions, name="unitac-viewer-regions", daemon=True
             ).start()
@@ -237,27 +237,7 @@ class Viewer:
             visible=False,
             cast_shadow=False,
         )
-        if not (np.isfinite(force_m_per_n) and force_m_per_n > 0):
-            raise ConfigError(f"force_m_per_n must be > 0 [m/N], got {force_m_per_n}")
-        self.force_m_per_n = float(force_m_per_n)
-        #: the force arrow drawn now: (2, 3) tail and tip [m] base frame, None when hidden
-        self.force_arrow: FloatArray | None = None
-        #: what the panel calls the arrow's force (e.g. when it is not an estimate)
-        self.force_label = "force"
         self._force_handle: Any = None
-        self._gui: dict[str, Any] = {}
-        self._build_gui()
-        if markers is not None:
-            self.set_markers(markers)
-        self._q.put(robot.home.copy())
-
-        self._stop = threading.Event()
-        self._lock = threading.Lock()  # only the viewer's own threads (tick vs. step) take it
-        self._thread: threading.Thread | None = None
-        self.step()
-        if start:
-            self._thread = threading.Thread(target=self._run, name="unitac-viewer", daemon=True)
-            self._thread.start()
 
     # -- where -------------------------------------------------------------------------------
     @property
@@ -461,7 +441,7 @@ class Viewer:
                     self._show_region(self._region_wanted)
                 self._draw_events()
                 self._draw_eval()
-                if plots and "torque" in self._gui:
+                if plots and self.panel.shows_torque:
                     self._draw_torque()
             self.frames_drawn += 1
 
@@ -504,104 +484,28 @@ class Viewer:
         cam.up = (0.0, 0.0, 1.0)
         self.camera_fov = float(cam.fov)
 
-    def _build_gui(self) -> None:
+    def _build_gui(self) -> Panel:
+        """The title line, then the panel of this mode (its widgets in the GUI)."""
         gui = self._server.gui
         r = self.robot
         gui.add_markdown(f"**{r.name}** · {r.n} joints · {self.mode} view")
-        if self.mode == "browse":
-            with gui.add_folder("Joints", expand_by_default=len(r.joint_names) <= 8):
-                lim = r.joint_limits
-                sliders = []
-                for k, name in enumerate(r.joint_names):
-                    lo, hi = lim[k]
-                    lo = float(lo) if np.isfinite(lo) else -np.pi
-                    hi = float(hi) if np.isfinite(hi) else np.pi
-                    sliders.append(
-                        gui.add_slider(
-                            name,
-                            min=lo,
-                            max=hi,
-                            step=0.01,
-                            initial_value=float(np.clip(r.home[k], lo, hi)),
-                        )
-                    )
+        ctx = PanelContext(
+            robot=r,
+            update_q=self.update_q,
+            press=self.press,
+            rezero_torque=self.torque.rezero,
+            show_marker_ids=self._show_marker_ids,
+        )
+        return PANELS[self.mode](gui, ctx)
 
-                def on_slider(_: Any) -> None:
-                    self.update_q(np.array([s.value for s in sliders]))
+    def _show_marker_ids(self, visible: bool) -> None:
+        for lab in self._marker_labels:
+            lab.visible = visible
 
-                for s in sliders:
-                    s.on_update(on_slider)
-                home = gui.add_button("Home")
-
-                @home.on_click
-                def _(_: Any) -> None:
-                    for k, s in enumerate(sliders):
-                        s.value = float(r.home[k])  # type: ignore[misc]  # viser's setter
-
-        if self.mode == "collect":
-            with gui.add_folder("Collection"):
-                self._gui["target"] = gui.add_markdown("waiting for the protocol…")
-                self._gui["prompt"] = gui.add_markdown(" ")
-                for cmd in OPERATOR_COMMANDS:
-                    btn = gui.add_button(cmd.capitalize())
-
-                    def handler(_: Any, cmd: str = cmd) -> None:
-                        self.press(cmd)
-
-                    btn.on_click(handler)
-        if self.mode == "live":
-            with gui.add_folder("Contact"):
-                self._gui["estimate"] = gui.add_markdown("no estimate yet")
-                self._gui["events"] = gui.add_markdown("*no touches yet*")
-        if self.mode in ("live", "collect"):
-            import viser.uplot as up
-
-            with gui.add_folder("Joint torques", expand_by_default=self.mode == "live"):
-                gui.add_markdown("Δτ from no contact, normalised per joint")
-                series: list[up.Series] = [up.Series(label="t [s]")]
-                series += [
-                    up.Series(label=name, stroke=_JOINT_PALETTE[k % len(_JOINT_PALETTE)], width=1.5)
-                    for k, name in enumerate(r.joint_names)
-                ]
-                empty = (np.zeros(2), *[np.zeros(2) for _ in r.joint_names])
-                self._gui["torque"] = gui.add_uplot(
-                    data=empty,
-                    series=tuple(series),
-                    scales={"x": up.Scale(time=False), "y": up.Scale(range=(-1.05, 1.05))},
-                    legend=up.Legend(show=False),
-                    aspect=1.6,
-                )
-                rezero = gui.add_button("Zero torques")
-
-                @rezero.on_click
-                def _(_: Any) -> None:
-                    self.torque.rezero()
-
-        if self.mode == "eval":
-            import viser.uplot as up
-
-            with gui.add_folder("Evaluation"):
-                self._gui["eval_title"] = gui.add_markdown("no report loaded")
-                self._gui["eval_plot"] = gui.add_uplot(
-                    data=(np.array([0.0, 1.0]), np.zeros(2)),
-                    series=(
-                        up.Series(label="ε [cm]"),
-                        up.Series(label="accuracy", stroke="#1f77b4", width=2),
-                    ),
-                    scales={"x": up.Scale(time=False), "y": up.Scale(range=(0.0, 100.0))},
-                    aspect=1.4,
-                )
-                self._gui["eval_regions"] = gui.add_markdown(" ")
-                self._gui["eval_legend"] = gui.add_markdown(" ")
-        if self.mode in ("browse", "eval", "collect"):
-            with gui.add_folder("Markers", expand_by_default=False):
-                self._gui["markers"] = gui.add_markdown("no markers")
-                ids = gui.add_checkbox("Show marker ids", initial_value=True)
-
-                @ids.on_update
-                def _(_: Any) -> None:
-                    for lab in self._marker_labels:
-                        lab.visible = ids.value
+    @property
+    def _gui(self) -> Mapping[str, Any]:
+        """The panel's value widgets by name (see `Panel.widgets`)."""
+        return self.panel.widgets()
 
     def _draw_q(self) -> None:
         q = self._q.take()
@@ -665,9 +569,7 @@ class Viewer:
                     )
         self._apply_heat()
         self._recolour_markers()
-        if "markers" in self._gui:
-            counts = ", ".join(f"{reg} {n}" for reg, n in sorted(ms.region_counts().items()))
-            self._gui["markers"].content = f"{len(ms)} markers ({ms.layout}): {counts}"
+        self.panel.show_markers(ms)
 
     def _recolour_markers(self) -> None:
         for cloud, ids in self._marker_clouds.values():
@@ -728,19 +630,7 @@ class Viewer:
                     anchor="bottom-center",
                 ),
             ]
-        if "target" in self._gui:
-            where = f" ({st.index + 1} of {st.total})" if st.index is not None and st.total else ""
-            if sp is None:
-                self._gui["target"].content = (
-                    f"**Hands off the robot**{where}" if st.label or where else "no target"
-                )
-            else:
-                self._gui[
-                    "target"
-                ].content = (
-                    f"**Touch {st.label}**{where}  \nregion **{sp.region}** · link `{sp.link}`"
-                )
-            self._gui["prompt"].content = st.prompt or " "
+        self.panel.show_target(st)
 
     def _sample_regions(self) -> None:
         """Surface samples of every region, grouped by link (link frame, 3 mm outside), for
@@ -805,8 +695,7 @@ class Viewer:
             self._est_handle.visible = False
             self._region_wanted = None
             self._show_region(None)
-            if "estimate" in self._gui:
-                self._gui["estimate"].content = "no estimate"
+            self.panel.show_estimate(None, force=None, force_label=self.force_label)
             return
         p = float(np.clip(est.in_contact, 0.0, 1.0))
         self._est_handle.position = np.asarray(est.p_contact, dtype=np.float64)
@@ -816,21 +705,7 @@ class Viewer:
         self._show_region(self._region_wanted)
         force = est.force if p >= 0.5 else None
         self._draw_force(est.p_contact, force)
-        if "estimate" in self._gui:
-            x, y, z = (float(v) for v in est.p_contact)
-            region = est.region or "?"
-            state = "**in contact**" if p >= 0.5 else "no contact"
-            f_txt = ""
-            if force is not None and np.all(np.isfinite(force)):
-                f_txt = f"  \n{self.force_label} {float(np.linalg.norm(force)):.1f} N (arrow)"
-            conf = ""
-            if est.region_probs:
-                best = max(est.region_probs, key=lambda k: est.region_probs[k])  # type: ignore[index]
-                conf = f"  \nmost likely **{best}** (p {est.region_probs[best]:.2f})"
-            self._gui["estimate"].content = (
-                f"{state} · p = {p:.2f}  \nregion **{region}** · link `{est.link or '?'}`  \n"
-                f"p = ({x:+.3f}, {y:+.3f}, {z:+.3f}) m{f_txt}{conf}"
-            )
+        self.panel.show_estimate(est, force=force, force_label=self.force_label)
 
     def _draw_force(self, p_contact: FloatArray, force: FloatArray | None) -> None:
         """The estimated force as an arrow ending at the contact (hidden without one)."""
@@ -851,13 +726,10 @@ class Viewer:
         )
 
     def _draw_events(self) -> None:
-        if self._events_count == self._events_drawn or "events" not in self._gui:
+        if self._events_count == self._events_drawn or not self.panel.shows_events:
             return
         self._events_drawn = self._events_count
-        lines = []
-        for ev in reversed(list(self._events)[-8:]):
-            lines.append(f"- {ev.t:.2f} s · **{ev.kind}** · {ev.region or ''}")
-        self._gui["events"].content = "Recent touches  \n" + "\n".join(lines)
+        self.panel.show_events(list(self._events)[-8:])
 
     def _draw_torque(self) -> None:
         if self.torque.version == self._torque_drawn:
@@ -866,32 +738,13 @@ class Viewer:
         t, dtau = self.torque.arrays(max_points=300)
         if t.size < 2:
             return
-        self._gui["torque"].data = (t, *dtau)
+        self.panel.show_torque(t, dtau)
 
     def _draw_eval(self) -> None:
         ev = self._eval.take()
         if ev is None:
             return
-        if "eval_plot" in self._gui:
-            import viser.uplot as up
-
-            series: list[up.Series] = [up.Series(label="ε [cm]")]
-            data: list[FloatArray] = [np.asarray(ev.eps_m) * 100.0]
-            for k, (label, acc) in enumerate(ev.curves.items()):
-                series.append(
-                    up.Series(label=label, stroke=_JOINT_PALETTE[k % len(_JOINT_PALETTE)], width=2)
-                )
-                data.append(np.asarray(acc) * 100.0)
-            self._gui["eval_plot"].series = tuple(series)
-            self._gui["eval_plot"].data = tuple(data)
-            self._gui[
-                "eval_title"
-            ].content = f"**{ev.title or 'accuracy vs ε'}**  \naccuracy [%] vs ε [cm]"
-            if ev.region_error_m:
-                rows = "\n".join(
-                    f"| {reg} | {err * 100:.1f} |" for reg, err in sorted(ev.region_error_m.items())
-                )
-                self._gui["eval_regions"].content = "| region | error [cm] |\n|---|---|\n" + rows
+        self.panel.show_eval(ev)
         self._eval_view = ev
         self._apply_heat()
 
@@ -920,12 +773,17 @@ class Viewer:
             i: (int(c[0]), int(c[1]), int(c[2])) for i, c in zip(ids, cols, strict=True)
         }
         self._recolour_markers()
-        if "eval_legend" in self._gui:
-            own = "its own" if ev.marker_error_m else "its region's"
-            self._gui["eval_legend"].content = (
-                f"marker colour = {own} mean error: blue {vmin * 100:.1f} cm → "
-                f"red {vmax * 100:.1f} cm"
-            )
+        self.panel.show_heat_legend(ev, vmin_m=vmin, vmax_m=vmax)
+
+
+def _check_options(*, rate_hz: float, port: int, force_m_per_n: float) -> None:
+    """Raise ConfigError for a drawing rate, port or force-arrow scale out of range."""
+    if not 0.0 < rate_hz <= MAX_RATE_HZ:
+        raise ConfigError(f"viewer rate_hz must be in (0, {MAX_RATE_HZ:g}] Hz, got {rate_hz}")
+    if not 0 <= port <= 65535:
+        raise ConfigError(f"port must be in 0..65535, got {port}")
+    if not (np.isfinite(force_m_per_n) and force_m_per_n > 0):
+        raise ConfigError(f"force_m_per_n must be > 0 [m/N], got {force_m_per_n}")
 
 
 def _check_markers(robot: RobotModel, markers: MarkerSet) -> None:
