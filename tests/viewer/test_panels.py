@@ -72,11 +72,10 @@ def test_browse_sliders_pose_the_robot_and_home_resets_them(arm: RobotModel) -> 
     with Viewer(arm, mode="browse", port=0, start=False) as v:
         panel = v.panel
         assert isinstance(panel, P.BrowsePanel) and len(panel.sliders) == arm.n
-        panel.sliders[1].value = 0.7  # viser calls the update callbacks on assignment
+        panel.sliders[1].value = 0.7  # type: ignore[misc]  # viser calls the callbacks
         q = v._q.peek()
         assert q is not None and np.isclose(q[1], 0.7)
-        panel.home.value = True  # a button's "press" from the server side
-        for cb in panel.home._impl.update_cb:
+        for cb in panel.home._impl.update_cb:  # a press of the Home button
             cb(None)  # type: ignore[arg-type]
         assert np.allclose([s.value for s in panel.sliders], np.clip(arm.home, -2.0, np.pi))
         q = v._q.peek()
@@ -100,7 +99,7 @@ def test_the_marker_id_switch_hides_and_shows_the_labels(
         panel = v.panel
         assert isinstance(panel, P.EvalPanel)
         assert v._marker_labels and all(lab.visible for lab in v._marker_labels)
-        panel.markers.show_ids.value = False
+        panel.markers.show_ids.value = False  # type: ignore[misc]  # viser's setter
         assert not any(lab.visible for lab in v._marker_labels)
-        panel.markers.show_ids.value = True
+        panel.markers.show_ids.value = True  # type: ignore[misc]  # viser's setter
         assert all(lab.visible for lab in v._marker_labels)
