@@ -28,6 +28,8 @@ KNOWN_VIOLATIONS = {
     ("models/bundle.py", "runtime"),
     ("models/schema.py", "runtime"),
     ("models/train.py", "runtime"),
+    # a method's live form (`Method.to_runtime_spec`) is the runtime's NetworkSpec: built here
+    ("models/methods/_network.py", "runtime"),
     # leg detection lives in the simulator (sources/sim/postures.py), training needs it
     ("models/leg_wrench.py", "sources"),
 }

@@ -96,8 +96,10 @@ def test_live_sensor_matches_the_bundles_torch_module(
     pred = b.predict(q, tau, tare=tare)
     assert np.max(np.abs(probs_a - pred.p_contact)) < 1e-5
     if method != "paper-classification":
-        raw = b._mlp(q, x * b.tensor("in_scale") + b.tensor("in_offset"))
-        assert np.max(np.abs(pts_a - raw.p_base)) < 1e-5
+        from unitac.models.methods._network import mlp_heads
+
+        raw = mlp_heads(b, x * b.tensor("in_scale") + b.tensor("in_offset"), ("point",))
+        assert np.max(np.abs(pts_a - raw["point"])) < 1e-5
 
 
 def _live(argv: list[str]) -> int:

@@ -15,7 +15,7 @@ import time
 from typing import Any
 
 from ..errors import ConfigError
-from ..models.bundle import METHODS
+from ..models.methods import method_names
 from ..models.splits import SPLITS
 from ._common import add_robot_args, robot_for_data
 
@@ -35,7 +35,10 @@ def register(subparsers: Any) -> None:
         help="dataset folder; repeatable (merged)",
     )
     p.add_argument(
-        "--method", choices=METHODS, default="unitac", help="what to train (default: unitac)"
+        "--method",
+        choices=method_names(),
+        default="unitac",
+        help="what to train, a registered method (unitac.models.methods; default: unitac)",
     )
     p.add_argument("--out", required=True, metavar="BUNDLE", help="bundle folder to write")
     p.add_argument("--split", choices=SPLITS, help="train only on this split's training part")

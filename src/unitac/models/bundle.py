@@ -1,13 +1,15 @@
 """A trained model as a folder: ``config.json`` + ``model.safetensors``; loading never unpickles.
 
-``config.json`` (format ``unitac.bundle``, version 1) holds, declaratively, all a runtime needs:
+``config.json`` (format ``unitac.bundle``, version 2; `unitac.models.schema` writes and reads
+it, and loads version 1 too) holds, declaratively, all a runtime needs:
 
 - ``method``: paper-regression | paper-classification | knn-classifier | knn-regressor |
-  model-based | unitac; ``robot``: ``{"name", "profile", "model_file", "spec",
-  "mujoco_version"}`` (see `unitac.robots.record`: the robot's profile and, for a description
-  file, its compiled MJCF under ``robot/`` so the bundle rebuilds it without the original
-  folder; an old bundle's plain robot name still loads), ``joint_names`` (the input order),
-  ``markers`` (marker-set JSON, or null);
+  model-based | unitac (`unitac.models.methods`, which fits, predicts and gives the live form
+  of each); ``method_config``: its typed config (version 2); ``robot``: ``{"name", "profile",
+  "model_file", "spec", "mujoco_version"}`` (see `unitac.robots.record`: the robot's profile
+  and, for a description file, its compiled MJCF under ``robot/`` so the bundle rebuilds it
+  without the original folder; an old bundle's plain robot name still loads), ``joint_names``
+  (the input order), ``markers`` (marker-set JSON, or null);
 - ``features``: list of ``{"kind": ...}`` (see `unitac.models.features`): the input is their
   concatenation; ``needs``: ``{"tare": bool, "robot_model": bool}``;
 - ``normalization``: ``{"kind": "minmax", "range": [-1, 1], "scale": "in_scale", "offset":
@@ -43,11 +45,15 @@ from numpy.typing import NDArray
 from ..errors import BundleError
 from ..robots.markers import MarkerSet
 from ..types import FloatArray
+from .detector import Detector
 from .features import compute_features, leg_wrench_batch, needs_legs, needs_tare, parse_features
+from .methods import get_method
+from .methods.base import MethodConfig
+from .methods.base import Prediction as Prediction
 from .schema import BUNDLE_FORMAT as BUNDLE_FORMAT
 from .schema import BUNDLE_VERSION as BUNDLE_VERSION
 from .schema import METHODS as METHODS
-from .schema import check_config, check_tensors
+from .schema import check_tensors, method_config, read_config
 
 if TYPE_CHECKING:
     from ..robots.model import RobotModel
@@ -55,18 +61,6 @@ if TYPE_CHECKING:
 
 CONFIG_FILE = "config.json"
 WEIGHTS_FILE = "model.safetensors"
-
-
-@dataclass(frozen=True)
-class Prediction:
-    """Per-frame outputs: p_base (N, 3) [m] robot base frame; p_contact (N,) in [0, 1];
-    cls (N,) predicted class (0 = no contact, k = k-th marker of ``classes.marker_ids``) or None;
-    force (N, 3) force on the robot at the contact, base frame [N], or None (no force head)."""
-
-    p_base: FloatArray
-    p_contact: FloatArray
-    cls: NDArray[np.int64] | None = None
-    force: FloatArray | None = None
 
 
 @dataclass
@@ -83,6 +77,12 @@ class Bundle:
     @property
     def method(self) -> str:
         return str(self.config["method"])
+
+    @property
+    def method_config(self) -> MethodConfig:
+        """The method's typed config (``method_config``; a version-1 bundle's is read from its
+        ``training.options`` on load)."""
+        return method_config(self.config, source=str(self._path or "bundle config"))
 
     @property
     def robot_name(self) -> str:
@@ -186,7 +186,7 @@ class Bundle:
             raise BundleError(f"{cfg_path}: not valid JSON (line {e.lineno}: {e.msg})") from None
         except (OSError, UnicodeDecodeError) as e:
             raise BundleError(f"{cfg_path}: cannot read ({e})") from None
-        check_config(config, source=str(cfg_path))
+        config = read_config(config, source=str(cfg_path))
         try:
             tensors = dict(load_file(str(w_path)))
         except Exception as e:  # safetensors raises its own error types
@@ -254,7 +254,10 @@ class Bundle:
         times [s] and episode: (N,) recording ids, for bundles on the press torque (``press``
         in the config): the frames must then be in time order per recording, and are run
         causally as a live stream would (`unitac.runtime.press`); q_rest: the tare's posture
-        (n,) or (N, n) [rad] for bundles with the ``leg_wrench`` feature."""
+        (n,) or (N, n) [rad] for bundles with the ``leg_wrench`` feature.
+
+        The method (`unitac.models.methods`) gives the point (and class, force); the contact
+        detector, where the bundle has one, the contact probability; then the projection."""
         q = np.atleast_2d(np.asarray(q, dtype=np.float64))
         tau = np.atleast_2d(np.asarray(tau, dtype=np.float64))
         n = len(self.joint_names)
@@ -263,36 +266,19 @@ class Bundle:
                 f"q {q.shape} and tau {tau.shape} must be (N, {n}) for joints "
                 f"{list(self.joint_names)}"
             )
-        output = self.config["output"]
-        det = self.config.get("detector")
+        det = Detector.from_config(self.config, self.tensors)
         z_press: FloatArray | None = None
         tau_in = tau
         if self.config.get("press") and det is not None:
-            tau_in, z_press = self._press(tau, tare, t, episode)
-        if output == "model_based":
-            pred = self._model_based(q, tau)
-        else:
-            x = self.input_features(q, tau_in, tare=tare, q_rest=q_rest)
-            x_n = x * self.tensor("in_scale").astype(np.float64) + self.tensor("in_offset").astype(
-                np.float64
-            )
-            pred = self._knn(q, x_n) if output.startswith("knn_") else self._mlp(q, x_n)
+            tau_in, z_press = self._press(det, tau, tare, t, episode)
+        pred = get_method(self.method).predict(self, q, tau_in, tare=tare, q_rest=q_rest)
         if det is not None:
             if tare is None:
                 raise BundleError(
                     "this bundle's contact detector needs tare= (rest torques, (n,) [Nm])"
                 )
-            sigma = self.tensor(det["sigma"]).astype(np.float64)
-            if z_press is not None:
-                z = z_press
-            else:
-                z = np.sqrt(
-                    np.mean(((tau - np.asarray(tare, dtype=np.float64)) / sigma) ** 2, axis=1)
-                )
-            ratio = float(det["threshold"]) / np.maximum(z, 1e-12)
-            pred = Prediction(
-                pred.p_base, 1.0 / (1.0 + ratio ** float(det["slope"])), pred.cls, pred.force
-            )
+            z = z_press if z_press is not None else det.score(tau, np.asarray(tare, np.float64))
+            pred = Prediction(pred.p_base, det.probability_of_score(z), pred.cls, pred.force)
         if self.config.get("projection"):
             p, _ = self._projector().project(q, pred.p_base)
             pred = Prediction(p, pred.p_contact, pred.cls, pred.force)
@@ -300,6 +286,7 @@ class Bundle:
 
     def _press(
         self,
+        det: Detector,
         tau: FloatArray,
         tare: FloatArray | None,
         t: FloatArray | None,
@@ -308,7 +295,6 @@ class Bundle:
         """Press torques (N, n) [Nm] and smoothed detector scores (N,) (`unitac.runtime.press`)."""
         from ..runtime.press import PressSpec, press_batch
 
-        det = self.config["detector"]
         if tare is None or t is None:
             raise BundleError(
                 "this bundle estimates from the press so far: pass tare= (rest torques [Nm]) and "
@@ -318,82 +304,11 @@ class Bundle:
             tau,
             tare,
             t,
-            sigma=self.tensor(det["sigma"]).astype(np.float64),
-            threshold=float(det["threshold"]),
+            sigma=det.sigma,
+            threshold=det.threshold,
             spec=PressSpec.from_json(self.config["press"]),
             episode=episode,
         )
-
-    def _mlp(self, q: FloatArray, x_n: FloatArray) -> Prediction:
-        net = self.config["network"]
-        h = x_n
-        for layer in net["layers"]:
-            if layer["kind"] == "linear":
-                w = self.tensor(layer["weight"]).astype(np.float64)
-                h = h @ w.T + self.tensor(layer["bias"]).astype(np.float64)
-            elif layer["kind"] == "relu":
-                h = np.maximum(h, 0.0)
-            elif layer["kind"] == "dropout":
-                pass  # identity at inference
-            else:
-                raise BundleError(
-                    f"unknown layer kind {layer['kind']!r}; valid: linear, relu, dropout"
-                )
-        heads = net["heads"]
-
-        def lin(name: str) -> FloatArray:
-            hd = heads[name]
-            y: FloatArray = h @ self.tensor(hd["weight"]).astype(np.float64).T + self.tensor(
-                hd["bias"]
-            ).astype(np.float64)
-            if "scale" in hd:
-                y = y * self.tensor(hd["scale"]).astype(np.float64) + self.tensor(
-                    hd["offset"]
-                ).astype(np.float64)
-            return y
-
-        output = self.config["output"]
-        if output == "point_zero":
-            p = lin("point")
-            contact = (np.linalg.norm(p, axis=1) > float(self.config["contact_radius"])).astype(
-                np.float64
-            )
-            return Prediction(p, contact)
-        if output == "point_detector":  # contact from the detector
-            force = lin("force") if "force" in heads else None
-            return Prediction(lin("point"), np.ones(h.shape[0]), None, force)
-        if output == "point_contact":
-            p = lin("point")
-            logit = lin("contact")[:, 0]
-            return Prediction(p, 1.0 / (1.0 + np.exp(-logit)))
-        if output == "classes":
-            logits = lin("classes")
-            z = logits - logits.max(axis=1, keepdims=True)
-            prob = np.exp(z)
-            prob /= prob.sum(axis=1, keepdims=True)
-            cls = np.argmax(logits, axis=1).astype(np.int64)
-            return Prediction(self.class_points(q, cls), 1.0 - prob[:, 0], cls)
-        raise BundleError(
-            f"unknown output {output!r}; valid: point_zero, point_contact, classes, knn_point, "
-            "knn_classes, model_based"
-        )
-
-    def _knn(self, q: FloatArray, x_n: FloatArray) -> Prediction:
-        from .knn import KNN
-
-        knn = self._cache.get("knn")
-        if knn is None:
-            knn = KNN(self.tensor("knn.x").astype(np.float64), k=int(self.config["knn"]["k"]))
-            self._cache["knn"] = knn
-        if self.config["output"] == "knn_point":
-            p = knn.regress(x_n, self.tensor("knn.y").astype(np.float64))
-            contact = (np.linalg.norm(p, axis=1) > float(self.config["contact_radius"])).astype(
-                np.float64
-            )
-            return Prediction(p, contact)
-        n_classes = int(self.tensor("classes.positions").shape[0])
-        cls, frac = knn.classify(x_n, self.tensor("knn.labels").astype(np.int64), n_classes)
-        return Prediction(self.class_points(q, cls), 1.0 - frac[:, 0], cls)
 
     def class_points(self, q: FloatArray, cls: NDArray[np.int64]) -> FloatArray:
         """Position of each predicted class at the frame's posture, (N, 3) [m]; (0, 0, 0) for
@@ -434,24 +349,6 @@ class Bundle:
             proj = SurfaceProjector(self.robot_model(), self._surface())
             self._cache["projector"] = proj
         return proj
-
-    def _model_based(self, q: FloatArray, tau: FloatArray) -> Prediction:
-        from .model_based import ModelBasedLocalizer
-
-        loc = self._cache.get("model_based")
-        if loc is None:
-            mb = self.config["model_based"]
-            loc = ModelBasedLocalizer(
-                self.robot_model(),
-                self._surface(),
-                mu=float(mb["mu"]),
-                n_edges=int(mb["n_edges"]),
-                bias=self.tensor("mb.bias").astype(np.float64),
-                threshold=float(mb["threshold"]),
-            )
-            self._cache["model_based"] = loc
-        p, contact = loc.predict(q, tau)
-        return Prediction(p, contact)
 
     # -- torch ------------------------------------------------------------------------------
     def torch_module(self) -> UniTacNet:

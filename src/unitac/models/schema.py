@@ -3,7 +3,17 @@
 `BUNDLE_KEYS` is the one list of the keys a bundle config may hold: its type, whether it is
 required, and a check of its value. Adding a key to the format is one line here; a key that is
 not listed is refused on load (it would be silently ignored otherwise). `OUTPUT_NEEDS` says
-which keys each ``output`` needs.
+which keys each ``output`` needs, and each method (`unitac.models.methods`) which outputs it
+writes.
+
+The config is written and read here: `new_config` is the header every bundle starts from (the
+method's sections come from its ``fit``), `read_config` validates a loaded one and brings an
+older version up to this one (`BUNDLE_VERSION`):
+
+- version 2 (this one) adds ``method_config``: the method's typed config (`MethodConfig.to_json`,
+  e.g. `unitac.models.methods.unitac.UnitacConfig`), read back by `method_config`;
+- version 1 bundles (before the method registry) load unchanged: their ``method_config`` is
+  read from ``training.options`` (the same fields), and they predict as before.
 
 `check_tensors` checks the weights against the config: every tensor the config names exists
 and has the shape the config implies (the feature width, the layer chain, the KNN table, the
@@ -22,19 +32,16 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import BundleError, ConfigError
+from ..errors import BundleError, ConfigError, UniTacError
 from .features import feature_dim, parse_features
+from .methods import MethodConfig, get_method, method_names
 
 BUNDLE_FORMAT = "unitac.bundle"
-BUNDLE_VERSION = 1
-METHODS: tuple[str, ...] = (
-    "paper-regression",
-    "paper-classification",
-    "knn-classifier",
-    "knn-regressor",
-    "model-based",
-    "unitac",
-)
+BUNDLE_VERSION = 2
+#: versions `read_config` reads (an older one is brought up to `BUNDLE_VERSION`)
+READABLE_VERSIONS: tuple[int, ...] = (1, 2)
+#: the registered methods (`unitac.models.methods`), in the demo's table order
+METHODS: tuple[str, ...] = method_names()
 OUTPUTS: tuple[str, ...] = (
     "point_zero",
     "point_contact",
@@ -90,6 +97,20 @@ def _press(v: Any, where: str) -> None:
         raise _fail(where, str(e)) from None
 
 
+def _version(v: Any, where: str) -> None:
+    if v not in READABLE_VERSIONS:
+        raise _fail(
+            where,
+            f"version {v!r} not supported (this unitac reads versions {list(READABLE_VERSIONS)}); "
+            "retrain the bundle with `unitac train`, or use the unitac that wrote it",
+        )
+
+
+def _method_config(v: Any, where: str) -> None:
+    if not isinstance(v.get("version"), int):
+        raise _fail(where, "needs an integer 'version' (the method config's)")
+
+
 def _positive(v: Any, where: str) -> None:
     if isinstance(v, bool) or not (np.isfinite(v) and v > 0):
         raise _fail(where, f"must be a finite number > 0, got {v!r}")
@@ -109,8 +130,9 @@ NONE = type(None)
 #: every key a bundle config may hold (add a key here: one line)
 BUNDLE_KEYS: tuple[Key, ...] = (
     Key("format", (str,), True, _one_of((BUNDLE_FORMAT,), "format")),
-    Key("version", (int,), True, _one_of((BUNDLE_VERSION,), "version")),
+    Key("version", (int,), True, _version),
     Key("method", (str,), True, _one_of(METHODS, "unknown method")),
+    Key("method_config", (dict,), False, _method_config),  # version 2
     Key("robot", (str, dict), True, _robot),
     Key("joint_names", (list,), True, _names),
     Key("markers", (dict, NONE)),
@@ -127,9 +149,8 @@ BUNDLE_KEYS: tuple[Key, ...] = (
     Key("surface_links", (list,), False, _names),
     Key("projection", (dict, NONE)),
     Key("augment", (dict,)),
-    Key("press", (dict, NONE), False, _press),  # issue 11: whole-press estimation
+    Key("press", (dict, NONE), False, _press),  # issue 11: whole-press estimate (runtime.press)
     Key("training", (dict,)),
-    Key("press", (dict, NONE)),  # issue 11: whole-press estimate (unitac.runtime.press)
     Key("calibration", (dict,)),  # issue 11: held-out errors (unitac.runtime.confidence)
 )
 KEYS_BY_NAME: dict[str, Key] = {k.name: k for k in BUNDLE_KEYS}
@@ -168,12 +189,65 @@ def check_config(config: Any, *, source: str) -> dict[str, Any]:
             raise _fail(where, f"has type {type(v).__name__}; valid: {', '.join(names)}")
         if key.check is not None and v is not None:
             key.check(v, where)
+    outputs = get_method(config["method"]).outputs
+    if config["output"] not in outputs:
+        raise _fail(
+            f"{source}: 'output'",
+            f"{config['output']!r} is not an output of method {config['method']!r}; valid: "
+            f"{list(outputs)}",
+        )
     for need in OUTPUT_NEEDS.get(config["output"], ()):
         if config.get(need) is None:
             raise _fail(source, f"output {config['output']!r} needs the key {need!r}")
     if config.get("projection") and "surface_links" not in config:
         raise _fail(source, "a surface projection needs the key 'surface_links'")
     return config
+
+
+def new_config(
+    method: str, *, robot: Any, joint_names: Sequence[str], markers: Any, config: MethodConfig
+) -> dict[str, Any]:
+    """The header of a new bundle's config (version `BUNDLE_VERSION`): method, its typed
+    `config`, robot entry (`unitac.robots.record.robot_entry`, or ""), joint names (the input
+    order), markers (marker-set JSON or None); ``projection`` None until a fit sets it."""
+    return {
+        "format": BUNDLE_FORMAT,
+        "version": BUNDLE_VERSION,
+        "method": method,
+        "method_config": config.to_json(),
+        "robot": robot,
+        "joint_names": list(joint_names),
+        "markers": markers,
+        "projection": None,
+    }
+
+
+def read_config(raw: Any, *, source: str) -> dict[str, Any]:
+    """A loaded config, validated (`check_config`) and brought up to `BUNDLE_VERSION`: a
+    version-1 config gets its ``method_config`` from ``training.options``. Its method config
+    must read back (`method_config`); every failure is one `BundleError` line naming `source`."""
+    config = dict(check_config(raw, source=source))
+    if config["version"] < BUNDLE_VERSION:
+        options = config.get("training", {}).get("options", {})
+        try:
+            cfg = get_method(config["method"]).config(options if isinstance(options, dict) else {})
+        except (UniTacError, TypeError, ValueError) as e:
+            where = f"{source}: 'training.options'"
+            raise _fail(where, f"{e}; retrain with `unitac train`") from None
+        config["method_config"] = cfg.to_json()
+        config["version"] = BUNDLE_VERSION
+    method_config(config, source=source)
+    return config
+
+
+def method_config(config: Mapping[str, Any], *, source: str = "bundle config") -> MethodConfig:
+    """The typed config of the bundle's method (its defaults where the config has none, as in
+    a hand-made bundle)."""
+    method = get_method(config["method"])
+    doc = config.get("method_config")
+    if doc is None:
+        return method.config({})
+    return method.config_type.from_json(doc, source=f"{source}: 'method_config'")
 
 
 def check_tensors(

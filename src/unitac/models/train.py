@@ -29,7 +29,7 @@ import contextlib
 import os
 import time
 from collections.abc import Iterator, Sequence
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -40,23 +40,19 @@ from ..robots.markers import MarkerSet
 from ..robots.model import RobotModel
 from ..robots.record import robot_entry
 from ..types import FloatArray, SurfacePoint
-from .bundle import BUNDLE_FORMAT, BUNDLE_VERSION, METHODS, Bundle
-from .features import (
-    compute_features,
-    leg_wrench_batch,
-    needs_legs,
-    needs_robot,
-    needs_tare,
-    parse_features,
-)
-from .frames import LabeledFrames, rest_postures, rest_torques
+from .bundle import Bundle
+from .detector import detector_score as detector_score
+from .features import compute_features
+from .frames import LabeledFrames, rest_torques
+from .methods import FitContext, get_method, method_names
+from .methods._common import PAPER_FEATURES as PAPER_FEATURES
+from .methods.unitac import DETECTORS as DETECTORS
+from .methods.unitac import UNITAC_FEATURES as UNITAC_FEATURES
 from .normalize import MinMaxNormalizer
 from .paper import PAPER_DROPOUT, PAPER_HIDDEN
+from .schema import new_config
 
-PAPER_FEATURES: tuple[str, ...] = ("tau", "q")
-UNITAC_FEATURES: tuple[str, ...] = ("tau_minus_tare_unit", "tau_minus_tare_norm")
 LOOPS: tuple[str, ...] = ("slice", "dataloader")
-DETECTORS: tuple[str, ...] = ("head", "tare_norm")
 
 
 @dataclass(frozen=True)
@@ -123,24 +119,13 @@ class TrainOptions:
     extra: dict[str, Any] = field(default_factory=dict)
 
     def validate(self) -> None:
-        if self.epochs < 1 or self.batch_size < 1 or self.lr <= 0:
-            raise ConfigError(
-                f"epochs ({self.epochs}) and batch_size ({self.batch_size}) must be >= 1 and lr "
-                f"({self.lr}) > 0",
-                field="options",
-            )
+        """Refuse bad values (`ConfigError`, `UnknownNameError`, naming the option): the loop
+        here, the rest by every method's typed config (`unitac.models.methods`), whose fields
+        are these options'."""
         if self.loop not in LOOPS:
             raise UnknownNameError("training loop", self.loop, LOOPS)
-        if self.detector not in DETECTORS:
-            raise UnknownNameError("detector", self.detector, DETECTORS)
-        if self.force_head not in ("probe", "joint"):
-            raise UnknownNameError("force head fit", self.force_head, ("probe", "joint"))
-        if self.point_frames not in ("contact", "detected"):
-            raise UnknownNameError(
-                "point_frames choice", self.point_frames, ("contact", "detected")
-            )
-        if not 0.0 <= self.dropout < 1.0:
-            raise ConfigError(f"dropout {self.dropout} must be in [0, 1)", field="dropout")
+        for name in method_names():
+            get_method(name).config(self)
 
 
 def class_labels(frames: LabeledFrames, marker_ids: Sequence[int]) -> NDArray[np.int64]:
@@ -177,15 +162,16 @@ def train(
     info: dict[str, Any] | None = None,
     surface: list[SurfacePoint] | None = None,
 ) -> Bundle:
-    """Train `method` on `frames` and return the bundle (not yet saved).
+    """Train `method` (a registered one: `unitac.models.methods`) on `frames` and return the
+    bundle (not yet saved).
 
     surface: sampled surface points to project onto / search (default: sampled here, seeded,
     ``options.surface_points`` / ``options.candidates`` of them); pass them to train many
     models of one robot without sampling again."""
     opts = options or TrainOptions()
     opts.validate()
-    if method not in METHODS:
-        raise UnknownNameError("method", method, METHODS)
+    impl = get_method(method)
+    cfg = impl.config(opts)
     if len(frames) == 0:
         raise ConfigError("no training frames", field="frames")
     t0 = time.perf_counter()
@@ -196,166 +182,16 @@ def train(
         raise ConfigError(
             f"frames have {frames.n_joints} joints, robot {robot.name!r} {robot.n}", field="q"
         )
-    config: dict[str, Any] = {
-        "format": BUNDLE_FORMAT,
-        "version": BUNDLE_VERSION,
-        "method": method,
-        "robot": robot_entry(robot) if robot is not None else "",
-        "joint_names": joint_names,
-        "markers": markers.to_json() if markers is not None else None,
-        "projection": None,
-    }
-    tensors: dict[str, NDArray[Any]] = {}
-    if method == "model-based":
-        _train_model_based(frames, robot, opts, config, tensors, surface=surface)
-    else:
-        default = UNITAC_FEATURES if method == "unitac" else PAPER_FEATURES
-        if (
-            method == "unitac"
-            and opts.leg_wrench
-            and robot is not None
-            and robot.floating_base
-            and opts.features is None
-        ):
-            default = (*default, "leg_wrench")
-        specs = parse_features([{"kind": k} for k in (opts.features or default)])
-        if needs_robot(specs) and robot is None:
-            raise ConfigError("feature 'tau_minus_gravity' needs the robot model", field="features")
-        use_tare = needs_tare(specs) or (method == "unitac" and opts.detector == "tare_norm")
-        tare = rest_torques(frames) if use_tare else None
-        q_rest = rest_postures(frames) if needs_legs(specs) else None
-
-        def features(tau_in: FloatArray) -> FloatArray:
-            lw = None
-            if q_rest is not None and robot is not None and tare is not None:
-                lw = leg_wrench_batch(robot, frames.q, tau_in, tare, q_rest)
-            return compute_features(specs, frames.q, tau_in, tare=tare, robot=robot, leg_wrench=lw)
-
-        x = features(frames.tau)
-        norm = MinMaxNormalizer.fit(x)
-        config["features"] = specs
-        config["needs"] = {"tare": use_tare, "robot_model": needs_robot(specs)}
-        config["normalization"] = {
-            "kind": "minmax",
-            "range": [-1, 1],
-            "scale": "in_scale",
-            "offset": "in_offset",
-        }
-        tensors["in_scale"] = norm.scale
-        tensors["in_offset"] = norm.offset
-        ids = _marker_ids(frames, markers)
-        if method in ("paper-classification", "knn-classifier"):
-            labels = class_labels(frames, ids)
-            keep = labels >= 0
-            _class_table(frames, labels, ids, markers, robot, config, tensors)
-            if method == "knn-classifier":
-                _knn(norm.transform(x[keep]), opts, config, tensors, labels=labels[keep])
-            else:
-                _fit_mlp(
-                    x[keep],
-                    {"classes": labels[keep]},
-                    opts,
-                    config,
-                    tensors,
-                    n_classes=len(ids) + 1,
-                )
-                config["output"] = "classes"
-        elif method in ("paper-regression", "knn-regressor"):
-            target = np.where(frames.contact[:, None], np.nan_to_num(frames.p_base), 0.0)
-            config["contact_radius"] = _contact_radius(frames)
-            if method == "knn-regressor":
-                _knn(norm.transform(x), opts, config, tensors, target=target)
-            else:
-                _fit_mlp(x, {"point": target}, opts, config, tensors)
-                config["output"] = "point_zero"
-        else:  # unitac
-            mask = frames.contact
-            targets: dict[str, Any] = {"point": np.nan_to_num(frames.p_base)}
-            press = None
-            if opts.detector == "tare_norm":
-                if tare is None:
-                    raise ConfigError("detector 'tare_norm' needs tared features", field="detector")
-                if opts.press:
-                    from ..runtime.press import PressSpec
-
-                    press = PressSpec(
-                        smooth_s=opts.press_smooth_s,
-                        reset_k=opts.press_reset_k,
-                        max_frames=opts.press_max_frames,
-                    )
-                z = _fit_detector(frames, tare, config, tensors, press=press)
-                if press is not None and press.smooth_s > 0:
-                    # smoothing pays where the rest noise is white (Spot's); where slow offsets
-                    # dominate it (FR3's) it only lags: keep the detector that fits better
-                    flat = replace(press, smooth_s=0.0)
-                    cfg2: dict[str, Any] = {}
-                    ten2: dict[str, NDArray[Any]] = {}
-                    z2 = _fit_detector(frames, tare, cfg2, ten2, press=flat)
-                    f1_s = float(config["detector"]["train_f1"])
-                    f1_0 = float(cfg2["detector"]["train_f1"])
-                    if f1_0 > f1_s:
-                        press, z = flat, z2
-                        config.update(cfg2)
-                        tensors.update(ten2)
-                    config["detector"]["smoothing_choice"] = {
-                        "train_f1_smoothed": f1_s,
-                        "train_f1_unsmoothed": f1_0,
-                        "chosen_smooth_s": press.smooth_s,
-                    }
-                if press is not None:
-                    x = features(_press_torque(frames, tare, config, tensors, press))
-                    config["press"] = press.to_json()
-                if opts.point_frames == "detected":
-                    mask = mask & (z > float(config["detector"]["threshold"]))
-                config["output"] = "point_detector"
-            else:
-                targets["contact"] = frames.contact.astype(np.float64)
-                config["output"] = "point_contact"
-            f_true = np.asarray(frames.f_base)
-            force_mask = mask & np.all(np.isfinite(f_true), axis=1)
-            use_force = opts.force and "contact" not in targets and bool(np.any(force_mask))
-            if use_force:
-                targets["force"] = np.nan_to_num(f_true)
-            if opts.augment > 0:
-                if robot is None:
-                    raise ConfigError("augmentation needs the robot model", field="augment")
-                if robot.floating_base:
-                    config["augment"] = {
-                        "frames": 0,
-                        "why": "floating base: J^T f model does not hold",
-                    }
-                else:
-                    x_aug, p_aug, f_aug = _augment(
-                        robot, frames, specs, opts, points=surface, press=press is not None
-                    )
-                    x = np.concatenate([x, x_aug])
-                    new_targets = {"point": np.concatenate([targets["point"], p_aug])}
-                    if use_force:
-                        new_targets["force"] = np.concatenate([targets["force"], f_aug])
-                        force_mask = np.concatenate([force_mask, np.ones(len(p_aug), dtype=bool)])
-                    targets = new_targets
-                    mask = np.concatenate([mask, np.ones(len(p_aug), dtype=bool)])
-                    config["augment"] = {
-                        "frames": len(p_aug),
-                        "spread_rad": opts.augment_spread_rad,
-                    }
-            _fit_mlp(
-                x,
-                targets,
-                opts,
-                config,
-                tensors,
-                point_mask=mask,
-                force_mask=force_mask if use_force else None,
-            )
-        project = bool(opts.projection)
-        if project:
-            if robot is None:
-                raise ConfigError(
-                    "projection onto the surface needs the robot model", field="projection"
-                )
-            _surface(robot, opts, config, tensors, points=surface)
-            config["projection"] = {"kind": "surface", "needs": "robot model FK at the frame's q"}
+    config = new_config(
+        method,
+        robot=robot_entry(robot) if robot is not None else "",
+        joint_names=joint_names,
+        markers=markers.to_json() if markers is not None else None,
+        config=cfg,
+    )
+    ctx = FitContext(robot=robot, markers=markers, options=opts, surface=surface)
+    parts = impl.fit(frames, cfg, ctx=ctx)
+    config.update(parts.sections)
     config["training"] = {
         "options": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(opts).items()},
         "frames": len(frames),
@@ -363,7 +199,7 @@ def train(
         "seconds": round(time.perf_counter() - t0, 3),
         **(info or {}),
     }
-    bundle = Bundle(config, tensors)
+    bundle = Bundle(config, parts.tensors)
     if robot is not None:
         bundle.attach_robot(robot)
     return bundle
@@ -439,10 +275,14 @@ DETECTOR_REST_ODDS = 4.0
 """(1 - p) / p at that quantile: 4 gives p = 0.2 there, under the events' off (0.4)."""
 
 
-def detector_score(tau: FloatArray, tare: FloatArray, sigma: FloatArray) -> FloatArray:
-    """z = RMS over joints of (τ − τ_rest) / σ, (N,): the tared torque in noise units."""
-    out: FloatArray = np.sqrt(np.mean(((tau - tare) / sigma) ** 2, axis=1))
-    return out
+def _press_spec(opts: Any) -> Any:
+    """The `unitac.runtime.press.PressSpec` of the options (press_smooth_s [s], press_reset_k
+    (noise units), press_max_frames)."""
+    from ..runtime.press import PressSpec
+
+    return PressSpec(
+        smooth_s=opts.press_smooth_s, reset_k=opts.press_reset_k, max_frames=opts.press_max_frames
+    )
 
 
 def _press_torque(

@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import BundleError, ConfigError
+from ..models.methods import live_method_names
 from ..types import ContactEstimate, FloatArray, JointFrame, TouchEvent
 from ._fastmlp import (
     I_CACHE,
@@ -41,8 +42,8 @@ from ._fastmlp import (
 )
 from .events import EventConfig, TouchEventDetector
 from .filters import EmaWindow, FilterConfig
-from .network import Detector, Head, NetworkSpec
-from .press import PressSpec, press_batch
+from .network import NetworkSpec
+from .press import press_batch
 from .projection import PostureCache, SurfaceTable, marker_table
 
 if TYPE_CHECKING:
@@ -75,7 +76,7 @@ _CE_EXTRA = tuple((getattr(_CE, f.name).__set__, f.default) for f in _CE_FIELDS[
 _TARE_MIN_FRAMES = 10
 
 #: bundle methods the live estimator runs (the MLP ones)
-LIVE_METHODS: tuple[str, ...] = ("paper-regression", "paper-classification", "unitac")
+LIVE_METHODS: tuple[str, ...] = live_method_names()
 
 
 @dataclass(frozen=True)
@@ -761,8 +762,7 @@ class BatchEstimator:
                 if tare is None:
                     raise ConfigError("the tare-norm detector needs tare= [Nm]", field="tare")
                 if z_press is not None:
-                    zc = np.maximum(z_press[s:e], 1e-12)
-                    prob[s:e] = 1.0 / (1.0 + (spec.detector.threshold / zc) ** spec.detector.slope)
+                    prob[s:e] = spec.detector.probability_of_score(z_press[s:e])
                 else:
                     t_tare = tare if np.ndim(tare) == 1 else np.asarray(tare)[s:e]
                     prob[s:e] = spec.detector.probability(tau[s:e], t_tare)
@@ -780,105 +780,17 @@ def _radius_prob(r: FloatArray, r0: float, r1: float) -> FloatArray:
 
 # -- bundles ----------------------------------------------------------------------------------
 def spec_from_bundle(b: Bundle) -> NetworkSpec:
-    """The `NetworkSpec` of an MLP bundle (see `unitac.models.bundle` for the config)."""
-    net = b.config.get("network")
-    if not isinstance(net, dict):
+    """The `NetworkSpec` of a bundle of a live method (`LIVE_METHODS`), made by the bundle's
+    method (`unitac.models.methods`: ``to_runtime_spec``; see `unitac.models.bundle` for the
+    config)."""
+    from ..models.methods import get_method
+
+    spec = get_method(b.method).to_runtime_spec(b) if "network" in b.config else None
+    if spec is None:
         raise BundleError(
             f"bundle method {b.method!r} has no 'network'; valid methods: {list(LIVE_METHODS)}"
         )
-    norm = b.config.get("normalization", {})
-    scale = np.asarray(b.tensor(norm.get("scale", "in_scale")), dtype=np.float64).ravel()
-    offset = np.asarray(b.tensor(norm.get("offset", "in_offset")), dtype=np.float64).ravel()
-    trunk: list[tuple[Any, Any]] = []
-    layers = net.get("layers", [])
-    expect_relu = False
-    for i, layer in enumerate(layers):
-        kind = layer.get("kind")
-        if kind == "linear":
-            if expect_relu:
-                raise BundleError(
-                    f"network layer {i}: two linear layers without a ReLU between them"
-                )
-            trunk.append(
-                (
-                    np.asarray(b.tensor(layer["weight"]), dtype=np.float32),
-                    np.asarray(b.tensor(layer["bias"]), dtype=np.float32),
-                )
-            )
-            expect_relu = True
-        elif kind == "relu":
-            expect_relu = False
-        elif kind == "dropout":
-            continue
-        else:
-            raise BundleError(
-                f"network layer {i}: unknown kind {kind!r}; valid: linear, relu, dropout"
-            )
-    if expect_relu:
-        raise BundleError(
-            "network: the trunk's last linear layer has no ReLU (the heads follow a ReLU)"
-        )
-    heads: list[Head] = []
-    pscale, poff = np.ones(3), np.zeros(3)
-    fscale, foff = np.ones(3), np.zeros(3)
-    for name, hd in net.get("heads", {}).items():
-        w = np.asarray(b.tensor(hd["weight"]), dtype=np.float32)
-        bias = np.asarray(b.tensor(hd["bias"]), dtype=np.float32)
-        heads.append(Head(str(name), w, bias))
-        if name == "point" and "scale" in hd:
-            pscale = np.asarray(b.tensor(hd["scale"]), dtype=np.float64).ravel()
-            poff = np.asarray(b.tensor(hd["offset"]), dtype=np.float64).ravel()
-        if name == "force" and "scale" in hd:
-            fscale = np.asarray(b.tensor(hd["scale"]), dtype=np.float64).ravel()
-            foff = np.asarray(b.tensor(hd["offset"]), dtype=np.float64).ravel()
-    output = b.config.get("output")
-    valid_outputs = ("point_zero", "point_contact", "point_detector", "classes")
-    if output not in valid_outputs:
-        raise BundleError(
-            f"bundle output {output!r} is not a network output; valid: {list(valid_outputs)}"
-        )
-    kinds = [h.kind for h in heads]
-    # the kernel picks the output rule from the heads present: keep only what `output` uses
-    use = {
-        "point_zero": ("point",),
-        "point_contact": ("point", "contact"),
-        "point_detector": ("point",),
-        "classes": ("classes",),
-    }[output]
-    for k in use:
-        if k not in kinds:
-            raise BundleError(f"bundle output {output!r} needs head {k!r}; the network has {kinds}")
-    heads = [h for h in heads if h.kind in use or h.kind == "force"]
-    radius = (0.05, 0.05)
-    if output == "point_zero":
-        r = float(b.config.get("contact_radius", 0.05))
-        radius = (r, r)
-    detector: Detector | None = None
-    det = b.config.get("detector")
-    if det is not None:
-        if det.get("kind", "tare_norm") != "tare_norm":
-            raise BundleError(f"unknown detector kind {det.get('kind')!r}; valid: tare_norm")
-        detector = Detector(
-            np.asarray(b.tensor(det["sigma"]), dtype=np.float64).ravel(),
-            float(det["threshold"]),
-            float(det["slope"]),
-        )
-    press = PressSpec.from_json(b.config["press"]) if b.config.get("press") else None
-    return NetworkSpec(
-        n_joints=len(b.joint_names),
-        features=tuple(s["kind"] for s in b.features),
-        in_scale=scale,
-        in_offset=offset,
-        trunk=tuple(trunk),
-        heads=tuple(heads),
-        point_scale=pscale,
-        point_offset=poff,
-        no_contact_radius=radius,
-        detector=detector,
-        press=press,
-        force_scale=fscale,
-        force_offset=foff,
-    )
+    return spec
 
 
 def bundle_surface(b: Bundle, robot: RobotModel) -> SurfaceTable | None:

@@ -2,7 +2,9 @@
 
 `NetworkSpec` mirrors `unitac.models.mlp.UniTacNet` (features -> affine input normalisation ->
 Linear/ReLU trunk -> heads ``point`` / ``contact`` / ``classes``) without importing torch, so the
-live estimator runs where only numpy is installed. `spec_from_bundle` builds it from a bundle.
+live estimator runs where only numpy is installed. `spec_from_bundle` builds it from a bundle
+(through the bundle's method: `unitac.models.methods`). The feature kinds (`FEATURE_KINDS`) and
+the contact detector's formula (`Detector`) are those of `unitac.models`, defined once there.
 """
 
 from __future__ import annotations
@@ -14,21 +16,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import BundleError
+from ..models.detector import Detector as Detector
+from ..models.features import FEATURE_KINDS as FEATURE_KINDS
 from ..types import FloatArray
 from .press import PressSpec
 
 F32 = NDArray[np.float32]
 
-#: feature kinds the runtime computes per frame (see `unitac.models.features`)
-FEATURE_KINDS: tuple[str, ...] = (
-    "q",
-    "tau",
-    "tau_minus_gravity",
-    "tau_minus_tare",
-    "tau_minus_tare_norm",
-    "tau_minus_tare_unit",
-    "leg_wrench",
-)
 #: input codes of the kernel, one per feature kind (same order as FEATURE_KINDS)
 _KIND_CODE = {k: i for i, k in enumerate(FEATURE_KINDS)}
 HEAD_KINDS: tuple[str, ...] = ("point", "contact", "classes", "force")
@@ -44,25 +38,6 @@ class Head:
     kind: str
     weight: F32
     bias: F32
-
-
-@dataclass(frozen=True)
-class Detector:
-    """Contact probability from the tared torque alone (``unitac.models`` ``tare_norm``):
-    z = sqrt(mean_j(((tau_j - tare_j) / sigma_j)^2)), p = 1 / (1 + (threshold / z)^slope).
-
-    sigma: (n,) per-joint torque noise at rest [Nm]; threshold: z of p = 0.5; slope: steepness.
-    """
-
-    sigma: FloatArray
-    threshold: float
-    slope: float
-
-    def probability(self, tau: FloatArray, tare: FloatArray) -> FloatArray:
-        """p (N,) for torques tau (N, n) [Nm] and the tare (n,) or (N, n) [Nm]."""
-        z = np.sqrt(np.mean(((np.atleast_2d(tau) - tare) / self.sigma) ** 2, axis=1))
-        out: FloatArray = 1.0 / (1.0 + (self.threshold / np.maximum(z, 1e-12)) ** self.slope)
-        return out
 
 
 @dataclass(frozen=True)

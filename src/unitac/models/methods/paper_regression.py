@@ -1,0 +1,78 @@
+"""``paper-regression``: the paper's UniTac-Net regression head.
+
+Inputs [τ, q] min-max normalised to [-1, 1]; MLP 64-128-256-128, ReLU, dropout 0.3; a point
+head trained with MSE on the contact point, (0, 0, 0) for no contact; contact iff
+‖p̂‖ > ``contact_radius`` (half the 1 % quantile of the training contact points' norms) [m].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from ...types import FloatArray
+from ._common import (
+    PAPER_FEATURES,
+    MlpConfig,
+    check_output,
+    fit_inputs,
+    fit_projection,
+    normalized_input,
+    point_target,
+    radius_contact,
+)
+from ._network import mlp_heads, network_spec
+from .base import BundleParts, FitContext, Method, Prediction, register
+
+if TYPE_CHECKING:
+    from ..bundle import Bundle
+    from ..frames import LabeledFrames
+    from ._network import RuntimeSpec
+
+
+@dataclass(frozen=True)
+class PaperRegressionConfig(MlpConfig):
+    """The paper's regression network (see `MlpConfig`; features default [τ, q])."""
+
+
+@register
+class PaperRegression(Method):
+    name = "paper-regression"
+    config_type = PaperRegressionConfig
+    outputs = ("point_zero",)
+    live = True
+
+    def fit(
+        self, frames: LabeledFrames, config: PaperRegressionConfig, *, ctx: FitContext
+    ) -> BundleParts:
+        from ..train import _contact_radius, _fit_mlp
+
+        parts = BundleParts()
+        inp = fit_inputs(
+            frames, config.features or PAPER_FEATURES, robot=ctx.robot, tare=False, parts=parts
+        )
+        parts.sections["contact_radius"] = _contact_radius(frames)
+        opts = config.apply_to(ctx.options)
+        _fit_mlp(inp.x, {"point": point_target(frames)}, opts, parts.sections, parts.tensors)
+        parts.sections["output"] = "point_zero"
+        fit_projection(config, ctx, parts)
+        return parts
+
+    def predict(
+        self,
+        bundle: Bundle,
+        q: FloatArray,
+        tau: FloatArray,
+        *,
+        tare: FloatArray | None = None,
+        q_rest: FloatArray | None = None,
+    ) -> Prediction:
+        check_output(bundle, self.outputs)
+        x_n = normalized_input(bundle, q, tau, tare=tare, q_rest=q_rest)
+        p = mlp_heads(bundle, x_n, ("point",))["point"]
+        return Prediction(p, radius_contact(bundle, p))
+
+    def to_runtime_spec(self, bundle: Bundle) -> RuntimeSpec:
+        check_output(bundle, self.outputs)
+        r = float(bundle.config.get("contact_radius", 0.05))
+        return network_spec(bundle, use=("point",), radius=(r, r))

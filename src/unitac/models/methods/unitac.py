@@ -1,0 +1,227 @@
+"""``unitac``: our default (chosen by the held-out numbers in docs/results.md).
+
+Features of the tared external torque τ − τ_rest only: its direction and its norm (no q: with
+tens of postures the network generalises to new postures better without it), plus, on floating
+bases, the touch wrench the legs carry. Contact from a threshold on the tared torque in noise
+units (``detector="tare_norm"``, `unitac.models.detector`), or a contact-probability head
+(``"head"``, BCE). With ``press``, the features are of the press torque (the tared torque
+averaged since the detected onset; `unitac.runtime.press`). The point head (UniTac-Net trunk,
+targets standardised) trains on the contact frames the detector sees; a force head beside it on
+the frames' true force; on fixed-base arms, ``augment`` extra frames from the robot model
+(τ_ext = −J_p(q)ᵀ f at random surface points near the training postures).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ...errors import ConfigError, UnknownNameError
+from ...types import FloatArray
+from ._common import Inputs, MlpConfig, check_output, fit_inputs, fit_projection, normalized_input
+from ._network import mlp_heads, network_spec
+from .base import BundleParts, FitContext, Method, Prediction, register
+
+if TYPE_CHECKING:
+    from ..bundle import Bundle
+    from ..frames import LabeledFrames
+    from ..train import TrainOptions
+    from ._network import RuntimeSpec
+
+UNITAC_FEATURES: tuple[str, ...] = ("tau_minus_tare_unit", "tau_minus_tare_norm")
+DETECTORS: tuple[str, ...] = ("head", "tare_norm")
+FORCE_HEADS: tuple[str, ...] = ("probe", "joint")
+POINT_FRAMES: tuple[str, ...] = ("contact", "detected")
+
+
+@dataclass(frozen=True)
+class UnitacConfig(MlpConfig):
+    """Our default's config (the options are described in `unitac.models.train.TrainOptions`):
+    detector ``tare_norm`` | ``head``; point_frames ``detected`` | ``contact``; augment frames
+    (0: off), their posture spread [rad] and force range [N]; press and its smoothing [s],
+    restart threshold (noise units) and frame cap; force head on/off, ``joint`` | ``probe``,
+    its loss weight; leg_wrench feature on floating bases."""
+
+    detector: str = "tare_norm"
+    point_frames: str = "detected"
+    augment: int = 20000
+    augment_spread_rad: float = 0.15
+    augment_force_n: tuple[float, float] = (3.0, 30.0)
+    press: bool = True
+    press_smooth_s: float = 0.1
+    press_reset_k: float = 4.0
+    press_max_frames: int = 0
+    force: bool = True
+    force_head: str = "joint"
+    force_weight: float = 1.0
+    leg_wrench: bool = True
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.detector not in DETECTORS:
+            raise UnknownNameError("detector", self.detector, DETECTORS)
+        if self.force_head not in FORCE_HEADS:
+            raise UnknownNameError("force head fit", self.force_head, FORCE_HEADS)
+        if self.point_frames not in POINT_FRAMES:
+            raise UnknownNameError("point_frames choice", self.point_frames, POINT_FRAMES)
+        if self.augment < 0:
+            raise ConfigError(f"must be >= 0 (0: off), got {self.augment}", field="augment")
+
+
+@register
+class Unitac(Method):
+    name = "unitac"
+    config_type = UnitacConfig
+    outputs = ("point_detector", "point_contact")
+    live = True
+
+    def fit(self, frames: LabeledFrames, config: UnitacConfig, *, ctx: FitContext) -> BundleParts:
+        from ..train import _fit_mlp
+
+        robot = ctx.robot
+        kinds = UNITAC_FEATURES
+        floating = robot is not None and robot.floating_base
+        if config.leg_wrench and floating and config.features is None:
+            kinds = (*kinds, "leg_wrench")
+        parts = BundleParts()
+        inp = fit_inputs(
+            frames,
+            config.features or kinds,
+            robot=robot,
+            tare=config.detector == "tare_norm",
+            parts=parts,
+        )
+        opts = config.apply_to(ctx.options)
+        x, mask = inp.x, frames.contact
+        targets: dict[str, Any] = {"point": np.nan_to_num(frames.p_base)}
+        press: Any = None  # a `unitac.runtime.press.PressSpec`
+        if config.detector == "tare_norm":
+            x, mask, press = _fit_tare_norm(inp, config, parts)
+            parts.sections["output"] = "point_detector"
+        else:
+            targets["contact"] = frames.contact.astype(np.float64)
+            parts.sections["output"] = "point_contact"
+        f_true = np.asarray(frames.f_base)
+        force_mask = mask & np.all(np.isfinite(f_true), axis=1)
+        use_force = config.force and "contact" not in targets and bool(np.any(force_mask))
+        if use_force:
+            targets["force"] = np.nan_to_num(f_true)
+        if config.augment > 0:
+            x, targets, mask, force_mask = _augmented(
+                inp, opts, ctx, parts, x, targets, mask, force_mask, press=press is not None
+            )
+        _fit_mlp(
+            x,
+            targets,
+            opts,
+            parts.sections,
+            parts.tensors,
+            point_mask=mask,
+            force_mask=force_mask if use_force else None,
+        )
+        fit_projection(config, ctx, parts)
+        return parts
+
+    def predict(
+        self,
+        bundle: Bundle,
+        q: FloatArray,
+        tau: FloatArray,
+        *,
+        tare: FloatArray | None = None,
+        q_rest: FloatArray | None = None,
+    ) -> Prediction:
+        output = check_output(bundle, self.outputs)
+        x_n = normalized_input(bundle, q, tau, tare=tare, q_rest=q_rest)
+        if output == "point_contact":
+            out = mlp_heads(bundle, x_n, ("point", "contact"))
+            return Prediction(out["point"], 1.0 / (1.0 + np.exp(-out["contact"][:, 0])))
+        # "point_detector": the contact probability is the detector's (`Bundle.predict`)
+        has_force = "force" in bundle.config["network"]["heads"]
+        out = mlp_heads(bundle, x_n, ("point", "force") if has_force else ("point",))
+        return Prediction(out["point"], np.ones(x_n.shape[0]), None, out.get("force"))
+
+    def to_runtime_spec(self, bundle: Bundle) -> RuntimeSpec:
+        output = check_output(bundle, self.outputs)
+        use = ("point", "contact") if output == "point_contact" else ("point",)
+        return network_spec(bundle, use=use)
+
+
+def _fit_tare_norm(
+    inp: Inputs, config: UnitacConfig, parts: BundleParts
+) -> tuple[FloatArray, Any, Any]:
+    """The tare-norm detector (with the press smoothing that fits the training frames better)
+    and the inputs on it: features (N, d), the point head's frame mask (N,), the press or None."""
+    from ..train import _fit_detector, _press_spec, _press_torque
+
+    frames, tare = inp.frames, inp.tare
+    if tare is None:
+        raise ConfigError("detector 'tare_norm' needs tared features", field="detector")
+    sections, tensors = parts.sections, parts.tensors
+    press = _press_spec(config) if config.press else None
+    z = _fit_detector(frames, tare, sections, tensors, press=press)
+    if press is not None and press.smooth_s > 0:
+        # smoothing pays where the rest noise is white (Spot's); where slow offsets dominate it
+        # (FR3's) it only lags: keep the detector that fits better
+        flat = replace(press, smooth_s=0.0)
+        alt = BundleParts()
+        z2 = _fit_detector(frames, tare, alt.sections, alt.tensors, press=flat)
+        f1_s = float(sections["detector"]["train_f1"])
+        f1_0 = float(alt.sections["detector"]["train_f1"])
+        if f1_0 > f1_s:
+            press, z = flat, z2
+            sections.update(alt.sections)
+            tensors.update(alt.tensors)
+        sections["detector"]["smoothing_choice"] = {
+            "train_f1_smoothed": f1_s,
+            "train_f1_unsmoothed": f1_0,
+            "chosen_smooth_s": press.smooth_s,
+        }
+    x = inp.x
+    if press is not None:
+        x = inp.features(_press_torque(frames, tare, sections, tensors, press))
+        sections["press"] = press.to_json()
+    mask = frames.contact
+    if config.point_frames == "detected":
+        mask = mask & (z > float(sections["detector"]["threshold"]))
+    return x, mask, press
+
+
+def _augmented(
+    inp: Inputs,
+    opts: TrainOptions,
+    ctx: FitContext,
+    parts: BundleParts,
+    x: FloatArray,
+    targets: dict[str, Any],
+    mask: Any,
+    force_mask: Any,
+    *,
+    press: bool,
+) -> tuple[FloatArray, dict[str, Any], Any, Any]:
+    """Training inputs with the robot model's extra frames appended (fixed-base arms; a floating
+    base gets none: its J^T f model does not hold): x, targets, point mask, force mask."""
+    from ..train import _augment
+
+    robot = ctx.robot
+    if robot is None:
+        raise ConfigError("augmentation needs the robot model", field="augment")
+    if robot.floating_base:
+        parts.sections["augment"] = {"frames": 0, "why": "floating base: J^T f model does not hold"}
+        return x, targets, mask, force_mask
+    x_aug, p_aug, f_aug = _augment(
+        robot, inp.frames, inp.specs, opts, points=ctx.surface, press=press
+    )
+    new_targets = {"point": np.concatenate([targets["point"], p_aug])}
+    if "force" in targets:
+        new_targets["force"] = np.concatenate([targets["force"], f_aug])
+        force_mask = np.concatenate([force_mask, np.ones(len(p_aug), dtype=bool)])
+    parts.sections["augment"] = {"frames": len(p_aug), "spread_rad": opts.augment_spread_rad}
+    return (
+        np.concatenate([x, x_aug]),
+        new_targets,
+        np.concatenate([mask, np.ones(len(p_aug), dtype=bool)]),
+        force_mask,
+    )
