@@ -19,6 +19,11 @@
   probability head (BCE), q or raw τ features, no augmentation, projection onto the surface;
   the ablations are in docs/results.md (``benchmarks/ablate_unitac.py``).
 
+Each method is one class of `unitac.models.methods` (its fit, typed config, prediction and live
+form); `train` writes the bundle header (`unitac.models.schema.new_config`), asks the method to
+fit, and records how. The fitting primitives the methods call (`_fit_mlp`, `_fit_detector`,
+`_augment`, `_knn`, `_surface`, `_train_model_based`, `_class_table`, `_press_torque`) are here.
+
 Determinism: the same seed gives the same weights (seeded torch generator for init, dropout and
 shuffling; deterministic algorithms), on CPU or CUDA (``device``).
 """
