@@ -234,3 +234,21 @@ def test_one_detector_and_one_feature_list() -> None:
     assert network.Detector is Detector
     assert train_mod.detector_score is detector_score
     assert network.FEATURE_KINDS is features.FEATURE_KINDS
+
+
+def test_config_fields_are_options_with_the_same_defaults() -> None:
+    """Every config field is a `TrainOptions` field with the same default (a default set in one
+    place only would drift), and every option is some method's or a run option."""
+    from dataclasses import MISSING, fields
+
+    options = {f.name: f for f in fields(TrainOptions)}
+    used: set[str] = set()
+    for name in method_names():
+        for f in fields(get_method(name).config_type):
+            assert f.name in options, f"{name}: {f.name} is not an option"
+            opt = options[f.name]
+            default = opt.default if opt.default is not MISSING else opt.default_factory()  # type: ignore[misc]
+            assert f.default == default, f"{name}: {f.name} default {f.default!r} != {default!r}"
+            used.add(f.name)
+    run_options = {"device", "loop", "progress", "threads", "extra"}
+    assert set(options) - used == run_options

@@ -4,10 +4,12 @@ normalised inputs at inference."""
 
 from __future__ import annotations
 
+from abc import abstractmethod
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ...errors import BundleError, ConfigError
 from ...types import FloatArray
@@ -22,7 +24,7 @@ from ..features import (
 from ..frames import rest_postures, rest_torques
 from ..normalize import MinMaxNormalizer
 from ..paper import PAPER_BATCH, PAPER_DROPOUT, PAPER_EPOCHS, PAPER_HIDDEN, PAPER_LR
-from .base import BundleParts, FitContext, MethodConfig
+from .base import BundleParts, FitContext, Method, MethodConfig, Prediction
 
 if TYPE_CHECKING:
     from ...robots.model import RobotModel
@@ -111,6 +113,64 @@ def _features(
     if q_rest is not None and robot is not None and tare is not None:
         lw = leg_wrench_batch(robot, frames.q, tau_in, tare, q_rest)
     return compute_features(specs, frames.q, tau_in, tare=tare, robot=robot, leg_wrench=lw)
+
+
+class FeatureMethod(Method):
+    """A method on input features. `fit` computes them (`fit_inputs`: features, tare,
+    normalisation), hands them to `fit_on`, then adds the projection; `predict` normalises the
+    frames' features and hands them to `predict_on`. Subclasses set `default_features`."""
+
+    default_features: ClassVar[tuple[str, ...]] = PAPER_FEATURES
+
+    def features_for(self, config: Any, robot: RobotModel | None) -> tuple[str, ...]:
+        """The feature kinds when the config names none."""
+        return self.default_features
+
+    def tared(self, config: Any) -> bool:
+        """Whether the fit needs the tare even where no feature does (a detector on it)."""
+        return False
+
+    def fit(self, frames: LabeledFrames, config: Any, *, ctx: FitContext) -> BundleParts:
+        parts = BundleParts()
+        kinds = config.features or self.features_for(config, ctx.robot)
+        inp = fit_inputs(frames, kinds, robot=ctx.robot, tare=self.tared(config), parts=parts)
+        self.fit_on(inp, config, ctx, parts)
+        fit_projection(config, ctx, parts)
+        return parts
+
+    @abstractmethod
+    def fit_on(self, inp: Inputs, config: Any, ctx: FitContext, parts: BundleParts) -> None:
+        """Fit on the inputs `inp`; write the sections (``output`` among them) and tensors."""
+
+    def predict(
+        self,
+        bundle: Bundle,
+        q: FloatArray,
+        tau: FloatArray,
+        *,
+        tare: FloatArray | None = None,
+        q_rest: FloatArray | None = None,
+    ) -> Prediction:
+        output = check_output(bundle, self.outputs)
+        x_n = normalized_input(bundle, q, tau, tare=tare, q_rest=q_rest)
+        return self.predict_on(bundle, q, x_n, output)
+
+    @abstractmethod
+    def predict_on(self, bundle: Bundle, q: FloatArray, x_n: FloatArray, output: str) -> Prediction:
+        """Outputs from the normalised inputs x_n (N, d) of frames at postures q (N, n) [rad]."""
+
+
+def fit_classes(
+    frames: LabeledFrames, ctx: FitContext, parts: BundleParts
+) -> tuple[NDArray[np.int64], NDArray[np.bool_], list[int]]:
+    """Classes of the frames (0 no contact, 1 + marker index; -1 none: dropped) and the class
+    table (``classes``, ``classes.positions``): labels (N,), the kept frames (N,), marker ids."""
+    from ..train import _class_table, _marker_ids, class_labels
+
+    ids = _marker_ids(frames, ctx.markers)
+    labels = class_labels(frames, ids)
+    _class_table(frames, labels, ids, ctx.markers, ctx.robot, parts.sections, parts.tensors)
+    return labels, labels >= 0, ids
 
 
 def fit_inputs(

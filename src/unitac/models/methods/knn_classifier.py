@@ -10,13 +10,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ...types import FloatArray
-from ._common import PAPER_FEATURES, check_output, fit_inputs, fit_projection, normalized_input
+from ._common import FeatureMethod, Inputs, fit_classes
 from ._knn_common import KnnConfig, knn_index
-from .base import BundleParts, FitContext, Method, Prediction, register
+from .base import BundleParts, FitContext, Prediction, register
 
 if TYPE_CHECKING:
     from ..bundle import Bundle
-    from ..frames import LabeledFrames
 
 
 @dataclass(frozen=True)
@@ -25,41 +24,22 @@ class KnnClassifierConfig(KnnConfig):
 
 
 @register
-class KnnClassifier(Method):
+class KnnClassifier(FeatureMethod):
     name = "knn-classifier"
     config_type = KnnClassifierConfig
     outputs = ("knn_classes",)
 
-    def fit(
-        self, frames: LabeledFrames, config: KnnClassifierConfig, *, ctx: FitContext
-    ) -> BundleParts:
-        from ..train import _class_table, _knn, _marker_ids, class_labels
+    def fit_on(
+        self, inp: Inputs, config: KnnClassifierConfig, ctx: FitContext, parts: BundleParts
+    ) -> None:
+        from ..train import _knn
 
-        parts = BundleParts()
-        inp = fit_inputs(
-            frames, config.features or PAPER_FEATURES, robot=ctx.robot, tare=False, parts=parts
-        )
-        ids = _marker_ids(frames, ctx.markers)
-        labels = class_labels(frames, ids)
-        keep = labels >= 0
-        _class_table(frames, labels, ids, ctx.markers, ctx.robot, parts.sections, parts.tensors)
-        opts = config.apply_to(ctx.options)
+        labels, keep, _ = fit_classes(inp.frames, ctx, parts)
         x_n = inp.norm.transform(inp.x[keep])
+        opts = config.apply_to(ctx.options)
         _knn(x_n, opts, parts.sections, parts.tensors, labels=labels[keep])
-        fit_projection(config, ctx, parts)
-        return parts
 
-    def predict(
-        self,
-        bundle: Bundle,
-        q: FloatArray,
-        tau: FloatArray,
-        *,
-        tare: FloatArray | None = None,
-        q_rest: FloatArray | None = None,
-    ) -> Prediction:
-        check_output(bundle, self.outputs)
-        x_n = normalized_input(bundle, q, tau, tare=tare, q_rest=q_rest)
+    def predict_on(self, bundle: Bundle, q: FloatArray, x_n: FloatArray, output: str) -> Prediction:
         n_classes = int(bundle.tensor("classes.positions").shape[0])
         labels = bundle.tensor("knn.labels").astype(np.int64)
         cls, frac = knn_index(bundle).classify(x_n, labels, n_classes)

@@ -9,21 +9,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ...types import FloatArray
-from ._common import (
-    PAPER_FEATURES,
-    check_output,
-    fit_inputs,
-    fit_projection,
-    normalized_input,
-    point_target,
-    radius_contact,
-)
+from ._common import FeatureMethod, Inputs, point_target, radius_contact
 from ._knn_common import KnnConfig, knn_index
-from .base import BundleParts, FitContext, Method, Prediction, register
+from .base import BundleParts, FitContext, Prediction, register
 
 if TYPE_CHECKING:
     from ..bundle import Bundle
-    from ..frames import LabeledFrames
 
 
 @dataclass(frozen=True)
@@ -32,37 +23,21 @@ class KnnRegressorConfig(KnnConfig):
 
 
 @register
-class KnnRegressor(Method):
+class KnnRegressor(FeatureMethod):
     name = "knn-regressor"
     config_type = KnnRegressorConfig
     outputs = ("knn_point",)
 
-    def fit(
-        self, frames: LabeledFrames, config: KnnRegressorConfig, *, ctx: FitContext
-    ) -> BundleParts:
+    def fit_on(
+        self, inp: Inputs, config: KnnRegressorConfig, ctx: FitContext, parts: BundleParts
+    ) -> None:
         from ..train import _contact_radius, _knn
 
-        parts = BundleParts()
-        inp = fit_inputs(
-            frames, config.features or PAPER_FEATURES, robot=ctx.robot, tare=False, parts=parts
-        )
-        parts.sections["contact_radius"] = _contact_radius(frames)
-        opts = config.apply_to(ctx.options)
+        parts.sections["contact_radius"] = _contact_radius(inp.frames)
         x_n = inp.norm.transform(inp.x)
-        _knn(x_n, opts, parts.sections, parts.tensors, target=point_target(frames))
-        fit_projection(config, ctx, parts)
-        return parts
+        opts = config.apply_to(ctx.options)
+        _knn(x_n, opts, parts.sections, parts.tensors, target=point_target(inp.frames))
 
-    def predict(
-        self,
-        bundle: Bundle,
-        q: FloatArray,
-        tau: FloatArray,
-        *,
-        tare: FloatArray | None = None,
-        q_rest: FloatArray | None = None,
-    ) -> Prediction:
-        check_output(bundle, self.outputs)
-        x_n = normalized_input(bundle, q, tau, tare=tare, q_rest=q_rest)
+    def predict_on(self, bundle: Bundle, q: FloatArray, x_n: FloatArray, output: str) -> Prediction:
         p = knn_index(bundle).regress(x_n, bundle.tensor("knn.y").astype(np.float64))
         return Prediction(p, radius_contact(bundle, p))

@@ -14,20 +14,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ...types import FloatArray
-from ._common import (
-    PAPER_FEATURES,
-    MlpConfig,
-    check_output,
-    fit_inputs,
-    fit_projection,
-    normalized_input,
-)
+from ._common import FeatureMethod, Inputs, MlpConfig, check_output, fit_classes
 from ._network import mlp_heads, network_spec, softmax
-from .base import BundleParts, FitContext, Method, Prediction, register
+from .base import BundleParts, FitContext, Prediction, register
 
 if TYPE_CHECKING:
     from ..bundle import Bundle
-    from ..frames import LabeledFrames
     from ._network import RuntimeSpec
 
 
@@ -37,49 +29,29 @@ class PaperClassificationConfig(MlpConfig):
 
 
 @register
-class PaperClassification(Method):
+class PaperClassification(FeatureMethod):
     name = "paper-classification"
     config_type = PaperClassificationConfig
     outputs = ("classes",)
     live = True
 
-    def fit(
-        self, frames: LabeledFrames, config: PaperClassificationConfig, *, ctx: FitContext
-    ) -> BundleParts:
-        from ..train import _class_table, _fit_mlp, _marker_ids, class_labels
+    def fit_on(
+        self, inp: Inputs, config: PaperClassificationConfig, ctx: FitContext, parts: BundleParts
+    ) -> None:
+        from ..train import _fit_mlp
 
-        parts = BundleParts()
-        inp = fit_inputs(
-            frames, config.features or PAPER_FEATURES, robot=ctx.robot, tare=False, parts=parts
-        )
-        ids = _marker_ids(frames, ctx.markers)
-        labels = class_labels(frames, ids)
-        keep = labels >= 0
-        _class_table(frames, labels, ids, ctx.markers, ctx.robot, parts.sections, parts.tensors)
-        opts = config.apply_to(ctx.options)
+        labels, keep, ids = fit_classes(inp.frames, ctx, parts)
         _fit_mlp(
             inp.x[keep],
             {"classes": labels[keep]},
-            opts,
+            config.apply_to(ctx.options),
             parts.sections,
             parts.tensors,
             n_classes=len(ids) + 1,
         )
         parts.sections["output"] = "classes"
-        fit_projection(config, ctx, parts)
-        return parts
 
-    def predict(
-        self,
-        bundle: Bundle,
-        q: FloatArray,
-        tau: FloatArray,
-        *,
-        tare: FloatArray | None = None,
-        q_rest: FloatArray | None = None,
-    ) -> Prediction:
-        check_output(bundle, self.outputs)
-        x_n = normalized_input(bundle, q, tau, tare=tare, q_rest=q_rest)
+    def predict_on(self, bundle: Bundle, q: FloatArray, x_n: FloatArray, output: str) -> Prediction:
         logits = mlp_heads(bundle, x_n, ("classes",))["classes"]
         prob = softmax(logits)
         cls = np.argmax(logits, axis=1).astype(np.int64)

@@ -11,22 +11,12 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from ...types import FloatArray
-from ._common import (
-    PAPER_FEATURES,
-    MlpConfig,
-    check_output,
-    fit_inputs,
-    fit_projection,
-    normalized_input,
-    point_target,
-    radius_contact,
-)
+from ._common import FeatureMethod, Inputs, MlpConfig, check_output, point_target, radius_contact
 from ._network import mlp_heads, network_spec
-from .base import BundleParts, FitContext, Method, Prediction, register
+from .base import BundleParts, FitContext, Prediction, register
 
 if TYPE_CHECKING:
     from ..bundle import Bundle
-    from ..frames import LabeledFrames
     from ._network import RuntimeSpec
 
 
@@ -36,39 +26,23 @@ class PaperRegressionConfig(MlpConfig):
 
 
 @register
-class PaperRegression(Method):
+class PaperRegression(FeatureMethod):
     name = "paper-regression"
     config_type = PaperRegressionConfig
     outputs = ("point_zero",)
     live = True
 
-    def fit(
-        self, frames: LabeledFrames, config: PaperRegressionConfig, *, ctx: FitContext
-    ) -> BundleParts:
+    def fit_on(
+        self, inp: Inputs, config: PaperRegressionConfig, ctx: FitContext, parts: BundleParts
+    ) -> None:
         from ..train import _contact_radius, _fit_mlp
 
-        parts = BundleParts()
-        inp = fit_inputs(
-            frames, config.features or PAPER_FEATURES, robot=ctx.robot, tare=False, parts=parts
-        )
-        parts.sections["contact_radius"] = _contact_radius(frames)
-        opts = config.apply_to(ctx.options)
-        _fit_mlp(inp.x, {"point": point_target(frames)}, opts, parts.sections, parts.tensors)
+        parts.sections["contact_radius"] = _contact_radius(inp.frames)
+        target = {"point": point_target(inp.frames)}
+        _fit_mlp(inp.x, target, config.apply_to(ctx.options), parts.sections, parts.tensors)
         parts.sections["output"] = "point_zero"
-        fit_projection(config, ctx, parts)
-        return parts
 
-    def predict(
-        self,
-        bundle: Bundle,
-        q: FloatArray,
-        tau: FloatArray,
-        *,
-        tare: FloatArray | None = None,
-        q_rest: FloatArray | None = None,
-    ) -> Prediction:
-        check_output(bundle, self.outputs)
-        x_n = normalized_input(bundle, q, tau, tare=tare, q_rest=q_rest)
+    def predict_on(self, bundle: Bundle, q: FloatArray, x_n: FloatArray, output: str) -> Prediction:
         p = mlp_heads(bundle, x_n, ("point",))["point"]
         return Prediction(p, radius_contact(bundle, p))
 

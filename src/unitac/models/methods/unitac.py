@@ -20,13 +20,13 @@ import numpy as np
 
 from ...errors import ConfigError, UnknownNameError
 from ...types import FloatArray
-from ._common import Inputs, MlpConfig, check_output, fit_inputs, fit_projection, normalized_input
+from ._common import FeatureMethod, Inputs, MlpConfig, check_output
 from ._network import mlp_heads, network_spec
-from .base import BundleParts, FitContext, Method, Prediction, register
+from .base import BundleParts, FitContext, Prediction, register
 
 if TYPE_CHECKING:
+    from ...robots.model import RobotModel
     from ..bundle import Bundle
-    from ..frames import LabeledFrames
     from ..train import TrainOptions
     from ._network import RuntimeSpec
 
@@ -71,28 +71,27 @@ class UnitacConfig(MlpConfig):
 
 
 @register
-class Unitac(Method):
+class Unitac(FeatureMethod):
     name = "unitac"
     config_type = UnitacConfig
     outputs = ("point_detector", "point_contact")
     live = True
+    default_features = UNITAC_FEATURES
 
-    def fit(self, frames: LabeledFrames, config: UnitacConfig, *, ctx: FitContext) -> BundleParts:
+    def features_for(self, config: UnitacConfig, robot: RobotModel | None) -> tuple[str, ...]:
+        if config.leg_wrench and robot is not None and robot.floating_base:
+            return (*UNITAC_FEATURES, "leg_wrench")
+        return UNITAC_FEATURES
+
+    def tared(self, config: UnitacConfig) -> bool:
+        return config.detector == "tare_norm"
+
+    def fit_on(
+        self, inp: Inputs, config: UnitacConfig, ctx: FitContext, parts: BundleParts
+    ) -> None:
         from ..train import _fit_mlp
 
-        robot = ctx.robot
-        kinds = UNITAC_FEATURES
-        floating = robot is not None and robot.floating_base
-        if config.leg_wrench and floating and config.features is None:
-            kinds = (*kinds, "leg_wrench")
-        parts = BundleParts()
-        inp = fit_inputs(
-            frames,
-            config.features or kinds,
-            robot=robot,
-            tare=config.detector == "tare_norm",
-            parts=parts,
-        )
+        frames = inp.frames
         opts = config.apply_to(ctx.options)
         x, mask = inp.x, frames.contact
         targets: dict[str, Any] = {"point": np.nan_to_num(frames.p_base)}
@@ -121,20 +120,8 @@ class Unitac(Method):
             point_mask=mask,
             force_mask=force_mask if use_force else None,
         )
-        fit_projection(config, ctx, parts)
-        return parts
 
-    def predict(
-        self,
-        bundle: Bundle,
-        q: FloatArray,
-        tau: FloatArray,
-        *,
-        tare: FloatArray | None = None,
-        q_rest: FloatArray | None = None,
-    ) -> Prediction:
-        output = check_output(bundle, self.outputs)
-        x_n = normalized_input(bundle, q, tau, tare=tare, q_rest=q_rest)
+    def predict_on(self, bundle: Bundle, q: FloatArray, x_n: FloatArray, output: str) -> Prediction:
         if output == "point_contact":
             out = mlp_heads(bundle, x_n, ("point", "contact"))
             return Prediction(out["point"], 1.0 / (1.0 + np.exp(-out["contact"][:, 0])))
