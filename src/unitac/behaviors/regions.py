@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from .._parse import vec3
 from ..errors import ConfigError, UnknownNameError, check_format_header
 from ..robots.markers import MarkerSet
 from ..robots.model import RobotModel
@@ -459,16 +460,6 @@ def _action(raw: Any, source: str, where: str) -> ActionSpec:
     )
 
 
-def _vec3(v: Any, source: str, where: str) -> FloatArray:
-    try:
-        a = np.asarray(v, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ConfigError(f"must be 3 numbers, got {v!r}", path=source, field=where) from None
-    if a.shape != (3,) or not np.all(np.isfinite(a)):
-        raise ConfigError(f"must be 3 finite numbers, got {v!r}", path=source, field=where)
-    return a
-
-
 def _positive(v: Any, source: str, where: str) -> float:
     if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v) or v <= 0:
         raise ConfigError(f"must be a number > 0 [m], got {v!r}", path=source, field=where)
@@ -484,8 +475,8 @@ def _shape(key: str, raw: Any, source: str, where: str) -> Shape:
                 field=where,
             )
         lo, hi = (
-            _vec3(raw["min"], source, f"{where}.min"),
-            _vec3(raw["max"], source, f"{where}.max"),
+            vec3(raw["min"], source=source, field=f"{where}.min"),
+            vec3(raw["max"], source=source, field=f"{where}.max"),
         )
         if np.any(lo > hi):
             raise ConfigError(
@@ -505,7 +496,7 @@ def _shape(key: str, raw: Any, source: str, where: str) -> Shape:
                 raise ConfigError(
                     "must be {normal: [x, y, z], offset: d} (n·p >= d)", path=source, field=w
                 )
-            n = _vec3(h["normal"], source, f"{w}.normal")
+            n = vec3(h["normal"], source=source, field=f"{w}.normal")
             norm = float(np.linalg.norm(n))
             if norm < 1e-9:
                 raise ConfigError("normal must not be zero", path=source, field=f"{w}.normal")
@@ -525,7 +516,7 @@ def _shape(key: str, raw: Any, source: str, where: str) -> Shape:
                 field=where,
             )
         return Sphere(
-            _vec3(raw["center"], source, f"{where}.center"),
+            vec3(raw["center"], source=source, field=f"{where}.center"),
             _positive(raw["radius"], source, f"{where}.radius"),
         )
     # markers

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from .._parse import vec3
 from ..errors import ConfigError
 from ..robots.model import RobotModel
 from ..types import FloatArray, SurfacePoint
@@ -138,16 +139,6 @@ def _num(
     return float(v)
 
 
-def _vec3(v: Any, source: str, field: str) -> FloatArray:
-    try:
-        a = np.asarray(v, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ConfigError(f"must be 3 numbers, got {v!r}", path=source, field=field) from None
-    if a.shape != (3,) or not np.all(np.isfinite(a)):
-        raise ConfigError(f"must be 3 finite numbers, got {v!r}", path=source, field=field)
-    return a
-
-
 def _step(item: Any, source: str, where: str) -> TouchStep:
     if not isinstance(item, dict):
         raise ConfigError(
@@ -175,12 +166,14 @@ def _step(item: Any, source: str, where: str) -> TouchStep:
                     path=source,
                     field=where,
                 )
-        n = _vec3(item["normal"], source, f"{where}.normal")
+        n = vec3(item["normal"], source=source, field=f"{where}.normal")
         norm = float(np.linalg.norm(n))
         if norm < 1e-9:
             raise ConfigError("normal must not be zero", path=source, field=f"{where}.normal")
         link = str(item["link"])
-        point = SurfacePoint(link, _vec3(item["point"], source, f"{where}.point"), n / norm, link)
+        point = SurfacePoint(
+            link, vec3(item["point"], source=source, field=f"{where}.point"), n / norm, link
+        )
     expect = item.get("expect", region)
     if expect is not None and not isinstance(expect, str):
         raise ConfigError(
@@ -196,12 +189,12 @@ def _step(item: Any, source: str, where: str) -> TouchStep:
                 path=source,
                 field=f"{where}.slide_to",
             )
-        n2 = _vec3(raw["normal"], source, f"{where}.slide_to.normal")
+        n2 = vec3(raw["normal"], source=source, field=f"{where}.slide_to.normal")
         if float(np.linalg.norm(n2)) < 1e-9:
             raise ConfigError("normal must not be zero", path=source, field=f"{where}.slide_to")
         slide_to = SurfacePoint(
             point.link,
-            _vec3(raw["point"], source, f"{where}.slide_to.point"),
+            vec3(raw["point"], source=source, field=f"{where}.slide_to.point"),
             n2 / float(np.linalg.norm(n2)),
             point.link,
         )

@@ -25,8 +25,9 @@ from typing import Any
 
 import numpy as np
 
+from .._parse import vec3
 from ..errors import ConfigError, check_format_header
-from ..types import FloatArray, Marker, SurfacePoint
+from ..types import Marker, SurfacePoint
 
 MARKERS_FORMAT = "unitac.markers"
 MARKERS_VERSION = 1
@@ -133,8 +134,8 @@ class MarkerSet:
                     f"id {mid!r} must be a unique integer", path=source, field=f"{where}.id"
                 )
             seen.add(mid)
-            p = _vec3(item["point"], source, f"{where}.point")
-            nrm = _vec3(item["normal"], source, f"{where}.normal")
+            p = vec3(item["point"], source=source, field=f"{where}.point")
+            nrm = vec3(item["normal"], source=source, field=f"{where}.normal")
             norm = float(np.linalg.norm(nrm))
             if not 0.5 < norm < 1.5:
                 raise ConfigError(
@@ -164,13 +165,3 @@ class MarkerSet:
                 f"not valid JSON (line {e.lineno}: {e.msg})", path=str(path)
             ) from None
         return MarkerSet.from_json(doc, source=str(path))
-
-
-def _vec3(v: Any, source: str, field: str) -> FloatArray:
-    try:
-        a = np.asarray(v, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ConfigError(f"must be 3 numbers, got {v!r}", path=source, field=field) from None
-    if a.shape != (3,) or not np.all(np.isfinite(a)):
-        raise ConfigError(f"must be 3 finite numbers, got {v!r}", path=source, field=field)
-    return a
