@@ -80,8 +80,13 @@ def collect(
     points: int,
     seed: int,
     progress: bool,
+    workers: int | None = None,
 ) -> Path:
-    """Collect (or resume) one simulated dataset with the collector."""
+    """Collect (or resume) one simulated dataset with the collector, configurations spread
+    over `workers` processes like ``unitac collect`` (None: one per core,
+    `unitac.collect.parallel.default_workers`; 1: in this process). The dataset is the same
+    whatever the number of workers (the collector seeds each recording from its key)."""
+    from .collect.parallel import ParallelOptions, default_workers
     from .collect.prompts import TerminalObserver
     from .collect.protocol import ProtocolSpec
     from .collect.session import CollectionConfig, CollectionSession, SimRecorder
@@ -99,7 +104,11 @@ def collect(
         session = CollectionSession(
             robot, recorder, config, observer=TerminalObserver(progress=progress, verbose=False)
         )
-        session.run(run_info={"command": "unitac demo"})
+        n = default_workers() if workers is None else workers
+        session.run(
+            run_info={"command": "unitac demo"},
+            parallel=ParallelOptions(workers=n) if n > 1 else None,
+        )
     finally:
         recorder.close()
     return out
