@@ -485,9 +485,7 @@ class Bundle:
 
 
 def _link_poses(robot: RobotModel, link: str, q: FloatArray) -> tuple[FloatArray, FloatArray]:
-    from .projection import link_poses
-
-    rot, org = link_poses(robot, (link,), q)
+    rot, org = robot.link_poses((link,), np.atleast_2d(q))
     return rot[:, 0], org[:, 0]
 
 

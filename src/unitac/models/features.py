@@ -94,11 +94,8 @@ def leg_wrench_batch(
 
 
 def gravity_batch(robot: RobotModel, q: FloatArray) -> FloatArray:
-    """g(q) for every row of q (N, n) [rad] -> (N, n) [Nm]."""
-    out = np.empty_like(q)
-    for i in range(q.shape[0]):
-        out[i] = robot.gravity_torques(q[i])
-    return out
+    """g(q) for every row of q (N, n) [rad] -> (N, n) [Nm] (`RobotModel.gravity_batch`)."""
+    return robot.gravity_batch(q)
 
 
 def feature_dim(specs: Sequence[dict[str, str]], n_joints: int) -> int:

@@ -20,23 +20,9 @@ from .model_based import CandidateSet
 def link_poses(
     robot: RobotModel, links: tuple[str, ...], q: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
-    """Rotations (N, L, 3, 3) and origins (N, L, 3) of `links` in the base frame for q (N, n)."""
-    m = robot.model
-    d = mujoco.MjData(m)
-    bodies = [robot.body_id(link) for link in links]
-    base = robot.body_id(robot.base_link)
-    q = np.atleast_2d(q)
-    rot = np.empty((q.shape[0], len(links), 3, 3))
-    org = np.empty((q.shape[0], len(links), 3))
-    for i in range(q.shape[0]):
-        d.qpos[:] = robot.qpos(q[i])
-        mujoco.mj_kinematics(m, d)
-        rb = d.xmat[base].reshape(3, 3)
-        ob = d.xpos[base]
-        for j, bid in enumerate(bodies):
-            rot[i, j] = rb.T @ d.xmat[bid].reshape(3, 3)
-            org[i, j] = rb.T @ (d.xpos[bid] - ob)
-    return rot, org
+    """Rotations (N, L, 3, 3) and origins (N, L, 3) of `links` in the base frame for q (N, n)
+    (`RobotModel.link_poses`, on scratch data of its own so that it may run beside others)."""
+    return robot.link_poses(links, np.atleast_2d(q), data=mujoco.MjData(robot.model))
 
 
 class SurfaceProjector:

@@ -251,11 +251,52 @@ class RobotModel:
         self, link: str, q: Sequence[float] | FloatArray
     ) -> tuple[FloatArray, FloatArray]:
         """Pose of a link frame in the base frame: rotation (3, 3) and position (3,) [m]."""
-        d = self._kinematics(q)
-        bid = self._body_id(link)
-        r_wb, p_wb = self._base_frame(d)
-        r_wl = d.xmat[bid].reshape(3, 3)
-        return r_wb.T @ r_wl, r_wb.T @ (d.xpos[bid] - p_wb)
+        rot, org = self.link_poses((link,), self._check_q(q))
+        return rot[0, 0], org[0, 0]
+
+    def link_poses(
+        self,
+        links: Sequence[str],
+        q: Sequence[float] | FloatArray,
+        *,
+        data: mujoco.MjData | None = None,
+    ) -> tuple[FloatArray, FloatArray]:
+        """Forward kinematics of a batch: the poses of `links` in the base frame for every row.
+
+        q: (N, n) [rad], joints in declared order (a single (n,) posture counts as N = 1); for a
+        floating base the base stays at the model's reference pose (poses are relative to it
+        anyway). Returns rotations (N, L, 3, 3) (link frame to base frame) and origins
+        (N, L, 3) [m], L = len(links). `data`: scratch ``MjData`` of this model to use (a
+        caller on another thread passes its own; default: the model's scratch data).
+
+        One ``mj_kinematics`` per row (MuJoCo's FK is sequential per posture); the change to
+        the base frame is one vectorised product over all rows and links.
+        """
+        qv = np.asarray(q, dtype=np.float64)
+        qs = qv[None, :] if qv.ndim == 1 else qv
+        if qs.ndim != 2 or qs.shape[1] != self.n:
+            raise UniTacError(
+                f"robot {self.name!r}: q has shape {qv.shape}, expected (N, {self.n}) or "
+                f"({self.n},)"
+            )
+        ids = np.array([self._body_id(lk) for lk in links], dtype=np.int64)
+        d = self._data if data is None else data
+        qpos = np.repeat(self.model.qpos0.astype(np.float64)[None, :], qs.shape[0], axis=0)
+        qpos[:, self.qpos_adr] = qs
+        mat = np.empty((qs.shape[0], len(ids), 3, 3))
+        pos = np.empty((qs.shape[0], len(ids), 3))
+        r_wb = np.empty((qs.shape[0], 3, 3))
+        p_wb = np.empty((qs.shape[0], 3))
+        for i in range(qs.shape[0]):
+            d.qpos[:] = qpos[i]
+            mujoco.mj_kinematics(self.model, d)
+            mat[i] = d.xmat[ids].reshape(-1, 3, 3)
+            pos[i] = d.xpos[ids]
+            r_wb[i] = d.xmat[self._base_id].reshape(3, 3)
+            p_wb[i] = d.xpos[self._base_id]
+        rot: FloatArray = np.einsum("nji,nljk->nlik", r_wb, mat)
+        org: FloatArray = np.einsum("nji,nlj->nli", r_wb, pos - p_wb[:, None, :])
+        return rot, org
 
     def point_base(
         self, link: str, p_link: FloatArray, q: Sequence[float] | FloatArray
@@ -285,12 +326,44 @@ class RobotModel:
         r_wb, _ = self._base_frame(d)
         return r_wb.T @ jacp[:, self.dof_adr]
 
-    def gravity_torques(self, q: Sequence[float] | FloatArray) -> FloatArray:
+    def gravity_torques(
+        self, q: Sequence[float] | FloatArray, *, data: mujoco.MjData | None = None
+    ) -> FloatArray:
         """g(q): joint torques that hold the robot still against gravity, (n,) [Nm].
 
         For a floating base: with the base held fixed (no ground contact accounted for).
+        `data`: scratch ``MjData`` of this model (see `gravity_batch`).
         """
-        return self.inverse_dynamics(q, np.zeros(self.n), np.zeros(self.n))
+        out: FloatArray = self.gravity_batch(self._check_q(q)[None, :], data=data)[0]
+        return out
+
+    def gravity_batch(self, q: FloatArray, *, data: mujoco.MjData | None = None) -> FloatArray:
+        """g(q) for every row of q (N, n) [rad] -> (N, n) [Nm]: recursive Newton-Euler at zero
+        velocity and acceleration (MuJoCo ``mj_rne``; rigid-body terms only: no springs,
+        joint limits or contacts), base held fixed for a floating base.
+
+        `data`: scratch ``MjData`` of this model to use (a caller on another thread, such as
+        the simulator, passes its own; default: the model's scratch data).
+        """
+        qs = np.asarray(q, dtype=np.float64)
+        if qs.ndim != 2 or qs.shape[1] != self.n:
+            raise UniTacError(
+                f"robot {self.name!r}: q has shape {qs.shape}, expected (N, {self.n})"
+            )
+        d = self._data if data is None else data
+        qpos = np.repeat(self.model.qpos0.astype(np.float64)[None, :], qs.shape[0], axis=0)
+        qpos[:, self.qpos_adr] = qs
+        res = np.zeros(self.model.nv)
+        out = np.empty_like(qs)
+        for i in range(qs.shape[0]):
+            d.qpos[:] = qpos[i]
+            d.qvel[:] = 0.0
+            mujoco.mj_kinematics(self.model, d)
+            mujoco.mj_comPos(self.model, d)
+            mujoco.mj_comVel(self.model, d)
+            mujoco.mj_rne(self.model, d, 0, res)
+            out[i] = res[self.dof_adr]
+        return out
 
     def inverse_dynamics(
         self,

@@ -104,7 +104,6 @@ class PostureCache:
         self.surface = surface
         self.gravity = gravity
         self._data = mujoco.MjData(robot.model)
-        self._base = robot.body_id(robot.base_link)
         links: list[str] = list(surface.links) if surface is not None else []
         self._class_links: NDArray[np.int64] | None = None
         self._class_p: FloatArray | None = None
@@ -120,7 +119,8 @@ class PostureCache:
             None if class_table is None else np.asarray(class_table, dtype=np.float64)
         )
         self._links = tuple(links)
-        self._bodies = np.array([robot.body_id(lk) for lk in links], dtype=np.int64)
+        for lk in links:
+            robot.body_id(lk)  # an unknown link fails here, not on the first frame
         if surface is not None:
             self._surf_links = np.array(
                 [links.index(surface.links[int(i)]) for i in surface.link_index]
@@ -129,14 +129,8 @@ class PostureCache:
 
     def link_poses(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Rotations (L, 3, 3) and origins (L, 3) [m] of the cached links in the base frame."""
-        d = self._data
-        d.qpos[:] = self.robot.qpos(q)
-        mujoco.mj_kinematics(self.robot.model, d)
-        rb = d.xmat[self._base].reshape(3, 3)
-        ob = d.xpos[self._base]
-        rot = np.einsum("ji,ljk->lik", rb, d.xmat[self._bodies].reshape(-1, 3, 3))
-        org = (d.xpos[self._bodies] - ob) @ rb
-        return rot, org
+        rot, org = self.robot.link_poses(self._links, q, data=self._data)
+        return rot[0], org[0]
 
     def refresh(self, q: FloatArray, buf: KernelBuffers) -> None:
         """Recompute every posture-dependent buffer of `buf` at q (n,) [rad]."""
@@ -152,13 +146,12 @@ class PostureCache:
         if self._class_table is not None:
             buf.markers[: self._class_table.shape[0]] = self._class_table
         if self.gravity:
-            buf.g0[:] = self.robot.gravity_torques(q)
+            # g at q, then at q +- h e_k for every joint k, in one batch
             h = 1e-6
-            for k in range(q.shape[0]):
-                dq = np.zeros_like(q)
-                dq[k] = h
-                buf.gjac[:, k] = (
-                    self.robot.gravity_torques(q + dq) - self.robot.gravity_torques(q - dq)
-                ) / (2 * h)
+            step = h * np.eye(q.shape[0])
+            g = self.robot.gravity_batch(np.vstack([q, q + step, q - step]), data=self._data)
+            n = q.shape[0]
+            buf.g0[:] = g[0]
+            buf.gjac[:, :] = (g[1 : 1 + n] - g[1 + n :]).T / (2 * h)
         buf.qcache[:] = q
         self.refreshes += 1

@@ -290,23 +290,16 @@ class LinkPoses:
     def __init__(self, robot: RobotModel, links: Sequence[str]) -> None:
         self.robot = robot
         self.links = tuple(links)
-        self._ids = np.array([robot.body_id(name) for name in self.links], dtype=np.int64)
-        self._base = robot.body_id(robot.base_link)
+        for name in self.links:
+            robot.body_id(name)  # an unknown link fails here
         self._data = mujoco.MjData(robot.model)
         self._wxyz = np.zeros((len(self.links), 4))
-        self._pos = np.zeros((len(self.links), 3))
 
     def poses(self, q: Sequence[float] | FloatArray) -> tuple[FloatArray, FloatArray]:
-        d = self._data
-        d.qpos[:] = self.robot.qpos(q)
-        mujoco.mj_kinematics(self.robot.model, d)
-        r_wb = d.xmat[self._base].reshape(3, 3)
-        p_wb = d.xpos[self._base]
-        for k, bid in enumerate(self._ids):
-            r_bl = r_wb.T @ d.xmat[bid].reshape(3, 3)
-            mujoco.mju_mat2Quat(self._wxyz[k], r_bl.reshape(9))
-            self._pos[k] = r_wb.T @ (d.xpos[bid] - p_wb)
-        return self._wxyz.copy(), self._pos.copy()
+        rot, pos = self.robot.link_poses(self.links, q, data=self._data)
+        for k in range(len(self.links)):
+            mujoco.mju_mat2Quat(self._wxyz[k], rot[0, k].reshape(9))
+        return self._wxyz.copy(), pos[0].copy()
 
 
 def quat_to_mat(wxyz: FloatArray) -> FloatArray:

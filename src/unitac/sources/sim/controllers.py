@@ -25,7 +25,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from ...errors import ConfigError
+from ...errors import ConfigError, UniTacError
 from ...robots.model import RobotModel
 from ...types import FloatArray
 
@@ -168,15 +168,14 @@ def configure_model(
 def gravity_torques(
     m: mujoco.MjModel, d: mujoco.MjData, robot: RobotModel, q: FloatArray
 ) -> FloatArray:
-    """Gravity torques of the declared joints at q, base held still, from RNE on model m, (n,) [Nm].
+    """Gravity torques of the declared joints at q, base held still, (n,) [Nm]: the robot model's
+    RNE (`RobotModel.gravity_torques`) on scratch data `d` (overwritten) of its model `m`.
 
-    Unlike mj_inverse this ignores springs and contacts (scratch data `d` is overwritten)."""
-    d.qpos[:] = robot.qpos(q)
-    d.qvel[:] = 0.0
-    mujoco.mj_kinematics(m, d)
-    mujoco.mj_comPos(m, d)
-    mujoco.mj_comVel(m, d)
-    out = np.zeros(m.nv)
-    mujoco.mj_rne(m, d, 0, out)
-    res: FloatArray = out[robot.dof_adr].copy()
-    return res
+    Unlike mj_inverse this ignores springs and contacts. `m` must be the robot's own (nominal)
+    model: the controller compensates the gravity the firmware believes in."""
+    if m is not robot.model:
+        raise UniTacError(
+            f"robot {robot.name!r}: gravity compensation runs on the robot's own model, "
+            "not another one"
+        )
+    return robot.gravity_torques(q, data=d)
