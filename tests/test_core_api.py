@@ -16,6 +16,7 @@ from unitac.cli import COMMAND_MODULES, build_parser, main
 PUBLIC = {
     "Bundle", "BundleError", "ConfigError", "ContactEstimate", "Dataset", "DatasetError",
     "DescriptionError", "Dispatcher", "EpisodeArrays", "FrameArrays", "GroundTruth", "JointFrame",
+    "LabeledFrames",
     "Marker", "MarkerSet", "RegionMap", "RobotModel", "SimSource", "SourceError", "SurfacePoint",
     "TouchEvent", "TouchLoop", "TouchSensor", "TouchSpec", "TrainOptions", "UniTacError",
     "UnknownNameError", "Viewer", "load_dataset", "load_datasets", "load_region_map",

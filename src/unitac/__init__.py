@@ -6,6 +6,7 @@ from .behaviors import RegionMap as RegionMap
 from .behaviors import load_region_map as load_region_map
 from .data import Dataset as Dataset
 from .data import FrameArrays as FrameArrays
+from .data import LabeledFrames as LabeledFrames
 from .data import load_dataset as load_dataset
 from .data import load_datasets as load_datasets
 from .errors import BundleError as BundleError

@@ -66,7 +66,7 @@ def test_full_run_writes_a_valid_dataset(
     assert ds.meta["source"]["kind"] == "fake_sim" and ds.meta["seeds"]["collection"] == 0
     fa = ds.arrays()
     assert summary.frames == len(fa)
-    assert set(np.unique(fa.kind)) == set(KIND_CODES.values())
+    assert set(np.unique(fa.kind)) == set(KIND_CODES)
     # the labels are the marker: p_base is the marker point in the base frame
     for i, info in enumerate(ds.episodes):
         if info.kind != "marker":

@@ -7,8 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from unitac.collect import CollectionConfig, CollectionSession, ProtocolSpec, SimRecorder
-from unitac.data import KIND_CODES, load_dataset, load_datasets
-from unitac.models.frames import LabeledFrames
+from unitac.data import load_dataset, load_datasets
 from unitac.models.splits import make_split
 from unitac.robots import MarkerSet, RobotModel
 from unitac.sources.sim import SimSource
@@ -33,9 +32,9 @@ def test_two_instances_on_the_simulator(
     assert len(d0.episodes) == 2 * (1 + 2 + 1)
     fa = load_datasets([tmp_path / "i0", tmp_path / "i1"])
     assert set(np.unique(fa.instance)) == {0, 1}
-    free = fa.kind == KIND_CODES["no_contact"]
+    free = fa.kind == "no_contact"
     assert not fa.contact[free].any()
-    touched = fa.kind != KIND_CODES["no_contact"]
+    touched = fa.kind != "no_contact"
     assert fa.contact[touched].mean() > 0.3  # the toucher presses for most of a recording
     # labelled contact points lie near the target point moved by forward kinematics
     for e, info in enumerate(fa.episodes):
@@ -47,12 +46,12 @@ def test_two_instances_on_the_simulator(
         q = fa.q[sel][0]
         p_fk = fr3.point_base(tgt["link"], np.asarray(tgt["p_link"]), q)
         assert np.linalg.norm(fa.p_base[sel] - p_fk, axis=1).max() < 0.03
-        assert fa.link_names[fa.link[sel][0]] == tgt["link"]
+        assert fa.link[sel][0] == tgt["link"]
     # the same protocol on another robot instance gives other torques
     a = fa.tau[(fa.instance == 0) & free]
     b = fa.tau[(fa.instance == 1) & free]
     assert np.abs(a.mean(axis=0) - b.mean(axis=0)).max() > 1e-3
-    frames = LabeledFrames.from_arrays(fa)
+    frames = fa
     s = make_split(frames, "instance")
     assert s.train.size and s.test.size and (frames.instance[s.test] == 1).all()
     s = make_split(frames, "points")

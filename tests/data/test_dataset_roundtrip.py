@@ -36,19 +36,21 @@ def test_roundtrip_values_and_labels(toy_dataset: tuple[Path, dict[str, EpisodeA
             fa.extra["tau_ext_hat_filtered"][sel], src.extra["tau_ext_hat_filtered"]
         )
         assert (fa.configuration[sel] == info.configuration).all()
-        assert (fa.kind[sel] == KIND_CODES[info.kind]).all()
+        assert (fa.kind[sel] == info.kind).all() and info.kind in KIND_CODES
+        assert (fa.session[sel] == info.session).all()
         expected_marker = info.marker_id if info.kind == "marker" else -1
         assert (fa.marker[sel] == expected_marker).all()
-        names = fa.link_name_array()[sel]
-        assert all(n is None for n in names[~src.contact])
+        names = fa.link[sel]
+        assert all(n == "" for n in names[~src.contact])
         assert all(n == src.link for n in names[src.contact])
         back = ds.episode_arrays(i)
         np.testing.assert_array_equal(back.q, src.q)
         assert back.link == (src.link if info.kind != "no_contact" else None)
-    assert set(fa.link_names) == {"link_a", "link_b"}
+    assert set(fa.link[fa.contact]) == {"link_a", "link_b"}
+    assert fa.joint_names == JOINTS
     # no-contact episodes have no contact frames, touch episodes some
-    assert not fa.contact[fa.kind == KIND_CODES["no_contact"]].any()
-    assert fa.contact[fa.kind == KIND_CODES["marker"]].any()
+    assert not fa.contact[fa.kind == "no_contact"].any()
+    assert fa.contact[fa.kind == "marker"].any()
 
 
 def test_plain_pandas_reads_an_episode(toy_dataset: tuple[Path, dict[str, EpisodeArrays]]) -> None:
@@ -109,9 +111,9 @@ def test_merge_two_instances(tmp_path: Path) -> None:
     # episode indices stay unique and point at the right EpisodeInfo
     for e in np.unique(fa.episode):
         assert (fa.instance[fa.episode == e] == fa.episodes[e].instance).all()
-    names = fa.link_name_array()
-    ref = np.concatenate([da.arrays().link_name_array(), db.arrays().link_name_array()])
-    assert list(names) == list(ref)
+    ref = np.concatenate([da.arrays().link, db.arrays().link])
+    assert list(fa.link) == list(ref)
+    np.testing.assert_array_equal(fa.q, np.concatenate([da.arrays().q, db.arrays().q]))
     assert merge([da]) is da.arrays()
 
 
@@ -127,7 +129,8 @@ def test_select_keeps_names(toy_dataset: tuple[Path, dict[str, EpisodeArrays]]) 
     fa = load_dataset(toy_dataset[0]).arrays()
     sub = fa.select(fa.contact)
     assert len(sub) == int(fa.contact.sum()) and sub.contact.all()
-    assert sub.link_names == fa.link_names
+    assert sub.joint_names == fa.joint_names and sub.episodes == fa.episodes
+    assert set(sub.link) <= set(fa.link) and "" not in set(sub.link)
     with pytest.raises(DatasetError, match="mask has shape"):
         fa.select(np.ones(3, dtype=bool))
 

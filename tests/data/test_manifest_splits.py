@@ -58,7 +58,8 @@ def test_splits_of_loaded_datasets(two_instances, tmp_path: Path) -> None:  # ty
     """Datasets loaded from disk split as unitac.models.splits says (its own tests cover each
     split in detail): held-out configurations share no posture with training, instance 1 is
     only tested on, point episodes only tested on; a dataset without them names the fix."""
-    f = LabeledFrames.from_arrays(two_instances)
+    f = two_instances
+    assert isinstance(f, LabeledFrames)  # the loader gives the models' frame type
     for name in SPLITS:
         s = make_split(f, name, seed=1)
         assert s.test.size and s.train.size and not np.intersect1d(s.train, s.test).size
@@ -69,7 +70,7 @@ def test_splits_of_loaded_datasets(two_instances, tmp_path: Path) -> None:  # ty
     s = make_split(f, "points")
     assert (f.kind[s.test] == "point").all() and (f.marker[s.test] == -1).all()
     make_dataset(tmp_path / "nop", points=0)
-    one = LabeledFrames.from_arrays(load_dataset(tmp_path / "nop").arrays())
+    one = load_dataset(tmp_path / "nop").arrays()
     with pytest.raises(DatasetError, match="needs 'point' episodes of instance 0"):
         make_split(one, "points")
     with pytest.raises(DatasetError, match="needs frames of robot instance 1"):

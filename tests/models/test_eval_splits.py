@@ -119,6 +119,8 @@ def test_frames_from_dataset_arrays(arm_frames: LabeledFrames) -> None:
     g = LabeledFrames.from_arrays(doc)
     np.testing.assert_array_equal(g.kind, f.kind)
     np.testing.assert_array_equal(g.link, f.link)
+    with pytest.raises(DatasetError, match="expected a mapping of column name to array"):
+        LabeledFrames.from_arrays(f)  # type: ignore[arg-type]
     with pytest.raises(DatasetError, match="field 'kind': missing field; need q, tau"):
         LabeledFrames.from_arrays({"q": f.q})
     with pytest.raises(DatasetError, match=r"kind codes must be 0\.\.2"):

@@ -5,6 +5,7 @@ from .format import KIND_NAMES as KIND_NAMES
 from .format import SCHEMA_VERSION as SCHEMA_VERSION
 from .format import EpisodeInfo as EpisodeInfo
 from .format import episode_key as episode_key
+from .frames import LabeledFrames as LabeledFrames
 from .loader import Dataset as Dataset
 from .loader import FrameArrays as FrameArrays
 from .loader import episode_files as episode_files

@@ -32,7 +32,7 @@ EPISODE_SUFFIX = ".parquet"
 EPISODE_META_KEY = b"unitac.episode"
 
 EpisodeKind = Literal["marker", "no_contact", "point"]
-#: integer codes of episode kinds in `FrameArrays.kind`
+#: integer codes of episode kinds in the files (`LabeledFrames.kind` holds the names)
 KIND_CODES: dict[str, int] = {"no_contact": 0, "marker": 1, "point": 2}
 KIND_NAMES: tuple[str, ...] = ("no_contact", "marker", "point")
 

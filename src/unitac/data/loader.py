@@ -13,7 +13,7 @@ import os
 import tempfile
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +40,7 @@ from .format import (
     q_column,
     tau_column,
 )
+from .frames import LabeledFrames
 from .validation import MAX_READING, check_dataset_json
 from .writer import FILE_MODE, remove_stale_temporaries, temp_prefix
 
@@ -50,72 +51,8 @@ CACHE_META_KEY = b"unitac.cache"
 IntArray = NDArray[np.int64]
 
 
-@dataclass(frozen=True)
-class FrameArrays:
-    """Every frame of one or more datasets, as (N, ...) arrays.
-
-    t: (N,) [s] (per episode, strictly increasing); q: (N, n) [rad]; tau: (N, n) [Nm];
-    contact: (N,) bool, touch applied; p_base: (N, 3) contact point, robot base frame [m], NaN
-    where none; f_base: (N, 3) force on the robot, base frame [N], NaN where none/unknown;
-    marker: (N,) int64, the episode's target marker id on *every* frame of a marker episode
-    (ramp-in/out frames too; combine with `contact`), -1 for no-contact and point episodes;
-    configuration: (N,) int64 configuration index; episode: (N,) int64 index into `episodes`;
-    instance: (N,) int64 robot instance; kind: (N,) int8 codes of `unitac.data.KIND_CODES`
-    (0 no_contact, 1 marker, 2 point); link: (N,) int64 index into `link_names`, -1 where no
-    contact; session: (N,) int64 index into `session_names`; extra: name -> (N, k) (NaN in
-    episodes that lack it).
-    """
-
-    joint_names: tuple[str, ...]
-    t: FloatArray
-    q: FloatArray
-    tau: FloatArray
-    contact: NDArray[np.bool_]
-    p_base: FloatArray
-    f_base: FloatArray
-    marker: IntArray
-    configuration: IntArray
-    episode: IntArray
-    instance: IntArray
-    kind: NDArray[np.int8]
-    link: IntArray
-    session: IntArray
-    link_names: tuple[str, ...]
-    session_names: tuple[str, ...]
-    episodes: tuple[EpisodeInfo, ...] = ()
-    extra: dict[str, FloatArray] = field(default_factory=dict)
-
-    def __len__(self) -> int:
-        return int(self.t.shape[0])
-
-    def select(self, mask: NDArray[np.bool_] | IntArray) -> FrameArrays:
-        """The frames where `mask` (bool (N,) or index array) holds; names and episodes kept."""
-        m = np.asarray(mask)
-        if m.dtype == bool and m.shape != (len(self),):
-            raise DatasetError(f"mask has shape {m.shape}, expected ({len(self)},)", field="mask")
-        return replace(
-            self,
-            t=self.t[m],
-            q=self.q[m],
-            tau=self.tau[m],
-            contact=self.contact[m],
-            p_base=self.p_base[m],
-            f_base=self.f_base[m],
-            marker=self.marker[m],
-            configuration=self.configuration[m],
-            episode=self.episode[m],
-            instance=self.instance[m],
-            kind=self.kind[m],
-            link=self.link[m],
-            session=self.session[m],
-            extra={k: v[m] for k, v in self.extra.items()},
-        )
-
-    def link_name_array(self) -> NDArray[np.object_]:
-        """Per-frame link names (None where no contact), (N,) object."""
-        names = np.array([*self.link_names, None], dtype=object)
-        out: NDArray[np.object_] = names[self.link]  # -1 picks the trailing None
-        return out
+#: the loader's former name of `LabeledFrames` (kept for one release; use `LabeledFrames`)
+FrameArrays = LabeledFrames
 
 
 @dataclass(frozen=True)
@@ -125,7 +62,7 @@ class Dataset:
     path: Path
     meta: dict[str, Any]
     episodes: list[EpisodeInfo]
-    _arrays: FrameArrays
+    _arrays: LabeledFrames
     _offsets: IntArray
 
     @property
@@ -161,7 +98,7 @@ class Dataset:
     def n_frames(self) -> int:
         return len(self._arrays)
 
-    def arrays(self) -> FrameArrays:
+    def arrays(self) -> LabeledFrames:
         """All frames as arrays (already loaded and validated; no copy)."""
         return self._arrays
 
@@ -641,33 +578,31 @@ def _finish(
     _validate_all(files, offsets, t, q, tau, contact, p_base)
     ep_index = np.repeat(np.arange(len(infos), dtype=np.int64), lengths)
     link_names = tuple(sorted({str(i.target["link"]) for i in infos if i.target}))
-    session_names = tuple(sorted({i.session for i in infos}))
 
-    def per_episode(values: list[int], dtype: Any = np.int64) -> Any:
+    def per_episode(values: list[Any], dtype: Any = np.int64) -> Any:
         return np.asarray(values, dtype=dtype)[ep_index]
 
     ep_link = np.array(
         [link_names.index(str(i.target["link"])) if i.target else -1 for i in infos], dtype=np.int64
     )
-    fa = FrameArrays(
-        joint_names=joint_names,
-        t=t,
-        q=q,
-        tau=tau,
-        contact=contact,
-        p_base=p_base,
-        f_base=cols["f_base"],
-        marker=per_episode([i.marker_id if i.marker_id is not None else -1 for i in infos]),
-        configuration=per_episode([i.configuration for i in infos]),
-        episode=ep_index,
-        instance=per_episode([i.instance for i in infos]),
-        kind=per_episode([KIND_CODES[i.kind] for i in infos], np.int8),
-        link=np.where(contact, ep_link[ep_index], -1).astype(np.int64),
-        session=per_episode([session_names.index(i.session) for i in infos]),
-        link_names=link_names,
-        session_names=session_names,
-        episodes=tuple(infos),
-        extra=cols["extra"],
+    columns = {
+        "t": t,
+        "q": q,
+        "tau": tau,
+        "contact": contact,
+        "p_base": p_base,
+        "f_base": cols["f_base"],
+        "marker": per_episode([i.marker_id if i.marker_id is not None else -1 for i in infos]),
+        "configuration": per_episode([i.configuration for i in infos]),
+        "episode": ep_index,
+        "instance": per_episode([i.instance for i in infos]),
+        "kind": per_episode([KIND_CODES[i.kind] for i in infos], np.int8),
+        "link": np.where(contact, ep_link[ep_index], -1).astype(np.int64),
+        "link_names": link_names,
+        "session": per_episode([i.session for i in infos], str),
+    }
+    fa = LabeledFrames.from_arrays(
+        columns, joint_names=joint_names, episodes=infos, extra=cols["extra"]
     )
     return Dataset(path=root, meta=meta, episodes=infos, _arrays=fa, _offsets=offsets)
 
@@ -717,12 +652,11 @@ def _validate_all(
         )
 
 
-def merge(items: Sequence[Dataset | FrameArrays]) -> FrameArrays:
+def merge(items: Sequence[Dataset | LabeledFrames]) -> LabeledFrames:
     """Concatenate the frames of several datasets of the same robot (e.g. instance 0 and 1).
 
-    Episode indices are offset so they stay unique (``episodes`` is the concatenation); link and
-    session codes are re-mapped onto the union of names. Raises `DatasetError` if joint names
-    differ.
+    Episode indices are offset so they stay unique (``episodes`` is the concatenation); see
+    `LabeledFrames.concat`. Raises `DatasetError` if joint names differ.
     """
     parts = [it.arrays() if isinstance(it, Dataset) else it for it in items]
     if not parts:
@@ -738,50 +672,9 @@ def merge(items: Sequence[Dataset | FrameArrays]) -> FrameArrays:
             )
     if len(parts) == 1:
         return parts[0]
-    link_names = tuple(sorted({n for p in parts for n in p.link_names}))
-    session_names = tuple(sorted({n for p in parts for n in p.session_names}))
-    links, sessions, episodes = [], [], []
-    ep_off = 0
-    for p in parts:
-        lmap = np.array([link_names.index(n) for n in p.link_names] + [-1], dtype=np.int64)
-        links.append(lmap[p.link])
-        smap = np.array([session_names.index(n) for n in p.session_names], dtype=np.int64)
-        sessions.append(smap[p.session])
-        episodes.append(p.episode + ep_off)
-        ep_off += len(p.episodes)
-    extra_names = sorted({k for p in parts for k in p.extra})
-    extra: dict[str, FloatArray] = {}
-    for ename in extra_names:
-        w = next(p.extra[ename].shape[1] for p in parts if ename in p.extra)
-        extra[ename] = np.concatenate(
-            [p.extra[ename] if ename in p.extra else np.full((len(p), w), np.nan) for p in parts]
-        )
-
-    def cat(name: str) -> Any:
-        return np.concatenate([getattr(p, name) for p in parts])
-
-    return FrameArrays(
-        joint_names=names,
-        t=cat("t"),
-        q=cat("q"),
-        tau=cat("tau"),
-        contact=cat("contact"),
-        p_base=cat("p_base"),
-        f_base=cat("f_base"),
-        marker=cat("marker"),
-        configuration=cat("configuration"),
-        episode=np.concatenate(episodes),
-        instance=cat("instance"),
-        kind=cat("kind"),
-        link=np.concatenate(links),
-        session=np.concatenate(sessions),
-        link_names=link_names,
-        session_names=session_names,
-        episodes=tuple(e for p in parts for e in p.episodes),
-        extra=extra,
-    )
+    return LabeledFrames.concat(parts)
 
 
-def load_datasets(paths: Sequence[str | Path]) -> FrameArrays:
+def load_datasets(paths: Sequence[str | Path]) -> LabeledFrames:
     """Load several dataset folders and merge their frames (see `merge`)."""
     return merge([load_dataset(p) for p in paths])
