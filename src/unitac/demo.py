@@ -18,13 +18,19 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .errors import ConfigError, UnknownNameError
 from .robots.markers import MarkerSet
 from .robots.model import RobotModel
+from .types import FloatArray, SurfacePoint
+
+if TYPE_CHECKING:
+    from .data.frames import LabeledFrames
+    from .models.train import TrainOptions
 from .robots.profile import registered_profiles
 
 #: default demo sizes per robot (from the built-in profiles, ``RobotProfile.demo_sizes``):
@@ -129,35 +135,14 @@ def demo_steps(robots: Sequence[str], methods: Sequence[str], splits: Sequence[s
 
 def run_demo(opts: DemoOptions, *, log: Callable[[str], None] = print) -> dict[str, Any]:
     """Run everything; returns {robot: {split: {method: Metrics}}} plus timings."""
-    import torch
-
-    from .models.bundle import METHODS
-    from .models.evaluate import evaluate_bundle, frame_regions
-    from .models.frames import load_training_data, rest_postures, rest_torques
-    from .models.report import table_markdown, write_report
-    from .models.splits import SPLITS, make_split
-    from .models.train import TrainOptions, train
-    from .robots import load_robot
-
-    methods = opts.methods or METHODS
-    splits = opts.splits or SPLITS
-    for m in methods:
-        if m not in METHODS:
-            raise UnknownNameError("method", m, METHODS)
-    for s in splits:
-        if s not in SPLITS:
-            raise UnknownNameError("split", s, SPLITS)
-    for r in opts.robots:
-        if r not in ROBOTS:
-            raise UnknownNameError("demo robot", r, ROBOTS)
+    from ._progress import progress_bar
     from .data.outputs import claim_output_dir
 
+    methods, splits = _choices(opts)
     # refuse a folder that holds anything but an earlier demo (never write over user files)
     claim_output_dir(opts.out, kind="demo")
     t_all = time.perf_counter()
     summary: dict[str, Any] = {"robots": {}, "timing_s": {}}
-    from ._progress import progress_bar
-
     # one overall bar with the time left (a line per step when stderr is a log)
     overall = progress_bar(
         demo_steps(opts.robots, methods, splits),
@@ -167,155 +152,275 @@ def run_demo(opts: DemoOptions, *, log: Callable[[str], None] = print) -> dict[s
         each=True,
     )
     for name in opts.robots:
-        t_robot = time.perf_counter()
-        robot = load_robot(name)
-        sizes = dict(DEFAULT_SIZES[name])
-        if opts.configurations is not None:
-            sizes["configurations"] = opts.configurations
-        if opts.duration_s is not None:
-            sizes["duration_s"] = opts.duration_s
-        if opts.points is not None:
-            sizes["points"] = opts.points
-        if opts.rate_hz is not None:
-            sizes["rate_hz"] = opts.rate_hz
-        if int(sizes["configurations"]) < 2:
-            raise ConfigError(
-                "the demo needs at least 2 configurations (held-out split)", field="configurations"
-            )
-        markers = demo_markers(robot, seed=opts.seed)
-        root = claim_output_dir(opts.out / name, kind="demo")
-        log(
-            f"== {name}: {len(markers)} markers, {int(sizes['configurations'])} configurations x "
-            f"{sizes['duration_s']} s at {sizes['rate_hz']:.0f} Hz, {int(sizes['points'])} "
-            "points/configuration"
-        )
-        dirs = []
-        for instance in (0, 1):
-            d = collect(
-                robot,
-                markers,
-                root / f"data_instance{instance}",
-                instance=instance,
-                configurations=int(sizes["configurations"]),
-                duration_s=float(sizes["duration_s"]),
-                rate_hz=float(sizes["rate_hz"]),
-                points=int(sizes["points"]) if instance == 0 else 0,
-                seed=opts.seed + 1000 * instance,
-                progress=opts.progress,
-            )
-            dirs.append(d)
-            overall.update(1, what=f"{name} instance {instance} collected")
-        t_collect = time.perf_counter() - t_robot
-        data = load_training_data(dirs)
-        frames = data.frames
-        tare = rest_torques(frames)
-        q_rest = rest_postures(frames)
-        t0 = time.perf_counter()
-        surface = robot.sample_surface(1500, rng=np.random.default_rng([opts.seed, 7919]))
-        regions = frame_regions(frames, markers=markers, robot=robot, surface=surface)
-        log(f"   surface sampled and regions labelled in {time.perf_counter() - t0:.0f} s")
-        log(
-            f"   {len(frames)} frames ({int(frames.contact.sum())} in contact), collected in "
-            f"{t_collect:.0f} s"
-        )
-        results: dict[str, dict[str, Any]] = {}
-        train_s: dict[str, float] = {}
-        train_opts = TrainOptions(epochs=opts.epochs, seed=opts.seed, device=opts.device)
-        if opts.augment is not None:
-            train_opts = replace(train_opts, augment=opts.augment)
-        for split_name in splits:
-            split = make_split(frames, split_name, seed=opts.seed)
-            tr, te = frames.subset(split.train), frames.subset(split.test)
-            results[split_name] = {}
-            for method in methods:
-                if method == "model-based" and robot.floating_base:
-                    continue  # fixed-base arms only
-                t0 = time.perf_counter()
-                bundle = train(
-                    method,
-                    tr,
-                    robot=robot,
-                    markers=markers,
-                    options=train_opts,
-                    surface=surface,
-                )
-                t1 = time.perf_counter()
-                metrics, _ = evaluate_bundle(
-                    bundle,
-                    te,
-                    tare=tare[split.test],
-                    regions=regions[split.test],
-                    q_rest=q_rest[split.test],
-                )
-                t2 = time.perf_counter()
-                results[split_name][method] = metrics
-                train_s[f"{split_name}/{method}"] = round(t1 - t0, 2)
-                overall.update(1, what=f"{name} {split_name} {method}")
-                log(
-                    f"   {split_name:13s} {method:21s} acc {metrics.acc:5.1f} %  L2 "
-                    f"{metrics.l2_cm:5.1f} cm  "
-                    f"P/R {metrics.precision:5.1f}/{metrics.recall:5.1f}  (train {t1 - t0:.1f} s, "
-                    f"eval {t2 - t1:.1f} s)"
-                )
-        # the bundle `unitac live` uses: our default on all of instance 0 (no point episodes)
-        keep = (frames.instance == 0) & (frames.kind != "point")
-        final = train(
-            "unitac",
-            frames.subset(keep),
-            robot=robot,
-            markers=markers,
-            options=train_opts,
-            surface=surface,
-            info={"data": [str(d) for d in dirs], "frames_used": "instance 0, marker + no_contact"},
-        )
-        bundle_path = final.save(root / "bundle")
-        # its errors on touches it never trained on (instance 0's point recordings), for the
-        # region confidence of `unitac react` (issue 11; unitac.runtime.confidence)
-        from .runtime.confidence import calibrate_bundle
-
-        try:
-            _, cal = calibrate_bundle(bundle_path, [dirs[0]])
-            log(
-                f"   bundle calibrated on {cal.p_est.shape[0]} held-out estimates (median error "
-                f"{100 * float(np.median(cal.errors_m)):.1f} cm)"
-            )
-        except ConfigError as e:  # e.g. --points 0: no held-out touch to measure errors on
-            log(f"   bundle NOT calibrated ({e}); `unitac react` needs `unitac calibrate`")
-        overall.update(1, what=f"{name} bundle")
-        t_robot = time.perf_counter() - t_robot
-        meta = {
-            "command": " ".join(["unitac", *sys.argv[1:]])
-            if sys.argv and "unitac" in sys.argv[0]
-            else "unitac demo",
-            "seed": opts.seed,
-            "sizes": sizes,
-            "markers": len(markers),
-            "marker_layout": markers.layout,
-            "frames": len(frames),
-            "contact_frames": int(frames.contact.sum()),
-            "epochs": opts.epochs,
-            "collect_s": round(t_collect, 1),
-            "robot_s": round(t_robot, 1),
-            "train_s": train_s,
-            "bundle": str(bundle_path),
-            "machine": f"{platform.machine()}, {torch.get_num_threads()} torch threads",
-        }
-        header = (
-            f"Simulated with `unitac demo` (seed {opts.seed}); {len(markers)} markers "
-            f"({markers.layout}), {int(sizes['configurations'])} configurations, "
-            f"{sizes['duration_s']} s recordings at {sizes['rate_hz']:.0f} Hz, "
-            f"{int(sizes['points'])} non-marker points per configuration; {len(frames)} frames."
-        )
-        write_report(root, name, results, header=header, meta=meta)
-        log("")
-        log(table_markdown(name, results))
-        log(f"   bundle for `unitac live`: {bundle_path}   ({t_robot:.0f} s for {name})")
-        summary["robots"][name] = {"results": results, "meta": meta}
+        summary["robots"][name] = _run_robot(name, opts, methods, splits, overall=overall, log=log)
     overall.close()
     summary["timing_s"]["total"] = round(time.perf_counter() - t_all, 1)
     _write_summary(opts, summary)
     log(f"unitac demo: done in {summary['timing_s']['total']:.0f} s; reports under {opts.out}/")
     return summary
+
+
+def _choices(opts: DemoOptions) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The methods and splits to run (default: all), every name checked, robots too."""
+    from .models.bundle import METHODS
+    from .models.splits import SPLITS
+
+    methods = tuple(opts.methods or METHODS)
+    splits = tuple(opts.splits or SPLITS)
+    for m in methods:
+        if m not in METHODS:
+            raise UnknownNameError("method", m, METHODS)
+    for s in splits:
+        if s not in SPLITS:
+            raise UnknownNameError("split", s, SPLITS)
+    for r in opts.robots:
+        if r not in ROBOTS:
+            raise UnknownNameError("demo robot", r, ROBOTS)
+    return methods, splits
+
+
+def _sizes(name: str, opts: DemoOptions) -> dict[str, float]:
+    """The robot's demo sizes (DEFAULT_SIZES) with the options' overrides."""
+    sizes = dict(DEFAULT_SIZES[name])
+    for key in ("configurations", "duration_s", "points", "rate_hz"):
+        value = getattr(opts, key)
+        if value is not None:
+            sizes[key] = value
+    if int(sizes["configurations"]) < 2:
+        raise ConfigError(
+            "the demo needs at least 2 configurations (held-out split)", field="configurations"
+        )
+    return sizes
+
+
+def _run_robot(
+    name: str,
+    opts: DemoOptions,
+    methods: Sequence[str],
+    splits: Sequence[str],
+    *,
+    overall: Any,
+    log: Callable[[str], None],
+) -> dict[str, Any]:
+    """One robot: collect both instances, train and score every split and method, train and
+    calibrate the final bundle, write ``OUT/<robot>/report.*``. Returns {"results", "meta"}."""
+    from .data.outputs import claim_output_dir
+    from .models.evaluate import frame_regions
+    from .models.frames import load_training_data, rest_postures, rest_torques
+    from .models.report import table_markdown, write_report
+    from .models.train import TrainOptions
+    from .robots import load_robot
+
+    t_robot = time.perf_counter()
+    robot = load_robot(name)
+    sizes = _sizes(name, opts)
+    markers = demo_markers(robot, seed=opts.seed)
+    root = claim_output_dir(opts.out / name, kind="demo")
+    log(
+        f"== {name}: {len(markers)} markers, {int(sizes['configurations'])} configurations x "
+        f"{sizes['duration_s']} s at {sizes['rate_hz']:.0f} Hz, {int(sizes['points'])} "
+        "points/configuration"
+    )
+    dirs = _collect_instances(name, robot, markers, root, sizes, opts, overall=overall)
+    t_collect = time.perf_counter() - t_robot
+    frames = load_training_data(dirs).frames
+    t0 = time.perf_counter()
+    surface = robot.sample_surface(1500, rng=np.random.default_rng([opts.seed, 7919]))
+    regions = frame_regions(frames, markers=markers, robot=robot, surface=surface)
+    log(f"   surface sampled and regions labelled in {time.perf_counter() - t0:.0f} s")
+    log(
+        f"   {len(frames)} frames ({int(frames.contact.sum())} in contact), collected in "
+        f"{t_collect:.0f} s"
+    )
+    train_opts = TrainOptions(epochs=opts.epochs, seed=opts.seed, device=opts.device)
+    if opts.augment is not None:
+        train_opts = replace(train_opts, augment=opts.augment)
+    scored = _Scoring(
+        robot, markers, surface, frames, rest_torques(frames), rest_postures(frames), regions
+    )
+    results, train_s = _score_methods(
+        name, scored, methods, splits, train_opts, seed=opts.seed, overall=overall, log=log
+    )
+    bundle_path = _final_bundle(scored, dirs, root, train_opts, log=log)
+    overall.update(1, what=f"{name} bundle")
+    t_robot = time.perf_counter() - t_robot
+    meta = _robot_meta(opts, sizes, markers, frames, train_s, bundle_path)
+    meta.update(collect_s=round(t_collect, 1), robot_s=round(t_robot, 1))
+    header = (
+        f"Simulated with `unitac demo` (seed {opts.seed}); {len(markers)} markers "
+        f"({markers.layout}), {int(sizes['configurations'])} configurations, "
+        f"{sizes['duration_s']} s recordings at {sizes['rate_hz']:.0f} Hz, "
+        f"{int(sizes['points'])} non-marker points per configuration; {len(frames)} frames."
+    )
+    write_report(root, name, results, header=header, meta=meta)
+    log("")
+    log(table_markdown(name, results))
+    log(f"   bundle for `unitac live`: {bundle_path}   ({t_robot:.0f} s for {name})")
+    return {"results": results, "meta": meta}
+
+
+def _collect_instances(
+    name: str,
+    robot: RobotModel,
+    markers: MarkerSet,
+    root: Path,
+    sizes: dict[str, float],
+    opts: DemoOptions,
+    *,
+    overall: Any,
+) -> list[Path]:
+    """Instance 0 (markers, no-contact and point touches) and instance 1 (markers and
+    no-contact) of one robot, each in ``root/data_instance<k>``."""
+    dirs = []
+    for instance in (0, 1):
+        d = collect(
+            robot,
+            markers,
+            root / f"data_instance{instance}",
+            instance=instance,
+            configurations=int(sizes["configurations"]),
+            duration_s=float(sizes["duration_s"]),
+            rate_hz=float(sizes["rate_hz"]),
+            points=int(sizes["points"]) if instance == 0 else 0,
+            seed=opts.seed + 1000 * instance,
+            progress=opts.progress,
+        )
+        dirs.append(d)
+        overall.update(1, what=f"{name} instance {instance} collected")
+    return dirs
+
+
+@dataclass(frozen=True)
+class _Scoring:
+    """What every method of one robot is trained and scored with: the robot, its markers and
+    sampled surface, all frames, and per frame the tare (N, n) [Nm], the tare posture (N, n)
+    [rad] and the region label (N,)."""
+
+    robot: RobotModel
+    markers: MarkerSet
+    surface: list[SurfacePoint]
+    frames: LabeledFrames
+    tare: FloatArray
+    q_rest: FloatArray
+    regions: NDArray[np.str_]
+
+
+def _score_methods(
+    name: str,
+    s: _Scoring,
+    methods: Sequence[str],
+    splits: Sequence[str],
+    train_opts: TrainOptions,
+    *,
+    seed: int,
+    overall: Any,
+    log: Callable[[str], None],
+) -> tuple[dict[str, dict[str, Any]], dict[str, float]]:
+    """Train every method on each split's training part and score it on the test part.
+    Returns {split: {method: Metrics}} and the training times {"split/method": s}."""
+    from .models.evaluate import evaluate_bundle
+    from .models.splits import make_split
+    from .models.train import train
+
+    results: dict[str, dict[str, Any]] = {}
+    train_s: dict[str, float] = {}
+    for split_name in splits:
+        split = make_split(s.frames, split_name, seed=seed)
+        tr, te = s.frames.subset(split.train), s.frames.subset(split.test)
+        results[split_name] = {}
+        for method in methods:
+            if method == "model-based" and s.robot.floating_base:
+                continue  # fixed-base arms only
+            t0 = time.perf_counter()
+            bundle = train(
+                method, tr, robot=s.robot, markers=s.markers, options=train_opts, surface=s.surface
+            )
+            t1 = time.perf_counter()
+            metrics, _ = evaluate_bundle(
+                bundle,
+                te,
+                tare=s.tare[split.test],
+                regions=s.regions[split.test],
+                q_rest=s.q_rest[split.test],
+            )
+            t2 = time.perf_counter()
+            results[split_name][method] = metrics
+            train_s[f"{split_name}/{method}"] = round(t1 - t0, 2)
+            overall.update(1, what=f"{name} {split_name} {method}")
+            log(
+                f"   {split_name:13s} {method:21s} acc {metrics.acc:5.1f} %  L2 "
+                f"{metrics.l2_cm:5.1f} cm  "
+                f"P/R {metrics.precision:5.1f}/{metrics.recall:5.1f}  (train {t1 - t0:.1f} s, "
+                f"eval {t2 - t1:.1f} s)"
+            )
+    return results, train_s
+
+
+def _final_bundle(
+    s: _Scoring,
+    dirs: Sequence[Path],
+    root: Path,
+    train_opts: TrainOptions,
+    *,
+    log: Callable[[str], None],
+) -> Path:
+    """The bundle `unitac live` uses: our default on all of instance 0 (no point episodes),
+    calibrated on instance 0's point recordings (issue 11; unitac.runtime.confidence)."""
+    from .models.train import train
+    from .runtime.confidence import calibrate_bundle
+
+    frames = s.frames
+    keep = (frames.instance == 0) & (frames.kind != "point")
+    final = train(
+        "unitac",
+        frames.subset(keep),
+        robot=s.robot,
+        markers=s.markers,
+        options=train_opts,
+        surface=s.surface,
+        info={"data": [str(d) for d in dirs], "frames_used": "instance 0, marker + no_contact"},
+    )
+    bundle_path: Path = final.save(root / "bundle")
+    # its errors on touches it never trained on, for the region confidence of `unitac react`
+    try:
+        _, cal = calibrate_bundle(bundle_path, [dirs[0]])
+        log(
+            f"   bundle calibrated on {cal.p_est.shape[0]} held-out estimates (median error "
+            f"{100 * float(np.median(cal.errors_m)):.1f} cm)"
+        )
+    except ConfigError as e:  # e.g. --points 0: no held-out touch to measure errors on
+        log(f"   bundle NOT calibrated ({e}); `unitac react` needs `unitac calibrate`")
+    return bundle_path
+
+
+def _robot_meta(
+    opts: DemoOptions,
+    sizes: dict[str, float],
+    markers: MarkerSet,
+    frames: LabeledFrames,
+    train_s: dict[str, float],
+    bundle_path: Path,
+) -> dict[str, Any]:
+    """The report's ``meta`` of one robot (the caller adds collect_s and robot_s)."""
+    import torch
+
+    return {
+        "command": " ".join(["unitac", *sys.argv[1:]])
+        if sys.argv and "unitac" in sys.argv[0]
+        else "unitac demo",
+        "seed": opts.seed,
+        "sizes": sizes,
+        "markers": len(markers),
+        "marker_layout": markers.layout,
+        "frames": len(frames),
+        "contact_frames": int(frames.contact.sum()),
+        "epochs": opts.epochs,
+        "collect_s": None,
+        "robot_s": None,
+        "train_s": train_s,
+        "bundle": str(bundle_path),
+        "machine": f"{platform.machine()}, {torch.get_num_threads()} torch threads",
+    }
 
 
 def _write_summary(opts: DemoOptions, summary: dict[str, Any]) -> None:

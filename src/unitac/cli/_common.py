@@ -279,6 +279,15 @@ def load_markers(path: str, robot: RobotModel) -> MarkerSet:
             path=path,
             field="robot",
         )
+    check_marker_links(ms, robot, path=path, field="markers")
+    return ms
+
+
+def check_marker_links(
+    ms: MarkerSet, robot: RobotModel, *, path: str | None, field: str | None
+) -> None:
+    """Refuse a marker on a link no joint can sense or that `robot` does not have to touch
+    (`ConfigError` naming the marker, the valid links, and `path`/`field` where given)."""
     for mk in ms:
         if mk.link in robot.unsensed_links:
             raise ConfigError(
@@ -286,16 +295,15 @@ def load_markers(path: str, robot: RobotModel) -> MarkerSet:
                 f"({robot.unsensed_links[mk.link]}); remove it or move it to one of: "
                 f"{', '.join(robot.links)}",
                 path=path,
-                field="markers",
+                field=field,
             )
         if mk.link not in robot.links:
             raise ConfigError(
                 f"marker {mk.id} is on link {mk.link!r}, not a touchable link of {robot.name!r} "
                 f"({', '.join(robot.links)})",
                 path=path,
-                field="markers",
+                field=field,
             )
-    return ms
 
 
 def is_loopback(host: str) -> bool:

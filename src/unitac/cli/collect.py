@@ -39,7 +39,14 @@ from ..collect.session import (
 from ..errors import ConfigError, DependencyError, SourceError
 from ..robots.markers import MarkerSet
 from ..robots.model import RobotModel
-from ._common import add_robot_args, add_sensor_arg, load_markers, print_sensor, robot_from_args
+from ._common import (
+    add_robot_args,
+    add_sensor_arg,
+    check_marker_links,
+    load_markers,
+    print_sensor,
+    robot_from_args,
+)
 from ._hardware import add_hardware_args, open_spot, realtime_of
 
 SOURCES = ("sim", "spot", "franka")
@@ -199,20 +206,7 @@ def markers_from_args(args: argparse.Namespace, robot: RobotModel) -> MarkerSet:
             ms = paper_layout(robot)
         except NoPaperLayoutError as e:
             raise ConfigError(f"{e}, then pass --markers markers.json") from None
-    for mk in ms:
-        if mk.link in robot.unsensed_links:
-            raise ConfigError(
-                f"marker {mk.id} is on link {mk.link!r}, which no joint can sense "
-                f"({robot.unsensed_links[mk.link]}); remove it or move it to one of: "
-                f"{', '.join(robot.links)}",
-                path=args.markers,
-            )
-        if mk.link not in robot.links:
-            raise ConfigError(
-                f"marker {mk.id} is on link {mk.link!r}, not a touchable link of {robot.name!r} "
-                f"({', '.join(robot.links)})",
-                path=args.markers,
-            )
+    check_marker_links(ms, robot, path=args.markers, field=None)
     return ms
 
 
