@@ -1,14 +1,31 @@
-"""Small parsers of configuration values, shared by every layer that reads a file (a leaf:
-it imports only `unitac.errors` and `unitac.types`)."""
+"""Small readers and parsers of configuration files and values, shared by every layer that
+reads a file (a leaf: it imports only `unitac.errors` and `unitac.types`)."""
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .errors import ConfigError
 from .types import FloatArray
+
+
+def read_json(path: str | Path, *, missing: str) -> Any:
+    """The JSON document in the file at `path`.
+
+    Raises `ConfigError` naming the file: `missing` (e.g. "marker file not found") when there
+    is none, "not valid JSON (line L: why)" when it does not parse.
+    """
+    p = Path(path)
+    try:
+        return json.loads(p.read_text())
+    except FileNotFoundError:
+        raise ConfigError(missing, path=str(p)) from None
+    except json.JSONDecodeError as e:
+        raise ConfigError(f"not valid JSON (line {e.lineno}: {e.msg})", path=str(p)) from None
 
 
 def vec3(value: Any, *, source: str, field: str) -> FloatArray:

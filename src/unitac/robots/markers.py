@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from .._parse import vec3
+from .._parse import read_json, vec3
 from ..errors import ConfigError, check_format_header
 from ..types import Marker, SurfacePoint
 
@@ -155,13 +155,5 @@ class MarkerSet:
 
     @staticmethod
     def load(path: str | Path) -> MarkerSet:
-        path = Path(path)
-        try:
-            doc = json.loads(path.read_text())
-        except FileNotFoundError:
-            raise ConfigError("marker file not found", path=str(path)) from None
-        except json.JSONDecodeError as e:
-            raise ConfigError(
-                f"not valid JSON (line {e.lineno}: {e.msg})", path=str(path)
-            ) from None
-        return MarkerSet.from_json(doc, source=str(path))
+        doc = read_json(path, missing="marker file not found")
+        return MarkerSet.from_json(doc, source=str(Path(path)))

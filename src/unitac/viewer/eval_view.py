@@ -7,7 +7,6 @@
 
 from __future__ import annotations
 
-import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -15,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from .._parse import read_json
 from ..errors import ConfigError
 from ..types import FloatArray
 
@@ -210,11 +210,5 @@ def load_eval_report(
     path: str | Path, *, split: str | None = None, method: str | None = None
 ) -> EvalView:
     """Read an evaluation report JSON file into an `EvalView` (see `eval_view_from_json`)."""
-    p = Path(path)
-    try:
-        doc = json.loads(p.read_text())
-    except FileNotFoundError:
-        raise ConfigError("evaluation report not found", path=str(p)) from None
-    except json.JSONDecodeError as e:
-        raise ConfigError(f"not valid JSON (line {e.lineno}: {e.msg})", path=str(p)) from None
-    return eval_view_from_json(doc, source=str(p), split=split, method=method)
+    doc = read_json(path, missing="evaluation report not found")
+    return eval_view_from_json(doc, source=str(Path(path)), split=split, method=method)
