@@ -279,23 +279,26 @@ class RobotModel:
                 f"robot {self.name!r}: q has shape {qv.shape}, expected (N, {self.n}) or "
                 f"({self.n},)"
             )
-        ids = np.array([self._body_id(lk) for lk in links], dtype=np.int64)
+        ids = [self._body_id(lk) for lk in links]
         d = self._data if data is None else data
-        qpos = np.repeat(self.model.qpos0.astype(np.float64)[None, :], qs.shape[0], axis=0)
-        qpos[:, self.qpos_adr] = qs
-        mat = np.empty((qs.shape[0], len(ids), 3, 3))
-        pos = np.empty((qs.shape[0], len(ids), 3))
-        r_wb = np.empty((qs.shape[0], 3, 3))
-        p_wb = np.empty((qs.shape[0], 3))
-        for i in range(qs.shape[0]):
-            d.qpos[:] = qpos[i]
+        n_rows, base, qpos0 = qs.shape[0], self._base_id, self.model.qpos0
+        mat = np.empty((n_rows, len(ids), 3, 3))
+        pos = np.empty((n_rows, len(ids), 3))
+        r_wb = np.empty((n_rows, 3, 3))
+        p_wb = np.empty((n_rows, 3))
+        for i in range(n_rows):
+            d.qpos[:] = qpos0
+            d.qpos[self.qpos_adr] = qs[i]
             mujoco.mj_kinematics(self.model, d)
             mat[i] = d.xmat[ids].reshape(-1, 3, 3)
             pos[i] = d.xpos[ids]
-            r_wb[i] = d.xmat[self._base_id].reshape(3, 3)
-            p_wb[i] = d.xpos[self._base_id]
-        rot: FloatArray = np.einsum("nji,nljk->nlik", r_wb, mat)
-        org: FloatArray = np.einsum("nji,nlj->nli", r_wb, pos - p_wb[:, None, :])
+            r_wb[i] = d.xmat[base].reshape(3, 3)
+            p_wb[i] = d.xpos[base]
+        # R_bl = R_wbᵀ R_wl and p_bl = R_wbᵀ (p_wl − p_wb) (as row vectors: (p_wl − p_wb) R_wb)
+        rot: FloatArray = np.matmul(np.swapaxes(r_wb, 1, 2)[:, None], mat)
+        org: FloatArray = np.matmul((pos - p_wb[:, None, :])[:, :, None, :], r_wb[:, None])[
+            :, :, 0, :
+        ]
         return rot, org
 
     def point_base(
