@@ -251,11 +251,55 @@ class RobotModel:
         self, link: str, q: Sequence[float] | FloatArray
     ) -> tuple[FloatArray, FloatArray]:
         """Pose of a link frame in the base frame: rotation (3, 3) and position (3,) [m]."""
-        d = self._kinematics(q)
-        bid = self._body_id(link)
-        r_wb, p_wb = self._base_frame(d)
-        r_wl = d.xmat[bid].reshape(3, 3)
-        return r_wb.T @ r_wl, r_wb.T @ (d.xpos[bid] - p_wb)
+        rot, org = self.link_poses((link,), self._check_q(q))
+        return rot[0, 0], org[0, 0]
+
+    def link_poses(
+        self,
+        links: Sequence[str],
+        q: Sequence[float] | FloatArray,
+        *,
+        data: mujoco.MjData | None = None,
+    ) -> tuple[FloatArray, FloatArray]:
+        """Forward kinematics of a batch: the poses of `links` in the base frame for every row.
+
+        q: (N, n) [rad], joints in declared order (a single (n,) posture counts as N = 1); for a
+        floating base the base stays at the model's reference pose (poses are relative to it
+        anyway). Returns rotations (N, L, 3, 3) (link frame to base frame) and origins
+        (N, L, 3) [m], L = len(links). `data`: scratch ``MjData`` of this model to use (a
+        caller on another thread passes its own; default: the model's scratch data).
+
+        One ``mj_kinematics`` per row (MuJoCo's FK is sequential per posture); the change to
+        the base frame is one vectorised product over all rows and links.
+        """
+        qv = np.asarray(q, dtype=np.float64)
+        qs = qv[None, :] if qv.ndim == 1 else qv
+        if qs.ndim != 2 or qs.shape[1] != self.n:
+            raise UniTacError(
+                f"robot {self.name!r}: q has shape {qv.shape}, expected (N, {self.n}) or "
+                f"({self.n},)"
+            )
+        ids = [self._body_id(lk) for lk in links]
+        d = self._data if data is None else data
+        n_rows, base, qpos0 = qs.shape[0], self._base_id, self.model.qpos0
+        mat = np.empty((n_rows, len(ids), 3, 3))
+        pos = np.empty((n_rows, len(ids), 3))
+        r_wb = np.empty((n_rows, 3, 3))
+        p_wb = np.empty((n_rows, 3))
+        for i in range(n_rows):
+            d.qpos[:] = qpos0
+            d.qpos[self.qpos_adr] = qs[i]
+            mujoco.mj_kinematics(self.model, d)
+            mat[i] = d.xmat[ids].reshape(-1, 3, 3)
+            pos[i] = d.xpos[ids]
+            r_wb[i] = d.xmat[base].reshape(3, 3)
+            p_wb[i] = d.xpos[base]
+        # R_bl = R_wbᵀ R_wl and p_bl = R_wbᵀ (p_wl − p_wb) (as row vectors: (p_wl − p_wb) R_wb)
+        rot: FloatArray = np.matmul(np.swapaxes(r_wb, 1, 2)[:, None], mat)
+        org: FloatArray = np.matmul((pos - p_wb[:, None, :])[:, :, None, :], r_wb[:, None])[
+            :, :, 0, :
+        ]
+        return rot, org
 
     def point_base(
         self, link: str, p_link: FloatArray, q: Sequence[float] | FloatArray
@@ -285,12 +329,44 @@ class RobotModel:
         r_wb, _ = self._base_frame(d)
         return r_wb.T @ jacp[:, self.dof_adr]
 
-    def gravity_torques(self, q: Sequence[float] | FloatArray) -> FloatArray:
+    def gravity_torques(
+        self, q: Sequence[float] | FloatArray, *, data: mujoco.MjData | None = None
+    ) -> FloatArray:
         """g(q): joint torques that hold the robot still against gravity, (n,) [Nm].
 
         For a floating base: with the base held fixed (no ground contact accounted for).
+        `data`: scratch ``MjData`` of this model (see `gravity_batch`).
         """
-        return self.inverse_dynamics(q, np.zeros(self.n), np.zeros(self.n))
+        out: FloatArray = self.gravity_batch(self._check_q(q)[None, :], data=data)[0]
+        return out
+
+    def gravity_batch(self, q: FloatArray, *, data: mujoco.MjData | None = None) -> FloatArray:
+        """g(q) for every row of q (N, n) [rad] -> (N, n) [Nm]: recursive Newton-Euler at zero
+        velocity and acceleration (MuJoCo ``mj_rne``; rigid-body terms only: no springs,
+        joint limits or contacts), base held fixed for a floating base.
+
+        `data`: scratch ``MjData`` of this model to use (a caller on another thread, such as
+        the simulator, passes its own; default: the model's scratch data).
+        """
+        qs = np.asarray(q, dtype=np.float64)
+        if qs.ndim != 2 or qs.shape[1] != self.n:
+            raise UniTacError(
+                f"robot {self.name!r}: q has shape {qs.shape}, expected (N, {self.n})"
+            )
+        d = self._data if data is None else data
+        qpos = np.repeat(self.model.qpos0.astype(np.float64)[None, :], qs.shape[0], axis=0)
+        qpos[:, self.qpos_adr] = qs
+        res = np.zeros(self.model.nv)
+        out = np.empty_like(qs)
+        for i in range(qs.shape[0]):
+            d.qpos[:] = qpos[i]
+            d.qvel[:] = 0.0
+            mujoco.mj_kinematics(self.model, d)
+            mujoco.mj_comPos(self.model, d)
+            mujoco.mj_comVel(self.model, d)
+            mujoco.mj_rne(self.model, d, 0, res)
+            out[i] = res[self.dof_adr]
+        return out
 
     def inverse_dynamics(
         self,
