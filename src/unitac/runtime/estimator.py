@@ -15,9 +15,9 @@ they never raise and never produce an estimate or change the filter.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Unpack
 
 import numpy as np
 from numpy.typing import NDArray
@@ -39,11 +39,13 @@ from ._fastmlp import (
     KernelBuffers,
     make_kernel,
 )
-from .events import EventConfig, TouchEventDetector
-from .filters import EmaWindow, FilterConfig
+from .events import TouchEventDetector
+from .filters import EmaWindow
 from .network import Detector, Head, NetworkSpec
 from .press import PressSpec, press_batch
 from .projection import PostureCache, SurfaceTable, marker_table
+from .sensor_options import SensorOptionKw, SensorOptions
+from .tare import Tare
 
 if TYPE_CHECKING:
     from ..models.bundle import Bundle
@@ -70,9 +72,6 @@ _set_region = _CE.region.__set__
 _set_force = _CE.force.__set__
 #: fields after `force` (added by others), set to their defaults: (setter, default)
 _CE_EXTRA = tuple((getattr(_CE, f.name).__set__, f.default) for f in _CE_FIELDS[6:])
-
-#: fewest frames in a tare window for its steadiness check (each half's mean from >= 5)
-_TARE_MIN_FRAMES = 10
 
 #: bundle methods the live estimator runs (the MLP ones)
 LIVE_METHODS: tuple[str, ...] = ("paper-regression", "paper-classification", "unitac")
@@ -102,21 +101,12 @@ class TouchSensor:
 
     spec: the network; joint_names: its input order; robot: for surface projection, FK of class
     markers and gravity features (None: no link/region); surface: points to project onto;
-    filter: `EmaWindow` (the paper's, default), `EmaReset`, `OneEuro` or `NoFilter`;
-    events: thresholds and dwells of the touch events; snap: report the nearest surface point
-    as ``p_contact`` instead of the filtered network point; tare: rest torques (n,) [Nm] for
+    class_points / class_table: the class markers (FK points (link, p_link (3,) [m]), or
+    fixed positions (classes - 1, 3) [m] base frame); tare: rest torques (n,) [Nm] for
     ``tau_minus_tare`` features, else the first ``tare_s`` seconds of the stream are averaged
-    (no estimates then; the robot must not be touched); tare_steady: a tare window is kept only
-    if `tare_drift` (the means of its two halves apart, RMS over joints in units of the torque
-    noise: the detector's sigma, else the window's own per-joint std) is at most this many times
-    what white noise gives, sqrt(4 / frames); otherwise it slides on by half a window, since the
-    robot is still settling (a stance after a motion takes ~1.5 s on Spot) and its mean is not
-    the rest torques (None: keep the first window; a window of fewer than 10 frames is too
-    short to tell and is kept too); tare_max_s: after this long [s] the latest
-    window is kept anyway; retare_move: tare again when a joint
-    moved more than this [rad] since the tare (a recording's next posture; None: never);
-    cache_tol: posture-cache tolerance [rad];
-    backend: ``auto``, ``c`` or ``numpy``.
+    (see `Tare`); options: filter, events, snap, tare window, re-tare, cache tolerance and
+    backend (`SensorOptions`); the same as keywords (``filter=``, ``tare_s=``, ...) override
+    its fields.
     """
 
     def __init__(
@@ -128,76 +118,60 @@ class TouchSensor:
         surface: SurfaceTable | None = None,
         class_points: Sequence[tuple[str, FloatArray]] | None = None,
         class_table: FloatArray | None = None,
-        filter: FilterConfig | None = None,
-        events: EventConfig | None = None,
-        snap: bool = False,
         tare: FloatArray | None = None,
-        tare_s: float = 0.5,
-        tare_steady: float | None = 1.5,
-        tare_max_s: float = 5.0,
-        retare_move: float | None = None,
-        cache_tol: float = 0.01,
-        backend: str = "auto",
+        options: SensorOptions | None = None,
+        **option_kw: Unpack[SensorOptionKw],
     ) -> None:
+        opts = options if options is not None else SensorOptions()
+        if option_kw:
+            opts = replace(opts, **option_kw)
+        self.options = opts
         self.spec = spec
         self.joint_names = tuple(joint_names)
+        _check_inputs(spec, self.joint_names, robot, surface, class_points, class_table)
         n = spec.n_joints
-        if len(self.joint_names) != n:
-            raise ConfigError(
-                f"{len(self.joint_names)} joint names for a network of {n} joints",
-                field="joint_names",
-            )
-        if robot is None and (spec.needs_gravity or spec.needs_legs or class_points is not None):
-            raise ConfigError(
-                "this network needs the robot model (gravity features or class markers)",
-                field="robot",
-            )
-        if robot is not None and tuple(robot.joint_names) != self.joint_names:
-            raise ConfigError(
-                f"robot {robot.name!r} joints {list(robot.joint_names)} differ from the network's "
-                f"{list(self.joint_names)}",
-                field="robot",
-            )
-        if surface is not None and robot is None:
-            raise ConfigError("surface projection needs the robot model", field="robot")
-        if (
-            spec.n_classes
-            and "point" not in spec.head_kinds
-            and class_points is None
-            and class_table is None
-        ):
-            raise ConfigError(
-                "a classification head needs class_points (FK) or class_table", field="class_points"
-            )
-        if not cache_tol > 0:
-            raise ConfigError(f"cache_tol={cache_tol} must be > 0 [rad]", field="cache_tol")
-        self.filter = filter if filter is not None else EmaWindow()
+        self.filter = opts.filter if opts.filter is not None else EmaWindow()
         self.robot = robot
         self.surface = surface
-        self.snap = bool(snap) and surface is not None
-        self.tare_s = float(tare_s)
-        if tare_steady is not None and not tare_steady > 0:
-            raise ConfigError(
-                f"tare_steady={tare_steady} must be > 0 (times the white-noise drift) or None",
-                field="tare_steady",
-            )
-        if not tare_max_s >= self.tare_s:
-            raise ConfigError(
-                f"tare_max_s={tare_max_s} must be >= tare_s={self.tare_s} [s]", field="tare_max_s"
-            )
-        self.tare_steady = tare_steady
-        self.tare_max_s = float(tare_max_s)
-        self.tare_slides = 0  # tare windows dropped as not steady
+        self.snap = bool(opts.snap) and surface is not None
+        self.retare_move = opts.retare_move
         det_sigma = spec.detector.sigma if spec.detector is not None else None
-        self._tare_sigma: FloatArray | None = det_sigma
-        self._tare_frames: list[FloatArray] = []
-        self._tare_times: list[float] = []
-        self._tare_begin: float | None = None
+        self._tare = Tare(
+            n,
+            tare_s=opts.tare_s,
+            steady=opts.tare_steady,
+            max_s=opts.tare_max_s,
+            sigma=det_sigma,
+            needed=spec.needs_tare,
+        )
+        self._build_kernel(class_points, class_table)
+        self._detector = TouchEventDetector(opts.events)
+        self.event: TouchEvent | None = None
+        self._t_last = -np.inf
+        self._frames = self._nonfinite = self._bad_shape = self._bad_time = 0
+        self._feet: Any = None
+        self._legw_pending = False  # leg-wrench maps to compute at the next frame's posture
+        if spec.needs_legs and robot is not None:
+            from ..models.leg_wrench import find_feet
+
+            self._feet = find_feet(robot)
+            self._legw_pending = True
+        if tare is not None:
+            self.set_tare(tare)
+
+    def _build_kernel(
+        self,
+        class_points: Sequence[tuple[str, FloatArray]] | None,
+        class_table: FloatArray | None,
+    ) -> None:
+        """The kernel, its buffers (and their views the hot path reads), the posture cache."""
+        spec, robot, surface, opts = self.spec, self.robot, self.surface, self.options
+        n = spec.n_joints
         n_cloud = len(surface) if surface is not None else 0
         self._buf = KernelBuffers(
-            spec, filter_cfg=self.filter, n_cloud=n_cloud, cache_tol=cache_tol
+            spec, filter_cfg=self.filter, n_cloud=n_cloud, cache_tol=opts.cache_tol
         )
-        self._kernel = make_kernel(self._buf, backend=backend)
+        self._kernel = make_kernel(self._buf, backend=opts.backend)
         self._cache: PostureCache | None = None
         if self._buf.uses_cache:
             if robot is None:
@@ -215,6 +189,9 @@ class TouchSensor:
                 )
         elif class_table is not None:
             self._buf.markers[: class_table.shape[0]] = class_table
+        if opts.retare_move is not None and not self._buf.ints[I_CACHE]:
+            self._buf.ints[I_CACHE] = 1  # the kernel reports posture moves beyond cache_tol
+            self._buf.qcache[:] = np.inf
         self._step = self._kernel.step_fn
         self._out = self._buf.out
         self._rq = self._buf.raw[:n]
@@ -228,40 +205,10 @@ class TouchSensor:
         else:
             self._point_link = ()
             self._point_region = ()
-        self._detector = TouchEventDetector(events)
-        self._ev_on = self._detector.config.on
-        self._ev_off = self._detector.config.off
         self._p_view = self._buf.out[O_P : O_P + 3]  # the filtered point, copied per estimate
         self._f_view = self._buf.out[O_FORCE : O_FORCE + 3]  # the force head's output [N]
         self._has_force = "force" in spec.head_kinds
         self._mv = self._buf.out.data  # memoryview: item reads give Python floats, fast
-        self.event: TouchEvent | None = None
-        self._t_last = -np.inf
-        self._frames = self._nonfinite = self._bad_shape = self._bad_time = 0
-        self._taring = 0
-        self._needs_tare = spec.needs_tare
-        self._tare_sum = np.zeros(n)
-        self._tare_t0: float | None = None
-        self._tare_n = 0
-        self._q_tare = np.full(n, np.nan)  # posture of the tare [rad] (NaN: the next frame's)
-        self.retare_move = retare_move
-        if retare_move is not None and not retare_move > cache_tol:
-            raise ConfigError(
-                f"retare_move={retare_move} must exceed cache_tol={cache_tol} [rad]",
-                field="retare_move",
-            )
-        if retare_move is not None and not self._buf.ints[I_CACHE]:
-            self._buf.ints[I_CACHE] = 1  # the kernel reports posture moves beyond cache_tol
-            self._buf.qcache[:] = np.inf
-        self._feet: Any = None
-        self._legw_pending = False  # leg-wrench maps to compute at the next frame's posture
-        if spec.needs_legs and robot is not None:
-            from ..models.leg_wrench import find_feet
-
-            self._feet = find_feet(robot)
-            self._legw_pending = True
-        if tare is not None:
-            self.set_tare(tare)
 
     # -- construction ---------------------------------------------------------------------
     @classmethod
@@ -270,22 +217,16 @@ class TouchSensor:
         bundle: str | Path | Bundle,
         *,
         robot: RobotModel | None = None,
-        filter: FilterConfig | None = None,
-        events: EventConfig | None = None,
-        snap: bool | None = None,
         tare: FloatArray | None = None,
-        tare_s: float = 0.5,
-        tare_steady: float | None = 1.5,
-        tare_max_s: float = 5.0,
-        retare_move: float | None = None,
         project: bool = True,
-        cache_tol: float = 0.01,
-        backend: str = "auto",
+        options: SensorOptions | None = None,
+        **option_kw: Unpack[SensorOptionKw],
     ) -> TouchSensor:
         """A sensor from a bundle folder (or a loaded `Bundle`) of an MLP method.
 
         robot: default the bundle's robot by name; project: find link/region of each estimate
-        (needs the robot); snap: default what the bundle's ``projection`` says.
+        (needs the robot); options / keywords: see `SensorOptions` (snap None: what the
+        bundle's ``projection`` says).
         """
         from ..models.bundle import Bundle
 
@@ -295,6 +236,9 @@ class TouchSensor:
                 f"bundle method {b.method!r} has no network the live estimator can run; "
                 f"valid methods: {list(LIVE_METHODS)}"
             )
+        opts = options if options is not None else SensorOptions()
+        if option_kw:
+            opts = replace(opts, **option_kw)
         spec = spec_from_bundle(b)
         if robot is not None:
             b.attach_robot(robot)
@@ -309,8 +253,8 @@ class TouchSensor:
         class_points, class_table = _class_targets(b, spec)
         if class_points is not None and rob is None:
             rob = b.robot_model()
-        if snap is None:
-            snap = bool(b.config.get("projection"))
+        if opts.snap is None:
+            opts = replace(opts, snap=bool(b.config.get("projection")))
         return cls(
             spec,
             joint_names=b.joint_names,
@@ -318,16 +262,8 @@ class TouchSensor:
             surface=surface,
             class_points=class_points,
             class_table=class_table,
-            filter=filter,
-            events=events,
-            snap=snap,
             tare=tare,
-            tare_s=tare_s,
-            tare_steady=tare_steady,
-            tare_max_s=tare_max_s,
-            retare_move=retare_move,
-            cache_tol=cache_tol,
-            backend=backend,
+            options=opts,
         )
 
     # -- properties -----------------------------------------------------------------------
@@ -341,15 +277,36 @@ class TouchSensor:
         return self._n
 
     @property
+    def tare_s(self) -> float:
+        """Window of a tare captured from the stream [s]."""
+        return self._tare.tare_s
+
+    @property
+    def tare_steady(self) -> float | None:
+        """Steadiness a captured tare window must have (see `SensorOptions`)."""
+        return self._tare.steady
+
+    @property
+    def tare_max_s(self) -> float:
+        """After this long [s] a captured tare keeps its latest window anyway."""
+        return self._tare.max_s
+
+    @property
+    def tare_slides(self) -> int:
+        """Tare windows dropped as not steady."""
+        return self._tare.slides
+
+    @property
     def stats(self) -> SensorStats:
         dropped = self._nonfinite + self._bad_shape + self._bad_time
+        taring = self._tare.frames
         return SensorStats(
             self._frames,
-            self._frames - dropped - self._taring,
+            self._frames - dropped - taring,
             self._nonfinite,
             self._bad_shape,
             self._bad_time,
-            self._taring,
+            taring,
             self._cache.refreshes if self._cache is not None else 0,
         )
 
@@ -385,26 +342,25 @@ class TouchSensor:
     @property
     def taring(self) -> bool:
         """True while the sensor captures its tare (no estimates; keep the robot untouched)."""
-        return self._needs_tare
+        return self._tare.needed
 
     @property
     def tare(self) -> FloatArray | None:
         """Rest torques in use (n,) [Nm], or None before the tare is known."""
-        return None if self._needs_tare else self._buf.tare.copy()
+        return None if self._tare.needed else self._buf.tare.copy()
 
     # -- state ------------------------------------------------------------------------------
     def set_tare(self, tau_rest: FloatArray, *, q: FloatArray | None = None) -> None:
         """Rest torques (n,) [Nm]: the mean torque at rest, without contact, in this posture
         (q (n,) [rad]; default: the posture of the next frame)."""
-        self._q_tare[:] = np.nan if q is None else np.asarray(q, dtype=np.float64)
         tr = np.asarray(tau_rest, dtype=np.float64)
         if tr.shape != self._shape or not np.all(np.isfinite(tr)):
             raise ConfigError(
                 f"tare must be {self._shape} finite rest torques [Nm], got shape {tr.shape}",
                 field="tare",
             )
+        self._tare.accept(q)
         self._buf.tare[:] = tr
-        self._needs_tare = False
         if self._feet is not None:
             if q is None:
                 self._legw_pending = True
@@ -427,13 +383,7 @@ class TouchSensor:
     def retare(self) -> None:
         """Capture a new tare from the next `tare_s` seconds of frames (after a posture change)."""
         if self.spec.needs_tare:
-            self._needs_tare = True
-            self._tare_sum[:] = 0.0
-            self._tare_t0 = None
-            self._tare_n = 0
-            self._tare_frames.clear()
-            self._tare_times.clear()
-            self._tare_begin = None
+            self._tare.restart()
 
     def reset(self) -> None:
         """Clear the filter and the touch state (e.g. after the stream went stale)."""
@@ -443,6 +393,10 @@ class TouchSensor:
     def close_touch(self, t: float) -> TouchEvent | None:
         """End a touch in progress now (stale or closed stream); None when not touching."""
         return self._detector.close(t, self._out[O_P : O_P + 3])
+
+    def tare_drift(self) -> float:
+        """How much the torques moved during the current tare window (see `Tare.drift`)."""
+        return self._tare.drift()
 
     # -- the hot path -----------------------------------------------------------------------
     def update(self, frame: JointFrame) -> ContactEstimate | None:
@@ -471,7 +425,7 @@ class TouchSensor:
             self._bad_shape += 1
             return None
         self._raw[-1] = t
-        if self._needs_tare:
+        if self._tare.needed:
             self._accumulate_tare(t)
             return None
         if self._legw_pending:
@@ -479,22 +433,8 @@ class TouchSensor:
         rc = self._step()
         if rc:
             if rc == UT_STALE_CACHE:
-                if self._q_tare[0] != self._q_tare[0]:  # NaN: the tare's posture is this one
-                    self._q_tare[:] = self._rq
-                if (
-                    self.retare_move is not None
-                    and self.spec.needs_tare
-                    and float(np.max(np.abs(self._rq - self._q_tare))) > self.retare_move
-                ):
-                    # a new posture: its rest torques differ; tare again from this frame on
-                    self.retare()
-                    self.reset()
-                    self._accumulate_tare(t)
+                if self._posture_moved(t):
                     return None
-                if self._cache is not None:
-                    self._cache.refresh(self._rq, self._buf)
-                else:  # only watching the posture (retare_move)
-                    self._buf.qcache[:] = self._rq
                 rc = self._step()
             if rc == UT_NONFINITE:
                 self._nonfinite += 1
@@ -528,76 +468,83 @@ class TouchSensor:
             )
         # most frames change nothing in the event state machine: skip the call then
         det = self._detector
-        if det.touching:
-            quiet = (
-                prob >= self._ev_off
-                and region == det.region
-                and det._pending is None
-                and det._cand is None
-            )
-        else:
-            quiet = prob < self._ev_on and det._pending is None
-        if not quiet:
+        if det.would_change(prob, region):
             self.event = det.update(t, prob, region, p)
         return est
+
+    def _posture_moved(self, t: float) -> bool:
+        """The kernel saw the posture move beyond the cache tolerance: refresh the cache, or,
+        past ``retare_move`` since the tare, start a new tare from this frame (True)."""
+        tare = self._tare
+        if tare.q[0] != tare.q[0]:  # NaN: the tare's posture is this one
+            tare.q[:] = self._rq
+        if (
+            self.retare_move is not None
+            and self.spec.needs_tare
+            and tare.moved(self._rq, self.retare_move)
+        ):
+            # a new posture: its rest torques differ; tare again from this frame on
+            self.retare()
+            self.reset()
+            self._accumulate_tare(t)
+            return True
+        if self._cache is not None:
+            self._cache.refresh(self._rq, self._buf)
+        else:  # only watching the posture (retare_move)
+            self._buf.qcache[:] = self._rq
+        return False
 
     def _accumulate_tare(self, t: float) -> None:
         if not (np.all(np.isfinite(self._rq)) and np.all(np.isfinite(self._rtau))):
             self._nonfinite += 1
             return
         self._t_last = t
-        if self._tare_t0 is None:
-            self._tare_t0 = t
-            self._tare_n = 0
-            self._q_tare[:] = self._rq
-        if self._tare_begin is None:
-            self._tare_begin = t
-        self._tare_frames.append(self._rtau.copy())
-        self._tare_times.append(t)
-        self._tare_sum += self._rtau
-        self._tare_n += 1
-        self._taring += 1
-        if t - self._tare_t0 < self.tare_s:
-            return
-        if (
-            self.tare_steady is not None
-            and self._tare_n >= _TARE_MIN_FRAMES
-            and t - self._tare_begin < self.tare_max_s
-            and self.tare_drift() > self.tare_steady * np.sqrt(4.0 / self._tare_n)
-        ):
-            # still settling: drop the first half of the window and go on
-            h = self._tare_n // 2
-            del self._tare_frames[:h]
-            del self._tare_times[:h]
-            w = np.asarray(self._tare_frames)
-            self._tare_sum[:] = w.sum(axis=0)
-            self._tare_n = len(w)
-            self._tare_t0 = self._tare_times[0]
-            self._q_tare[:] = self._rq
-            self.tare_slides += 1
-            return
-        self.set_tare(self._tare_sum / self._tare_n, q=self._q_tare.copy())
-        self._tare_frames.clear()
-        self._tare_times.clear()
-        self._tare_begin = None
-
-    def tare_drift(self) -> float:
-        """RMS over joints of (mean of the tare window's second half - its first half) / sigma:
-        how much the torques moved during the window in noise units (white noise gives about
-        sqrt(4 / frames)); 0 with fewer than 2 frames."""
-        n = len(self._tare_frames)
-        if n < 2:
-            return 0.0
-        w = np.asarray(self._tare_frames)
-        h = n // 2
-        sigma = self._tare_sigma if self._tare_sigma is not None else w.std(axis=0)
-        d = (w[h:].mean(axis=0) - w[:h].mean(axis=0)) / np.maximum(sigma, 1e-3)
-        return float(np.sqrt(np.mean(d**2)))
+        rest = self._tare.add(t, self._rtau, self._rq)
+        if rest is not None:
+            self.set_tare(rest, q=self._tare.q.copy())
 
     # -- batches ----------------------------------------------------------------------------
     def batch(self, *, chunk: int = 2048) -> BatchEstimator:
         """A batch estimator on the same network (recorded datasets; unfiltered)."""
         return BatchEstimator(self.spec, robot=self.robot, chunk=chunk, backend=self.backend)
+
+
+def _check_inputs(
+    spec: NetworkSpec,
+    joint_names: tuple[str, ...],
+    robot: RobotModel | None,
+    surface: SurfaceTable | None,
+    class_points: Sequence[tuple[str, FloatArray]] | None,
+    class_table: FloatArray | None,
+) -> None:
+    """What a `TouchSensor` is built from fits together (one-line `ConfigError`s)."""
+    n = spec.n_joints
+    if len(joint_names) != n:
+        raise ConfigError(
+            f"{len(joint_names)} joint names for a network of {n} joints", field="joint_names"
+        )
+    if robot is None and (spec.needs_gravity or spec.needs_legs or class_points is not None):
+        raise ConfigError(
+            "this network needs the robot model (gravity features or class markers)",
+            field="robot",
+        )
+    if robot is not None and tuple(robot.joint_names) != joint_names:
+        raise ConfigError(
+            f"robot {robot.name!r} joints {list(robot.joint_names)} differ from the network's "
+            f"{list(joint_names)}",
+            field="robot",
+        )
+    if surface is not None and robot is None:
+        raise ConfigError("surface projection needs the robot model", field="robot")
+    if (
+        spec.n_classes
+        and "point" not in spec.head_kinds
+        and class_points is None
+        and class_table is None
+    ):
+        raise ConfigError(
+            "a classification head needs class_points (FK) or class_table", field="class_points"
+        )
 
 
 class BatchEstimator:

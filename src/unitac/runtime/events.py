@@ -59,6 +59,19 @@ class TouchEventDetector:
         self._cand: str | None = None
         self._cand_since = 0.0
 
+    def would_change(self, prob: float, region: str | None) -> bool:
+        """Whether a frame with contact probability `prob` and region `region` could change the
+        state or give an event; False means `update` with them would do nothing (callers on
+        the hot path skip the call then).
+
+        Idle means: no start or end pending and no move candidate, and either not touching
+        with ``prob < on``, or touching in the same region with ``prob >= off``."""
+        if self._pending is not None:
+            return True
+        if self.touching:
+            return prob < self.config.off or region != self.region or self._cand is not None
+        return prob >= self.config.on
+
     def update(
         self,
         t: float,

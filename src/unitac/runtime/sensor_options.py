@@ -1,0 +1,77 @@
+"""`SensorOptions`: how a `TouchSensor` filters, tares and reports, validated once.
+
+`TouchSensor(...)` and `TouchSensor.from_bundle(...)` take the same options, either as one
+``options=SensorOptions(...)`` or as keywords (``filter=``, ``tare_s=``, ...: `SensorOptionKw`),
+which override the fields of ``options``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TypedDict
+
+from ..errors import ConfigError
+from .events import EventConfig
+from .filters import FilterConfig
+
+
+@dataclass(frozen=True)
+class SensorOptions:
+    """Options of a live touch sensor.
+
+    filter: `EmaWindow` (the paper's; None: that), `EmaReset`, `OneEuro` or `NoFilter`;
+    events: thresholds and dwells of the touch events (None: the defaults); snap: report the
+    nearest surface point as ``p_contact`` instead of the filtered network point (None: the
+    bundle's ``projection`` with `TouchSensor.from_bundle`, else off); tare_s: window [s] of
+    the tare captured from the stream (no estimates then; the robot must not be touched);
+    tare_steady: a tare window is kept only if its drift (the means of its two halves apart,
+    RMS over joints in units of the torque noise: the detector's sigma, else the window's own
+    per-joint std) is at most this many times what white noise gives, sqrt(4 / frames);
+    otherwise it slides on by half a window (None: keep the first window; see `Tare`);
+    tare_max_s: after this long [s] the latest window is kept anyway; retare_move: tare again
+    when a joint moved more than this [rad] since the tare (a recording's next posture; None:
+    never); cache_tol: posture-cache tolerance [rad]; backend: ``auto``, ``c`` or ``numpy``.
+    """
+
+    filter: FilterConfig | None = None
+    events: EventConfig | None = None
+    snap: bool | None = None
+    tare_s: float = 0.5
+    tare_steady: float | None = 1.5
+    tare_max_s: float = 5.0
+    retare_move: float | None = None
+    cache_tol: float = 0.01
+    backend: str = "auto"
+
+    def __post_init__(self) -> None:
+        if not self.cache_tol > 0:
+            raise ConfigError(f"cache_tol={self.cache_tol} must be > 0 [rad]", field="cache_tol")
+        if self.tare_steady is not None and not self.tare_steady > 0:
+            raise ConfigError(
+                f"tare_steady={self.tare_steady} must be > 0 (times the white-noise drift) or None",
+                field="tare_steady",
+            )
+        if not self.tare_max_s >= float(self.tare_s):
+            raise ConfigError(
+                f"tare_max_s={self.tare_max_s} must be >= tare_s={float(self.tare_s)} [s]",
+                field="tare_max_s",
+            )
+        if self.retare_move is not None and not self.retare_move > self.cache_tol:
+            raise ConfigError(
+                f"retare_move={self.retare_move} must exceed cache_tol={self.cache_tol} [rad]",
+                field="retare_move",
+            )
+
+
+class SensorOptionKw(TypedDict, total=False):
+    """The fields of `SensorOptions` as keywords (see there)."""
+
+    filter: FilterConfig | None
+    events: EventConfig | None
+    snap: bool | None
+    tare_s: float
+    tare_steady: float | None
+    tare_max_s: float
+    retare_move: float | None
+    cache_tol: float
+    backend: str

@@ -1,0 +1,135 @@
+"""`Tare`: the rest torques a touch sensor subtracts, and how it captures them from the stream.
+
+A tare is the mean joint torque (n,) [Nm] of the untouched robot in one posture. It is either
+given (`Tare.accept`) or captured: frames are averaged over a window of ``tare_s`` seconds; the
+window is kept only if it is steady (see `Tare.drift`), else it slides on by half a window,
+since the robot is still settling (a stance after a motion takes ~1.5 s on Spot) and its mean
+is not the rest torques; after ``max_s`` seconds the latest window is kept anyway. `restart`
+captures a new one (after a posture change).
+
+The object holds state only; the sensor owns the kernel buffers it writes the result into.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..types import FloatArray
+
+#: fewest frames in a tare window for its steadiness check (each half's mean from >= 5)
+TARE_MIN_FRAMES = 10
+
+
+class Tare:
+    """The tare state machine of one sensor: accumulate, accept, restart, drift.
+
+    n: joints; tare_s: window length [s]; steady: a window is kept only if its `drift` is at
+    most this many times what white noise gives, sqrt(4 / frames) (None: keep the first
+    window; a window of fewer than `TARE_MIN_FRAMES` frames is kept too); max_s: after this
+    long [s] the latest window is kept anyway; sigma: the torque noise (n,) [Nm] the drift is
+    measured in (None: the window's own per-joint std).
+    """
+
+    def __init__(
+        self,
+        n: int,
+        *,
+        tare_s: float,
+        steady: float | None,
+        max_s: float,
+        sigma: FloatArray | None,
+        needed: bool,
+    ) -> None:
+        self.tare_s = float(tare_s)
+        self.steady = steady
+        self.max_s = float(max_s)
+        self.sigma = sigma
+        #: True while a tare is being captured (the sensor gives no estimates then)
+        self.needed = needed
+        #: windows dropped as not steady
+        self.slides = 0
+        #: frames used for tares so far
+        self.frames = 0
+        #: posture of the tare (n,) [rad] (NaN: the next frame's)
+        self.q = np.full(n, np.nan)
+        self._sum = np.zeros(n)
+        self._window: list[FloatArray] = []
+        self._times: list[float] = []
+        self._t0: float | None = None
+        self._begin: float | None = None
+        self._n = 0
+
+    def accept(self, q: FloatArray | None) -> None:
+        """A tare is known (given or captured), in posture q (n,) [rad] (None: the next
+        frame's)."""
+        self.q[:] = np.nan if q is None else np.asarray(q, dtype=np.float64)
+        self.needed = False
+
+    def restart(self) -> None:
+        """Capture a new tare from the next frames."""
+        self.needed = True
+        self._sum[:] = 0.0
+        self._t0 = None
+        self._n = 0
+        self._window.clear()
+        self._times.clear()
+        self._begin = None
+
+    def add(self, t: float, tau: FloatArray, q: FloatArray) -> FloatArray | None:
+        """One finite frame of the untouched robot: t [s], tau (n,) [Nm], q (n,) [rad].
+
+        Returns the rest torques (n,) [Nm] when a window is kept (then call `accept` with
+        `q` copied), else None."""
+        if self._t0 is None:
+            self._t0 = t
+            self._n = 0
+            self.q[:] = q
+        if self._begin is None:
+            self._begin = t
+        self._window.append(tau.copy())
+        self._times.append(t)
+        self._sum += tau
+        self._n += 1
+        self.frames += 1
+        if t - self._t0 < self.tare_s:
+            return None
+        if (
+            self.steady is not None
+            and self._n >= TARE_MIN_FRAMES
+            and t - self._begin < self.max_s
+            and self.drift() > self.steady * np.sqrt(4.0 / self._n)
+        ):
+            # still settling: drop the first half of the window and go on
+            h = self._n // 2
+            del self._window[:h]
+            del self._times[:h]
+            w = np.asarray(self._window)
+            self._sum[:] = w.sum(axis=0)
+            self._n = len(w)
+            self._t0 = self._times[0]
+            self.q[:] = q
+            self.slides += 1
+            return None
+        rest: FloatArray = self._sum / self._n
+        self._window.clear()
+        self._times.clear()
+        self._begin = None
+        return rest
+
+    def drift(self) -> float:
+        """RMS over joints of (mean of the window's second half - its first half) / sigma: how
+        much the torques moved during the window in noise units (white noise gives about
+        sqrt(4 / frames)); 0 with fewer than 2 frames."""
+        n = len(self._window)
+        if n < 2:
+            return 0.0
+        w = np.asarray(self._window)
+        h = n // 2
+        sigma = self.sigma if self.sigma is not None else w.std(axis=0)
+        d = (w[h:].mean(axis=0) - w[:h].mean(axis=0)) / np.maximum(sigma, 1e-3)
+        return float(np.sqrt(np.mean(d**2)))
+
+    def moved(self, q: FloatArray, limit: float) -> bool:
+        """Whether posture q (n,) [rad] is more than `limit` [rad] from the tare's on some
+        joint."""
+        return float(np.max(np.abs(q - self.q))) > limit
