@@ -2,9 +2,11 @@
 
 `run_scenario` plays a `TouchScript` on a `SimSource`: each touch starts once the robot is still
 (after its ``pause_s``), or while the previous action runs for ``during_action`` touches. Every
-frame goes through the touch sensor; its touch events go to the `Dispatcher`; dispatched actions
-run in the same simulation (`SimActionExecutor` streams the action's joint targets to the
-simulator's controller), so the robot's own motion reaches the sensor exactly as on a robot.
+frame goes through the touch sensor in the one per-frame loop (`unitac.runtime.TouchLoop`); its
+estimates and touch events go to the `Dispatcher` (`Dispatching` subscribes it to the loop, as
+on a real robot: `live_loop`); dispatched actions run in the same simulation
+(`SimActionExecutor` streams the action's joint targets to the simulator's controller), so the
+robot's own motion reaches the sensor exactly as on a robot.
 
 Two sensors: a trained bundle (`unitac.runtime.TouchSensor`) or `OracleSensor`, which reads the
 simulator's ground truth and is only for checking dispatch, never for judging sensing.
@@ -12,6 +14,7 @@ simulator's ground truth and is only for checking dispatch, never for judging se
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -21,14 +24,17 @@ import numpy as np
 
 from ..errors import UniTacError
 from ..robots.model import RobotModel
+from ..runtime.estimator import SensorStats
 from ..runtime.events import EventConfig, TouchEventDetector
+from ..runtime.loop import LoopSensor, TouchLoop
+from ..sources.base import Source
 from ..sources.sim.source import SimSource
 from ..sources.sim.toucher import TouchSpec
 from ..types import ContactEstimate, FloatArray, JointFrame, SurfacePoint, TouchEvent
 from .actions import ActionSpec
 from .dispatch import Decision, Dispatcher
 from .franka import PickScene, free_the_blocks, pick_trajectory, set_grasp
-from .script import TouchScript
+from .script import TouchScript, TouchStep
 from .spot_sim import spot_trajectory
 from .trajectory import JointTrajectory
 
@@ -37,11 +43,16 @@ if TYPE_CHECKING:
 
 
 class Sensor(Protocol):
-    """What the scenario needs of a touch sensor (`TouchSensor` has it)."""
+    """What the scenario needs of a touch sensor (`TouchSensor` has it; for the loop's stale
+    and clock handling also ``taring``, ``reset`` and ``close_touch``: see `loop_sensor`)."""
 
     event: TouchEvent | None
 
     def update(self, frame: JointFrame) -> ContactEstimate | None: ...
+
+
+#: per-frame callback: the frame, its estimate and its touch event (e.g. the web viewer)
+Observer = Callable[[JointFrame, ContactEstimate | None, TouchEvent | None], None]
 
 
 class Retare:
@@ -115,8 +126,24 @@ class OracleSensor:
         self.threshold_n = threshold_n
         self._detector = TouchEventDetector(events)
         self.event: TouchEvent | None = None
+        self.taring = False  # the truth needs no tare
+        self._frames = 0
+
+    @property
+    def stats(self) -> SensorStats:
+        """Frames offered (each gives an estimate)."""
+        return SensorStats(self._frames, self._frames, 0, 0, 0, 0, 0)
+
+    def reset(self) -> None:
+        """Forget the touch (the stream went stale)."""
+        self._detector.reset()
+
+    def close_touch(self, t: float) -> TouchEvent | None:
+        """End a touch in progress at t [s] (stale stream); None when not touching."""
+        return self._detector.close(t)
 
     def update(self, frame: JointFrame) -> ContactEstimate | None:
+        self._frames += 1
         truth = self.sim.last_truth
         label: str | None = None
         p = np.zeros(3)
@@ -368,6 +395,162 @@ class ScenarioResult:
         return tuple(d for d in self.decisions if d.kind == "dispatched")
 
 
+class Dispatching:
+    """Subscribes a `Dispatcher` to a `TouchLoop`: each frame's estimate and touch event go to
+    the dispatcher (`feed`), and so do the loop's own events (``stale``, the ``end`` of a touch
+    a stale stream cut, ``clock``); after each action the sensor is re-tared (`Retare`).
+
+    observer: called each frame after the dispatcher with the frame, the estimate (with its
+    region probabilities when computed) and the event (with its force and confidence);
+    echo: gets each decision as a line. `decisions`: the decisions taken, in order."""
+
+    def __init__(
+        self,
+        sensor: Sensor,
+        dispatcher: Dispatcher,
+        *,
+        observer: Observer | None = None,
+        echo: Callable[[str], None] | None = None,
+    ) -> None:
+        self.dispatcher = dispatcher
+        self.retare = Retare(sensor, dispatcher)
+        self.observer = observer
+        self.echo = echo
+        self.decisions: list[Decision] = []
+        self._q: FloatArray | None = None  # joint positions of the last frame [rad]
+
+    def on_frame(
+        self, frame: JointFrame, est: ContactEstimate | None, event: TouchEvent | None
+    ) -> None:
+        est, event, d = feed(self.dispatcher, frame, est, event)
+        self._q = frame.q
+        if d is not None:
+            self._decided(d)
+        if self.observer is not None:
+            self.observer(frame, est, event)
+        self.retare.tick(frame.t, frame.q)
+
+    def on_stream_event(self, event: TouchEvent) -> None:
+        if self._q is None:
+            return  # no frame yet: no touch to end
+        d = self.dispatcher.handle(event, self._q)
+        if d is not None:
+            self._decided(d)
+
+    def _decided(self, d: Decision) -> None:
+        self.decisions.append(d)
+        if self.echo is not None:
+            self.echo(str(d))
+
+
+class _SensorAdapter:
+    """A `Sensor` with only ``update`` and ``event`` (a test stub, a user's own) as the loop's
+    `LoopSensor`: whatever it lacks of taring, reset and close_touch does nothing."""
+
+    def __init__(self, sensor: Sensor) -> None:
+        self._s = sensor
+        self._frames = 0
+
+    @property
+    def event(self) -> TouchEvent | None:
+        return self._s.event
+
+    @property
+    def taring(self) -> bool:
+        return bool(getattr(self._s, "taring", False))
+
+    @property
+    def stats(self) -> SensorStats:
+        return SensorStats(self._frames, self._frames, 0, 0, 0, 0, 0)
+
+    def update(self, frame: JointFrame) -> ContactEstimate | None:
+        self._frames += 1
+        return self._s.update(frame)
+
+    def reset(self) -> None:
+        reset = getattr(self._s, "reset", None)
+        if reset is not None:
+            reset()
+
+    def close_touch(self, t: float) -> TouchEvent | None:
+        close = getattr(self._s, "close_touch", None)
+        return close(t) if close is not None else None
+
+
+def loop_sensor(sensor: Sensor) -> LoopSensor:
+    """`sensor` itself when it has what the loop needs, else an adapter."""
+    if all(hasattr(sensor, a) for a in ("taring", "stats", "reset", "close_touch")):
+        return sensor  # type: ignore[return-value]
+    return _SensorAdapter(sensor)
+
+
+class _ScenarioRun:
+    """The simulation of one scenario: the executor's targets, then a frame, into the loop."""
+
+    def __init__(
+        self,
+        sim: SimSource,
+        sensor: Sensor,
+        dispatcher: Dispatcher,
+        executor: SimActionExecutor,
+        observer: Observer | None,
+        clock: Callable[[], float] | None,
+        sleep: Callable[[float], None] | None,
+    ) -> None:
+        self.sim = sim
+        self.dispatcher = dispatcher
+        self.executor = executor
+        self.t = float(sim.data.time)
+        #: the true contact point [m] at each decision (by its index), when touched
+        self.truth_at: dict[int, FloatArray] = {}
+        self._observer = observer
+        self._clock = clock
+        self._sleep = sleep
+        self._wall0 = clock() if clock is not None else 0.0
+        self._sim0 = self.t
+        self._n0 = 0
+        self.sub = Dispatching(sensor, dispatcher, observer=self._observe)
+        # the frames arrive on the simulator's clock (stale and clock checks see sim time)
+        self.loop = TouchLoop(loop_sensor(sensor), clock=lambda: float(sim.data.time))
+        self.loop.subscribe(self.sub)
+
+    def _observe(
+        self, frame: JointFrame, est: ContactEstimate | None, ev: TouchEvent | None
+    ) -> None:
+        if self._observer is not None:
+            self._observer(frame, est, ev)
+        if self._clock is not None and self._sleep is not None:
+            ahead = (frame.t - self._sim0) - (self._clock() - self._wall0)
+            if ahead > 0:
+                self._sleep(ahead)
+        n = len(self.dispatcher.decisions)
+        if n > self._n0 and self.sim.last_truth.p_base is not None:
+            self.truth_at[n - 1] = self.sim.last_truth.p_base.copy()
+
+    def step(self) -> None:
+        self.executor.update(self.t)
+        frame = self.sim.step()
+        self.t = frame.t
+        self._n0 = len(self.dispatcher.decisions)
+        self.loop.feed(frame)
+
+    def run_until(self, cond: Callable[[], bool], limit_s: float) -> None:
+        t_stop = self.t + limit_s
+        while not cond() and self.t < t_stop:
+            self.step()
+
+    def still(self) -> bool:
+        t = self.t
+        return (
+            not self.executor.busy(t)
+            and not self.dispatcher.gated(t)
+            and not self.sub.retare.pending
+        )
+
+    def wait(self, s: float) -> None:
+        self.run_until(lambda: False, s)
+
+
 def run_scenario(
     sim: SimSource,
     sensor: Sensor,
@@ -377,7 +560,7 @@ def run_scenario(
     points: dict[str, SurfacePoint],
     *,
     echo: Callable[[str], None] | None = None,
-    observer: Callable[[JointFrame, ContactEstimate | None, TouchEvent | None], None] | None = None,
+    observer: Observer | None = None,
     clock: Callable[[], float] | None = None,
     sleep: Callable[[float], None] | None = None,
     tail_s: float = 0.4,
@@ -388,77 +571,69 @@ def run_scenario(
     observer: called each frame with the frame, the estimate and the touch event (e.g. the web
     viewer); clock + sleep: pace the simulation to wall time (both given) instead of running
     as fast as it can."""
-    robot = sim.robot
-    t = float(sim.data.time)
-    truth_at: dict[int, FloatArray] = {}
+    run = _ScenarioRun(sim, sensor, dispatcher, executor, observer, clock, sleep)
     windows: list[tuple[float, float]] = []
     moving: list[bool] = []
-    frame: JointFrame | None = None
-
-    wall0 = clock() if clock is not None else 0.0
-    sim0 = t
-    retarer = Retare(sensor, dispatcher)
-
-    def step() -> None:
-        nonlocal t, frame
-        executor.update(t)
-        frame = sim.step()
-        t = frame.t
-        est = sensor.update(frame)
-        ev = sensor.event
-        n0 = len(dispatcher.decisions)
-        est, ev, _ = feed(dispatcher, frame, est, ev)
-        if observer is not None:
-            observer(frame, est, ev)
-        if clock is not None and sleep is not None:
-            ahead = (t - sim0) - (clock() - wall0)
-            if ahead > 0:
-                sleep(ahead)
-        if len(dispatcher.decisions) > n0 and sim.last_truth.p_base is not None:
-            truth_at[len(dispatcher.decisions) - 1] = sim.last_truth.p_base.copy()
-        retarer.tick(t, frame.q)
-
-    def run_until(cond: Callable[[], bool], limit_s: float) -> None:
-        t_stop = t + limit_s
-        while not cond() and t < t_stop:
-            step()
-
-    def still() -> bool:
-        return not executor.busy(t) and not dispatcher.gated(t) and not retarer.pending
-
-    run_until(lambda: False, script.start_s)
+    run.wait(script.start_s)
     for k, st in enumerate(script.steps):
         if st.during_action:
-            run_until(lambda: False, 0.3)
+            run.wait(0.3)
         else:
-            run_until(still, max_wait_s)
-            run_until(lambda: False, st.pause_s)
-        if st.point is not None:
-            target = st.point
-        else:
-            if st.region is None or st.region not in points:
-                raise UniTacError(
-                    f"touch {k + 1}: region {st.region!r} has no touch point; "
-                    f"regions: [{', '.join(sorted(points))}]"
-                )
-            target = points[st.region]
-        if target.link not in robot.links:
-            raise UniTacError(
-                f"touch {k + 1}: link {target.link!r} is not touchable; "
-                f"links: [{', '.join(robot.links)}]"
-            )
+            run.run_until(run.still, max_wait_s)
+            run.wait(st.pause_s)
+        target = _target(k, st, points, sim.robot)
         if st.slide_to is not None:
             spec = TouchSpec("slide", st.duration_s, path=(target, st.slide_to), force_n=st.force_n)
         else:
             spec = TouchSpec("press", st.duration_s, target=target, force_n=st.force_n)
         sim.set_script([spec])
-        t0 = t
-        moving.append(executor.busy(t) or dispatcher.gated(t))
-        run_until(lambda: False, st.duration_s + tail_s)
-        windows.append((t0, t))
-    run_until(still, max_wait_s)
-    run_until(lambda: False, 0.5)
+        t0 = run.t
+        moving.append(executor.busy(t0) or dispatcher.gated(t0))
+        run.wait(st.duration_s + tail_s)
+        windows.append((t0, run.t))
+    run.run_until(run.still, max_wait_s)
+    run.wait(0.5)
+    decisions = tuple(dispatcher.decisions)
+    outcomes, used = _outcomes(script, windows, moving, dispatcher, run.truth_at)
+    if echo is not None:
+        for o in outcomes:
+            echo(o.line(len(script.steps)))
+    unprompted = tuple(
+        d for i, d in enumerate(decisions) if i not in used and d.kind == "dispatched"
+    )
+    return ScenarioResult(tuple(outcomes), decisions, unprompted, run.t, tuple(executor.notes))
 
+
+def _target(
+    k: int, st: TouchStep, points: dict[str, SurfacePoint], robot: RobotModel
+) -> SurfacePoint:
+    """The surface point touch k aims at (its own point, or its region's touch point)."""
+    if st.point is not None:
+        target = st.point
+    else:
+        if st.region is None or st.region not in points:
+            raise UniTacError(
+                f"touch {k + 1}: region {st.region!r} has no touch point; "
+                f"regions: [{', '.join(sorted(points))}]"
+            )
+        target = points[st.region]
+    if target.link not in robot.links:
+        raise UniTacError(
+            f"touch {k + 1}: link {target.link!r} is not touchable; "
+            f"links: [{', '.join(robot.links)}]"
+        )
+    return target
+
+
+def _outcomes(
+    script: TouchScript,
+    windows: list[tuple[float, float]],
+    moving: list[bool],
+    dispatcher: Dispatcher,
+    truth_at: dict[int, FloatArray],
+) -> tuple[list[TouchOutcome], set[int]]:
+    """Each touch's outcome from the decisions taken in its window [t0, t1 + 0.2 s] (by the
+    touch's start time), and the indices of the decisions so claimed."""
     decisions = tuple(dispatcher.decisions)
     outcomes: list[TouchOutcome] = []
     used: set[int] = set()
@@ -496,12 +671,7 @@ def run_scenario(
                 confidence=d.confidence if d else None,
             )
         )
-        if echo is not None:
-            echo(outcomes[-1].line(len(script.steps)))
-    unprompted = tuple(
-        d for i, d in enumerate(decisions) if i not in used and d.kind == "dispatched"
-    )
-    return ScenarioResult(tuple(outcomes), decisions, unprompted, t, tuple(executor.notes))
+    return outcomes, used
 
 
 def feed(
@@ -544,29 +714,47 @@ def _expected_action(dispatcher: Dispatcher, expect: str | None) -> str | None:
 
 
 def live_loop(
-    frames: Iterable[JointFrame],
+    frames: Iterable[JointFrame] | Source,
     sensor: Sensor,
     dispatcher: Dispatcher,
     *,
     until: Callable[[JointFrame], bool] | None = None,
+    duration_s: float | None = None,
     echo: Callable[[str], None] | None = None,
+    stale_after: float = 0.5,
+    clock: Callable[[], float] = time.perf_counter,
+    threaded: bool | None = None,
 ) -> list[Decision]:
-    """The real-robot loop: each frame through the sensor, its events and estimates to the
-    dispatcher (which runs the actions through its executor), until `until(frame)` or the
-    frames end. Returns the decisions taken."""
-    out: list[Decision] = []
-    retarer = Retare(sensor, dispatcher)
-    for frame in frames:
-        est = sensor.update(frame)
-        _, _, d = feed(dispatcher, frame, est, sensor.event)
-        if d is not None:
-            out.append(d)
-            if echo is not None:
-                echo(str(d))
-        retarer.tick(frame.t, frame.q)
-        if until is not None and until(frame):
-            break
-    return out
+    """The real-robot loop: the frames through the sensor in a `TouchLoop` (so a stalled stream
+    gives ``stale`` and a jumping clock ``clock``, as in ``unitac live``), its estimates and
+    events to the dispatcher (which runs the actions through its executor), until
+    `until(frame)`, `duration_s` [s] of `clock`, or the frames end. Returns the decisions.
+
+    frames: a `Source` (read on a thread unless threaded=False) or frames (read here);
+    stale_after: silence [s] that makes the stream stale."""
+    loop = TouchLoop(loop_sensor(sensor), clock=clock, stale_after=stale_after)
+    sub = loop.subscribe(Dispatching(sensor, dispatcher, echo=echo))
+    source = frames if isinstance(frames, Source) else _FrameList(frames)
+    loop.run(
+        source,
+        duration_s=duration_s,
+        until=until,
+        threaded=isinstance(frames, Source) if threaded is None else threaded,
+    )
+    return sub.decisions
+
+
+class _FrameList(Source):
+    """Frames already in hand (an iterator or list) as a `Source` of unknown rate."""
+
+    joint_names: tuple[str, ...] = ()
+    rate_hz = 0.0
+
+    def __init__(self, frames: Iterable[JointFrame]) -> None:
+        self._frames = frames
+
+    def frames(self) -> Iterator[JointFrame]:
+        yield from self._frames
 
 
 def calibrated_sensor(

@@ -480,13 +480,14 @@ def _run_real(args: argparse.Namespace, robot: Any, rmap: Any, markers: Any) -> 
     )
     print(f"unitac react: confidence {conf_name}", flush=True)
     print(f"unitac react: sensor {sensor_name}; Ctrl-C to stop", flush=True)
-    t_end = time.monotonic() + float(args.duration)
     try:
+        # the one per-frame loop, as in `unitac live`: a stalled stream is stale, a clock jump
+        # is noticed (the source is read on a thread)
         live_loop(
-            source.frames(),
+            source,
             sensor,
             dispatcher,
-            until=lambda _f: time.monotonic() > t_end,
+            duration_s=float(args.duration),
             echo=lambda line: print("  " + line, flush=True),
         )
     finally:

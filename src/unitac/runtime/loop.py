@@ -41,18 +41,57 @@ import time
 from array import array
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Protocol, TypeVar
 
 import numpy as np
 
 from ..errors import ConfigError, SourceError
 from ..sources.base import Source
 from ..types import ContactEstimate, JointFrame, TouchEvent
-from .estimator import SensorStats, TouchSensor
+from .estimator import SensorStats
 
 log = logging.getLogger(__name__)
 
 Clock = Callable[[], float]
 _END = object()
+
+
+class LoopSensor(Protocol):
+    """What the loop needs of a touch sensor (`TouchSensor` has it).
+
+    `update` gives the estimate of one frame (None: dropped or used for the tare) and leaves
+    that frame's touch event in `event`; `taring`: capturing the tare; `reset`: forget the
+    filter and the touch (after a stale stream); `close_touch(t)`: end a touch in progress."""
+
+    @property
+    def event(self) -> TouchEvent | None: ...
+
+    @property
+    def taring(self) -> bool: ...
+
+    @property
+    def stats(self) -> SensorStats: ...
+
+    def update(self, frame: JointFrame) -> ContactEstimate | None: ...
+
+    def reset(self) -> None: ...
+
+    def close_touch(self, t: float) -> TouchEvent | None: ...
+
+
+class Subscriber(Protocol):
+    """A consumer of the loop's stream (dispatch, the scenario runner, a viewer).
+
+    on_frame: each frame the sensor was given, re-stamped onto the stream time, with its
+    estimate (None: dropped or taring) and its touch event (or None); on_stream_event: an event
+    the loop itself made, not a frame's: ``stale``, the ``end`` of a touch a stale stream cut,
+    ``clock``. Each event reaches a subscriber once."""
+
+    def on_frame(
+        self, frame: JointFrame, est: ContactEstimate | None, event: TouchEvent | None
+    ) -> None: ...
+
+    def on_stream_event(self, event: TouchEvent) -> None: ...
 
 
 @dataclass(frozen=True)
@@ -92,19 +131,24 @@ class LoopStats:
         )
 
 
+_Sub = TypeVar("_Sub", bound=Subscriber)
+
+
 class TouchLoop:
-    """Drive a `TouchSensor` from frames, with an injected clock (seconds, monotonic).
+    """Drive a `TouchSensor` from frames, with an injected clock (seconds, monotonic): the one
+    per-frame loop; whatever needs the stream subscribes to it (`subscribe`).
 
     clock: default `time.perf_counter`; stale_after: silence [s] that makes the stream stale;
     period_s: expected frame period [s] for overruns and clock checks (default: 1 / the
     source's rate in `run`; else the stamps' own typical step); clock_jump_periods: a stamp step
     forward larger than this many periods (beyond the arrival clock's) is a clock jump (see the
-    module docstring); on_estimate / on_event: callbacks (kept off the sensor's hot path).
+    module docstring); on_estimate / on_event: callbacks (kept off the sensor's hot path; on_event
+    gets every event, the frames' and the loop's).
     """
 
     def __init__(
         self,
-        sensor: TouchSensor,
+        sensor: LoopSensor,
         *,
         clock: Clock = time.perf_counter,
         stale_after: float = 0.25,
@@ -142,7 +186,14 @@ class TouchLoop:
         self._t_end: float | None = None
         self._last_late_log = -np.inf
         self._backlog_max = 0
+        self._subs: list[Subscriber] = []
         self.last_estimate: ContactEstimate | None = None
+
+    def subscribe(self, subscriber: _Sub) -> _Sub:
+        """Give `subscriber` every frame and every event from now on (in subscription order);
+        returns it."""
+        self._subs.append(subscriber)
+        return subscriber
 
     # -- one step ---------------------------------------------------------------------------
     def feed(self, frame: JointFrame | None) -> list[TouchEvent]:
@@ -207,7 +258,7 @@ class TouchLoop:
             ck.last if ck.last is not None else float("nan"),
             frame.t,
         )
-        self._emit(ev)
+        self._emit(ev, stream=True)
         return [ev]
 
     def _process(self, frame: JointFrame, now: float) -> list[TouchEvent]:
@@ -253,6 +304,8 @@ class TouchLoop:
         if ev is not None:
             events.append(ev)
             self._emit(ev)
+        for sub in self._subs:
+            sub.on_frame(frame, est, ev)
         return events
 
     def _check_stale(self, now: float) -> list[TouchEvent]:
@@ -269,16 +322,21 @@ class TouchLoop:
         ended = self.sensor.close_touch(t)
         stale = TouchEvent("stale", t, None, None)
         out.append(stale)
-        self._emit(stale)
+        self._emit(stale, stream=True)
         if ended is not None:
             out.append(ended)
-            self._emit(ended)
+            self._emit(ended, stream=True)
         return out
 
-    def _emit(self, ev: TouchEvent) -> None:
+    def _emit(self, ev: TouchEvent, *, stream: bool = False) -> None:
+        """Count and pass on an event; stream: the loop made it (subscribers get the frames'
+        events with their frame)."""
         self._events[ev.kind] = self._events.get(ev.kind, 0) + 1
         if self.on_event is not None:
             self.on_event(ev)
+        if stream:
+            for sub in self._subs:
+                sub.on_stream_event(ev)
 
     # -- a whole stream -----------------------------------------------------------------------
     def run(
@@ -288,8 +346,10 @@ class TouchLoop:
         max_frames: int | None = None,
         duration_s: float | None = None,
         threaded: bool = True,
+        until: Callable[[JointFrame], bool] | None = None,
     ) -> LoopStats:
-        """Feed every frame of `source` until it ends, `max_frames` or `duration_s` (clock).
+        """Feed every frame of `source` until it ends, `max_frames`, `duration_s` (clock) or
+        `until(frame)` is true after a frame.
 
         threaded: read the source on a thread (notices a source that blocks); False iterates
         in this thread (staleness is then noticed when the next frame arrives).
@@ -300,17 +360,26 @@ class TouchLoop:
         if self._t0 is None:
             self._t0 = start
 
+        last: list[JointFrame] = []  # the latest frame fed, for `until`
+
         def done() -> bool:
             if max_frames is not None and self._frames >= max_frames:
                 return True
+            if until is not None and last and until(last[0]):
+                return True
             return duration_s is not None and self.clock() - start >= duration_s
+
+        def feed(frame: JointFrame) -> None:
+            self.feed(frame)
+            if until is not None:
+                last[:] = [frame]
 
         if not threaded:
             for frame in source.frames():
                 now = self.clock()
                 if self._last_arrival is not None and now - self._last_arrival > self.stale_after:
                     self._check_stale(now)
-                self.feed(frame)
+                feed(frame)
                 if done():
                     break
             return self.stats()
@@ -355,7 +424,7 @@ class TouchLoop:
                 self._backlog_max = max(self._backlog_max, q.qsize())
                 if not isinstance(item, JointFrame):
                     raise SourceError(f"source yielded {type(item).__name__}, expected JointFrame")
-                self.feed(item)
+                feed(item)
         finally:
             stop.set()
             th.join(timeout=1.0)
