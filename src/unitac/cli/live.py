@@ -295,6 +295,39 @@ def _run_sim(args: argparse.Namespace, robot: Any, sensor: Any, loop_cls: Any) -
     src.set_configuration(args.configuration)
     script = _session(robot, markers, np.random.default_rng(args.seed + 1))
     t0 = float(src.data.time) + 1.0 / rate  # the script starts at the next frame
+    steps = _script_steps(script, t0)
+    src.set_script(script)
+    total = sum(sp.duration_s for sp in script)
+    n_frames = round(total * rate)
+    print(
+        f"scripted session (configuration {args.configuration}, seed {args.seed}, instance "
+        f"{args.instance}): {len(script)} steps, {total:.1f} s at {rate:.0f} Hz "
+        f"({n_frames} frames): "
+        + ", ".join(f"{s.kind}{'@' + s.region if s.region else ''}" for s in steps)
+    )
+    tally = _SimTally(src, sensor, steps, t0, quiet=args.quiet)
+    on_estimate: Any = tally.on_estimate
+    on_event: Any = tally.on_event
+    viewer = _open_viewer(args, robot, ms)
+    run_src: Any = src
+    if viewer is not None:
+        from ..viewer import ViewedSource, live_callbacks
+
+        on_estimate, on_event = live_callbacks(viewer, on_estimate=on_estimate, on_event=on_event)
+        run_src = ViewedSource(src, viewer, realtime=True)
+    loop = loop_cls(sensor, on_estimate=on_estimate, on_event=on_event, stale_after=1.0)
+    try:
+        stats = loop.run(run_src, max_frames=n_frames, threaded=False)
+    finally:
+        src.close()
+    print("summary:", stats.summary())
+    tally.print_summary()
+    _close_viewer(viewer)
+    return 0
+
+
+def _script_steps(script: list[Any], t0: float) -> list[Step]:
+    """The session's steps in stream time from t0 [s], with their aimed region and link."""
     steps: list[Step] = []
     t = t0
     for sp in script:
@@ -309,44 +342,46 @@ def _run_sim(args: argparse.Namespace, robot: Any, sensor: Any, loop_cls: Any) -
             )
         )
         t += sp.duration_s
-    src.set_script(script)
-    total = sum(sp.duration_s for sp in script)
-    n_frames = round(total * rate)
-    print(
-        f"scripted session (configuration {args.configuration}, seed {args.seed}, instance "
-        f"{args.instance}): {len(script)} steps, {total:.1f} s at {rate:.0f} Hz "
-        f"({n_frames} frames): "
-        + ", ".join(f"{s.kind}{'@' + s.region if s.region else ''}" for s in steps)
-    )
-    errs: list[float] = []
-    errs_raw: list[float] = []
-    by_kind: dict[str, list[float]] = {}  # errors by script step kind (slide, press)
-    detect = [0, 0]  # frames where the contact decision (prob > 0.5) matched the truth, all frames
-    robot_truth: dict[str, Any] = {}
+    return steps
 
-    def on_estimate(est: ContactEstimate) -> None:
-        truth = src.last_truth
-        robot_truth["last"] = truth
+
+class _SimTally:
+    """The scripted session's errors against the simulator's ground truth, and its events
+    (one line each unless quiet); `TouchLoop` callbacks."""
+
+    def __init__(self, src: Any, sensor: Any, steps: list[Step], t0: float, *, quiet: bool):
+        self.src, self.sensor, self.steps, self.t0, self.quiet = src, sensor, steps, t0, quiet
+        self.errs: list[float] = []
+        self.errs_raw: list[float] = []
+        self.by_kind: dict[str, list[float]] = {}  # errors by script step kind (slide, press)
+        self.detect = [0, 0]  # frames where the contact decision (prob > 0.5) was right, all
+        self.truth: Any = None
+        self.events: list[TouchEvent] = []
+
+    def _step(self, t: float) -> Step | None:
+        return next((s for s in self.steps if s.t0 <= t < s.t1), None)
+
+    def on_estimate(self, est: ContactEstimate) -> None:
+        truth = self.src.last_truth
+        self.truth = truth
         p_true = truth.p_base
-        detect[0] += int((est.in_contact > 0.5) == (p_true is not None))
-        detect[1] += 1
+        self.detect[0] += int((est.in_contact > 0.5) == (p_true is not None))
+        self.detect[1] += 1
         if p_true is not None:
             e = float(np.linalg.norm(est.p_contact - p_true))
-            errs.append(e)
-            p_raw, _ = sensor.raw
-            errs_raw.append(float(np.linalg.norm(p_raw - p_true)))
-            step = next((s for s in steps if s.t0 <= est.t < s.t1), None)
-            by_kind.setdefault(step.kind if step else "?", []).append(e)
+            self.errs.append(e)
+            p_raw, _ = self.sensor.raw
+            self.errs_raw.append(float(np.linalg.norm(p_raw - p_true)))
+            step = self._step(est.t)
+            self.by_kind.setdefault(step.kind if step else "?", []).append(e)
 
-    events: list[TouchEvent] = []
-
-    def on_event(ev: TouchEvent) -> None:
-        events.append(ev)
-        if args.quiet:
+    def on_event(self, ev: TouchEvent) -> None:
+        self.events.append(ev)
+        if self.quiet:
             return
-        step = next((s for s in steps if s.t0 <= ev.t < s.t1), None)
-        truth = robot_truth.get("last")
-        line = f"{ev.t - t0:7.3f} s  {ev.kind:<5}  region={ev.region}"
+        step = self._step(ev.t)
+        truth = self.truth
+        line = f"{ev.t - self.t0:7.3f} s  {ev.kind:<5}  region={ev.region}"
         if ev.point is not None:
             line += "  p=(" + ", ".join(f"{v:+.3f}" for v in ev.point) + ") m"
         if step is not None:
@@ -358,46 +393,35 @@ def _run_sim(args: argparse.Namespace, robot: Any, sensor: Any, loop_cls: Any) -
             line += "]"
         print(line, flush=True)
 
-    viewer = _open_viewer(args, robot, ms)
-    run_src: Any = src
-    if viewer is not None:
-        from ..viewer import ViewedSource, live_callbacks
-
-        on_estimate, on_event = live_callbacks(viewer, on_estimate=on_estimate, on_event=on_event)  # type: ignore[assignment]
-        run_src = ViewedSource(src, viewer, realtime=True)
-    loop = loop_cls(sensor, on_estimate=on_estimate, on_event=on_event, stale_after=1.0)
-    try:
-        stats = loop.run(run_src, max_frames=n_frames, threaded=False)
-    finally:
-        src.close()
-    n_touch = sum(1 for s in steps if s.kind != "none")
-    starts = [e for e in events if e.kind == "start"]
-    region_hits = 0
-    for ev in starts:
-        step = next((s for s in steps if s.t0 <= ev.t < s.t1 and s.kind != "none"), None)
-        region_hits += int(step is not None and step.region == ev.region)
-    print("summary:", stats.summary())
-    if errs:
-        print(
-            f"error against the simulator's ground truth over {len(errs)} contact frames: "
-            f"mean {100 * np.mean(errs):.1f} cm, median {100 * np.median(errs):.1f} cm "
-            f"(unfiltered network: mean {100 * np.mean(errs_raw):.1f} cm); contact decided "
-            f"right on {100 * detect[0] / max(detect[1], 1):.1f} % of {detect[1]} frames"
-        )
-        print(
-            "   by step: "
-            + ", ".join(
-                f"{k} {100 * np.mean(v):.1f} cm over {len(v)} frames"
-                for k, v in sorted(by_kind.items())
+    def print_summary(self) -> None:
+        events, steps, errs = self.events, self.steps, self.errs
+        n_touch = sum(1 for s in steps if s.kind != "none")
+        starts = [e for e in events if e.kind == "start"]
+        region_hits = 0
+        for ev in starts:
+            step = next((s for s in steps if s.t0 <= ev.t < s.t1 and s.kind != "none"), None)
+            region_hits += int(step is not None and step.region == ev.region)
+        if errs:
+            print(
+                f"error against the simulator's ground truth over {len(errs)} contact frames: "
+                f"mean {100 * np.mean(errs):.1f} cm, median {100 * np.median(errs):.1f} cm "
+                f"(unfiltered network: mean {100 * np.mean(self.errs_raw):.1f} cm); contact "
+                f"decided right on {100 * self.detect[0] / max(self.detect[1], 1):.1f} % of "
+                f"{self.detect[1]} frames"
             )
+            print(
+                "   by step: "
+                + ", ".join(
+                    f"{k} {100 * np.mean(v):.1f} cm over {len(v)} frames"
+                    for k, v in sorted(self.by_kind.items())
+                )
+            )
+        print(
+            f"touches scripted {n_touch}, starts {len(starts)}, ends "
+            f"{sum(e.kind == 'end' for e in events)}, moves "
+            f"{sum(e.kind == 'move' for e in events)}; start region as scripted: "
+            f"{region_hits}/{len(starts)}"
         )
-    print(
-        f"touches scripted {n_touch}, starts {len(starts)}, ends "
-        f"{sum(e.kind == 'end' for e in events)}, moves {sum(e.kind == 'move' for e in events)}; "
-        f"start region as scripted: {region_hits}/{len(starts)}"
-    )
-    _close_viewer(viewer)
-    return 0
 
 
 # -- robots ------------------------------------------------------------------------------------

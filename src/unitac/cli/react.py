@@ -245,13 +245,25 @@ _is_result = json_has_keys("robot", "touches", "unprompted", "measured")
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..behaviors.dispatch import Dispatcher
-    from ..behaviors.regions import builtin_map_names, builtin_region_map, load_region_map
-
     if args.bundle and not robot_given(args):
         robot = robot_for_bundle(args, args.bundle)  # the bundle carries its robot
     else:
         robot = robot_from_args(args)
+    rmap = _region_map(args, robot)
+    markers = load_markers(args.markers, robot) if args.markers else None
+    if args.json:  # refuse a path that is not ours before the run, not after it
+        check_output_file(args.json, kind="a react result file", is_ours=_is_result)
+    if args.duration is not None and not args.duration > 0:
+        raise ConfigError(f"must be > 0 s, got {args.duration}", field="--duration")
+    if args.source != "sim":
+        return _run_real(args, robot, rmap, markers)
+    return _run_sim(args, robot, rmap, markers)
+
+
+def _region_map(args: argparse.Namespace, robot: Any) -> Any:
+    """The region map: --map, else the robot's profile's; it must be for this robot."""
+    from ..behaviors.regions import builtin_map_names, builtin_region_map, load_region_map
+
     default_map = robot.profile.region_map
     if args.map:
         rmap = load_region_map(args.map)
@@ -271,13 +283,13 @@ def run(args: argparse.Namespace) -> int:
             path=rmap.source,
             field="robot",
         )
-    markers = load_markers(args.markers, robot) if args.markers else None
-    if args.json:  # refuse a path that is not ours before the run, not after it
-        check_output_file(args.json, kind="a react result file", is_ours=_is_result)
-    if args.duration is not None and not args.duration > 0:
-        raise ConfigError(f"must be > 0 s, got {args.duration}", field="--duration")
-    if args.source != "sim":
-        return _run_real(args, robot, rmap, markers)
+    return rmap
+
+
+def _sim_script(args: argparse.Namespace, robot: Any) -> Any:
+    """The --script touch script (None with --generate), checked against the robot."""
+    from ..behaviors.script import load_touch_script
+
     if not args.script and not args.generate:
         raise ConfigError(
             "--source sim needs --script YAML or --generate N (the touches to play); "
@@ -285,12 +297,6 @@ def run(args: argparse.Namespace) -> int:
         )
     if args.script and args.generate:
         raise ConfigError("give --script YAML or --generate N, not both")
-
-    from ..behaviors.franka import build_pick_scene
-    from ..behaviors.scenario import SimActionExecutor, franka_executor, run_scenario, spot_executor
-    from ..behaviors.script import load_touch_script, region_touch_points
-    from ..sources.sim.source import SimSource
-
     script = load_touch_script(args.script) if args.script else None
     if script is not None and script.robot not in (robot.name, robot.profile.family):
         raise ConfigError(
@@ -300,6 +306,49 @@ def run(args: argparse.Namespace) -> int:
         )
     if script is not None:
         _check_script_links(script, robot)
+    return script
+
+
+def _sim_executor(
+    args: argparse.Namespace, robot: Any, sim_robot: Any, sim: Any, scene: Any, echo: Any
+) -> Any:
+    """The simulated robot's action executor: FR3 picks, Spot postures, or logged actions."""
+    from ..behaviors.scenario import SimActionExecutor, franka_executor, spot_executor
+
+    if scene is not None:
+        return franka_executor(sim, scene, robot.home, dry_run=args.dry_run, echo=echo)
+    if robot.profile.executor == "spot":
+        return spot_executor(sim, sim_robot, dry_run=args.dry_run, echo=echo)
+    return SimActionExecutor(sim, None, echo=echo)  # no simulated actions: log them
+
+
+def _viewer(args: argparse.Namespace, sim_robot: Any, markers: Any) -> tuple[Any, Any]:
+    """With --view: the web viewer and the per-frame observer that feeds it (else None, None)."""
+    if not args.view:
+        return None, None
+    from ..viewer import Viewer
+
+    viewer = Viewer(sim_robot, mode="live", port=args.port, markers=markers)
+    print(f"  viewer: {viewer.url}", flush=True)
+
+    def observer(frame: Any, est: Any, ev: Any) -> None:
+        viewer.update_frame(frame)
+        viewer.update_estimate(est)
+        if ev is not None:
+            viewer.add_event(ev)
+
+    return viewer, observer
+
+
+def _run_sim(args: argparse.Namespace, robot: Any, rmap: Any, markers: Any) -> int:
+    """The simulator: play the touches, dispatch, act, report."""
+    from ..behaviors.dispatch import Dispatcher
+    from ..behaviors.franka import build_pick_scene
+    from ..behaviors.scenario import run_scenario
+    from ..behaviors.script import region_touch_points
+    from ..sources.sim.source import SimSource
+
+    script = _sim_script(args, robot)
     scene = None
     sim_robot = robot
     if robot.profile.executor == "franka_pick":
@@ -316,13 +365,7 @@ def run(args: argparse.Namespace) -> int:
         script = _generated(args, classifier, sim.config.q_target)
     sensor, sensor_name = _sensor(args, robot, sim)
     echo = lambda line: print("  " + line, flush=True)  # noqa: E731
-    executor: SimActionExecutor
-    if scene is not None:
-        executor = franka_executor(sim, scene, robot.home, dry_run=args.dry_run, echo=echo)
-    elif robot.profile.executor == "spot":
-        executor = spot_executor(sim, sim_robot, dry_run=args.dry_run, echo=echo)
-    else:
-        executor = SimActionExecutor(sim, None, echo=echo)  # no simulated actions: log them
+    executor = _sim_executor(args, robot, sim_robot, sim, scene, echo)
     confidence, conf_name = _confidence(args, classifier, args.seed)
     settings = _settings(args, rmap)
     dispatcher = Dispatcher(classifier, executor, settings=settings, confidence=confidence)
@@ -337,20 +380,7 @@ def run(args: argparse.Namespace) -> int:
         f"over {settings.sustain_s:.2f} s",
         flush=True,
     )
-    observer = None
-    viewer = None
-    if args.view:
-        from ..viewer import Viewer
-
-        viewer = Viewer(sim_robot, mode="live", port=args.port, markers=markers)
-        print(f"  viewer: {viewer.url}", flush=True)
-
-        def observer(frame: Any, est: Any, ev: Any) -> None:
-            viewer.update_frame(frame)
-            viewer.update_estimate(est)
-            if ev is not None:
-                viewer.add_event(ev)
-
+    viewer, observer = _viewer(args, sim_robot, markers)
     try:
         res = run_scenario(
             sim,
@@ -368,9 +398,21 @@ def run(args: argparse.Namespace) -> int:
         if viewer is not None:
             viewer.close()
     wall = time.perf_counter() - t0
+    head = {"sensor": sensor_name, "confidence": conf_name, "settings": settings}
+    return _report(args, robot, res, executor.measured, head, wall)
+
+
+def _report(
+    args: argparse.Namespace,
+    robot: Any,
+    res: Any,
+    measured: list[tuple[str, float]],
+    head: dict[str, Any],
+    wall: float,
+) -> int:
+    """The summary lines and the --json file; exit status 0 when every touch went right."""
     for note in res.notes:
         print(f"  note: {note}")
-    measured = executor.measured
     for name, value in measured:
         print(f"  measured: {name} = {value:.3f}")
     c = res.counts
@@ -383,31 +425,14 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         out = {
             "robot": robot.name,
-            "sensor": sensor_name,
+            "sensor": head["sensor"],
             "seed": args.seed,
             "instance": args.instance,
             "script": str(args.script) if args.script else f"generated {args.generate}",
-            "confidence": conf_name,
-            "min_confidence": settings.min_confidence,
+            "confidence": head["confidence"],
+            "min_confidence": head["settings"].min_confidence,
             "counts": c,
-            "touches": [
-                {
-                    "target": o.target,
-                    "expect": o.expect,
-                    "label": o.label,
-                    "region": o.region,
-                    "action": str(o.action) if o.action else None,
-                    "reason": o.reason,
-                    "error_m": o.error_m,
-                    "ok": o.ok,
-                    "outcome": o.outcome,
-                    "expect_action": o.expect_action,
-                    "confidence": o.confidence,
-                    "during_action": o.during_action,
-                    "robot_moving": o.moving,
-                }
-                for o in res.outcomes
-            ],
+            "touches": [_touch_json(o) for o in res.outcomes],
             "unprompted": [str(d) for d in res.unprompted],
             "notes": list(res.notes),
             "measured": {k: v for k, v in measured},
@@ -418,23 +443,28 @@ def run(args: argparse.Namespace) -> int:
     return 0 if c["right"] == c["touches"] and not res.unprompted else 1
 
 
-def _run_real(args: argparse.Namespace, robot: Any, rmap: Any, markers: Any) -> int:
-    """Real robot: stream frames through the sensor and dispatch actions."""
-    from ..behaviors.dispatch import Dispatcher
-    from ..behaviors.scenario import live_loop
+def _touch_json(o: Any) -> dict[str, Any]:
+    """One touch's outcome in the --json file."""
+    return {
+        "target": o.target,
+        "expect": o.expect,
+        "label": o.label,
+        "region": o.region,
+        "action": str(o.action) if o.action else None,
+        "reason": o.reason,
+        "error_m": o.error_m,
+        "ok": o.ok,
+        "outcome": o.outcome,
+        "expect_action": o.expect_action,
+        "confidence": o.confidence,
+        "during_action": o.during_action,
+        "robot_moving": o.moving,
+    }
 
-    if args.script:
-        raise ConfigError(
-            "--script plays touches in the simulator; with a real robot, touch it yourself"
-        )
-    if args.oracle:
-        raise ConfigError(
-            "--oracle needs the simulator (--source sim): a real robot has no ground truth"
-        )
-    host = args.host
-    if not host:
-        raise ConfigError(f"--source {args.source} needs --host ADDRESS")
-    classifier = rmap.bind(robot, markers=markers)
+
+def _open_robot(args: argparse.Namespace, robot: Any, host: str) -> tuple[Any, Any, Any]:
+    """The robot's joint stream, its action executor (logging with --dry-run) and the Spot
+    session holding the lease (None: none)."""
     executor: Any
     session: Any = None
     if args.source == "spot":
@@ -472,6 +502,27 @@ def _run_real(args: argparse.Namespace, robot: Any, rmap: Any, markers: Any) -> 
             source, executor = open_franka_pick(
                 host, robot, args.blocks, realtime=realtime_of(args, moving=True), echo=print
             )
+    return source, executor, session
+
+
+def _run_real(args: argparse.Namespace, robot: Any, rmap: Any, markers: Any) -> int:
+    """Real robot: stream frames through the sensor and dispatch actions."""
+    from ..behaviors.dispatch import Dispatcher
+    from ..behaviors.scenario import live_loop
+
+    if args.script:
+        raise ConfigError(
+            "--script plays touches in the simulator; with a real robot, touch it yourself"
+        )
+    if args.oracle:
+        raise ConfigError(
+            "--oracle needs the simulator (--source sim): a real robot has no ground truth"
+        )
+    host = args.host
+    if not host:
+        raise ConfigError(f"--source {args.source} needs --host ADDRESS")
+    classifier = rmap.bind(robot, markers=markers)
+    source, executor, session = _open_robot(args, robot, host)
     print(f"unitac react: {robot.name} at {host}: keep the robot untouched (tare)", flush=True)
     sensor, sensor_name = _sensor(args, robot, None, source)
     confidence, conf_name = _confidence(args, classifier, 0)

@@ -652,46 +652,11 @@ class BatchEstimator:
         ok = self._offsets.get("classes", -1)
         nc = spec.n_classes
         r0, r1 = spec.no_contact_radius
+        # the C normalisation of [tau, q] needs both arrays C-contiguous
+        fast = spec.features == ("tau", "q") and tau.flags.c_contiguous and q.flags.c_contiguous
         for s in range(0, n_frames, self.chunk):
             e = min(s + self.chunk, n_frames)
-            m = e - s
-            grav = None
-            if spec.needs_gravity and self.robot is not None:
-                grav = np.array([self.robot.gravity_torques(qi) for qi in q[s:e]])
-            x = self._x[:m]
-            lib = self._lib
-            if (
-                spec.features == ("tau", "q")
-                and lib is not None
-                and tau.flags.c_contiguous
-                and q.flags.c_contiguous
-            ):
-                n = spec.n_joints
-                lib.ut_tau_q(
-                    tau[s:e].ctypes.data,
-                    q[s:e].ctypes.data,
-                    m,
-                    n,
-                    self._scale64.ctypes.data,
-                    self._offset64.ctypes.data,
-                    x.ctypes.data,
-                )
-            else:
-                x[:] = spec.features_batch(q[s:e], tau[s:e], tare=tare, gravity=grav)
-                np.multiply(x, self._scale, out=x)
-                np.add(x, self._offset, out=x)
-            h: Any = x
-            last = len(self._wt) - 1
-            for i, (wt, b) in enumerate(zip(self._wt, self._b, strict=True)):
-                y = self._h[i][:m]
-                np.matmul(h, wt, out=y)
-                if lib is not None:
-                    lib.ut_bias_act(y.ctypes.data, b.ctypes.data, m, y.shape[1], int(i < last))
-                else:
-                    np.add(y, b, out=y)
-                    if i < last:
-                        np.maximum(y, 0.0, out=y)
-                h = y
+            h = self._forward(self._inputs(q[s:e], tau[s:e], tare, fast=fast))
             p_out[s:e] = h[:, op : op + 3] * spec.point_scale + spec.point_offset
             if f_out is not None:
                 f_out[s:e] = h[:, of : of + 3] * spec.force_scale + spec.force_offset
@@ -715,6 +680,54 @@ class BatchEstimator:
                     prob[s:e] = spec.detector.probability(tau[s:e], t_tare)
         self.force = f_out
         return p_out, prob
+
+    def _inputs(
+        self, q: FloatArray, tau: FloatArray, tare: FloatArray | None, *, fast: bool
+    ) -> Any:
+        """The normalised network inputs (m, in_dim) float32 of one chunk of frames (a view of
+        the preallocated buffer); fast: features [tau, q] in C-contiguous arrays (the kernel
+        library normalises them in one pass)."""
+        spec = self.spec
+        m = q.shape[0]
+        grav = None
+        if spec.needs_gravity and self.robot is not None:
+            grav = np.array([self.robot.gravity_torques(qi) for qi in q])
+        x = self._x[:m]
+        lib = self._lib
+        if fast and lib is not None:
+            lib.ut_tau_q(
+                tau.ctypes.data,
+                q.ctypes.data,
+                m,
+                spec.n_joints,
+                self._scale64.ctypes.data,
+                self._offset64.ctypes.data,
+                x.ctypes.data,
+            )
+        else:
+            x[:] = spec.features_batch(q, tau, tare=tare, gravity=grav)
+            np.multiply(x, self._scale, out=x)
+            np.add(x, self._offset, out=x)
+        return x
+
+    def _forward(self, x: Any) -> Any:
+        """The layers (ReLU between them) on inputs x (m, in_dim): the last layer's outputs
+        (m, out) float32, a view of the preallocated buffers."""
+        m = x.shape[0]
+        lib = self._lib
+        h: Any = x
+        last = len(self._wt) - 1
+        for i, (wt, b) in enumerate(zip(self._wt, self._b, strict=True)):
+            y = self._h[i][:m]
+            np.matmul(h, wt, out=y)
+            if lib is not None:
+                lib.ut_bias_act(y.ctypes.data, b.ctypes.data, m, y.shape[1], int(i < last))
+            else:
+                np.add(y, b, out=y)
+                if i < last:
+                    np.maximum(y, 0.0, out=y)
+            h = y
+        return h
 
 
 def _radius_prob(r: FloatArray, r0: float, r1: float) -> FloatArray:

@@ -383,33 +383,20 @@ class TouchLoop:
                 if done():
                     break
             return self.stats()
+        self._run_threaded(source, done, feed)
+        return self.stats()
+
+    def _run_threaded(
+        self, source: Source, done: Callable[[], bool], feed: Callable[[JointFrame], None]
+    ) -> None:
+        """Read `source` on a thread into a queue; feed its frames here, and None (the stale
+        check) whenever nothing came for a poll period, until done() or the source ends."""
         q: queue.Queue[object] = queue.Queue(maxsize=4096)
         stop = threading.Event()
         errors: list[BaseException] = []
-
-        def reader() -> None:
-            try:
-                for frame in source.frames():
-                    while not stop.is_set():
-                        try:
-                            q.put(frame, timeout=0.05)
-                            break
-                        except queue.Full:
-                            continue
-                    if stop.is_set():
-                        return
-            except BaseException as e:  # reported in the main thread
-                errors.append(e)
-            finally:
-                # wake the main thread; drop the marker when nobody is listening any more
-                while not stop.is_set():
-                    try:
-                        q.put(_END, timeout=0.05)
-                        break
-                    except queue.Full:
-                        continue
-
-        th = threading.Thread(target=reader, name="unitac-source", daemon=True)
+        th = threading.Thread(
+            target=_read_into, args=(source, q, stop, errors), name="unitac-source", daemon=True
+        )
         th.start()
         poll = min(self.stale_after / 4.0, 0.05)
         try:
@@ -433,7 +420,6 @@ class TouchLoop:
             if isinstance(e, SourceError):
                 raise e
             raise SourceError(f"source {type(source).__name__} failed: {e}") from e
-        return self.stats()
 
     def stats(self) -> LoopStats:
         lat = np.frombuffer(self._latency, dtype=np.float64) if len(self._latency) else np.zeros(1)
@@ -463,6 +449,33 @@ class TouchLoop:
     def clock_offset_s(self) -> float:
         """Stream time minus the source's stamp [s] (0 until a clock step)."""
         return self._clock.offset
+
+
+def _read_into(
+    source: Source, q: queue.Queue[object], stop: threading.Event, errors: list[BaseException]
+) -> None:
+    """The reader thread: the source's frames into `q`, then `_END`; an exception into
+    `errors` (reported in the main thread); returns once `stop` is set."""
+    try:
+        for frame in source.frames():
+            while not stop.is_set():
+                try:
+                    q.put(frame, timeout=0.05)
+                    break
+                except queue.Full:
+                    continue
+            if stop.is_set():
+                return
+    except BaseException as e:  # reported in the main thread
+        errors.append(e)
+    finally:
+        # wake the main thread; drop the marker when nobody is listening any more
+        while not stop.is_set():
+            try:
+                q.put(_END, timeout=0.05)
+                break
+            except queue.Full:
+                continue
 
 
 @dataclass
