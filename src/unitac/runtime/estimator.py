@@ -468,8 +468,8 @@ class TouchSensor:
             )
         # most frames change nothing in the event state machine: skip the call then
         det = self._detector
-        if det.would_change(prob, region):
-            self.event = det.update(t, prob, region, p)
+        if not (det.idle_lo <= prob < det.idle_hi and (det.idle_any or region == det.idle_region)):
+            self.event = det.update(t, prob, region, p)  # (det.would_change, inlined)
         return est
 
     def _posture_moved(self, t: float) -> bool:

@@ -58,6 +58,7 @@ class TouchEventDetector:
         self._pending: float | None = None  # start (not touching) or end (touching) pending since
         self._cand: str | None = None
         self._cand_since = 0.0
+        self._set_idle()
 
     def would_change(self, prob: float, region: str | None) -> bool:
         """Whether a frame with contact probability `prob` and region `region` could change the
@@ -65,12 +66,25 @@ class TouchEventDetector:
         the hot path skip the call then).
 
         Idle means: no start or end pending and no move candidate, and either not touching
-        with ``prob < on``, or touching in the same region with ``prob >= off``."""
-        if self._pending is not None:
-            return True
-        if self.touching:
-            return prob < self.config.off or region != self.region or self._cand is not None
-        return prob >= self.config.on
+        with ``prob < on``, or touching in the same region with ``prob >= off``. The same test
+        as attributes, for a hot path that cannot afford the call: `update` does nothing when
+        ``idle_lo <= prob < idle_hi and (idle_any or region == idle_region)``."""
+        return not (
+            self.idle_lo <= prob < self.idle_hi and (self.idle_any or region == self.idle_region)
+        )
+
+    def _set_idle(self) -> None:
+        """The idle band of the current state (see `would_change`)."""
+        c = self.config
+        self.idle_region = self.region
+        self.idle_any = False
+        if self._pending is not None or (self.touching and self._cand is not None):
+            self.idle_lo, self.idle_hi = np.inf, -np.inf  # nothing is idle
+        elif self.touching:
+            self.idle_lo, self.idle_hi = c.off, np.inf
+        else:
+            self.idle_lo, self.idle_hi = -np.inf, c.on
+            self.idle_any = True
 
     def update(
         self,
@@ -82,6 +96,18 @@ class TouchEventDetector:
     ) -> TouchEvent | None:
         """One frame: t [s], contact probability, region (or None), point (3,) [m] base frame,
         estimated force on the robot (3,) [N] base frame (None: not estimated)."""
+        ev = self._update(t, prob, region, point, force)
+        self._set_idle()
+        return ev
+
+    def _update(
+        self,
+        t: float,
+        prob: float,
+        region: str | None,
+        point: FloatArray,
+        force: FloatArray | None,
+    ) -> TouchEvent | None:
         c = self.config
         if not self.touching:
             if prob >= c.on:
