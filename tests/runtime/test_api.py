@@ -7,9 +7,10 @@ import unitac.runtime as rt
 from public_api import check_public_api
 
 PUBLIC = {
-    "BatchEstimator", "EmaReset", "EmaWindow", "EventConfig", "LoopStats", "NetworkSpec",
-    "NoFilter", "OneEuro", "SensorStats", "SurfaceTable", "TouchEventDetector", "TouchLoop",
-    "TouchSensor", "parse_filter", "spec_from_bundle",
+    "BatchEstimator", "EmaReset", "EmaWindow", "EventConfig", "LoopSensor", "LoopStats",
+    "NetworkSpec", "NoFilter", "OneEuro", "SensorOptions", "SensorStats", "Subscriber",
+    "SurfaceTable", "Tare", "TouchEventDetector", "TouchLoop", "TouchSensor", "parse_filter",
+    "spec_from_bundle",
 }  # fmt: skip
 
 

@@ -11,7 +11,11 @@ from .filters import EmaWindow as EmaWindow
 from .filters import NoFilter as NoFilter
 from .filters import OneEuro as OneEuro
 from .filters import parse_filter as parse_filter
+from .loop import LoopSensor as LoopSensor
 from .loop import LoopStats as LoopStats
+from .loop import Subscriber as Subscriber
 from .loop import TouchLoop as TouchLoop
 from .network import NetworkSpec as NetworkSpec
 from .projection import SurfaceTable as SurfaceTable
+from .sensor_options import SensorOptions as SensorOptions
+from .tare import Tare as Tare
