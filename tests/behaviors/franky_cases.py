@@ -247,7 +247,9 @@ def test_live_loop_runs_the_pick_gates_touches_and_retares(scene: Any, fr3: Any)
     # a touch on the red button (frames 10-30), another while the arm moves (60-80)
     sensor = StubSensor(p_red, [(10, 30), (60, 80)])
     dispatcher = Dispatcher(classifier, ex)
-    decisions = live_loop(source.frames(), sensor, dispatcher, until=lambda f: sensor.k >= 400)
+    decisions = live_loop(
+        source.frames(), sensor, dispatcher, until=lambda f: sensor.k >= 400, clock=clock
+    )  # the loop's stale check on the source's (fake) clock
     kinds = [(d.kind, d.reason) for d in decisions]
     assert kinds == [("dispatched", ""), ("ignored", "busy")]
     assert len(robot.motions) == 3 and not ex.busy(0.0)

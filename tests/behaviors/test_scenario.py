@@ -186,7 +186,13 @@ def test_live_loop_sends_choreography_for_sensed_touches(spot: RobotModel) -> No
             TouchSpec("press", 0.8, target=points["front_right"], force_n=15.0),
         ]
     )
-    decisions = live_loop(sim.frames(), OracleSensor(sim, spot), disp, until=lambda f: f.t > 9.0)
+    decisions = live_loop(
+        sim.frames(),
+        OracleSensor(sim, spot),
+        disp,
+        until=lambda f: f.t > 9.0,
+        clock=lambda: float(sim.data.time),  # frames arrive on the simulator's clock
+    )
     assert [s.name for s in ex.sent] == ["unitac_sit", "unitac_lift_leg"]
     assert [d.reason for d in decisions if d.kind == "ignored"] == ["busy"]
     lift = ex.sent[1]
