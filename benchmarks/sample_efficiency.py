@@ -10,6 +10,14 @@ not touching) — and ``paper-regression`` and ``unitac`` are trained on it and 
 held-out configurations (mean L2 [cm] over contact frames). Budgets: 2, 5, 10 and 30 min and the
 paper's (Spot 150 min, FR3 12 min); a budget above what the dataset holds is skipped (the
 largest point is then "all of it"). Writes the PNG and a JSON beside it.
+
+``--methods`` adds ``unitac-aug`` (ours with model-generated touches on a floating base too) and
+``unitac-no-aug`` (ours without any) beside the two.
+``--max-passes F``: a model is trained for at most F frame-passes (epochs × training frames),
+so the large budgets get fewer epochs (at least 2); the JSON and the plot say which points did.
+The paper-scale data: ``unitac collect --robot spot_arm --protocol paper`` (50 configurations,
+60 Hz) and ``unitac collect --robot fr3 --protocol paper --configurations 100`` into
+``DIR/<robot>/data_instance0``.
 """
 
 from __future__ import annotations
@@ -25,6 +33,13 @@ import numpy as np
 BUDGETS_MIN = (2.0, 5.0, 10.0, 30.0)
 PAPER_MIN = {"spot_arm": 150.0, "fr3": 12.0}
 METHODS = ("paper-regression", "unitac")
+#: method label -> (trained method, TrainOptions overrides)
+VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
+    "paper-regression": ("paper-regression", {}),
+    "unitac": ("unitac", {}),
+    "unitac-aug": ("unitac", {"augment_floating": True}),
+    "unitac-no-aug": ("unitac", {"augment": 0}),
+}
 
 
 def _subset(frames: Any, idx: Any, minutes: float, rate: float, seed: int) -> Any:
@@ -46,7 +61,14 @@ def _subset(frames: Any, idx: Any, minutes: float, rate: float, seed: int) -> An
     return idx[sel], total / rate / 60.0
 
 
-def run_robot(folder: Path, *, epochs: int, seed: int) -> dict[str, Any]:
+def run_robot(
+    folder: Path,
+    *,
+    epochs: int,
+    seed: int,
+    methods: tuple[str, ...] = METHODS,
+    max_passes: float = 0.0,
+) -> dict[str, Any]:
     from unitac.models.evaluate import evaluate_bundle
     from unitac.models.frames import load_training_data, rest_postures, rest_torques
     from unitac.models.splits import make_split
@@ -64,24 +86,34 @@ def run_robot(folder: Path, *, epochs: int, seed: int) -> dict[str, Any]:
     have = float(np.sum(fr.contact[sp.train])) / rate / 60.0
     budgets = [b for b in (*BUDGETS_MIN, PAPER_MIN.get(data.robot, 0.0)) if 0 < b < have]
     budgets.append(have)
-    out: dict[str, Any] = {"robot": data.robot, "available_min": have, "points": []}
+    out: dict[str, Any] = {
+        "robot": data.robot,
+        "available_min": have,
+        "methods": list(methods),
+        "points": [],
+    }
     for b in sorted(set(budgets)):
         idx, minutes = _subset(fr, sp.train, b, rate, seed)
-        row: dict[str, Any] = {"budget_min": b, "minutes": minutes}
-        for method in METHODS:
+        ep = epochs
+        if max_passes > 0:
+            ep = max(2, min(epochs, int(max_passes // max(len(idx), 1))))
+        row: dict[str, Any] = {"budget_min": b, "minutes": minutes, "epochs": ep, "seconds": {}}
+        for label in methods:
+            method, over = VARIANTS[label]
             t0 = time.perf_counter()
             bundle = train(
                 method,
                 fr.subset(idx),
                 robot=robot,
                 markers=data.markers,
-                options=TrainOptions(epochs=epochs, seed=seed),
+                options=TrainOptions(epochs=ep, seed=seed, **over),
             )
             m, _ = evaluate_bundle(bundle, te, tare=tare[sp.test], q_rest=q_rest[sp.test])
-            row[method] = m.l2_cm
+            row[label] = m.l2_cm
+            row["seconds"][label] = round(time.perf_counter() - t0, 1)
             print(
-                f"{data.robot} {minutes:5.1f} min {method:17s} L2 {m.l2_cm:5.1f} cm "
-                f"({time.perf_counter() - t0:.0f} s)",
+                f"{data.robot} {minutes:5.1f} min {label:17s} L2 {m.l2_cm:5.1f} cm "
+                f"({ep} epochs, {len(idx)} frames, {time.perf_counter() - t0:.0f} s)",
                 flush=True,
             )
         out["points"].append(row)
@@ -97,8 +129,26 @@ def plot(results: list[dict[str, Any]], path: Path) -> None:
     fig, axes = plt.subplots(1, len(results), figsize=(5.5 * len(results), 4.2), squeeze=False)
     for ax, res in zip(axes[0], results, strict=True):
         mins = [p["minutes"] for p in res["points"]]
-        for method, style in zip(METHODS, ("o--", "s-"), strict=True):
-            ax.plot(mins, [p[method] for p in res["points"]], style, label=method)
+        styles = {
+            "paper-regression": "o--",
+            "unitac": "s-",
+            "unitac-aug": "d-.",
+            "unitac-no-aug": "^:",
+        }
+        for method in res.get("methods", METHODS):
+            ax.plot(mins, [p[method] for p in res["points"]], styles[method], label=method)
+        full = max(p.get("epochs", 0) for p in res["points"])
+        for p in res["points"]:
+            if p.get("epochs", full) < full:
+                top = max(p[m] for m in res.get("methods", METHODS))
+                ax.annotate(
+                    f"{p['epochs']} epochs",
+                    (p["minutes"], top),
+                    textcoords="offset points",
+                    xytext=(0, 6),
+                    ha="center",
+                    fontsize=8,
+                )
         ax.set_xscale("log")
         ax.set_xticks(mins)
         ax.set_xticklabels([f"{m:.1f}" for m in mins])
@@ -124,13 +174,22 @@ def main() -> None:
     ap.add_argument("--robots", default="fr3,spot_arm")
     ap.add_argument("--epochs", type=int, default=30)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--methods", default=",".join(METHODS), help=f"of {list(VARIANTS)}")
+    ap.add_argument("--max-passes", type=float, default=0.0, help="frame-passes cap (0: none)")
     ap.add_argument("--replot", action="store_true", help="only redraw from the JSON beside --out")
     args = ap.parse_args()
     if args.replot:
         results = json.loads(args.out.with_suffix(".json").read_text())
     else:
+        methods = tuple(args.methods.split(","))
         results = [
-            run_robot(args.dir / r, epochs=args.epochs, seed=args.seed)
+            run_robot(
+                args.dir / r,
+                epochs=args.epochs,
+                seed=args.seed,
+                methods=methods,
+                max_passes=args.max_passes,
+            )
             for r in args.robots.split(",")
         ]
     plot(results, args.out)

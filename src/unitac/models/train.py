@@ -13,9 +13,10 @@
   (no q: with tens of postures the network generalises to new postures better without it);
   contact from a threshold on the tared torque in noise units (``detector="tare_norm"``); the
   point head (same MLP trunk, targets standardised) trained on the contact frames the detector
-  sees (ramp-in frames carry no signal); on fixed-base arms, 20,000 extra point-head frames
-  from the robot model (τ_ext = −J_p(q)ᵀ f at random surface points near the training
-  postures: what lets it localise touches away from the markers). Options: the contact-
+  sees (ramp-in frames carry no signal); 20,000 extra point-head frames from the robot model
+  at random surface points near the training postures (fixed-base arms τ_ext = −J_p(q)ᵀ f,
+  floating bases the stance's quasi-static response, `unitac.models.augment`): what lets it
+  localise touches away from the markers. Options: the contact-
   probability head (BCE), q or raw τ features, no augmentation, projection onto the surface;
   the ablations are in docs/results.md (``benchmarks/ablate_unitac.py``).
 
@@ -71,10 +72,12 @@ class TrainOptions:
     (a contact-probability head, BCE) or ``tare_norm`` (a threshold on the tared torque norm,
     see `_fit_detector`); point_frames: ``contact`` (train the point head on every contact frame)
     or ``detected`` (only on contact frames the detector sees: ramp-in frames carry no signal);
-    augment (``unitac``, fixed-base arms; ignored for floating bases; 0 turns it off): this many
-    extra point-head training frames from the
-    robot model, τ_ext = −J_p(q)ᵀ f at postures near the training ones (± augment_spread_rad)
-    and random surface points, with forces in the friction cone (see `_augment`);
+    augment (``unitac``; 0 turns it off): this many extra point-head training frames from the
+    robot model at postures near the training ones (± augment_spread_rad) and random surface
+    points, with forces in the friction cone: fixed-base arms τ_ext = −J_p(q)ᵀ f (`_augment`),
+    floating bases the stance's quasi-static response (`unitac.models.augment`) when
+    augment_floating (off by default: on Spot they cost L2 on the held-out splits, see
+    docs/results.md);
     surface_points: samples of the surface for projection; candidates: surface samples the
     model-based localiser searches; press (``unitac`` with the tare-norm detector): features of
     the press torque (the tared torque averaged since the detected onset, restarted on a slide;
@@ -112,6 +115,7 @@ class TrainOptions:
     augment: int = 20000
     augment_spread_rad: float = 0.15
     augment_force_n: tuple[float, float] = (3.0, 30.0)
+    augment_floating: bool = False
     press: bool = True
     press_smooth_s: float = 0.1
     press_reset_k: float = 4.0
@@ -319,15 +323,14 @@ def train(
             if opts.augment > 0:
                 if robot is None:
                     raise ConfigError("augmentation needs the robot model", field="augment")
-                if robot.floating_base:
-                    config["augment"] = {
-                        "frames": 0,
-                        "why": "floating base: J^T f model does not hold",
-                    }
+                aug = _augment_any(robot, frames, specs, opts, surface, press is not None)
+                if aug is None:
+                    why = "a feature needs the absolute torque (generated touches are tared)"
+                    if not opts.augment_floating:
+                        why = "floating base: generated touches are off (augment_floating)"
+                    config["augment"] = {"frames": 0, "why": why}
                 else:
-                    x_aug, p_aug, f_aug = _augment(
-                        robot, frames, specs, opts, points=surface, press=press is not None
-                    )
+                    x_aug, p_aug, f_aug, config["augment"] = aug
                     x = np.concatenate([x, x_aug])
                     new_targets = {"point": np.concatenate([targets["point"], p_aug])}
                     if use_force:
@@ -335,10 +338,6 @@ def train(
                         force_mask = np.concatenate([force_mask, np.ones(len(p_aug), dtype=bool)])
                     targets = new_targets
                     mask = np.concatenate([mask, np.ones(len(p_aug), dtype=bool)])
-                    config["augment"] = {
-                        "frames": len(p_aug),
-                        "spread_rad": opts.augment_spread_rad,
-                    }
             _fit_mlp(
                 x,
                 targets,
@@ -367,6 +366,47 @@ def train(
     if robot is not None:
         bundle.attach_robot(robot)
     return bundle
+
+
+def _augment_any(
+    robot: RobotModel,
+    frames: LabeledFrames,
+    specs: list[dict[str, str]],
+    opts: TrainOptions,
+    surface: list[SurfacePoint] | None,
+    press: bool,
+) -> tuple[FloatArray, FloatArray, FloatArray, dict[str, Any]] | None:
+    """Model-generated point-head frames (features, points [m], forces [N]) and their summary:
+    a fixed base by −J_pᵀ f (`_augment`), a floating base by its stance response
+    (`unitac.models.augment.floating_augment`); None where the features cannot be generated."""
+    t0 = time.perf_counter()
+    if robot.floating_base:
+        if not opts.augment_floating:
+            return None
+        from .augment import floating_augment
+
+        fl = floating_augment(
+            robot,
+            frames,
+            specs,
+            n=opts.augment,
+            seed=opts.seed + 104729,
+            spread_rad=opts.augment_spread_rad,
+            force_n=opts.augment_force_n,
+            points=surface,
+            press=press,
+        )
+        if fl is None:
+            return None
+        summary = {**fl.summary, "seconds": round(time.perf_counter() - t0, 3)}
+        return fl.x, fl.p_base, fl.f_base, summary
+    x, p, f = _augment(robot, frames, specs, opts, points=surface, press=press)
+    summary = {
+        "frames": len(p),
+        "spread_rad": opts.augment_spread_rad,
+        "seconds": round(time.perf_counter() - t0, 3),
+    }
+    return x, p, f, summary
 
 
 def _augment(
