@@ -86,6 +86,10 @@ def run_robot(
     have = float(np.sum(fr.contact[sp.train])) / rate / 60.0
     budgets = [b for b in (*BUDGETS_MIN, PAPER_MIN.get(data.robot, 0.0)) if 0 < b < have]
     budgets.append(have)
+    # a variant that changes nothing for this robot is left out (the floating-base switch on a
+    # fixed arm; "no augmentation" where the default already generates none)
+    same = {"unitac-aug": not robot.floating_base, "unitac-no-aug": robot.floating_base}
+    methods = tuple(m for m in methods if not same.get(m, False))
     out: dict[str, Any] = {
         "robot": data.robot,
         "available_min": have,
