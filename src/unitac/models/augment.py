@@ -9,16 +9,20 @@ do not move, and the response is the linear quasi-static one about the rest post
     K δ + J_cᵀ δλ = −J_pᵀ f_w,    J_c δ = 0,    K = ∂Φ/∂δ − diag(0₆, Kp)
 
 δ (6 + n): body twist and joint deflections; δλ (3k): change of the foot forces [N, world];
-J_c (3k, 6 + n): foot-centre Jacobians; Φ(δ) = −bias(q ⊕ δ) + J_c(q ⊕ δ)ᵀ λ₀ the gravity and
+J_c (3k, 6 + n): Jacobians of the feet's ground points (a sphere foot rolls about its lowest
+point, `_feet_on_ground`); Φ(δ) = −bias(q ⊕ δ) + J_c(q ⊕ δ)ᵀ λ₀ the gravity and
 rest foot forces as generalised forces (their derivative is the geometric stiffness: the
 weight rotating with the body as it leans). The measured torque change is Δτ = −Kp Δq and the
 encoders see Δq = δ[6:]. A user's robot model and a dataset are all it needs: Kp is fitted
-from the dataset's own touches (Δτ ≈ −Kp Δq at every held press, per joint), λ₀ from the rest
-torques. The check against simulator touches of the same point and force is
-``tests/models/test_augment.py``.
+from the dataset's own touches (Δτ ≈ −Kp Δq at every held press, per joint), λ₀ is the
+least-norm set of foot forces that carries the body (or, given the rest torques, their
+least-squares fit). The check against simulator touches of the same point and force is
+``tests/models/test_augment.py`` (relative torque error 0.06-0.22 per touch, mean 0.16;
+docs/results.md, issue 11).
 
-`stance_response` builds the response at one rest posture; `floating_frames` generates training
-frames (press torque, posture, point, force) around the training postures.
+`stance_response` builds the response at one rest posture; `floating_touches` generates touches
+(torque change, posture, point, force) around the training postures; `floating_augment` turns
+a dataset into training features for `unitac.models.train` (``augment_floating``).
 """
 
 from __future__ import annotations
@@ -170,6 +174,8 @@ def stance_response(
     tau_rest: the rest torques (n,) [Nm] (the tare), which give the rest foot forces λ₀ by least
     squares with the body's balance; without it λ₀ is the least-norm force that balances the
     body alone. eps: the finite-difference step of the geometric stiffness [rad, m].
+    foot_compliance: (tangential, normal) give of the feet [m/N] (J_c δ = −C δλ); measured
+    against the simulator it does not pay (mean error 0.158 → 0.145 at best), so 0 by default.
     """
     if not robot.floating_base:
         raise ConfigError(f"robot {robot.name!r} has a fixed base: use −J_pᵀ f", field="robot")
