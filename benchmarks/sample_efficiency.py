@@ -68,6 +68,7 @@ def run_robot(
     seed: int,
     methods: tuple[str, ...] = METHODS,
     max_passes: float = 0.0,
+    only: tuple[str, ...] = (),
 ) -> dict[str, Any]:
     from unitac.models.evaluate import evaluate_bundle
     from unitac.models.frames import load_training_data, rest_postures, rest_torques
@@ -86,6 +87,10 @@ def run_robot(
     have = float(np.sum(fr.contact[sp.train])) / rate / 60.0
     budgets = [b for b in (*BUDGETS_MIN, PAPER_MIN.get(data.robot, 0.0)) if 0 < b < have]
     budgets.append(have)
+    if only:  # a part of the curve (to run its points in parallel): minutes, "paper", "all"
+        named = {"paper": PAPER_MIN.get(data.robot, -1.0), "all": have}
+        want = [named[k] if k in named else float(k) for k in only]
+        budgets = [b for b in budgets if any(abs(b - w) < 1e-9 for w in want)]
     # a variant that changes nothing for this robot is left out (the floating-base switch on a
     # fixed arm; "no augmentation" where the default already generates none)
     same = {"unitac-aug": not robot.floating_base, "unitac-no-aug": robot.floating_base}
@@ -180,6 +185,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--methods", default=",".join(METHODS), help=f"of {list(VARIANTS)}")
     ap.add_argument("--max-passes", type=float, default=0.0, help="frame-passes cap (0: none)")
+    ap.add_argument("--budgets", default="", help="only these points: e.g. 5,10 or 30,paper,all")
     ap.add_argument("--replot", action="store_true", help="only redraw from the JSON beside --out")
     args = ap.parse_args()
     if args.replot:
@@ -193,6 +199,7 @@ def main() -> None:
                 seed=args.seed,
                 methods=methods,
                 max_passes=args.max_passes,
+                only=tuple(b for b in args.budgets.split(",") if b),
             )
             for r in args.robots.split(",")
         ]
