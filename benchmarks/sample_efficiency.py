@@ -145,11 +145,14 @@ def plot(results: list[dict[str, Any]], path: Path) -> None:
             "unitac-no-aug": "^:",
         }
         for method in res.get("methods", METHODS):
-            ax.plot(mins, [p[method] for p in res["points"]], styles[method], label=method)
+            pts = [p for p in res["points"] if method in p]  # a variant may cover fewer points
+            ax.plot(
+                [p["minutes"] for p in pts], [p[method] for p in pts], styles[method], label=method
+            )
         full = max(p.get("epochs", 0) for p in res["points"])
         for p in res["points"]:
             if p.get("epochs", full) < full:
-                top = max(p[m] for m in res.get("methods", METHODS))
+                top = max(p[m] for m in res.get("methods", METHODS) if m in p)
                 ax.annotate(
                     f"{p['epochs']} epochs",
                     (p["minutes"], top),
@@ -160,17 +163,24 @@ def plot(results: list[dict[str, Any]], path: Path) -> None:
                 )
         ax.set_xscale("log")
         ax.set_xticks(mins)
-        ax.set_xticklabels([f"{m:.1f}" for m in mins])
+        ax.set_xticklabels([f"{m:.1f}" if m < 10 else f"{m:.0f}" for m in mins], fontsize=8)
         ax.minorticks_off()
         ax.set_xlabel("minutes of touching (contact time in training)")
         ax.set_ylabel("mean L2, held-out configurations [cm]")
         paper = PAPER_MIN.get(res["robot"])
-        title = f"{res['robot']} (dataset holds {res['available_min']:.1f} min"
-        title += f"; paper budget {paper:.0f} min)" if paper else ")"
+        title = (
+            f"{res['robot']}: the training part holds {res['available_min']:.1f} min of touching"
+        )
+        title += f"\n(paper's budget {paper:.0f} min of recording)" if paper else ""
         ax.set_title(title, fontsize=10)
         ax.grid(True, which="both", alpha=0.3)
         ax.set_ylim(bottom=0)
         ax.legend()
+    fig.suptitle(
+        "held-out configurations, seed 0; a point marked 'N epochs' was trained for fewer than "
+        "30 epochs (a cap on epochs x frames, --max-passes)",
+        fontsize=8,
+    )
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
