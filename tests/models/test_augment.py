@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import replace
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -17,6 +18,7 @@ from unitac.models.augment import (
     floating_touches,
     stance_response,
 )
+from unitac.models.bundle import Bundle
 from unitac.models.frames import LabeledFrames
 from unitac.models.leg_wrench import find_feet, foot_positions, touch_wrench
 from unitac.models.train import TrainOptions, train
@@ -197,7 +199,7 @@ def _spot_frames(spot: RobotModel) -> LabeledFrames:
     )
 
 
-def test_floating_base_training_uses_generated_touches(spot: RobotModel) -> None:
+def test_floating_base_training_uses_generated_touches(spot: RobotModel, tmp_path: Path) -> None:
     frames = _spot_frames(spot)
     specs = [{"kind": k} for k in ("tau_minus_tare_unit", "tau_minus_tare_norm", "leg_wrench")]
     aug = floating_augment(
@@ -213,6 +215,9 @@ def test_floating_base_training_uses_generated_touches(spot: RobotModel) -> None
     b = train("unitac", frames, robot=spot, options=opts, surface=surface)
     assert b.config["augment"]["frames"] == 50
     assert b.config["augment"]["kind"].startswith("floating")
+    # the bundle's record of it survives the schema on save and load
+    loaded = Bundle.load(b.save(tmp_path / "spot_aug"))
+    assert loaded.config["augment"]["frames"] == 50
     off = train("unitac", frames, robot=spot, options=replace(opts, augment_floating=False))
     assert off.config["augment"]["frames"] == 0 and "off" in off.config["augment"]["why"]
     raw = replace(opts, features=("tau", "q"), press=False)
