@@ -7,8 +7,9 @@ units (``detector="tare_norm"``, `unitac.models.detector`), or a contact-probabi
 (``"head"``, BCE). With ``press``, the features are of the press torque (the tared torque
 averaged since the detected onset; `unitac.runtime.press`). The point head (UniTac-Net trunk,
 targets standardised) trains on the contact frames the detector sees; a force head beside it on
-the frames' true force; on fixed-base arms, ``augment`` extra frames from the robot model
-(τ_ext = −J_p(q)ᵀ f at random surface points near the training postures).
+the frames' true force; ``augment`` extra frames from the robot model at random surface points
+near the training postures (fixed-base arms τ_ext = −J_p(q)ᵀ f; floating bases their stance's
+quasi-static response, only with ``augment_floating``: `unitac.models.augment`).
 """
 
 from __future__ import annotations
@@ -49,6 +50,7 @@ class UnitacConfig(MlpConfig):
     augment: int = 20000
     augment_spread_rad: float = 0.15
     augment_force_n: tuple[float, float] = (3.0, 30.0)
+    augment_floating: bool = False
     press: bool = True
     press_smooth_s: float = 0.1
     press_reset_k: float = 4.0
@@ -188,24 +190,27 @@ def _augmented(
     *,
     press: bool,
 ) -> tuple[FloatArray, dict[str, Any], Any, Any]:
-    """Training inputs with the robot model's extra frames appended (fixed-base arms; a floating
-    base gets none: its J^T f model does not hold): x, targets, point mask, force mask."""
-    from ..train import _augment
+    """Training inputs with the robot model's extra frames appended (fixed-base arms by
+    −J_pᵀ f; floating bases by their stance response when ``augment_floating``, off by
+    default: see `unitac.models.augment`): x, targets, point mask, force mask."""
+    from ..train import _augment_any
 
     robot = ctx.robot
     if robot is None:
         raise ConfigError("augmentation needs the robot model", field="augment")
-    if robot.floating_base:
-        parts.sections["augment"] = {"frames": 0, "why": "floating base: J^T f model does not hold"}
+    aug = _augment_any(robot, inp.frames, inp.specs, opts, ctx.surface, press)
+    if aug is None:
+        why = "a feature needs the absolute torque (generated touches are tared)"
+        if robot.floating_base and not opts.augment_floating:
+            why = "floating base: generated touches are off (augment_floating)"
+        parts.sections["augment"] = {"frames": 0, "why": why}
         return x, targets, mask, force_mask
-    x_aug, p_aug, f_aug = _augment(
-        robot, inp.frames, inp.specs, opts, points=ctx.surface, press=press
-    )
+    x_aug, p_aug, f_aug, summary = aug
     new_targets = {"point": np.concatenate([targets["point"], p_aug])}
     if "force" in targets:
         new_targets["force"] = np.concatenate([targets["force"], f_aug])
         force_mask = np.concatenate([force_mask, np.ones(len(p_aug), dtype=bool)])
-    parts.sections["augment"] = {"frames": len(p_aug), "spread_rad": opts.augment_spread_rad}
+    parts.sections["augment"] = summary
     return (
         np.concatenate([x, x_aug]),
         new_targets,
