@@ -202,7 +202,7 @@ def test_train_errors(arm: RobotModel, split: tuple[LabeledFrames, LabeledFrames
     with pytest.raises(ConfigError, match="epochs"):
         train("paper-regression", tr, robot=arm, options=TrainOptions(epochs=0))
     with pytest.raises(UnknownNameError, match="training loop"):
-        train("paper-regression", tr, robot=arm, options=TrainOptions(loop="fast"))
+        train("paper-regression", tr, robot=arm, options=TrainOptions(loop="turbo"))
     with pytest.raises(ConfigError, match="needs the robot model"):
         train("model-based", tr, robot=None)
 

@@ -55,7 +55,7 @@ from .paper import PAPER_DROPOUT, PAPER_HIDDEN
 
 PAPER_FEATURES: tuple[str, ...] = ("tau", "q")
 UNITAC_FEATURES: tuple[str, ...] = ("tau_minus_tare_unit", "tau_minus_tare_norm")
-LOOPS: tuple[str, ...] = ("slice", "dataloader")
+LOOPS: tuple[str, ...] = ("fast", "slice", "dataloader")
 DETECTORS: tuple[str, ...] = ("head", "tare_norm")
 
 
@@ -63,8 +63,10 @@ DETECTORS: tuple[str, ...] = ("head", "tare_norm")
 class TrainOptions:
     """Options of `train`. Defaults are the paper's where the paper says.
 
-    features: override the method's feature kinds; loop: ``slice`` (shuffled index tensor and
-    tensor slicing, fast) or ``dataloader`` (torch DataLoader, the naive baseline); projection:
+    features: override the method's feature kinds; loop: ``fast`` (the hand-written step of
+    `unitac.models._fast_step`, fused Adam, dropout bits from a seeded PCG64 on CPU), ``slice``
+    (autograd on a shuffled index tensor and tensor slicing: the previous loop) or
+    ``dataloader`` (torch DataLoader, the naive baseline); projection:
     snap estimates onto the surface (default off: it did not pay on the held-out splits); threads:
     torch CPU threads while training (default 1: the MLP is small, and more threads only
     contend on a shared machine; None leaves torch's setting); detector (``unitac``): ``head``
@@ -99,7 +101,7 @@ class TrainOptions:
     weight_decay: float = 0.0
     features: tuple[str, ...] | None = None
     k: int = 3
-    loop: str = "slice"
+    loop: str = "fast"
     projection: bool | None = None
     surface_points: int = 1500
     candidates: int = 800
@@ -740,7 +742,6 @@ def _fit_mlp(
         # cost FR3 0.6 cm on `configuration`; the probe's force error was 78 % against 43 %)
         probe = opts.force_head == "probe"
         f_scale = net.force_scale if "force" in targets else None
-        opt = torch.optim.Adam(net.parameters(), lr=opts.lr, weight_decay=opts.weight_decay)
         gen = torch.Generator(device="cpu").manual_seed(opts.seed)
         p_scale = net.point_scale
 
@@ -775,18 +776,22 @@ def _fit_mlp(
             opts.epochs, desc="train", unit="epoch", enabled=opts.progress, leave=False
         )
         net.train()
-        batches = _batches_slice if opts.loop == "slice" else _batches_dataloader
+        batches = _batches_dataloader if opts.loop == "dataloader" else _batches_slice
         last = float("nan")
-        for _ in range(opts.epochs):
-            for idx in batches(n, opts.batch_size, gen, device):
-                out = net(xt[idx])
-                loss = loss_fn(out, idx)
-                opt.zero_grad(set_to_none=True)
-                loss.backward()  # type: ignore[no-untyped-call]
-                opt.step()
-            last = float(loss.detach())
-            bar.update(1)
-            bar.set_postfix(loss=f"{last:.4f}")
+        if opts.loop == "fast":  # the same losses by hand, no autograd (`_fast_step`)
+            last = _fit_fast(net, xt, yt, mask_t, fmask_t, opts, gen, bar, probe=probe)
+        else:
+            opt = torch.optim.Adam(net.parameters(), lr=opts.lr, weight_decay=opts.weight_decay)
+            for _ in range(opts.epochs):
+                for idx in batches(n, opts.batch_size, gen, device):
+                    out = net(xt[idx])
+                    loss = loss_fn(out, idx)
+                    opt.zero_grad(set_to_none=True)
+                    loss.backward()  # type: ignore[no-untyped-call]
+                    opt.step()
+                last = float(loss.detach())
+                bar.update(1)
+                bar.set_postfix(loss=f"{last:.4f}")
         bar.close()
         net.eval()
         if "force" in targets and probe:
@@ -833,6 +838,49 @@ def _fit_force_probe(
         head = net.heads["force"]
         head.weight.copy_(w[:-1].T.float())
         head.bias.copy_(w[-1].float())
+
+
+def _fit_fast(
+    net: Any,
+    xt: Any,
+    yt: dict[str, Any],
+    mask_t: Any,
+    fmask_t: Any,
+    opts: TrainOptions,
+    gen: Any,
+    bar: Any,
+    *,
+    probe: bool,
+) -> float:
+    """The ``fast`` loop: the same losses as `_fit_mlp`'s ``loss_fn``, by `_fast_step`."""
+    from ._fast_step import HeadLoss, fit_epochs
+
+    losses: dict[str, HeadLoss] = {}
+    for name in net.head_names:
+        if name == "point":
+            losses[name] = HeadLoss(name, yt[name], mask_t)
+        elif name == "force" and not probe:
+            losses[name] = HeadLoss(name, yt[name], fmask_t, weight=opts.force_weight)
+        elif name in ("classes", "contact"):
+            losses[name] = HeadLoss(name, yt[name])
+
+    def on_epoch(loss: float) -> None:
+        bar.update(1)
+        bar.set_postfix(loss=f"{loss:.4f}")
+
+    return fit_epochs(
+        net,
+        xt,
+        losses,
+        epochs=opts.epochs,
+        batch=opts.batch_size,
+        lr=opts.lr,
+        weight_decay=opts.weight_decay,
+        seed=opts.seed,
+        batches=_batches_slice,
+        gen=gen,
+        on_epoch=on_epoch,
+    )
 
 
 def _batches_slice(n: int, batch: int, gen: Any, device: Any) -> Iterator[Any]:

@@ -1,0 +1,204 @@
+"""The hand-written training step equals autograd + torch Adam; its dropout noise; determinism."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+import torch
+from torch.nn import functional
+
+from unitac.models._fast_step import FastStep, HeadLoss, adam
+from unitac.models.frames import LabeledFrames
+from unitac.models.mlp import UniTacNet
+from unitac.models.train import TrainOptions, train
+from unitac.robots.markers import MarkerSet
+from unitac.robots.model import RobotModel
+
+N, D, B = 300, 9, 64
+
+
+def _data(seed: int = 0) -> dict[str, torch.Tensor]:
+    g = torch.Generator().manual_seed(seed)
+    return {
+        "x": torch.randn(N, D, generator=g),
+        "point": torch.randn(N, 3, generator=g),
+        "force": torch.randn(N, 3, generator=g) * 5.0,
+        "contact": (torch.rand(N, generator=g) < 0.6).float(),
+        "classes": torch.randint(0, 5, (N,), generator=g),
+        "pmask": torch.rand(N, generator=g) < 0.7,
+        "fmask": torch.rand(N, generator=g) < 0.5,
+    }
+
+
+def _net(heads: list[str], seed: int = 1) -> UniTacNet:
+    torch.manual_seed(seed)
+    net = UniTacNet(D, heads=heads, n_classes=5, hidden=(16, 32, 8), dropout=0.3)
+    with torch.no_grad():  # non-trivial buffers, so their use is checked too
+        net.in_scale.uniform_(0.5, 2.0)
+        net.in_offset.uniform_(-0.5, 0.5)
+        net.point_scale.uniform_(0.5, 2.0)
+        net.point_offset.uniform_(-1.0, 1.0)
+        if "force" in heads:
+            net.force_scale.uniform_(1.0, 5.0)
+            net.force_offset.uniform_(-1.0, 1.0)
+    return net
+
+
+def _autograd_loss(net: UniTacNet, d: dict[str, torch.Tensor], idx: torch.Tensor) -> torch.Tensor:
+    """The losses of `train._fit_mlp` (point and force masked, force weight 0.5), by autograd."""
+    out = net(d["x"][idx])
+    loss = torch.zeros(())
+    if "classes" in out:
+        loss = loss + functional.cross_entropy(out["classes"], d["classes"][idx])
+    if "point" in out:
+        err = (out["point"] - d["point"][idx]) / net.point_scale
+        m = d["pmask"][idx].float()
+        loss = loss + (err.pow(2).sum(1) * m).sum() / (3.0 * m.sum().clamp(min=1.0))
+    if "force" in out:
+        ferr = (out["force"] - d["force"][idx]) / net.force_scale
+        fm = d["fmask"][idx].float()
+        loss = loss + 0.5 * (ferr.pow(2).sum(1) * fm).sum() / (3.0 * fm.sum().clamp(min=1.0))
+    if "contact" in out:
+        loss = loss + functional.binary_cross_entropy_with_logits(out["contact"], d["contact"][idx])
+    return loss
+
+
+def _losses(heads: list[str], d: dict[str, torch.Tensor]) -> dict[str, HeadLoss]:
+    specs = {
+        "point": HeadLoss("point", d["point"], d["pmask"]),
+        "force": HeadLoss("force", d["force"], d["fmask"], weight=0.5),
+        "contact": HeadLoss("contact", d["contact"]),
+        "classes": HeadLoss("classes", d["classes"]),
+    }
+    return {h: specs[h] for h in heads}
+
+
+@pytest.mark.parametrize(
+    "heads", [["point"], ["point", "force", "contact"], ["classes"], ["contact"]]
+)
+@pytest.mark.parametrize("fused", [False, True])
+def test_fast_step_equals_autograd_and_adam(heads: list[str], fused: bool) -> None:
+    torch.set_num_threads(1)
+    d = _data()
+    ref = _net(heads)
+    fast = copy.deepcopy(ref)
+    ref.train()
+    opt_ref = torch.optim.Adam(ref.parameters(), lr=2.5e-3)
+    opt_fast = (
+        adam(fast.parameters(), lr=2.5e-3, weight_decay=0.0)
+        if fused
+        else torch.optim.Adam(fast.parameters(), lr=2.5e-3)
+    )
+    x_n = d["x"] * fast.in_scale + fast.in_offset
+    step = FastStep(fast, x_n, _losses(heads, d), opt_fast, noise="torch")
+    perm = torch.randperm(N, generator=torch.Generator().manual_seed(5))
+    for s in range(4):  # several steps: the Adam moments are compared too
+        idx = perm[s * B : (s + 1) * B]
+        torch.manual_seed(100 + s)  # the same dropout draws for both
+        loss_ref = _autograd_loss(ref, d, idx)
+        opt_ref.zero_grad(set_to_none=True)
+        loss_ref.backward()  # type: ignore[no-untyped-call]
+        opt_ref.step()
+        torch.manual_seed(100 + s)
+        loss_fast = step(idx, want_loss=True)
+        assert loss_fast == pytest.approx(float(loss_ref.detach()), rel=1e-5)
+        for (name, p_ref), p_fast in zip(ref.named_parameters(), fast.parameters(), strict=True):
+            assert p_ref.grad is not None and p_fast.grad is not None, name
+            torch.testing.assert_close(p_fast.grad, p_ref.grad, rtol=1e-5, atol=1e-6)
+            torch.testing.assert_close(p_fast, p_ref, rtol=1e-5, atol=1e-6)
+    # and the parameters moved: the comparison is not between two untouched nets
+    assert not torch.equal(fast.trunk[0].weight, _net(heads).trunk[0].weight)
+
+
+def test_fast_step_without_dropout_equals_autograd() -> None:
+    d = _data(1)
+    torch.manual_seed(2)
+    ref = UniTacNet(D, heads=["point"], hidden=(16, 8), dropout=0.0)
+    fast = copy.deepcopy(ref)
+    opt_ref = torch.optim.Adam(ref.parameters(), lr=1e-2)
+    step = FastStep(fast, d["x"], _losses(["point"], d), torch.optim.Adam(fast.parameters(), 1e-2))
+    idx = torch.arange(B)
+    loss_ref = _autograd_loss(ref, d, idx)
+    loss_ref.backward()  # type: ignore[no-untyped-call]
+    opt_ref.step()
+    assert step(idx, want_loss=True) == pytest.approx(float(loss_ref.detach()), rel=1e-5)
+    for p_ref, p_fast in zip(ref.parameters(), fast.parameters(), strict=True):
+        torch.testing.assert_close(p_fast, p_ref, rtol=1e-5, atol=1e-6)
+
+
+def test_pcg64_noise_is_dropout_noise_and_seeded() -> None:
+    net = _net(["point"])
+    d = _data()
+    step = FastStep(
+        net,
+        d["x"],
+        _losses(["point"], d),
+        adam(net.parameters(), lr=1e-3, weight_decay=0.0),
+        noise="pcg64",
+        seed=7,
+    )
+    noises = step._numpy_noise(4000)
+    assert [tuple(n.shape) for n in noises] == [(4000, 16), (4000, 32), (4000, 8)]
+    flat = torch.cat([n.reshape(-1) for n in noises])
+    kept = flat > 0
+    assert torch.all(flat[kept] == torch.tensor(1.0 / 0.7, dtype=torch.float32))
+    frac = float(kept.float().mean())  # 224,000 draws: sd of the fraction 0.001
+    assert abs(frac - 0.7) < 0.005
+    again = FastStep(
+        net,
+        d["x"],
+        _losses(["point"], d),
+        adam(net.parameters(), lr=1e-3, weight_decay=0.0),
+        noise="pcg64",
+        seed=7,
+    )._numpy_noise(4000)
+    other = FastStep(
+        net,
+        d["x"],
+        _losses(["point"], d),
+        adam(net.parameters(), lr=1e-3, weight_decay=0.0),
+        noise="pcg64",
+        seed=8,
+    )._numpy_noise(4000)
+    assert torch.equal(torch.cat([n.reshape(-1) for n in again]), flat)
+    assert not torch.equal(torch.cat([n.reshape(-1) for n in other]), flat)
+    with pytest.raises(ValueError, match="noise 'gauss'"):
+        FastStep(
+            net,
+            d["x"],
+            _losses(["point"], d),
+            adam(net.parameters(), lr=1e-3, weight_decay=0.0),
+            noise="gauss",
+        )
+
+
+def test_fast_loop_is_deterministic_and_learns(
+    arm: RobotModel, arm_markers: MarkerSet, arm_frames: LabeledFrames
+) -> None:
+    small = arm_frames.subset(np.arange(0, len(arm_frames), 3))
+    runs = {
+        (loop, seed): train(
+            "paper-regression",
+            small,
+            robot=arm,
+            markers=arm_markers,
+            options=TrainOptions(epochs=8, seed=seed, loop=loop),
+        )
+        for loop, seed in (("fast", 3), ("fast", 4), ("slice", 3))
+    }
+    a, c, s = runs[("fast", 3)], runs[("fast", 4)], runs[("slice", 3)]
+    b = train(
+        "paper-regression",
+        small,
+        robot=arm,
+        markers=arm_markers,
+        options=TrainOptions(epochs=8, seed=3, loop="fast"),
+    )
+    for k in a.tensors:
+        np.testing.assert_array_equal(a.tensors[k], b.tensors[k])
+    assert not np.array_equal(a.tensors["heads.point.weight"], c.tensors["heads.point.weight"])
+    # the same losses as the autograd loop: its final loss is as low, within noise
+    loss_fast, loss_slice = a.config["network"]["final_loss"], s.config["network"]["final_loss"]
+    assert np.isfinite(loss_fast) and loss_fast < 1.5 * loss_slice + 0.05
