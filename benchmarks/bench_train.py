@@ -23,7 +23,7 @@ FLOPs of the run (forward 2 per multiply-add, backward 4, the first layer's inpu
 skipped) at the GEMM rate measured here on the network's own shapes (``gemm_gflops``).
 
     .venv/bin/python benchmarks/bench_train.py [--frames 535500] [--epochs 30] [--threads 1]
-        [--threads-also 2]
+        [--threads-also 2] [--also-epochs N]
 """
 
 from __future__ import annotations
@@ -82,6 +82,9 @@ def main() -> None:
         "--threads-also", type=int, nargs="*", default=[2], help="also time fast at these"
     )
     ap.add_argument(
+        "--also-epochs", type=int, help="epochs of the --threads-also runs (default: --epochs)"
+    )
+    ap.add_argument(
         "--data",
         metavar="DIR",
         help="train on this dataset (e.g. a paper-protocol Spot collection) instead",
@@ -119,7 +122,7 @@ def main() -> None:
         ("slice", args.slice_epochs, args.threads),
         ("fast", args.epochs, args.threads),
     ]
-    runs += [("fast", args.epochs, t) for t in args.threads_also]
+    runs += [("fast", args.also_epochs or args.epochs, t) for t in args.threads_also]
     for loop, epochs, threads in runs:  # baselines first: any warm-up cost falls on them
         t0, c0 = time.perf_counter(), time.process_time()
         b = train(
@@ -148,10 +151,11 @@ def main() -> None:
         out[f"ceiling_s_{threads}t"] = round(flops / (rate * 1e9), 1)
         fast = out[f"fast_{threads}t"]
         out[f"fast_{threads}t_fraction_of_ceiling"] = round(
-            out[f"ceiling_s_{threads}t"] / fast["wall_s"], 2
+            out[f"ceiling_s_{threads}t"] / fast[f"wall_s_{args.epochs}_epochs"], 2
         )
     base = out[f"slice_{args.threads}t"][f"wall_s_{args.epochs}_epochs"]
-    best = min(out[f"fast_{t}t"]["wall_s"] for t in [args.threads, *args.threads_also])
+    key30 = f"wall_s_{args.epochs}_epochs"
+    best = min(out[f"fast_{t}t"][key30] for t in [args.threads, *args.threads_also])
     out["speedup_fast_vs_slice"] = round(base / best, 2)
     out["target_s"] = 120
     out["meets_target"] = best < 120

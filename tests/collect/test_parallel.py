@@ -166,6 +166,10 @@ class DyingRecorder(SimRecorder):
         super().__init__(sim)
         self.die_in, self.after, self._k, self._n = die_in, after, -1, 0
 
+    def spec_kwargs(self) -> dict[str, int]:
+        """What the workers' copies are built with (`unitac.collect.parallel.recorder_spec`)."""
+        return {"die_in": self.die_in, "after": self.after}
+
     def set_configuration(self, index: int) -> None:
         super().set_configuration(index)
         self._k, self._n = index, 0
@@ -458,22 +462,51 @@ class BrokenRecorder(SimRecorder):
         super().set_configuration(index)
 
 
-def test_context_with_read_only_mappings_travels(fr3: RobotModel) -> None:
-    """A robot profile's actions hold MappingProxyType params, which plain pickle refuses; the
-    workers' context carries them as copies, and pickling elsewhere is left as it was."""
-    import pickle
+def test_context_travels_as_json_without_pickle(fr3: RobotModel) -> None:
+    """The workers' context is JSON text (a profile's read-only mappings as objects); a worker
+    rebuilds the same recorder from it; a source that cannot be described is refused."""
     from types import MappingProxyType
 
-    from unitac.collect.parallel import WorkerContext, dumps_context
+    from unitac.collect.parallel import WorkerContext, dumps_context, loads_context
 
-    rec = SimRecorder(SimSource(fr3, rate_hz=30.0, seed=1))
-    rec.extra_params = MappingProxyType({"speed": 0.2})  # type: ignore[attr-defined]
-    ctx = WorkerContext(rec, "out", None, tuple(fr3.joint_names), "s", 0, 30.0, 0.5, None, True)
-    back = pickle.loads(dumps_context(ctx))
-    assert dict(back.recorder.extra_params) == {"speed": 0.2}
-    assert isinstance(back.recorder.extra_params, MappingProxyType)
-    assert back.recorder.sim.robot.joint_names == fr3.joint_names
-    with pytest.raises(TypeError):
-        pickle.dumps(MappingProxyType({}))
+    rec = DyingRecorder(SimSource(fr3, rate_hz=30.0, seed=1, instance=2), die_in=4, after=5)
+    ctx = WorkerContext(rec, "out", "tok", tuple(fr3.joint_names), "s", 2, 30.0, 0.5, None, True)
+    text = dumps_context(ctx)
+    doc = json.loads(text)  # plain JSON: no pickle anywhere
+    assert doc["recorder"]["sim"] == {
+        "rate_hz": 30.0,
+        "seed": 1,
+        "instance": 2,
+        "noise": True,
+        "timestep_max": 0.0025,
+    }
+    back = loads_context(text)
+    assert type(back.recorder) is DyingRecorder
+    assert (back.recorder.die_in, back.recorder.after) == (4, 5)  # type: ignore[attr-defined]
+    assert back.recorder.sim.robot.joint_names == fr3.joint_names  # type: ignore[attr-defined]
+    assert (back.out, back.token, back.instance, back.write) == ("out", "tok", 2, True)
+    # the rebuilt simulator records the same arrays
+    a, b = rec.sim, back.recorder.sim  # type: ignore[attr-defined]
+    a.set_configuration(0), b.set_configuration(0)
+    ra, rb = a.record(0.2, target=None, episode_seed=3), b.record(0.2, target=None, episode_seed=3)
+    np.testing.assert_array_equal(ra.tau, rb.tau)
+    np.testing.assert_array_equal(ra.q, rb.q)
+    # read-only mappings (as in a profile's actions) become JSON objects
+    assert json.loads(dumps_context(ctx))["recorder"]["kwargs"] == {"die_in": 4, "after": 5}
+    from unitac.collect.parallel import _plain
+
+    assert _plain(MappingProxyType({"speed": 0.2})) == {"speed": 0.2}
     with pytest.raises(ConfigError, match="cannot be sent to worker processes"):
         dumps_context(WorkerContext(lambda: 0, "o", None, (), "s", 0, 30.0, 0.5, None, True))  # type: ignore[arg-type]
+    from unitac.sources.sim.toucher import ToucherModel
+
+    custom = SimRecorder(SimSource(fr3, rate_hz=30.0, seed=1, toucher=ToucherModel()))
+    with pytest.raises(ConfigError, match=r"model objects.*--workers 1"):
+        dumps_context(WorkerContext(custom, "o", None, (), "s", 0, 30.0, 0.5, None, True))
+    bad = dict(doc, format="unitac-worker-context/0")
+    with pytest.raises(ConfigError, match="worker context format"):
+        loads_context(json.dumps(bad))
+    evil = json.loads(text)
+    evil["recorder"]["class"] = "subprocess:Popen"
+    with pytest.raises(ConfigError, match="is not a SimRecorder"):
+        loads_context(json.dumps(evil))

@@ -1,13 +1,13 @@
 """The configurations of a collection as Ray tasks (``unitac collect --ray auto|ADDRESS``).
 
-A task records one configuration from the pickled `WorkerContext` and returns its episodes as
+A task builds its recorder from the `WorkerContext` as JSON (`dumps_context`: nothing is
+unpickled by this code), records one configuration and returns its episodes as
 Parquet bytes; `unitac.collect.parallel.record_in_parallel` writes them here, under the lock,
 since the cluster's nodes need not share this machine's disk. Needs the ``ray`` extra.
 """
 
 from __future__ import annotations
 
-import pickle
 from collections.abc import Iterator, Sequence
 from typing import Any
 
@@ -19,14 +19,18 @@ from .parallel import (
     WorkerContext,
     dumps_context,
     job_failure,
+    loads_context,
     run_job,
 )
 
 
-def _ray_job(blob: bytes, job: ConfigurationJob) -> list[EpisodeDone]:
-    """One configuration on a Ray worker (`blob`: the pickled `WorkerContext`): its episodes
+def _ray_job(text: str, job: ConfigurationJob) -> list[EpisodeDone]:
+    """One configuration on a Ray worker (`text`: the `WorkerContext` as JSON): its episodes
     as Parquet bytes."""
-    ctx: WorkerContext = pickle.loads(blob)
+    try:
+        ctx: WorkerContext = loads_context(text)
+    except UniTacError as e:
+        raise SourceError(str(e)) from None
     out: list[EpisodeDone] = []
     try:
         run_job(ctx, job, out.append)
@@ -42,7 +46,7 @@ def run_on_ray(
     jobs: Sequence[ConfigurationJob], ctx: WorkerContext, address: str
 ) -> Iterator[Message]:
     """Run `jobs` as Ray tasks (one CPU each); yields messages as tasks finish."""
-    blob = dumps_context(ctx)
+    text = dumps_context(ctx)
     try:
         import ray  # type: ignore[import-not-found,unused-ignore]
     except ImportError:
@@ -54,7 +58,7 @@ def run_on_ray(
     refs: dict[Any, ConfigurationJob] = {}
     try:
         task = ray.remote(num_cpus=1, max_retries=0)(_ray_job)
-        ctx_ref = ray.put(blob)
+        ctx_ref = ray.put(text)
         refs = {task.remote(ctx_ref, job): job for job in jobs}
         waiting = list(refs)
         while waiting:

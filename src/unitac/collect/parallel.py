@@ -7,38 +7,38 @@ files are the same whichever worker records them, in whatever order: the dataset
 byte-identical to a one-process run apart from each episode's ``recorded_at`` stamp (set
 ``SOURCE_DATE_EPOCH`` to fix that too).
 
-Local workers (``--workers N``) are spawned processes that get a pickled copy of the parent's
-recorder. The parent holds the dataset-folder lock for the whole run (`unitac.data.lock`) and
-hands the workers its token; a worker checks that its parent is alive and still holds the lock
-(`verify_lock`) before it writes each episode, atomically, under its own pid (the temporary-file
-scheme of `unitac.data.writer`), then reports it; the parent alone writes ``manifest.json``
-(after the file is in place), so a resume after a kill anywhere records again exactly what is
-missing. On Linux a worker is killed with its parent (``PR_SET_PDEATHSIG``), so an orphan never
-writes into a folder a later run has locked.
+Local workers (``--workers N``) are spawned processes that build their own recorder from a JSON
+description of the parent's (`dumps_context`: the recorder class, the robot profile and the
+simulator's arguments; nothing is unpickled by this code). The parent holds the dataset-folder lock
+for the whole run (`unitac.data.lock`) and hands the workers its token; a worker checks that its
+parent is alive and still holds the lock (`verify_lock`) before it writes each episode, atomically,
+under its own pid (the temporary-file scheme of `unitac.data.writer`), then reports it; the parent
+alone writes ``manifest.json`` (after the file is in place), so a resume after a kill anywhere
+records again exactly what is missing. On Linux a worker is killed with its parent
+(``PR_SET_PDEATHSIG``), so an orphan never writes into a folder a later run has locked.
 
 On Ray (``--ray auto|ADDRESS``) the tasks run where the cluster puts them, which need not share
 this machine's disk: a task returns its episodes as Parquet bytes, and this process writes them
-(atomically, under the lock) and marks them done. Every node needs the same unitac installed;
-the robot travels inside the pickled recorder, so no description files are needed there.
+(atomically, under the lock) and marks them done. Every node needs the same unitac installed,
+and a robot from a description file needs that file at the same path (built-in robots are
+rebuilt by name).
 """
 
 from __future__ import annotations
 
-import copyreg
 import ctypes
-import io
+import importlib
+import json
 import multiprocessing
 import os
-import pickle
 import queue
 import signal
 import sys
 import time
 import traceback
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
 import pyarrow as pa
@@ -98,10 +98,11 @@ class ParallelOptions:
 class WorkerContext:
     """What every job of one run shares.
 
-    recorder: the (simulated) recorder, pickled to each worker; out: dataset folder; token: the
-    parent's lock token (checked before each write); duration_s: recording length [s];
-    rate_hz: sample rate [Hz]; recorded_at: fixed stamp (None: wall clock); write: the worker
-    writes episode files itself (local), else it returns their bytes (Ray).
+    recorder: the (simulated) recorder, rebuilt in each worker from its JSON description
+    (`recorder_spec`); out: dataset folder; token: the parent's lock token (checked before each
+    write); duration_s: recording length [s]; rate_hz: sample rate [Hz]; recorded_at: fixed stamp
+    (None: wall clock); write: the worker writes episode files itself (local), else it returns their
+    bytes (Ray).
     """
 
     recorder: Recorder
@@ -132,31 +133,95 @@ class EpisodeDone:
     data: bytes | None = None
 
 
-def _mapping_proxy(items: dict[Any, Any]) -> MappingProxyType[Any, Any]:
-    return MappingProxyType(items)
+#: the "format" of `dumps_context`'s JSON
+CONTEXT_FORMAT = "unitac-worker-context/1"
+_CONTEXT_FIELDS = ("out", "token", "session", "instance", "rate_hz", "duration_s", "recorded_at")
 
 
-def _reduce_mapping_proxy(m: MappingProxyType[Any, Any]) -> tuple[Any, tuple[Any, ...]]:
-    return _mapping_proxy, (dict(m),)
+def _plain(value: Any) -> Any:
+    """JSON for what `json` does not know: read-only mappings (a profile's actions) as objects,
+    numpy scalars and arrays as numbers and lists."""
+    if isinstance(value, Mapping):
+        return dict(value)
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    raise TypeError(f"{type(value).__name__} is not JSON")
 
 
-def dumps_context(ctx: WorkerContext) -> bytes:
-    """`ctx` pickled for the workers. Read-only mappings (``MappingProxyType``, e.g. in a
-    robot profile's actions) travel as copies; the table is this pickler's own, so pickling
-    elsewhere in the process is unchanged. Raises `ConfigError` when the source cannot travel."""
-    buf = io.BytesIO()
-    pickler = pickle.Pickler(buf, protocol=pickle.HIGHEST_PROTOCOL)
-    table = copyreg.dispatch_table.copy()
-    table[MappingProxyType] = _reduce_mapping_proxy
-    pickler.dispatch_table = table
+def recorder_spec(recorder: Any) -> dict[str, Any]:
+    """A JSON description from which a worker builds the same recorder (`build_recorder`):
+    the class (`SimRecorder` or a subclass, whose ``spec_kwargs()`` may add JSON keyword
+    arguments), the robot's profile and the `SimSource` arguments. `ConfigError` for a
+    recorder that cannot be described so (another source, or a simulator given model objects).
+    """
+    from .session import SimRecorder
+
+    sim = getattr(recorder, "sim", None)
+    args = getattr(sim, "build_args", None)
+    if not isinstance(recorder, SimRecorder) or sim is None or args is None:
+        what = "a simulator built with model objects" if sim is not None else type(recorder)
+        raise ConfigError(
+            f"this source ({what}) cannot be sent to worker processes; use --workers 1",
+            field="workers",
+        )
+    cls = type(recorder)
+    spec_kwargs = getattr(recorder, "spec_kwargs", None)
+    return {
+        "class": f"{cls.__module__}:{cls.__qualname__}",
+        "kwargs": dict(spec_kwargs()) if callable(spec_kwargs) else {},
+        "robot_profile": sim.robot.profile.to_json(),
+        "sim": dict(args),
+    }
+
+
+def build_recorder(spec: Mapping[str, Any]) -> Recorder:
+    """The recorder `recorder_spec` described, with its own simulator (in a worker)."""
+    from ..robots.record import robot_from_profile_json
+    from ..sources.sim import SimSource  # type: ignore[attr-defined,unused-ignore]
+    from .session import SimRecorder
+
+    module, _, qualname = str(spec["class"]).partition(":")
+    cls: Any = importlib.import_module(module)
+    for part in qualname.split("."):
+        cls = getattr(cls, part)
+    if not (isinstance(cls, type) and issubclass(cls, SimRecorder)):
+        raise ConfigError(f"{spec['class']} is not a SimRecorder", field="recorder")
+    robot = robot_from_profile_json(spec["robot_profile"], source="worker context")
+    recorder: Recorder = cls(SimSource(robot, **spec["sim"]), **spec["kwargs"])
+    return recorder
+
+
+def dumps_context(ctx: WorkerContext) -> str:
+    """`ctx` as JSON text for the workers (`loads_context`); the recorder as `recorder_spec`.
+    Raises `ConfigError` when the source cannot travel."""
+    doc: dict[str, Any] = {"format": CONTEXT_FORMAT}
+    doc.update({k: getattr(ctx, k) for k in _CONTEXT_FIELDS})
+    doc["joint_names"] = list(ctx.joint_names)
+    doc["write"] = ctx.write
+    doc["recorder"] = recorder_spec(ctx.recorder)
     try:
-        pickler.dump(ctx)
-    except (pickle.PicklingError, TypeError, AttributeError) as e:
+        return json.dumps(doc, default=_plain)
+    except (TypeError, ValueError) as e:
         raise ConfigError(
             f"this source cannot be sent to worker processes ({e}); use --workers 1",
             field="workers",
         ) from None
-    return buf.getvalue()
+
+
+def loads_context(text: str) -> WorkerContext:
+    """The `WorkerContext` `dumps_context` wrote, with a recorder of its own."""
+    doc = json.loads(text)
+    if doc.get("format") != CONTEXT_FORMAT:
+        raise ConfigError(
+            f"worker context format {doc.get('format')!r}; this unitac reads {CONTEXT_FORMAT}",
+            field="format",
+        )
+    return WorkerContext(
+        recorder=build_recorder(doc["recorder"]),
+        joint_names=tuple(doc["joint_names"]),
+        write=bool(doc["write"]),
+        **{k: doc[k] for k in _CONTEXT_FIELDS},
+    )
 
 
 def plan_jobs(pending: Sequence[Recording]) -> list[ConfigurationJob]:
@@ -224,14 +289,14 @@ def _die_with_parent(parent_pid: int) -> None:
 
 
 def _worker_main(inbox: Any, tasks: Any, events: Any, parent_pid: int) -> None:
-    """A local worker: its context (pickled) from `inbox`, then jobs from `tasks` until None;
-    messages to `events`: ("start", k, None), ("episode", k, EpisodeDone), ("job", k, n),
-    ("error", k, (text, ours))."""
+    """A local worker: its context (JSON, `loads_context`) from `inbox`, then jobs from `tasks`
+    until None; messages to `events`: ("start", k, None), ("episode", k, EpisodeDone),
+    ("job", k, n), ("error", k, (text, ours))."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
     _die_with_parent(parent_pid)
-    # the context (~1 MB: robot model, simulator state) comes through a queue, not the spawn
-    # arguments: a worker that dies while the parent writes those would block the parent
-    ctx: WorkerContext = pickle.loads(inbox.get())
+    # the context comes through a queue, not the spawn arguments: a worker that dies while the
+    # parent writes those would block the parent
+    ctx = loads_context(inbox.get())
     try:
         while (job := tasks.get()) is not None:
             k = job.configuration
@@ -294,7 +359,7 @@ def _run_local(
     jobs: Sequence[ConfigurationJob], ctx: WorkerContext, workers: int
 ) -> Iterator[Message]:
     """Run `jobs` on `workers` spawned processes; yields their messages as they come."""
-    blob = dumps_context(ctx)
+    text = dumps_context(ctx)
     mp = multiprocessing.get_context("spawn")
     tasks: Any = mp.Queue()
     events: Any = mp.Queue()
@@ -312,7 +377,7 @@ def _run_local(
         for i in range(n)
     ]
     for inbox in inboxes:
-        inbox.put(blob)
+        inbox.put(text)
         tasks.put(None)
     try:
         for p in procs:
@@ -383,9 +448,13 @@ __all__ = [
     "EpisodeDone",
     "ParallelOptions",
     "WorkerContext",
+    "build_recorder",
     "default_workers",
+    "dumps_context",
     "episode_bytes",
+    "loads_context",
     "plan_jobs",
     "record_in_parallel",
+    "recorder_spec",
     "run_job",
 ]

@@ -159,6 +159,20 @@ class SimSource(Source):
         self.robot = robot
         self.joint_names = robot.joint_names
         self.rate_hz = rate
+        # what a worker process needs to build this same source (`unitac.collect.parallel`,
+        # as JSON); None when a model object was passed in: those do not travel
+        models = (sensor, gains, instance_model, posture_model, toucher)
+        self.build_args: dict[str, Any] | None = (
+            None
+            if any(m is not None for m in models)
+            else {
+                "rate_hz": rate,
+                "seed": int(seed),
+                "instance": int(instance),
+                "noise": bool(noise),
+                "timestep_max": float(timestep_max),
+            }
+        )
         self.period = 1.0 / rate
         self.seed = int(seed)
         self.noise = bool(noise)
