@@ -57,7 +57,10 @@ class FastStep:
 
     x_n: (N, d) float32, the features after ``in_scale``/``in_offset`` (the net's first op);
     losses: the heads that are trained (a head of the net without a loss gets no gradient,
-    like the ``probe`` force head); opt: the optimizer over ``net.parameters()``.
+    like the ``probe`` force head); opt: the optimizer over ``net.parameters()``; noise:
+    where dropout masks come from, ``torch`` (the default generator, the draws of torch's CPU
+    dropout: bitwise the autograd loop's masks) or ``pcg64`` (numpy bits seeded by ``seed``,
+    CPU only: faster).
     """
 
     def __init__(
@@ -81,14 +84,11 @@ class FastStep:
         self.layers = [m for m in net.trunk if isinstance(m, nn.Linear)]
         self.heads = {name: net.heads[name] for name in losses}
         self.losses = dict(losses)
-        scales = {"point": net.point_scale}
-        if "force" in net.head_names:
-            scales["force"] = net.force_scale
-            offset_f = net.force_offset
-        self.scales = scales
+        self.scales = {"point": net.point_scale}
         self.offsets = {"point": net.point_offset}
         if "force" in net.head_names:
-            self.offsets["force"] = offset_f
+            self.scales["force"] = net.force_scale
+            self.offsets["force"] = net.force_offset
         params = [m.weight for m in self.layers] + [m.bias for m in self.layers]
         for h in self.heads.values():
             params += [h.weight, h.bias]
