@@ -166,7 +166,8 @@ def test_location_error_falls_with_press_length(
     err = np.linalg.norm(pred.p_base - frames.p_base, axis=1)
     k = np.round(frames.t * 30.0).astype(int)  # frames since the press began (all contact)
     early = c & (k <= 3)
-    late = c & (k >= 15)
+    # the same presses late: which presses the detector sees early depends on the detector
+    late = c & (k >= 15) & np.isin(frames.episode, np.unique(frames.episode[early]))
     assert early.sum() > 15 and late.sum() > 40
     assert err[late].mean() < 0.85 * err[early].mean()
 

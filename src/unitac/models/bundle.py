@@ -286,9 +286,9 @@ class Bundle:
             if z_press is not None:
                 z = z_press
             else:
-                z = np.sqrt(
-                    np.mean(((tau - np.asarray(tare, dtype=np.float64)) / sigma) ** 2, axis=1)
-                )
+                from ..runtime.detect import detector_z
+
+                z = detector_z(tau - np.asarray(tare, dtype=np.float64), sigma, self._det_proj())
             ratio = float(det["threshold"]) / np.maximum(z, 1e-12)
             pred = Prediction(
                 pred.p_base, 1.0 / (1.0 + ratio ** float(det["slope"])), pred.cls, pred.force
@@ -322,7 +322,13 @@ class Bundle:
             threshold=float(det["threshold"]),
             spec=PressSpec.from_json(self.config["press"]),
             episode=episode,
+            proj=self._det_proj(),
         )
+
+    def _det_proj(self) -> FloatArray | None:
+        """The detector's subspace projection (k, n) [1/Nm], None for the per-joint score."""
+        det = self.config.get("detector") or {}
+        return self.tensor(det["proj"]).astype(np.float64) if det.get("proj") else None
 
     def _mlp(self, q: FloatArray, x_n: FloatArray) -> Prediction:
         net = self.config["network"]

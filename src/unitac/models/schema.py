@@ -215,6 +215,8 @@ def check_tensors(
         shapes.need("classes.positions", (len(ids) + 1, 3), "classes")
     if config.get("detector"):
         shapes.need(config["detector"].get("sigma"), (n,), "detector.sigma")
+        if config["detector"].get("proj"):
+            shapes.need(config["detector"]["proj"], (None, n), "detector.proj")
     if out == "model_based":
         shapes.need(config["model_based"].get("bias"), (n,), "model_based.bias")
     if "surface_links" in config:

@@ -86,7 +86,9 @@ class TrainOptions:
     trained with the point head (``force_head="joint"``, the default, its loss weighted by
     force_weight) or fitted after it on its trained trunk (``"probe"``, ridge); leg_wrench
     (``unitac``, floating bases, default features): add the touch wrench the legs carry
-    (`unitac.models.leg_wrench`) as a feature.
+    (`unitac.models.leg_wrench`) as a feature; detector_subspace (tare-norm detector): also try
+    the whitened signal-subspace scores of ranks DETECTOR_RANKS and keep the best on the training
+    frames (`_fit_detector`, `unitac.runtime.detect`).
     """
 
     epochs: int = 30
@@ -120,6 +122,7 @@ class TrainOptions:
     force_head: str = "joint"
     force_weight: float = 1.0
     leg_wrench: bool = True
+    detector_subspace: bool = True
     extra: dict[str, Any] = field(default_factory=dict)
 
     def validate(self) -> None:
@@ -283,18 +286,20 @@ def train(
                         reset_k=opts.press_reset_k,
                         max_frames=opts.press_max_frames,
                     )
-                z = _fit_detector(frames, tare, config, tensors, press=press)
+                ranks = DETECTOR_RANKS if opts.detector_subspace else ()
+                z = _fit_detector(frames, tare, config, tensors, press=press, ranks=ranks)
                 if press is not None and press.smooth_s > 0:
                     # smoothing pays where the rest noise is white (Spot's); where slow offsets
                     # dominate it (FR3's) it only lags: keep the detector that fits better
                     flat = replace(press, smooth_s=0.0)
                     cfg2: dict[str, Any] = {}
                     ten2: dict[str, NDArray[Any]] = {}
-                    z2 = _fit_detector(frames, tare, cfg2, ten2, press=flat)
+                    z2 = _fit_detector(frames, tare, cfg2, ten2, press=flat, ranks=ranks)
                     f1_s = float(config["detector"]["train_f1"])
                     f1_0 = float(cfg2["detector"]["train_f1"])
                     if f1_0 > f1_s:
                         press, z = flat, z2
+                        tensors.pop("detector.proj", None)
                         config.update(cfg2)
                         tensors.update(ten2)
                     config["detector"]["smoothing_choice"] = {
@@ -439,10 +444,18 @@ DETECTOR_REST_ODDS = 4.0
 """(1 - p) / p at that quantile: 4 gives p = 0.2 there, under the events' off (0.4)."""
 
 
-def detector_score(tau: FloatArray, tare: FloatArray, sigma: FloatArray) -> FloatArray:
-    """z = RMS over joints of (τ − τ_rest) / σ, (N,): the tared torque in noise units."""
-    out: FloatArray = np.sqrt(np.mean(((tau - tare) / sigma) ** 2, axis=1))
-    return out
+DETECTOR_RANKS: tuple[int, ...] = (2, 3, 4, 6)
+"""Ranks of the signal-subspace scores `_fit_detector` tries beside the per-joint one."""
+
+
+def detector_score(
+    tau: FloatArray, tare: FloatArray, sigma: FloatArray, proj: FloatArray | None = None
+) -> FloatArray:
+    """z (N,): the tared torque in noise units, RMS over joints of (τ − τ_rest) / σ, or RMS of
+    proj (τ − τ_rest) with a subspace projection proj (k, n) (`unitac.runtime.detect`)."""
+    from ..runtime.detect import detector_z
+
+    return detector_z(tau - tare, sigma, proj)
 
 
 def _press_torque(
@@ -464,56 +477,19 @@ def _press_torque(
         threshold=float(config["detector"]["threshold"]),
         spec=press,
         episode=frames.episode,
+        proj=tensors.get("detector.proj"),
     )
     return teff
 
 
-def _fit_detector(
-    frames: LabeledFrames,
-    tare: FloatArray,
-    config: dict[str, Any],
-    tensors: dict[str, NDArray[Any]],
-    *,
-    press: Any = None,
-) -> FloatArray:
-    """Contact iff z > threshold, with σ the per-joint std of τ − τ_rest at rest and the
-    threshold the one of best F1 on the training frames, among those of training precision >=
-    DETECTOR_MIN_PRECISION (the most precise one when none is), at or above a floor that puts
-    the still robot well below contact; p = sigmoid(slope · ln(z / threshold)).
-
-    The floor: the 99.5th percentile of z over the no-contact episodes (the still robot, what a
-    live tare sees; all no-contact frames if there is none) times ``4^(1/slope)``, so that
-    those rest frames get p <= 0.2, under the touch events' ``off`` (0.4). Without it, F1 on
-    recordings that are mostly contact frames (88 % on the Spot demo, ramp-in frames with no
-    signal among them) is best for a threshold below the rest noise (z = 0.66 against a rest
-    median of 0.8): the still robot then sits at p ~ 0.5-0.75, inside the events' hysteresis
-    band, and a touch never ends."""
-    rest = ~frames.contact
-    if not np.any(rest) or not np.any(frames.contact):
-        raise ConfigError(
-            "the detector needs contact and no-contact training frames", field="contact"
-        )
-    sigma = np.maximum((frames.tau[rest] - tare[rest]).std(axis=0), 1e-3)
-    if press is not None:  # the score of the smoothed tared torque, causal per recording
-        from ..runtime.press import press_batch
-
-        _, z = press_batch(
-            frames.tau,
-            tare,
-            frames.t,
-            sigma=sigma,
-            threshold=np.inf,
-            spec=press,
-            episode=frames.episode,
-        )
-    else:
-        z = detector_score(frames.tau, tare, sigma)
-    slope = DETECTOR_SLOPE
+def _pick_threshold(z: FloatArray, frames: LabeledFrames) -> tuple[float, float, float, float]:
+    """(threshold, train F1 (-1: none reaches the precision), rest z quantile, floor) of scores
+    z (N,) on the training frames (see `_fit_detector`)."""
     quiet = frames.kind == "no_contact"
     if not np.any(quiet):
-        quiet = rest
+        quiet = ~frames.contact
     rest_q = float(np.quantile(z[quiet], DETECTOR_REST_QUANTILE))
-    floor = rest_q * DETECTOR_REST_ODDS ** (1.0 / slope)
+    floor = rest_q * DETECTOR_REST_ODDS ** (1.0 / DETECTOR_SLOPE)
     cands = np.unique(np.quantile(z, np.linspace(0.01, 0.99, 197)))
     cands = cands[cands >= floor]
     if cands.size == 0:
@@ -535,19 +511,117 @@ def _fit_detector(
             best, thr = f1, float(t)
     if best < 0.0:  # no threshold reaches the precision: the most precise one
         thr = thr_prec
+    return thr, best, rest_q, floor
+
+
+def _subspace_projections(
+    frames: LabeledFrames, tare: FloatArray, ranks: Sequence[int]
+) -> dict[int, FloatArray]:
+    """Projection (k, n) [1/Nm] of each rank k (`unitac.runtime.detect`): rest noise whitened
+    over the no-touch frames, directions from the touch frames 0.2 s or more after their press
+    started (all touch frames when there are none): ramp-in frames carry little signal."""
+    from ..runtime.detect import subspace_projection, whitener
+    from .evaluate import late_contact
+
+    e = frames.tau - tare
+    n = e.shape[1]
+    touch = late_contact(frames)
+    if not np.any(touch):
+        touch = frames.contact
+    w = whitener(e[~frames.contact])
+    return {
+        k: subspace_projection(w, e[touch], k) for k in ranks if k < n and int(touch.sum()) >= k
+    }
+
+
+def _train_scores(
+    frames: LabeledFrames,
+    tare: FloatArray,
+    sigma: FloatArray,
+    proj: FloatArray | None,
+    press: Any,
+) -> FloatArray:
+    """Detector scores z (N,) of the training frames: of the smoothed tared torque, causal per
+    recording, when `press` is given (what the live sensor computes), else per frame."""
+    if press is None:
+        return detector_score(frames.tau, tare, sigma, proj)
+    from ..runtime.press import press_batch
+
+    _, z = press_batch(
+        frames.tau,
+        tare,
+        frames.t,
+        sigma=sigma,
+        threshold=np.inf,
+        spec=press,
+        episode=frames.episode,
+        proj=proj,
+    )
+    return z
+
+
+def _fit_detector(
+    frames: LabeledFrames,
+    tare: FloatArray,
+    config: dict[str, Any],
+    tensors: dict[str, NDArray[Any]],
+    *,
+    press: Any = None,
+    ranks: Sequence[int] = (),
+) -> FloatArray:
+    """Contact iff z > threshold; p = sigmoid(slope · ln(z / threshold)). The score is the
+    per-joint one (σ the per-joint std of τ − τ_rest at rest) or a whitened signal-subspace one
+    of a rank in `ranks` (`unitac.runtime.detect`), whichever has the best training F1; the
+    threshold is the one of best F1 on the training frames among those of training precision >=
+    DETECTOR_MIN_PRECISION (the most precise one when none is), at or above a floor that puts
+    the still robot well below contact. Returns the chosen score of every frame (N,).
+
+    The floor: the 99.5th percentile of z over the no-contact episodes (the still robot, what a
+    live tare sees; all no-contact frames if there is none) times ``4^(1/slope)``, so that
+    those rest frames get p <= 0.2, under the touch events' ``off`` (0.4). Without it, F1 on
+    recordings that are mostly contact frames (88 % on the Spot demo, ramp-in frames with no
+    signal among them) is best for a threshold below the rest noise (z = 0.66 against a rest
+    median of 0.8): the still robot then sits at p ~ 0.5-0.75, inside the events' hysteresis
+    band, and a touch never ends."""
+    rest = ~frames.contact
+    if not np.any(rest) or not np.any(frames.contact):
+        raise ConfigError(
+            "the detector needs contact and no-contact training frames", field="contact"
+        )
+    sigma = np.maximum((frames.tau[rest] - tare[rest]).std(axis=0), 1e-3)
+    projs: dict[int, FloatArray | None] = {0: None}
+    projs.update(_subspace_projections(frames, tare, ranks) if ranks else {})
+    choice: dict[str, float] = {}
+    z: FloatArray = sigma
+    rank, thr, f1, rest_q, floor = -1, 0.0, -np.inf, 0.0, 0.0
+    for k, proj in projs.items():
+        zk = _train_scores(frames, tare, sigma, proj, press)
+        fit = _pick_threshold(zk, frames)
+        choice[f"train_f1_rank{k}" if k else "train_f1_per_joint"] = fit[1]
+        if fit[1] > f1:
+            rank, z, (thr, f1, rest_q, floor) = k, zk, fit
     tensors["detector.sigma"] = sigma
     config["detector"] = {
         "kind": "tare_norm",
         "sigma": "detector.sigma",
         "threshold": thr,
-        "slope": slope,
+        "slope": DETECTOR_SLOPE,
         "rest_z_q995": rest_q,
         "threshold_floor": floor,
         "score": "z = sqrt(mean_j(((tau_j - tare_j) / sigma_j)^2)); "
         "p = 1 / (1 + (threshold / z)^slope)",
-        "train_f1": best,
+        "train_f1": f1,
         "smoothed": press is not None and press.smooth_s > 0,
+        "rank": rank,
+        "rank_choice": choice,
     }
+    if rank:
+        tensors["detector.proj"] = np.asarray(projs[rank])
+        config["detector"]["proj"] = "detector.proj"
+        config["detector"]["score"] = (
+            "z = sqrt(mean_r((P (tau - tare))_r^2)), P = detector.proj (k, n) [1/Nm]; "
+            "p = 1 / (1 + (threshold / z)^slope)"
+        )
     return z
 
 

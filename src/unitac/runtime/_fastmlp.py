@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 
 from ..errors import UniTacError
 from ..types import FloatArray
+from .detect import detector_z
 from .filters import EmaReset, EmaWindow, FilterConfig, NoFilter, OneEuro
 from .network import NetworkSpec
 from .press import PS_COUNT, PS_HDR, press_step_numpy, state_size
@@ -53,7 +54,8 @@ D_POFF = 13
 D_DTHR, D_DSLOPE, D_PSMOOTH, D_PRESETK, D_PMAX = 16, 17, 18, 19, 20
 D_FSCALE = 21
 D_FOFF = 24
-D_COUNT = 27
+D_DROWS = 27
+D_COUNT = 28
 S_COUNT, S_POS, S_ZSUM, S_EDGE, S_TPREV, S_HAVE = range(6)
 S_SUM, S_XPREV, S_DXPREV, S_RING = 8, 12, 16, 20
 O_P, O_PROB, O_RAWP, O_RAWPROB, O_IDX, O_DIST, O_CLASS = 0, 3, 4, 7, 8, 9, 10
@@ -61,7 +63,7 @@ O_FORCE, O_Z, O_PRESSN, O_COUNT = 11, 14, 15, 16
 K_Q, K_TAU, K_TAU_MINUS_GRAVITY, K_TAU_MINUS_TARE, K_TARE_NORM, K_TARE_UNIT, K_LEGW = range(7)
 (P_INTS, P_DBL, P_STATE, P_RAW, P_OUT, P_INKIND, P_INJ, P_INSCALE, P_INOFF, P_TARE, P_QCACHE,
  P_G0, P_GJAC, P_GRAV, P_CLOUD, P_MARKERS, P_H0, P_H1, P_CLOUDSOA, P_SIGMA, P_PRESS, P_LEGW,
- P_LAYERS) = range(23)  # fmt: skip
+ P_DPROJ, P_LAYERS) = range(24)  # fmt: skip
 
 UT_OK, UT_NONFINITE, UT_STALE_CACHE = 0, 1, 2
 FILTER_CODE = {"none": 0, "ema": 1, "ema-reset": 2, "one-euro": 3}
@@ -133,8 +135,14 @@ class KernelBuffers:
         self.dbl[D_PSCALE : D_PSCALE + 3] = spec.point_scale
         self.dbl[D_POFF : D_POFF + 3] = spec.point_offset
         self.sigma: FloatArray = np.ones(n)
+        #: detector subspace projection (first dbl[D_DROWS] rows; none: per joint) [1/Nm]
+        self.dproj: FloatArray = np.zeros((n, n))
         if spec.detector is not None:
             self.sigma[:] = spec.detector.sigma
+            if spec.detector.proj is not None:
+                k = spec.detector.proj.shape[0]
+                self.dproj[:k] = spec.detector.proj
+                self.dbl[D_DROWS] = float(k)
             self.dbl[D_DTHR] = spec.detector.threshold
             self.dbl[D_DSLOPE] = spec.detector.slope
         if spec.press is not None:
@@ -180,7 +188,7 @@ class KernelBuffers:
             self.ints, self.dbl, self.state, self.raw, self.out, self.inkind, self.inj,
             self.inscale, self.inoff, self.tare, self.qcache, self.g0, self.gjac, self.grav,
             self.cloud, self.markers, self.h0, self.h1, self.cloud_soa, self.sigma, self.press,
-            self.legw,
+            self.legw, self.dproj,
         ]  # fmt: skip
         for w, b in self.packed:
             out += [w, b]
@@ -191,6 +199,12 @@ class KernelBuffers:
         m = points.shape[0]
         self.cloud[:m] = points
         self.cloud_soa[:, :m] = points.T
+
+    @property
+    def det_proj(self) -> FloatArray | None:
+        """The detector's subspace projection (k, n) [1/Nm], None for the per-joint score."""
+        k = int(self.dbl[D_DROWS])
+        return self.dproj[:k] if k > 0 else None
 
     def reset_filter(self) -> None:
         """Clear the output filter and the press state (a new stream)."""
@@ -318,7 +332,7 @@ def load_library() -> ctypes.CDLL | None:
             lib.ut_bias_act.restype = ctypes.c_int
             lib.ut_tau_q.argtypes = [vp, vp, i64, i64, vp, vp, vp]
             lib.ut_tau_q.restype = ctypes.c_int
-            lib.ut_press_batch.argtypes = [vp, vp, vp, vp, i64, i64, vp, vp, vp, vp, vp]
+            lib.ut_press_batch.argtypes = [vp, vp, vp, vp, i64, i64, vp, vp, vp, vp, vp, vp]
             lib.ut_press_batch.restype = ctypes.c_int
             _LIB = lib
         except (UniTacError, OSError, subprocess.SubprocessError) as e:
@@ -391,7 +405,7 @@ class NumpyKernel:
         zdet = -1.0
         if b.ints[I_PRESS] and b.spec.press is not None:
             zdet = press_step_numpy(
-                b.press, tau, b.tare, b.sigma, t, float(b.dbl[D_DTHR]), b.spec.press
+                b.press, tau, b.tare, b.sigma, t, float(b.dbl[D_DTHR]), b.spec.press, b.det_proj
             )
             tau = b.press[PS_HDR + 2 * n :]
             b.out[O_PRESSN] = b.press[PS_COUNT]
@@ -445,7 +459,7 @@ class NumpyKernel:
             else:
                 v[3] = min(max((r - b.dbl[D_R0]) / (b.dbl[D_R1] - b.dbl[D_R0]), 0.0), 1.0)
         if b.ints[I_DET]:
-            zd = zdet if zdet >= 0.0 else float(np.sqrt(np.mean(((tau - b.tare) / b.sigma) ** 2)))
+            zd = zdet if zdet >= 0.0 else float(detector_z(tau - b.tare, b.sigma, b.det_proj)[0])
             b.out[O_Z] = zd
             zd = max(zd, 1e-12)
             v[3] = 1.0 / (1.0 + (b.dbl[D_DTHR] / zd) ** b.dbl[D_DSLOPE])

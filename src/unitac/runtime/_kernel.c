@@ -50,7 +50,8 @@ enum {
     D_PMAX,         /* press: most frames in the mean (0: no limit) */
     D_FSCALE,       /* 3: force de-normalisation f = y * scale + offset [N] */
     D_FOFF = D_FSCALE + 3,
-    D_COUNT = D_FOFF + 3
+    D_DROWS = D_FOFF + 3, /* detector: rows k of the subspace projection (0: per joint, sigma) */
+    D_COUNT
 };
 
 /* state[] layout (float64): filter state */
@@ -101,6 +102,7 @@ enum {
     P_PRESS,        /* double (3 + 3n): press state, see press_step */
     P_LEGW,         /* double (13n): leg wrench maps L (6, n), B (6, n) and their posture q_ref (n):
                        wrench = L (tau - tare) + B (q - q_ref) */
+    P_DPROJ,        /* double (n, n): detector subspace projection, first D_DROWS rows [1/Nm] */
     P_LAYERS        /* then W0, b0, W1, b1, ...: W packed (see dense), b padded, float32 */
 };
 
@@ -228,17 +230,32 @@ int ut_project(void **ptrs) {
 
 /* One frame. Returns UT_OK, UT_NONFINITE (nothing written) or UT_STALE_CACHE (q left the
  * posture cache: refresh it at this q and call again; nothing written). */
+/* Detector score of a tared torque e (n) [Nm] through the subspace projection P (kr, n):
+ * z = sqrt(mean_r((P e)_r^2)) (`unitac.runtime.detect`). x - x0 is e; x0 may be NULL. */
+static double proj_z(int n, const double *restrict x, const double *restrict x0,
+                     const double *restrict proj, int kr) {
+    double zs = 0.0;
+    for (int r = 0; r < kr; ++r) {
+        const double *pr = proj + (int64_t)r * n;
+        double s = 0.0;
+        for (int j = 0; j < n; ++j) s += pr[j] * (x0 ? x[j] - x0[j] : x[j]);
+        zs += s * s;
+    }
+    return sqrt(zs / kr);
+}
+
 /* The press torque of one frame.
  *
  * ps = [count, t_prev, have, sum (n), smooth (n), teff (n)]. smooth: the tared torque e = tau -
  * tare low-passed with time constant ts [s] (exact exponential over the frame's dt); z = RMS over
- * joints of smooth / sigma. While z > thr (a press), teff = tare + the mean of e over the press
+ * joints of smooth / sigma (or, kr > 0, proj_z of smooth). While z > thr (a press), teff = tare + the mean of e over the press
  * so far; the mean restarts at this frame when e's part orthogonal to the mean (in noise units,
  * RMS over joints) exceeds k (a slide moved the contact), and holds at most maxf frames (older
  * frames fade as (maxf - 1) / maxf per frame). Outside a press teff = tare + smooth. Returns z. */
 static double press_step(int n, const double *restrict tau, const double *restrict tare,
-                         const double *restrict sig, double t, double thr, double ts, double k,
-                         double maxf, double *restrict ps) {
+                         const double *restrict sig, const double *restrict proj, int kr,
+                         double t, double thr, double ts, double k, double maxf,
+                         double *restrict ps) {
     double *sum = ps + 3, *sm = ps + 3 + n, *te = ps + 3 + 2 * n;
     double a = 0.0;
     if (ps[2] != 0.0 && t > ps[1] && ts > 0.0) a = exp(-(t - ps[1]) / ts);
@@ -252,7 +269,7 @@ static double press_step(int n, const double *restrict tau, const double *restri
     }
     ps[1] = t;
     ps[2] = 1.0;
-    const double z = sqrt(zs / n);
+    const double z = kr > 0 ? proj_z(n, sm, 0, proj, kr) : sqrt(zs / n);
     if (!(z > thr)) {
         ps[0] = 0.0;
         for (int j = 0; j < n; ++j) te[j] = tare[j] + sm[j];
@@ -285,15 +302,17 @@ static double press_step(int n, const double *restrict tau, const double *restri
 
 /* The press torque of many frames (BatchEstimator, training): rows of tau, tare (rows, n) [Nm]
  * and t (rows,) [s]; start[i] != 0 begins a new stream at row i (a recording). prm = [thr, ts, k,
- * maxf]; ps scratch (3 + 3n). Writes teff (rows, n) and z (rows,). */
+ * maxf, kr]; proj (n, n) the detector projection (first kr rows; kr = 0: per joint, sig); ps
+ * scratch (3 + 3n). Writes teff (rows, n) and z (rows,). */
 int ut_press_batch(const double *restrict tau, const double *restrict tare,
                    const double *restrict t, const uint8_t *restrict start, int64_t rows,
-                   int64_t n, const double *restrict sig, const double *restrict prm,
-                   double *restrict ps, double *restrict teff, double *restrict zout) {
+                   int64_t n, const double *restrict sig, const double *restrict proj,
+                   const double *restrict prm, double *restrict ps, double *restrict teff,
+                   double *restrict zout) {
     for (int64_t i = 0; i < rows; ++i) {
         if (i == 0 || start[i]) { ps[0] = 0.0; ps[2] = 0.0; }
-        zout[i] = press_step((int)n, tau + i * n, tare + i * n, sig, t[i], prm[0], prm[1], prm[2],
-                             prm[3], ps);
+        zout[i] = press_step((int)n, tau + i * n, tare + i * n, sig, proj, (int)prm[4], t[i],
+                             prm[0], prm[1], prm[2], prm[3], ps);
         memcpy(teff + i * n, ps + 3 + 2 * n, (size_t)n * sizeof(double));
     }
     return 0;
@@ -344,8 +363,9 @@ int ut_step(void **ptrs) {
     if (ints[I_PRESS]) {
         /* inputs from the press torque; the detector from the smoothed z */
         double *ps = (double *)ptrs[P_PRESS];
-        zdet = press_step(n, tau, tare, sig, raw[2 * n], dbl[D_DTHR], dbl[D_PSMOOTH],
-                          dbl[D_PRESETK], dbl[D_PMAX], ps);
+        zdet = press_step(n, tau, tare, sig, (const double *)ptrs[P_DPROJ], (int)dbl[D_DROWS],
+                          raw[2 * n], dbl[D_DTHR], dbl[D_PSMOOTH], dbl[D_PRESETK], dbl[D_PMAX],
+                          ps);
         tau = ps + 3 + 2 * n;
         out[O_PRESSN] = ps[0];
     }
@@ -435,7 +455,9 @@ int ut_step(void **ptrs) {
     if (ints[I_DET]) {
         /* z = sqrt(mean_j(((tau_j - tare_j) / sigma_j)^2)): the tared torque in noise units */
         double z = zdet;
-        if (z < 0.0) {
+        if (z < 0.0 && dbl[D_DROWS] > 0.0) {
+            z = proj_z(n, tau, tare, (const double *)ptrs[P_DPROJ], (int)dbl[D_DROWS]);
+        } else if (z < 0.0) {
             double zs = 0.0;
             for (int j = 0; j < n; ++j) {
                 const double e = (tau[j] - tare[j]) / sig[j];

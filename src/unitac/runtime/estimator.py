@@ -699,6 +699,7 @@ class BatchEstimator:
                 spec=spec.press,
                 episode=episode,
                 backend="numpy" if self._lib is None else "auto",
+                proj=spec.detector.proj,
             )
         op = self._offsets.get("point", -1)
         oc = self._offsets.get("contact", -1)
@@ -862,6 +863,7 @@ def spec_from_bundle(b: Bundle) -> NetworkSpec:
             np.asarray(b.tensor(det["sigma"]), dtype=np.float64).ravel(),
             float(det["threshold"]),
             float(det["slope"]),
+            np.asarray(b.tensor(det["proj"]), dtype=np.float64) if det.get("proj") else None,
         )
     press = PressSpec.from_json(b.config["press"]) if b.config.get("press") else None
     return NetworkSpec(

@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 
 from ..errors import BundleError
 from ..types import FloatArray
+from .detect import detector_z
 from .press import PressSpec
 
 F32 = NDArray[np.float32]
@@ -49,18 +50,22 @@ class Head:
 @dataclass(frozen=True)
 class Detector:
     """Contact probability from the tared torque alone (``unitac.models`` ``tare_norm``):
-    z = sqrt(mean_j(((tau_j - tare_j) / sigma_j)^2)), p = 1 / (1 + (threshold / z)^slope).
+    z = sqrt(mean_j(((tau_j - tare_j) / sigma_j)^2)), or with a subspace projection P
+    z = sqrt(mean_r((P (tau - tare))_r^2)) (`unitac.runtime.detect`);
+    p = 1 / (1 + (threshold / z)^slope).
 
-    sigma: (n,) per-joint torque noise at rest [Nm]; threshold: z of p = 0.5; slope: steepness.
+    sigma: (n,) per-joint torque noise at rest [Nm]; threshold: z of p = 0.5; slope: steepness;
+    proj: (k, n) [1/Nm] signal-subspace projection, None for the per-joint score.
     """
 
     sigma: FloatArray
     threshold: float
     slope: float
+    proj: FloatArray | None = None
 
     def probability(self, tau: FloatArray, tare: FloatArray) -> FloatArray:
         """p (N,) for torques tau (N, n) [Nm] and the tare (n,) or (N, n) [Nm]."""
-        z = np.sqrt(np.mean(((np.atleast_2d(tau) - tare) / self.sigma) ** 2, axis=1))
+        z = detector_z(np.atleast_2d(tau) - tare, self.sigma, self.proj)
         out: FloatArray = 1.0 / (1.0 + (self.threshold / np.maximum(z, 1e-12)) ** self.slope)
         return out
 
@@ -143,6 +148,17 @@ class NetworkSpec:
         if self.detector is not None and self.detector.sigma.shape != (self.n_joints,):
             raise BundleError(
                 f"detector sigma has shape {self.detector.sigma.shape}, expected ({self.n_joints},)"
+            )
+        dp = self.detector.proj if self.detector is not None else None
+        if dp is not None and (
+            dp.ndim != 2
+            or dp.shape[1] != self.n_joints
+            or dp.shape[0] < 1
+            or dp.shape[0] > self.n_joints
+        ):
+            raise BundleError(
+                f"detector proj has shape {dp.shape}, expected (k, {self.n_joints}) with "
+                f"1 <= k <= {self.n_joints}"
             )
         r0, r1 = self.no_contact_radius
         if not 0.0 <= r0 <= r1:

@@ -5,7 +5,8 @@ live kernel, ``press_step`` in `_kernel.c`, the same maths) turns each frame's t
 *press torque* the network sees:
 
 - the tared torque e = τ − τ_rest, low-passed with time constant ``smooth_s`` [s] (exact
-  exponential over each frame's dt), gives the detector score z = RMS_j(ē_j / σ_j);
+  exponential over each frame's dt), gives the detector score z = RMS_j(ē_j / σ_j), or, with a
+  signal-subspace projection P (k, n), z = RMS_r((P ē)_r) (`unitac.runtime.detect`);
 - while z > threshold (a press), the press torque is τ_rest + the mean of e since the detected
   onset (noise falls as 1/√frames); the mean restarts at the current frame when e departs from
   it, orthogonally to its direction, by more than ``reset_k`` noise units (RMS over joints): a
@@ -28,6 +29,7 @@ from numpy.typing import NDArray
 
 from ..errors import ConfigError
 from ..types import FloatArray
+from .detect import detector_z
 
 #: press state layout: [count, t_prev, have, sum (n), smooth (n), teff (n)]
 PS_COUNT, PS_TPREV, PS_HAVE, PS_HDR = 0, 1, 2, 3
@@ -87,9 +89,11 @@ def press_step_numpy(
     t: float,
     threshold: float,
     spec: PressSpec,
+    proj: FloatArray | None = None,
 ) -> float:
     """One frame of ``press_step`` (`_kernel.c`) in numpy: updates `ps` (the press torque in
-    ``ps[3 + 2n:]``) and returns the detector score z of the smoothed tared torque."""
+    ``ps[3 + 2n:]``) and returns the detector score z of the smoothed tared torque (per joint,
+    or through the subspace projection `proj` (k, n) [1/Nm] when given)."""
     n = tau.shape[0]
     s_sum = ps[PS_HDR : PS_HDR + n]
     s_sm = ps[PS_HDR + n : PS_HDR + 2 * n]
@@ -101,7 +105,10 @@ def press_step_numpy(
     s_sm[:] = a * s_sm + (1.0 - a) * e
     ps[PS_TPREV] = t
     ps[PS_HAVE] = 1.0
-    z = math.sqrt(float(np.sum((s_sm / sigma) ** 2)) / n)
+    if proj is None:
+        z = math.sqrt(float(np.sum((s_sm / sigma) ** 2)) / n)
+    else:
+        z = float(detector_z(s_sm, sigma, proj)[0])
     if not z > threshold:
         ps[PS_COUNT] = 0.0
         s_te[:] = tare + s_sm
@@ -153,13 +160,15 @@ def press_batch(
     spec: PressSpec,
     episode: NDArray[Any] | None = None,
     backend: str = "auto",
+    proj: FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """Press torques (N, n) [Nm] and detector scores z (N,) of N frames in time order.
 
     tau: (N, n) [Nm]; tare: (n,) or (N, n) [Nm]; t: (N,) [s]; sigma: (n,) torque noise [Nm];
-    threshold: detector z of a press; episode: (N,) recording id (a change restarts the state;
-    so does a time that does not increase); backend: ``auto`` (compiled helper when it builds),
-    ``c`` or ``numpy``.
+    threshold: detector z of a press; proj: (k, n) [1/Nm] signal-subspace projection of the
+    detector (`unitac.runtime.detect`; None: per joint); episode: (N,) recording id (a change
+    restarts the state; so does a time that does not increase); backend: ``auto`` (compiled
+    helper when it builds), ``c`` or ``numpy``.
     """
     tau = np.ascontiguousarray(np.atleast_2d(np.asarray(tau, dtype=np.float64)))
     n_rows, n = tau.shape
@@ -173,6 +182,17 @@ def press_batch(
     if sig.shape != (n,):
         raise ConfigError(f"sigma has shape {sig.shape}, expected ({n},)", field="sigma")
     starts = stream_starts(episode, t)
+    pj = None
+    if proj is not None:
+        pj = np.ascontiguousarray(np.asarray(proj, dtype=np.float64))
+        if pj.ndim != 2 or pj.shape[1] != n or not 1 <= pj.shape[0] <= n:
+            raise ConfigError(
+                f"proj has shape {pj.shape}, expected (k, {n}), 1 <= k <= {n}", field="proj"
+            )
+    # the kernel reads k rows of an (n, n) buffer; k = 0: per joint
+    pbuf = np.zeros((n, n))
+    if pj is not None:
+        pbuf[: pj.shape[0]] = pj
     teff = np.empty_like(tau)
     z = np.empty(n_rows)
     ps = np.zeros(state_size(n))
@@ -186,7 +206,8 @@ def press_batch(
                 "backend 'c' was asked for but the kernel cannot be built", field="backend"
             )
     if lib is not None and n_rows:
-        prm = np.array([threshold, spec.smooth_s, spec.reset_k, float(spec.max_frames)])
+        k_rows = 0.0 if pj is None else float(pj.shape[0])
+        prm = np.array([threshold, spec.smooth_s, spec.reset_k, float(spec.max_frames), k_rows])
         lib.ut_press_batch(
             tau.ctypes.data,
             tare_a.ctypes.data,
@@ -195,6 +216,7 @@ def press_batch(
             n_rows,
             n,
             sig.ctypes.data,
+            pbuf.ctypes.data,
             prm.ctypes.data,
             ps.ctypes.data,
             teff.ctypes.data,
@@ -205,6 +227,6 @@ def press_batch(
         if starts[i]:
             ps[PS_COUNT] = 0.0
             ps[PS_HAVE] = 0.0
-        z[i] = press_step_numpy(ps, tau[i], tare_a[i], sig, float(t[i]), threshold, spec)
+        z[i] = press_step_numpy(ps, tau[i], tare_a[i], sig, float(t[i]), threshold, spec, pj)
         teff[i] = ps[PS_HDR + 2 * n :]
     return teff, z
