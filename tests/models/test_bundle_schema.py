@@ -145,3 +145,22 @@ def test_full_disk_while_saving_is_one_line(
         b.save(path)
     assert (path / "model.safetensors").read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["b"]
+
+
+def test_detector_projection_shape_is_checked(bundles: dict[str, Path], tmp_path: Path) -> None:
+    src = bundles["unitac"]
+    n = len(json.loads((src / "config.json").read_text())["joint_names"])
+
+    def with_proj(cfg: Any) -> Any:
+        cfg["detector"] = {**cfg["detector"], "proj": "detector.proj", "rank": 2}
+        return cfg
+
+    rng = np.random.default_rng(0)
+    good = rng.normal(size=(2, n)).astype(np.float32)
+    p = _copy(src, tmp_path / "a", config=with_proj, tensors=lambda t: {**t, "detector.proj": good})
+    b = Bundle.load(p)
+    np.testing.assert_allclose(b.tensor("detector.proj"), good)
+    bad = good[:, :-1].copy()
+    p = _copy(src, tmp_path / "b", config=with_proj, tensors=lambda t: {**t, "detector.proj": bad})
+    with pytest.raises(BundleError, match=r"tensor 'detector.proj' has shape \(2, \d+\), expected"):
+        Bundle.load(p)
