@@ -21,7 +21,7 @@ VARIANTS = {
     "press no-force": {"force": False},
     "press joint-force": {"force_head": "joint"},
     "press": {},
-    "press per-joint": {"detector_subspace": False},
+    "press subspace": {"detector_subspace": True},
     "press k0": {"press_reset_k": 0.0},
     "press smooth0": {"press_smooth_s": 0.0},
     "press q": {"features": ("tau_minus_tare_unit", "tau_minus_tare_norm", "q")},

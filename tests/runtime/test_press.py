@@ -103,13 +103,15 @@ def noisy_fr3(fr3: Any) -> tuple[Any, Any, Any]:
     return fr3, markers, frames
 
 
-@pytest.fixture(scope="module")
-def press_bundle(noisy_fr3: tuple[Any, Any, Any]) -> Any:
+@pytest.fixture(scope="module", params=[False, True], ids=["per-joint", "subspace"])
+def press_bundle(noisy_fr3: tuple[Any, Any, Any], request: pytest.FixtureRequest) -> Any:
     import torch
 
     torch.set_num_threads(1)
     fr3, markers, frames = noisy_fr3
-    opts = TrainOptions(epochs=40, seed=0, augment=0, surface_points=150)
+    opts = TrainOptions(
+        epochs=40, seed=0, augment=0, surface_points=150, detector_subspace=request.param
+    )
     return train("unitac", frames, robot=fr3, markers=markers, options=opts)
 
 
@@ -124,6 +126,10 @@ def test_live_sensor_equals_the_batch_path(
     _, _, frames = noisy_fr3
     b = press_bundle
     assert b.config["press"]["kind"] == "onset_mean" and "force" in b.config["network"]["heads"]
+    # the subspace detector's fit keeps a projection here (rank 2 on these frames)
+    assert (b.config["detector"]["rank"] > 0) == b.config["training"]["options"][
+        "detector_subspace"
+    ]
     sel = np.nonzero(frames.configuration == 1)[0]
     sub = frames.subset(sel)
     tare = rest_torques(frames)[sel]

@@ -88,7 +88,10 @@ class TrainOptions:
     (``unitac``, floating bases, default features): add the touch wrench the legs carry
     (`unitac.models.leg_wrench`) as a feature; detector_subspace (tare-norm detector): also try
     the whitened signal-subspace scores of ranks DETECTOR_RANKS and keep the best on the training
-    frames (`_fit_detector`, `unitac.runtime.detect`).
+    frames (`_fit_detector`, `unitac.runtime.detect`). Off by default: offline it meets issue
+    11's recall target on both robots, but in `unitac react`'s simulated scenes Spot then
+    produced no touch event for 113 of 246 touches (35 with the per-joint score) and FR3's gated
+    right actions fell from 38 to 29 of 156 (docs/behaviors.md); not understood yet.
     """
 
     epochs: int = 30
@@ -122,7 +125,7 @@ class TrainOptions:
     force_head: str = "joint"
     force_weight: float = 1.0
     leg_wrench: bool = True
-    detector_subspace: bool = True
+    detector_subspace: bool = False
     extra: dict[str, Any] = field(default_factory=dict)
 
     def validate(self) -> None:
