@@ -25,6 +25,7 @@ VARIANTS = {
     "press aug": {"augment_floating": True},
     "press aug4k": {"augment": 4000, "augment_floating": True},
     "press aug1k": {"augment": 1000, "augment_floating": True},
+    "press subspace": {"detector_subspace": True},
     "press k0": {"press_reset_k": 0.0},
     "press smooth0": {"press_smooth_s": 0.0},
     "press q": {"features": ("tau_minus_tare_unit", "tau_minus_tare_norm", "q")},

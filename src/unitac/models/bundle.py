@@ -308,6 +308,7 @@ class Bundle:
             threshold=det.threshold,
             spec=PressSpec.from_json(self.config["press"]),
             episode=episode,
+            proj=det.proj,
         )
 
     def class_points(self, q: FloatArray, cls: NDArray[np.int64]) -> FloatArray:

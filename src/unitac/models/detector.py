@@ -1,7 +1,23 @@
 """The tare-norm contact detector's formula, once: training fits it, `Bundle.predict` and the
-live estimator (`unitac.runtime`) apply it.
+live estimator (`unitac.runtime`, which re-exports the score from `unitac.runtime.detect`)
+apply it.
 
-z = sqrt(mean_j(((τ_j − τ_rest,j) / σ_j)²)): the tared torque in noise units, (N,);
+The score z (N,) of tared torques e = τ − τ_rest (N, n) [Nm], in noise units, is one of two
+kinds:
+
+- per joint (``proj`` None, the default): z = sqrt(mean_j((e_j / σ_j)²)), σ (n,) the rest
+  noise [Nm];
+- signal subspace (``proj`` (k, n) [1/Nm], opt-in: ``TrainOptions(detector_subspace=True)``):
+  z = sqrt(mean_r((P e)_r²)). P = V_kᵀ W: W whitens the rest noise (W Σ_rest Wᵀ = I, so W e has
+  unit, uncorrelated noise at rest) and V_k holds the k leading directions of whitened touch
+  torques in training. A touch is a force (3) or wrench (6), so its torque lives in a few
+  directions; noise spreads over all n. Keeping the k of the touch keeps the signal and drops
+  n − k noise dimensions; whitening first accounts for joint noise that is correlated (a legged
+  robot's legs share the body's load).
+
+Both are linear in e before the square, so the smoothed score is the score of the smoothed
+torque (`unitac.runtime.press`, the C kernel's ``proj_z``: the same maths).
+
 p = 1 / (1 + (threshold / z)^slope): the contact probability, 0.5 at z = threshold.
 
 This module imports only numpy, so the runtime reads it where torch is not installed.
@@ -16,18 +32,70 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import BundleError
+from ..errors import BundleError, ConfigError
 from ..types import FloatArray
 
 DETECTOR_KINDS: tuple[str, ...] = ("tare_norm",)
 
+#: ridge on the rest covariance, as a share of its mean diagonal (a joint with no noise, such
+#: as a gripper at its stop, would make it singular)
+COV_RIDGE = 1e-6
 
-def detector_score(tau: FloatArray, tare: FloatArray, sigma: FloatArray) -> FloatArray:
-    """z = RMS over joints of (τ − τ_rest) / σ, (N,): the tared torque in noise units.
+
+def detector_z(e: FloatArray, sigma: FloatArray, proj: FloatArray | None = None) -> FloatArray:
+    """Detector score z (N,) of tared torques e (N, n) or (n,) [Nm] (see the module docstring).
+
+    sigma: (n,) rest noise per joint [Nm], used when proj is None; proj: (k, n) [1/Nm] or None.
+    """
+    e2 = np.atleast_2d(e)
+    if proj is None:
+        out: FloatArray = np.sqrt(np.mean((e2 / sigma) ** 2, axis=1))
+        return out
+    w = e2 @ np.asarray(proj).T
+    res: FloatArray = np.sqrt(np.mean(w**2, axis=1))
+    return res
+
+
+def detector_score(
+    tau: FloatArray, tare: FloatArray, sigma: FloatArray, proj: FloatArray | None = None
+) -> FloatArray:
+    """z (N,): the tared torque in noise units, RMS over joints of (τ − τ_rest) / σ, or RMS of
+    proj (τ − τ_rest) with a subspace projection proj (k, n) [1/Nm] (`detector_z`).
 
     tau: (N, n) or (n,) [Nm]; tare: (n,) or (N, n) rest torques [Nm]; sigma: (n,) [Nm]."""
-    out: FloatArray = np.sqrt(np.mean(((np.atleast_2d(tau) - tare) / sigma) ** 2, axis=1))
-    return out
+    return detector_z(np.atleast_2d(tau) - tare, sigma, proj)
+
+
+def whitener(e_rest: FloatArray) -> FloatArray:
+    """W (n, n) [1/Nm] with W Σ Wᵀ = I for the covariance Σ of rest tared torques e_rest (M, n).
+
+    Raises ConfigError when there are fewer than two rest frames."""
+    if e_rest.ndim != 2 or e_rest.shape[0] < 2:
+        raise ConfigError(
+            f"the subspace detector needs >= 2 rest frames, got {e_rest.shape[0]}", field="contact"
+        )
+    cov = np.cov(e_rest.T).reshape(e_rest.shape[1], e_rest.shape[1])
+    ridge = COV_RIDGE * float(np.mean(np.diag(cov))) + 1e-12
+    chol = np.linalg.cholesky(np.linalg.inv(cov + ridge * np.eye(cov.shape[0])))
+    w: FloatArray = chol.T  # inv(Σ) = L Lᵀ, so W = Lᵀ: W Σ Wᵀ = I
+    return w
+
+
+def subspace_projection(w: FloatArray, e_touch: FloatArray, rank: int) -> FloatArray:
+    """P (rank, n) [1/Nm]: the `rank` leading right-singular directions of the whitened touch
+    torques e_touch (M, n) [Nm], composed with the whitener w (n, n) (`whitener`)."""
+    n = w.shape[0]
+    if not 1 <= rank <= n:
+        raise ConfigError(f"rank must be in 1..{n}, got {rank}", field="detector.rank")
+    if e_touch.shape[0] < rank:
+        raise ConfigError(
+            f"the subspace detector of rank {rank} needs >= {rank} touch frames, "
+            f"got {e_touch.shape[0]}",
+            field="contact",
+        )
+    _, _, vt = np.linalg.svd(e_touch @ w.T, full_matrices=False)
+    p: FloatArray = np.ascontiguousarray(vt[:rank] @ w)
+    return p
 
 
 def detector_probability(z: FloatArray, threshold: float, slope: float) -> FloatArray:
@@ -40,16 +108,18 @@ def detector_probability(z: FloatArray, threshold: float, slope: float) -> Float
 class Detector:
     """Contact probability from the tared torque alone (the ``tare_norm`` detector).
 
-    sigma: (n,) per-joint torque noise at rest [Nm]; threshold: z of p = 0.5; slope: steepness.
+    sigma: (n,) per-joint torque noise at rest [Nm]; threshold: z of p = 0.5; slope: steepness;
+    proj: (k, n) [1/Nm] signal-subspace projection, None for the per-joint score.
     """
 
     sigma: FloatArray
     threshold: float
     slope: float
+    proj: FloatArray | None = None
 
     def score(self, tau: FloatArray, tare: FloatArray) -> FloatArray:
         """z (N,) for torques tau (N, n) [Nm] and the tare (n,) or (N, n) [Nm]."""
-        return detector_score(tau, tare, self.sigma)
+        return detector_score(tau, tare, self.sigma, self.proj)
 
     def probability_of_score(self, z: FloatArray) -> FloatArray:
         """p (N,) for scores z (N,) (e.g. the press's smoothed score)."""
@@ -64,7 +134,8 @@ class Detector:
         config: Mapping[str, Any], tensors: Mapping[str, NDArray[Any]]
     ) -> Detector | None:
         """The bundle config's ``detector`` section (None when it has none): ``{"kind":
-        "tare_norm", "sigma": <tensor name>, "threshold": z, "slope": s, ...}``."""
+        "tare_norm", "sigma": <tensor name>, "threshold": z, "slope": s, ...}``, with
+        ``"proj": <tensor name>`` for the signal-subspace score."""
         det = config.get("detector")
         if det is None:
             return None
@@ -76,8 +147,17 @@ class Detector:
             raise BundleError(
                 f"detector.sigma names tensor {name!r}, which the weights do not hold"
             )
+        proj = None
+        pname = det.get("proj")
+        if pname:
+            if pname not in tensors:
+                raise BundleError(
+                    f"detector.proj names tensor {pname!r}, which the weights do not hold"
+                )
+            proj = np.asarray(tensors[pname], dtype=np.float64)
         return Detector(
             np.asarray(tensors[name], dtype=np.float64).ravel(),
             float(det["threshold"]),
             float(det["slope"]),
+            proj,
         )

@@ -647,6 +647,7 @@ class BatchEstimator:
                 spec=spec.press,
                 episode=episode,
                 backend="numpy" if self._lib is None else "auto",
+                proj=spec.detector.proj,
             )
         op = self._offsets.get("point", -1)
         oc = self._offsets.get("contact", -1)

@@ -119,6 +119,17 @@ class NetworkSpec:
             raise BundleError(
                 f"detector sigma has shape {self.detector.sigma.shape}, expected ({self.n_joints},)"
             )
+        dp = self.detector.proj if self.detector is not None else None
+        if dp is not None and (
+            dp.ndim != 2
+            or dp.shape[1] != self.n_joints
+            or dp.shape[0] < 1
+            or dp.shape[0] > self.n_joints
+        ):
+            raise BundleError(
+                f"detector proj has shape {dp.shape}, expected (k, {self.n_joints}) with "
+                f"1 <= k <= {self.n_joints}"
+            )
         r0, r1 = self.no_contact_radius
         if not 0.0 <= r0 <= r1:
             raise BundleError(

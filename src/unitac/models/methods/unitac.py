@@ -3,13 +3,15 @@
 Features of the tared external torque τ − τ_rest only: its direction and its norm (no q: with
 tens of postures the network generalises to new postures better without it), plus, on floating
 bases, the touch wrench the legs carry. Contact from a threshold on the tared torque in noise
-units (``detector="tare_norm"``, `unitac.models.detector`), or a contact-probability head
-(``"head"``, BCE). With ``press``, the features are of the press torque (the tared torque
-averaged since the detected onset; `unitac.runtime.press`). The point head (UniTac-Net trunk,
-targets standardised) trains on the contact frames the detector sees; a force head beside it on
-the frames' true force; ``augment`` extra frames from the robot model at random surface points
-near the training postures (fixed-base arms τ_ext = −J_p(q)ᵀ f; floating bases their stance's
-quasi-static response, only with ``augment_floating``: `unitac.models.augment`).
+units (``detector="tare_norm"``, `unitac.models.detector`; per joint, or with
+``detector_subspace`` the whitened signal-subspace score when it fits the training frames
+better), or a contact-probability head (``"head"``, BCE). With ``press``, the features are of
+the press torque (the tared torque averaged since the detected onset; `unitac.runtime.press`).
+The point head (UniTac-Net trunk, targets standardised) trains on the contact frames the
+detector sees; a force head beside it on the frames' true force; ``augment`` extra frames from
+the robot model at random surface points near the training postures (fixed-base arms
+τ_ext = −J_p(q)ᵀ f; floating bases their stance's quasi-static response, only with
+``augment_floating``: `unitac.models.augment`).
 """
 
 from __future__ import annotations
@@ -43,7 +45,9 @@ class UnitacConfig(MlpConfig):
     detector ``tare_norm`` | ``head``; point_frames ``detected`` | ``contact``; augment frames
     (0: off), their posture spread [rad] and force range [N]; press and its smoothing [s],
     restart threshold (noise units) and frame cap; force head on/off, ``joint`` | ``probe``,
-    its loss weight; leg_wrench feature on floating bases."""
+    its loss weight; leg_wrench feature on floating bases; detector_subspace: also try the
+    tare-norm detector's signal-subspace scores (ranks `unitac.models.train.DETECTOR_RANKS`;
+    off)."""
 
     detector: str = "tare_norm"
     point_frames: str = "detected"
@@ -59,6 +63,7 @@ class UnitacConfig(MlpConfig):
     force_head: str = "joint"
     force_weight: float = 1.0
     leg_wrench: bool = True
+    detector_subspace: bool = False
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -141,26 +146,29 @@ class Unitac(FeatureMethod):
 def _fit_tare_norm(
     inp: Inputs, config: UnitacConfig, parts: BundleParts
 ) -> tuple[FloatArray, Any, Any]:
-    """The tare-norm detector (with the press smoothing that fits the training frames better)
-    and the inputs on it: features (N, d), the point head's frame mask (N,), the press or None."""
-    from ..train import _fit_detector, _press_spec, _press_torque
+    """The tare-norm detector (with the press smoothing, and with ``detector_subspace`` the
+    score, that fit the training frames better) and the inputs on it: features (N, d), the point
+    head's frame mask (N,), the press or None."""
+    from ..train import DETECTOR_RANKS, _fit_detector, _press_spec, _press_torque
 
     frames, tare = inp.frames, inp.tare
     if tare is None:
         raise ConfigError("detector 'tare_norm' needs tared features", field="detector")
     sections, tensors = parts.sections, parts.tensors
     press = _press_spec(config) if config.press else None
-    z = _fit_detector(frames, tare, sections, tensors, press=press)
+    ranks = DETECTOR_RANKS if config.detector_subspace else ()
+    z = _fit_detector(frames, tare, sections, tensors, press=press, ranks=ranks)
     if press is not None and press.smooth_s > 0:
         # smoothing pays where the rest noise is white (Spot's); where slow offsets dominate it
         # (FR3's) it only lags: keep the detector that fits better
         flat = replace(press, smooth_s=0.0)
         alt = BundleParts()
-        z2 = _fit_detector(frames, tare, alt.sections, alt.tensors, press=flat)
+        z2 = _fit_detector(frames, tare, alt.sections, alt.tensors, press=flat, ranks=ranks)
         f1_s = float(sections["detector"]["train_f1"])
         f1_0 = float(alt.sections["detector"]["train_f1"])
         if f1_0 > f1_s:
             press, z = flat, z2
+            tensors.pop("detector.proj", None)  # the unsmoothed fit may be per joint
             sections.update(alt.sections)
             tensors.update(alt.tensors)
         sections["detector"]["smoothing_choice"] = {
