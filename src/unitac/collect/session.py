@@ -377,45 +377,7 @@ class CollectionSession:
         cfg = self.config
         manifest: Manifest | None = None
         if not dry_run and self.recorder is not None:
-            (out / EPISODES_DIR).mkdir(parents=True, exist_ok=True)
-            # only the temporaries of writers that are gone (this process holds the lock)
-            remove_stale_temporaries(out / EPISODES_DIR)
-            remove_stale_temporaries(out)
-            if not (out / MANIFEST_FILE).exists() and episode_files(out):
-                # episodes that no unitac collection recorded (another tool's): never overwrite
-                raise OutputFolderError(
-                    f"holds episodes but no {MANIFEST_FILE}, so `unitac collect` did not write "
-                    "them; refusing to record into it (collect into another --out)",
-                    path=str(out),
-                )
-            manifest = Manifest.open(out, cfg.fingerprint(self.robot, self.rate_hz))
-            lost = manifest.reconcile(out)
-            if lost:
-                shown = ", ".join(lost[:5]) + (", ..." if len(lost) > 5 else "")
-                self.observer.on_message(
-                    f"{len(lost)} recordings listed in manifest.json have no file in "
-                    f"{EPISODES_DIR}/ ({shown}); recording them again"
-                )
-            if not (out / "dataset.json").exists():
-                write_dataset_json(
-                    out,
-                    dataset_json(
-                        robot=self.robot.name,
-                        joint_names=self.robot.joint_names,
-                        rate_hz=self.rate_hz,
-                        instance=cfg.instance,
-                        markers=cfg.markers,
-                        source=self.recorder.metadata(),
-                        seeds={"collection": cfg.seed},
-                        collection=manifest.fingerprint | {"markers": None},
-                        robot_profile=self.robot.profile.to_json(),
-                    ),
-                )
-            if redo:
-                manifest.forget(redo)
-            manifest.add_run(
-                (run_info or {}) | {"started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
-            )
+            manifest = self._open_dataset(out, self.recorder, redo=redo, run_info=run_info)
         done_before = {
             r.key for r in self.recordings if manifest is not None and manifest.is_done(r.key)
         }
@@ -423,24 +385,16 @@ class CollectionSession:
         self.observer.on_start(self.recordings, pending=len(pending), dry_run=dry_run)
         real = bool(self.recorder.real) if self.recorder is not None else cfg.source != "sim"
         tally = _Tally()
-        interrupted = False
-        try:
-            # one configuration (or a resume inside one) gains nothing from local workers
-            many = len({r.configuration for r in pending}) > 1 or (
-                parallel is not None and parallel.ray is not None
-            )
-            if parallel is not None and not dry_run and many:
-                self._walk_parallel(pending, tally, manifest, parallel, token=token)
-            else:
-                self._walk(pending, tally, manifest, dry_run=dry_run, real=real, t_start=t_start)
-        except KeyboardInterrupt:
-            # Ctrl-C: every finished recording is on disk; say so, then let the caller stop
-            interrupted = True
-            tally.quit = True
-            self.observer.on_message("interrupted: the recording in progress was not kept")
-        finally:
-            if manifest is not None:
-                self._manifest_in_protocol_order(manifest)
+        interrupted = self._walk_interruptible(
+            pending,
+            tally,
+            manifest,
+            dry_run=dry_run,
+            real=real,
+            t_start=t_start,
+            parallel=parallel,
+            token=token,
+        )
         if validate and not dry_run and not interrupted and tally.recorded:
             # read everything back once: proves the folder loads and builds the frame cache
             # that makes the next load (training) fast
@@ -469,6 +423,92 @@ class CollectionSession:
         if interrupted:
             raise KeyboardInterrupt
         return summary
+
+    def _open_dataset(
+        self,
+        out: Path,
+        recorder: Recorder,
+        *,
+        redo: Sequence[str],
+        run_info: dict[str, Any] | None,
+    ) -> Manifest:
+        """Prepare `out` for recording (locked by the caller): clear stale temporaries, refuse
+        another tool's episodes, open (or resume) the manifest, write dataset.json once, mark the
+        `redo` keys pending and log this run."""
+        cfg = self.config
+        (out / EPISODES_DIR).mkdir(parents=True, exist_ok=True)
+        # only the temporaries of writers that are gone (this process holds the lock)
+        remove_stale_temporaries(out / EPISODES_DIR)
+        remove_stale_temporaries(out)
+        if not (out / MANIFEST_FILE).exists() and episode_files(out):
+            # episodes that no unitac collection recorded (another tool's): never overwrite
+            raise OutputFolderError(
+                f"holds episodes but no {MANIFEST_FILE}, so `unitac collect` did not write "
+                "them; refusing to record into it (collect into another --out)",
+                path=str(out),
+            )
+        manifest = Manifest.open(out, cfg.fingerprint(self.robot, self.rate_hz))
+        lost = manifest.reconcile(out)
+        if lost:
+            shown = ", ".join(lost[:5]) + (", ..." if len(lost) > 5 else "")
+            self.observer.on_message(
+                f"{len(lost)} recordings listed in manifest.json have no file in "
+                f"{EPISODES_DIR}/ ({shown}); recording them again"
+            )
+        if not (out / "dataset.json").exists():
+            write_dataset_json(
+                out,
+                dataset_json(
+                    robot=self.robot.name,
+                    joint_names=self.robot.joint_names,
+                    rate_hz=self.rate_hz,
+                    instance=cfg.instance,
+                    markers=cfg.markers,
+                    source=recorder.metadata(),
+                    seeds={"collection": cfg.seed},
+                    collection=manifest.fingerprint | {"markers": None},
+                    robot_profile=self.robot.profile.to_json(),
+                ),
+            )
+        if redo:
+            manifest.forget(redo)
+        manifest.add_run(
+            (run_info or {}) | {"started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+        )
+        return manifest
+
+    def _walk_interruptible(
+        self,
+        pending: Sequence[Recording],
+        tally: _Tally,
+        manifest: Manifest | None,
+        *,
+        dry_run: bool,
+        real: bool,
+        t_start: float,
+        parallel: ParallelOptions | None,
+        token: str | None,
+    ) -> bool:
+        """Walk `pending` (in workers when `parallel` and more than one configuration, or Ray);
+        True when Ctrl-C stopped it. The manifest ends in protocol order either way."""
+        try:
+            # one configuration (or a resume inside one) gains nothing from local workers
+            many = len({r.configuration for r in pending}) > 1 or (
+                parallel is not None and parallel.ray is not None
+            )
+            if parallel is not None and not dry_run and many:
+                self._walk_parallel(pending, tally, manifest, parallel, token=token)
+            else:
+                self._walk(pending, tally, manifest, dry_run=dry_run, real=real, t_start=t_start)
+        except KeyboardInterrupt:
+            # Ctrl-C: every finished recording is on disk; say so, then let the caller stop
+            tally.quit = True
+            self.observer.on_message("interrupted: the recording in progress was not kept")
+            return True
+        finally:
+            if manifest is not None:
+                self._manifest_in_protocol_order(manifest)
+        return False
 
     def _walk(
         self,
