@@ -56,19 +56,9 @@ def synthetic_frames(
         g = robot.gravity_torques(q0)
         for kind, mid, sp in targets:
             t = frames_per_episode
-            q = np.tile(q0, (t, 1))
-            tau = np.tile(g + offset, (t, 1)) + rng.normal(0.0, noise_nm, size=(t, n))
-            p = np.full((t, 3), np.nan)
-            fb = np.full((t, 3), np.nan)
-            if sp is not None:
-                jac = robot.point_jacobian(sp.link, sp.p_link, q0)
-                p_b = robot.point_base(sp.link, sp.p_link, q0)
-                n_b = robot.normal_base(sp.link, sp.normal_link, q0)
-                for i in range(t):
-                    f = _cone_force(rng, -n_b, force_n)
-                    tau[i] -= jac.T @ f
-                    fb[i] = f
-                p[:] = p_b
+            q, tau, p, fb = _episode(
+                robot, rng, q0, g + offset, sp, t, noise_nm=noise_nm, force_n=force_n
+            )
             cols["q"].append(q)
             cols["tau"].append(tau)
             cols["contact"].append(np.full(t, sp is not None))
@@ -81,6 +71,41 @@ def synthetic_frames(
             cols["link"].append(np.full(t, sp.link if sp is not None else "", dtype=object))
             cols["region"].append(np.full(t, sp.region if sp is not None else "", dtype=object))
             episode += 1
+    return _frames_of(cols, instance=instance, rate_hz=rate_hz)
+
+
+def _episode(
+    robot: RobotModel,
+    rng: np.random.Generator,
+    q0: FloatArray,
+    tau0: FloatArray,
+    sp: SurfacePoint | None,
+    t: int,
+    *,
+    noise_nm: float,
+    force_n: tuple[float, float],
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """One episode of `t` frames at posture `q0` (n,): q, τ = `tau0` + noise − J_pᵀ f (t, n),
+    the contact point p (t, 3) [m, base] and force f (t, 3) [N] (NaN without contact `sp`)."""
+    n = robot.n
+    q = np.tile(q0, (t, 1))
+    tau = np.tile(tau0, (t, 1)) + rng.normal(0.0, noise_nm, size=(t, n))
+    p = np.full((t, 3), np.nan)
+    fb = np.full((t, 3), np.nan)
+    if sp is not None:
+        jac = robot.point_jacobian(sp.link, sp.p_link, q0)
+        p_b = robot.point_base(sp.link, sp.p_link, q0)
+        n_b = robot.normal_base(sp.link, sp.normal_link, q0)
+        for i in range(t):
+            f = _cone_force(rng, -n_b, force_n)
+            tau[i] -= jac.T @ f
+            fb[i] = f
+        p[:] = p_b
+    return q, tau, p, fb
+
+
+def _frames_of(cols: dict[str, list[object]], *, instance: int, rate_hz: float) -> LabeledFrames:
+    """The episodes' columns (lists of per-episode arrays) concatenated into frames."""
 
     def cat(k: str) -> NDArray[Any]:
         return np.concatenate(cols[k])  # type: ignore[arg-type]

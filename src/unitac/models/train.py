@@ -34,7 +34,7 @@ from __future__ import annotations
 import contextlib
 import os
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -658,10 +658,9 @@ def _fit_mlp(
     point_mask: NDArray[np.bool_] | None = None,
     force_mask: NDArray[np.bool_] | None = None,
 ) -> None:
+    """Train the MLP on features `x` (N, D) for `targets` (head name -> (N, ...) values), seeded
+    and deterministic; its tensors into `tensors`, its layout into ``config["network"]``."""
     import torch
-    from torch.nn import functional
-
-    from .mlp import UniTacNet
 
     device = torch.device(opts.device)
     if device.type == "cuda" and not torch.cuda.is_available():
@@ -671,25 +670,9 @@ def _fit_mlp(
         )
     heads = list(targets)
     with _deterministic(opts.seed, opts.device, opts.threads):
-        net = UniTacNet(
-            x.shape[1], heads=heads, n_classes=n_classes, hidden=opts.hidden, dropout=opts.dropout
+        net = _new_net(
+            x, targets, opts, n_classes=n_classes, point_mask=point_mask, force_mask=force_mask
         )
-        norm = MinMaxNormalizer.fit(x)
-        net.in_scale.copy_(torch.as_tensor(norm.scale, dtype=torch.float32))
-        net.in_offset.copy_(torch.as_tensor(norm.offset, dtype=torch.float32))
-        if point_mask is not None and "point" in targets:
-            pts = np.asarray(targets["point"])[point_mask]
-            net.point_offset.copy_(torch.as_tensor(pts.mean(axis=0), dtype=torch.float32))
-            net.point_scale.copy_(
-                torch.as_tensor(np.maximum(pts.std(axis=0), 1e-3), dtype=torch.float32)
-            )
-        if "force" in targets:
-            fm = force_mask if force_mask is not None else np.ones(len(x), dtype=bool)
-            fts = np.asarray(targets["force"])[fm]
-            net.force_offset.copy_(torch.as_tensor(fts.mean(axis=0), dtype=torch.float32))
-            net.force_scale.copy_(
-                torch.as_tensor(np.maximum(fts.std(axis=0), 1e-3), dtype=torch.float32)
-            )
         net.to(device)
         xt = torch.as_tensor(x, dtype=torch.float32, device=device)
         yt: dict[str, torch.Tensor] = {}
@@ -704,61 +687,150 @@ def _fit_mlp(
         probe = opts.force_head == "probe"
         f_scale = net.force_scale if "force" in targets else None
         gen = torch.Generator(device="cpu").manual_seed(opts.seed)
-        p_scale = net.point_scale
-
-        def loss_fn(out: dict[str, torch.Tensor], idx: torch.Tensor) -> torch.Tensor:
-            loss = torch.zeros((), device=device)
-            if "classes" in out:
-                loss = loss + functional.cross_entropy(out["classes"], yt["classes"][idx])
-            if "point" in out:
-                err = (out["point"] - yt["point"][idx]) / p_scale
-                if mask_t is not None:
-                    m = mask_t[idx].float()
-                    loss = loss + (err.pow(2).sum(1) * m).sum() / (3.0 * m.sum().clamp(min=1.0))
-                else:
-                    loss = loss + err.pow(2).mean()
-            if "force" in out and f_scale is not None and not probe:
-                ferr = (out["force"] - yt["force"][idx]) / f_scale
-                fm = fmask_t[idx].float() if fmask_t is not None else torch.ones_like(ferr[:, 0])
-                loss = loss + opts.force_weight * (ferr.pow(2).sum(1) * fm).sum() / (
-                    3.0 * fm.sum().clamp(min=1.0)
-                )
-            if "contact" in out:
-                loss = loss + functional.binary_cross_entropy_with_logits(
-                    out["contact"], yt["contact"][idx]
-                )
-            return loss
-
-        n = xt.shape[0]
-        from .._progress import progress_bar
-
-        # a bar on a terminal, one line at the end in a log
-        bar = progress_bar(
-            opts.epochs, desc="train", unit="epoch", enabled=opts.progress, leave=False
+        loss_fn = _mlp_loss(
+            yt, mask_t, fmask_t, net.point_scale, f_scale, opts, device=device, probe=probe
         )
-        net.train()
-        batches = _batches_dataloader if opts.loop == "dataloader" else _batches_slice
-        last = float("nan")
-        if opts.loop == "fast":  # the same losses by hand, no autograd (`_fast_step`)
-            last = _fit_fast(net, xt, yt, mask_t, fmask_t, opts, gen, bar, probe=probe)
-        else:
-            opt = torch.optim.Adam(net.parameters(), lr=opts.lr, weight_decay=opts.weight_decay)
-            for _ in range(opts.epochs):
-                for idx in batches(n, opts.batch_size, gen, device):
-                    out = net(xt[idx])
-                    loss = loss_fn(out, idx)
-                    opt.zero_grad(set_to_none=True)
-                    loss.backward()  # type: ignore[no-untyped-call]
-                    opt.step()
-                last = float(loss.detach())
-                bar.update(1)
-                bar.set_postfix(loss=f"{last:.4f}")
-        bar.close()
+        last = _train_net(
+            net, xt, yt, mask_t, fmask_t, loss_fn, opts, gen, device=device, probe=probe
+        )
         net.eval()
         if "force" in targets and probe:
             _fit_force_probe(net, xt, yt["force"], force_mask, opts.seed)
     state = {k: v.detach().cpu().numpy().astype(np.float32) for k, v in net.state_dict().items()}
     tensors.update(state)
+    config["network"] = _network_config(net, int(x.shape[1]), heads, opts, last)
+
+
+def _new_net(
+    x: FloatArray,
+    targets: dict[str, Any],
+    opts: TrainOptions,
+    *,
+    n_classes: int,
+    point_mask: NDArray[np.bool_] | None,
+    force_mask: NDArray[np.bool_] | None,
+) -> Any:
+    """A fresh `UniTacNet` (seeded by the caller), its input min-max scaling fitted on `x` and
+    its point / force output scaling on the targets of `point_mask` / `force_mask`."""
+    import torch
+
+    from .mlp import UniTacNet
+
+    net = UniTacNet(
+        x.shape[1],
+        heads=list(targets),
+        n_classes=n_classes,
+        hidden=opts.hidden,
+        dropout=opts.dropout,
+    )
+    norm = MinMaxNormalizer.fit(x)
+    net.in_scale.copy_(torch.as_tensor(norm.scale, dtype=torch.float32))
+    net.in_offset.copy_(torch.as_tensor(norm.offset, dtype=torch.float32))
+    if point_mask is not None and "point" in targets:
+        pts = np.asarray(targets["point"])[point_mask]
+        net.point_offset.copy_(torch.as_tensor(pts.mean(axis=0), dtype=torch.float32))
+        net.point_scale.copy_(
+            torch.as_tensor(np.maximum(pts.std(axis=0), 1e-3), dtype=torch.float32)
+        )
+    if "force" in targets:
+        fm = force_mask if force_mask is not None else np.ones(len(x), dtype=bool)
+        fts = np.asarray(targets["force"])[fm]
+        net.force_offset.copy_(torch.as_tensor(fts.mean(axis=0), dtype=torch.float32))
+        net.force_scale.copy_(
+            torch.as_tensor(np.maximum(fts.std(axis=0), 1e-3), dtype=torch.float32)
+        )
+    return net
+
+
+def _mlp_loss(
+    yt: dict[str, Any],
+    mask_t: Any,
+    fmask_t: Any,
+    p_scale: Any,
+    f_scale: Any,
+    opts: TrainOptions,
+    *,
+    device: Any,
+    probe: bool,
+) -> Callable[[dict[str, Any], Any], Any]:
+    """The autograd loss of a batch ``idx`` of the network's outputs ``out``: cross-entropy
+    (classes), standardised squared error (point, `mask_t` frames; force, `fmask_t` frames,
+    weighted, unless `probe`) and BCE (contact)."""
+    import torch
+    from torch.nn import functional
+
+    def loss_fn(out: dict[str, torch.Tensor], idx: torch.Tensor) -> torch.Tensor:
+        loss = torch.zeros((), device=device)
+        if "classes" in out:
+            loss = loss + functional.cross_entropy(out["classes"], yt["classes"][idx])
+        if "point" in out:
+            err = (out["point"] - yt["point"][idx]) / p_scale
+            if mask_t is not None:
+                m = mask_t[idx].float()
+                loss = loss + (err.pow(2).sum(1) * m).sum() / (3.0 * m.sum().clamp(min=1.0))
+            else:
+                loss = loss + err.pow(2).mean()
+        if "force" in out and f_scale is not None and not probe:
+            ferr = (out["force"] - yt["force"][idx]) / f_scale
+            fm = fmask_t[idx].float() if fmask_t is not None else torch.ones_like(ferr[:, 0])
+            loss = loss + opts.force_weight * (ferr.pow(2).sum(1) * fm).sum() / (
+                3.0 * fm.sum().clamp(min=1.0)
+            )
+        if "contact" in out:
+            loss = loss + functional.binary_cross_entropy_with_logits(
+                out["contact"], yt["contact"][idx]
+            )
+        return loss
+
+    return loss_fn
+
+
+def _train_net(
+    net: Any,
+    xt: Any,
+    yt: dict[str, Any],
+    mask_t: Any,
+    fmask_t: Any,
+    loss_fn: Callable[[dict[str, Any], Any], Any],
+    opts: TrainOptions,
+    gen: Any,
+    *,
+    device: Any,
+    probe: bool,
+) -> float:
+    """`opts.epochs` epochs of `opts.loop` (a progress bar per epoch); the last batch's loss."""
+    import torch
+
+    from .._progress import progress_bar
+
+    n = xt.shape[0]
+    # a bar on a terminal, one line at the end in a log
+    bar = progress_bar(opts.epochs, desc="train", unit="epoch", enabled=opts.progress, leave=False)
+    net.train()
+    batches = _batches_dataloader if opts.loop == "dataloader" else _batches_slice
+    last = float("nan")
+    if opts.loop == "fast":  # the same losses by hand, no autograd (`_fast_step`)
+        last = _fit_fast(net, xt, yt, mask_t, fmask_t, opts, gen, bar, probe=probe)
+    else:
+        opt = torch.optim.Adam(net.parameters(), lr=opts.lr, weight_decay=opts.weight_decay)
+        for _ in range(opts.epochs):
+            for idx in batches(n, opts.batch_size, gen, device):
+                out = net(xt[idx])
+                loss = loss_fn(out, idx)
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
+            last = float(loss.detach())
+            bar.update(1)
+            bar.set_postfix(loss=f"{last:.4f}")
+    bar.close()
+    return last
+
+
+def _network_config(
+    net: Any, in_dim: int, heads: list[str], opts: TrainOptions, last: float
+) -> dict[str, Any]:
+    """The ``network`` section of the bundle's config: layers, heads' tensor names, last loss."""
     head_cfg: dict[str, Any] = {}
     for h in heads:
         hd: dict[str, Any] = {"weight": f"heads.{h}.weight", "bias": f"heads.{h}.bias"}
@@ -767,8 +839,8 @@ def _fit_mlp(
         elif h == "force":
             hd.update(scale="force_scale", offset="force_offset")
         head_cfg[h] = hd
-    config["network"] = {
-        "in_dim": int(x.shape[1]),
+    return {
+        "in_dim": in_dim,
         "hidden": list(opts.hidden),
         "dropout": opts.dropout,
         "layers": net.layer_config(),
@@ -813,7 +885,7 @@ def _fit_fast(
     *,
     probe: bool,
 ) -> float:
-    """The ``fast`` loop: the same losses as `_fit_mlp`'s ``loss_fn``, by `_fast_step`."""
+    """The ``fast`` loop: the same losses as `_mlp_loss`, by `_fast_step`."""
     from ._fast_step import HeadLoss, fit_epochs
 
     losses: dict[str, HeadLoss] = {}
