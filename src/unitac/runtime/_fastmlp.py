@@ -100,57 +100,19 @@ class KernelBuffers:
             n_cloud > 0 or spec.needs_gravity or ("classes" in offsets and "point" not in offsets)
         )
         window = filter_cfg.window if isinstance(filter_cfg, (EmaWindow, EmaReset)) else 1
-
-        self.ints: I64 = np.zeros(I_DIMS + len(dims), dtype=np.int64)
-        self.ints[I_N] = n
-        self.ints[I_NIN] = spec.in_dim
-        self.ints[I_NLAYERS] = len(layers)
-        self.ints[I_FILTER] = FILTER_CODE[filter_cfg.name]
-        self.ints[I_WINDOW] = window
-        self.ints[I_NCLOUD] = n_cloud
-        self.ints[I_NCLASS] = spec.n_classes
-        self.ints[I_OFF_POINT] = offsets.get("point", -1)
-        self.ints[I_OFF_CONTACT] = offsets.get("contact", -1)
-        self.ints[I_OFF_CLASS] = offsets.get("classes", -1)
-        self.ints[I_CACHE] = int(self.uses_cache)
-        self.ints[I_GRAV] = int(spec.needs_gravity)
-        self.ints[I_DET] = int(spec.detector is not None)
-        self.ints[I_PRESS] = int(spec.press is not None)
-        self.ints[I_OFF_FORCE] = offsets.get("force", -1)
-        self.ints[I_DIMS:] = dims
-
-        self.dbl: FloatArray = np.zeros(D_COUNT)
-        if isinstance(filter_cfg, (EmaWindow, EmaReset)):
-            self.dbl[D_ALPHA] = filter_cfg.alpha
-            self.dbl[D_BW] = (1.0 - filter_cfg.alpha) ** filter_cfg.window
-        if isinstance(filter_cfg, EmaReset):
-            self.dbl[D_ON] = filter_cfg.on
-            self.dbl[D_OFF] = filter_cfg.off
-        if isinstance(filter_cfg, OneEuro):
-            self.dbl[D_MINCUT] = filter_cfg.min_cutoff
-            self.dbl[D_BETA] = filter_cfg.beta
-            self.dbl[D_DCUT] = filter_cfg.d_cutoff
-        self.dbl[D_R0], self.dbl[D_R1] = spec.no_contact_radius
-        self.dbl[D_TOL] = cache_tol
-        self.dbl[D_PSCALE : D_PSCALE + 3] = spec.point_scale
-        self.dbl[D_POFF : D_POFF + 3] = spec.point_offset
-        self.sigma: FloatArray = np.ones(n)
-        #: detector subspace projection (first dbl[D_DROWS] rows; none: per joint) [1/Nm]
-        self.dproj: FloatArray = np.zeros((n, n))
-        if spec.detector is not None:
-            self.sigma[:] = spec.detector.sigma
-            if spec.detector.proj is not None:
-                k = spec.detector.proj.shape[0]
-                self.dproj[:k] = spec.detector.proj
-                self.dbl[D_DROWS] = float(k)
-            self.dbl[D_DTHR] = spec.detector.threshold
-            self.dbl[D_DSLOPE] = spec.detector.slope
-        if spec.press is not None:
-            self.dbl[D_PSMOOTH] = spec.press.smooth_s
-            self.dbl[D_PRESETK] = spec.press.reset_k
-            self.dbl[D_PMAX] = float(spec.press.max_frames)
-        self.dbl[D_FSCALE : D_FSCALE + 3] = spec.force_scale
-        self.dbl[D_FOFF : D_FOFF + 3] = spec.force_offset
+        self.ints: I64 = _int_params(
+            spec,
+            filter_cfg,
+            offsets,
+            dims,
+            n_cloud=n_cloud,
+            window=window,
+            uses_cache=self.uses_cache,
+        )
+        self.dbl: FloatArray = _double_params(spec, filter_cfg, cache_tol=cache_tol)
+        #: per-joint detector scale sigma (n,) [Nm]; detector subspace projection (first
+        #: dbl[D_DROWS] rows; none: per joint) [1/Nm]
+        self.sigma, self.dproj = _detector_arrays(spec)
         #: press state (see `unitac.runtime.press`): [count, t_prev, have, sum, smooth, teff]
         self.press: FloatArray = np.zeros(state_size(n))
         #: leg wrench maps: L (6, n), B (6, n), q_ref (n): wrench = L (tau - tare) + B (q - q_ref)
@@ -210,6 +172,82 @@ class KernelBuffers:
         """Clear the output filter and the press state (a new stream)."""
         self.state[:] = 0.0
         self.press[:] = 0.0
+
+
+def _int_params(
+    spec: NetworkSpec,
+    filter_cfg: FilterConfig,
+    offsets: dict[str, int],
+    dims: list[int],
+    *,
+    n_cloud: int,
+    window: int,
+    uses_cache: bool,
+) -> I64:
+    """The kernel's integer parameters (see I_*): sizes, head offsets, flags, layer widths."""
+    ints: I64 = np.zeros(I_DIMS + len(dims), dtype=np.int64)
+    ints[I_N] = spec.n_joints
+    ints[I_NIN] = spec.in_dim
+    ints[I_NLAYERS] = len(dims) - 1
+    ints[I_FILTER] = FILTER_CODE[filter_cfg.name]
+    ints[I_WINDOW] = window
+    ints[I_NCLOUD] = n_cloud
+    ints[I_NCLASS] = spec.n_classes
+    ints[I_OFF_POINT] = offsets.get("point", -1)
+    ints[I_OFF_CONTACT] = offsets.get("contact", -1)
+    ints[I_OFF_CLASS] = offsets.get("classes", -1)
+    ints[I_CACHE] = int(uses_cache)
+    ints[I_GRAV] = int(spec.needs_gravity)
+    ints[I_DET] = int(spec.detector is not None)
+    ints[I_PRESS] = int(spec.press is not None)
+    ints[I_OFF_FORCE] = offsets.get("force", -1)
+    ints[I_DIMS:] = dims
+    return ints
+
+
+def _double_params(spec: NetworkSpec, filter_cfg: FilterConfig, *, cache_tol: float) -> FloatArray:
+    """The kernel's float parameters (see D_*): filter, radius rule, cache tolerance [rad],
+    output scales and offsets, detector and press settings."""
+    dbl: FloatArray = np.zeros(D_COUNT)
+    if isinstance(filter_cfg, (EmaWindow, EmaReset)):
+        dbl[D_ALPHA] = filter_cfg.alpha
+        dbl[D_BW] = (1.0 - filter_cfg.alpha) ** filter_cfg.window
+    if isinstance(filter_cfg, EmaReset):
+        dbl[D_ON] = filter_cfg.on
+        dbl[D_OFF] = filter_cfg.off
+    if isinstance(filter_cfg, OneEuro):
+        dbl[D_MINCUT] = filter_cfg.min_cutoff
+        dbl[D_BETA] = filter_cfg.beta
+        dbl[D_DCUT] = filter_cfg.d_cutoff
+    dbl[D_R0], dbl[D_R1] = spec.no_contact_radius
+    dbl[D_TOL] = cache_tol
+    dbl[D_PSCALE : D_PSCALE + 3] = spec.point_scale
+    dbl[D_POFF : D_POFF + 3] = spec.point_offset
+    if spec.detector is not None:
+        if spec.detector.proj is not None:
+            dbl[D_DROWS] = float(spec.detector.proj.shape[0])
+        dbl[D_DTHR] = spec.detector.threshold
+        dbl[D_DSLOPE] = spec.detector.slope
+    if spec.press is not None:
+        dbl[D_PSMOOTH] = spec.press.smooth_s
+        dbl[D_PRESETK] = spec.press.reset_k
+        dbl[D_PMAX] = float(spec.press.max_frames)
+    dbl[D_FSCALE : D_FSCALE + 3] = spec.force_scale
+    dbl[D_FOFF : D_FOFF + 3] = spec.force_offset
+    return dbl
+
+
+def _detector_arrays(spec: NetworkSpec) -> tuple[FloatArray, FloatArray]:
+    """The detector's per-joint sigma (n,) [Nm] (ones without a detector) and its subspace
+    projection padded to (n, n) [1/Nm] (zeros without one)."""
+    n = spec.n_joints
+    sigma: FloatArray = np.ones(n)
+    dproj: FloatArray = np.zeros((n, n))
+    if spec.detector is not None:
+        sigma[:] = spec.detector.sigma
+        if spec.detector.proj is not None:
+            dproj[: spec.detector.proj.shape[0]] = spec.detector.proj
+    return sigma, dproj
 
 
 def panel_width(dout_padded: int) -> int:
@@ -392,6 +430,7 @@ class NumpyKernel:
         return UT_OK
 
     def step(self) -> int:
+        """One frame from `KernelBuffers.raw` into `KernelBuffers.out`; a UT_* code."""
         b = self.buf
         n = b.n
         raw = b.raw
@@ -409,6 +448,15 @@ class NumpyKernel:
             )
             tau = b.press[PS_HDR + 2 * n :]
             b.out[O_PRESSN] = b.press[PS_COUNT]
+        y = self._forward(self._inputs(q, tau))
+        v = self._decode(y, tau, zdet)
+        self._filter(v, t)
+        return self.project()
+
+    def _inputs(self, q: FloatArray, tau: FloatArray) -> FloatArray:
+        """The network's raw input columns (see K_*) from q (n,) [rad] and tau (n,) [Nm]."""
+        b = self.buf
+        n = b.n
         vals = np.empty(b.inkind.shape[0])
         for code, src in (
             (K_Q, q),
@@ -428,13 +476,28 @@ class NumpyKernel:
             lb = b.legw[6 * n : 12 * n].reshape(6, n)
             wr = lw @ (tau - b.tare) + lb @ (q - b.legw[12 * n :])
             vals[sel] = wr[b.inj[sel]]
+        return vals
+
+    def _forward(self, vals: FloatArray) -> FloatArray:
+        """The normalised inputs through the float32 MLP: the fused heads' outputs, float64."""
+        b = self.buf
         h = (vals * b.inscale + b.inoff).astype(np.float32)
         nl = len(b.weights_t)
         for i, (w, bias) in enumerate(zip(b.weights_t, b.biases, strict=True)):
             h = h @ w + bias
             if i + 1 < nl:
                 h = np.maximum(h, np.float32(0.0))
-        y = h.astype(np.float64)
+        y: FloatArray = h.astype(np.float64)
+        return y
+
+    def _decode(self, y: FloatArray, tau: FloatArray, zdet: float) -> FloatArray:
+        """Heads -> the unfiltered estimate v = (point (3,) [m], probability); also writes the
+        raw estimate, force [N], class and detector score into `KernelBuffers.out`.
+
+        tau: the torques the features used (n,) [Nm]; zdet: the press step's detector score
+        (< 0: none, computed here).
+        """
+        b = self.buf
         v = np.zeros(4)
         op, oc, ok = int(b.ints[I_OFF_POINT]), int(b.ints[I_OFF_CONTACT]), int(b.ints[I_OFF_CLASS])
         nc = int(b.ints[I_NCLASS])
@@ -470,49 +533,62 @@ class NumpyKernel:
                 y[of : of + 3] * b.dbl[D_FSCALE : D_FSCALE + 3] + b.dbl[D_FOFF : D_FOFF + 3]
             )
         b.out[O_CLASS] = float((0 if p_none >= 0.5 else best) if ok >= 0 else -1)
+        return v
 
-        st = b.state
-        fk = int(b.ints[I_FILTER])
+    def _filter(self, v: FloatArray, t: float) -> None:
+        """The output filter over v (4,) at time t [s] into out[O_P : O_P + 4]."""
+        fk = int(self.buf.ints[I_FILTER])
         if fk in (1, 2):
-            w_len = int(b.ints[I_WINDOW])
-            beta = 1.0 - b.dbl[D_ALPHA]
-            if fk == 2:
-                was = st[S_EDGE] != 0.0
-                now = v[3] > b.dbl[D_OFF] if was else v[3] >= b.dbl[D_ON]
-                if now != was:
-                    st[S_EDGE] = float(now)
-                    st[S_COUNT] = 0.0
-                    st[S_ZSUM] = 0.0
-                    st[S_SUM : S_SUM + 4] = 0.0
-            cnt, pos = int(st[S_COUNT]), int(st[S_POS])
-            ring = st[S_RING:].reshape(w_len, 4)
-            if cnt < w_len:
-                st[S_SUM : S_SUM + 4] = beta * st[S_SUM : S_SUM + 4] + v
-                st[S_ZSUM] = beta * st[S_ZSUM] + 1.0
-                st[S_COUNT] = cnt + 1
-            else:
-                st[S_SUM : S_SUM + 4] = beta * st[S_SUM : S_SUM + 4] + v - b.dbl[D_BW] * ring[pos]
-            ring[pos] = v
-            st[S_POS] = (pos + 1) % w_len
-            b.out[O_P : O_P + 4] = st[S_SUM : S_SUM + 4] / st[S_ZSUM]
+            self._ema_window(v, reset=fk == 2)
         elif fk == 3:
-            if st[S_HAVE] == 0.0 or not t > st[S_TPREV]:
-                st[S_XPREV : S_XPREV + 4] = v
-                st[S_DXPREV : S_DXPREV + 4] = 0.0
-                st[S_HAVE] = 1.0
-            else:
-                dt = t - st[S_TPREV]
-                ad = _alpha(b.dbl[D_DCUT], dt)
-                xp = st[S_XPREV : S_XPREV + 4]
-                dxh = ad * (v - xp) / dt + (1.0 - ad) * st[S_DXPREV : S_DXPREV + 4]
-                a = _alpha_v(b.dbl[D_MINCUT] + b.dbl[D_BETA] * np.abs(dxh), dt)
-                st[S_XPREV : S_XPREV + 4] = a * v + (1.0 - a) * xp
-                st[S_DXPREV : S_DXPREV + 4] = dxh
-            st[S_TPREV] = t
-            b.out[O_P : O_P + 4] = st[S_XPREV : S_XPREV + 4]
+            self._one_euro(v, t)
         else:
-            b.out[O_P : O_P + 4] = v
-        return self.project()
+            self.buf.out[O_P : O_P + 4] = v
+
+    def _ema_window(self, v: FloatArray, *, reset: bool) -> None:
+        """Windowed EMA (reset: restarted when the probability crosses the on/off edges)."""
+        b = self.buf
+        st = b.state
+        w_len = int(b.ints[I_WINDOW])
+        beta = 1.0 - b.dbl[D_ALPHA]
+        if reset:
+            was = st[S_EDGE] != 0.0
+            now = v[3] > b.dbl[D_OFF] if was else v[3] >= b.dbl[D_ON]
+            if now != was:
+                st[S_EDGE] = float(now)
+                st[S_COUNT] = 0.0
+                st[S_ZSUM] = 0.0
+                st[S_SUM : S_SUM + 4] = 0.0
+        cnt, pos = int(st[S_COUNT]), int(st[S_POS])
+        ring = st[S_RING:].reshape(w_len, 4)
+        if cnt < w_len:
+            st[S_SUM : S_SUM + 4] = beta * st[S_SUM : S_SUM + 4] + v
+            st[S_ZSUM] = beta * st[S_ZSUM] + 1.0
+            st[S_COUNT] = cnt + 1
+        else:
+            st[S_SUM : S_SUM + 4] = beta * st[S_SUM : S_SUM + 4] + v - b.dbl[D_BW] * ring[pos]
+        ring[pos] = v
+        st[S_POS] = (pos + 1) % w_len
+        b.out[O_P : O_P + 4] = st[S_SUM : S_SUM + 4] / st[S_ZSUM]
+
+    def _one_euro(self, v: FloatArray, t: float) -> None:
+        """One-euro filter (restarted when time does not advance)."""
+        b = self.buf
+        st = b.state
+        if st[S_HAVE] == 0.0 or not t > st[S_TPREV]:
+            st[S_XPREV : S_XPREV + 4] = v
+            st[S_DXPREV : S_DXPREV + 4] = 0.0
+            st[S_HAVE] = 1.0
+        else:
+            dt = t - st[S_TPREV]
+            ad = _alpha(b.dbl[D_DCUT], dt)
+            xp = st[S_XPREV : S_XPREV + 4]
+            dxh = ad * (v - xp) / dt + (1.0 - ad) * st[S_DXPREV : S_DXPREV + 4]
+            a = _alpha_v(b.dbl[D_MINCUT] + b.dbl[D_BETA] * np.abs(dxh), dt)
+            st[S_XPREV : S_XPREV + 4] = a * v + (1.0 - a) * xp
+            st[S_DXPREV : S_DXPREV + 4] = dxh
+        st[S_TPREV] = t
+        b.out[O_P : O_P + 4] = st[S_XPREV : S_XPREV + 4]
 
 
 def _alpha(cutoff: float, dt: float) -> float:
