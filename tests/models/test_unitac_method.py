@@ -127,3 +127,19 @@ def test_onnx_export_matches(
     knn.config.pop("network")
     with pytest.raises(BundleError, match="has no network to export"):
         export_onnx(knn, tmp_path / "k.onnx")
+
+
+@pytest.mark.parametrize("opset", [1, 8, 99, -3])
+def test_onnx_export_refuses_an_opset_out_of_range(
+    tmp_path: Path, detector_bundle: Bundle, opset: int
+) -> None:
+    from unitac.errors import ConfigError
+    from unitac.models.export import export_onnx, opset_range
+
+    lo, hi = opset_range()
+    with pytest.raises(
+        ConfigError, match=rf"opset: must be an integer in {lo}\.\.{hi}, got {opset}"
+    ):
+        export_onnx(detector_bundle, tmp_path / "m.onnx", opset=opset)
+    assert not (tmp_path / "m.onnx").exists()
+    assert export_onnx(detector_bundle, tmp_path / "m.onnx", opset=lo).exists()

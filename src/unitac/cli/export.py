@@ -18,7 +18,12 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("--bundle", required=True, metavar="DIR", help="bundle folder")
     p.add_argument("--onnx", required=True, metavar="FILE", help="ONNX file to write")
-    p.add_argument("--opset", type=int, default=17, help="ONNX opset (default 17)")
+    p.add_argument(
+        "--opset",
+        type=int,
+        default=17,
+        help="ONNX opset (default 17; valid: 9 to the highest the installed torch exports)",
+    )
     p.set_defaults(func=run)
 
 

@@ -13,7 +13,7 @@ import warnings
 from pathlib import Path
 
 from ..data.outputs import replace_output_file
-from ..errors import BundleError, DependencyError
+from ..errors import BundleError, ConfigError, DependencyError
 from .bundle import Bundle
 
 #: ONNX metadata entry that marks a file as written by `export_onnx` (safe to replace)
@@ -21,9 +21,30 @@ ONNX_MARKER_KEY = "unitac.format"
 ONNX_MARKER_VALUE = "unitac.onnx"
 
 
+OPSET_MIN = 9
+"""Lowest ONNX opset written: below 9 the exporter makes the weights graph inputs (ONNX IR v3)."""
+
+
+def opset_range() -> tuple[int, int]:
+    """The opsets `export_onnx` writes: `OPSET_MIN` to the highest the installed torch's
+    TorchScript exporter supports (17, torch's default, where torch does not say)."""
+    try:
+        from torch.onnx import _constants
+
+        hi = int(_constants.ONNX_TORCHSCRIPT_EXPORTER_MAX_OPSET)
+    except (ImportError, AttributeError):
+        hi = 17
+    return OPSET_MIN, max(hi, OPSET_MIN)
+
+
 def export_onnx(bundle: Bundle, path: str | Path, *, opset: int = 17) -> Path:
-    """Write the bundle's network as ONNX to `path`; returns the path."""
+    """Write the bundle's network as ONNX to `path`; returns the path. `ConfigError` for an
+    opset outside `opset_range`."""
     import torch
+
+    lo, hi = opset_range()
+    if isinstance(opset, bool) or not isinstance(opset, int) or not lo <= opset <= hi:
+        raise ConfigError(f"must be an integer in {lo}..{hi}, got {opset!r}", field="opset")
 
     if "network" not in bundle.config:
         raise BundleError(
