@@ -1,5 +1,5 @@
-"""The signal-subspace contact detector (`unitac.models.detector`, re-exported by
-`unitac.runtime.detect`): the whitener whitens, the fitted subspace holds the planted touch
+"""The signal-subspace contact detector (`unitac.models.detector`, which the runtime's press
+state and kernel twin call): the whitener whitens, the fitted subspace holds the planted touch
 directions, light touches under correlated noise are found far more often than by the per-joint
 score at the same precision, the bundle's detector section reads the projection, and the press
 kernel (C and numpy) computes the same score."""
@@ -14,10 +14,9 @@ import pytest
 
 from unitac.errors import BundleError, ConfigError
 from unitac.models import detector as model_detector
-from unitac.models.detector import Detector
+from unitac.models.detector import Detector, detector_z, subspace_projection, whitener
 from unitac.models.train import _fit_detector
 from unitac.runtime._fastmlp import load_library
-from unitac.runtime.detect import detector_z, subspace_projection, whitener
 from unitac.runtime.press import PressSpec, press_batch
 
 N = 12
@@ -149,10 +148,11 @@ def test_press_kernel_projected_score_c_equals_numpy(smooth_s: float) -> None:
 
 
 def test_one_formula_and_the_config_reads_the_projection() -> None:
-    from unitac.runtime import detect
+    from unitac.runtime import _fastmlp, press
     from unitac.runtime.network import Detector as RuntimeDetector
 
-    assert detect.detector_z is model_detector.detector_z
+    assert press.detector_z is model_detector.detector_z
+    assert _fastmlp.detector_z is model_detector.detector_z
     assert RuntimeDetector is Detector
     frames, _ = _touch_frames(5)
     tare = np.zeros_like(frames.tau)

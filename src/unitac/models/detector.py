@@ -1,5 +1,5 @@
 """The tare-norm contact detector's formula, once: training fits it, `Bundle.predict` and the
-live estimator (`unitac.runtime`, which re-exports the score from `unitac.runtime.detect`)
+live estimator (`unitac.runtime.press` and the kernels' numpy twin call `detector_z` from here)
 apply it.
 
 The score z (N,) of tared torques e = τ − τ_rest (N, n) [Nm], in noise units, is one of two

@@ -28,8 +28,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import UniTacError
+from ..models.detector import detector_z
 from ..types import FloatArray
-from .detect import detector_z
 from .filters import EmaReset, EmaWindow, FilterConfig, NoFilter, OneEuro
 from .network import NetworkSpec
 from .press import PS_COUNT, PS_HDR, press_step_numpy, state_size

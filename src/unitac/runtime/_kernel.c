@@ -231,7 +231,7 @@ int ut_project(void **ptrs) {
 /* One frame. Returns UT_OK, UT_NONFINITE (nothing written) or UT_STALE_CACHE (q left the
  * posture cache: refresh it at this q and call again; nothing written). */
 /* Detector score of a tared torque e (n) [Nm] through the subspace projection P (kr, n):
- * z = sqrt(mean_r((P e)_r^2)) (`unitac.runtime.detect`). x - x0 is e; x0 may be NULL. */
+ * z = sqrt(mean_r((P e)_r^2)) (`unitac.models.detector`). x - x0 is e; x0 may be NULL. */
 static double proj_z(int n, const double *restrict x, const double *restrict x0,
                      const double *restrict proj, int kr) {
     double zs = 0.0;

@@ -6,7 +6,7 @@ live kernel, ``press_step`` in `_kernel.c`, the same maths) turns each frame's t
 
 - the tared torque e = τ − τ_rest, low-passed with time constant ``smooth_s`` [s] (exact
   exponential over each frame's dt), gives the detector score z = RMS_j(ē_j / σ_j), or, with a
-  signal-subspace projection P (k, n), z = RMS_r((P ē)_r) (`unitac.runtime.detect`);
+  signal-subspace projection P (k, n), z = RMS_r((P ē)_r) (`unitac.models.detector`);
 - while z > threshold (a press), the press torque is τ_rest + the mean of e since the detected
   onset (noise falls as 1/√frames); the mean restarts at the current frame when e departs from
   it, orthogonally to its direction, by more than ``reset_k`` noise units (RMS over joints): a
@@ -28,8 +28,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import ConfigError
+from ..models.detector import detector_z
 from ..types import FloatArray
-from .detect import detector_z
 
 #: press state layout: [count, t_prev, have, sum (n), smooth (n), teff (n)]
 PS_COUNT, PS_TPREV, PS_HAVE, PS_HDR = 0, 1, 2, 3
@@ -166,7 +166,7 @@ def press_batch(
 
     tau: (N, n) [Nm]; tare: (n,) or (N, n) [Nm]; t: (N,) [s]; sigma: (n,) torque noise [Nm];
     threshold: detector z of a press; proj: (k, n) [1/Nm] signal-subspace projection of the
-    detector (`unitac.runtime.detect`; None: per joint); episode: (N,) recording id (a change
+    detector (`unitac.models.detector`; None: per joint); episode: (N,) recording id (a change
     restarts the state; so does a time that does not increase); backend: ``auto`` (compiled
     helper when it builds), ``c`` or ``numpy``.
     """
