@@ -9,7 +9,15 @@ import pytest
 import torch
 from torch.nn import functional
 
-from unitac.models._fast_step import FastStep, HeadLoss, adam
+from unitac.models._fast_step import (
+    OFFLOADS,
+    FastStep,
+    FlatStep,
+    HeadLoss,
+    _Tuner,
+    adam,
+    fit_epochs,
+)
 from unitac.models.frames import LabeledFrames
 from unitac.models.mlp import UniTacNet
 from unitac.models.train import TrainOptions, train
@@ -202,3 +210,199 @@ def test_fast_loop_is_deterministic_and_learns(
     # the same losses as the autograd loop: its final loss is as low, within noise
     loss_fast, loss_slice = a.config["network"]["final_loss"], s.config["network"]["final_loss"]
     assert np.isfinite(loss_fast) and loss_fast < 1.5 * loss_slice + 0.05
+
+
+def _flat_and_plain(
+    heads: list[str], *, helper: bool, offload: str = "all"
+) -> tuple[UniTacNet, FlatStep, UniTacNet, FastStep, dict[str, torch.Tensor]]:
+    d = _data()
+    plain_net = _net(heads)
+    flat_net = copy.deepcopy(plain_net)
+    x_n = d["x"] * plain_net.in_scale + plain_net.in_offset
+    plain = FastStep(
+        plain_net,
+        x_n,
+        _losses(heads, d),
+        adam(plain_net.parameters(), lr=2.5e-3, weight_decay=1e-4),
+        noise="pcg64",
+        seed=11,
+    )
+    flat = FlatStep(
+        flat_net,
+        x_n,
+        _losses(heads, d),
+        lr=2.5e-3,
+        weight_decay=1e-4,
+        seed=11,
+        max_batch=B,
+        helper=helper,
+        offload=offload,
+    )
+    return flat_net, flat, plain_net, plain, d
+
+
+@pytest.mark.parametrize(
+    ("helper", "offload"),
+    [(False, "none"), (True, "none"), (True, "batch"), (True, "all"), (True, "switch")],
+)
+@pytest.mark.parametrize("heads", [["point", "force", "contact"], ["classes"]])
+def test_flat_step_is_the_previous_step_to_the_bit(
+    heads: list[str], helper: bool, offload: str
+) -> None:
+    """At every offload, and switching offload every step (as `_Tuner` does)."""
+    torch.set_num_threads(1)
+    flat_net, flat, plain_net, plain, _ = _flat_and_plain(
+        heads, helper=helper, offload="all" if offload == "switch" else offload
+    )
+    perm = torch.randperm(N, generator=torch.Generator().manual_seed(5))
+    batches = [perm[s : s + B] for s in range(0, N, B)]  # 4 of 64 rows, then 44
+    batches += [perm[s : s + B] for s in range(0, N, B)]  # a second epoch
+    flat.prepare(batches[0])
+    for k, idx in enumerate(batches):
+        nxt = batches[k + 1] if k + 1 < len(batches) else None
+        want = k in (4, len(batches) - 1)
+        loss_plain = plain(idx, want_loss=want)
+        if offload == "switch":
+            flat.offload = OFFLOADS[k % 3]
+        loss_flat = flat.step(nxt, want_loss=want)
+        assert (loss_flat == loss_plain) if want else np.isnan(loss_flat)
+        for (name, p_plain), p_flat in zip(
+            plain_net.named_parameters(), flat_net.parameters(), strict=True
+        ):
+            if p_plain.grad is None:  # a head without a loss: untouched by both
+                continue
+            assert torch.equal(p_flat.grad, p_plain.grad), (k, name)
+            assert torch.equal(p_flat, p_plain), (k, name)
+    flat.close()
+    assert not torch.equal(flat_net.trunk[0].weight, _net(heads).trunk[0].weight)
+
+
+def test_flat_step_equals_autograd_with_its_own_dropout_noise() -> None:
+    """The pcg64 noise path against autograd directly: the reference net is run by hand with
+    the very noise the step drew (relu(lin(h)) * noise per layer)."""
+    torch.set_num_threads(1)
+    heads = ["point", "force", "contact"]
+    d = _data(2)
+    ref = _net(heads)
+    flat_net = copy.deepcopy(ref)
+    opt_ref = torch.optim.Adam(ref.parameters(), lr=2.5e-3)
+    x_n = d["x"] * ref.in_scale + ref.in_offset
+    flat = FlatStep(
+        flat_net, x_n, _losses(heads, d), lr=2.5e-3, weight_decay=0.0, seed=3, helper=False
+    )
+    perm = torch.randperm(N, generator=torch.Generator().manual_seed(6))
+    flat.prepare(perm[:B])
+    for s in range(3):
+        idx = perm[s * B : (s + 1) * B]
+        slot = flat._next[0] if flat._next is not None else 0
+        noise = flat._noise_t[slot].clone()
+        h = d["x"][idx] * ref.in_scale + ref.in_offset
+        o = 0
+        for lin in [m for m in ref.trunk if isinstance(m, torch.nn.Linear)]:
+            w = lin.out_features
+            h = torch.relu(lin(h)) * noise[o : o + B * w].view(B, w)
+            o += B * w
+        out = {name: ref.heads[name](h) for name in heads}
+        out["point"] = out["point"] * ref.point_scale + ref.point_offset
+        out["force"] = out["force"] * ref.force_scale + ref.force_offset
+        out["contact"] = out["contact"][:, 0]
+        loss_ref = _loss_of(out, d, idx, ref)
+        opt_ref.zero_grad(set_to_none=True)
+        loss_ref.backward()  # type: ignore[no-untyped-call]
+        opt_ref.step()
+        loss = flat.step(perm[(s + 1) * B : (s + 2) * B], want_loss=True)
+        assert loss == pytest.approx(float(loss_ref.detach()), rel=1e-5)
+        for (name, p_ref), p_flat in zip(
+            ref.named_parameters(), flat_net.parameters(), strict=True
+        ):
+            assert p_ref.grad is not None and p_flat.grad is not None, name
+            torch.testing.assert_close(p_flat.grad, p_ref.grad, rtol=1e-5, atol=1e-6)
+            torch.testing.assert_close(p_flat, p_ref, rtol=1e-5, atol=1e-6)
+
+
+def _loss_of(
+    out: dict[str, torch.Tensor], d: dict[str, torch.Tensor], idx: torch.Tensor, net: UniTacNet
+) -> torch.Tensor:
+    """`_autograd_loss` on given outputs (point, force masked; contact)."""
+    err = (out["point"] - d["point"][idx]) / net.point_scale
+    m = d["pmask"][idx].float()
+    loss = (err.pow(2).sum(1) * m).sum() / (3.0 * m.sum().clamp(min=1.0))
+    ferr = (out["force"] - d["force"][idx]) / net.force_scale
+    fm = d["fmask"][idx].float()
+    loss = loss + 0.5 * (ferr.pow(2).sum(1) * fm).sum() / (3.0 * fm.sum().clamp(min=1.0))
+    return loss + functional.binary_cross_entropy_with_logits(out["contact"], d["contact"][idx])
+
+
+def test_flat_step_errors_name_the_problem() -> None:
+    _, flat, _, _, _ = _flat_and_plain(["point"], helper=True)
+    with pytest.raises(RuntimeError, match="prepare"):
+        flat.step(None)
+    with pytest.raises(ValueError, match="batch of 65 rows > max_batch 64"):
+        flat.prepare(torch.arange(65))
+    flat.prepare(torch.arange(B))
+    with pytest.raises(RuntimeError, match="prepare\\(\\) twice"):
+        flat.prepare(torch.arange(B))
+    # an error on the helper thread reaches the caller of step(), not a silent thread
+    with pytest.raises(ValueError, match="batch of 65 rows"):
+        flat.step(torch.arange(65))
+    flat.close()
+    with pytest.raises(ValueError, match="offload 'both'"):
+        _flat_and_plain(["point"], helper=True, offload="both")
+    with pytest.raises(ValueError, match="step 'jit'"):
+        fit_epochs(
+            _net(["point"]),
+            torch.zeros(4, D),
+            {},
+            epochs=1,
+            batch=2,
+            lr=1e-3,
+            weight_decay=0.0,
+            seed=0,
+            batches=None,
+            gen=torch.Generator(),
+            step="jit",
+        )
+
+
+def test_fast_loop_same_bundle_at_any_thread_count_and_as_the_previous_step(
+    arm: RobotModel, arm_markers: MarkerSet, arm_frames: LabeledFrames
+) -> None:
+    small = arm_frames.subset(np.arange(0, len(arm_frames), 3))
+    bundles = {
+        (loop, threads): train(
+            "paper-regression",
+            small,
+            robot=arm,
+            markers=arm_markers,
+            options=TrainOptions(epochs=3, seed=3, loop=loop, threads=threads),
+        )
+        for loop, threads in (("fast", 1), ("fast", 2), ("fast1", 1))
+    }
+    ref = bundles[("fast", 1)]
+    for key, b in bundles.items():
+        for k in ref.tensors:
+            np.testing.assert_array_equal(b.tensors[k], ref.tensors[k], err_msg=f"{key} {k}")
+        assert b.config["network"]["final_loss"] == ref.config["network"]["final_loss"]
+
+
+def test_tuner_tries_each_offload_then_holds_the_fastest() -> None:
+    class Step:
+        offload = "all"
+
+    now = [0.0]
+    cost = {"none": 3.0, "batch": 1.0, "all": 2.0}  # seconds a step, by offload
+    step = Step()
+    tuner = _Tuner(step, window=2, hold=5, clock=lambda: now[0])  # type: ignore[arg-type]
+    seen = []
+    for _ in range(2 * (3 * 2 + 5)):  # two rounds: trials, then the hold
+        seen.append(step.offload)
+        now[0] += cost[step.offload]
+        tuner.tick()
+    round_ = ["none"] * 2 + ["batch"] * 2 + ["all"] * 2 + ["batch"] * 5
+    assert seen == round_ * 2
+    assert tuner.steps == {"none": 4, "batch": 14, "all": 4}
+    cost["batch"] = 9.0  # the second core got busy: the next round picks another
+    for _ in range(3 * 2 + 1):
+        now[0] += cost[step.offload]
+        tuner.tick()
+    assert step.offload == "all"

@@ -25,7 +25,11 @@ What it computes is exactly the autograd step of `unitac.models.train._fit_mlp`:
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import logging
+import queue
+import threading
+import time
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -34,7 +38,12 @@ import torch
 from numpy.typing import NDArray
 from torch import nn
 
+log = logging.getLogger(__name__)
+
 NOISE: tuple[str, ...] = ("torch", "pcg64")
+STEPS: tuple[str, ...] = ("flat", "plain")
+# what FlatStep's helper thread does: nothing, the next batch, the next batch + weight gradients
+OFFLOADS: tuple[str, ...] = ("none", "batch", "all")
 
 
 @dataclass(frozen=True)
@@ -156,43 +165,62 @@ class FastStep:
         self, h: torch.Tensor, idx: torch.Tensor, want_loss: bool
     ) -> tuple[torch.Tensor, float]:
         """Each head's loss gradient into its parameters; d loss / d h (B, width) back."""
-        b = h.shape[0]
         g_h: torch.Tensor | None = None
         loss = 0.0
         for name, spec in self.losses.items():
             head = self.heads[name]
             z = torch.addmm(head.bias, h, head.weight.t())
             y = spec.target.index_select(0, idx)
-            if name in ("point", "force"):
-                e = (z * self.scales[name] + self.offsets[name] - y) / self.scales[name]
-                if spec.mask is not None:
-                    m = spec.mask.index_select(0, idx).to(z.dtype)
-                    denom = 3.0 * m.sum().clamp(min=1.0)
-                    g = e * (m[:, None] * (2.0 * spec.weight) / denom)
-                    if want_loss:
-                        loss += spec.weight * float((e.pow(2).sum(1) * m).sum() / denom)
-                else:
-                    g = e * (2.0 * spec.weight / (3.0 * b))
-                    if want_loss:
-                        loss += spec.weight * float(e.pow(2).mean())
-            elif name == "classes":
-                g = torch.softmax(z, dim=1)
-                if want_loss:
-                    loss += float(nn.functional.cross_entropy(z, y))
-                g[torch.arange(b, device=z.device), y] -= 1.0
-                g.div_(b)
-            elif name == "contact":
-                if want_loss:
-                    loss += float(nn.functional.binary_cross_entropy_with_logits(z[:, 0], y))
-                g = (torch.sigmoid(z) - y[:, None]).div_(b)
-            else:
-                raise KeyError(name)
+            mask = spec.mask.index_select(0, idx) if spec.mask is not None else None
+            g, part = _head_grad(name, spec, z, y, mask, self.scales, self.offsets, want_loss)
+            loss += part
             head.weight.grad = torch.mm(g.t(), h)
             head.bias.grad = g.sum(0)
             g_h = torch.mm(g, head.weight) if g_h is None else g_h.addmm_(g, head.weight)
         if g_h is None:
             raise ValueError("no head to train")
         return g_h, loss if want_loss else float("nan")
+
+
+def _head_grad(
+    name: str,
+    spec: HeadLoss,
+    z: torch.Tensor,
+    y: torch.Tensor,
+    mask: torch.Tensor | None,
+    scales: Mapping[str, torch.Tensor],
+    offsets: Mapping[str, torch.Tensor],
+    want_loss: bool,
+) -> tuple[torch.Tensor, float]:
+    """d loss / d z of one head (B, out) for its outputs z and targets y (B rows), and its
+    share of the loss when ``want_loss`` (else 0)."""
+    b = z.shape[0]
+    loss = 0.0
+    if name in ("point", "force"):
+        e = (z * scales[name] + offsets[name] - y) / scales[name]
+        if mask is not None:
+            m = mask.to(z.dtype)
+            denom = 3.0 * m.sum().clamp(min=1.0)
+            g = e * (m[:, None] * (2.0 * spec.weight) / denom)
+            if want_loss:
+                loss += spec.weight * float((e.pow(2).sum(1) * m).sum() / denom)
+        else:
+            g = e * (2.0 * spec.weight / (3.0 * b))
+            if want_loss:
+                loss += spec.weight * float(e.pow(2).mean())
+    elif name == "classes":
+        g = torch.softmax(z, dim=1)
+        if want_loss:
+            loss += float(nn.functional.cross_entropy(z, y))
+        g[torch.arange(b, device=z.device), y] -= 1.0
+        g.div_(b)
+    elif name == "contact":
+        if want_loss:
+            loss += float(nn.functional.binary_cross_entropy_with_logits(z[:, 0], y))
+        g = (torch.sigmoid(z) - y[:, None]).div_(b)
+    else:
+        raise KeyError(name)
+    return g, loss
 
 
 def adam(params: Any, *, lr: float, weight_decay: float) -> torch.optim.Adam:
@@ -218,27 +246,433 @@ def fit_epochs(
     batches: Any,
     gen: torch.Generator,
     on_epoch: Any = None,
+    step: str = "flat",
+    helper: bool = False,
+    offload: str = "auto",
 ) -> float:
     """Train ``net`` (in place) for ``epochs`` over the rows of the raw features x (N, d) with
-    `FastStep` and a fused Adam; the last batch's loss back.
+    a hand-written step and a fused Adam; the last batch's loss back.
 
     batches(n, batch, gen, device) yields each epoch's index batches (`train._batches_slice`);
-    on_epoch(loss) is called after each epoch. Dropout noise: PCG64 bits seeded by ``seed``
-    on CPU, torch's generator (seeded by the caller) on other devices.
+    on_epoch(loss) is called after each epoch. step: ``flat`` (`FlatStep`, CPU; ``helper``: with
+    its helper thread, doing ``offload``: one of `OFFLOADS`, or ``auto``: the fastest by wall
+    time as it goes, `_Tuner`) or ``plain`` (`FastStep` + torch's fused Adam: the previous
+    step, and the one on other devices). Dropout noise: PCG64 bits seeded by ``seed`` on CPU
+    (the same for both steps: the same weights to the bit), torch's generator (seeded by the
+    caller) on other devices.
     """
+    if step not in STEPS:
+        raise ValueError(f"step {step!r}: one of {STEPS}")
     x_n = x * net.in_scale + net.in_offset  # the net's first op, done once for all rows
-    opt = adam(net.parameters(), lr=lr, weight_decay=weight_decay)
-    noise = "pcg64" if x.device.type == "cpu" else "torch"
-    step = FastStep(net, x_n, losses, opt, noise=noise, seed=seed)
+    if x.device.type != "cpu" or step == "plain":
+        opt = adam(net.parameters(), lr=lr, weight_decay=weight_decay)
+        noise = "pcg64" if x.device.type == "cpu" else "torch"
+        plain = FastStep(net, x_n, losses, opt, noise=noise, seed=seed)
+
+        def run(idx: torch.Tensor, nxt: torch.Tensor | None, want_loss: bool) -> float:
+            return plain(idx, want_loss=want_loss)
+
+        return _epochs(x.shape[0], epochs, batch, batches, gen, x.device, run, on_epoch)
+    if offload not in (*OFFLOADS, "auto"):
+        raise ValueError(f"offload {offload!r}: one of {(*OFFLOADS, 'auto')}")
+    flat = FlatStep(
+        net,
+        x_n,
+        losses,
+        lr=lr,
+        weight_decay=weight_decay,
+        seed=seed,
+        max_batch=batch,
+        helper=helper,
+        offload="all" if offload == "auto" else offload,
+    )
+    tuner = _Tuner(flat) if helper and offload == "auto" else None
+    started = False
+
+    def run_flat(idx: torch.Tensor, nxt: torch.Tensor | None, want_loss: bool) -> float:
+        nonlocal started
+        if not started:
+            flat.prepare(idx)
+            started = True
+        loss = flat.step(nxt, want_loss=want_loss)
+        if tuner is not None:
+            tuner.tick()
+        return loss
+
+    try:
+        return _epochs(x.shape[0], epochs, batch, batches, gen, x.device, run_flat, on_epoch)
+    finally:
+        flat.close()
+        if tuner is not None:
+            log.debug("fast step: steps per offload %s", tuner.steps)
+
+
+class _Tuner:
+    """Picks `FlatStep.offload` by measured wall time, as training goes: each of `OFFLOADS`
+    for ``window`` steps, then the fastest for ``hold`` steps, then again (the load others
+    put on the second core changes). The weights do not depend on it (`FlatStep`).
+
+    steps: how many steps ran with each offload; clock: wall time [s].
+    """
+
+    def __init__(
+        self,
+        step: FlatStep,
+        *,
+        window: int = 64,
+        hold: int = 2048,
+        clock: Callable[[], float] = time.perf_counter,
+    ) -> None:
+        self.step, self.window, self.hold, self.clock = step, window, hold, clock
+        self.steps = dict.fromkeys(OFFLOADS, 0)
+        self._trial: dict[str, float] = {}
+        self._left = window  # steps left in this phase
+        self._t0 = clock()
+        step.offload = OFFLOADS[0]
+
+    def tick(self) -> None:
+        """After each step: count it; at the end of a phase, switch."""
+        mode = self.step.offload
+        self.steps[mode] += 1
+        self._left -= 1
+        if self._left > 0:
+            return
+        now = self.clock()
+        if len(self._trial) < len(OFFLOADS):  # a trial window ended
+            self._trial[mode] = now - self._t0
+            todo = [m for m in OFFLOADS if m not in self._trial]
+            if todo:
+                self.step.offload, self._left = todo[0], self.window
+            else:
+                self.step.offload = min(self._trial, key=lambda m: self._trial[m])
+                self._left = self.hold
+        else:  # the hold ended: try them all again
+            self._trial = {}
+            self.step.offload, self._left = OFFLOADS[0], self.window
+        self._t0 = now
+
+
+def _epochs(
+    n: int,
+    epochs: int,
+    batch: int,
+    batches: Any,
+    gen: torch.Generator,
+    device: torch.device,
+    run: Any,
+    on_epoch: Any,
+) -> float:
+    """The epochs' batches in order, each handed to run(idx, next_idx, want_loss) with the batch
+    after it (None at the end; the next epoch's permutation is drawn one batch early, which
+    draws the same permutations); the loss is asked on each epoch's last batch."""
+
+    def stream() -> Iterator[tuple[torch.Tensor, bool]]:
+        for _ in range(epochs):
+            prev: torch.Tensor | None = None
+            for idx in batches(n, batch, gen, device):
+                if prev is not None:
+                    yield prev, False
+                prev = idx
+            if prev is not None:
+                yield prev, True
+            else:
+                yield torch.empty(0, dtype=torch.int64), True  # no rows: no step
+
     last = float("nan")
-    for _ in range(epochs):
-        idx_prev: torch.Tensor | None = None
-        for idx in batches(x.shape[0], batch, gen, x.device):
-            if idx_prev is not None:
-                step(idx_prev)
-            idx_prev = idx
-        if idx_prev is not None:  # the epoch's last batch also gives the loss
-            last = step(idx_prev, want_loss=True)
-        if on_epoch is not None:
+    it = stream()
+    cur = next(it, None)
+    while cur is not None:
+        nxt = next(it, None)
+        idx, end = cur
+        nxt_idx = nxt[0] if nxt is not None and nxt[0].numel() else None
+        if idx.numel():
+            loss = run(idx, nxt_idx, end)
+            last = loss if end else last
+        if end and on_epoch is not None:
             on_epoch(last)
+        cur = nxt
     return last
+
+
+class _Helper:
+    """One helper thread that runs queued calls in order (numpy's bit generator and torch's
+    kernels release the GIL, so its work overlaps the main thread's on a second core).
+
+    ``submit(fn, *args)`` queues a call; ``wait()`` blocks until every queued call has run and
+    re-raises the first error one of them raised (one wake-up a wait, not one a call).
+    """
+
+    _BARRIER = object()
+
+    def __init__(self) -> None:
+        self._todo: queue.SimpleQueue[Any] = queue.SimpleQueue()
+        self._done: queue.SimpleQueue[BaseException | None] = queue.SimpleQueue()
+        self._thread = threading.Thread(target=self._run, name="unitac-fast-step", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        torch.set_num_threads(1)  # this thread's torch kernels on one core, like the main's
+        err: BaseException | None = None
+        while (item := self._todo.get()) is not None:
+            if item is self._BARRIER:
+                self._done.put(err)
+                err = None
+            elif err is None:  # after an error, skip to the barrier
+                try:
+                    item[0](*item[1])
+                except BaseException as e:  # handed to the main thread by wait()
+                    err = e
+
+    def submit(self, fn: Any, *args: Any) -> None:
+        self._todo.put((fn, args))
+
+    def wait(self) -> None:
+        self._todo.put(self._BARRIER)
+        err = self._done.get()
+        if err is not None:
+            raise err
+
+    def close(self) -> None:
+        self.wait()
+        self._todo.put(None)
+        self._thread.join()
+
+
+class FlatStep:
+    """`FastStep` on CPU with its overhead taken out: the same arithmetic, op for op, so the
+    same weights to the bit (`tests/models/test_fast_step.py`).
+
+    - Adam is one call of torch's fused kernel (``torch._fused_adam_``, what
+      ``Adam(fused=True).step()`` calls) on the parameter lists, without the optimizer's
+      per-step grouping of the tensors and one step-count add per parameter;
+    - activations, gradients and the batch are preallocated and written by ``out=`` ops;
+    - with ``helper``, a second thread gathers the next batch and draws its dropout bits while
+      this step runs (``offload="batch"``), and also computes each layer's weight and bias
+      gradients while the main thread goes on down the backward pass (``"all"``); ``"none"``
+      leaves it idle. Tasks in parallel, not a GEMM split across threads: each op is the same
+      one-thread call in the same order, so the weights do not depend on ``offload``, and
+      `offload` may be changed between steps (`fit_epochs` picks the fastest as it goes).
+
+    x_n: (N, d) float32 normalised inputs (CPU); losses: as `FastStep`; lr, weight_decay:
+    Adam's (betas 0.9, 0.999, eps 1e-8: torch's defaults); seed: the PCG64 of the dropout bits
+    (the stream of `FastStep(noise="pcg64")`); max_batch: rows of the largest batch.
+    Use: ``prepare(idx_0)``, then ``step(idx_1)``, ..., ``step(None)`` (each step trains on the
+    batch given before and gathers the one it is handed), then ``close()``.
+    """
+
+    def __init__(
+        self,
+        net: Any,
+        x_n: torch.Tensor,
+        losses: Mapping[str, HeadLoss],
+        *,
+        lr: float,
+        weight_decay: float,
+        seed: int = 0,
+        max_batch: int = 256,
+        helper: bool = True,
+        offload: str = "all",
+    ) -> None:
+        if offload not in OFFLOADS:
+            raise ValueError(f"offload {offload!r}: one of {OFFLOADS}")
+        if x_n.device.type != "cpu":
+            raise ValueError(f"FlatStep runs on CPU; x_n is on {x_n.device}")
+        self.x_n = x_n
+        self.p = float(net.dropout)
+        self.lr, self.weight_decay = float(lr), float(weight_decay)
+        self._bits = np.random.Generator(np.random.PCG64(seed)).bit_generator
+        self.layers = [m for m in net.trunk if isinstance(m, nn.Linear)]
+        self.heads = {name: net.heads[name] for name in losses}
+        self.losses = dict(losses)
+        self.scales = {"point": net.point_scale}
+        self.offsets = {"point": net.point_offset}
+        if "force" in net.head_names:
+            self.scales["force"] = net.force_scale
+            self.offsets["force"] = net.force_offset
+        params = [m.weight for m in self.layers] + [m.bias for m in self.layers]
+        for h in self.heads.values():
+            params += [h.weight, h.bias]
+        self._adam_state(params)
+        self.widths = [lin.out_features for lin in self.layers]
+        self._buffers(int(max_batch), x_n.shape[1])
+        self._next: tuple[int, int] | None = None  # (slot, rows) of the batch to train on
+        self._helper = _Helper() if helper else None
+        self.offload = offload if helper else "none"  # may change between steps
+
+    def _adam_state(self, params: list[torch.Tensor]) -> None:
+        """Adam's moments per parameter; the gradients preallocated (written by ``out=``)."""
+        self.params = params
+        self.grads = [torch.zeros_like(p) for p in params]
+        for prm, g in zip(params, self.grads, strict=True):
+            prm.grad = g
+        self.exp_avg = [torch.zeros_like(p) for p in params]
+        self.exp_avg_sq = [torch.zeros_like(p) for p in params]
+        # one step count shared by all (torch's Adam keeps one float32 tensor per parameter,
+        # all equal; the kernel only reads them)
+        self.step_t = torch.zeros((), dtype=torch.float32)
+        self._steps = [self.step_t] * len(params)
+
+    def _buffers(self, mb: int, d: int) -> None:
+        """Activations and gradients (mb, width) per layer; two slots of batch inputs, targets,
+        masks and dropout noise: the one being trained on and the one being gathered."""
+        self._acts = [torch.empty(mb, w) for w in self.widths]
+        self._g_z = [torch.empty(mb, w) for w in self.widths]
+        self._g_h = [torch.empty(mb, w) for w in self.widths]
+        self._x = [torch.empty(mb, d) for _ in range(2)]
+        self._ys = [
+            {
+                k: torch.empty((mb, *s.target.shape[1:]), dtype=s.target.dtype)
+                for k, s in self.losses.items()
+            }
+            for _ in range(2)
+        ]
+        self._ms = [
+            {
+                k: torch.empty(mb, dtype=torch.bool)
+                for k, s in self.losses.items()
+                if s.mask is not None
+            }
+            for _ in range(2)
+        ]
+        total = mb * sum(self.widths)
+        self._keep = [np.empty(total, dtype=bool) for _ in range(2)]
+        self._noise = [np.empty(total, dtype=np.float32) for _ in range(2)]
+        self._noise_t = [torch.from_numpy(n) for n in self._noise]
+
+    def prepare(self, idx: torch.Tensor) -> None:
+        """Gather the first batch, rows ``idx`` (B,) of x_n, and draw its dropout noise."""
+        if self._next is not None:
+            raise RuntimeError("prepare() twice: step() trains on the batch prepared")
+        self._gather(0, idx)
+        self._next = (0, int(idx.shape[0]))
+
+    def _gather(self, slot: int, idx: torch.Tensor) -> None:
+        """Batch ``idx`` into the buffers of ``slot``: inputs, targets, masks, dropout noise
+        (the draws of `FastStep._numpy_noise`, in the same order)."""
+        b = int(idx.shape[0])
+        if b > self._x[slot].shape[0]:
+            raise ValueError(f"batch of {b} rows > max_batch {self._x[slot].shape[0]}")
+        torch.index_select(self.x_n, 0, idx, out=self._x[slot][:b])
+        for k, spec in self.losses.items():
+            torch.index_select(spec.target, 0, idx, out=self._ys[slot][k][:b])
+            if spec.mask is not None:
+                torch.index_select(spec.mask, 0, idx, out=self._ms[slot][k][:b])
+        if self.p > 0.0:
+            total = b * sum(self.widths)
+            raw = self._bits.random_raw((total + 1) // 2).view(np.uint32)[:total]
+            keep = self._keep[slot][:total]
+            np.less(raw, np.uint32(min(round((1.0 - self.p) * 2.0**32), 2**32 - 1)), out=keep)
+            np.multiply(keep, np.float32(1.0 / (1.0 - self.p)), out=self._noise[slot][:total])
+
+    @torch.no_grad()
+    def step(self, next_idx: torch.Tensor | None = None, *, want_loss: bool = False) -> float:
+        """Forward, backward and Adam on the batch prepared (by `prepare` or the step before);
+        gathers ``next_idx`` (B,) for the next step meanwhile. The batch loss when
+        ``want_loss``, else NaN."""
+        if self._next is None:
+            raise RuntimeError("step() without a batch: prepare(idx) first")
+        helper = self._helper if self.offload != "none" else None  # its queue is empty
+        slot, b = self._next
+        self._next = None
+        if next_idx is not None and helper is not None:
+            helper.submit(self._gather, 1 - slot, next_idx)
+        acts, noises = self._forward(slot, b)
+        g_h, loss = self._heads_backward(acts[-1], slot, b, want_loss)
+        grads_helper = helper if self.offload == "all" else None
+        for i in range(len(self.layers) - 1, -1, -1):
+            g_z = torch.ops.aten.threshold_backward.grad_input(
+                g_h, acts[i + 1], 0.0, grad_input=self._g_z[i][:b]
+            )
+            if noises:
+                g_z.mul_(noises[i])
+            if grads_helper is not None:
+                grads_helper.submit(self._weight_grad, i, g_z, acts[i])
+            else:
+                self._weight_grad(i, g_z, acts[i])
+            if i > 0:
+                g_h = torch.mm(g_z, self.layers[i].weight, out=self._g_h[i - 1][:b])
+        if helper is not None:
+            helper.wait()  # the weight gradients and the next batch
+        elif next_idx is not None:  # the same bit stream as on the helper: batch after batch
+            self._gather(1 - slot, next_idx)
+        if next_idx is not None:
+            self._next = (1 - slot, int(next_idx.shape[0]))
+        self._adam()
+        return loss
+
+    def _forward(self, slot: int, b: int) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
+        """The trunk on the batch of ``slot`` (b rows): the activations [input, layer 1, ...]
+        and each layer's dropout noise (b, width) (none without dropout)."""
+        a = self._x[slot][:b]
+        acts = [a]
+        noises: list[torch.Tensor] = []
+        s = 0
+        for i, lin in enumerate(self.layers):
+            z = torch.addmm(lin.bias, a, lin.weight.t(), out=self._acts[i][:b])
+            if self.p > 0.0:
+                w = self.widths[i]
+                noises.append(self._noise_t[slot][s : s + b * w].view(b, w))
+                s += b * w
+                z.mul_(noises[-1])  # relu(z) * noise == relu(z * noise): noise >= 0
+            a = z.relu_()
+            acts.append(a)
+        return acts, noises
+
+    def _weight_grad(self, i: int, g_z: torch.Tensor, a: torch.Tensor) -> None:
+        """Trunk layer i: dW = g_z^T a (out, in) and db = the sum of g_z's rows, into its
+        ``.grad``."""
+        n = len(self.layers)
+        torch.mm(g_z.t(), a, out=self.grads[i])
+        torch.sum(g_z, 0, out=self.grads[n + i])
+
+    def _adam(self) -> None:
+        """torch's fused Adam kernel on the parameter lists (bitwise ``Adam(fused=True)``)."""
+        self.step_t.add_(1.0)
+        torch._fused_adam_(
+            self.params,
+            self.grads,
+            self.exp_avg,
+            self.exp_avg_sq,
+            [],
+            self._steps,
+            lr=self.lr,
+            beta1=0.9,
+            beta2=0.999,
+            weight_decay=self.weight_decay,
+            eps=1e-8,
+            amsgrad=False,
+            maximize=False,
+        )
+
+    def _heads_backward(
+        self, h: torch.Tensor, slot: int, b: int, want_loss: bool
+    ) -> tuple[torch.Tensor, float]:
+        """Each head's loss gradient into its parameters; d loss / d h (b, width) back."""
+        g_h = self._g_h[-1][:b]
+        first = True
+        loss = 0.0
+        for j, (name, spec) in enumerate(self.losses.items()):
+            head = self.heads[name]
+            z = torch.addmm(head.bias, h, head.weight.t())
+            y = self._ys[slot][name][:b]
+            mask = self._ms[slot][name][:b] if spec.mask is not None else None
+            g, part = _head_grad(name, spec, z, y, mask, self.scales, self.offsets, want_loss)
+            loss += part
+            k = 2 * len(self.layers) + 2 * j  # the head's weight and bias in `params`
+            torch.mm(g.t(), h, out=self.grads[k])
+            torch.sum(g, 0, out=self.grads[k + 1])
+            if first:
+                torch.mm(g, head.weight, out=g_h)
+                first = False
+            else:
+                g_h.addmm_(g, head.weight)
+        if first:
+            raise ValueError("no head to train")
+        return g_h, loss if want_loss else float("nan")
+
+    def close(self) -> None:
+        """Stop the helper thread (if any); the step cannot run after."""
+        if self._helper is not None:
+            self._helper.close()
+            self._helper = None
+        self._next = None

@@ -59,7 +59,7 @@ from .normalize import MinMaxNormalizer
 from .paper import PAPER_DROPOUT, PAPER_HIDDEN
 from .schema import new_config
 
-LOOPS: tuple[str, ...] = ("fast", "slice", "dataloader")
+LOOPS: tuple[str, ...] = ("fast", "fast1", "slice", "dataloader")
 
 
 @dataclass(frozen=True)
@@ -67,12 +67,16 @@ class TrainOptions:
     """Options of `train`. Defaults are the paper's where the paper says.
 
     features: override the method's feature kinds; loop: ``fast`` (the hand-written step of
-    `unitac.models._fast_step`, fused Adam, dropout bits from a seeded PCG64 on CPU), ``slice``
-    (autograd on a shuffled index tensor and tensor slicing: the previous loop) or
-    ``dataloader`` (torch DataLoader, the naive baseline); projection:
-    snap estimates onto the surface (default off: it did not pay on the held-out splits); threads:
-    torch CPU threads while training (default 1: the MLP is small, and more threads only
-    contend on a shared machine; None leaves torch's setting); detector (``unitac``): ``head``
+    `unitac.models._fast_step`, `FlatStep` on CPU: preallocated buffers, one fused-Adam call,
+    dropout bits from a seeded PCG64), ``fast1`` (its previous version, `FastStep`: the same
+    weights to the bit, kept as the benchmark's baseline), ``slice`` (autograd on a shuffled
+    index tensor and tensor slicing) or ``dataloader`` (torch DataLoader, the naive baseline);
+    projection: snap estimates onto the surface (default off: it did not pay on the held-out
+    splits); threads: CPU threads while training (None: torch's setting). The ``fast`` loop
+    runs torch on one thread and, at 2 or more, adds a helper thread (the next batch and its
+    dropout bits; weight gradients): the same weights at any setting. The other loops use it as
+    torch's intra-op threads (more than 1 measured 17x slower on a busy machine: OpenMP threads
+    wait for a busy core); detector (``unitac``): ``head``
     (a contact-probability head, BCE) or ``tare_norm`` (a threshold on the tared torque norm,
     see `_fit_detector`); point_frames: ``contact`` (train the point head on every contact frame)
     or ``detected`` (only on contact frames the detector sees: ramp-in frames carry no signal);
@@ -809,7 +813,7 @@ def _train_net(
     net.train()
     batches = _batches_dataloader if opts.loop == "dataloader" else _batches_slice
     last = float("nan")
-    if opts.loop == "fast":  # the same losses by hand, no autograd (`_fast_step`)
+    if opts.loop in ("fast", "fast1"):  # the same losses by hand, no autograd (`_fast_step`)
         last = _fit_fast(net, xt, yt, mask_t, fmask_t, opts, gen, bar, probe=probe)
     else:
         opt = torch.optim.Adam(net.parameters(), lr=opts.lr, weight_decay=opts.weight_decay)
@@ -885,7 +889,8 @@ def _fit_fast(
     *,
     probe: bool,
 ) -> float:
-    """The ``fast`` loop: the same losses as `_mlp_loss`, by `_fast_step`."""
+    """The ``fast`` (`_fast_step.FlatStep` on CPU) and ``fast1`` (`_fast_step.FastStep`) loops:
+    the same losses as `_mlp_loss`, by hand."""
     from ._fast_step import HeadLoss, fit_epochs
 
     losses: dict[str, HeadLoss] = {}
@@ -901,6 +906,14 @@ def _fit_fast(
         bar.update(1)
         bar.set_postfix(loss=f"{loss:.4f}")
 
+    import torch
+
+    if opts.loop == "fast1":  # the previous step: its torch threads as asked
+        step, helper = "plain", False
+    else:  # one torch thread; a second CPU thread as the step's helper thread
+        threads = opts.threads or torch.get_num_threads()
+        step, helper = "flat", threads >= 2
+        torch.set_num_threads(1)  # `_deterministic` restores the caller's
     return fit_epochs(
         net,
         xt,
@@ -913,6 +926,8 @@ def _fit_fast(
         batches=_batches_slice,
         gen=gen,
         on_epoch=on_epoch,
+        step=step,
+        helper=helper,
     )
 
 
