@@ -5,25 +5,35 @@ Paper-scale Spot data: 50 configurations x (104 markers + 1 no-contact) recordin
 synthetic (a planted smooth map from inputs to a contact point): training time does not depend
 on what the numbers mean, and the simulator would need minutes to make them.
 
-Timed in the same run, same data, same network, same seed:
+Timed in the same run, same data, same network, same seed, through `unitac.models.train`:
 
-- ``fast``: `unitac.models.train` as shipped: the hand-written step of
-  `unitac.models._fast_step` (forward, loss gradient and backward as GEMMs, no autograd; fused
-  Adam; dropout bits from a seeded PCG64), at ``--threads`` and, with ``--threads-also``, at
-  more threads;
-- ``slice``: the previous loop: autograd, torch Adam, batches as index slices of a seeded
-  permutation of one tensor (run for ``--slice-epochs``, default 3, and extrapolated);
-- ``dataloader``: the naive loop, torch ``DataLoader(TensorDataset, shuffle=True)`` (one Python
-  ``__getitem__`` per sample, then collation), run for ``--baseline-epochs`` (default 1) and
-  extrapolated linearly (per-epoch time x epochs), said so in the output.
+- ``fast``: as shipped: `unitac.models._fast_step.FlatStep` (preallocated buffers, one fused
+  Adam call; at 2 threads its helper thread gathers the next batch, draws its dropout bits and
+  computes weight gradients, whichever of these measures fastest as it runs);
+- ``fast1``: the previous hand-written step (`FastStep` + torch's fused ``Adam.step()``), at
+  each thread count as torch intra-op threads; it gives the same weights to the bit, and the
+  run checks that (``same_weights_as_fast1``);
+- ``slice``: autograd, torch Adam, batches as index slices of a seeded permutation (run for
+  ``--slice-epochs`` and extrapolated; 0 skips it);
+- ``dataloader``: the naive loop, torch ``DataLoader(TensorDataset, shuffle=True)``, run for
+  ``--baseline-epochs`` and extrapolated (0 skips it).
 
-Each time is wall-clock and process CPU time (CPU time is what a loaded machine distorts least
-for a one-thread run); the 1-minute load average is printed before and after. The ceiling is the
-FLOPs of the run (forward 2 per multiply-add, backward 4, the first layer's input gradient
-skipped) at the GEMM rate measured here on the network's own shapes (``gemm_gflops``).
+Runs of fewer than ``--epochs`` epochs are extrapolated linearly (per-epoch time x epochs) and
+say so. Each time is wall-clock and process CPU time; the 1-minute load average is printed
+before and after each run (others' jobs on the cores distort wall time most). With
+``--offload-epochs N`` the step alone (`fit_epochs`, no bundle) is also timed at each fixed
+offload of its helper thread (none / batch / all). The ceiling is the FLOPs of the run
+(forward 2 per multiply-add, backward 4, the first layer's input gradient skipped) at the GEMM
+rate measured here on the network's own shapes (``gemm_gflops``).
 
-    .venv/bin/python benchmarks/bench_train.py [--frames 535500] [--epochs 30] [--threads 1]
-        [--threads-also 2] [--also-epochs N]
+The full measurement (quiet machine, ~15 min):
+
+    .venv/bin/python benchmarks/bench_train.py --baseline-epochs 1 --slice-epochs 1
+
+A short one (fast and fast1 at 1 and 2 threads, 2 epochs each, extrapolated):
+
+    .venv/bin/python benchmarks/bench_train.py --fast-epochs 2 --baseline-epochs 0 \
+        --slice-epochs 0
 """
 
 from __future__ import annotations
@@ -34,7 +44,6 @@ import json
 import os
 import platform
 import time
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -74,16 +83,12 @@ def main() -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     ap.add_argument("--frames", type=int, default=535_500)
-    ap.add_argument("--epochs", type=int, default=30)
-    ap.add_argument("--baseline-epochs", type=int, default=1)
-    ap.add_argument("--slice-epochs", type=int, default=3)
-    ap.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
-    ap.add_argument(
-        "--threads-also", type=int, nargs="*", default=[2], help="also time fast at these"
-    )
-    ap.add_argument(
-        "--also-epochs", type=int, help="epochs of the --threads-also runs (default: --epochs)"
-    )
+    ap.add_argument("--epochs", type=int, default=30, help="the epochs the totals are for")
+    ap.add_argument("--fast-epochs", type=int, help="epochs of fast/fast1 runs (default --epochs)")
+    ap.add_argument("--baseline-epochs", type=int, default=1, help="dataloader epochs (0: skip)")
+    ap.add_argument("--slice-epochs", type=int, default=1, help="slice epochs (0: skip)")
+    ap.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="thread counts")
+    ap.add_argument("--offload-epochs", type=int, default=0, help="time fixed offloads (0: no)")
     ap.add_argument(
         "--data",
         metavar="DIR",
@@ -91,8 +96,6 @@ def main() -> None:
     )
     args = ap.parse_args()
     import torch
-
-    from unitac.models.train import TrainOptions, train
 
     if args.data:
         from unitac.models.frames import load_training_data
@@ -104,62 +107,134 @@ def main() -> None:
     else:
         frames = synthetic_frames(args.frames)
         source = "synthetic"
+    n = len(frames)  # type: ignore[arg-type]
     out: dict[str, Any] = {
         "data": source,
-        "frames": len(frames),  # type: ignore[arg-type]
+        "frames": n,
         "epochs": args.epochs,
         "batch": 256,
-        "threads": args.threads,
         "cpu": platform.processor() or platform.machine(),
         "cores": os.cpu_count(),
         "torch": torch.__version__,
         "load_avg_1min_before": round(os.getloadavg()[0], 2),
     }
-    steps = -(-len(frames) // 256)  # type: ignore[arg-type]
-    opts = TrainOptions(threads=args.threads)
-    runs = [
-        ("dataloader", args.baseline_epochs, args.threads),
-        ("slice", args.slice_epochs, args.threads),
-        ("fast", args.epochs, args.threads),
-    ]
-    runs += [("fast", args.also_epochs or args.epochs, t) for t in args.threads_also]
-    for loop, epochs, threads in runs:  # baselines first: any warm-up cost falls on them
-        t0, c0 = time.perf_counter(), time.process_time()
-        b = train(
-            "paper-regression",
-            frames,  # type: ignore[arg-type]
-            options=replace(opts, epochs=epochs, threads=threads, loop=loop),
+    fast_epochs = args.fast_epochs or args.epochs
+    runs = [("dataloader", args.baseline_epochs, 1), ("slice", args.slice_epochs, 1)]
+    for t in args.threads:  # the baseline next to the new step at each thread count
+        runs += [("fast1", fast_epochs, t), ("fast", fast_epochs, t)]
+    bundles: dict[str, Any] = {}
+    for loop, epochs, threads in runs:
+        if epochs > 0:
+            key = f"{loop}_{threads}t"
+            out[key], bundles[key] = _timed(frames, loop, epochs, threads, args.epochs, n)
+            print(key, json.dumps(out[key]), flush=True)
+    for t in args.threads:  # the step changed the speed, not the weights
+        a, b = bundles[f"fast_{t}t"], bundles[f"fast1_{args.threads[0]}t"]
+        out[f"fast_{t}t"]["same_weights_as_fast1"] = all(
+            np.array_equal(a.tensors[k], b.tensors[k]) for k in b.tensors
         )
-        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-        key = f"{loop}_{threads}t"
-        out[key] = {
-            "epochs_run": epochs,
-            "wall_s": round(wall, 1),
-            "cpu_s": round(cpu, 1),
-            f"wall_s_{args.epochs}_epochs": round(wall / epochs * args.epochs, 1),
-            "extrapolated": epochs != args.epochs,
-            "ms_per_step_wall": round(wall / (epochs * steps) * 1e3, 2),
-            "final_loss": round(float(b.config["network"]["final_loss"]), 5),
-            "load_avg_1min_after": round(os.getloadavg()[0], 2),
-        }
-        print(key, json.dumps(out[key]), flush=True)
-    flops = train_flops(38, PAPER_HIDDEN, 3) * len(frames) * args.epochs  # type: ignore[arg-type]
+    if args.offload_epochs:
+        out["step_alone_2t"] = offload_times(frames, args.offload_epochs)
+        print("step_alone_2t", json.dumps(out["step_alone_2t"]), flush=True)
+    _summary(out, args.threads, args.epochs, n)
+    print(json.dumps(out, indent=1))
+
+
+def _timed(
+    frames: object, loop: str, epochs: int, threads: int, target_epochs: int, n: int
+) -> tuple[dict[str, Any], Any]:
+    """One `train` run of ``loop``: its times (and ``target_epochs`` extrapolated), the bundle."""
+    from unitac.models.train import TrainOptions, train
+
+    load0 = os.getloadavg()[0]
+    t0, c0 = time.perf_counter(), time.process_time()
+    b = train(
+        "paper-regression",
+        frames,  # type: ignore[arg-type]
+        options=TrainOptions(epochs=epochs, threads=threads, loop=loop),
+    )
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    steps = epochs * -(-n // 256)
+    res = {
+        "epochs_run": epochs,
+        "wall_s": round(wall, 1),
+        "cpu_s": round(cpu, 1),
+        f"wall_s_{target_epochs}_epochs": round(wall / epochs * target_epochs, 1),
+        "extrapolated": epochs != target_epochs,
+        "ms_per_step_wall": round(wall / steps * 1e3, 3),
+        "ms_per_step_cpu": round(cpu / steps * 1e3, 3),
+        "final_loss": round(float(b.config["network"]["final_loss"]), 5),
+        "load_avg_1min_before": round(load0, 2),
+        "load_avg_1min_after": round(os.getloadavg()[0], 2),
+    }
+    return res, b
+
+
+def _summary(out: dict[str, Any], threads: list[int], epochs: int, n: int) -> None:
+    """Ceiling, speed-ups and the target into ``out``."""
+    key = f"wall_s_{epochs}_epochs"
+    flops = train_flops(38, PAPER_HIDDEN, 3) * n * epochs
     out["flops_total"] = flops
-    for threads in [args.threads, *args.threads_also]:
-        rate = gemm_gflops(threads)
-        out[f"gemm_gflops_{threads}t"] = round(rate, 1)
-        out[f"ceiling_s_{threads}t"] = round(flops / (rate * 1e9), 1)
-        fast = out[f"fast_{threads}t"]
-        out[f"fast_{threads}t_fraction_of_ceiling"] = round(
-            out[f"ceiling_s_{threads}t"] / fast[f"wall_s_{args.epochs}_epochs"], 2
+    for t in threads:
+        rate = gemm_gflops(t)
+        out[f"gemm_gflops_{t}t"] = round(rate, 1)
+        out[f"ceiling_s_{t}t"] = round(flops / (rate * 1e9), 1)
+        out[f"fast_{t}t_fraction_of_ceiling"] = round(
+            out[f"ceiling_s_{t}t"] / out[f"fast_{t}t"][key], 2
         )
-    base = out[f"slice_{args.threads}t"][f"wall_s_{args.epochs}_epochs"]
-    key30 = f"wall_s_{args.epochs}_epochs"
-    best = min(out[f"fast_{t}t"][key30] for t in [args.threads, *args.threads_also])
-    out["speedup_fast_vs_slice"] = round(base / best, 2)
+        out[f"speedup_fast_vs_fast1_{t}t"] = round(
+            out[f"fast1_{t}t"][key] / out[f"fast_{t}t"][key], 2
+        )
+    if len(threads) > 1:
+        out[f"speedup_fast_{threads[-1]}t_vs_1t"] = round(
+            out[f"fast_{threads[0]}t"][key] / out[f"fast_{threads[-1]}t"][key], 2
+        )
+    best = min(out[f"fast_{t}t"][key] for t in threads)
+    if "slice_1t" in out:
+        out["speedup_fast_vs_slice"] = round(out["slice_1t"][key] / best, 2)
     out["target_s"] = 120
     out["meets_target"] = best < 120
-    print(json.dumps(out, indent=1))
+
+
+def offload_times(frames: object, epochs: int) -> dict[str, float]:
+    """ms per step of the step alone (`fit_epochs`, the paper net on these frames' [tau, q],
+    one torch thread + the helper thread) at each fixed offload and at ``auto``."""
+    import torch
+
+    from unitac.models._fast_step import OFFLOADS, HeadLoss, fit_epochs
+    from unitac.models.mlp import UniTacNet
+    from unitac.models.train import _batches_slice
+
+    fr: Any = frames
+    x = torch.as_tensor(np.concatenate([fr.tau, fr.q], axis=1), dtype=torch.float32)
+    y = torch.as_tensor(np.nan_to_num(fr.p_base), dtype=torch.float32)
+    prev = torch.get_num_threads()
+    torch.set_num_threads(1)
+    res: dict[str, float] = {}
+    for offload in (*OFFLOADS, "auto"):
+        torch.manual_seed(0)
+        net = UniTacNet(x.shape[1], heads=["point"])
+        t0 = time.perf_counter()
+        fit_epochs(
+            net,
+            x,
+            {"point": HeadLoss("point", y)},
+            epochs=epochs,
+            batch=256,
+            lr=2.5e-3,
+            weight_decay=0.0,
+            seed=0,
+            batches=_batches_slice,
+            gen=torch.Generator().manual_seed(0),
+            helper=True,
+            offload=offload,
+        )
+        res[f"{offload}_ms_per_step"] = round(
+            (time.perf_counter() - t0) / (epochs * -(-len(x) // 256)) * 1e3, 3
+        )
+        res[f"{offload}_load_avg_after"] = round(os.getloadavg()[0], 2)
+    torch.set_num_threads(prev)
+    return res
 
 
 def train_flops(d_in: int, hidden: tuple[int, ...], d_out: int) -> int:

@@ -392,17 +392,18 @@ def test_tuner_tries_each_offload_then_holds_the_fastest() -> None:
     now = [0.0]
     cost = {"none": 3.0, "batch": 1.0, "all": 2.0}  # seconds a step, by offload
     step = Step()
-    tuner = _Tuner(step, window=2, hold=5, clock=lambda: now[0])  # type: ignore[arg-type]
+    tuner = _Tuner(step, window=2, rounds=3, hold=5, clock=lambda: now[0])  # type: ignore[arg-type]
     seen = []
-    for _ in range(2 * (3 * 2 + 5)):  # two rounds: trials, then the hold
+    spike = {3}  # a step of the first "batch" window hit by a stall: the median ignores it
+    for k in range(2 * (3 * 3 * 2 + 5)):  # two rounds: the trial, then the hold
         seen.append(step.offload)
-        now[0] += cost[step.offload]
+        now[0] += cost[step.offload] + (100.0 if k in spike else 0.0)
         tuner.tick()
-    round_ = ["none"] * 2 + ["batch"] * 2 + ["all"] * 2 + ["batch"] * 5
-    assert seen == round_ * 2
-    assert tuner.steps == {"none": 4, "batch": 14, "all": 4}
-    cost["batch"] = 9.0  # the second core got busy: the next round picks another
-    for _ in range(3 * 2 + 1):
+    trial = (["none"] * 2 + ["batch"] * 2 + ["all"] * 2) * 3
+    assert seen == (trial + ["batch"] * 5) * 2
+    assert tuner.steps == {"none": 12, "batch": 22, "all": 12}
+    cost["batch"] = 9.0  # the second core got busy: the next trial picks another
+    for _ in range(3 * 3 * 2 + 1):
         now[0] += cost[step.offload]
         tuner.tick()
     assert step.offload == "all"

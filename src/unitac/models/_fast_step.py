@@ -308,9 +308,11 @@ def fit_epochs(
 
 
 class _Tuner:
-    """Picks `FlatStep.offload` by measured wall time, as training goes: each of `OFFLOADS`
-    for ``window`` steps, then the fastest for ``hold`` steps, then again (the load others
-    put on the second core changes). The weights do not depend on it (`FlatStep`).
+    """Picks `FlatStep.offload` by measured wall time, as training goes: a trial runs each of
+    `OFFLOADS` for ``window`` steps, in turn, ``rounds`` times (interleaved, so a change in the
+    load others put on the cores falls on all of them), scores each by the median of its
+    windows, then holds the fastest for ``hold`` steps, then tries again. The weights do not
+    depend on it (`FlatStep`).
 
     steps: how many steps ran with each offload; clock: wall time [s].
     """
@@ -319,37 +321,43 @@ class _Tuner:
         self,
         step: FlatStep,
         *,
-        window: int = 64,
-        hold: int = 2048,
+        window: int = 16,
+        rounds: int = 3,
+        hold: int = 1024,
         clock: Callable[[], float] = time.perf_counter,
     ) -> None:
-        self.step, self.window, self.hold, self.clock = step, window, hold, clock
+        self.step, self.window, self.rounds, self.hold = step, window, rounds, hold
+        self.clock = clock
         self.steps = dict.fromkeys(OFFLOADS, 0)
-        self._trial: dict[str, float] = {}
-        self._left = window  # steps left in this phase
-        self._t0 = clock()
-        step.offload = OFFLOADS[0]
+        self._plan: list[str] = []  # the trial windows still to run, then None: hold
+        self._times: dict[str, list[float]] = {}
+        self._trial()
+
+    def _trial(self) -> None:
+        self._plan = list(OFFLOADS) * self.rounds
+        self._times = {m: [] for m in OFFLOADS}
+        self._next_phase(self._plan.pop(0), self.window)
+
+    def _next_phase(self, mode: str, steps: int) -> None:
+        self.step.offload, self._left, self._t0 = mode, steps, self.clock()
 
     def tick(self) -> None:
-        """After each step: count it; at the end of a phase, switch."""
+        """After each step: count it; at the end of a window or hold, go on to the next."""
         mode = self.step.offload
         self.steps[mode] += 1
         self._left -= 1
         if self._left > 0:
             return
-        now = self.clock()
-        if len(self._trial) < len(OFFLOADS):  # a trial window ended
-            self._trial[mode] = now - self._t0
-            todo = [m for m in OFFLOADS if m not in self._trial]
-            if todo:
-                self.step.offload, self._left = todo[0], self.window
-            else:
-                self.step.offload = min(self._trial, key=lambda m: self._trial[m])
-                self._left = self.hold
-        else:  # the hold ended: try them all again
-            self._trial = {}
-            self.step.offload, self._left = OFFLOADS[0], self.window
-        self._t0 = now
+        if not self._times:  # a hold ended
+            self._trial()
+            return
+        self._times[mode].append(self.clock() - self._t0)
+        if self._plan:
+            self._next_phase(self._plan.pop(0), self.window)
+            return
+        best = min(OFFLOADS, key=lambda m: float(np.median(self._times[m])))
+        self._times = {}
+        self._next_phase(best, self.hold)
 
 
 def _epochs(
