@@ -402,6 +402,23 @@ def _epochs(
     return last
 
 
+@dataclass(frozen=True)
+class _Views:
+    """`FlatStep`'s buffers as the views one batch of b rows in one slot uses, made once (a
+    view costs a dispatch of its own, ~40 a step): x (b, d); per trunk layer i: acts, g_z,
+    g_z_t (transposed), g_h (b, width_i) and noise (b, width_i, empty list without dropout);
+    ys, ms: the heads' targets and masks (b, ...)."""
+
+    x: torch.Tensor
+    acts: list[torch.Tensor]
+    g_z: list[torch.Tensor]
+    g_z_t: list[torch.Tensor]
+    g_h: list[torch.Tensor]
+    noise: list[torch.Tensor]
+    ys: dict[str, torch.Tensor]
+    ms: dict[str, torch.Tensor]
+
+
 class _Helper:
     """One helper thread that runs queued calls in order (numpy's bit generator and torch's
     kernels release the GIL, so its work overlaps the main thread's on a second core).
@@ -503,6 +520,10 @@ class FlatStep:
         self._adam_state(params)
         self.widths = [lin.out_features for lin in self.layers]
         self._buffers(int(max_batch), x_n.shape[1])
+        # views that stay valid: Adam updates the parameters in place
+        self._w_t = [lin.weight.t() for lin in self.layers]
+        self._head_w_t = {name: h.weight.t() for name, h in self.heads.items()}
+        self._cache: dict[tuple[int, int], _Views] = {}
         self._next: tuple[int, int] | None = None  # (slot, rows) of the batch to train on
         self._helper = _Helper() if helper else None
         self.offload = offload if helper else "none"  # may change between steps
@@ -547,6 +568,29 @@ class FlatStep:
         self._noise = [np.empty(total, dtype=np.float32) for _ in range(2)]
         self._noise_t = [torch.from_numpy(n) for n in self._noise]
 
+    def _views(self, slot: int, b: int) -> _Views:
+        """The views of batch size b in ``slot`` (made on first use)."""
+        v = self._cache.get((slot, b))
+        if v is None:
+            noise, s = [], 0
+            if self.p > 0.0:
+                for w in self.widths:
+                    noise.append(self._noise_t[slot][s : s + b * w].view(b, w))
+                    s += b * w
+            g_z = [t[:b] for t in self._g_z]
+            v = _Views(
+                x=self._x[slot][:b],
+                acts=[t[:b] for t in self._acts],
+                g_z=g_z,
+                g_z_t=[t.t() for t in g_z],
+                g_h=[t[:b] for t in self._g_h],
+                noise=noise,
+                ys={k: t[:b] for k, t in self._ys[slot].items()},
+                ms={k: t[:b] for k, t in self._ms[slot].items()},
+            )
+            self._cache[(slot, b)] = v
+        return v
+
     def prepare(self, idx: torch.Tensor) -> None:
         """Gather the first batch, rows ``idx`` (B,) of x_n, and draw its dropout noise."""
         if self._next is not None:
@@ -584,21 +628,22 @@ class FlatStep:
         self._next = None
         if next_idx is not None and helper is not None:
             helper.submit(self._gather, 1 - slot, next_idx)
-        acts, noises = self._forward(slot, b)
-        g_h, loss = self._heads_backward(acts[-1], slot, b, want_loss)
+        v = self._views(slot, b)
+        acts = self._forward(v)
+        g_h, loss = self._heads_backward(acts[-1], v, want_loss)
         grads_helper = helper if self.offload == "all" else None
         for i in range(len(self.layers) - 1, -1, -1):
             g_z = torch.ops.aten.threshold_backward.grad_input(
-                g_h, acts[i + 1], 0.0, grad_input=self._g_z[i][:b]
+                g_h, acts[i + 1], 0.0, grad_input=v.g_z[i]
             )
-            if noises:
-                g_z.mul_(noises[i])
+            if v.noise:
+                g_z.mul_(v.noise[i])
             if grads_helper is not None:
-                grads_helper.submit(self._weight_grad, i, g_z, acts[i])
+                grads_helper.submit(self._weight_grad, i, v.g_z_t[i], g_z, acts[i])
             else:
-                self._weight_grad(i, g_z, acts[i])
+                self._weight_grad(i, v.g_z_t[i], g_z, acts[i])
             if i > 0:
-                g_h = torch.mm(g_z, self.layers[i].weight, out=self._g_h[i - 1][:b])
+                g_h = torch.mm(g_z, self.layers[i].weight, out=v.g_h[i - 1])
         if helper is not None:
             helper.wait()  # the weight gradients and the next batch
         elif next_idx is not None:  # the same bit stream as on the helper: batch after batch
@@ -608,30 +653,23 @@ class FlatStep:
         self._adam()
         return loss
 
-    def _forward(self, slot: int, b: int) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
-        """The trunk on the batch of ``slot`` (b rows): the activations [input, layer 1, ...]
-        and each layer's dropout noise (b, width) (none without dropout)."""
-        a = self._x[slot][:b]
+    def _forward(self, v: _Views) -> list[torch.Tensor]:
+        """The trunk on the batch of ``v``: the activations [input, layer 1, ...]."""
+        a = v.x
         acts = [a]
-        noises: list[torch.Tensor] = []
-        s = 0
         for i, lin in enumerate(self.layers):
-            z = torch.addmm(lin.bias, a, lin.weight.t(), out=self._acts[i][:b])
-            if self.p > 0.0:
-                w = self.widths[i]
-                noises.append(self._noise_t[slot][s : s + b * w].view(b, w))
-                s += b * w
-                z.mul_(noises[-1])  # relu(z) * noise == relu(z * noise): noise >= 0
+            z = torch.addmm(lin.bias, a, self._w_t[i], out=v.acts[i])
+            if v.noise:
+                z.mul_(v.noise[i])  # relu(z) * noise == relu(z * noise): noise >= 0
             a = z.relu_()
             acts.append(a)
-        return acts, noises
+        return acts
 
-    def _weight_grad(self, i: int, g_z: torch.Tensor, a: torch.Tensor) -> None:
+    def _weight_grad(self, i: int, g_z_t: torch.Tensor, g_z: torch.Tensor, a: torch.Tensor) -> None:
         """Trunk layer i: dW = g_z^T a (out, in) and db = the sum of g_z's rows, into its
-        ``.grad``."""
-        n = len(self.layers)
-        torch.mm(g_z.t(), a, out=self.grads[i])
-        torch.sum(g_z, 0, out=self.grads[n + i])
+        ``.grad`` (g_z_t: g_z transposed, a view)."""
+        torch.mm(g_z_t, a, out=self.grads[i])
+        torch.sum(g_z, 0, out=self.grads[len(self.layers) + i])
 
     def _adam(self) -> None:
         """torch's fused Adam kernel on the parameter lists (bitwise ``Adam(fused=True)``)."""
@@ -653,17 +691,17 @@ class FlatStep:
         )
 
     def _heads_backward(
-        self, h: torch.Tensor, slot: int, b: int, want_loss: bool
+        self, h: torch.Tensor, v: _Views, want_loss: bool
     ) -> tuple[torch.Tensor, float]:
         """Each head's loss gradient into its parameters; d loss / d h (b, width) back."""
-        g_h = self._g_h[-1][:b]
+        g_h = v.g_h[-1]
         first = True
         loss = 0.0
         for j, (name, spec) in enumerate(self.losses.items()):
             head = self.heads[name]
-            z = torch.addmm(head.bias, h, head.weight.t())
-            y = self._ys[slot][name][:b]
-            mask = self._ms[slot][name][:b] if spec.mask is not None else None
+            z = torch.addmm(head.bias, h, self._head_w_t[name])
+            y = v.ys[name]
+            mask = v.ms.get(name)
             g, part = _head_grad(name, spec, z, y, mask, self.scales, self.offsets, want_loss)
             loss += part
             k = 2 * len(self.layers) + 2 * j  # the head's weight and bias in `params`
