@@ -44,6 +44,7 @@ import json
 import os
 import platform
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -90,6 +91,12 @@ def main() -> None:
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="thread counts")
     ap.add_argument("--offload-epochs", type=int, default=0, help="time fixed offloads (0: no)")
     ap.add_argument(
+        "--profile-steps",
+        type=int,
+        default=0,
+        help="only profile this many steps of fast1 and fast (one thread) and exit",
+    )
+    ap.add_argument(
         "--data",
         metavar="DIR",
         help="train on this dataset (e.g. a paper-protocol Spot collection) instead",
@@ -108,6 +115,9 @@ def main() -> None:
         frames = synthetic_frames(args.frames)
         source = "synthetic"
     n = len(frames)  # type: ignore[arg-type]
+    if args.profile_steps:
+        print(json.dumps(profile_steps(frames, args.profile_steps), indent=1))
+        return
     out: dict[str, Any] = {
         "data": source,
         "frames": n,
@@ -235,6 +245,83 @@ def offload_times(frames: object, epochs: int) -> dict[str, float]:
         res[f"{offload}_load_avg_after"] = round(os.getloadavg()[0], 2)
     torch.set_num_threads(prev)
     return res
+
+
+def profile_steps(frames: object, steps: int) -> dict[str, Any]:
+    """Where one step's time goes, for the previous step (`FastStep` + ``Adam.step()``) and
+    `FlatStep` (no helper), one thread: torch profiler self CPU time per step [ms] by op (the
+    top 12), the numpy dropout bits timed apart (the profiler does not see them), the Adam
+    update, and the step's wall time without the profiler, all on the paper net and these
+    frames (after 50 warm-up steps)."""
+    import torch
+
+    fr: Any = frames
+    x = torch.as_tensor(np.concatenate([fr.tau, fr.q], axis=1), dtype=torch.float32)
+    y = torch.as_tensor(np.nan_to_num(fr.p_base), dtype=torch.float32)
+    if len(x) < 256 * (steps + 51):
+        raise SystemExit(f"--profile-steps {steps} needs >= {256 * (steps + 51)} frames")
+    prev = torch.get_num_threads()
+    torch.set_num_threads(1)
+    perm = torch.randperm(len(x), generator=torch.Generator().manual_seed(0))
+    idx = [perm[s : s + 256] for s in range(0, 256 * (steps + 51), 256)]
+    res: dict[str, Any] = {"load_avg_1min_before": round(os.getloadavg()[0], 2)}
+    for name in ("fast1", "fast"):
+        res[name] = _profile_one(name, x, y, idx, steps)
+    res["load_avg_1min_after"] = round(os.getloadavg()[0], 2)
+    torch.set_num_threads(prev)
+    return res
+
+
+def _profile_one(name: str, x: Any, y: Any, idx: list[Any], steps: int) -> dict[str, Any]:
+    """`profile_steps` for one step kind (``fast1`` or ``fast``)."""
+    import torch
+    from torch.profiler import ProfilerActivity, profile
+
+    from unitac.models._fast_step import FastStep, FlatStep, HeadLoss, adam
+    from unitac.models.mlp import UniTacNet
+
+    torch.manual_seed(0)
+    net = UniTacNet(x.shape[1], heads=["point"])
+    loss = {"point": HeadLoss("point", y)}
+    run: Callable[[int], object]
+    bits: Callable[[], object]
+    upd: Callable[[], object]
+    if name == "fast1":
+        opt = adam(net.parameters(), lr=2.5e-3, weight_decay=0.0)
+        plain = FastStep(net, x, loss, opt, noise="pcg64")
+        run = lambda k: plain(idx[k])  # noqa: E731
+        bits = lambda: plain._numpy_noise(256)  # noqa: E731
+        upd = opt.step
+    else:
+        flat = FlatStep(net, x, loss, lr=2.5e-3, weight_decay=0.0, helper=False)
+        flat.prepare(idx[0])
+        run = lambda k: flat.step(idx[k + 1])  # noqa: E731
+        bits = lambda: flat._gather(0, idx[0])  # noqa: E731
+        upd = flat._adam
+    for k in range(50):
+        run(k)
+    t0 = time.perf_counter()
+    for k in range(50, 50 + steps):
+        run(k)
+    wall = (time.perf_counter() - t0) / steps * 1e3
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        for k in range(steps):
+            run(k)
+    ops = sorted(prof.key_averages(), key=lambda e: -e.self_cpu_time_total)[:12]
+    times = {}
+    for part, fn in (("bits" if name == "fast1" else "gather_and_bits", bits), ("adam", upd)):
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            fn()
+        times[f"{part}_ms"] = round((time.perf_counter() - t0) / steps * 1e3, 3)
+    return {
+        "ms_per_step_wall": round(wall, 3),
+        "profiled_self_cpu_ms_per_step": {
+            e.key: round(e.self_cpu_time_total / steps / 1e3, 3) for e in ops
+        },
+        "calls_per_step": {e.key: round(e.count / steps, 1) for e in ops},
+        **times,
+    }
 
 
 def train_flops(d_in: int, hidden: tuple[int, ...], d_out: int) -> int:

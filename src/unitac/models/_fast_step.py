@@ -323,7 +323,7 @@ class _Tuner:
         *,
         window: int = 16,
         rounds: int = 3,
-        hold: int = 1024,
+        hold: int = 4096,
         clock: Callable[[], float] = time.perf_counter,
     ) -> None:
         self.step, self.window, self.rounds, self.hold = step, window, rounds, hold

@@ -74,9 +74,10 @@ class TrainOptions:
     projection: snap estimates onto the surface (default off: it did not pay on the held-out
     splits); threads: CPU threads while training (None: torch's setting). The ``fast`` loop
     runs torch on one thread and, at 2 or more, adds a helper thread (the next batch and its
-    dropout bits; weight gradients): the same weights at any setting. The other loops use it as
-    torch's intra-op threads (more than 1 measured 17x slower on a busy machine: OpenMP threads
-    wait for a busy core); detector (``unitac``): ``head``
+    dropout bits, weight gradients), given work only while that measures faster
+    (`_fast_step._Tuner`): the same weights at any setting. The other loops use it as torch's
+    intra-op threads (2 measured 17x slower than 1 on a busy machine: OpenMP threads wait for a
+    busy core); detector (``unitac``): ``head``
     (a contact-probability head, BCE) or ``tare_norm`` (a threshold on the tared torque norm,
     see `_fit_detector`); point_frames: ``contact`` (train the point head on every contact frame)
     or ``detected`` (only on contact frames the detector sees: ramp-in frames carry no signal);
@@ -122,7 +123,7 @@ class TrainOptions:
     mu: float = 0.5
     n_edges: int = 4
     progress: bool = False
-    threads: int | None = 1
+    threads: int | None = 2
     detector: str = "tare_norm"
     point_frames: str = "detected"
     augment: int = 20000
@@ -673,7 +674,9 @@ def _fit_mlp(
             field="device",
         )
     heads = list(targets)
-    with _deterministic(opts.seed, opts.device, opts.threads):
+    # the fast loop's torch ops run on one thread (its helper thread is the second, `_fit_fast`)
+    threads = 1 if opts.loop == "fast" and opts.threads else opts.threads
+    with _deterministic(opts.seed, opts.device, threads):
         net = _new_net(
             x, targets, opts, n_classes=n_classes, point_mask=point_mask, force_mask=force_mask
         )
@@ -911,8 +914,7 @@ def _fit_fast(
     if opts.loop == "fast1":  # the previous step: its torch threads as asked
         step, helper = "plain", False
     else:  # one torch thread; a second CPU thread as the step's helper thread
-        threads = opts.threads or torch.get_num_threads()
-        step, helper = "flat", threads >= 2
+        step, helper = "flat", (opts.threads or torch.get_num_threads()) >= 2
         torch.set_num_threads(1)  # `_deterministic` restores the caller's
     return fit_epochs(
         net,
