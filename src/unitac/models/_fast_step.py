@@ -249,6 +249,7 @@ def fit_epochs(
     step: str = "flat",
     helper: bool = False,
     offload: str = "auto",
+    flush_denormal: bool = True,
 ) -> float:
     """Train ``net`` (in place) for ``epochs`` over the rows of the raw features x (N, d) with
     a hand-written step and a fused Adam; the last batch's loss back.
@@ -257,9 +258,12 @@ def fit_epochs(
     on_epoch(loss) is called after each epoch. step: ``flat`` (`FlatStep`, CPU; ``helper``: with
     its helper thread, doing ``offload``: one of `OFFLOADS`, or ``auto``: the fastest by wall
     time as it goes, `_Tuner`) or ``plain`` (`FastStep` + torch's fused Adam: the previous
-    step, and the one on other devices). Dropout noise: PCG64 bits seeded by ``seed`` on CPU
-    (the same for both steps: the same weights to the bit), torch's generator (seeded by the
-    caller) on other devices.
+    step, and the one on other devices). flush_denormal (``flat``): the CPU flushes denormal
+    floats to zero while training (`torch.set_flush_denormal`; off again after): Adam's first
+    moments of weights that see no gradient for a while decay through the denormal range
+    (0.9^t), where every multiply is a slow microcode assist. Dropout noise: PCG64 bits seeded
+    by ``seed`` on CPU (the same for both steps: the same weights to the bit), torch's
+    generator (seeded by the caller) on other devices.
     """
     if step not in STEPS:
         raise ValueError(f"step {step!r}: one of {STEPS}")
@@ -285,6 +289,7 @@ def fit_epochs(
         max_batch=batch,
         helper=helper,
         offload="all" if offload == "auto" else offload,
+        flush_denormal=flush_denormal,
     )
     tuner = _Tuner(flat) if helper and offload == "auto" else None
     started = False
@@ -300,8 +305,10 @@ def fit_epochs(
         return loss
 
     try:
+        torch.set_flush_denormal(flush_denormal)
         return _epochs(x.shape[0], epochs, batch, batches, gen, x.device, run_flat, on_epoch)
     finally:
+        torch.set_flush_denormal(False)  # torch's default (it has no getter to restore from)
         flat.close()
         if tuner is not None:
             log.debug("fast step: steps per offload %s", tuner.steps)
@@ -425,11 +432,13 @@ class _Helper:
 
     ``submit(fn, *args)`` queues a call; ``wait()`` blocks until every queued call has run and
     re-raises the first error one of them raised (one wake-up a wait, not one a call).
+    flush_denormal: the thread's CPU flushes denormal floats to zero (`torch.set_flush_denormal`).
     """
 
     _BARRIER = object()
 
-    def __init__(self) -> None:
+    def __init__(self, *, flush_denormal: bool = False) -> None:
+        self.flush_denormal = flush_denormal
         self._todo: queue.SimpleQueue[Any] = queue.SimpleQueue()
         self._done: queue.SimpleQueue[BaseException | None] = queue.SimpleQueue()
         self._thread = threading.Thread(target=self._run, name="unitac-fast-step", daemon=True)
@@ -437,6 +446,7 @@ class _Helper:
 
     def _run(self) -> None:
         torch.set_num_threads(1)  # this thread's torch kernels on one core, like the main's
+        torch.set_flush_denormal(self.flush_denormal)  # a per-thread CPU flag: as the main's
         err: BaseException | None = None
         while (item := self._todo.get()) is not None:
             if item is self._BARRIER:
@@ -480,7 +490,8 @@ class FlatStep:
 
     x_n: (N, d) float32 normalised inputs (CPU); losses: as `FastStep`; lr, weight_decay:
     Adam's (betas 0.9, 0.999, eps 1e-8: torch's defaults); seed: the PCG64 of the dropout bits
-    (the stream of `FastStep(noise="pcg64")`); max_batch: rows of the largest batch.
+    (the stream of `FastStep(noise="pcg64")`); max_batch: rows of the largest batch;
+    flush_denormal: set the helper thread's CPU to flush denormals (the caller sets its own).
     Use: ``prepare(idx_0)``, then ``step(idx_1)``, ..., ``step(None)`` (each step trains on the
     batch given before and gathers the one it is handed), then ``close()``.
     """
@@ -497,6 +508,7 @@ class FlatStep:
         max_batch: int = 256,
         helper: bool = True,
         offload: str = "all",
+        flush_denormal: bool = False,
     ) -> None:
         if offload not in OFFLOADS:
             raise ValueError(f"offload {offload!r}: one of {OFFLOADS}")
@@ -525,7 +537,7 @@ class FlatStep:
         self._head_w_t = {name: h.weight.t() for name, h in self.heads.items()}
         self._cache: dict[tuple[int, int], _Views] = {}
         self._next: tuple[int, int] | None = None  # (slot, rows) of the batch to train on
-        self._helper = _Helper() if helper else None
+        self._helper = _Helper(flush_denormal=flush_denormal) if helper else None
         self.offload = offload if helper else "none"  # may change between steps
 
     def _adam_state(self, params: list[torch.Tensor]) -> None:
