@@ -407,3 +407,32 @@ def test_tuner_tries_each_offload_then_holds_the_fastest() -> None:
         now[0] += cost[step.offload]
         tuner.tick()
     assert step.offload == "all"
+
+
+def test_fit_epochs_flushes_denormals_while_training_only() -> None:
+    d = _data()
+    net = _net(["point"])
+    tiny = torch.tensor([1e-39])  # a denormal float32
+    seen: list[float] = []
+
+    def batches(
+        n: int, batch: int, gen: torch.Generator, device: torch.device
+    ) -> list[torch.Tensor]:
+        return [torch.arange(0, B), torch.arange(B, 2 * B)]
+
+    fit_epochs(
+        net,
+        d["x"],
+        {"point": HeadLoss("point", d["point"])},
+        epochs=2,
+        batch=B,
+        lr=1e-3,
+        weight_decay=0.0,
+        seed=0,
+        batches=batches,
+        gen=torch.Generator(),
+        on_epoch=lambda loss: seen.append(float((tiny * 1.0).item())),
+        helper=True,
+    )
+    assert seen == [0.0, 0.0]  # flushed to zero while training
+    assert float((tiny * 1.0).item()) > 0.0  # and not after
