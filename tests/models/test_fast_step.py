@@ -436,3 +436,18 @@ def test_fit_epochs_flushes_denormals_while_training_only() -> None:
     )
     assert seen == [0.0, 0.0]  # flushed to zero while training
     assert float((tiny * 1.0).item()) > 0.0  # and not after
+
+
+def test_cli_threads_reach_the_training_options() -> None:
+    from unitac.cli import build_parser
+    from unitac.cli.train import options_from_args
+
+    prev = torch.get_num_threads()
+    try:
+        parser = build_parser()
+        one = parser.parse_args(["train", "--data", "d", "--out", "o", "--threads", "1"])
+        assert options_from_args(one).threads == 1  # no helper thread either
+        default = parser.parse_args(["train", "--data", "d", "--out", "o"])
+        assert options_from_args(default).threads == TrainOptions().threads == 2
+    finally:
+        torch.set_num_threads(prev)
