@@ -89,6 +89,13 @@ def main() -> None:
     ap.add_argument("--baseline-epochs", type=int, default=1, help="dataloader epochs (0: skip)")
     ap.add_argument("--slice-epochs", type=int, default=1, help="slice epochs (0: skip)")
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="thread counts")
+    ap.add_argument(
+        "--fast1-threads",
+        type=int,
+        nargs="*",
+        help="thread counts of the fast1 baseline (default: --threads; its 2 intra-op threads "
+        "take ~100 ms/step on a busy machine)",
+    )
     ap.add_argument("--offload-epochs", type=int, default=0, help="time fixed offloads (0: no)")
     ap.add_argument(
         "--profile-steps",
@@ -130,16 +137,21 @@ def main() -> None:
     }
     fast_epochs = args.fast_epochs or args.epochs
     runs = [("dataloader", args.baseline_epochs, 1), ("slice", args.slice_epochs, 1)]
+    base_threads = args.threads if args.fast1_threads is None else args.fast1_threads
     for t in args.threads:  # the baseline next to the new step at each thread count
-        runs += [("fast1", fast_epochs, t), ("fast", fast_epochs, t)]
+        runs += [("fast1", fast_epochs, t)] if t in base_threads else []
+        runs += [("fast", fast_epochs, t)]
     bundles: dict[str, Any] = {}
     for loop, epochs, threads in runs:
         if epochs > 0:
             key = f"{loop}_{threads}t"
             out[key], bundles[key] = _timed(frames, loop, epochs, threads, args.epochs, n)
             print(key, json.dumps(out[key]), flush=True)
+    ref = next((k for k in bundles if k.startswith("fast1_")), None)
     for t in args.threads:  # the step changed the speed, not the weights
-        a, b = bundles[f"fast_{t}t"], bundles[f"fast1_{args.threads[0]}t"]
+        if ref is None:
+            break
+        a, b = bundles[f"fast_{t}t"], bundles[ref]
         out[f"fast_{t}t"]["same_weights_as_fast1"] = all(
             np.array_equal(a.tensors[k], b.tensors[k]) for k in b.tensors
         )
@@ -192,9 +204,10 @@ def _summary(out: dict[str, Any], threads: list[int], epochs: int, n: int) -> No
         out[f"fast_{t}t_fraction_of_ceiling"] = round(
             out[f"ceiling_s_{t}t"] / out[f"fast_{t}t"][key], 2
         )
-        out[f"speedup_fast_vs_fast1_{t}t"] = round(
-            out[f"fast1_{t}t"][key] / out[f"fast_{t}t"][key], 2
-        )
+        if f"fast1_{t}t" in out:
+            out[f"speedup_fast_vs_fast1_{t}t"] = round(
+                out[f"fast1_{t}t"][key] / out[f"fast_{t}t"][key], 2
+            )
     if len(threads) > 1:
         out[f"speedup_fast_{threads[-1]}t_vs_1t"] = round(
             out[f"fast_{threads[0]}t"][key] / out[f"fast_{threads[-1]}t"][key], 2
