@@ -208,6 +208,11 @@ def _summary(out: dict[str, Any], threads: list[int], epochs: int, n: int) -> No
             out[f"speedup_fast_vs_fast1_{t}t"] = round(
                 out[f"fast1_{t}t"][key] / out[f"fast_{t}t"][key], 2
             )
+    if 1 in threads and os.cpu_count():  # two one-thread GEMM streams, as the helper runs
+        cores = min(max(threads), os.cpu_count() or 1)
+        out[f"ceiling_s_{cores}_cores_at_1t_rate"] = round(
+            flops / (cores * out["gemm_gflops_1t"] * 1e9), 1
+        )
     if len(threads) > 1:
         out[f"speedup_fast_{threads[-1]}t_vs_1t"] = round(
             out[f"fast_{threads[0]}t"][key] / out[f"fast_{threads[-1]}t"][key], 2
