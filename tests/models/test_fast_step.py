@@ -451,3 +451,26 @@ def test_cli_threads_reach_the_training_options() -> None:
         assert options_from_args(default).threads == TrainOptions().threads == 2
     finally:
         torch.set_num_threads(prev)
+
+
+def test_flat_step_without_dropout_is_the_previous_step() -> None:
+    d = _data(1)
+    torch.manual_seed(2)
+    plain_net = UniTacNet(D, heads=["point"], hidden=(16, 8), dropout=0.0)
+    flat_net = copy.deepcopy(plain_net)
+    init = copy.deepcopy(plain_net)
+    plain = FastStep(
+        plain_net,
+        d["x"],
+        _losses(["point"], d),
+        adam(plain_net.parameters(), lr=1e-2, weight_decay=0.0),
+    )
+    flat = FlatStep(flat_net, d["x"], _losses(["point"], d), lr=1e-2, weight_decay=0.0, max_batch=B)
+    flat.prepare(torch.arange(B))
+    for k in range(3):
+        plain(torch.arange(k * B, (k + 1) * B))
+        flat.step(torch.arange((k + 1) * B, (k + 2) * B) if k < 2 else None)
+    flat.close()
+    for p_plain, p_flat in zip(plain_net.parameters(), flat_net.parameters(), strict=True):
+        assert torch.equal(p_flat, p_plain)
+    assert not torch.equal(flat_net.heads["point"].weight, init.heads["point"].weight)
