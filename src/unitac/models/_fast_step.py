@@ -20,7 +20,11 @@ What it computes is exactly the autograd step of `unitac.models.train._fit_mlp`:
 - backward: dW = g^T a, db = sum_rows g, g_prev = (g W) * mask (mask = noise where z > 0,
   else 0).
 
-`tests/models/test_fast_step.py` checks gradients, updates and the loss against autograd.
+Two implementations: `FastStep` (any device; a torch Adam does the update) and `FlatStep`
+(CPU, the default: the same ops with the overhead taken out, a helper thread, denormals
+flushed; the same weights to the bit, see its docstring and docs/benchmarks.md).
+`tests/models/test_fast_step.py` checks gradients, updates and the loss against autograd, and
+`FlatStep` against `FastStep` bit for bit.
 """
 
 from __future__ import annotations
