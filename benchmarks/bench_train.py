@@ -220,8 +220,8 @@ def _summary(out: dict[str, Any], threads: list[int], epochs: int, n: int) -> No
     best = min(out[f"fast_{t}t"][key] for t in threads)
     if "slice_1t" in out:
         out["speedup_fast_vs_slice"] = round(out["slice_1t"][key] / best, 2)
-    out["target_s"] = 120
-    out["meets_target"] = best < 120
+    out["target_s"] = 120  # paper scale only: 535,500 frames, 30 epochs
+    out["meets_target"] = best < 120 if (n, epochs) == (535_500, 30) else None
 
 
 def offload_times(frames: object, epochs: int) -> dict[str, float]:
