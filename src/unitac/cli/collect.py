@@ -278,6 +278,32 @@ def make_recorder(args: argparse.Namespace, robot: RobotModel, spec: ProtocolSpe
     raise ConfigError(f"--source {args.source!r}; valid: {', '.join(SOURCES)}")
 
 
+def check_dry_run_out(session: CollectionSession) -> None:
+    """A dry run's ``--out``: refuse, writing nothing, what the real run would refuse (a file,
+    another tool's folder or episodes, a collection of another robot or other parameters)."""
+    from ..data.format import MANIFEST_FILE
+    from ..data.loader import episode_files
+    from ..data.manifest import Manifest
+    from ..data.outputs import check_output_dir
+    from ..errors import OutputFolderError
+
+    out = Path(session.config.out)
+    if not check_output_dir(out, kind="dataset") and not out.is_dir():
+        return
+    if not (out / MANIFEST_FILE).exists():
+        if episode_files(out):
+            raise OutputFolderError(
+                f"holds episodes but no {MANIFEST_FILE}, so `unitac collect` did not write "
+                "them; refusing to record into it (collect into another --out)",
+                path=str(out),
+            )
+        return
+    fp = session.config.fingerprint(session.robot, session.rate_hz)
+    if session.config.source != "sim":  # a real robot's rate is known once it is connected
+        fp["rate_hz"] = Manifest.load(out / MANIFEST_FILE).fingerprint.get("rate_hz")
+    Manifest.check(out, fp)
+
+
 def run(args: argparse.Namespace) -> int:
     robot = robot_from_args(args)
     spec = protocol_from_args(args, robot)
@@ -329,6 +355,8 @@ def run(args: argparse.Namespace) -> int:
     recorder = None if args.dry_run else make_recorder(args, robot, spec)
     try:
         session = CollectionSession(robot, recorder, config, observer=observer, operator=operator)
+        if args.dry_run and args.out:
+            check_dry_run_out(session)
         redo: list[str] = []
         for m in args.redo:
             redo += redo_keys(session.recordings, m, args.configuration)

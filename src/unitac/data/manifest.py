@@ -31,6 +31,12 @@ MANIFEST_FORMAT = "unitac.manifest"
 MANIFEST_VERSION = 1
 
 
+def _short(value: Any, *, limit: int = 60) -> str:
+    """`repr` of a fingerprint value, cut to `limit` characters (a marker set runs to pages)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 4] + " ..."
+
+
 @dataclass
 class Manifest:
     """Mutable record of a collection's progress; every change is saved atomically."""
@@ -50,19 +56,36 @@ class Manifest:
             m = Manifest(path=path, fingerprint=fp)
             m.save()
             return m
+        return Manifest.check(dataset_dir, fp)
+
+    @staticmethod
+    def check(dataset_dir: str | Path, fingerprint: Mapping[str, Any]) -> Manifest:
+        """Read the folder's existing manifest (writes nothing) and raise `ConfigError` unless
+        it was recorded with `fingerprint` (another robot is named first, as such)."""
+        path = Path(dataset_dir) / MANIFEST_FILE
+        fp = json.loads(json.dumps(dict(fingerprint)))
         m = Manifest.load(path)
-        if m.fingerprint != fp:
-            keys = sorted(set(m.fingerprint) | set(fp))
-            diff = [k for k in keys if m.fingerprint.get(k) != fp.get(k)]
-            detail = "; ".join(
-                f"{k}: was {m.fingerprint.get(k)!r}, now {fp.get(k)!r}" for k in diff
-            )
+        if m.fingerprint == fp:
+            return m
+        was_robot, now_robot = m.fingerprint.get("robot"), fp.get("robot")
+        if was_robot != now_robot:
             raise ConfigError(
-                f"this folder holds a collection with other parameters ({detail}); "
-                "re-run with the same options to resume, or choose another --out",
+                f"this folder holds a dataset of robot {was_robot!r}, not {now_robot!r}; "
+                "choose another --out (or --robot "
+                f"{was_robot}" + " to resume it)",
                 path=str(path),
+                field="fingerprint.robot",
             )
-        return m
+        keys = sorted(set(m.fingerprint) | set(fp))
+        diff = [k for k in keys if m.fingerprint.get(k) != fp.get(k)]
+        detail = "; ".join(
+            f"{k}: was {_short(m.fingerprint.get(k))}, now {_short(fp.get(k))}" for k in diff
+        )
+        raise ConfigError(
+            f"this folder holds a collection with other parameters ({detail}); "
+            "re-run with the same options to resume, or choose another --out",
+            path=str(path),
+        )
 
     @staticmethod
     def load(path: str | Path) -> Manifest:
