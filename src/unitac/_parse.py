@@ -13,6 +13,26 @@ from .errors import ConfigError
 from .types import FloatArray
 
 
+def read_text(path: str | Path, *, missing: str) -> str:
+    """The text (UTF-8) of the file at `path`.
+
+    Raises `ConfigError` naming the file: `missing` (e.g. "touch script not found") when there
+    is none, and one line when it is a folder or not text (a binary file).
+    """
+    p = Path(path)
+    try:
+        return p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(missing, path=str(p)) from None
+    except IsADirectoryError:
+        raise ConfigError("is a folder, not a file", path=str(p)) from None
+    except UnicodeDecodeError as e:
+        raise ConfigError(
+            f"not a text file (byte {e.start} is not UTF-8); expected YAML or JSON text",
+            path=str(p),
+        ) from None
+
+
 def read_json(path: str | Path, *, missing: str) -> Any:
     """The JSON document in the file at `path`.
 
@@ -20,10 +40,9 @@ def read_json(path: str | Path, *, missing: str) -> Any:
     is none, "not valid JSON (line L: why)" when it does not parse.
     """
     p = Path(path)
+    text = read_text(p, missing=missing)
     try:
-        return json.loads(p.read_text())
-    except FileNotFoundError:
-        raise ConfigError(missing, path=str(p)) from None
+        return json.loads(text)
     except json.JSONDecodeError as e:
         raise ConfigError(f"not valid JSON (line {e.lineno}: {e.msg})", path=str(p)) from None
 

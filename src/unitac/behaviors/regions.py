@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .._parse import vec3
+from .._parse import read_text, vec3
 from ..errors import ConfigError, UnknownNameError, check_format_header
 from ..robots.markers import MarkerSet
 from ..robots.model import RobotModel
@@ -181,18 +181,9 @@ class RegionClassifier:
         self.map = region_map
         self.model = model
         self.markers = markers
-        bodies = set(model.links) | {model.base_link}
         for k, r in enumerate(region_map.regions):
-            if r.link is not None:
-                try:
-                    model.body_id(r.link)
-                except UnknownNameError as e:
-                    raise ConfigError(
-                        f"region {r.name!r}: link {r.link!r} is not in robot {model.name!r}; "
-                        f"touchable links: [{', '.join(sorted(bodies))}]",
-                        path=region_map.source,
-                        field=f"regions[{k}].link",
-                    ) from e
+            _check_link(region_map, k, model)
+            _check_labels(region_map, k, model)
             if isinstance(r.shape, MarkerBall):
                 if markers is None:
                     raise ConfigError(
@@ -283,6 +274,42 @@ class RegionClassifier:
         return False
 
 
+def _check_link(region_map: RegionMap, k: int, model: RobotModel) -> None:
+    """Raise `ConfigError` unless region `k`'s ``link`` is a link of `model` (or its base)."""
+    r = region_map.regions[k]
+    if r.link is None:
+        return
+    bodies = sorted(set(model.links) | {model.base_link})
+    try:
+        model.body_id(r.link)
+    except UnknownNameError as e:
+        hint = ""
+        if r.link in ("base", "world", "base_link"):
+            hint = f" (its base frame is {model.base_link!r}: give that, or leave 'link' out)"
+        raise ConfigError(
+            f"region {r.name!r}: link {r.link!r} is not in robot {model.name!r}{hint}; "
+            f"touchable links: [{', '.join(bodies)}]",
+            path=region_map.source,
+            field=f"regions[{k}].link",
+        ) from e
+
+
+def _check_labels(region_map: RegionMap, k: int, model: RobotModel) -> None:
+    """Raise `ConfigError` unless every ``label`` of region `k` is one the sensor can give
+    (`RobotModel.regions`): an unknown label would make the region match nothing."""
+    r = region_map.regions[k]
+    valid = set(model.regions)
+    for lab in r.labels:
+        if lab not in valid:
+            raise ConfigError(
+                f"region {r.name!r}: label {lab!r} is not a region label of robot "
+                f"{model.name!r}, so the region could never match; valid labels: "
+                f"[{', '.join(sorted(valid))}]",
+                path=region_map.source,
+                field=f"regions[{k}].label",
+            )
+
+
 # -- loading ---------------------------------------------------------------------------------
 def builtin_map_names() -> tuple[str, ...]:
     """Robots with a built-in region map (``unitac/behaviors/maps/<robot>.yaml``)."""
@@ -304,10 +331,7 @@ def builtin_region_map(robot: str) -> RegionMap:
 def load_region_map(path: str | Path, *, catalog: ActionCatalog | None = None) -> RegionMap:
     """Read and validate a region map file (see the module docstring for the format)."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise ConfigError("region map file not found", path=str(path)) from None
+    text = read_text(path, missing="region map file not found")
     return parse_region_map(text, source=str(path), catalog=catalog)
 
 

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .._parse import vec3
+from .._parse import read_text, vec3
 from ..errors import ConfigError
 from ..robots.model import RobotModel
 from ..types import FloatArray, SurfacePoint
@@ -89,10 +89,7 @@ class TouchScript:
 
 def load_touch_script(path: str | Path) -> TouchScript:
     path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise ConfigError("touch script not found", path=str(path)) from None
+    text = read_text(path, missing="touch script not found")
     return parse_touch_script(text, source=str(path))
 
 
@@ -100,7 +97,11 @@ def parse_touch_script(text: str, *, source: str = "<touches>") -> TouchScript:
     try:
         doc = yaml.safe_load(text)
     except yaml.YAMLError as e:
-        raise ConfigError(f"not valid YAML: {getattr(e, 'problem', e)}", path=source) from None
+        mark = getattr(e, "problem_mark", None)
+        where = f" (line {mark.line + 1})" if mark is not None else ""
+        raise ConfigError(
+            f"not valid YAML{where}: {getattr(e, 'problem', e)}", path=source
+        ) from None
     if not isinstance(doc, dict):
         raise ConfigError("expected a mapping with 'robot' and 'touches'", path=source)
     for k in doc:
@@ -170,7 +171,11 @@ def _step(item: Any, source: str, where: str) -> TouchStep:
         norm = float(np.linalg.norm(n))
         if norm < 1e-9:
             raise ConfigError("normal must not be zero", path=source, field=f"{where}.normal")
-        link = str(item["link"])
+        link = item["link"]
+        if not isinstance(link, str) or not link:
+            raise ConfigError(
+                f"'link' must be a link name, got {link!r}", path=source, field=f"{where}.link"
+            )
         point = SurfacePoint(
             link, vec3(item["point"], source=source, field=f"{where}.point"), n / norm, link
         )
@@ -217,6 +222,45 @@ def _step(item: Any, source: str, where: str) -> TouchStep:
         expect=None if expect in (None, "none") else expect,
         slide_to=slide_to,
     )
+
+
+def check_touch_script(
+    script: TouchScript,
+    classifier: RegionClassifier,
+    points: dict[str, SurfacePoint] | None = None,
+) -> None:
+    """Raise `ConfigError` naming the script file and ``touches[k].<field>`` unless every touch
+    can be played on this map and robot: its ``region`` and ``expect`` are regions of the map
+    (or ``none``), an explicit ``link`` is a touch link, and (given `points`, from
+    `region_touch_points`) a region touch has a surface point to aim at. Checked before the run,
+    so that a bad touch does not stop it halfway."""
+    names = classifier.map.names
+    links = classifier.model.links
+    for k, st in enumerate(script.steps):
+        where = f"touches[{k}]"
+        for fld, value in (("region", st.region), ("expect", st.expect)):
+            if value is not None and value not in names:
+                extra = ", none" if fld == "expect" else ""
+                raise ConfigError(
+                    f"{value!r} is not a region of the map {classifier.map.source}; "
+                    f"valid: [{', '.join(names)}{extra}]",
+                    path=script.source,
+                    field=f"{where}.{fld}",
+                )
+        if st.point is not None and st.point.link not in links:
+            raise ConfigError(
+                f"link {st.point.link!r} is not a touch link of robot "
+                f"{classifier.model.name!r}; valid: [{', '.join(links)}]",
+                path=script.source,
+                field=f"{where}.link",
+            )
+        if points is not None and st.region is not None and st.region not in points:
+            raise ConfigError(
+                f"region {st.region!r} holds no surface point at this posture, so it cannot be "
+                f"touched; regions with one: [{', '.join(sorted(points))}]",
+                path=script.source,
+                field=f"{where}.region",
+            )
 
 
 #: touch points per (robot, map, posture, seed, samples): sampling the surface takes seconds

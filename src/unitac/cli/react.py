@@ -345,7 +345,7 @@ def _run_sim(args: argparse.Namespace, robot: Any, rmap: Any, markers: Any) -> i
     from ..behaviors.dispatch import Dispatcher
     from ..behaviors.franka import build_pick_scene
     from ..behaviors.scenario import run_scenario
-    from ..behaviors.script import region_touch_points
+    from ..behaviors.script import check_touch_script, region_touch_points
     from ..sources.sim.source import SimSource
 
     script = _sim_script(args, robot)
@@ -371,6 +371,7 @@ def _run_sim(args: argparse.Namespace, robot: Any, rmap: Any, markers: Any) -> i
     dispatcher = Dispatcher(classifier, executor, settings=settings, confidence=confidence)
     t0 = time.perf_counter()
     points = region_touch_points(classifier, sim.config.q_target, seed=args.seed)
+    check_touch_script(script, classifier, points)  # before the run, not halfway through it
     print(
         f"  sensor: {sensor_name}; region map: {rmap.source} ({len(rmap.regions)} regions)",
         flush=True,
