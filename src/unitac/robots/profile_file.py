@@ -127,12 +127,42 @@ def profile_from_dict(doc: Any, *, source: Path) -> RobotModel:
     if "regions" in doc:
         changes["link_regions"] = MappingProxyType(_link_regions(doc["regions"], robot, where))
     new = replace(prof, **changes)
+    _check_executor(new.executor, new.actions, doc.get("builtin"), where)
     try:
         return robot.with_profile(new)
     except UnknownNameError as e:
         raise ConfigError(str(e), path=where) from None
     except UniTacError as e:
         raise ConfigError(str(e), path=where) from None
+
+
+def _check_executor(executor: str, actions: str, builtin: Any, where: str) -> None:
+    """Refuse at load time (not when `react` first acts) a simulated executor the robot cannot
+    run: ``franka_pick`` and ``spot`` drive the built-in model whose profile has them (its
+    joints, sites and pick scene), with that built-in's action catalogue."""
+    if executor == "log":
+        return
+    from .profile import registered_profiles
+
+    owner = next((p for p in registered_profiles() if p.executor == executor), None)
+    if owner is None:  # pragma: no cover  (every executor but log belongs to a built-in)
+        return
+    if builtin != owner.name:
+        base = f"built on {builtin!r}" if isinstance(builtin, str) else "from a description file"
+        raise ConfigError(
+            f"executor {executor!r} simulates the built-in {owner.name!r} (its joints, sites and "
+            f"scene); this robot is {base}: use executor log (actions are logged), or "
+            f"'builtin: {owner.name}'; valid here: [log]",
+            path=where,
+            field="executor",
+        )
+    if actions != owner.actions:
+        raise ConfigError(
+            f"executor {executor!r} runs {owner.actions!r} actions, not {actions!r}: set "
+            f"actions: {owner.actions}, or executor: log",
+            path=where,
+            field="actions",
+        )
 
 
 def _base_robot(doc: dict[str, Any], source: Path) -> RobotModel:
