@@ -28,9 +28,11 @@ def describe(robot: RobotModel) -> str:
     ]
     if robot.spec.description:
         lines.append(f"  {robot.spec.description}")
-    lines.append("  joints (SDK order, limits in rad):")
-    for name, (lo, hi) in zip(robot.joint_names, robot.joint_limits, strict=True):
-        lines.append(f"    {name:12s} [{lo:+.4f}, {hi:+.4f}]")
+    units = robot.joint_units
+    kinds = " and ".join(u for u in ("rad", "m") if u in units)
+    lines.append(f"  joints (SDK order, limits in {kinds}):")
+    for name, (lo, hi), unit in zip(robot.joint_names, robot.joint_limits, units, strict=True):
+        lines.append(f"    {name:12s} [{lo:+.4f}, {hi:+.4f}] {unit}")
     lines.append(f"  touch links ({len(robot.links)}): {' '.join(robot.links)}")
     unsensed = robot.unsensed_links
     if unsensed:

@@ -171,6 +171,13 @@ class RobotModel:
         return self.spec.regions
 
     @property
+    def joint_units(self) -> tuple[str, ...]:
+        """Unit of each declared joint's position, (n,): ``rad`` (hinge) or ``m`` (slide); its
+        torque is then in Nm or N."""
+        slide = int(mujoco.mjtJoint.mjJNT_SLIDE)
+        return tuple("m" if int(self.model.jnt_type[j]) == slide else "rad" for j in self._jnt_ids)
+
+    @property
     def base_link(self) -> str:
         return self.spec.base_link
 
