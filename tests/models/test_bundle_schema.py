@@ -164,3 +164,35 @@ def test_detector_projection_shape_is_checked(bundles: dict[str, Path], tmp_path
     p = _copy(src, tmp_path / "b", config=with_proj, tensors=lambda t: {**t, "detector.proj": bad})
     with pytest.raises(BundleError, match=r"tensor 'detector.proj' has shape \(2, \d+\), expected"):
         Bundle.load(p)
+
+
+@pytest.mark.parametrize(
+    ("method", "dtype", "pattern"),
+    [
+        ("unitac", np.float16, r"is float16; weights must be float32 or float64"),
+        ("unitac", np.int32, r"is int32; weights must be float32 or float64"),
+        ("knn-regressor", np.int64, r"'knn\.x' is int64; weights must be float32 or float64"),
+    ],
+)
+def test_weights_of_another_dtype_are_refused_not_cast(
+    bundles: dict[str, Path], tmp_path: Path, method: str, dtype: Any, pattern: str
+) -> None:
+    def recast(t: dict[str, Any]) -> dict[str, Any]:
+        name = "knn.x" if method.startswith("knn") else next(k for k in t if k.startswith("trunk"))
+        t[name] = t[name].astype(dtype)
+        return t
+
+    p = _copy(bundles[method], tmp_path / "b", tensors=recast)
+    with pytest.raises(BundleError, match=pattern) as e:
+        Bundle.load(p)
+    assert "model.safetensors" in str(e.value)
+
+
+def test_index_tensors_must_be_integers(bundles: dict[str, Path], tmp_path: Path) -> None:
+    def recast(t: dict[str, Any]) -> dict[str, Any]:
+        t["knn.labels"] = t["knn.labels"].astype(np.float32)
+        return t
+
+    p = _copy(bundles["knn-classifier"], tmp_path / "b", tensors=recast)
+    with pytest.raises(BundleError, match=r"'knn\.labels' is float32; index tensors are integers"):
+        Bundle.load(p)

@@ -253,9 +253,14 @@ def method_config(config: Mapping[str, Any], *, source: str = "bundle config") -
 def check_tensors(
     config: Mapping[str, Any], tensors: Mapping[str, NDArray[Any]], *, source: str
 ) -> None:
-    """Check the weights against a validated config (names, shapes, finite values)."""
+    """Check the weights against a validated config (names, dtypes, shapes, finite values).
+
+    Index tensors (`INDEX_TENSORS`) must be integers; every other tensor float32 or float64:
+    a float16 or integer weight is refused (naming it), not cast, since casting would hide a
+    bundle that another tool wrote with a different precision."""
     for name, arr in tensors.items():
         a = np.asarray(arr)
+        _check_dtype(name, a, source)
         if a.dtype.kind in "fc" and not np.all(np.isfinite(a)):
             bad = int(np.size(a) - np.count_nonzero(np.isfinite(a)))
             raise _fail(source, f"tensor {name!r} holds {bad} NaN or inf values")
@@ -300,6 +305,26 @@ def check_tensors(
         shapes.need("surface.n_link", (s, 3), "surface_links")
         if idx.size and (idx.min() < 0 or idx.max() >= len(config["surface_links"])):
             raise _fail(source, "tensor 'surface.link_index' points outside 'surface_links'")
+
+
+#: tensors that hold indices (integers); every other tensor holds float32/float64 values
+INDEX_TENSORS = ("knn.labels", "surface.link_index", "calibration.episode")
+
+
+def _check_dtype(name: str, a: NDArray[Any], source: str) -> None:
+    if name in INDEX_TENSORS:
+        if a.dtype.kind not in "iu":
+            raise _fail(
+                source,
+                f"tensor {name!r} is {a.dtype}; index tensors are integers (int64)",
+            )
+        return
+    if a.dtype not in (np.float32, np.float64):
+        raise _fail(
+            source,
+            f"tensor {name!r} is {a.dtype}; weights must be float32 or float64 "
+            "(re-save it as float32; nothing is cast on load)",
+        )
 
 
 def _check_network(config: Mapping[str, Any], shapes: _Shapes, d: int) -> None:
