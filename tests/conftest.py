@@ -43,11 +43,21 @@ def shared_robots() -> Path:
 
 
 # --- Interpreter teardown --------------------------------------------------------------------
-# About one full run in five, the interpreter segfaults *after* pytest has finished and printed
+# About one full run in five, the interpreter segfaulted *after* pytest had finished and printed
 # its summary (no Python frame on the stack; extensions loaded include torch, grpc from
-# bosdyn-client, pyarrow, MuJoCo and the runtime's ctypes kernel). The cause is not yet found.
-# So that such a teardown crash cannot turn a passing run into exit 139 (or hide a failing one),
-# the process leaves with pytest's own exit status once everything else has run.
+# bosdyn-client, pyarrow, MuJoCo and the runtime's ctypes kernel).
+# Found (session 12): three Spot tests left bosdyn-client's token-refresh and time-sync threads
+# running, and one an open gRPC state stream, into interpreter shutdown (a thread list at
+# pytest_unconfigure showed them; the open stream's call object was destroyed after grpc's
+# module globals: "Exception ignored in _Rendezvous.__del__ ... 'NoneType' object has no
+# attribute 'StatusCode'"). Background threads and calls that outlive their channel at shutdown
+# are a known way to crash grpc. Fixed: a Spot login or session refused after login now stops
+# those threads (sources/spot.py `login`, behaviors/spot.py `connect_choreography`;
+# tests/sources/test_spot_client_threads.py), and the stream test closes its source. With
+# them, no client thread or call is left at unconfigure. That this was *the* crash is not
+# proven (it was seen 1 run in 5; no full run was repeated to show it gone), so the guard stays:
+# the process leaves with pytest's own exit status once everything else has run
+# (UNITAC_TEST_NORMAL_EXIT=1 turns it off, to look for the crash).
 _EXIT_STATUS: list[int] = []
 
 

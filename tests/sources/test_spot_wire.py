@@ -72,8 +72,11 @@ def test_a_stream_in_another_order_is_refused(
         for k, v in srv.env.items():
             monkeypatch.setenv(k, v)
         src = open_spot_source(spot, srv.address)
-        with pytest.raises(SourceError, match="stream order does not match the robot's named"):
-            _take(src, 2)
+        try:
+            with pytest.raises(SourceError, match="stream order does not match the robot's named"):
+                _take(src, 2)
+        finally:
+            src.close()  # a call left open is destroyed half-way through interpreter shutdown
 
 
 @pytest.mark.parametrize(

@@ -451,14 +451,24 @@ def connect_choreography(hostname: str, *, client_name: str = "unitac-react") ->
         robot = login(hostname, client_name=client_name, clients=[ChoreographyClient])
     except SourceError as e:
         raise SpotActionError(str(e)) from e
-    check_choreography_license(robot)
     try:
-        client = robot.ensure_client(ChoreographyClient.default_service_name)
-    except Exception as e:  # bosdyn raises many RpcError subclasses
-        raise SpotActionError(
-            bosdyn_error_line(f"cannot reach the Choreography service of Spot at {hostname!r}", e)
-        ) from e
-    check_moves(client)
+        check_choreography_license(robot)
+        try:
+            client = robot.ensure_client(ChoreographyClient.default_service_name)
+        except Exception as e:  # bosdyn raises many RpcError subclasses
+            raise SpotActionError(
+                bosdyn_error_line(
+                    f"cannot reach the Choreography service of Spot at {hostname!r}", e
+                )
+            ) from e
+        check_moves(client)
+    except BaseException:
+        # refused after login: stop the client's token and time-sync threads before raising
+        # (left running, they call into gRPC while the interpreter shuts down)
+        from ..sources.spot import disconnect
+
+        disconnect(robot)
+        raise
     return robot, client
 
 

@@ -88,6 +88,7 @@ def login(address: str, *, client_name: str = "unitac", clients: Sequence[Any] =
         raise SourceError(f"{ENV_ROOT_CERT}={cert!r}: {e}") from None
     for cls in clients:  # not through create_standard_sdk, which appends to the SDK's own list
         sdk.register_service_client(cls)
+    robot = None
     try:
         robot = sdk.create_robot(host)
         if port is not None:
@@ -95,6 +96,9 @@ def login(address: str, *, client_name: str = "unitac", clients: Sequence[Any] =
         robot.authenticate(user, password, timeout=10)
         robot.time_sync.wait_for_sync(timeout_sec=10)
     except Exception as e:  # bosdyn raises many error types; report them as one line
+        # a login that got half way has started the token and time-sync threads: stop them,
+        # or they call into gRPC while the interpreter shuts down
+        disconnect(robot)
         raise SourceError(bosdyn_error_line(f"cannot log in to Spot at {address!r}", e)) from e
     return robot
 
