@@ -84,9 +84,9 @@ CASES: list[tuple[str, str, int, str]] = [
     ("eval-user-folder", "eval --bundle {B} --data {D} --out {U}", 2, "not unitac output"),
     ("export-no-network", "export --bundle {B} --onnx {x}/m.onnx", 2, "has no network to export"),
     # live
-    ("live-seconds", "live --bundle {B} --seconds -1", 2, "--seconds: must be > 0 s"),
-    ("live-rate", "live --bundle {B} --rate 0", 2, "--rate: must be > 0 Hz"),
-    ("live-tare", "live --bundle {B} --tare -1", 2, "--tare: must be >= 0 s"),
+    ("live-seconds", "live --bundle {B} --seconds -1", 2, "--seconds: must be a finite number > 0 s"),
+    ("live-rate", "live --bundle {B} --rate 0", 2, "--rate: must be a finite number > 0 Hz"),
+    ("live-tare", "live --bundle {B} --tare -1", 2, "--tare: must be a finite number >= 0 s"),
     ("live-no-bundle", "live --bundle {x}/nope", 2, "not found"),
     ("live-filter", "live --bundle {B} --filter kalman", 2, "valid filters"),
     # react
@@ -96,7 +96,7 @@ CASES: list[tuple[str, str, int, str]] = [
     ("react-duration", "react --bundle {B} --map {MAP} --script {SCRIPT} --oracle --duration -1", 2, "--duration: must be > 0 s"),
     ("react-map-empty", "react --bundle {B} --map {empty_yaml} --script {SCRIPT}", 2, "expected a mapping"),
     ("react-script-as-map", "react --bundle {B} --map {SCRIPT} --script {SCRIPT}", 2, "unknown key 'start_s'"),
-    ("react-map-folder", "react --bundle {B} --map {dir} --script {SCRIPT}", 2, "Is a directory"),
+    ("react-map-folder", "react --bundle {B} --map {dir} --script {SCRIPT}", 2, "is a folder, not a file"),
     ("calibrate-json-over-user-file", "calibrate {B} --data {D} --check {D} --json {F}", 2, "is not a reliability report this tool wrote"),
     ("calibrate-no-bundle", "calibrate {x}/nope --data {D}", 2, "not a bundle folder"),
     # view, blocks, demo

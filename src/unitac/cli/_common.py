@@ -237,6 +237,12 @@ def robot_for_bundle(args: argparse.Namespace, bundle_path: str | Path) -> Robot
     must be the bundle's), else the one the bundle carries. --sensor applies to either."""
     from ..models.bundle import Bundle
 
+    if Path(bundle_path).is_file():
+        raise ConfigError(
+            "is a file; a bundle is a folder (config.json + model.safetensors) from `unitac train`",
+            path=str(bundle_path),
+            field="--bundle",
+        )
     if not Path(bundle_path).is_dir():
         raise ConfigError(
             f"no trained bundle at {bundle_path}: make one with `unitac train --data DIR --out "

@@ -23,8 +23,17 @@ from ..errors import ConfigError
 
 def benchmarks_dir(explicit: str | None = None) -> Path:
     """The checkout's benchmarks folder (or `explicit`); ConfigError when there is none."""
-    cands = [Path(explicit)] if explicit else []
-    cands += [Path(__file__).resolve().parents[3] / "benchmarks", Path.cwd() / "benchmarks"]
+    if explicit:  # never fall back from a folder the user named: it would run other code
+        p = Path(explicit)
+        if not (p / "__main__.py").is_file():
+            what = "is a file" if p.is_file() else "is not a benchmarks folder"
+            raise ConfigError(
+                f"{what} (a benchmarks folder holds __main__.py and bench_*.py)",
+                path=str(p),
+                field="--dir",
+            )
+        return p
+    cands = [Path(__file__).resolve().parents[3] / "benchmarks", Path.cwd() / "benchmarks"]
     for c in cands:
         if (c / "__main__.py").is_file():
             return c

@@ -59,6 +59,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--k must be >= 1, got {args.k}", field="k")
     if args.json:  # before the work: replace only an earlier reliability report
         check_output_file(args.json, kind="a reliability report", is_ours=_is_report)
+    check_inputs(args)
     path, cal = calibrate_bundle(args.bundle, args.data, out=args.out, select=args.select, k=args.k)
     err = cal.errors_m
     print(
@@ -77,6 +78,37 @@ def run(args: argparse.Namespace) -> int:
                 is_ours=_is_report,
             )
     return 0
+
+
+def check_inputs(args: argparse.Namespace) -> None:
+    """Before the bundle is calibrated (it is written, in place by default): every --data and
+    --check dataset is of the bundle's robot, and the --check region map loads and fits it."""
+    from ..behaviors.regions import builtin_region_map, load_region_map
+    from ..data.loader import read_dataset_json
+    from ..models.bundle import Bundle
+    from ._common import check_same_robot
+
+    if args.map and not args.check:
+        raise ConfigError(
+            "only applies with --check DIR (the region map of the reliability check)",
+            field="--map",
+        )
+    bundle = Bundle.load(args.bundle)
+    for folder in [*args.data, *(args.check or [])]:
+        meta = read_dataset_json(folder)
+        check_same_robot(
+            bundle.robot_name,
+            bundle.joint_names,
+            str(meta.get("robot", "")),
+            list(meta.get("joint_names") or []),
+            what="bundle",
+            other=f"dataset {folder}",
+            path=args.bundle,
+        )
+    if args.check:
+        robot = bundle.robot_model()
+        rmap = load_region_map(args.map) if args.map else builtin_region_map(robot.name)
+        rmap.bind(robot)
 
 
 def check(bundle: str | Path, data: list[str], *, map_path: str | None = None) -> dict[str, Any]:

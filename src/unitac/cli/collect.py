@@ -158,6 +158,8 @@ def check_sizes(args: argparse.Namespace) -> None:
     """One line for a --configurations, --duration or --points beyond `SIZE_CAPS`."""
     for attr, opt, cap, unit in SIZE_CAPS:
         v = getattr(args, attr, None)
+        if v is not None and v != v:  # NaN: neither small nor large
+            raise ConfigError(f"must be a number (<= {cap:g}{unit}), got {v}", field=opt)
         if v is not None and not v <= cap:
             raise ConfigError(f"must be <= {cap:g}{unit}, got {v:g}", field=opt)
 
@@ -316,6 +318,10 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError(
                 f"--only-markers {args.only_markers!r} must be comma-separated ids"
             ) from None
+    if args.instance < 0:
+        raise ConfigError(
+            f"must be >= 0 (0: the nominal robot), got {args.instance}", field="--instance"
+        )
     if args.configuration is not None and not args.redo:
         raise ConfigError("--configuration K only applies with --redo MARKER")
     if not args.out and not args.dry_run:

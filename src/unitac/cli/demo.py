@@ -85,6 +85,26 @@ def check_docs_dir(docs: Path) -> None:
     )
 
 
+def check_demo_numbers(args: argparse.Namespace) -> None:
+    """Refuse zero, negative or non-finite sizes before the demo creates --out or collects
+    anything (the collection and training would refuse them only later, or not at all)."""
+    import math
+
+    checks = (
+        ("epochs", "--epochs", 1, ""),
+        ("configurations", "--configurations", 1, ""),
+        ("points", "--points", 0, ""),
+    )
+    for attr, opt, lo, unit in checks:
+        v = getattr(args, attr, None)
+        if v is not None and v < lo:
+            raise ConfigError(f"must be >= {lo}{unit}, got {v}", field=opt)
+    for attr, opt, unit in (("duration", "--duration", " s"), ("rate", "--rate", " Hz")):
+        v = getattr(args, attr, None)
+        if v is not None and not (math.isfinite(v) and v > 0):
+            raise ConfigError(f"must be a finite number > 0{unit}, got {v}", field=opt)
+
+
 def run(args: argparse.Namespace) -> int:
     from ..demo import ROBOTS, DemoOptions, parse_list, run_demo
     from ..models.bundle import METHODS
@@ -97,6 +117,7 @@ def run(args: argparse.Namespace) -> int:
     from .collect import check_sizes
 
     check_sizes(args)
+    check_demo_numbers(args)
     if args.threads:
         import torch
 

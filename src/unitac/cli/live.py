@@ -136,12 +136,12 @@ class Step:
 
 def _check_numbers(args: argparse.Namespace) -> None:
     """--seconds and --rate must be > 0, --tare >= 0: one line each, before anything runs."""
-    if not args.seconds > 0:
-        raise ConfigError(f"must be > 0 s, got {args.seconds}", field="--seconds")
-    if args.rate is not None and not args.rate > 0:
-        raise ConfigError(f"must be > 0 Hz, got {args.rate}", field="--rate")
-    if not args.tare >= 0:
-        raise ConfigError(f"must be >= 0 s, got {args.tare}", field="--tare")
+    if not 0 < args.seconds < float("inf"):
+        raise ConfigError(f"must be a finite number > 0 s, got {args.seconds}", field="--seconds")
+    if args.rate is not None and not 0 < args.rate < float("inf"):
+        raise ConfigError(f"must be a finite number > 0 Hz, got {args.rate}", field="--rate")
+    if not 0 <= args.tare < float("inf"):
+        raise ConfigError(f"must be a finite number >= 0 s, got {args.tare}", field="--tare")
 
 
 def run(args: argparse.Namespace) -> int:

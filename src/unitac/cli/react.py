@@ -290,12 +290,12 @@ def _sim_script(args: argparse.Namespace, robot: Any) -> Any:
     """The --script touch script (None with --generate), checked against the robot."""
     from ..behaviors.script import load_touch_script
 
-    if not args.script and not args.generate:
+    if not args.script and args.generate is None:
         raise ConfigError(
             "--source sim needs --script YAML or --generate N (the touches to play); "
             "see examples/touches_spot.yaml"
         )
-    if args.script and args.generate:
+    if args.script and args.generate is not None:
         raise ConfigError("give --script YAML or --generate N, not both")
     script = load_touch_script(args.script) if args.script else None
     if script is not None and script.robot not in (robot.name, robot.profile.family):

@@ -148,6 +148,17 @@ def _folder_named(roots: Sequence[Path], name: str, *, depth: int = 3) -> Path |
 
 
 # -- xacro ----------------------------------------------------------------------------------------
+def _read_description(src: Path) -> str:
+    """The text of a description file; `DescriptionError` naming it when it is not text."""
+    try:
+        return src.read_text(encoding="utf-8")
+    except UnicodeDecodeError as e:
+        raise DescriptionError(
+            f"not a text file (byte {e.start} is not UTF-8); a description is MJCF/URDF XML",
+            path=str(src),
+        ) from None
+
+
 def expand_xacro(
     path: str | Path,
     *,
@@ -472,14 +483,14 @@ def load_description(
         src, package_paths=package_paths, xacro_args=xacro_args, floating=floating
     )
     if suffix in (".xml", ".mjcf"):
-        text = src.read_text()
+        text = _read_description(src)
         head = text.lstrip()[:2000]
         if "<robot" not in head or "<mujoco" in head.split("<robot")[0]:
             return _load_mjcf(src, name=name, ref=ref)
     if suffix == ".xacro":
         text = expand_xacro(src, package_paths=package_paths, xacro_args=args)
     elif suffix in (".urdf", ".xml"):
-        text = src.read_text()
+        text = _read_description(src)
     else:
         raise DescriptionError(
             f"unknown description format {suffix!r} (valid: .xml/.mjcf MJCF, .urdf, .xacro)",

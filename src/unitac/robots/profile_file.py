@@ -31,6 +31,7 @@ from typing import Any
 
 import yaml
 
+from .._parse import read_text
 from ..errors import ConfigError, UniTacError, UnknownNameError, check_format_header
 from .model import RobotModel
 from .profile import (
@@ -65,10 +66,11 @@ PROFILE_KEYS = (
 def load_profile_file(path: str | Path) -> RobotModel:
     """The robot a profile YAML describes, with that profile (see the module docstring)."""
     src = Path(path).expanduser()
-    if not src.is_file():
-        raise ConfigError("robot profile file not found", path=str(src))
+    if src.is_dir():
+        raise ConfigError("is a folder, not a robot profile file (YAML)", path=str(src))
+    text = read_text(src, missing="robot profile file not found")
     try:
-        doc = yaml.safe_load(src.read_text())
+        doc = yaml.safe_load(text)
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         where = f" (line {mark.line + 1})" if mark is not None else ""

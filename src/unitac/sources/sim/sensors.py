@@ -17,6 +17,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from ..._parse import read_text
 from ...errors import ConfigError
 from ...robots.profile import SENSOR_PRESETS, RobotProfile
 from ...types import FloatArray
@@ -321,8 +322,8 @@ def sensor_model_file(path: str | Path) -> SensorModel:
         raise ConfigError(
             f"--sensor {str(path)!r}: not a preset ({', '.join(SENSOR_PRESETS)}) and no such file"
         )
+    text = read_text(src, missing="sensor model file not found")
     try:
-        text = src.read_text()
         doc = json.loads(text) if src.suffix.lower() == ".json" else yaml.safe_load(text)
     except (json.JSONDecodeError, yaml.YAMLError) as e:
         raise ConfigError(
