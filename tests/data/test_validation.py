@@ -234,3 +234,51 @@ def test_episode_meta_roundtrip() -> None:
     info = info_for(3, "point", 2, 11, extra=True)
     back = EpisodeInfo.from_json(json.loads(encode_episode_meta(info)), path=info.file)
     assert back == info
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "pattern"),
+    [
+        ("rate_hz", "fast", r"field 'rate_hz': has type str; expected a number \[Hz\]"),
+        ("rate_hz", True, r"field 'rate_hz': has type bool; expected a number"),
+        ("rate_hz", float("inf"), r"field 'rate_hz': must be a finite number > 0 \[Hz\], got inf"),
+        ("joint_names", 5, r"field 'joint_names': has type int; expected a list of joint names"),
+        ("instance", -2, r"field 'instance': must be >= 0, got -2"),
+        ("robot", 3, r"field 'robot': has type int; expected a robot name"),
+    ],
+)
+def test_dataset_json_field_types_name_what_is_expected(
+    small: Path, key: str, value: object, pattern: str
+) -> None:
+    p = small / "dataset.json"
+    doc = json.loads(p.read_text())
+    doc[key] = value
+    p.write_text(json.dumps(doc))
+    with pytest.raises(DatasetError, match=r"dataset\.json: " + pattern):
+        load_dataset(small)
+
+
+def test_a_bad_marker_in_dataset_json_names_the_file_once(small: Path) -> None:
+    p = small / "dataset.json"
+    doc = json.loads(p.read_text())
+    doc["markers"] = {
+        "format": "unitac.markers",
+        "version": 1,
+        "robot": doc["robot"],
+        "layout": "random",
+        "markers": [
+            {
+                "id": 0,
+                "link": "l1",
+                "region": "l1",
+                "point": [float("nan"), 0, 0],
+                "normal": [1, 0, 0],
+            }
+        ],
+    }
+    p.write_text(json.dumps(doc))
+    with pytest.raises(DatasetError) as e:
+        _ = load_dataset(small).markers
+    msg = str(e.value)
+    assert msg.count("dataset.json") == 1
+    assert "dataset.json: markers: markers[0].point: must be 3 finite numbers" in msg

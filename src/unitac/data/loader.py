@@ -87,12 +87,11 @@ class Dataset:
         doc = self.meta.get("markers")
         if doc is None:
             return None
+        where = str(self.path / DATASET_FILE)
         try:
-            return MarkerSet.from_json(doc, source=str(self.path / DATASET_FILE))
+            return MarkerSet.from_json(doc, source=f"{where}: markers")
         except ConfigError as e:
-            raise DatasetError(
-                str(e), path=str(self.path / DATASET_FILE), field="markers"
-            ) from None
+            raise DatasetError(str(e)) from None  # the message names the file and field
 
     @property
     def n_frames(self) -> int:

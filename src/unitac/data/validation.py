@@ -35,16 +35,18 @@ def check_dataset_json(doc: Any, *, path: str) -> dict[str, Any]:
             path=path,
             field="schema_version",
         )
-    for key, typ in (
-        ("robot", str),
-        ("joint_names", list),
-        ("rate_hz", (int, float)),
-        ("instance", int),
+    for key, typ, want in (
+        ("robot", str, "a robot name (string)"),
+        ("joint_names", list, "a list of joint names"),
+        ("rate_hz", (int, float), "a number [Hz]"),
+        ("instance", int, "an integer >= 0"),
     ):
         if key not in doc:
             raise DatasetError(f"missing {key!r}", path=path, field=key)
-        if not isinstance(doc[key], typ):
-            raise DatasetError(f"has type {type(doc[key]).__name__}", path=path, field=key)
+        if not isinstance(doc[key], typ) or isinstance(doc[key], bool):
+            raise DatasetError(
+                f"has type {type(doc[key]).__name__}; expected {want}", path=path, field=key
+            )
     names = doc["joint_names"]
     if not names or not all(isinstance(j, str) for j in names):
         raise DatasetError(
@@ -59,8 +61,12 @@ def check_dataset_json(doc: Any, *, path: str) -> dict[str, Any]:
             path=path,
             field="n_joints",
         )
-    if not float(doc["rate_hz"]) > 0:
-        raise DatasetError(f"must be > 0, got {doc['rate_hz']}", path=path, field="rate_hz")
+    if not 0 < float(doc["rate_hz"]) < float("inf"):
+        raise DatasetError(
+            f"must be a finite number > 0 [Hz], got {doc['rate_hz']}", path=path, field="rate_hz"
+        )
+    if doc["instance"] < 0:
+        raise DatasetError(f"must be >= 0, got {doc['instance']}", path=path, field="instance")
     return doc
 
 
