@@ -31,6 +31,7 @@ from typing import Any
 
 import yaml
 
+from .._parse import read_text
 from ..errors import ConfigError, UniTacError, UnknownNameError, check_format_header
 from .model import RobotModel
 from .profile import (
@@ -65,10 +66,11 @@ PROFILE_KEYS = (
 def load_profile_file(path: str | Path) -> RobotModel:
     """The robot a profile YAML describes, with that profile (see the module docstring)."""
     src = Path(path).expanduser()
-    if not src.is_file():
-        raise ConfigError("robot profile file not found", path=str(src))
+    if src.is_dir():
+        raise ConfigError("is a folder, not a robot profile file (YAML)", path=str(src))
+    text = read_text(src, missing="robot profile file not found")
     try:
-        doc = yaml.safe_load(src.read_text())
+        doc = yaml.safe_load(text)
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         where = f" (line {mark.line + 1})" if mark is not None else ""
@@ -127,12 +129,42 @@ def profile_from_dict(doc: Any, *, source: Path) -> RobotModel:
     if "regions" in doc:
         changes["link_regions"] = MappingProxyType(_link_regions(doc["regions"], robot, where))
     new = replace(prof, **changes)
+    _check_executor(new.executor, new.actions, doc.get("builtin"), where)
     try:
         return robot.with_profile(new)
     except UnknownNameError as e:
         raise ConfigError(str(e), path=where) from None
     except UniTacError as e:
         raise ConfigError(str(e), path=where) from None
+
+
+def _check_executor(executor: str, actions: str, builtin: Any, where: str) -> None:
+    """Refuse at load time (not when `react` first acts) a simulated executor the robot cannot
+    run: ``franka_pick`` and ``spot`` drive the built-in model whose profile has them (its
+    joints, sites and pick scene), with that built-in's action catalogue."""
+    if executor == "log":
+        return
+    from .profile import registered_profiles
+
+    owner = next((p for p in registered_profiles() if p.executor == executor), None)
+    if owner is None:  # pragma: no cover  (every executor but log belongs to a built-in)
+        return
+    if builtin != owner.name:
+        base = f"built on {builtin!r}" if isinstance(builtin, str) else "from a description file"
+        raise ConfigError(
+            f"executor {executor!r} simulates the built-in {owner.name!r} (its joints, sites and "
+            f"scene); this robot is {base}: use executor log (actions are logged), or "
+            f"'builtin: {owner.name}'; valid here: [log]",
+            path=where,
+            field="executor",
+        )
+    if actions != owner.actions:
+        raise ConfigError(
+            f"executor {executor!r} runs {owner.actions!r} actions, not {actions!r}: set "
+            f"actions: {owner.actions}, or executor: log",
+            path=where,
+            field="actions",
+        )
 
 
 def _base_robot(doc: dict[str, Any], source: Path) -> RobotModel:
