@@ -41,6 +41,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
+import logging
 import os
 import platform
 import time
@@ -168,16 +169,31 @@ def _timed(
     """One `train` run of ``loop``: its times (and ``target_epochs`` extrapolated), the bundle."""
     from unitac.models.train import TrainOptions, train
 
+    picked: list[dict[str, int]] = []  # the helper's offloads `_fast_step._Tuner` ran
+
+    class Keep(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            if hasattr(record, "steps"):
+                picked.append(dict(record.steps))
+
+    step_log = logging.getLogger("unitac.models._fast_step")
+    handler, level = Keep(), step_log.level
+    step_log.addHandler(handler)
+    step_log.setLevel(logging.DEBUG)
     load0 = os.getloadavg()[0]
     t0, c0 = time.perf_counter(), time.process_time()
-    b = train(
-        "paper-regression",
-        frames,  # type: ignore[arg-type]
-        options=TrainOptions(epochs=epochs, threads=threads, loop=loop),
-    )
+    try:
+        b = train(
+            "paper-regression",
+            frames,  # type: ignore[arg-type]
+            options=TrainOptions(epochs=epochs, threads=threads, loop=loop),
+        )
+    finally:
+        step_log.removeHandler(handler)
+        step_log.setLevel(level)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     steps = epochs * -(-n // 256)
-    res = {
+    res: dict[str, Any] = {
         "epochs_run": epochs,
         "wall_s": round(wall, 1),
         "cpu_s": round(cpu, 1),
@@ -189,6 +205,8 @@ def _timed(
         "load_avg_1min_before": round(load0, 2),
         "load_avg_1min_after": round(os.getloadavg()[0], 2),
     }
+    if picked:
+        res["helper_steps_per_offload"] = picked[-1]
     return res, b
 
 

@@ -315,7 +315,7 @@ def fit_epochs(
         torch.set_flush_denormal(False)  # torch's default (it has no getter to restore from)
         flat.close()
         if tuner is not None:
-            log.debug("fast step: steps per offload %s", tuner.steps)
+            log.debug("fast step: steps per offload %s", tuner.steps, extra={"steps": tuner.steps})
 
 
 class _Tuner:
