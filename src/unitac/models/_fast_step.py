@@ -573,7 +573,7 @@ class FlatStep:
         ]
         self._ms = [
             {
-                k: torch.empty(mb, dtype=torch.bool)
+                k: torch.empty(mb, dtype=s.mask.dtype)
                 for k, s in self.losses.items()
                 if s.mask is not None
             }
