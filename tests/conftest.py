@@ -53,8 +53,11 @@ def shared_robots() -> Path:
 # attribute 'StatusCode'"). Background threads and calls that outlive their channel at shutdown
 # are a known way to crash grpc. Fixed: a Spot login or session refused after login now stops
 # those threads (sources/spot.py `login`, behaviors/spot.py `connect_choreography`;
-# tests/sources/test_spot_client_threads.py), and the stream test closes its source. With
-# them, no client thread or call is left at unconfigure. That this was *the* crash is not
+# tests/sources/test_spot_client_threads.py), and the stream test closes its source. A full
+# run then still ended with three viewers' region-sampling threads (daemons doing about a
+# second of MuJoCo work each) alive; they are no longer daemons, so the interpreter waits for
+# them instead of finalizing under them. With both, a full run leaves no such thread or call
+# at unconfigure (one full run with UNITAC_TEST_NORMAL_EXIT=1 exited 0). That this was *the* crash is not
 # proven (it was seen 1 run in 5; no full run was repeated to show it gone), so the guard stays:
 # the process leaves with pytest's own exit status once everything else has run
 # (UNITAC_TEST_NORMAL_EXIT=1 turns it off, to look for the crash).

@@ -226,8 +226,11 @@ class Viewer:
         self._region_wanted: str | None = None
         self._region_samples: dict[str, dict[str, NDArray[np.float32]]] | None = None
         if PANELS[self.mode].highlights_regions:
+            # not a daemon: the interpreter waits for it (about a second of MuJoCo work) at
+            # exit, instead of tearing down under it (a candidate cause of the test suite's
+            # teardown segfault: three of these were still running when the suite finished)
             threading.Thread(
-                target=self._sample_regions, name="unitac-viewer-regions", daemon=True
+                target=self._sample_regions, name="unitac-viewer-regions", daemon=False
             ).start()
         self._est_handle = self._server.scene.add_icosphere(
             "/robot/estimate",
