@@ -57,9 +57,9 @@ def shared_robots() -> Path:
 # run then still ended with three viewers' region-sampling threads (daemons doing about a
 # second of MuJoCo work each) alive; they are no longer daemons, so the interpreter waits for
 # them instead of finalizing under them. With both, a full run leaves no such thread or call
-# at unconfigure (one full run with UNITAC_TEST_NORMAL_EXIT=1 exited 0). That this was *the* crash is not
-# proven (it was seen 1 run in 5; no full run was repeated to show it gone), so the guard stays:
-# the process leaves with pytest's own exit status once everything else has run
+# at unconfigure (one full run with UNITAC_TEST_NORMAL_EXIT=1 exited 0). That this was *the*
+# crash is not proven (it was seen 1 run in 5; no full run was repeated to show it gone), so
+# the guard stays: the process leaves with pytest's own exit status once everything else has run
 # (UNITAC_TEST_NORMAL_EXIT=1 turns it off, to look for the crash).
 _EXIT_STATUS: list[int] = []
 
