@@ -56,8 +56,9 @@ def shared_robots() -> Path:
 # tests/sources/test_spot_client_threads.py), and the stream test closes its source. A full
 # run then still ended with three viewers' region-sampling threads (daemons doing about a
 # second of MuJoCo work each) alive; they are no longer daemons, so the interpreter waits for
-# them instead of finalizing under them. With both, a full run leaves no such thread or call
-# at unconfigure (one full run with UNITAC_TEST_NORMAL_EXIT=1 exited 0). That this was *the*
+# them instead of finalizing under them (the viewer tests alone now leave no thread at
+# unconfigure; the one full run, before this change, exited 0 with UNITAC_TEST_NORMAL_EXIT=1
+# and left only those three). That this was *the*
 # crash is not proven (it was seen 1 run in 5; no full run was repeated to show it gone), so
 # the guard stays: the process leaves with pytest's own exit status once everything else has run
 # (UNITAC_TEST_NORMAL_EXIT=1 turns it off, to look for the crash).
