@@ -169,6 +169,12 @@ def run(args: argparse.Namespace) -> int:
     if args.out:
         from ..data.outputs import check_output_file
 
+        if Path(args.out).is_dir():
+            raise ConfigError(
+                "is a folder; a simulated recording is one file (NAME.npz or NAME.parquet)",
+                path=str(args.out),
+                field="--out",
+            )
         if Path(args.out).suffix.lower() not in (".npz", ".parquet"):
             raise ConfigError(f"--out {args.out!r}: the file must end in .npz or .parquet")
         check_output_file(args.out, kind="a simulated recording", is_ours=_is_recording)

@@ -318,6 +318,12 @@ def sensor_model_file(path: str | Path) -> SensorModel:
     import yaml
 
     src = Path(path)
+    if src.is_dir():
+        raise ConfigError(
+            "is a folder, not a sensor model file (JSON/YAML with the model's fields)",
+            path=str(src),
+            field="--sensor",
+        )
     if not src.is_file():
         raise ConfigError(
             f"--sensor {str(path)!r}: not a preset ({', '.join(SENSOR_PRESETS)}) and no such file"
