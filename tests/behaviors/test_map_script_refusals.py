@@ -85,3 +85,12 @@ def test_script_field_errors_name_file_index_and_field() -> None:
         _script("{region: arm, force_n: .nan}")
     with pytest.raises(ConfigError, match=r"touches\.yaml: not valid YAML \(line 4\)"):
         parse_touch_script("robot: spot_arm\ntouches:\n  - [1, 2\n", source="touches.yaml")
+
+
+def test_a_binary_block_calibration_is_one_line(tmp_path: Path) -> None:
+    from unitac.behaviors.franka_robot import load_block_calibration
+
+    p = tmp_path / "blocks.yaml"
+    p.write_bytes(b"\xff\xfe" + bytes(range(200)))
+    with pytest.raises(ConfigError, match=r"blocks\.yaml: not a text file \(byte 0 is not UTF-8\)"):
+        load_block_calibration(p)

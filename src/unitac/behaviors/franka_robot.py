@@ -163,6 +163,11 @@ def load_block_calibration(path: str | Path) -> BlockCalibration:
         doc = yaml.safe_load(Path(path).read_text())
     except OSError as e:
         raise ConfigError(f"cannot read the block calibration ({e.strerror})", path=src) from None
+    except UnicodeDecodeError as e:
+        raise ConfigError(
+            f"not a text file (byte {e.start} is not UTF-8); expected a YAML block calibration",
+            path=src,
+        ) from None
     except yaml.YAMLError as e:
         raise ConfigError(f"not valid YAML ({e})", path=src) from None
     if not isinstance(doc, dict):
