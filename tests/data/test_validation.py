@@ -282,3 +282,14 @@ def test_a_bad_marker_in_dataset_json_names_the_file_once(small: Path) -> None:
     msg = str(e.value)
     assert msg.count("dataset.json") == 1
     assert "dataset.json: markers: markers[0].point: must be 3 finite numbers" in msg
+
+
+def test_binary_dataset_json_and_manifest_are_one_line(small: Path) -> None:
+    from unitac.data.manifest import Manifest
+
+    (small / "dataset.json").write_bytes(b"\xff\xfe" + bytes(range(100)))
+    with pytest.raises(DatasetError, match=r"dataset\.json: not a text file \(byte 0"):
+        load_dataset(small)
+    (small / "manifest.json").write_bytes(b"\x80" * 50)
+    with pytest.raises(DatasetError, match=r"manifest\.json: not a text file \(byte 0"):
+        Manifest.load(small / "manifest.json")

@@ -136,6 +136,10 @@ def read_dataset_json(path: str | Path) -> dict[str, Any]:
         doc = json.loads(f.read_text())
     except json.JSONDecodeError as e:
         raise DatasetError(f"not valid JSON (line {e.lineno}: {e.msg})", path=str(f)) from None
+    except UnicodeDecodeError as e:
+        raise DatasetError(
+            f"not a text file (byte {e.start} is not UTF-8); expected JSON", path=str(f)
+        ) from None
     return check_dataset_json(doc, path=str(f))
 
 

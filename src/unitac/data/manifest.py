@@ -94,6 +94,10 @@ class Manifest:
             doc = json.loads(p.read_text())
         except json.JSONDecodeError as e:
             raise DatasetError(f"not valid JSON (line {e.lineno}: {e.msg})", path=str(p)) from None
+        except UnicodeDecodeError as e:
+            raise DatasetError(
+                f"not a text file (byte {e.start} is not UTF-8); expected JSON", path=str(p)
+            ) from None
         if not isinstance(doc, dict) or doc.get("format") != MANIFEST_FORMAT:
             raise DatasetError(
                 f"not a unitac manifest (format must be {MANIFEST_FORMAT!r})",
