@@ -134,8 +134,9 @@ def test_live_sensor_equals_the_batch_path(
     sub = frames.subset(sel)
     tare = rest_torques(frames)[sel]
     pred = b.predict(sub.q, sub.tau, tare=tare, t=sub.t, episode=sub.episode)
+    # the given tare throughout (no rest tracking): the batch path has no stream to follow
     sensor = TouchSensor.from_bundle(
-        b, filter=NoFilter(), tare=tare[0], project=False, backend=backend
+        b, filter=NoFilter(), tare=tare[0], project=False, backend=backend, rest_track_s=None
     )
     pts, probs, forces, pressed = [], [], [], []
     for i in range(len(sub)):
@@ -203,7 +204,9 @@ def test_spot_leg_wrench_feature_live_equals_batch(spot: Any) -> None:
     for backend in ("c", "numpy"):
         if backend == "c" and load_library() is None:
             continue
-        sensor = TouchSensor.from_bundle(b, filter=NoFilter(), project=False, backend=backend)
+        sensor = TouchSensor.from_bundle(
+            b, filter=NoFilter(), project=False, backend=backend, rest_track_s=None
+        )
         sensor.set_tare(tare[sel][0], q=q_rest[sel][0])
         pts_live = []
         for i in range(len(sub)):

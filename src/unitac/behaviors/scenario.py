@@ -40,6 +40,7 @@ from .trajectory import JointTrajectory
 
 if TYPE_CHECKING:
     from ..runtime import TouchSensor
+    from ..runtime.sensor_options import SensorOptions
 
 
 class Sensor(Protocol):
@@ -764,6 +765,7 @@ def calibrated_sensor(
     *,
     quiet_s: float = 1.0,
     margin: float = 0.1,
+    options: SensorOptions | None = None,
 ) -> tuple[TouchSensor, EventConfig, float]:
     """A bundle's `TouchSensor` with touch-event thresholds above its own output at rest.
 
@@ -771,11 +773,14 @@ def calibrated_sensor(
     its contact probability at rest), then returns a sensor with that tare and
     off = max(0.4, rest + margin), on = max(0.6, off + 0.15) (capped below 1), and the
     rest probability (95th percentile). Why: a bundle whose probability at rest sits inside the
-    default hysteresis band (0.4..0.6) never ends a touch.
+    default hysteresis band (0.4..0.6) never ends a touch. options: the sensors' other options
+    (default `SensorOptions()`; its ``events`` are replaced by the calibrated ones).
     """
     from ..runtime import TouchSensor
+    from ..runtime.sensor_options import SensorOptions
 
-    first = TouchSensor.from_bundle(bundle, robot=robot)
+    opts = options if options is not None else SensorOptions()
+    first = TouchSensor.from_bundle(bundle, robot=robot, options=opts)
     probs: list[float] = []
     t0: float | None = None
     for frame in frames:
@@ -793,5 +798,7 @@ def calibrated_sensor(
     off = min(max(0.4, rest + margin), 0.8)
     on = min(max(0.6, off + 0.15), 0.95)
     events = EventConfig(on=on, off=off)
-    sensor = TouchSensor.from_bundle(bundle, robot=robot, events=events, tare=first.tare)
+    sensor = TouchSensor.from_bundle(
+        bundle, robot=robot, tare=first.tare, options=replace(opts, events=events)
+    )
     return sensor, events, rest

@@ -46,7 +46,7 @@ from .network import NetworkSpec
 from .press import press_batch
 from .projection import PostureCache, SurfaceTable, marker_table
 from .sensor_options import SensorOptionKw, SensorOptions
-from .tare import Tare
+from .tare import RestTracker, Tare
 
 if TYPE_CHECKING:
     from ..models.bundle import Bundle
@@ -144,6 +144,12 @@ class TouchSensor:
             max_s=opts.tare_max_s,
             sigma=det_sigma,
             needed=spec.needs_tare,
+        )
+        #: follows the rest torques between touches (None: off, or no tare to follow)
+        self._track: RestTracker | None = (
+            RestTracker(n, time_s=opts.rest_track_s, quiet_s=opts.rest_quiet_s, move_rad=0.01)
+            if opts.rest_track_s is not None and spec.needs_tare
+            else None
         )
         self._build_kernel(class_points, class_table)
         self._detector = TouchEventDetector(opts.events)
@@ -293,6 +299,11 @@ class TouchSensor:
         return self._tare.max_s
 
     @property
+    def rest_updates(self) -> int:
+        """Frames whose torques moved the tare towards the rest (see `RestTracker`)."""
+        return self._track.updates if self._track is not None else 0
+
+    @property
     def tare_slides(self) -> int:
         """Tare windows dropped as not steady."""
         return self._tare.slides
@@ -362,6 +373,8 @@ class TouchSensor:
             )
         self._tare.accept(q)
         self._buf.tare[:] = tr
+        if self._track is not None:
+            self._track.hold()
         if self._feet is not None:
             if q is None:
                 self._legw_pending = True
@@ -390,6 +403,8 @@ class TouchSensor:
         """Clear the filter and the touch state (e.g. after the stream went stale)."""
         self._buf.reset_filter()
         self._detector.reset()
+        if self._track is not None:
+            self._track.hold()  # quiet again from the next frame on
 
     def close_touch(self, t: float) -> TouchEvent | None:
         """End a touch in progress now (stale or closed stream); None when not touching."""
@@ -471,6 +486,9 @@ class TouchSensor:
         det = self._detector
         if not (det.idle_lo <= prob < det.idle_hi and (det.idle_any or region == det.idle_region)):
             self.event = det.update(t, prob, region, p)  # (det.would_change, inlined)
+        if self._track is not None:  # after the estimate: this frame used the tare as it was
+            rest = not det.touching and prob < det.config.off
+            self._track.step(t, self._rq, self._rtau, self._buf.tare, rest=rest)
         return est
 
     def _posture_moved(self, t: float) -> bool:

@@ -30,7 +30,11 @@ class SensorOptions:
     otherwise it slides on by half a window (None: keep the first window; see `Tare`);
     tare_max_s: after this long [s] the latest window is kept anyway; retare_move: tare again
     when a joint moved more than this [rad] since the tare (a recording's next posture; None:
-    never); cache_tol: posture-cache tolerance [rad]; backend: ``auto``, ``c`` or ``numpy``.
+    never); rest_track_s: time constant [s] with which the tare follows the rest torques
+    between touches (after `rest_quiet_s` [s] without contact or motion; see `RestTracker`:
+    a standing robot's rest torques creep; None, the default: the tare stays as taken, since
+    on the react scenarios following it measured no better, docs/behaviors.md); cache_tol:
+    posture-cache tolerance [rad]; backend: ``auto``, ``c`` or ``numpy``.
     """
 
     filter: FilterConfig | None = None
@@ -40,6 +44,8 @@ class SensorOptions:
     tare_steady: float | None = 1.5
     tare_max_s: float = 5.0
     retare_move: float | None = None
+    rest_track_s: float | None = None
+    rest_quiet_s: float = 0.3
     cache_tol: float = 0.01
     backend: str = "auto"
 
@@ -55,6 +61,15 @@ class SensorOptions:
             raise ConfigError(
                 f"tare_max_s={self.tare_max_s} must be >= tare_s={float(self.tare_s)} [s]",
                 field="tare_max_s",
+            )
+        if self.rest_track_s is not None and not self.rest_track_s > 0:
+            raise ConfigError(
+                f"rest_track_s={self.rest_track_s} must be > 0 [s] or None (off)",
+                field="rest_track_s",
+            )
+        if not self.rest_quiet_s >= 0:
+            raise ConfigError(
+                f"rest_quiet_s={self.rest_quiet_s} must be >= 0 [s]", field="rest_quiet_s"
             )
         if self.retare_move is not None and not self.retare_move > self.cache_tol:
             raise ConfigError(
@@ -73,5 +88,7 @@ class SensorOptionKw(TypedDict, total=False):
     tare_steady: float | None
     tare_max_s: float
     retare_move: float | None
+    rest_track_s: float | None
+    rest_quiet_s: float
     cache_tol: float
     backend: str

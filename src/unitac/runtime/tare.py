@@ -133,3 +133,60 @@ class Tare:
         """Whether posture q (n,) [rad] is more than `limit` [rad] from the tare's on some
         joint."""
         return float(np.max(np.abs(q - self.q))) > limit
+
+
+class RestTracker:
+    """Follows slow changes of the rest torques between touches (the tare goes stale).
+
+    Why: a standing robot's rest torques do not stay put. The simulated Spot's feet creep
+    under the stance's own twist (its leg rest torques move by ~0.005 Nm/s, 0.4 Nm in 90 s of
+    standing untouched; `benchmarks/react_diagnose.py`) and a real robot's torque estimates
+    drift with temperature. A dataset's recordings are each a few seconds from a fresh rest,
+    so a network never learns that offset; live, a tare taken once at the start is off by
+    more with every minute, and the network reads the offset as part of every touch.
+
+    On a rest frame (not touching, contact probability below the events' ``off``) that comes
+    at least `quiet_s` [s] after the last frame that was not (a touch, its release and the
+    stance's sway after it, a posture move of more than `move_rad` [rad]), the tare moves
+    towards the frame's torques: tare += (1 - exp(-dt / time_s)) (tau - tare), an exponential
+    average with time constant `time_s` [s]. Touches never enter it; a creep of rate r
+    [Nm/s] is followed with a lag of r * time_s.
+    """
+
+    def __init__(self, n: int, *, time_s: float, quiet_s: float, move_rad: float) -> None:
+        self.time_s = float(time_s)
+        self.quiet_s = float(quiet_s)
+        self.move_rad = float(move_rad)
+        #: tare updates so far
+        self.updates = 0
+        self._t_active = np.nan  # last frame that was not rest [s] (NaN: the next frame)
+        self._t_prev = np.nan
+        self._q_ref = np.full(n, np.nan)
+        self._d = np.zeros(n)
+
+    def hold(self) -> None:
+        """A new tare: start the quiet time again from the next frame."""
+        self._t_active = np.nan
+        self._q_ref[:] = np.nan
+
+    def step(
+        self, t: float, q: FloatArray, tau: FloatArray, tare: FloatArray, *, rest: bool
+    ) -> None:
+        """One frame after its estimate: t [s], q (n,) [rad], tau (n,) [Nm]; `tare` (n,) [Nm]
+        is updated in place when the frame is rest (see the class doc)."""
+        dt = t - self._t_prev
+        self._t_prev = t
+        q_ref = self._q_ref
+        if q_ref[0] != q_ref[0] or float(np.max(np.abs(q - q_ref))) > self.move_rad:
+            q_ref[:] = q
+            rest = False
+        if not rest or self._t_active != self._t_active:
+            self._t_active = t
+            return
+        if t - self._t_active < self.quiet_s or not dt > 0.0:
+            return
+        d = self._d
+        np.subtract(tau, tare, out=d)
+        d *= 1.0 - np.exp(-dt / self.time_s)
+        tare += d
+        self.updates += 1

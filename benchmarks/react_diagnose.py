@@ -1,0 +1,203 @@
+"""Why a trained bundle's live estimates in ``unitac react`` differ from its held-out ones:
+one simulated react run with every frame recorded, then a table per touch.
+
+    .venv/bin/python benchmarks/react_diagnose.py --bundle DIR [--robot spot_arm]
+        [--script examples/touches_spot.yaml | --generate 20] [--seed 0] [--instance 0]
+        [--no-confidence] [--frames OUT.npz]
+
+Per touch: the true contact point (mean over the frames the simulator applies the force),
+the point the dispatcher decided on and its error, the live estimate averaged over the press
+(frames with contact probability >= 0.5), the same frames run offline through
+``Bundle.predict`` with the live sensor's tare (identical to the live estimate when live ==
+offline), and the tare offset: the sensor's tare minus the mean torque of the 0.3 s of rest
+before the touch [Nm] (legs: max |.| over the 12 leg joints and |sum| of the knee joints; arm:
+max |.|). A tare taken in another state than the rest before the touch is a constant torque
+offset the network reads as a touch somewhere.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from unitac.behaviors.dispatch import Dispatcher
+from unitac.behaviors.regions import builtin_region_map
+from unitac.behaviors.scenario import calibrated_sensor, run_scenario, spot_executor
+from unitac.behaviors.script import load_touch_script, region_touch_points
+from unitac.models.bundle import Bundle
+from unitac.robots import load_robot
+from unitac.runtime.sensor_options import SensorOptions
+from unitac.sources.sim.source import SimSource
+from unitac.types import ContactEstimate, JointFrame, TouchEvent
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@dataclass
+class Record:
+    """Every frame of the run: t [s], q, tau (N, n), the sensor's tare (N, n) (NaN before the
+    first), the live estimate (N, 3) and its contact probability (N,), the true point (N, 3)
+    (NaN without contact)."""
+
+    t: list[float] = field(default_factory=list)
+    q: list[Any] = field(default_factory=list)
+    tau: list[Any] = field(default_factory=list)
+    tare: list[Any] = field(default_factory=list)
+    p_est: list[Any] = field(default_factory=list)
+    p_contact: list[float] = field(default_factory=list)
+    p_true: list[Any] = field(default_factory=list)
+
+    def arrays(self) -> dict[str, Any]:
+        return {k: np.asarray(v, dtype=np.float64) for k, v in self.__dict__.items()}
+
+
+def _confidence(args: argparse.Namespace, classifier: Any) -> Any:
+    if args.no_confidence:
+        return None
+    from unitac.behaviors.confidence import RegionConfidence
+    from unitac.runtime.confidence import Calibration
+
+    cal = Calibration.from_bundle(Bundle.load(args.bundle))
+    return None if cal is None else RegionConfidence(classifier, cal, seed=args.seed)
+
+
+def run(args: argparse.Namespace) -> tuple[Any, dict[str, Any], Any]:
+    """One react run as ``unitac react`` runs it (the simulator, the calibrated sensor, the
+    dispatcher, Spot's simulated actions), recording every frame."""
+    robot = load_robot(args.robot)
+    rmap = builtin_region_map(str(robot.profile.region_map))
+    sim = SimSource(robot, seed=args.seed, instance=args.instance, noise=not args.no_noise)
+    classifier = rmap.bind(robot)
+    if args.generate:
+        from unitac.behaviors.generate import GenerateOptions, generate_script
+
+        seed = args.seed if args.scenario_seed is None else args.scenario_seed
+        script = generate_script(
+            classifier, sim.config.q_target, seed=seed, options=GenerateOptions(n=args.generate)
+        )
+    else:
+        script = load_touch_script(args.script)
+    if args.pause is not None or args.duration is not None:  # what-if: more rest, longer presses
+        steps = tuple(
+            replace(
+                st,
+                pause_s=st.pause_s if args.pause is None else args.pause,
+                duration_s=st.duration_s if args.duration is None else args.duration,
+            )
+            for st in script.steps
+        )
+        script = replace(script, steps=steps)
+    opts = SensorOptions(rest_track_s=args.rest_track_s or None, rest_quiet_s=args.rest_quiet_s)
+    sensor, _, _ = calibrated_sensor(
+        args.bundle, robot, iter(sim.step, None), quiet_s=1.0, options=opts
+    )
+    executor = spot_executor(sim, robot)
+    dispatcher = Dispatcher(
+        classifier, executor, settings=rmap.dispatch, confidence=_confidence(args, classifier)
+    )
+    rec = Record()
+    nan3 = np.full(3, np.nan)
+
+    def observe(frame: JointFrame, est: ContactEstimate | None, ev: TouchEvent | None) -> None:
+        rec.t.append(frame.t)
+        rec.q.append(frame.q)
+        rec.tau.append(frame.tau)
+        tare = sensor.tare
+        rec.tare.append(tare if tare is not None else np.full(frame.q.shape, np.nan))
+        rec.p_est.append(est.p_contact if est is not None else nan3)
+        rec.p_contact.append(est.in_contact if est is not None else np.nan)
+        p = sim.last_truth.p_base
+        rec.p_true.append(p if p is not None else nan3)
+
+    points = region_touch_points(classifier, sim.config.q_target, seed=args.seed)
+    res = run_scenario(sim, sensor, dispatcher, executor, script, points, observer=observe)
+    print(f"tare updates by the rest tracker: {sensor.rest_updates} of {len(rec.t)} frames")
+    return res, rec.arrays(), robot
+
+
+def report(res: Any, a: dict[str, Any], bundle: Bundle) -> None:
+    """One line per touch (see the module doc)."""
+    t = a["t"]
+    n_leg = 12
+    knees = [2, 5, 8, 11]
+    print(
+        "| # | target | outcome | decided (label/region) | err dec [cm] | true point [m] | "
+        "live press mean [m] | err mean [cm] | offline == live [cm] | tare off legs max / "
+        "knee sum / arm max [Nm] |"
+    )
+    print("|---|---|---|---|---:|---|---|---:|---:|---|")
+    rows: list[tuple[float | None, float, float, str]] = []
+    for o in res.outcomes:
+        w = (t >= o.t_start) & (t <= o.t_end)
+        touch = w & np.isfinite(a["p_true"][:, 0])
+        press = touch & (a["p_contact"] >= 0.5)
+        pre = (t >= o.t_start - 0.3) & (t < o.t_start)
+        p_true = a["p_true"][touch].mean(0) if touch.any() else np.full(3, np.nan)
+        if press.any():
+            live = a["p_est"][press].mean(0)
+            tare = a["tare"][press]
+            off = bundle.predict(a["q"][press], a["tau"][press], tare=tare).p_base
+            diff = float(np.abs(off - a["p_est"][press]).max()) * 100
+            err_mean = float(np.linalg.norm(live - p_true)) * 100
+        else:
+            live, diff, err_mean = np.full(3, np.nan), np.nan, np.nan
+        if pre.any():
+            d = a["tare"][pre].mean(0) - a["tau"][pre].mean(0)
+            toff = (
+                f"{np.abs(d[:n_leg]).max():.2f} / {abs(d[knees].sum()):.2f} / "
+                f"{np.abs(d[n_leg:]).max():.2f}"
+            )
+        else:
+            toff = "-"
+        err = f"{100 * o.error_m:.1f}" if o.error_m is not None else "-"
+        fmt = lambda v: "[" + ", ".join(f"{x:+.2f}" for x in v) + "]"  # noqa: E731
+        print(
+            f"| {o.index + 1} | {o.target} | {o.outcome} | {o.label}/{o.region} | {err} "
+            f"| {fmt(p_true)} | {fmt(live)} | {err_mean:.1f} | {diff:.2f} | {toff} |"
+        )
+        rows.append((o.error_m, err_mean / 100, diff / 100, toff))
+    c = res.counts
+    print(f"\n{c['right']} right, {c['missed']} missed, {c['wrong']} wrong of {c['touches']}")
+    med = lambda v: 100 * float(np.nanmedian(np.asarray(v, dtype=float)))  # noqa: E731
+    dec = [r[0] for r in rows if r[0] is not None]
+    print(
+        f"median [cm]: error at the decision {med(dec) if dec else float('nan'):.1f} "
+        f"({len(dec)} touches), error of the press mean {med([r[1] for r in rows]):.1f}, "
+        f"live - offline (max per press) {med([r[2] for r in rows]):.1f}"
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--bundle", type=Path, required=True)
+    ap.add_argument("--robot", default="spot_arm")
+    ap.add_argument("--script", type=Path, default=ROOT / "examples/touches_spot.yaml")
+    ap.add_argument("--generate", type=int, default=0)
+    ap.add_argument("--scenario-seed", type=int)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--instance", type=int, default=0)
+    ap.add_argument("--no-confidence", action="store_true")
+    ap.add_argument("--no-noise", action="store_true", help="ideal sensors (no noise, drift)")
+    ap.add_argument("--pause", type=float, help="every touch's pause_s [s] (what-if)")
+    ap.add_argument("--duration", type=float, help="every touch's duration_s [s] (what-if)")
+    ap.add_argument(
+        "--rest-track-s", type=float, default=0.0, help="follow the rest torques (0: off)"
+    )
+    ap.add_argument("--rest-quiet-s", type=float, default=SensorOptions().rest_quiet_s)
+    ap.add_argument("--frames", type=Path, help="save every frame (npz)")
+    args = ap.parse_args(argv)
+    res, a, robot = run(args)
+    bundle = Bundle.load(args.bundle)
+    bundle.attach_robot(robot)
+    report(res, a, bundle)
+    if args.frames:
+        np.savez_compressed(args.frames, **a)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
