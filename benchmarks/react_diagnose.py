@@ -50,6 +50,7 @@ class Record:
     p_est: list[Any] = field(default_factory=list)
     p_contact: list[float] = field(default_factory=list)
     p_true: list[Any] = field(default_factory=list)
+    base_z: list[float] = field(default_factory=list)
 
     def arrays(self) -> dict[str, Any]:
         return {k: np.asarray(v, dtype=np.float64) for k, v in self.__dict__.items()}
@@ -112,6 +113,7 @@ def run(args: argparse.Namespace) -> tuple[Any, dict[str, Any], Any]:
         rec.p_contact.append(est.in_contact if est is not None else np.nan)
         p = sim.last_truth.p_base
         rec.p_true.append(p if p is not None else nan3)
+        rec.base_z.append(float(sim.base_pose_world()[1][2]))
 
     points = region_touch_points(classifier, sim.config.q_target, seed=args.seed)
     res = run_scenario(sim, sensor, dispatcher, executor, script, points, observer=observe)
@@ -160,6 +162,11 @@ def report(res: Any, a: dict[str, Any], bundle: Bundle) -> None:
             f"| {fmt(p_true)} | {fmt(live)} | {err_mean:.1f} | {diff:.2f} | {toff} |"
         )
         rows.append((o.error_m, err_mean / 100, diff / 100, toff))
+    for d in res.dispatched:  # the body height after each action: a fallen robot senses nothing
+        k = int(np.searchsorted(t, d.t + 6.0)) - 1
+        print(f"t {d.t:6.2f} s: {d.action}; base height {a['base_z'][k]:.3f} m 6 s later")
+    for note in res.notes:
+        print(f"note: {note}")
     c = res.counts
     print(f"\n{c['right']} right, {c['missed']} missed, {c['wrong']} wrong of {c['touches']}")
     med = lambda v: 100 * float(np.nanmedian(np.asarray(v, dtype=float)))  # noqa: E731

@@ -510,6 +510,8 @@ class _ScenarioRun:
         self._wall0 = clock() if clock is not None else 0.0
         self._sim0 = self.t
         self._n0 = 0
+        #: one line per fall of the simulated robot (see `_stand_up`)
+        self.falls: list[str] = []
         self.sub = Dispatching(sensor, dispatcher, observer=self._observe)
         # the frames arrive on the simulator's clock (stale and clock checks see sim time)
         self.loop = TouchLoop(loop_sensor(sensor), clock=lambda: float(sim.data.time))
@@ -534,6 +536,25 @@ class _ScenarioRun:
         self.t = frame.t
         self._n0 = len(self.dispatcher.decisions)
         self.loop.feed(frame)
+        if self.sim.fallen():
+            self._stand_up()
+
+    def _stand_up(self) -> None:
+        """The simulated robot fell over (its stance controller has no balance control: a leg
+        lift on a robot still rocking from a turn tips it over). Lying on its body it senses no
+        body touch at all, so every later touch would be missed: note the fall, stand it up
+        again, stop the action and re-tare the sensor."""
+        action = self.executor.action
+        self.falls.append(
+            f"the simulated robot fell over at t={self.t:.1f} s"
+            + (f" (last action: {action})" if action is not None else "")
+            + "; stood up again"
+        )
+        self.executor.traj = None
+        self.sim.stand_up()
+        retare = getattr(self.sub.retare.sensor, "retare", None)
+        if retare is not None:
+            retare()
 
     def run_until(self, cond: Callable[[], bool], limit_s: float) -> None:
         t_stop = self.t + limit_s
@@ -602,7 +623,8 @@ def run_scenario(
     unprompted = tuple(
         d for i, d in enumerate(decisions) if i not in used and d.kind == "dispatched"
     )
-    return ScenarioResult(tuple(outcomes), decisions, unprompted, run.t, tuple(executor.notes))
+    notes = tuple(executor.notes) + tuple(run.falls)
+    return ScenarioResult(tuple(outcomes), decisions, unprompted, run.t, notes)
 
 
 def _target(

@@ -315,6 +315,7 @@ class SimSource(Source):
         self.config = cfg
         self._snapshot = np.empty(self._state_size)
         mujoco.mj_getState(m, d, self._snapshot, _STATE)
+        self._stand_height = float(d.xpos[self._base_id][2])
         self._live_buf.clear()
         self._ramp = None
 
@@ -598,6 +599,25 @@ class SimSource(Source):
 
     def close(self) -> None:
         self._closed = True
+
+    def fallen(self, *, min_height: float = 0.5, max_tilt: float = 0.8) -> bool:
+        """Whether a floating base has fallen over: its height [m] below `min_height` times the
+        settled stand's, or its tilt (angle of its z axis from the vertical) above `max_tilt`
+        [rad]. Always False for a fixed base."""
+        if self.legs is None:
+            return False
+        r = self.data.xmat[self._base_id]
+        z = float(self.data.xpos[self._base_id][2])
+        return z < min_height * self._stand_height or float(r[8]) < math.cos(max_tilt)
+
+    def stand_up(self) -> None:
+        """Put the robot back into the settled state of its configuration, on the same clock
+        (time goes on; joint targets, applied forces and actions are reset). For a simulated
+        floating base that fell over: the simulator's stance controller cannot get up again."""
+        t = float(self.data.time)
+        self._restore()
+        self.data.time = t
+        self._ramp = None
 
     # -- inspection ----------------------------------------------------------------------------
     def contact_forces_world(self) -> FloatArray:
