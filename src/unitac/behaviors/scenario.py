@@ -40,6 +40,7 @@ from .trajectory import JointTrajectory
 
 if TYPE_CHECKING:
     from ..runtime import TouchSensor
+    from ..runtime.sensor_options import SensorOptions
 
 
 class Sensor(Protocol):
@@ -509,6 +510,8 @@ class _ScenarioRun:
         self._wall0 = clock() if clock is not None else 0.0
         self._sim0 = self.t
         self._n0 = 0
+        #: one line per fall of the simulated robot (see `_stand_up`)
+        self.falls: list[str] = []
         self.sub = Dispatching(sensor, dispatcher, observer=self._observe)
         # the frames arrive on the simulator's clock (stale and clock checks see sim time)
         self.loop = TouchLoop(loop_sensor(sensor), clock=lambda: float(sim.data.time))
@@ -533,6 +536,25 @@ class _ScenarioRun:
         self.t = frame.t
         self._n0 = len(self.dispatcher.decisions)
         self.loop.feed(frame)
+        if self.sim.fallen():
+            self._stand_up()
+
+    def _stand_up(self) -> None:
+        """The simulated robot fell over (its stance controller has no balance control: a leg
+        lift on a robot still rocking from a turn tips it over). Lying on its body it senses no
+        body touch at all, so every later touch would be missed: note the fall, stand it up
+        again, stop the action and re-tare the sensor."""
+        action = self.executor.action
+        self.falls.append(
+            f"the simulated robot fell over at t={self.t:.1f} s"
+            + (f" (last action: {action})" if action is not None else "")
+            + "; stood up again"
+        )
+        self.executor.traj = None
+        self.sim.stand_up()
+        retare = getattr(self.sub.retare.sensor, "retare", None)
+        if retare is not None:
+            retare()
 
     def run_until(self, cond: Callable[[], bool], limit_s: float) -> None:
         t_stop = self.t + limit_s
@@ -601,7 +623,8 @@ def run_scenario(
     unprompted = tuple(
         d for i, d in enumerate(decisions) if i not in used and d.kind == "dispatched"
     )
-    return ScenarioResult(tuple(outcomes), decisions, unprompted, run.t, tuple(executor.notes))
+    notes = tuple(executor.notes) + tuple(run.falls)
+    return ScenarioResult(tuple(outcomes), decisions, unprompted, run.t, notes)
 
 
 def _target(
@@ -764,6 +787,7 @@ def calibrated_sensor(
     *,
     quiet_s: float = 1.0,
     margin: float = 0.1,
+    options: SensorOptions | None = None,
 ) -> tuple[TouchSensor, EventConfig, float]:
     """A bundle's `TouchSensor` with touch-event thresholds above its own output at rest.
 
@@ -771,11 +795,14 @@ def calibrated_sensor(
     its contact probability at rest), then returns a sensor with that tare and
     off = max(0.4, rest + margin), on = max(0.6, off + 0.15) (capped below 1), and the
     rest probability (95th percentile). Why: a bundle whose probability at rest sits inside the
-    default hysteresis band (0.4..0.6) never ends a touch.
+    default hysteresis band (0.4..0.6) never ends a touch. options: the sensors' other options
+    (default `SensorOptions()`; its ``events`` are replaced by the calibrated ones).
     """
     from ..runtime import TouchSensor
+    from ..runtime.sensor_options import SensorOptions
 
-    first = TouchSensor.from_bundle(bundle, robot=robot)
+    opts = options if options is not None else SensorOptions()
+    first = TouchSensor.from_bundle(bundle, robot=robot, options=opts)
     probs: list[float] = []
     t0: float | None = None
     for frame in frames:
@@ -793,5 +820,7 @@ def calibrated_sensor(
     off = min(max(0.4, rest + margin), 0.8)
     on = min(max(0.6, off + 0.15), 0.95)
     events = EventConfig(on=on, off=off)
-    sensor = TouchSensor.from_bundle(bundle, robot=robot, events=events, tare=first.tare)
+    sensor = TouchSensor.from_bundle(
+        bundle, robot=robot, tare=first.tare, options=replace(opts, events=events)
+    )
     return sensor, events, rest
