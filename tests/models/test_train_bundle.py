@@ -107,7 +107,7 @@ def test_numpy_matches_torch(
         x = b.input_features(te.q, te.tau, tare=tare)
         with torch.no_grad():
             out = b.torch_module()(torch.as_tensor(x, dtype=torch.float32))
-        cfg = dict(b.config, projection=None)
+        cfg = dict(b.config, projection=None, refine=None)  # the network alone
         p, c = Bundle(cfg, b.tensors).forward_numpy(te.q, te.tau, tare=tare)
         np.testing.assert_allclose(p, out["point"].numpy(), atol=1e-5)
         if "contact" in out:

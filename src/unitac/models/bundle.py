@@ -279,6 +279,10 @@ class Bundle:
                 )
             z = z_press if z_press is not None else det.score(tau, np.asarray(tare, np.float64))
             pred = Prediction(pred.p_base, det.probability_of_score(z), pred.cls, pred.force)
+        if self.config.get("refine") is not None:  # the robot model refines contact frames
+            from .refine import refine_prediction
+
+            pred = refine_prediction(self, q, tau_in, pred, tare=tare, q_rest=q_rest, tau_frame=tau)
         if self.config.get("projection"):
             p, _ = self._projector().project(q, pred.p_base)
             pred = Prediction(p, pred.p_contact, pred.cls, pred.force)

@@ -193,7 +193,9 @@ def evaluate_bundle(
     (default `rest_postures` of the frames; used by ``leg_wrench`` features)."""
     if tare is None and bundle.needs_tare:
         tare = rest_torques(frames)
-    if q_rest is None and any(s["kind"] == "leg_wrench" for s in bundle.features):
+    if q_rest is None and (
+        any(s["kind"] == "leg_wrench" for s in bundle.features) or "refine" in bundle.config
+    ):
         q_rest = rest_postures(frames)
     pred = bundle.predict(
         frames.q, frames.tau, tare=tare, t=frames.t, episode=frames.episode, q_rest=q_rest

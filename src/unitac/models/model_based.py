@@ -95,6 +95,34 @@ def spd_solve(a: FloatArray, b: FloatArray) -> FloatArray:
     return np.stack(x, axis=-1)
 
 
+@dataclass(frozen=True)
+class CandidateGeometry:
+    """The candidates at B postures: a (B, M, K, n) the joint torques of a unit force along
+    each cone edge (−J_iᵀ d_k); p_base (B, M, 3) [m] the points, base frame; e_base
+    (B, M, K, 3) the cone edges in the base frame."""
+
+    a: FloatArray
+    p_base: FloatArray
+    e_base: FloatArray
+
+    def take(self, idx: NDArray[np.int64]) -> CandidateGeometry:
+        """The candidates `idx` (k,) only (their fits do not depend on the others')."""
+        return CandidateGeometry(self.a[:, idx], self.p_base[:, idx], self.e_base[:, idx])
+
+
+@dataclass(frozen=True)
+class CandidateFits:
+    """The best cone force at every candidate for B frames: p_base (B, M, 3) [m] the
+    candidates in the base frame; f_base (B, M, 3) [N] their NNLS force on the robot, base
+    frame; res2 (B, M) the squared residual ‖τ_ext + J_iᵀ f_i‖² ([Nm²], or noise units² when
+    whitened); norm2 (B,) ‖τ_ext‖² (same units)."""
+
+    p_base: FloatArray
+    f_base: FloatArray
+    res2: FloatArray
+    norm2: FloatArray
+
+
 class ModelBasedLocalizer:
     """Localise one contact per frame from τ_ext with the robot model (fixed base only)."""
 
@@ -187,6 +215,73 @@ class ModelBasedLocalizer:
                 jw[i, j] = jacr[:, rb.dof_adr]
         return rot, org, jv, jw, rbase, obase
 
+    def geometry(self, q: FloatArray) -> CandidateGeometry:
+        """The candidates' cone Jacobians, points and edges at B postures q (B, n) [rad]
+        (B small: memory is B × M × K × n); reusable while the posture is unchanged."""
+        q = np.atleast_2d(np.asarray(q, dtype=np.float64))
+        rot, org, jv, jw, rbase, obase = self._kinematics(q)
+        b, m, k, n = q.shape[0], len(self.candidates), self.n_edges, self.robot.n
+        # Jacobians in each link's frame: W = [Rᵀ J_v; Rᵀ J_ω] (B, L, 6, n); then for a
+        # candidate with edge d and lever p (link frame): J_pᵀ d = W ᵀ [d; p × d].
+        rt = np.swapaxes(rot, 2, 3)
+        w = np.concatenate([rt @ jv, rt @ jw], axis=2)
+        flat = np.empty((b, m * k, n))
+        for link, (lo, hi) in enumerate(self._link_rows):
+            flat[:, lo:hi] = self._lever[lo:hi] @ w[:, link]
+        inv = np.argsort(self._order)  # rows sorted by link -> the candidates' order
+        a = -flat.reshape(b, m, k, n)[:, inv]  # τ_ext = −J_pᵀ f
+        li = self.candidates.link_index
+        rb = np.einsum("bji,bmjk->bmik", rbase, rot[:, li])  # link -> base rotation
+        p_w = np.einsum("bmij,mj->bmi", rot[:, li], self.candidates.p_link) + org[:, li]
+        p_base = np.einsum("bji,bmj->bmi", rbase, p_w - obase[:, None, :])
+        e_base = np.einsum("bmij,mkj->bmki", rb, self._edges)
+        return CandidateGeometry(a, p_base, e_base)
+
+    def candidate_fits(
+        self,
+        q: FloatArray | None,
+        tau_ext: FloatArray,
+        *,
+        weights: FloatArray | None = None,
+        geometry: CandidateGeometry | None = None,
+    ) -> CandidateFits:
+        """The cone NNLS at every candidate for B frames (B small).
+
+        q, tau_ext: (B, n) [rad], [Nm]; weights: (n,) [1/Nm] per-joint whitening of the
+        residual (e.g. 1/σ of the torque noise; None: 1), so that it is in noise units;
+        geometry: `geometry(q)` when already computed (one posture for all B frames, or B; q
+        is then not read)."""
+        if geometry is not None:
+            geo = geometry
+        elif q is not None:
+            geo = self.geometry(q)
+        else:
+            raise ConfigError("candidate_fits needs q or geometry", field="q")
+        ts = np.atleast_2d(np.asarray(tau_ext, dtype=np.float64))
+        a = geo.a
+        if weights is not None:
+            wt = np.asarray(weights, dtype=np.float64)
+            a = a * wt
+            ts = ts * wt
+        b, m, k = ts.shape[0], a.shape[1], self.n_edges
+        g = a @ np.swapaxes(a, 2, 3)  # (B', M, K, K)
+        bvec = np.einsum("bmkn,bn->bmk", a, ts)  # (B, M, K)
+        g = np.broadcast_to(g, (b, *g.shape[1:]))
+        best = np.zeros((b, m))
+        lam = np.zeros((b, m, k))
+        for sub in self._subsets:
+            ls = spd_solve(g[:, :, sub][:, :, :, sub] + 1e-9 * np.eye(len(sub)), bvec[:, :, sub])
+            val = np.sum(ls * bvec[:, :, sub], axis=2)  # ‖τ‖² − ‖r‖² at this active set
+            ok = np.all(ls >= 0.0, axis=2) & (val > best)
+            best = np.where(ok, val, best)
+            full = np.zeros((b, m, k))
+            full[:, :, sub] = ls
+            lam = np.where(ok[..., None], full, lam)
+        norm2 = np.einsum("bn,bn->b", ts, ts)
+        f_base = np.einsum("bmkx,bmk->bmx", np.broadcast_to(geo.e_base, (b, m, k, 3)), lam)
+        p_base = np.broadcast_to(geo.p_base, (b, m, 3))
+        return CandidateFits(p_base, f_base, np.maximum(norm2[:, None] - best, 0.0), norm2)
+
     def localize(
         self, q: FloatArray, tau_ext: FloatArray, *, chunk: int = 64
     ) -> tuple[FloatArray, FloatArray, NDArray[np.int64], FloatArray]:
@@ -202,54 +297,14 @@ class ModelBasedLocalizer:
         f_out = np.zeros((n_frames, 3))
         idx_out = np.zeros(n_frames, dtype=np.int64)
         res_out = np.ones(n_frames)
-        li = self.candidates.link_index
-        order = self._order
         for s in range(0, n_frames, chunk):
-            qs, ts = q[s : s + chunk], tau_ext[s : s + chunk]
-            rot, org, jv, jw, rbase, obase = self._kinematics(qs)
-            b = qs.shape[0]
-            # Jacobians in each link's frame: W = [Rᵀ J_v; Rᵀ J_ω] (B, L, 6, n); then for a
-            # candidate with edge d and lever p (link frame): J_pᵀ d = W ᵀ [d; p × d].
-            rt = np.swapaxes(rot, 2, 3)
-            w = np.concatenate([rt @ jv, rt @ jw], axis=2)
-            flat = np.empty((b, len(li) * self.n_edges, self.robot.n))
-            for link, (lo, hi) in enumerate(self._link_rows):
-                flat[:, lo:hi] = self._lever[lo:hi] @ w[:, link]
-            a = -flat.reshape(b, len(li), self.n_edges, self.robot.n)  # τ_ext = −J_pᵀ f
-            g = a @ np.swapaxes(a, 2, 3)  # (B, M, K, K)
-            bvec = (a @ ts[:, None, :, None])[..., 0]  # (B, M, K)
-            best = np.zeros((b, len(li)))
-            which = np.full((b, len(li)), -1, dtype=np.int64)
-            lams = []
-            for j, sub in enumerate(self._subsets):
-                gs = g[:, :, sub][:, :, :, sub]
-                bs = bvec[:, :, sub]
-                lam = spd_solve(gs + 1e-9 * np.eye(len(sub)), bs)
-                val = np.sum(lam * bs, axis=2)
-                ok = np.all(lam >= 0.0, axis=2) & (val > best)
-                best = np.where(ok, val, best)
-                which = np.where(ok, j, which)
-                lams.append(lam)
-            k = np.argmax(best, axis=1)  # sorted-candidate index
-            rows = np.arange(b)
-            cand = order[k]
-            lam_k = np.zeros((b, self.n_edges))
-            for r in rows:
-                j = int(which[r, k[r]])
-                if j >= 0:
-                    lam_k[r, self._subsets[j]] = lams[j][r, k[r]]
-            norm2 = np.einsum("bn,bn->b", ts, ts)
-            res = np.sqrt(np.maximum(norm2 - best[rows, k], 0.0) / np.maximum(norm2, 1e-12))
-            lk = li[cand]
-            p_w = (
-                np.einsum("bij,bj->bi", rot[rows, lk], self.candidates.p_link[cand]) + org[rows, lk]
-            )
-            f_l = np.einsum("bkx,bk->bx", self._edges[cand], lam_k)
-            f_w = np.einsum("bij,bj->bi", rot[rows, lk], f_l)
-            p_out[s : s + chunk] = np.einsum("bji,bj->bi", rbase, p_w - obase)
-            f_out[s : s + chunk] = np.einsum("bji,bj->bi", rbase, f_w)
-            idx_out[s : s + chunk] = cand
-            res_out[s : s + chunk] = res
+            fits = self.candidate_fits(q[s : s + chunk], tau_ext[s : s + chunk])
+            rows = np.arange(fits.res2.shape[0])
+            k = np.argmin(fits.res2, axis=1)
+            p_out[s : s + chunk] = fits.p_base[rows, k]
+            f_out[s : s + chunk] = fits.f_base[rows, k]
+            idx_out[s : s + chunk] = k
+            res_out[s : s + chunk] = np.sqrt(fits.res2[rows, k] / np.maximum(fits.norm2, 1e-12))
         return p_out, f_out, idx_out, res_out
 
     def predict(self, q: FloatArray, tau: FloatArray) -> tuple[FloatArray, FloatArray]:

@@ -97,6 +97,12 @@ def _press(v: Any, where: str) -> None:
         raise _fail(where, str(e)) from None
 
 
+def _refine(v: Any, where: str) -> None:
+    from .refine import RefineConfig
+
+    RefineConfig.from_json(v, source=where)
+
+
 def _version(v: Any, where: str) -> None:
     if v not in READABLE_VERSIONS:
         raise _fail(
@@ -150,6 +156,7 @@ BUNDLE_KEYS: tuple[Key, ...] = (
     Key("projection", (dict, NONE)),
     Key("augment", (dict,)),
     Key("press", (dict, NONE), False, _press),  # issue 11: whole-press estimate (runtime.press)
+    Key("refine", (dict, NONE), False, _refine),  # issue 11: model-based refinement (models.refine)
     Key("training", (dict,)),
     Key("calibration", (dict,)),  # issue 11: held-out errors (unitac.runtime.confidence)
 )
@@ -201,6 +208,8 @@ def check_config(config: Any, *, source: str) -> dict[str, Any]:
             raise _fail(source, f"output {config['output']!r} needs the key {need!r}")
     if config.get("projection") and "surface_links" not in config:
         raise _fail(source, "a surface projection needs the key 'surface_links'")
+    if config.get("refine") and "surface_links" not in config:
+        raise _fail(source, "a model-based refinement ('refine') needs the key 'surface_links'")
     return config
 
 

@@ -99,6 +99,8 @@ class TrainOptions:
     11's recall target on both robots, but in `unitac react`'s simulated scenes Spot then
     produced no touch event for 113 of 246 touches (35 with the per-joint score) and FR3's gated
     right actions fell from 38 to 29 of 156 (docs/behaviors.md); not understood yet.
+    refine (``unitac``): refine contact estimates with the robot model's friction-cone fit
+    (`unitac.models.refine`; fixed-base arms only; None: on for fixed-base arms).
     """
 
     epochs: int = 30
@@ -134,6 +136,7 @@ class TrainOptions:
     force_weight: float = 1.0
     leg_wrench: bool = True
     detector_subspace: bool = False
+    refine: bool | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
     def validate(self) -> None:

@@ -43,7 +43,7 @@ from ._fastmlp import (
 from .events import TouchEventDetector
 from .filters import EmaWindow
 from .network import NetworkSpec
-from .press import press_batch
+from .press import PS_HDR, press_batch
 from .projection import PostureCache, SurfaceTable, marker_table
 from .sensor_options import SensorOptionKw, SensorOptions
 from .tare import Tare
@@ -151,6 +151,7 @@ class TouchSensor:
         self._t_last = -np.inf
         self._frames = self._nonfinite = self._bad_shape = self._bad_time = 0
         self._feet: Any = None
+        self._refiner: Any = None  # a `unitac.models.refine.LiveRefiner` (`set_refiner`)
         self._legw_pending = False  # leg-wrench maps to compute at the next frame's posture
         if spec.needs_legs and robot is not None:
             from ..models.leg_wrench import find_feet
@@ -256,7 +257,7 @@ class TouchSensor:
             rob = b.robot_model()
         if opts.snap is None:
             opts = replace(opts, snap=bool(b.config.get("projection")))
-        return cls(
+        sensor = cls(
             spec,
             joint_names=b.joint_names,
             robot=rob,
@@ -266,6 +267,17 @@ class TouchSensor:
             tare=tare,
             options=opts,
         )
+        if b.config.get("refine") is not None:  # the robot model refines contact frames
+            from ..models.refine import LiveRefiner, bundle_refiner
+
+            sensor.set_refiner(LiveRefiner(bundle_refiner(b), cache_tol=opts.cache_tol))
+        return sensor
+
+    def set_refiner(self, refiner: Any) -> None:
+        """Refine contact frames (p_contact > 0.5) with the robot model: a
+        `unitac.models.refine.LiveRefiner` whose candidates are the first points of this
+        sensor's surface (a bundle's own surface samples are), or None: off."""
+        self._refiner = refiner
 
     # -- properties -----------------------------------------------------------------------
     @property
@@ -451,6 +463,9 @@ class TouchSensor:
         else:
             link = region = None
             p = self._p_view.copy()
+        force = self._f_view.copy() if self._has_force else None
+        if self._refiner is not None and prob > 0.5:
+            p, link, region, force = self._refined(p, link, region, force)
         # ContactEstimate(t, p, prob, link, region) without the frozen dataclass's __init__
         # (0.65 us of object.__setattr__ calls): the slot descriptors set the same fields
         if _FAST_ESTIMATE:
@@ -460,18 +475,35 @@ class TouchSensor:
             _set_prob(est, prob)
             _set_link(est, link)
             _set_region(est, region)
-            _set_force(est, self._f_view.copy() if self._has_force else None)
+            _set_force(est, force)
             for setter, default in _CE_EXTRA:
                 setter(est, default)
         else:  # pragma: no cover  (ContactEstimate changed its fields)
-            est = ContactEstimate(
-                t, p, prob, link, region, self._f_view.copy() if self._has_force else None
-            )
+            est = ContactEstimate(t, p, prob, link, region, force)
         # most frames change nothing in the event state machine: skip the call then
         det = self._detector
         if not (det.idle_lo <= prob < det.idle_hi and (det.idle_any or region == det.idle_region)):
             self.event = det.update(t, prob, region, p)  # (det.would_change, inlined)
         return est
+
+    def _refined(
+        self, p: FloatArray, link: str | None, region: str | None, force: FloatArray | None
+    ) -> tuple[FloatArray, str | None, str | None, FloatArray | None]:
+        """The refinement of this contact frame's estimate (unchanged where the physics is
+        ambiguous or the torque small): point (3,) [m], link, region, force (3,) [N]."""
+        n = self._n
+        tau_in = self._buf.press[PS_HDR + 2 * n : PS_HDR + 3 * n] if self.spec.press else self._rtau
+        out = self._refiner.step(
+            self._rq, tau_in, self._buf.tare, self._tare.q, self._p_view, tau_frame=self._rtau
+        )
+        k = int(out.index[0])
+        if k < 0:
+            return p, link, region, force
+        if k < len(self._point_link):
+            link, region = self._point_link[k], self._point_region[k]
+        if self._refiner.refiner.config.force:
+            force = out.force[0].copy()
+        return out.p_base[0].copy(), link, region, force
 
     def _posture_moved(self, t: float) -> bool:
         """The kernel saw the posture move beyond the cache tolerance: refresh the cache, or,

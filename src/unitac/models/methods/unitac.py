@@ -47,7 +47,8 @@ class UnitacConfig(MlpConfig):
     restart threshold (noise units) and frame cap; force head on/off, ``joint`` | ``probe``,
     its loss weight; leg_wrench feature on floating bases; detector_subspace: also try the
     tare-norm detector's signal-subspace scores (ranks `unitac.models.train.DETECTOR_RANKS`;
-    off)."""
+    off); refine: the model-based refinement of contact estimates (`unitac.models.refine`;
+    None: on for fixed-base arms, never on floating bases)."""
 
     detector: str = "tare_norm"
     point_frames: str = "detected"
@@ -64,6 +65,7 @@ class UnitacConfig(MlpConfig):
     force_weight: float = 1.0
     leg_wrench: bool = True
     detector_subspace: bool = False
+    refine: bool | None = None
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -127,6 +129,7 @@ class Unitac(FeatureMethod):
             point_mask=mask,
             force_mask=force_mask if use_force else None,
         )
+        _fit_refine(config, ctx, parts)
 
     def predict_on(self, bundle: Bundle, q: FloatArray, x_n: FloatArray, output: str) -> Prediction:
         if output == "point_contact":
@@ -184,6 +187,28 @@ def _fit_tare_norm(
     if config.point_frames == "detected":
         mask = mask & (z > float(sections["detector"]["threshold"]))
     return x, mask, press
+
+
+def _fit_refine(config: UnitacConfig, ctx: FitContext, parts: BundleParts) -> None:
+    """With ``refine`` (None: on for fixed-base arms with the tare-norm detector, where it can
+    run): the surface samples (its candidates) and the ``refine`` section
+    (`unitac.models.refine.RefineConfig`)."""
+    robot = ctx.robot
+    able = robot is not None and not robot.floating_base and config.detector == "tare_norm"
+    on = able if config.refine is None else config.refine
+    if not on:
+        return
+    if robot is None or not able:
+        raise ConfigError(
+            "the model-based refinement needs a fixed-base arm's robot model and the "
+            "'tare_norm' detector",
+            field="refine",
+        )
+    from ..refine import RefineConfig
+    from ..train import _surface
+
+    _surface(robot, config.apply_to(ctx.options), parts.sections, parts.tensors, points=ctx.surface)
+    parts.sections["refine"] = RefineConfig().to_json()
 
 
 def _augmented(

@@ -1,0 +1,357 @@
+"""Model-based refinement of a learned contact estimate (fixed-base arms).
+
+The learned estimate p̂ is rarely exact but never far off; the friction-cone fit of
+`unitac.models.model_based` is exact where the contact is identifiable and far off where it is
+not. Combined, per contact frame:
+
+- τ_ext: the tared external torque (τ − τ_rest) − (g(q) − g(q_rest)), with τ the press torque
+  where the bundle estimates from the press (what the network sees), whitened by the sensor's
+  rest noise σ (n,) [Nm] so that residuals are in noise units;
+- candidates: surface samples within `radius_m` of p̂; each gets its cone NNLS residual r_i²;
+- cost_i = r_i² / (1 + (γ ‖τ_ext‖)²) + ‖p_i − p̂‖² / s²: the residual over its variance
+  (sensor noise plus a model error γ relative to the torque: masses, gains and the Jacobian
+  are never exact) plus the prior of the learned estimate's error (s = `prior_m`);
+- the estimate: the candidate of least cost (a surface point), and its NNLS force;
+- fall back to p̂ (and the network's force) when the torque is small (‖τ_ext‖ < `min_snr`
+  noise units) or the physics is ambiguous: its own posterior exp(−r_i²/2(1 + (γ‖τ_ext‖)²))
+  over the candidates in the radius spreads over more than `max_spread_m` (a flat residual
+  along a line of action, links near the base).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import BundleError, ConfigError, UnknownNameError
+from ..robots.model import RobotModel
+from ..types import FloatArray
+from .methods.base import Prediction
+from .model_based import CandidateFits, CandidateGeometry, CandidateSet, ModelBasedLocalizer
+
+if TYPE_CHECKING:
+    from .bundle import Bundle
+
+
+#: which torque the refined force is fitted to
+FORCE_TORQUES: tuple[str, ...] = ("frame", "press")
+
+
+@dataclass(frozen=True)
+class RefineConfig:
+    """radius_m: candidates within this of the learned estimate [m]; prior_m: σ of the learned
+    estimate's error [m]; model_error: γ, the residual's σ relative to ‖τ_ext‖; min_snr: least
+    ‖τ_ext‖ [noise units] to refine; max_spread_m: largest posterior spread [m] to refine;
+    force: report the chosen candidate's NNLS force, fitted to the per-frame torque
+    (force_torque ``frame``: the force now) or to the torque the point used (``press``: the
+    press mean, which lags a ramp); mu, n_edges: the friction pyramid."""
+
+    radius_m: float = 0.12
+    prior_m: float = 0.05
+    model_error: float = 0.05
+    min_snr: float = 10.0
+    max_spread_m: float = 0.1
+    force: bool = True
+    force_torque: str = "frame"
+    mu: float = 0.5
+    n_edges: int = 4
+
+    def __post_init__(self) -> None:
+        for name in ("radius_m", "prior_m", "max_spread_m", "mu"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"must be > 0, got {getattr(self, name)}", field=name)
+        if self.model_error < 0 or self.min_snr < 0:
+            raise ConfigError(
+                f"model_error ({self.model_error}) and min_snr ({self.min_snr}) must be >= 0",
+                field="refine",
+            )
+        if self.force_torque not in FORCE_TORQUES:
+            raise UnknownNameError("force_torque", self.force_torque, FORCE_TORQUES)
+        if self.n_edges < 3:
+            raise ConfigError(f"must be >= 3, got {self.n_edges}", field="n_edges")
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @staticmethod
+    def from_json(doc: Any, *, source: str = "refine") -> RefineConfig:
+        """Read `to_json`'s object; a one-line `BundleError` naming the key otherwise."""
+        if not isinstance(doc, dict):
+            raise BundleError(f"{source}: must be an object, got {type(doc).__name__}")
+        valid = set(RefineConfig.__dataclass_fields__)
+        unknown = sorted(set(doc) - valid)
+        if unknown:
+            raise BundleError(f"{source}: unknown key {unknown[0]!r}; valid keys: {sorted(valid)}")
+        try:
+            return RefineConfig(**doc)
+        except (ConfigError, UnknownNameError, TypeError) as e:
+            raise BundleError(f"{source}: {e}") from None
+
+
+@dataclass(frozen=True)
+class Refined:
+    """Per frame: p_base (N, 3) [m]; force (N, 3) [N] on the robot, base frame (NaN where the
+    physics was not used); used (N,) the physics chose the point; index (N,) the chosen
+    candidate (-1: not used); snr (N,) ‖τ_ext‖ [noise units]; spread (N,) [m] the physics'
+    posterior spread over the candidates in the radius (NaN where not computed)."""
+
+    p_base: FloatArray
+    force: FloatArray
+    used: NDArray[np.bool_]
+    index: NDArray[np.int64]
+    snr: FloatArray
+    spread: FloatArray
+
+
+def tared_external_torque(
+    robot: RobotModel, q: FloatArray, tau: FloatArray, tare: FloatArray, q_rest: FloatArray
+) -> FloatArray:
+    """(τ − τ_rest) − (g(q) − g(q_rest)), (N, n) [Nm]: the torque of the touch alone, −J_pᵀ f,
+    once the posture's deflection under the push is taken out of the tare. q, tau (N, n);
+    tare, q_rest (n,) or (N, n)."""
+    q = np.atleast_2d(np.asarray(q, dtype=np.float64))
+    qr = np.broadcast_to(np.asarray(q_rest, dtype=np.float64), q.shape)
+    out: FloatArray = (
+        np.asarray(tau, dtype=np.float64)
+        - np.asarray(tare, dtype=np.float64)
+        - (robot.gravity_batch(q) - robot.gravity_batch(np.ascontiguousarray(qr)))
+    )
+    return out
+
+
+class Refiner:
+    """Refine learned estimates with the robot model (`refine`); fixed-base arms only."""
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        candidates: CandidateSet,
+        *,
+        sigma: FloatArray,
+        config: RefineConfig | None = None,
+    ) -> None:
+        self.config = RefineConfig() if config is None else config
+        self.localizer = ModelBasedLocalizer(
+            robot, candidates, mu=self.config.mu, n_edges=self.config.n_edges
+        )
+        sig = np.asarray(sigma, dtype=np.float64).reshape(-1)
+        if sig.shape != (robot.n,) or not np.all(sig > 0):
+            raise ConfigError(
+                f"sigma must be ({robot.n},) positive torque noise [Nm], got {sig.shape}",
+                field="sigma",
+            )
+        self.weights = 1.0 / sig
+
+    def refine(
+        self,
+        q: FloatArray,
+        tau_ext: FloatArray,
+        p_learned: FloatArray,
+        *,
+        tau_force: FloatArray | None = None,
+        geometry: CandidateGeometry | None = None,
+        chunk: int = 32,
+    ) -> Refined:
+        """Refined points of N frames: q, tau_ext (N, n) [rad], [Nm] (`tared_external_torque`),
+        p_learned (N, 3) [m] base frame. tau_force: (N, n) [Nm] the external torque the force
+        at the chosen candidate is fitted to (e.g. the per-frame one, where tau_ext is the
+        press mean; None: tau_ext). geometry: the candidates at q when all N frames share one
+        posture."""
+        q = np.atleast_2d(np.asarray(q, dtype=np.float64))
+        ts = np.atleast_2d(np.asarray(tau_ext, dtype=np.float64))
+        tf = None if tau_force is None else np.atleast_2d(np.asarray(tau_force, np.float64))
+        pl = np.atleast_2d(np.asarray(p_learned, dtype=np.float64))
+        n = q.shape[0]
+        p_out, f_out = pl.copy(), np.full((n, 3), np.nan)
+        used = np.zeros(n, dtype=bool)
+        index = np.full(n, -1, dtype=np.int64)
+        spread = np.full(n, np.nan)
+        snr = np.linalg.norm(ts * self.weights, axis=1)
+        todo = np.nonzero(snr >= self.config.min_snr)[0]
+        for s in range(0, todo.size, chunk):
+            rows = todo[s : s + chunk]
+            geo = self.localizer.geometry(q[rows]) if geometry is None else geometry
+            fits = self.localizer.candidate_fits(None, ts[rows], weights=self.weights, geometry=geo)
+            p, f, k, ok, sp = select(fits, pl[rows], self.config)
+            if tf is not None:
+                f = self.force_at(geo, k, tf[rows])
+            p_out[rows] = np.where(ok[:, None], p, pl[rows])
+            f_out[rows] = np.where(ok[:, None], f, np.nan)
+            used[rows], spread[rows] = ok, sp
+            index[rows] = np.where(ok, k, -1)
+        return Refined(p_out, f_out, used, index, snr, spread)
+
+    def force_at(
+        self, geometry: CandidateGeometry, k: NDArray[np.int64], tau_ext: FloatArray
+    ) -> FloatArray:
+        """The cone NNLS force (B, 3) [N] at candidate k[b] of each frame for tau_ext (B, n)
+        [Nm]; geometry of the B frames (or of one posture shared by all)."""
+        b = k.shape[0]
+        rb = np.arange(b) if geometry.a.shape[0] == b else np.zeros(b, dtype=np.int64)
+        one = CandidateGeometry(
+            geometry.a[rb, k][:, None],
+            geometry.p_base[rb, k][:, None],
+            geometry.e_base[rb, k][:, None],
+        )
+        fits = self.localizer.candidate_fits(None, tau_ext, weights=self.weights, geometry=one)
+        out: FloatArray = fits.f_base[:, 0]
+        return out
+
+    def refine_one(
+        self,
+        tau_ext: FloatArray,
+        p_learned: FloatArray,
+        geometry: CandidateGeometry,
+        *,
+        tau_force: FloatArray | None = None,
+    ) -> Refined:
+        """`refine` of one frame at the posture of `geometry` (`ModelBasedLocalizer.geometry`
+        of one q), fitting only the candidates within the radius (the same result, faster):
+        tau_ext, tau_force (n,) [Nm], p_learned (3,) [m]."""
+        ts = np.asarray(tau_ext, dtype=np.float64).reshape(1, -1)
+        pl = np.asarray(p_learned, dtype=np.float64).reshape(1, 3)
+        snr = np.linalg.norm(ts * self.weights, axis=1)
+        d2 = np.sum((geometry.p_base[0] - pl) ** 2, axis=1)
+        near = np.nonzero(d2 <= self.config.radius_m**2)[0]
+        if snr[0] < self.config.min_snr or near.size == 0:
+            nan3 = np.full((1, 3), np.nan)
+            return Refined(pl, nan3, np.zeros(1, bool), np.full(1, -1), snr, np.full(1, np.nan))
+        fits = self.localizer.candidate_fits(
+            None, ts, weights=self.weights, geometry=geometry.take(near)
+        )
+        p, f, k, ok, sp = select(fits, pl, self.config)
+        if not ok[0]:
+            return Refined(pl, np.full((1, 3), np.nan), ok, np.full(1, -1), snr, sp)
+        if tau_force is not None:
+            f = self.force_at(geometry, near[k], np.asarray(tau_force, np.float64).reshape(1, -1))
+        return Refined(p, f, ok, near[k], snr, sp)
+
+
+def select(
+    fits: CandidateFits, p_hat: FloatArray, config: RefineConfig
+) -> tuple[FloatArray, FloatArray, NDArray[np.int64], NDArray[np.bool_], FloatArray]:
+    """The least-cost candidate within the radius of the learned estimates p_hat (B, 3) [m]
+    per frame: point (B, 3) [m], its NNLS force (B, 3) [N], its index (B,), refined? (B,), and
+    the physics' posterior spread (B,) [m] (see the module's docstring)."""
+    cfg = config
+    p_c, res2 = fits.p_base, fits.res2
+    d2 = np.sum((p_c - p_hat[:, None, :]) ** 2, axis=2)  # (B, M)
+    inside = d2 <= cfg.radius_m**2
+    var = 1.0 + cfg.model_error**2 * fits.norm2  # (B,)
+    phys = np.where(inside, res2 / var[:, None], np.inf)
+    cost = phys + d2 / cfg.prior_m**2
+    rows = np.arange(cost.shape[0])
+    k = np.argmin(cost, axis=1)
+    # ambiguity from the physics alone: how far its own posterior spreads in the radius
+    p0 = np.min(phys, axis=1, keepdims=True)
+    wgt = np.exp(-0.5 * (phys - np.where(np.isfinite(p0), p0, 0.0)))  # 0 outside the radius
+    wgt /= np.maximum(wgt.sum(axis=1, keepdims=True), 1e-300)
+    mean = np.einsum("bm,bmx->bx", wgt, p_c)
+    spread = np.sqrt(np.einsum("bm,bm->b", wgt, np.sum((p_c - mean[:, None]) ** 2, axis=2)))
+    ok = np.any(inside, axis=1) & (spread <= cfg.max_spread_m)
+    return p_c[rows, k], fits.f_base[rows, k], k, ok, spread
+
+
+def bundle_refiner(bundle: Bundle) -> Refiner:
+    """The refiner of a bundle with a ``refine`` section (cached on the bundle): its surface
+    samples as candidates, its detector's rest noise σ as the whitening."""
+    ref = bundle._cache.get("refiner")
+    if isinstance(ref, Refiner):
+        return ref
+    cfg = RefineConfig.from_json(bundle.config.get("refine"), source="bundle config 'refine'")
+    det = bundle.config.get("detector", {})
+    if "surface.p_link" not in bundle.tensors or not isinstance(det.get("sigma"), str):
+        raise BundleError(
+            "bundle config 'refine' needs the surface samples (surface.*) and the tare-norm "
+            "detector's sigma; retrain the bundle with `unitac train`"
+        )
+    ref = Refiner(
+        bundle.robot_model(),
+        bundle._surface(),
+        sigma=bundle.tensor(det["sigma"]).astype(np.float64),
+        config=cfg,
+    )
+    bundle._cache["refiner"] = ref
+    return ref
+
+
+def refine_prediction(
+    bundle: Bundle,
+    q: FloatArray,
+    tau_in: FloatArray,
+    pred: Prediction,
+    *,
+    tare: FloatArray | None,
+    q_rest: FloatArray | None,
+    tau_frame: FloatArray | None = None,
+) -> Prediction:
+    """`pred` with its contact frames (p_contact > 0.5) refined: q (N, n) [rad]; tau_in (N, n)
+    [Nm] the torques the network saw (the press torque); tare (n,) or (N, n) [Nm]; q_rest the
+    tare's posture (n,) or (N, n) [rad] (None: taken as q, no deflection correction);
+    tau_frame (N, n) [Nm] the measured torques (None: tau_in). The force becomes the refined
+    one where the physics chose the point (`RefineConfig.force`)."""
+    if tare is None:
+        raise BundleError("this bundle's refinement needs tare= (rest torques, (n,) [Nm])")
+    ref = bundle_refiner(bundle)
+    rows = np.nonzero(pred.p_contact > 0.5)[0]
+    if rows.size == 0:
+        return pred
+    shape = np.shape(q)
+    ta = np.broadcast_to(np.asarray(tare, dtype=np.float64), shape)[rows]
+    qr = np.broadcast_to(np.asarray(q if q_rest is None else q_rest, np.float64), shape)[rows]
+    robot = ref.localizer.robot
+    ext = tared_external_torque(robot, q[rows], tau_in[rows], ta, qr)
+    ext_f = None
+    if ref.config.force_torque == "frame" and tau_frame is not None:
+        ext_f = tared_external_torque(robot, q[rows], tau_frame[rows], ta, qr)
+    out = ref.refine(q[rows], ext, pred.p_base[rows], tau_force=ext_f)
+    p = pred.p_base.copy()
+    p[rows] = out.p_base
+    force = pred.force
+    if ref.config.force:
+        force = np.full_like(p, np.nan) if force is None else force.copy()
+        f_rows = force[rows]
+        force[rows] = np.where(out.used[:, None], out.force, f_rows)
+    return Prediction(p, pred.p_contact, pred.cls, force)
+
+
+class LiveRefiner:
+    """`Refiner` for a live stream, one contact frame at a time: the candidates' Jacobians are
+    computed again only when the posture moved more than `cache_tol` [rad] (max over joints)
+    since they were, and only the candidates within the radius are fitted."""
+
+    def __init__(self, refiner: Refiner, *, cache_tol: float) -> None:
+        self.refiner = refiner
+        self.cache_tol = float(cache_tol)
+        self._q = np.full(refiner.localizer.robot.n, np.nan)
+        self._geo: CandidateGeometry | None = None
+        self.refreshes = 0
+
+    def step(
+        self,
+        q: FloatArray,
+        tau_in: FloatArray,
+        tare: FloatArray,
+        q_rest: FloatArray,
+        p_learned: FloatArray,
+        *,
+        tau_frame: FloatArray | None = None,
+    ) -> Refined:
+        """One frame: q (n,) [rad], tau_in (n,) [Nm] (the press torque), tare (n,) [Nm], q_rest
+        (n,) [rad] the tare's posture (NaN: q), p_learned (3,) [m]; tau_frame (n,) [Nm] the
+        measured torque (None: tau_in)."""
+        q = np.asarray(q, dtype=np.float64)
+        if self._geo is None or not np.max(np.abs(q - self._q)) <= self.cache_tol:
+            self._geo = self.refiner.localizer.geometry(q[None])
+            self._q[:] = q
+            self.refreshes += 1
+        qr = np.where(np.isfinite(q_rest), q_rest, q)
+        robot = self.refiner.localizer.robot
+        ext = tared_external_torque(robot, q[None], tau_in[None], tare, qr)
+        ext_f = None
+        if self.refiner.config.force_torque == "frame" and tau_frame is not None:
+            ext_f = tared_external_torque(robot, q[None], tau_frame[None], tare, qr)[0]
+        return self.refiner.refine_one(ext[0], p_learned, self._geo, tau_force=ext_f)

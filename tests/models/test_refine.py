@@ -1,0 +1,224 @@
+"""The model-based refinement of a learned estimate (`unitac.models.refine`) on the small arm."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from unitac.errors import BundleError, ConfigError
+from unitac.models.model_based import CandidateSet
+from unitac.models.refine import RefineConfig, Refiner, tared_external_torque
+from unitac.robots.model import RobotModel
+
+Q = np.array([0.3, -0.6, 1.1, 0.4])
+SIGMA = np.full(4, 0.01)  # [Nm]
+
+
+def _refiner(arm: RobotModel, n: int = 300, **kw: float) -> tuple[Refiner, CandidateSet]:
+    cand = CandidateSet.from_points(arm.sample_surface(n, rng=np.random.default_rng(5)))
+    return Refiner(arm, cand, sigma=SIGMA, config=RefineConfig(**kw)), cand
+
+
+def _planted(arm: RobotModel, cand: CandidateSet, i: int, mag: float = 12.0) -> np.ndarray:
+    link = cand.links[int(cand.link_index[i])]
+    jac = arm.point_jacobian(link, cand.p_link[i], Q)
+    f = -mag * arm.normal_base(link, cand.n_link[i], Q)  # straight into the surface
+    out: np.ndarray = -jac.T @ f
+    return out
+
+
+def _points(arm: RobotModel, cand: CandidateSet) -> np.ndarray:
+    pts = np.array(
+        [
+            arm.point_base(cand.links[int(j)], p, Q)
+            for j, p in zip(cand.link_index, cand.p_link, strict=True)
+        ]
+    )
+    return pts
+
+
+def test_recovers_planted_contact_near_the_learned_estimate(arm: RobotModel) -> None:
+    ref, cand = _refiner(arm)
+    pts = _points(arm, cand)
+    on_l4 = [i for i in range(len(cand)) if cand.links[int(cand.link_index[i])] == "l4"][:3]
+    rng = np.random.default_rng(0)
+    for i in on_l4:
+        tau = _planted(arm, cand, i)
+        off = rng.normal(size=3)
+        p_hat = pts[i] + 0.04 * off / np.linalg.norm(off)  # the net: 4 cm off
+        out = ref.refine(Q[None], tau[None], p_hat[None])
+        assert out.used[0]
+        np.testing.assert_allclose(out.p_base[0], pts[i], atol=1e-9)
+        link = cand.links[int(cand.link_index[i])]
+        f = -12.0 * arm.normal_base(link, cand.n_link[i], Q)
+        np.testing.assert_allclose(out.force[0], f, atol=1e-3)
+
+
+def test_never_leaves_the_surface(arm: RobotModel) -> None:
+    """Every output is a candidate surface point at q, or the learned estimate untouched."""
+    ref, cand = _refiner(arm, max_spread_m=1.0)
+    pts = _points(arm, cand)
+    rng = np.random.default_rng(1)
+    n = 40
+    tau = rng.normal(scale=2.0, size=(n, 4))
+    p_hat = pts[rng.integers(len(cand), size=n)] + rng.normal(scale=0.05, size=(n, 3))
+    out = ref.refine(np.tile(Q, (n, 1)), tau, p_hat)
+    assert out.used.any()
+    d = np.min(np.linalg.norm(out.p_base[:, None] - pts[None], axis=2), axis=1)
+    np.testing.assert_allclose(d[out.used], 0.0, atol=1e-9)
+    np.testing.assert_array_equal(out.p_base[~out.used], p_hat[~out.used])
+    assert np.all(np.isnan(out.force[~out.used]))
+
+
+def test_falls_back_when_ambiguous(arm: RobotModel) -> None:
+    """A touch on the first link loads only joint 1: every l1 candidate explains it (a flat
+    residual), so the learned estimate is kept; the same touch refines with the check off."""
+    ref, cand = _refiner(arm, radius_m=0.3)
+    pts = _points(arm, cand)
+    on_l1 = [i for i in range(len(cand)) if cand.links[int(cand.link_index[i])] == "l1"]
+    i = on_l1[0]
+    n_b = arm.normal_base("l1", cand.n_link[i], Q)
+    tangent = np.cross([0.0, 0.0, 1.0], n_b)  # about joint 1's axis
+    f = 12.0 * (-n_b + 0.4 * tangent / np.linalg.norm(tangent))  # inside the cone (mu 0.5)
+    tau = -arm.point_jacobian("l1", cand.p_link[i], Q).T @ f
+    assert abs(tau[0]) > 0.1 and np.allclose(tau[1:], 0.0, atol=1e-9)
+    p_hat = pts[i] + np.array([0.0, 0.0, 0.03])
+    out = ref.refine(Q[None], tau[None], p_hat[None])
+    assert not out.used[0] and out.spread[0] > ref.config.max_spread_m
+    np.testing.assert_array_equal(out.p_base[0], p_hat)
+    loose, _ = _refiner(arm, radius_m=0.3, max_spread_m=10.0)
+    assert loose.refine(Q[None], tau[None], p_hat[None]).used[0]
+
+
+def test_falls_back_on_small_torque(arm: RobotModel) -> None:
+    ref, cand = _refiner(arm, min_snr=10.0)
+    pts = _points(arm, cand)
+    i = int(np.nonzero(cand.link_index == cand.links.index("l4"))[0][0])
+    weak = _planted(arm, cand, i, mag=1e-4 * 12.0)  # |τ| well under 10 noise units
+    p_hat = pts[i] + 0.02
+    out = ref.refine(Q[None], weak[None], p_hat[None])
+    assert not out.used[0] and out.snr[0] < 10.0
+    np.testing.assert_array_equal(out.p_base[0], p_hat)
+    strong = _planted(arm, cand, i)
+    assert ref.refine(Q[None], strong[None], p_hat[None]).used[0]
+
+
+def test_tared_external_torque_takes_the_deflection_out(arm: RobotModel) -> None:
+    """τ = g(q) − Jᵀf + offset at a deflected q, tare at q_rest: returns −Jᵀf exactly."""
+    q_rest = Q
+    q = Q + np.array([0.01, -0.02, 0.015, 0.0])
+    offset = np.array([0.3, -0.2, 0.1, 0.05])
+    jac = arm.point_jacobian("l3", np.array([0.15, 0.0, 0.04]), q)
+    f = np.array([1.0, -2.0, -8.0])
+    tau = arm.gravity_torques(q) - jac.T @ f + offset
+    tare = arm.gravity_torques(q_rest) + offset
+    out = tared_external_torque(arm, q[None], tau[None], tare, q_rest)
+    np.testing.assert_allclose(out[0], -jac.T @ f, atol=1e-9)
+
+
+def test_config_errors_name_the_field() -> None:
+    with pytest.raises(ConfigError, match="radius_m"):
+        RefineConfig(radius_m=0.0)
+    with pytest.raises(BundleError, match="unknown key 'radius'; valid keys"):
+        RefineConfig.from_json({"radius": 0.1})
+    doc = RefineConfig(prior_m=0.07).to_json()
+    assert RefineConfig.from_json(doc) == RefineConfig(prior_m=0.07)
+
+
+def test_sigma_shape_checked(arm: RobotModel) -> None:
+    cand = CandidateSet.from_points(arm.sample_surface(10, rng=np.random.default_rng(0)))
+    with pytest.raises(ConfigError, match=r"sigma must be \(4,\) positive"):
+        Refiner(arm, cand, sigma=np.ones(3))
+
+
+def test_one_frame_path_equals_the_batch(arm: RobotModel) -> None:
+    """`refine_one` fits only the candidates in the radius: the same point, force, index."""
+    ref, cand = _refiner(arm, max_spread_m=1.0)
+    pts = _points(arm, cand)
+    geo = ref.localizer.geometry(Q[None])
+    rng = np.random.default_rng(3)
+    for i in rng.choice(len(cand), size=8, replace=False):
+        tau = _planted(arm, cand, int(i)) + rng.normal(scale=0.05, size=4)
+        p_hat = pts[i] + rng.normal(scale=0.03, size=3)
+        tf = tau + rng.normal(scale=0.2, size=4)
+        a = ref.refine(Q[None], tau[None], p_hat[None], tau_force=tf[None])
+        b = ref.refine_one(tau, p_hat, geo, tau_force=tf)
+        np.testing.assert_array_equal(a.used, b.used)
+        np.testing.assert_array_equal(a.index, b.index)
+        np.testing.assert_allclose(a.p_base, b.p_base, atol=1e-12)
+        np.testing.assert_allclose(a.force, b.force, atol=1e-9)
+
+
+@pytest.fixture(scope="module")
+def fr3_refined(fr3: RobotModel) -> tuple[Any, Any]:
+    import torch
+
+    from unitac.models import TrainOptions, train
+    from unitac.models.synthetic import synthetic_frames
+    from unitac.robots import MarkerSet
+
+    torch.set_num_threads(1)
+    rng = np.random.default_rng(7)
+    pts = [fr3.sample_surface(1, rng=rng, links=[lk])[0] for lk in fr3.links[3:8]]
+    frames = synthetic_frames(
+        fr3, pts, n_configurations=3, frames_per_episode=20, seed=7, noise_nm=0.02,
+        spread_rad=0.2, force_n=(8.0, 12.0),
+    )  # fmt: skip
+    markers = MarkerSet.from_points("fr3", "test", pts)
+    opts = TrainOptions(epochs=15, seed=0, augment=0, surface_points=400)
+    return train("unitac", frames, robot=fr3, markers=markers, options=opts), frames
+
+
+def test_bundle_records_the_refinement_on_fixed_bases(fr3_refined: tuple[Any, Any]) -> None:
+    b, _ = fr3_refined
+    assert RefineConfig.from_json(b.config["refine"]) == RefineConfig()
+    assert b.tensor("surface.p_link").shape == (400, 3)
+
+
+def test_refusals_name_the_option(arm: RobotModel, arm_frames: Any) -> None:
+    from unitac.models import TrainOptions, train
+
+    opts = TrainOptions(epochs=1, augment=0, detector="head", refine=True)
+    with pytest.raises(ConfigError, match=r"refinement needs .* 'tare_norm' detector"):
+        train("unitac", arm_frames, robot=arm, options=opts)
+    off = train(
+        "unitac", arm_frames, robot=arm, options=TrainOptions(epochs=1, augment=0, refine=False)
+    )
+    assert "refine" not in off.config
+
+
+def test_offline_equals_live_on_recorded_frames(fr3_refined: tuple[Any, Any]) -> None:
+    """`Bundle.predict` (refined) and `TouchSensor` (refined per contact frame) agree, and the
+    refinement changed the point on most contact frames (so this can fail)."""
+    from unitac.models.bundle import Bundle
+    from unitac.models.frames import rest_postures, rest_torques
+    from unitac.runtime.estimator import TouchSensor
+    from unitac.runtime.filters import NoFilter
+    from unitac.types import JointFrame
+
+    b, frames = fr3_refined
+    sel = np.nonzero(frames.configuration == 1)[0]
+    sub = frames.subset(sel)
+    tare, q_rest = rest_torques(frames)[sel], rest_postures(frames)[sel]
+    kw = {"tare": tare, "t": sub.t, "episode": sub.episode, "q_rest": q_rest}
+    pred = b.predict(sub.q, sub.tau, **kw)
+    plain = Bundle(dict(b.config, refine=None), b.tensors).predict(sub.q, sub.tau, **kw)
+    contact = pred.p_contact > 0.5
+    moved = np.linalg.norm(pred.p_base - plain.p_base, axis=1) > 1e-6
+    assert contact.sum() > 40 and moved[contact].mean() > 0.5
+    sensor = TouchSensor.from_bundle(b, filter=NoFilter(), tare=tare[0], cache_tol=1e-12)
+    pts, forces = [], []
+    for i in range(len(sub)):
+        if i and sub.episode[i] != sub.episode[i - 1]:
+            sensor.reset()
+        est = sensor.update(
+            JointFrame(10.0 * float(sub.episode[i]) + sub.t[i], sub.q[i], sub.tau[i])
+        )
+        assert est is not None and est.force is not None
+        pts.append(est.p_contact)
+        forces.append(est.force)
+    assert pred.force is not None
+    np.testing.assert_allclose(np.array(pts)[contact], pred.p_base[contact], atol=1e-5)
+    np.testing.assert_allclose(np.array(forces)[contact], pred.force[contact], atol=1e-3)
