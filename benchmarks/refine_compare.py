@@ -61,6 +61,7 @@ def main() -> None:
     ap.add_argument("--cache", type=Path, default=None)
     ap.add_argument("--epochs", type=int, default=30)
     ap.add_argument("--grid", action="store_true", help="also the grid of settings")
+    ap.add_argument("--live", type=int, default=0, help="also stream this many test frames")
     args = ap.parse_args()
     from unitac.models.bundle import Prediction
     from unitac.models.detector import Detector
@@ -137,7 +138,7 @@ def main() -> None:
         # `UnitacConfig(refine=True)` writes), through `Bundle.predict`
         wired = _with_refine(ours, surface, base)
         t0 = time.perf_counter()
-        m_w, _ = evaluate_bundle(wired, te, tare=ta, q_rest=qr)
+        m_w, p_w = evaluate_bundle(wired, te, tare=ta, q_rest=qr)
         print(
             _row(
                 f"{split} / wired: Bundle.predict, refine on",
@@ -146,6 +147,43 @@ def main() -> None:
             ),
             flush=True,
         )
+        if args.live:
+            print(f"{split} / {_live(wired, te, ta, qr, p_w.p_base, args.live)}", flush=True)
+
+
+def _live(wired: Any, te: Any, ta: Any, qr: Any, pred_p: Any, frames: int) -> str:
+    """`TouchSensor` on the first `frames` test frames (no filter, Jacobians recomputed at
+    every posture change, as offline): per-frame time of contact and idle frames [µs] and
+    the largest live − offline point difference on contact frames [m]."""
+    from unitac.runtime.estimator import TouchSensor
+    from unitac.runtime.filters import NoFilter
+    from unitac.types import JointFrame
+
+    sensor = TouchSensor.from_bundle(wired, filter=NoFilter(), cache_tol=1e-12)
+    sensor.set_tare(ta[0], q=qr[0])
+    sensor.update(JointFrame(-1.0, te.q[0], ta[0]))  # warm up (kernel build)
+    dt_c: list[float] = []
+    dt_i: list[float] = []
+    diff = 0.0
+    for i in range(min(frames, len(te))):
+        if i and (te.episode[i] != te.episode[i - 1] or np.any(ta[i] != ta[i - 1])):
+            sensor.reset()
+            sensor.set_tare(ta[i], q=qr[i])
+        frame = JointFrame(10.0 * float(te.episode[i]) + float(te.t[i]), te.q[i], te.tau[i])
+        t0 = time.perf_counter()
+        est = sensor.update(frame)
+        dt = time.perf_counter() - t0
+        if est is None:
+            continue
+        if est.in_contact > 0.5:
+            dt_c.append(dt)
+            diff = max(diff, float(np.max(np.abs(est.p_contact - pred_p[i]))))
+        else:
+            dt_i.append(dt)
+    return (
+        f"live: contact frame median {1e6 * np.median(dt_c):.0f} µs ({len(dt_c)} frames), idle "
+        f"{1e6 * np.median(dt_i):.0f} µs ({len(dt_i)}); max |live - offline| {diff:.1e} m"
+    )
 
 
 def _with_refine(bundle: Any, surface: Any, cfg: Any) -> Any:

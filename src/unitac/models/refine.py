@@ -174,6 +174,13 @@ class Refiner:
         for s in range(0, todo.size, chunk):
             rows = todo[s : s + chunk]
             geo = self.localizer.geometry(q[rows]) if geometry is None else geometry
+            # fit only the candidates within the radius of some frame of the chunk (the
+            # others cannot be chosen; each candidate's fit is its own): the same, faster
+            d2 = np.sum((geo.p_base - pl[rows][:, None, :]) ** 2, axis=2)
+            near = np.nonzero(np.any(d2 <= self.config.radius_m**2, axis=0))[0]
+            if near.size == 0:
+                continue
+            geo = geo.take(near)
             fits = self.localizer.candidate_fits(None, ts[rows], weights=self.weights, geometry=geo)
             p, f, k, ok, sp = select(fits, pl[rows], self.config)
             if tf is not None:
@@ -181,7 +188,7 @@ class Refiner:
             p_out[rows] = np.where(ok[:, None], p, pl[rows])
             f_out[rows] = np.where(ok[:, None], f, np.nan)
             used[rows], spread[rows] = ok, sp
-            index[rows] = np.where(ok, k, -1)
+            index[rows] = np.where(ok, near[k], -1)
         return Refined(p_out, f_out, used, index, snr, spread)
 
     def force_at(
