@@ -59,7 +59,7 @@ from .normalize import MinMaxNormalizer
 from .paper import PAPER_DROPOUT, PAPER_HIDDEN
 from .schema import new_config
 
-LOOPS: tuple[str, ...] = ("fast", "slice", "dataloader")
+LOOPS: tuple[str, ...] = ("fast", "fast1", "slice", "dataloader")
 
 
 @dataclass(frozen=True)
@@ -67,12 +67,17 @@ class TrainOptions:
     """Options of `train`. Defaults are the paper's where the paper says.
 
     features: override the method's feature kinds; loop: ``fast`` (the hand-written step of
-    `unitac.models._fast_step`, fused Adam, dropout bits from a seeded PCG64 on CPU), ``slice``
-    (autograd on a shuffled index tensor and tensor slicing: the previous loop) or
-    ``dataloader`` (torch DataLoader, the naive baseline); projection:
-    snap estimates onto the surface (default off: it did not pay on the held-out splits); threads:
-    torch CPU threads while training (default 1: the MLP is small, and more threads only
-    contend on a shared machine; None leaves torch's setting); detector (``unitac``): ``head``
+    `unitac.models._fast_step`, `FlatStep` on CPU: preallocated buffers, one fused-Adam call,
+    dropout bits from a seeded PCG64), ``fast1`` (its previous version, `FastStep`: the same
+    weights to the bit, kept as the benchmark's baseline), ``slice`` (autograd on a shuffled
+    index tensor and tensor slicing) or ``dataloader`` (torch DataLoader, the naive baseline);
+    projection: snap estimates onto the surface (default off: it did not pay on the held-out
+    splits); threads: CPU threads while training (None: torch's setting). The ``fast`` loop
+    runs torch on one thread and, at 2 or more, adds a helper thread (the next batch and its
+    dropout bits, weight gradients), given work only while that measures faster
+    (`_fast_step._Tuner`): the same weights at any setting. The other loops use it as torch's
+    intra-op threads (2 measured 17x slower than 1 on a busy machine: OpenMP threads wait for a
+    busy core); detector (``unitac``): ``head``
     (a contact-probability head, BCE) or ``tare_norm`` (a threshold on the tared torque norm,
     see `_fit_detector`); point_frames: ``contact`` (train the point head on every contact frame)
     or ``detected`` (only on contact frames the detector sees: ramp-in frames carry no signal);
@@ -120,7 +125,7 @@ class TrainOptions:
     mu: float = 0.5
     n_edges: int = 4
     progress: bool = False
-    threads: int | None = 1
+    threads: int | None = 2
     detector: str = "tare_norm"
     point_frames: str = "detected"
     augment: int = 20000
@@ -672,7 +677,9 @@ def _fit_mlp(
             field="device",
         )
     heads = list(targets)
-    with _deterministic(opts.seed, opts.device, opts.threads):
+    # the fast loop's torch ops run on one thread (its helper thread is the second, `_fit_fast`)
+    threads = 1 if opts.loop == "fast" and opts.threads else opts.threads
+    with _deterministic(opts.seed, opts.device, threads):
         net = _new_net(
             x, targets, opts, n_classes=n_classes, point_mask=point_mask, force_mask=force_mask
         )
@@ -812,7 +819,7 @@ def _train_net(
     net.train()
     batches = _batches_dataloader if opts.loop == "dataloader" else _batches_slice
     last = float("nan")
-    if opts.loop == "fast":  # the same losses by hand, no autograd (`_fast_step`)
+    if opts.loop in ("fast", "fast1"):  # the same losses by hand, no autograd (`_fast_step`)
         last = _fit_fast(net, xt, yt, mask_t, fmask_t, opts, gen, bar, probe=probe)
     else:
         opt = torch.optim.Adam(net.parameters(), lr=opts.lr, weight_decay=opts.weight_decay)
@@ -888,7 +895,8 @@ def _fit_fast(
     *,
     probe: bool,
 ) -> float:
-    """The ``fast`` loop: the same losses as `_mlp_loss`, by `_fast_step`."""
+    """The ``fast`` (`_fast_step.FlatStep` on CPU) and ``fast1`` (`_fast_step.FastStep`) loops:
+    the same losses as `_mlp_loss`, by hand."""
     from ._fast_step import HeadLoss, fit_epochs
 
     losses: dict[str, HeadLoss] = {}
@@ -904,6 +912,13 @@ def _fit_fast(
         bar.update(1)
         bar.set_postfix(loss=f"{loss:.4f}")
 
+    import torch
+
+    if opts.loop == "fast1":  # the previous step: its torch threads as asked
+        step, helper = "plain", False
+    else:  # one torch thread; a second CPU thread as the step's helper thread
+        step, helper = "flat", (opts.threads or torch.get_num_threads()) >= 2
+        torch.set_num_threads(1)  # `_deterministic` restores the caller's
     return fit_epochs(
         net,
         xt,
@@ -916,6 +931,8 @@ def _fit_fast(
         batches=_batches_slice,
         gen=gen,
         on_epoch=on_epoch,
+        step=step,
+        helper=helper,
     )
 
 
