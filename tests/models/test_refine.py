@@ -221,4 +221,26 @@ def test_offline_equals_live_on_recorded_frames(fr3_refined: tuple[Any, Any]) ->
         forces.append(est.force)
     assert pred.force is not None
     np.testing.assert_allclose(np.array(pts)[contact], pred.p_base[contact], atol=1e-5)
-    np.testing.assert_allclose(np.array(forces)[contact], pred.force[contact], atol=1e-3)
+    # the live NNLS inverts each active set once per posture (`PreparedCones`); offline
+    # eliminates per frame: ill-conditioned sets differ by ~1 mN
+    np.testing.assert_allclose(np.array(forces)[contact], pred.force[contact], atol=1e-2)
+
+
+def test_prepared_cones_equal_the_enumeration(arm: RobotModel) -> None:
+    """The live form of the cone NNLS (inverses per active set, per posture) gives the same
+    residuals and forces as `candidate_fits`."""
+    from unitac.models.model_based import PreparedCones
+
+    ref, cand = _refiner(arm)
+    geo = ref.localizer.geometry(Q[None])
+    cones = PreparedCones(geo, ref.weights, ref.localizer.subsets)
+    idx = np.arange(0, len(cand), 3)
+    # the force is unique where the point's Jacobian has rank 3 (the last link of 4 joints)
+    distal = cand.link_index[idx] == cand.links.index("l4")
+    for tau in np.random.default_rng(4).normal(scale=1.5, size=(5, 4)):
+        a = ref.localizer.candidate_fits(None, tau[None], weights=ref.weights, geometry=geo)
+        b = cones.fits(tau, idx)
+        # rank-deficient points (the first links) have ill-conditioned sets: ~1e-4 relative
+        np.testing.assert_allclose(b.res2[0], a.res2[0, idx], rtol=1e-3, atol=1e-6)
+        np.testing.assert_allclose(b.res2[0, distal], a.res2[0, idx[distal]], rtol=1e-7)
+        np.testing.assert_allclose(b.f_base[0, distal], a.f_base[0, idx[distal]], atol=1e-6)

@@ -170,7 +170,7 @@ class ModelBasedLocalizer:
             )
             for j in range(len(candidates.links))
         ]
-        self._subsets = [
+        self.subsets = [
             list(s)
             for r in range(1, min(self.n_edges, robot.n) + 1)
             for s in itertools.combinations(range(self.n_edges), r)
@@ -269,7 +269,7 @@ class ModelBasedLocalizer:
         g = np.broadcast_to(g, (b, *g.shape[1:]))
         best = np.zeros((b, m))
         lam = np.zeros((b, m, k))
-        for sub in self._subsets:
+        for sub in self.subsets:
             ls = spd_solve(g[:, :, sub][:, :, :, sub] + 1e-9 * np.eye(len(sub)), bvec[:, :, sub])
             val = np.sum(ls * bvec[:, :, sub], axis=2)  # ‖τ‖² − ‖r‖² at this active set
             ok = np.all(ls >= 0.0, axis=2) & (val > best)
@@ -313,3 +313,53 @@ class ModelBasedLocalizer:
         p, _, _, _ = self.localize(q, ext)
         contact = (np.linalg.norm(ext, axis=1) > self.threshold).astype(np.float64)
         return p, contact
+
+
+class PreparedCones:
+    """The cone NNLS of `ModelBasedLocalizer.candidate_fits` at one posture, with the Gram
+    matrix of every active set inverted once, so that a frame costs a few small products
+    (live: while the posture is unchanged). geometry: of one posture; weights: (n,) [1/Nm]
+    or None; subsets: the localiser's active sets."""
+
+    def __init__(
+        self,
+        geometry: CandidateGeometry,
+        weights: FloatArray | None,
+        subsets: Sequence[list[int]],
+    ) -> None:
+        a = geometry.a[0]
+        self.weights = None if weights is None else np.asarray(weights, dtype=np.float64)
+        self.aw = a if self.weights is None else a * self.weights  # (M, K, n)
+        self.geometry = geometry
+        g = self.aw @ np.swapaxes(self.aw, 1, 2)  # (M, K, K)
+        m, k = g.shape[0], g.shape[1]
+        self.subsets = [list(s) for s in subsets]
+        # every active set's inverse, zero-padded to K x K: (M, S, K, K); mask (S, K)
+        self.mask = np.zeros((len(self.subsets), k))
+        self.inv = np.zeros((m, len(self.subsets), k, k))
+        for j, sub in enumerate(self.subsets):
+            self.mask[j, sub] = 1.0
+            self.inv[:, j][:, np.ix_(sub, sub)[0], np.ix_(sub, sub)[1]] = np.linalg.inv(
+                g[:, sub][:, :, sub] + 1e-9 * np.eye(len(sub))
+            )
+
+    def fits(self, tau_ext: FloatArray, idx: NDArray[np.int64]) -> CandidateFits:
+        """`CandidateFits` (B = 1) of the candidates `idx` (k,) for tau_ext (n,) [Nm]."""
+        ts = np.asarray(tau_ext, dtype=np.float64).reshape(-1)
+        if self.weights is not None:
+            ts = ts * self.weights
+        bvec = self.aw[idx] @ ts  # (k, K)
+        bs = bvec[:, None, :] * self.mask  # (k, S, K): each active set's right-hand side
+        ls = np.einsum("msij,msj->msi", self.inv[idx], bs)  # zero outside the set
+        val = np.sum(ls * bs, axis=2)  # ‖τ‖² − ‖r‖² per active set
+        val = np.where(np.all(ls >= 0.0, axis=2) & (val > 0.0), val, 0.0)
+        j = np.argmax(val, axis=1)  # the first best, as the enumeration keeps it
+        rows = np.arange(idx.shape[0])
+        best = val[rows, j]
+        lam = np.where((best > 0.0)[:, None], ls[rows, j], 0.0)
+        norm2 = float(ts @ ts)
+        geo = self.geometry
+        f_base = np.einsum("mkx,mk->mx", geo.e_base[0, idx], lam)
+        return CandidateFits(
+            geo.p_base[:, idx], f_base[None], np.maximum(norm2 - best, 0.0)[None], np.array([norm2])
+        )

@@ -20,7 +20,7 @@ not. Combined, per contact frame:
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -30,7 +30,13 @@ from ..errors import BundleError, ConfigError, UnknownNameError
 from ..robots.model import RobotModel
 from ..types import FloatArray
 from .methods.base import Prediction
-from .model_based import CandidateFits, CandidateGeometry, CandidateSet, ModelBasedLocalizer
+from .model_based import (
+    CandidateFits,
+    CandidateGeometry,
+    CandidateSet,
+    ModelBasedLocalizer,
+    PreparedCones,
+)
 
 if TYPE_CHECKING:
     from .bundle import Bundle
@@ -326,15 +332,16 @@ def refine_prediction(
 
 
 class LiveRefiner:
-    """`Refiner` for a live stream, one contact frame at a time: the candidates' Jacobians are
-    computed again only when the posture moved more than `cache_tol` [rad] (max over joints)
-    since they were, and only the candidates within the radius are fitted."""
+    """`Refiner` for a live stream, one contact frame at a time: the candidates' Jacobians and
+    the inverses of their cone NNLS (`PreparedCones`) are computed again only when the posture
+    moved more than `cache_tol` [rad] (max over joints) since they were, and only the
+    candidates within the radius are fitted."""
 
     def __init__(self, refiner: Refiner, *, cache_tol: float) -> None:
         self.refiner = refiner
         self.cache_tol = float(cache_tol)
         self._q = np.full(refiner.localizer.robot.n, np.nan)
-        self._geo: CandidateGeometry | None = None
+        self._cones: PreparedCones | None = None
         self.refreshes = 0
 
     def step(
@@ -349,16 +356,32 @@ class LiveRefiner:
     ) -> Refined:
         """One frame: q (n,) [rad], tau_in (n,) [Nm] (the press torque), tare (n,) [Nm], q_rest
         (n,) [rad] the tare's posture (NaN: q), p_learned (3,) [m]; tau_frame (n,) [Nm] the
-        measured torque (None: tau_in)."""
+        measured torque (None: tau_in). The same as `Refiner.refine` of the frame at the
+        cached posture."""
         q = np.asarray(q, dtype=np.float64)
-        if self._geo is None or not np.max(np.abs(q - self._q)) <= self.cache_tol:
-            self._geo = self.refiner.localizer.geometry(q[None])
+        ref = self.refiner
+        if self._cones is None or not np.max(np.abs(q - self._q)) <= self.cache_tol:
+            geo = ref.localizer.geometry(q[None])
+            self._cones = PreparedCones(geo, ref.weights, ref.localizer.subsets)
             self._q[:] = q
             self.refreshes += 1
+        cones = self._cones
         qr = np.where(np.isfinite(q_rest), q_rest, q)
-        robot = self.refiner.localizer.robot
-        ext = tared_external_torque(robot, q[None], tau_in[None], tare, qr)
-        ext_f = None
-        if self.refiner.config.force_torque == "frame" and tau_frame is not None:
+        robot = ref.localizer.robot
+        ext = tared_external_torque(robot, q[None], tau_in[None], tare, qr)[0]
+        pl = np.asarray(p_learned, dtype=np.float64).reshape(1, 3)
+        snr = np.array([np.linalg.norm(ext * ref.weights)])
+        d2 = np.sum((cones.geometry.p_base[0] - pl) ** 2, axis=1)
+        near = np.nonzero(d2 <= ref.config.radius_m**2)[0]
+        none = Refined(
+            pl, np.full((1, 3), np.nan), np.zeros(1, bool), np.full(1, -1), snr, snr * np.nan
+        )
+        if snr[0] < ref.config.min_snr or near.size == 0:
+            return none
+        p, f, k, ok, sp = select(cones.fits(ext, near), pl, ref.config)
+        if not ok[0]:
+            return replace(none, spread=sp)
+        if ref.config.force_torque == "frame" and tau_frame is not None:
             ext_f = tared_external_torque(robot, q[None], tau_frame[None], tare, qr)[0]
-        return self.refiner.refine_one(ext[0], p_learned, self._geo, tau_force=ext_f)
+            f = cones.fits(ext_f, near[k]).f_base[0]
+        return Refined(p, f, ok, near[k], snr, sp)
