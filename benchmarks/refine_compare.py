@@ -147,19 +147,21 @@ def main() -> None:
             ),
             flush=True,
         )
-        if args.live:
-            print(f"{split} / {_live(wired, te, ta, qr, p_w.p_base, args.live)}", flush=True)
+        for tol in (1e-12, 0.01) if args.live else ():
+            live = _live(wired, te, ta, qr, p_w.p_base, args.live, tol)
+            print(f"{split} / {live}", flush=True)
 
 
-def _live(wired: Any, te: Any, ta: Any, qr: Any, pred_p: Any, frames: int) -> str:
-    """`TouchSensor` on the first `frames` test frames (no filter, Jacobians recomputed at
-    every posture change, as offline): per-frame time of contact and idle frames [µs] and
-    the largest live − offline point difference on contact frames [m]."""
+def _live(wired: Any, te: Any, ta: Any, qr: Any, pred_p: Any, frames: int, cache_tol: float) -> str:
+    """`TouchSensor` on the first `frames` test frames (no filter; cache_tol 1e-12: Jacobians
+    recomputed at every posture change, as offline; 0.01: the default): per-frame time of
+    contact and idle frames [µs] and the largest live − offline point difference on contact
+    frames [m]."""
     from unitac.runtime.estimator import TouchSensor
     from unitac.runtime.filters import NoFilter
     from unitac.types import JointFrame
 
-    sensor = TouchSensor.from_bundle(wired, filter=NoFilter(), cache_tol=1e-12)
+    sensor = TouchSensor.from_bundle(wired, filter=NoFilter(), cache_tol=cache_tol)
     sensor.set_tare(ta[0], q=qr[0])
     sensor.update(JointFrame(-1.0, te.q[0], ta[0]))  # warm up (kernel build)
     dt_c: list[float] = []
@@ -181,7 +183,8 @@ def _live(wired: Any, te: Any, ta: Any, qr: Any, pred_p: Any, frames: int) -> st
         else:
             dt_i.append(dt)
     return (
-        f"live: contact frame median {1e6 * np.median(dt_c):.0f} µs ({len(dt_c)} frames), idle "
+        f"live (cache_tol {cache_tol:g} rad): contact frame median "
+        f"{1e6 * np.median(dt_c):.0f} µs ({len(dt_c)} frames), idle "
         f"{1e6 * np.median(dt_i):.0f} µs ({len(dt_i)}); max |live - offline| {diff:.1e} m"
     )
 

@@ -42,6 +42,10 @@ if TYPE_CHECKING:
     from .bundle import Bundle
 
 
+#: the posture tolerance [rad] of `LiveRefiner`'s cache at most (a stale posture moves the
+#: candidates: at 0.01 rad live and offline chose points up to 6.5 cm apart on FR3's frames)
+LIVE_CACHE_TOL = 1e-3
+
 #: which torque the refined force is fitted to
 FORCE_TORQUES: tuple[str, ...] = ("frame", "press")
 

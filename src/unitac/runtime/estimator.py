@@ -268,9 +268,10 @@ class TouchSensor:
             options=opts,
         )
         if b.config.get("refine") is not None:  # the robot model refines contact frames
-            from ..models.refine import LiveRefiner, bundle_refiner
+            from ..models.refine import LIVE_CACHE_TOL, LiveRefiner, bundle_refiner
 
-            sensor.set_refiner(LiveRefiner(bundle_refiner(b), cache_tol=opts.cache_tol))
+            tol = min(opts.cache_tol, LIVE_CACHE_TOL)
+            sensor.set_refiner(LiveRefiner(bundle_refiner(b), cache_tol=tol))
         return sensor
 
     def set_refiner(self, refiner: Any) -> None:
