@@ -121,7 +121,8 @@ def test_onnx_export_matches(
     tare = rest_torques(arm_frames)[:50]
     x = detector_bundle.input_features(arm_frames.q[:50], arm_frames.tau[:50], tare=tare)
     outs = _run_onnx(path, x)
-    p, _ = detector_bundle.forward_numpy(arm_frames.q[:50], arm_frames.tau[:50], tare=tare)
+    net = Bundle(dict(detector_bundle.config, refine=None), detector_bundle.tensors)  # network
+    p, _ = net.forward_numpy(arm_frames.q[:50], arm_frames.tau[:50], tare=tare)
     np.testing.assert_allclose(outs["point"], p, atol=1e-5)
     knn = Bundle({**detector_bundle.config, "method": "knn-regressor"}, {})
     knn.config.pop("network")
