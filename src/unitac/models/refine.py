@@ -11,7 +11,8 @@ not. Combined, per contact frame:
 - cost_i = r_i² / (1 + (γ ‖τ_ext‖)²) + ‖p_i − p̂‖² / s²: the residual over its variance
   (sensor noise plus a model error γ relative to the torque: masses, gains and the Jacobian
   are never exact) plus the prior of the learned estimate's error (s = `prior_m`);
-- the estimate: the candidate of least cost (a surface point), and its NNLS force;
+- the estimate: the candidate of least cost (a surface point), and its NNLS force (fitted to
+  the per-frame torque by default: the press mean lags a ramp);
 - fall back to p̂ (and the network's force) when the torque is small (‖τ_ext‖ < `min_snr`
   noise units) or the physics is ambiguous: its own posterior exp(−r_i²/2(1 + (γ‖τ_ext‖)²))
   over the candidates in the radius spreads over more than `max_spread_m` (a flat residual
