@@ -6,7 +6,11 @@ no-contact) with the simulator through the collector; train every method on each
 training part and score it on the test part; write ``report.md``/``report.json`` and
 accuracy-vs-ε PNGs to ``OUT/<robot>/``; print the paper's Table 1 as measured here beside the
 published numbers; train the default method on all of instance 0 into ``OUT/<robot>/bundle``
-(the bundle ``unitac live`` uses). Collections are resumable: a second run reuses them.
+(the bundle ``unitac live`` uses). Where our protocol's ``unitac`` layout adds markers to the
+paper's (Spot: 8 on the arm, 8 on the gripper), their recordings on instance 0 are collected too,
+into ``OUT/<robot>/data_instance0_extra`` (same configurations and seed), and the live bundle is
+trained on both; the paper's tables use the paper layout's data only. Collections are
+resumable: a second run reuses them.
 """
 
 from __future__ import annotations
@@ -74,6 +78,28 @@ def demo_markers(robot: RobotModel, *, seed: int = 0) -> MarkerSet:
     return paper_layout(robot, seed=seed)
 
 
+def live_markers(robot: RobotModel, paper: MarkerSet, *, seed: int = 0) -> MarkerSet:
+    """The live bundle's markers: our protocol's layout (`unitac.robots.layouts.unitac_layout`:
+    the paper's markers, same ids and points, plus those it adds; Spot: 8 arm + 8 gripper), or
+    `paper` itself where the ``unitac`` layout adds none (FR3)."""
+    from .robots.layouts import unitac_layout
+
+    live = unitac_layout(robot, seed=seed)
+    for mk in paper:
+        same = live.by_id(mk.id)
+        if same.link != mk.link or not np.allclose(same.point.p_link, mk.point.p_link):
+            raise ConfigError(
+                f"the unitac layout's marker {mk.id} is not the paper layout's", field="markers"
+            )
+    return paper if len(live) == len(paper) else live
+
+
+def extra_marker_ids(paper: MarkerSet, live: MarkerSet) -> tuple[int, ...]:
+    """Ids of the markers of `live` that the `paper` layout lacks (empty: the same layout)."""
+    have = set(paper.ids)
+    return tuple(i for i in live.ids if i not in have)
+
+
 def collect(
     robot: RobotModel,
     markers: MarkerSet,
@@ -87,11 +113,14 @@ def collect(
     seed: int,
     progress: bool,
     workers: int | None = None,
+    marker_ids: tuple[int, ...] | None = None,
 ) -> Path:
     """Collect (or resume) one simulated dataset with the collector, configurations spread
     over `workers` processes like ``unitac collect`` (None: one per core,
     `unitac.collect.parallel.default_workers`; 1: in this process). The dataset is the same
-    whatever the number of workers (the collector seeds each recording from its key)."""
+    whatever the number of workers (the collector seeds each recording from its key).
+    marker_ids: record only these markers of `markers` (None: all; the no-contact recording of
+    every configuration is always made)."""
     from .collect.parallel import ParallelOptions, default_workers
     from .collect.prompts import TerminalObserver
     from .collect.protocol import ProtocolSpec
@@ -102,7 +131,13 @@ def collect(
         "demo", configurations=configurations, rate_hz=rate_hz, duration_s=duration_s, points=points
     )
     config = CollectionConfig(
-        out=out, spec=spec, markers=markers, seed=seed, instance=instance, source="sim"
+        out=out,
+        spec=spec,
+        markers=markers,
+        seed=seed,
+        instance=instance,
+        source="sim",
+        marker_ids=marker_ids,
     )
     sim = SimSource(robot, rate_hz=rate_hz, seed=seed, instance=instance)
     recorder = SimRecorder(sim)
@@ -223,6 +258,7 @@ def _run_robot(
     )
     dirs = _collect_instances(name, robot, markers, root, sizes, opts, overall=overall)
     t_collect = time.perf_counter() - t_robot
+    live = _collect_extra(robot, markers, root, sizes, opts, log=log)
     frames = load_training_data(dirs).frames
     t0 = time.perf_counter()
     surface = robot.sample_surface(1500, rng=np.random.default_rng([opts.seed, 7919]))
@@ -241,11 +277,18 @@ def _run_robot(
     results, train_s = _score_methods(
         name, scored, methods, splits, train_opts, seed=opts.seed, overall=overall, log=log
     )
-    bundle_path = _final_bundle(scored, dirs, root, train_opts, log=log)
+    bundle_path = _final_bundle(scored, dirs, root, train_opts, live=live, log=log)
     overall.update(1, what=f"{name} bundle")
     t_robot = time.perf_counter() - t_robot
     meta = _robot_meta(opts, sizes, markers, frames, train_s, bundle_path)
     meta.update(collect_s=round(t_collect, 1), robot_s=round(t_robot, 1))
+    meta["live_bundle"] = {
+        "markers": len(live.markers),
+        "marker_layout": live.markers.layout,
+        "extra_marker_ids": list(live.extra_ids),
+        "data": [str(dirs[0])] + ([str(live.data)] if live.data is not None else []),
+        "extra_collect_s": live.collect_s,
+    }
     header = (
         f"Simulated with `unitac demo` (seed {opts.seed}); {len(markers)} markers "
         f"({markers.layout}), {int(sizes['configurations'])} configurations, "
@@ -288,6 +331,61 @@ def _collect_instances(
         dirs.append(d)
         overall.update(1, what=f"{name} instance {instance} collected")
     return dirs
+
+
+@dataclass(frozen=True)
+class _LiveData:
+    """What the live bundle trains on beyond the paper layout's instance 0: its markers (the
+    ``unitac`` layout, or the paper's where that adds none), the ids the paper layout lacks,
+    the folder of their instance-0 recordings (None: no extra markers) and its collection
+    time [s]."""
+
+    markers: MarkerSet
+    extra_ids: tuple[int, ...]
+    data: Path | None
+    collect_s: float
+
+
+def _collect_extra(
+    robot: RobotModel,
+    paper: MarkerSet,
+    root: Path,
+    sizes: dict[str, float],
+    opts: DemoOptions,
+    *,
+    log: Callable[[str], None],
+) -> _LiveData:
+    """The recordings of the markers our ``unitac`` layout adds to the paper's, on instance 0
+    with instance 0's configurations and seed (no point touches), in
+    ``root/data_instance0_extra`` (resumable like the others); nothing where it adds none."""
+    t0 = time.perf_counter()
+    live = live_markers(robot, paper, seed=opts.seed)
+    extra = extra_marker_ids(paper, live)
+    if not extra:
+        log(f"   live bundle: the {len(paper)} markers of the {paper.layout} layout")
+        return _LiveData(paper, (), None, 0.0)
+    counts = MarkerSet(robot.name, live.layout, tuple(live.by_id(i) for i in extra))
+    where = ", ".join(f"{k} {n}" for k, n in counts.region_counts().items())
+    d = collect(
+        robot,
+        live,
+        root / "data_instance0_extra",
+        instance=0,
+        configurations=int(sizes["configurations"]),
+        duration_s=float(sizes["duration_s"]),
+        rate_hz=float(sizes["rate_hz"]),
+        points=0,
+        seed=opts.seed,
+        progress=opts.progress,
+        marker_ids=extra,
+    )
+    dt = round(time.perf_counter() - t0, 1)
+    log(
+        f"   live bundle: {len(live)} markers ({live.layout} layout: the paper's {len(paper)} + "
+        f"{len(extra)}, ids {extra[0]}-{extra[-1]}: {where}); their instance-0 recordings in "
+        f"{d}, {dt:.0f} s"
+    )
+    return _LiveData(live, extra, d, dt)
 
 
 @dataclass(frozen=True)
@@ -362,23 +460,34 @@ def _final_bundle(
     root: Path,
     train_opts: TrainOptions,
     *,
+    live: _LiveData,
     log: Callable[[str], None],
 ) -> Path:
-    """The bundle `unitac live` uses: our default on all of instance 0 (no point episodes),
-    calibrated on instance 0's point recordings (issue 11; unitac.runtime.confidence)."""
+    """The bundle `unitac live` uses: our default on all of instance 0 (no point episodes) with
+    `live`'s markers (the extra markers' recordings too, without their no-contact recordings:
+    the paper dataset's are the same postures' rest), calibrated on instance 0's point
+    recordings (issue 11; unitac.runtime.confidence)."""
+    from .data.frames import LabeledFrames
+    from .models.frames import load_training_data
     from .models.train import train
     from .runtime.confidence import calibrate_bundle
 
     frames = s.frames
-    keep = (frames.instance == 0) & (frames.kind != "point")
+    train_frames = frames.subset((frames.instance == 0) & (frames.kind != "point"))
+    data, used = [str(dirs[0])], f"instance 0, marker + no_contact ({s.markers.layout} layout)"
+    if live.data is not None:
+        extra = load_training_data([live.data]).frames
+        train_frames = LabeledFrames.concat([train_frames, extra.subset(extra.kind == "marker")])
+        data.append(str(live.data))
+        used += f" + marker (ids {live.extra_ids[0]}-{live.extra_ids[-1]}, {live.markers.layout})"
     final = train(
         "unitac",
-        frames.subset(keep),
+        train_frames,
         robot=s.robot,
-        markers=s.markers,
+        markers=live.markers,
         options=train_opts,
         surface=s.surface,
-        info={"data": [str(d) for d in dirs], "frames_used": "instance 0, marker + no_contact"},
+        info={"data": data, "frames_used": used},
     )
     bundle_path: Path = final.save(root / "bundle")
     # its errors on touches it never trained on, for the region confidence of `unitac react`
