@@ -286,6 +286,7 @@ def _run_robot(
         "markers": len(live.markers),
         "marker_layout": live.markers.layout,
         "extra_marker_ids": list(live.extra_ids),
+        "extra_regions": live.extra_regions,
         "data": [str(dirs[0])] + ([str(live.data)] if live.data is not None else []),
         "extra_collect_s": live.collect_s,
     }
@@ -337,13 +338,14 @@ def _collect_instances(
 class _LiveData:
     """What the live bundle trains on beyond the paper layout's instance 0: its markers (the
     ``unitac`` layout, or the paper's where that adds none), the ids the paper layout lacks,
-    the folder of their instance-0 recordings (None: no extra markers) and its collection
-    time [s]."""
+    the folder of their instance-0 recordings (None: no extra markers), its collection
+    time [s] and the extra markers per region."""
 
     markers: MarkerSet
     extra_ids: tuple[int, ...]
     data: Path | None
     collect_s: float
+    extra_regions: dict[str, int] = field(default_factory=dict)
 
 
 def _collect_extra(
@@ -385,7 +387,7 @@ def _collect_extra(
         f"{len(extra)}, ids {extra[0]}-{extra[-1]}: {where}); their instance-0 recordings in "
         f"{d}, {dt:.0f} s"
     )
-    return _LiveData(live, extra, d, dt)
+    return _LiveData(live, extra, d, dt, counts.region_counts())
 
 
 @dataclass(frozen=True)
@@ -532,6 +534,25 @@ def _robot_meta(
     }
 
 
+def _live_bundle_line(meta: dict[str, Any]) -> str:
+    """One sentence for results.md: the markers and data the live bundle was trained on."""
+    live = meta["live_bundle"]
+    data = " + ".join(f"`{Path(d).name}`" for d in live["data"])
+    if not live["extra_marker_ids"]:
+        return (
+            f"Live bundle (`bundle`, for `unitac live`): trained on {data}, "
+            f"the {live['markers']} markers of the {live['marker_layout']} layout."
+        )
+    ids = live["extra_marker_ids"]
+    where = ", ".join(f"{n} {k}" for k, n in live["extra_regions"].items())
+    return (
+        f"Live bundle (`bundle`, for `unitac live`): trained on {data}, {live['markers']} "
+        f"markers ({live['marker_layout']} layout: the paper's {meta['markers']} + {where}, "
+        f"ids {ids[0]}-{ids[-1]}, collected in {live['extra_collect_s']} s); the tables above "
+        "use the paper layout's data only."
+    )
+
+
 def _write_summary(opts: DemoOptions, summary: dict[str, Any]) -> None:
     from .models.report import region_markdown, sensing_markdown, table_markdown
 
@@ -553,6 +574,8 @@ def _write_summary(opts: DemoOptions, summary: dict[str, Any]) -> None:
             f"{meta['collect_s']} s, "
             f"all of {name} {meta['robot_s']} s."
         )
+        lines.append("")
+        lines.append(_live_bundle_line(meta))
         lines.append("")
         lines.append(table_markdown(name, doc["results"]))
         lines.append(sensing_markdown(name, doc["results"]))

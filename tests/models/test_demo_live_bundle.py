@@ -84,7 +84,11 @@ def test_live_bundle_lists_both_datasets_and_the_unitac_markers(
     assert meta["markers"] == 104 and meta["marker_layout"] == "paper"  # the tables' layout
     assert meta["live_bundle"]["markers"] == 120
     assert meta["live_bundle"]["extra_marker_ids"] == list(range(104, 120))
+    assert meta["live_bundle"]["extra_regions"] == SPOT_UNITAC_EXTRA
     assert any("live bundle: 120 markers" in ln and "gripper 8" in ln for ln in summary["log"])
+    md = (opts.out / "results.md").read_text()
+    assert "`data_instance0` + `data_instance0_extra`, 120 markers" in md
+    assert "the paper's 104 + 8 arm, 8 gripper, ids 104-119" in md
 
 
 @pytest.mark.slow
