@@ -5,8 +5,9 @@
     unitac demo --docs docs           # also write docs/results.md and the curves
 
 Writes OUT/<robot>/report.md, report.json, accuracy_vs_eps_<split>.png, the datasets
-(OUT/<robot>/data_instance0, data_instance1) and the bundle `unitac live` uses:
-OUT/<robot>/bundle. A second run reuses the collected data.
+(OUT/<robot>/data_instance0, data_instance1; on Spot also data_instance0_extra: the arm and
+gripper markers our `unitac` layout adds, for the live bundle only) and the bundle `unitac live`
+uses: OUT/<robot>/bundle. A second run reuses the collected data.
 """
 
 from __future__ import annotations
