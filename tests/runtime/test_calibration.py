@@ -54,3 +54,46 @@ def test_held_out_pairs_are_the_sensors_estimates_of_true_contacts(
     rest = frames.subset(np.flatnonzero(frames.kind == "no_contact"))
     with pytest.raises(ConfigError, match="cannot calibrate"):
         measure_calibration(b, rest, robot=fr3)
+
+
+class _ScriptedSensor:
+    """A sensor whose contact probability and estimate follow a script (one per frame)."""
+
+    def __init__(self, contact: list[float]) -> None:
+        self.contact = contact
+        self.i = 0
+
+    def update(self, frame: object) -> object:
+        from unitac.types import ContactEstimate
+
+        c = self.contact[self.i]
+        self.i += 1
+        return ContactEstimate(0.0, np.array([float(self.i), 0.0, 0.0]), c)
+
+
+def test_pairs_are_the_frames_the_dispatcher_decides_on() -> None:
+    """Timed from the sensor's onset (not the truth's), from skip_s on, up to the release."""
+    from types import SimpleNamespace
+
+    from unitac.runtime.confidence import _decision_frames
+
+    n = 12
+    contact = [0.0, 0.0, 0.2, 0.6, 0.9, 1.0, 1.0, 0.95, 0.9, 0.7, 1.0, 1.0]
+    frames = SimpleNamespace(
+        t=np.arange(n) * 0.1,
+        q=np.zeros((n, 1)),
+        tau=np.zeros((n, 1)),
+        contact=np.array([False] + [True] * (n - 1)),  # the truth starts 0.2 s earlier
+    )
+    keep = _decision_frames(
+        _ScriptedSensor(contact),
+        frames,
+        np.arange(n),
+        0.0,
+        0.25,
+        0.25,  # type: ignore[arg-type]
+    )
+    # onset: frame 3 (first >= 0.5); kept from 0.3 s later (frame 6) until the release at
+    # frame 9 (0.7 < peak 1.0 - 0.25): frames 10, 11 are not decided on though sure again
+    assert [i for i, _ in keep] == [6, 7, 8]
+    np.testing.assert_allclose(keep[0][1], [7.0, 0.0, 0.0])

@@ -3,8 +3,9 @@
 A behaviour needs the *region* of a touch, and how sure the sensor is of it. The point estimate
 alone does not say; its error distribution does. `measure_calibration` streams held-out
 recordings (touches the bundle never trained on) through the live `TouchSensor`, exactly as a
-robot would, and keeps pairs (estimated point, true point) of frames at least ``skip_s`` into a
-press on which the sensor reports contact. They are stored in the bundle (config
+robot would, and keeps pairs (estimated point, true point) of the frames a dispatcher decides
+on: at least ``skip_s`` (the map's ``confirm_s``) after the *sensor's* onset of a press, up to
+its release, a few per press. They are stored in the bundle (config
 ``calibration`` + tensors ``calibration.p_est`` / ``calibration.p_true``, (M, 3) [m], base
 frame). The region map is not involved: the same calibration serves any region map, which turns
 it into region probabilities at run time (`unitac.behaviors.confidence.RegionConfidence`).
@@ -39,6 +40,8 @@ CALIBRATION_KEY = "calibration"
 T_EST = "calibration.p_est"
 T_TRUE = "calibration.p_true"
 T_Q = "calibration.q"
+#: which recordings `calibrate_bundle` measures on
+SELECTS = ("held-out", "all")
 
 
 @dataclass(frozen=True)
@@ -169,16 +172,22 @@ def stream_pairs(
     frames: LabeledFrames,
     *,
     robot: RobotModel | None = None,
-    skip_s: float = 0.2,
+    skip_s: float = 0.25,
     per_recording: int = 6,
+    release_drop: float = 0.25,
 ) -> HeldOutPairs:
     """Stream every recording of `frames` with a touch through the bundle's live sensor and
-    keep (estimate, truth) pairs.
+    keep (estimate, truth) pairs of the frames the dispatcher decides on.
 
     Each recording is played from its start with the tare of its posture (the mean of the
-    posture's no-contact recording, `rest_torques`), the sensor reset in between. Kept: frames
-    in contact for at least `skip_s` [s] on which the sensor's contact probability is >= 0.5
-    (what the dispatcher decides on), at most `per_recording` of them, evenly spread.
+    posture's no-contact recording, `rest_torques`), the sensor reset in between. The press
+    starts where the *sensor* first reports contact (probability >= 0.5, as its touch event
+    does), not where the truth does: the dispatcher times its decision from there. Kept:
+    frames at least `skip_s` [s] after that onset (the map's ``confirm_s``: nothing is decided
+    earlier) that are in contact and that the sensor reports in contact, until the release
+    (the contact probability `release_drop` below the press's peak, where the dispatcher
+    stops deciding, `unitac.behaviors.dispatch`), at most `per_recording` of them, evenly
+    spread over that span: one press weighs the same however long it lasts.
     """
     from ..models.frames import rest_torques
     from .estimator import TouchSensor
@@ -194,18 +203,7 @@ def stream_pairs(
         rows = np.flatnonzero(frames.episode == ep)
         sensor.reset()
         sensor.set_tare(tare[rows[0]])
-        onset: float | None = None
-        keep: list[tuple[int, FloatArray]] = []
-        for i in rows:
-            t = float(frames.t[i]) + t_off
-            est = sensor.update(JointFrame(t, frames.q[i], frames.tau[i]))
-            if not frames.contact[i]:
-                onset = None
-                continue
-            onset = t if onset is None else onset
-            if est is None or t - onset < skip_s or est.in_contact < 0.5:
-                continue
-            keep.append((int(i), np.asarray(est.p_contact, dtype=np.float64)))
+        keep = _decision_frames(sensor, frames, rows, t_off, skip_s, release_drop)
         t_off += float(frames.t[rows[-1]]) + 1.0
         if not keep:
             continue
@@ -229,12 +227,43 @@ def stream_pairs(
     )
 
 
+def _decision_frames(
+    sensor: Any,
+    frames: LabeledFrames,
+    rows: NDArray[np.int64],
+    t_off: float,
+    skip_s: float,
+    release_drop: float,
+) -> list[tuple[int, FloatArray]]:
+    """(row, estimate (3,) [m]) of one recording's frames that a dispatcher would decide on
+    (see `stream_pairs`); `sensor` is reset and tared for this recording."""
+    onset: float | None = None
+    peak = 0.0
+    keep: list[tuple[int, FloatArray]] = []
+    for i in rows:
+        t = float(frames.t[i]) + t_off
+        est = sensor.update(JointFrame(t, frames.q[i], frames.tau[i]))
+        if est is None:
+            continue
+        c = float(est.in_contact)
+        if onset is None:
+            if c < 0.5:
+                continue
+            onset = t
+        peak = max(peak, c)
+        if c < peak - release_drop:
+            break  # released: the dispatcher decides this press no more
+        if frames.contact[i] and c >= 0.5 and t - onset >= skip_s:
+            keep.append((int(i), np.asarray(est.p_contact, dtype=np.float64)))
+    return keep
+
+
 def measure_calibration(
     bundle: Bundle,
     frames: LabeledFrames,
     *,
     robot: RobotModel | None = None,
-    skip_s: float = 0.2,
+    skip_s: float = 0.25,
     per_recording: int = 6,
     k: int = 48,
     source: str = "",
@@ -264,8 +293,8 @@ def calibrate_bundle(
     from ..models.bundle import Bundle
     from ..models.frames import load_training_data
 
-    if select not in ("held-out", "all"):
-        raise ConfigError(f"select={select!r}; valid: held-out, all", field="select")
+    if select not in SELECTS:
+        raise ConfigError(f"select={select!r}; valid: {', '.join(SELECTS)}", field="select")
     b = Bundle.load(bundle_dir)
     td = load_training_data(list(data))
     fr = td.frames
