@@ -161,6 +161,12 @@ def test_confidence_must_be_sustained_not_a_spike(two_link: RobotModel) -> None:
 def test_sure_of_no_region_is_unmapped(two_link: RobotModel) -> None:
     d, ex = _press(two_link, [{"near": 0.05}])
     assert ex.started == [] and d.decisions[-1].reason == "unmapped"
+    assert len(d.decisions) == 1 and d.decisions[0].t >= 9 / 30  # decided at the end
+    # sure of no region early in the press, sure of "far" later: the touch is still being
+    # decided, and fires then (the early frames are the least accurate)
+    late: list[Mapping[str, float]] = [{"near": 0.05}] * 10 + [{"far": 0.95}] * 20
+    d2, ex2 = _press(two_link, late, frames=25)
+    assert [a.name for a in ex2.started] == ["beep"] and len(d2.decisions) == 1
 
 
 def test_bad_threshold_is_refused(two_link: RobotModel) -> None:
@@ -224,3 +230,68 @@ def test_release_frames_decide_nothing(two_link: RobotModel) -> None:
     assert not d.deciding  # released: no region probabilities wanted any more
     d.handle(TouchEvent("end", 0.9, "l1", NEAR), Q)
     assert ex.started == [] and d.decisions[-1].reason == "unsure"
+
+
+def _noisy_pairs(
+    n: int, sigma: float, seed: int
+) -> tuple[FloatArray, FloatArray, list[str | None]]:
+    """Touches on top of the link (x in 0.1..0.4 m); a sensor whose estimate is off along the
+    link by N(0, sigma) [m]. Returns p_est, p_true (n, 3) [m] and the true regions."""
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(0.1, 0.4, n)
+    p_true = np.stack([x, np.zeros(n), np.full(n, 0.14)], axis=1)
+    p_est = p_true + np.stack([rng.normal(0.0, sigma, n), np.zeros(n), np.zeros(n)], axis=1)
+    truth: list[str | None] = ["near" if xi < 0.25 else "far" for xi in x]
+    return p_est, p_true, truth
+
+
+def _measured(p_est: FloatArray, p_true: FloatArray) -> Calibration:
+    return Calibration(p_est, p_true, np.arange(p_est.shape[0]), k=48)
+
+
+def test_a_perfect_sensor_is_sure_and_a_noisy_one_is_not_over_confident(
+    two_link: RobotModel,
+) -> None:
+    cls = parse_region_map(MAP).bind(two_link)
+    # a sensor without error, calibrated on its own (error-free) held-out pairs: p ~ 1 on the
+    # right region of every fresh touch
+    e0, t0, _ = _noisy_pairs(600, 0.0, seed=1)
+    exact = RegionConfidence(cls, _measured(e0, t0))
+    p_est, _, truth = _noisy_pairs(300, 0.0, seed=2)
+    for p, tr in zip(p_est, truth, strict=True):
+        assert exact.region_probs(p, Q)[str(tr)] == pytest.approx(1.0)
+    # a noisy sensor (5 cm along the link), calibrated on held-out pairs of the same sensor:
+    # on fresh touches its probabilities are reliable (predicted ~ observed)
+    e1, t1, _ = _noisy_pairs(1500, 0.05, seed=3)
+    conf = RegionConfidence(cls, _measured(e1, t1))
+    p_est, _, truth = _noisy_pairs(1500, 0.05, seed=4)
+    probs = [conf.region_probs(p, Q) for p in p_est]
+    rep = reliability(probs, truth)
+    assert float(rep["ece"]) < 0.04  # type: ignore[arg-type]
+    gate = rep["gates"]["0.9"]  # type: ignore[index]
+    assert 0.2 < gate["acted"] < 0.9 and gate["accuracy"] >= 0.9
+    # the same sensor calibrated as if it were 4x better: over-confident, and the check says so
+    conf_bad = RegionConfidence(cls, _measured(t1 + (e1 - t1) / 4, t1))
+    bad = reliability([conf_bad.region_probs(p, Q) for p in p_est], truth)
+    assert float(bad["ece"]) > 0.08  # type: ignore[arg-type]
+
+
+def test_press_decisions_replay_the_dispatcher() -> None:
+    from unitac.behaviors.confidence import press_decisions
+
+    ages = np.arange(10) / 30 + 0.25  # 10 decision frames per press, 30 Hz
+    presses: list[tuple[list[Mapping[str, float]], str | None]] = [
+        ([{"near": 0.95}] * 10, "near"),  # sure and right
+        ([{"far": 0.95}] * 10, None),  # sure of a region where there is none: wrong
+        ([{"near": 0.5}] * 10, "near"),  # never sure: missed
+        ([{}] * 10, None),  # sure of no region, and right
+        ([{"far": 0.5}] * 4 + [{"far": 0.99}] + [{"far": 0.5}] * 5, "near"),  # a spike only
+        ([{"near": 0.2}] * 2 + [{"far": 0.95}] * 8, "far"),  # sure later in the press: right
+    ]
+    probs: list[Mapping[str, float]] = [p for seq, _ in presses for p in seq]
+    truth: list[str | None] = [tr for seq, tr in presses for _ in seq]
+    ep = np.repeat(np.arange(len(presses)), 10)
+    out = press_decisions(probs, truth, ep, np.tile(ages, len(presses)), thresholds=(0.9, 0.4))
+    assert out["0.9"] == {"right": 3, "missed": 2, "wrong": 1, "presses": 6}
+    # at 0.4 the unsure presses fire: one right, the spike press fires "far": wrong
+    assert out["0.4"] == {"right": 4, "missed": 0, "wrong": 2, "presses": 6}

@@ -95,5 +95,5 @@ def test_pairs_are_the_frames_the_dispatcher_decides_on() -> None:
     )
     # onset: frame 3 (first >= 0.5); kept from 0.3 s later (frame 6) until the release at
     # frame 9 (0.7 < peak 1.0 - 0.25): frames 10, 11 are not decided on though sure again
-    assert [i for i, _ in keep] == [6, 7, 8]
+    assert [k[0] for k in keep] == [6, 7, 8]
     np.testing.assert_allclose(keep[0][1], [7.0, 0.0, 0.0])

@@ -231,3 +231,67 @@ def reliability(
         "bins": rows,
         "gates": gates,
     }
+
+
+#: thresholds at which `press_decisions` replays the dispatcher
+PRESS_THRESHOLDS = (0.6, 0.7, 0.8, 0.85, 0.9, 0.95)
+
+
+def press_decisions(
+    probs: list[Mapping[str, float]],
+    truth: list[str | None],
+    episode: NDArray[np.int64],
+    age: FloatArray,
+    *,
+    sustain_s: float = 0.25,
+    thresholds: tuple[float, ...] = PRESS_THRESHOLDS,
+) -> dict[str, dict[str, int]]:
+    """The dispatcher's rule replayed on held-out presses: right / missed / wrong per threshold.
+
+    probs, truth: region probabilities and true region (None: no region) of each decision frame
+    (`unitac.runtime.confidence.stream_pairs` with every frame kept); episode (M,): its press;
+    age (M,) [s]: time since the sensor's onset (frames of a press in order). A press fires the
+    first region whose probability averaged over the last `sustain_s` [s] reaches the
+    threshold (`unitac.behaviors.dispatch`, ``confirm_s`` > 0). Outcomes as `unitac react`
+    counts them: right (its region fired; no region and nothing fired), wrong (another region
+    fired; a region fired where there is none), missed (a region's press fired nothing).
+    Returns threshold -> {"right", "missed", "wrong", "presses"}."""
+    out: dict[str, dict[str, int]] = {}
+    order = np.lexsort((age, episode))
+    for thr in thresholds:
+        c = {"right": 0, "missed": 0, "wrong": 0, "presses": 0}
+        for ep in np.unique(episode):
+            rows = order[episode[order] == ep]
+            fired = _first_sure(probs, rows, age, sustain_s, thr)
+            tr = truth[int(rows[0])]
+            c["presses"] += 1
+            if fired == tr or (tr is None and fired is None):
+                c["right"] += 1
+            elif fired is None:
+                c["missed"] += 1
+            else:
+                c["wrong"] += 1
+        out[f"{thr:g}"] = c
+    return out
+
+
+def _first_sure(
+    probs: list[Mapping[str, float]],
+    rows: NDArray[np.int64],
+    age: FloatArray,
+    sustain_s: float,
+    thr: float,
+) -> str | None:
+    """The region a press fires at threshold `thr` (None: nothing; sure of no region fires
+    nothing either), its decision frames `rows` in time order."""
+    for j, r in enumerate(rows):
+        window = [int(x) for x in rows[: j + 1] if age[x] >= age[r] - sustain_s - 1e-9]
+        mean: dict[str, float] = {}
+        for w in window:
+            for k, v in probs[w].items():
+                mean[k] = mean.get(k, 0.0) + float(v) / len(window)
+        if mean:
+            best = max(mean, key=lambda k: mean[k])
+            if mean[best] >= thr:
+                return best
+    return None

@@ -80,8 +80,15 @@ def run(args: argparse.Namespace) -> int:
 
 
 def check(bundle: str | Path, data: list[str], *, map_path: str | None = None) -> dict[str, Any]:
-    """Reliability of the calibrated region probabilities on held-out recordings `data`."""
-    from ..behaviors.confidence import RegionConfidence, reliability, true_regions
+    """Reliability of the calibrated region probabilities on held-out recordings `data`, on
+    the frames the dispatcher decides on (6 per press for the reliability table, every one for
+    the replayed decisions, `press_decisions`)."""
+    from ..behaviors.confidence import (
+        RegionConfidence,
+        press_decisions,
+        reliability,
+        true_regions,
+    )
     from ..behaviors.regions import builtin_region_map, load_region_map
     from ..models.bundle import Bundle
     from ..models.frames import load_training_data
@@ -94,21 +101,37 @@ def check(bundle: str | Path, data: list[str], *, map_path: str | None = None) -
     robot = b.robot_model()
     rmap = load_region_map(map_path) if map_path else builtin_region_map(robot.name)
     conf = RegionConfidence(rmap.bind(robot), cal)
-    pairs = stream_pairs(b, load_training_data(data).frames)
+    pairs = stream_pairs(b, load_training_data(data).frames, per_recording=1_000_000)
     t0 = time.perf_counter()
     probs = [conf.region_probs(p, q) for p, q in zip(pairs.p_est, pairs.q, strict=True)]
     ms = 1e3 * (time.perf_counter() - t0) / max(1, len(probs))
     truth = true_regions(conf, pairs.p_true, pairs.q, pairs.label)
-    rep = reliability(probs, truth)
+    six = _per_press(pairs.episode, 6)
+    rep = reliability([probs[i] for i in six], [truth[i] for i in six])
+    rep["presses"] = int(np.unique(pairs.episode).size)
+    rep["decisions"] = press_decisions(
+        probs, truth, pairs.episode, pairs.age, sustain_s=rmap.dispatch.sustain_s
+    )
     rep["ms_per_estimate"] = round(ms, 3)
     rep["data"] = list(data)
     rep["map"] = rmap.source
     return rep
 
 
+def _per_press(episode: Any, n: int) -> list[int]:
+    """Indices of at most n rows per press, evenly spread (rows of a press are in order)."""
+    out: list[int] = []
+    for ep in np.unique(episode):
+        rows = np.flatnonzero(episode == ep)
+        pick = np.unique(np.linspace(0, rows.size - 1, min(n, rows.size)).round()).astype(int)
+        out.extend(int(rows[j]) for j in pick)
+    return out
+
+
 def print_reliability(rep: dict[str, Any]) -> None:
     print(
-        f"  reliability on {rep['n']} held-out estimates ({rep['map']}): ECE {rep['ece']:.3f}; "
+        f"  reliability on {rep['n']} held-out estimates of {rep['presses']} presses "
+        f"({rep['map']}): ECE {rep['ece']:.3f}; "
         f"region probabilities {rep['ms_per_estimate']:.2f} ms per estimate"
     )
     print("  predicted p   n     mean p  observed")
@@ -118,3 +141,7 @@ def print_reliability(rep: dict[str, Any]) -> None:
     for thr, g in rep["gates"].items():
         acc = "-" if g["accuracy"] is None else f"{g['accuracy']:.3f}"
         print(f"  {thr:>10}  {g['acted']:11.3f}  {acc:>8}")
+    print("  the dispatcher replayed on the held-out presses (first sure region fires):")
+    print("  act at p >=   right  missed  wrong")
+    for thr, c in rep["decisions"].items():
+        print(f"  {thr:>10}  {c['right']:6d}  {c['missed']:6d}  {c['wrong']:5d}  of {c['presses']}")

@@ -158,13 +158,15 @@ class Calibration:
 @dataclass(frozen=True)
 class HeldOutPairs:
     """What `stream_pairs` keeps: p_est, p_true (M, 3) [m] base frame; q (M, n) [rad];
-    episode (M,); label (M,) the episode target's region label ("" when unknown)."""
+    episode (M,); label (M,) the episode target's region label ("" when unknown); age (M,)
+    time since the sensor's onset of the press [s] (in order within a recording)."""
 
     p_est: FloatArray
     p_true: FloatArray
     q: FloatArray
     episode: NDArray[np.int64]
     label: NDArray[np.str_]
+    age: FloatArray
 
 
 def stream_pairs(
@@ -198,6 +200,7 @@ def stream_pairs(
     sensor = TouchSensor.from_bundle(bundle, robot=robot, tare=tare[0], tare_steady=None)
     rows_kept: list[int] = []
     est_all: list[FloatArray] = []
+    age_all: list[float] = []
     t_off = 0.0
     for ep in np.unique(frames.episode[frames.contact]):
         rows = np.flatnonzero(frames.episode == ep)
@@ -211,6 +214,7 @@ def stream_pairs(
         for j in pick.astype(int):
             rows_kept.append(keep[j][0])
             est_all.append(keep[j][1])
+            age_all.append(keep[j][2])
     if not est_all:
         raise ConfigError(
             "no held-out frame in contact that the sensor detected: cannot calibrate "
@@ -224,6 +228,7 @@ def stream_pairs(
         frames.q[r].copy(),
         frames.episode[r].astype(np.int64),
         frames.region[r].astype(str),
+        np.array(age_all),
     )
 
 
@@ -234,12 +239,12 @@ def _decision_frames(
     t_off: float,
     skip_s: float,
     release_drop: float,
-) -> list[tuple[int, FloatArray]]:
-    """(row, estimate (3,) [m]) of one recording's frames that a dispatcher would decide on
+) -> list[tuple[int, FloatArray, float]]:
+    """(row, estimate (3,) [m], age [s]) of one recording's frames that a dispatcher would decide on
     (see `stream_pairs`); `sensor` is reset and tared for this recording."""
     onset: float | None = None
     peak = 0.0
-    keep: list[tuple[int, FloatArray]] = []
+    keep: list[tuple[int, FloatArray, float]] = []
     for i in rows:
         t = float(frames.t[i]) + t_off
         est = sensor.update(JointFrame(t, frames.q[i], frames.tau[i]))
@@ -254,7 +259,7 @@ def _decision_frames(
         if c < peak - release_drop:
             break  # released: the dispatcher decides this press no more
         if frames.contact[i] and c >= 0.5 and t - onset >= skip_s:
-            keep.append((int(i), np.asarray(est.p_contact, dtype=np.float64)))
+            keep.append((int(i), np.asarray(est.p_contact, dtype=np.float64), t - onset))
     return keep
 
 
