@@ -171,11 +171,13 @@ def test_confirm_decides_once_on_the_settled_estimate(two_link: RobotModel) -> N
     assert fired is not None and fired.kind == "dispatched" and fired.region == "far"
     assert d.observe(0.4, NEAR, "l1", Q) is None  # decided: later estimates change nothing
     d.handle(TouchEvent("end", 0.6, "l1", NEAR), Q)
-    # an unmapped touch stays unmapped, even if the estimate drifts into a region on release
+    # an unmapped touch is decided when it ends (it could still become sure of a region); one
+    # frame drifting into a region on release is not sure of it: the touch stays unmapped
     d.handle(TouchEvent("start", 2.0, "base", NOWHERE), Q)
-    assert d.observe(2.3, NOWHERE, "base", Q).reason == "unmapped"  # type: ignore[union-attr]
+    assert d.observe(2.3, NOWHERE, "base", Q) is None
     assert d.handle(TouchEvent("move", 2.5, "l1", NEAR), Q) is None
-    d.handle(TouchEvent("end", 2.7, "l1", NEAR), Q)
+    end = d.handle(TouchEvent("end", 2.7, "l1", NEAR), Q)
+    assert end is not None and end.reason == "unmapped"
     # a pat shorter than confirm_s is decided at its end, on its estimates so far
     d.handle(TouchEvent("start", 4.0, "l1", NEAR), Q)
     d.observe(4.1, NEAR, "l1", Q)

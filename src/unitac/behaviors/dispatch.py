@@ -16,13 +16,15 @@ The rules, in the order they are checked for each touch:
    probability 1) averaged over the last ``sustain_s`` of the press reaches ``min_confidence``.
    A touch that never gets there is logged as ``unsure`` and fires nothing: a wrong action is
    worse than none. Confidently unmapped (the probability of no region >= ``min_confidence``)
-   is ``unmapped``. The frames of a release (contact probability ``release_drop`` below the
-   touch's peak) and, for a touch longer than ``confirm_s``, its end decide nothing.
+   is ``unmapped``; with ``confirm_s`` > 0 that too is decided only when the touch ends (a
+   touch keeps being decided while it lasts: it fires as soon as it is sure of a region). The
+   frames of a release (contact probability ``release_drop`` below the touch's peak) and, for
+   a touch longer than ``confirm_s``, its end decide nothing.
 
-With ``confirm_s`` > 0 a touch is decided once, when it has lasted ``confirm_s`` (or when it
-ends, if shorter), on the sensor's estimate of that moment (fed through `Dispatcher.observe`),
-not on the first frame of the touch, whose estimate is taken during the force ramp-in; an
-unmapped touch then stays unmapped (a live sensor's estimate drifts while the touch is released,
+With ``confirm_s`` > 0 a touch is decided from when it has lasted ``confirm_s`` (or when it
+ends, if shorter), on the sensor's estimates from then on (fed through `Dispatcher.observe`),
+not on the first frame of the touch, whose estimate is taken during the force ramp-in; once
+released it is decided no more (a live sensor's estimate drifts while the touch is released,
 and must not fire it late).
 
 Time comes from the events (``TouchEvent.t`` [s]) and from the executor, so tests drive the
@@ -173,6 +175,7 @@ class Dispatcher:
         self._touch_t0: float | None = None  # start event time of the current touch [s]
         self._peak = 0.0  # highest contact probability of this touch
         self._releasing = False
+        self._sure_none = 0.0  # highest sure probability of no region seen in this touch
 
     # -- state ---------------------------------------------------------------------------------
     def gated(self, t: float) -> bool:
@@ -238,6 +241,7 @@ class Dispatcher:
                 self._unsure = None
                 self._peak = 0.0
                 self._releasing = False
+                self._sure_none = 0.0
             if self._gated:
                 return self._record(event, t, "ignored", "busy", q, region=self._name(event, q))
             if self.settings.confirm_s > 0.0 and not self._fired:
@@ -317,15 +321,20 @@ class Dispatcher:
         t = float(event.t)
         best, p, p_none, mean = self._sustained(t)
         thr = self.settings.min_confidence
-        if p < thr and p_none < thr and not final:
-            return None  # not sure yet: wait for more of the press
+        if p < thr and not final:
+            # not sure of a region yet: wait for more of the press. Sure of *no* region is
+            # not final either: the estimate improves as the press goes on (its early frames
+            # are the least accurate), so the touch is decided "unmapped" only when it ends
+            self._sure_none = max(self._sure_none, p_none if p_none >= thr else 0.0)
+            return None
         self._pending = None
         # One decision per confirmed touch: the estimate drifts as the touch is released (the
         # sensor's filter lags), so a later move must not fire the touch after all.
         self._fired = True
         if p >= thr and best is not None and fire:
             return self._fire(event, q, t, self.classifier.map.region(best), p, mean)
-        if p_none >= thr or best is None:
+        if p_none >= thr or best is None or self._sure_none > 0.0:
+            p_none = max(p_none, self._sure_none)
             return self._record(event, t, "ignored", "unmapped", q, confidence=p_none, probs=mean)
         return self._record(event, t, "ignored", "unsure", q, region=best, confidence=p, probs=mean)
 
