@@ -24,12 +24,13 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from ..runtime.confidence import Calibration
+from ..runtime.confidence import Calibration, HeldOutPairs
 from ..types import ContactEstimate, FloatArray
 from .regions import RegionClassifier
 
@@ -295,3 +296,29 @@ def _first_sure(
             if mean[best] >= thr:
                 return best
     return None
+
+
+def check_pairs(
+    conf: RegionConfidence, pairs: HeldOutPairs, *, sustain_s: float = 0.25
+) -> dict[str, Any]:
+    """How well `conf` does on held-out decision frames `pairs` (`stream_pairs` with every
+    frame kept): `reliability` on at most 6 frames per press (one press weighs the same however
+    long it lasts), plus ``presses``, ``frames`` and ``decisions`` (`press_decisions`)."""
+    probs = [conf.region_probs(p, q) for p, q in zip(pairs.p_est, pairs.q, strict=True)]
+    truth = true_regions(conf, pairs.p_true, pairs.q, pairs.label)
+    six = _per_press(pairs.episode, 6)
+    rep: dict[str, Any] = reliability([probs[i] for i in six], [truth[i] for i in six])
+    rep["presses"] = int(np.unique(pairs.episode).size)
+    rep["frames"] = len(probs)
+    rep["decisions"] = press_decisions(probs, truth, pairs.episode, pairs.age, sustain_s=sustain_s)
+    return rep
+
+
+def _per_press(episode: NDArray[np.int64], n: int) -> list[int]:
+    """Indices of at most n rows per press, evenly spread (rows of a press are in order)."""
+    out: list[int] = []
+    for ep in np.unique(episode):
+        rows = np.flatnonzero(episode == ep)
+        pick = np.unique(np.linspace(0, rows.size - 1, min(n, rows.size)).round()).astype(int)
+        out.extend(int(rows[j]) for j in pick)
+    return out

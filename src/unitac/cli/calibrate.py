@@ -83,12 +83,7 @@ def check(bundle: str | Path, data: list[str], *, map_path: str | None = None) -
     """Reliability of the calibrated region probabilities on held-out recordings `data`, on
     the frames the dispatcher decides on (6 per press for the reliability table, every one for
     the replayed decisions, `press_decisions`)."""
-    from ..behaviors.confidence import (
-        RegionConfidence,
-        press_decisions,
-        reliability,
-        true_regions,
-    )
+    from ..behaviors.confidence import RegionConfidence, check_pairs
     from ..behaviors.regions import builtin_region_map, load_region_map
     from ..models.bundle import Bundle
     from ..models.frames import load_training_data
@@ -103,29 +98,11 @@ def check(bundle: str | Path, data: list[str], *, map_path: str | None = None) -
     conf = RegionConfidence(rmap.bind(robot), cal)
     pairs = stream_pairs(b, load_training_data(data).frames, per_recording=1_000_000)
     t0 = time.perf_counter()
-    probs = [conf.region_probs(p, q) for p, q in zip(pairs.p_est, pairs.q, strict=True)]
-    ms = 1e3 * (time.perf_counter() - t0) / max(1, len(probs))
-    truth = true_regions(conf, pairs.p_true, pairs.q, pairs.label)
-    six = _per_press(pairs.episode, 6)
-    rep = reliability([probs[i] for i in six], [truth[i] for i in six])
-    rep["presses"] = int(np.unique(pairs.episode).size)
-    rep["decisions"] = press_decisions(
-        probs, truth, pairs.episode, pairs.age, sustain_s=rmap.dispatch.sustain_s
-    )
-    rep["ms_per_estimate"] = round(ms, 3)
+    rep = check_pairs(conf, pairs, sustain_s=rmap.dispatch.sustain_s)
+    rep["ms_per_estimate"] = round(1e3 * (time.perf_counter() - t0) / max(1, rep["frames"]), 3)
     rep["data"] = list(data)
     rep["map"] = rmap.source
     return rep
-
-
-def _per_press(episode: Any, n: int) -> list[int]:
-    """Indices of at most n rows per press, evenly spread (rows of a press are in order)."""
-    out: list[int] = []
-    for ep in np.unique(episode):
-        rows = np.flatnonzero(episode == ep)
-        pick = np.unique(np.linspace(0, rows.size - 1, min(n, rows.size)).round()).astype(int)
-        out.extend(int(rows[j]) for j in pick)
-    return out
 
 
 def print_reliability(rep: dict[str, Any]) -> None:
