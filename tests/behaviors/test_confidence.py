@@ -295,3 +295,21 @@ def test_press_decisions_replay_the_dispatcher() -> None:
     assert out["0.9"] == {"right": 3, "missed": 2, "wrong": 1, "presses": 6}
     # at 0.4 the unsure presses fire: one right, the spike press fires "far": wrong
     assert out["0.4"] == {"right": 4, "missed": 0, "wrong": 2, "presses": 6}
+
+
+def test_check_pairs_scores_presses_not_frames(two_link: RobotModel) -> None:
+    from unitac.behaviors.confidence import check_pairs
+    from unitac.runtime.confidence import HeldOutPairs
+
+    cls = parse_region_map(MAP).bind(two_link)
+    e1, t1, _ = _noisy_pairs(600, 0.0, seed=5)
+    conf = RegionConfidence(cls, _measured(e1, t1))  # an exact sensor
+    # 3 presses: one long (30 frames), two short (3 frames); all on "near" or "far"
+    p_true = np.array([[0.1, 0.0, 0.14]] * 30 + [[0.35, 0.0, 0.14]] * 6)
+    ep = np.array([0] * 30 + [1] * 3 + [2] * 3)
+    age = np.concatenate([np.arange(30), np.arange(3), np.arange(3)]) / 30 + 0.25
+    pairs = HeldOutPairs(p_true.copy(), p_true, np.zeros((36, 1)), ep, np.array(["l1"] * 36), age)
+    rep = check_pairs(conf, pairs)
+    assert rep["presses"] == 3 and rep["frames"] == 36
+    assert rep["n"] == 6 + 3 + 3  # at most 6 frames per press in the reliability table
+    assert rep["decisions"]["0.9"] == {"right": 3, "missed": 0, "wrong": 0, "presses": 3}
