@@ -108,7 +108,7 @@ def options_from_args(args: argparse.Namespace) -> Any:
     extra: dict[str, Any] = {}
     if getattr(args, "augment", None) is not None:
         extra["augment"] = args.augment
-    if args.threads:  # the training's threads too (TrainOptions.threads, default 2)
+    if args.threads:  # the training's threads too (TrainOptions.threads, default 1)
         extra["threads"] = args.threads
     return TrainOptions(
         **extra,

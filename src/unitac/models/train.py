@@ -75,7 +75,9 @@ class TrainOptions:
     splits); threads: CPU threads while training (None: torch's setting). The ``fast`` loop
     runs torch on one thread and, at 2 or more, adds a helper thread (the next batch and its
     dropout bits, weight gradients), given work only while that measures faster
-    (`_fast_step._Tuner`): the same weights at any setting. The other loops use it as torch's
+    (`_fast_step._Tuner`): the same weights at any setting. Default 1: on the quiet machine the
+    helper thread measured slower (paper-scale Spot, 30 epochs: 118.6 s at 1, 128.7 s at 2,
+    `benchmarks/bench_train.py`). The other loops use it as torch's
     intra-op threads (2 measured 17x slower than 1 on a busy machine: OpenMP threads wait for a
     busy core); detector (``unitac``): ``head``
     (a contact-probability head, BCE) or ``tare_norm`` (a threshold on the tared torque norm,
@@ -125,7 +127,7 @@ class TrainOptions:
     mu: float = 0.5
     n_edges: int = 4
     progress: bool = False
-    threads: int | None = 2
+    threads: int | None = 1
     detector: str = "tare_norm"
     point_frames: str = "detected"
     augment: int = 20000
