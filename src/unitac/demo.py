@@ -35,6 +35,7 @@ from .types import FloatArray, SurfacePoint
 if TYPE_CHECKING:
     from .data.frames import LabeledFrames
     from .models.train import TrainOptions
+    from .runtime.confidence import Calibration
 from .robots.profile import registered_profiles
 
 #: default demo sizes per robot (from the built-in profiles, ``RobotProfile.demo_sizes``):
@@ -259,6 +260,7 @@ def _run_robot(
     dirs = _collect_instances(name, robot, markers, root, sizes, opts, overall=overall)
     t_collect = time.perf_counter() - t_robot
     live = _collect_extra(robot, markers, root, sizes, opts, log=log)
+    live = replace(live, calib=_collect_calibration(robot, root, sizes, opts, log=log))
     frames = load_training_data(dirs).frames
     t0 = time.perf_counter()
     surface = robot.sample_surface(1500, rng=np.random.default_rng([opts.seed, 7919]))
@@ -339,13 +341,15 @@ class _LiveData:
     """What the live bundle trains on beyond the paper layout's instance 0: its markers (the
     ``unitac`` layout, or the paper's where that adds none), the ids the paper layout lacks,
     the folder of their instance-0 recordings (None: no extra markers), its collection
-    time [s] and the extra markers per region."""
+    time [s] and the extra markers per region; calib: the folder of the calibration-only
+    touches (`_collect_calibration`; None: none)."""
 
     markers: MarkerSet
     extra_ids: tuple[int, ...]
     data: Path | None
     collect_s: float
     extra_regions: dict[str, int] = field(default_factory=dict)
+    calib: Path | None = None
 
 
 def _collect_extra(
@@ -456,6 +460,51 @@ def _score_methods(
     return results, train_s
 
 
+#: calibration-only touches per configuration of the demo, at random points of the whole surface
+CALIBRATION_TOUCHES = 16
+
+
+def _collect_calibration(
+    robot: RobotModel,
+    root: Path,
+    sizes: dict[str, float],
+    opts: DemoOptions,
+    *,
+    log: Callable[[str], None],
+) -> Path | None:
+    """Touches that only calibrate the live bundle: `CALIBRATION_TOUCHES` area-uniform random
+    points of the robot's *whole* touchable surface (legs and gripper included: the paper
+    layout's markers and point touches never reach them), touched at instance 0's
+    configurations, in ``root/data_instance0_calib`` (resumable like the others). Without them
+    the confidence of `unitac react` knows nothing of how touches there are estimated, and is
+    sure of a wrong region (Spot: leg touches read as a side, gripper touches as the arm)."""
+    from .robots.layouts import random_layout
+
+    if int(sizes["configurations"]) < 1:
+        return None
+    t0 = time.perf_counter()
+    calib = random_layout(robot, CALIBRATION_TOUCHES, seed=opts.seed + 0xCA1)
+    d = collect(
+        robot,
+        calib,
+        root / "data_instance0_calib",
+        instance=0,
+        configurations=int(sizes["configurations"]),
+        duration_s=float(sizes["duration_s"]),
+        rate_hz=float(sizes["rate_hz"]),
+        points=0,
+        seed=opts.seed,
+        progress=opts.progress,
+    )
+    where = ", ".join(f"{k} {n}" for k, n in calib.region_counts().items())
+    log(
+        f"   calibration touches: {len(calib)} random surface points ({where}) x "
+        f"{int(sizes['configurations'])} configurations in {d}, "
+        f"{time.perf_counter() - t0:.0f} s"
+    )
+    return d
+
+
 def _final_bundle(
     s: _Scoring,
     dirs: Sequence[Path],
@@ -494,7 +543,9 @@ def _final_bundle(
     bundle_path: Path = final.save(root / "bundle")
     # its errors on touches it never trained on, for the region confidence of `unitac react`
     try:
-        _, cal = calibrate_bundle(bundle_path, [dirs[0]])
+        _, cal = calibrate_bundle(
+            bundle_path, [dirs[0]], extra=_whole_surface_pairs(bundle_path, live.calib, log=log)
+        )
         log(
             f"   bundle calibrated on {cal.p_est.shape[0]} held-out estimates (median error "
             f"{100 * float(np.median(cal.errors_m)):.1f} cm)"
@@ -502,6 +553,28 @@ def _final_bundle(
     except ConfigError as e:  # e.g. --points 0: no held-out touch to measure errors on
         log(f"   bundle NOT calibrated ({e}); `unitac react` needs `unitac calibrate`")
     return bundle_path
+
+
+def _whole_surface_pairs(
+    bundle_path: Path, calib: Path | None, *, log: Callable[[str], None]
+) -> Calibration | None:
+    """The live bundle's held-out pairs on the calibration-only touches (None: none, or none
+    detected: then the bundle is calibrated on instance 0's point touches alone)."""
+    if calib is None:
+        return None
+    from .models.bundle import Bundle
+    from .models.frames import load_training_data
+    from .runtime.confidence import measure_calibration
+
+    try:
+        return measure_calibration(
+            Bundle.load(bundle_path),
+            load_training_data([calib]).frames,
+            source=f"all recordings of {calib}",
+        )
+    except ConfigError as e:
+        log(f"   calibration touches not used ({e})")
+        return None
 
 
 def _robot_meta(

@@ -25,7 +25,7 @@ def spot_demo(tmp_path_factory: pytest.TempPathFactory) -> tuple[DemoOptions, di
         out=tmp_path_factory.mktemp("demo"),
         robots=("spot_arm",),
         configurations=2,
-        duration_s=0.6,
+        duration_s=1.2,  # long enough for touches to be detected (the calibration)
         points=1,
         epochs=1,
         methods=("knn-regressor",),
@@ -118,3 +118,43 @@ def test_fr3_live_bundle_keeps_the_paper_layout() -> None:
     paper = demo_markers(robot, seed=0)
     live = live_markers(robot, paper, seed=0)
     assert live is paper and extra_marker_ids(paper, live) == ()
+
+
+@pytest.mark.slow
+def test_live_bundle_is_calibrated_on_whole_surface_touches_too(
+    spot_demo: tuple[DemoOptions, dict[str, Any]],
+) -> None:
+    """The calibration-only touches reach the legs and the gripper (which no paper marker or
+    point touch does), and their held-out pairs are in the bundle's calibration."""
+    from unitac.demo import CALIBRATION_TOUCHES
+    from unitac.models.bundle import Bundle
+    from unitac.runtime.confidence import Calibration
+
+    opts, summary = spot_demo
+    root = opts.out / "spot_arm"
+    calib = load_dataset(root / "data_instance0_calib")
+    arr = calib.arrays()
+    assert set(np.unique(arr.instance)) == {0}
+    assert len(np.unique(arr.marker[arr.kind == "marker"])) == CALIBRATION_TOUCHES
+    assert calib.markers is not None
+    labels = {m.region for m in calib.markers}
+    assert labels & {"fl_leg", "fr_leg", "hl_leg", "hr_leg"}, labels  # the legs are reached
+    paper, cal_q = _rest_q(root / "data_instance0"), _rest_q(root / "data_instance0_calib")
+    for c in paper:  # instance 0's postures
+        np.testing.assert_allclose(cal_q[c], paper[c], atol=1e-9)
+    cal = Calibration.from_bundle(Bundle.load(root / "bundle"))
+    assert cal is not None and "data_instance0_calib" in cal.source
+    assert any("calibration touches: 16 random surface points" in ln for ln in summary["log"])
+
+
+def test_merged_calibrations_keep_their_recordings_apart() -> None:
+    """Pairs of one recording count as one neighbour source: merging two calibrations must not
+    make recording 0 of the one and recording 0 of the other the same recording."""
+    from unitac.runtime.confidence import Calibration
+
+    rng = np.random.default_rng(0)
+    a = Calibration(rng.normal(size=(4, 3)), rng.normal(size=(4, 3)), np.array([0, 0, 1, 1]))
+    b = Calibration(rng.normal(size=(3, 3)), rng.normal(size=(3, 3)), np.array([0, 1, 1]))
+    m = a.merged(b)
+    assert m.episode.tolist() == [0, 0, 1, 1, 2, 3, 3]
+    assert len(np.unique(m.episode)) == len(np.unique(a.episode)) + len(np.unique(b.episode))

@@ -99,7 +99,13 @@ class Calibration:
         return Calibration(
             np.concatenate([self.p_est, other.p_est]),
             np.concatenate([self.p_true, other.p_true]),
-            np.concatenate([self.episode, other.episode]),
+            # the other's recordings are other recordings: their indices follow these
+            np.concatenate(
+                [
+                    self.episode,
+                    other.episode + (int(self.episode.max()) + 1 if self.episode.size else 0),
+                ]
+            ),
             k=self.k,
             source=f"{self.source}; {other.source}",
             q=q,
