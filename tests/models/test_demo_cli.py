@@ -50,7 +50,8 @@ def test_demo_progress_is_one_line_per_step_with_time_left(
     # fr3: 2 collections + 4 splits x 3 methods + the bundle
     assert len(steps) == 15 and steps[-1].startswith("demo: 15/15 step (fr3 bundle); ")
     assert all("left" in ln for ln in steps) and steps[-1].endswith("about 0 s left")
-    assert sum(ln.startswith("collect: ") for ln in log.splitlines()) == 2  # one per collection
+    # one line per collection: the two instances and the live bundle's calibration touches
+    assert sum(ln.startswith("collect: ") for ln in log.splitlines()) == 3
 
 
 @pytest.mark.slow

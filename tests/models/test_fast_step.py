@@ -448,7 +448,9 @@ def test_cli_threads_reach_the_training_options() -> None:
         one = parser.parse_args(["train", "--data", "d", "--out", "o", "--threads", "1"])
         assert options_from_args(one).threads == 1  # no helper thread either
         default = parser.parse_args(["train", "--data", "d", "--out", "o"])
-        assert options_from_args(default).threads == TrainOptions().threads == 2
+        assert options_from_args(default).threads == TrainOptions().threads == 1
+        two = parser.parse_args(["train", "--data", "d", "--out", "o", "--threads", "2"])
+        assert options_from_args(two).threads == 2  # the helper thread
     finally:
         torch.set_num_threads(prev)
 
