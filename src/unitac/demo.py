@@ -352,6 +352,32 @@ class _LiveData:
     calib: Path | None = None
 
 
+def _collect_like_instance0(
+    robot: RobotModel,
+    markers: MarkerSet,
+    out: Path,
+    sizes: dict[str, float],
+    opts: DemoOptions,
+    *,
+    marker_ids: tuple[int, ...] | None = None,
+) -> Path:
+    """Touches of `markers` (only `marker_ids`, if given) at instance 0's configurations (same
+    seed and sizes: the same postures as ``data_instance0``), no point touches, into `out`."""
+    return collect(
+        robot,
+        markers,
+        out,
+        instance=0,
+        configurations=int(sizes["configurations"]),
+        duration_s=float(sizes["duration_s"]),
+        rate_hz=float(sizes["rate_hz"]),
+        points=0,
+        seed=opts.seed,
+        progress=opts.progress,
+        marker_ids=marker_ids,
+    )
+
+
 def _collect_extra(
     robot: RobotModel,
     paper: MarkerSet,
@@ -372,18 +398,8 @@ def _collect_extra(
         return _LiveData(paper, (), None, 0.0)
     counts = MarkerSet(robot.name, live.layout, tuple(live.by_id(i) for i in extra))
     where = ", ".join(f"{k} {n}" for k, n in counts.region_counts().items())
-    d = collect(
-        robot,
-        live,
-        root / "data_instance0_extra",
-        instance=0,
-        configurations=int(sizes["configurations"]),
-        duration_s=float(sizes["duration_s"]),
-        rate_hz=float(sizes["rate_hz"]),
-        points=0,
-        seed=opts.seed,
-        progress=opts.progress,
-        marker_ids=extra,
+    d = _collect_like_instance0(
+        robot, live, root / "data_instance0_extra", sizes, opts, marker_ids=extra
     )
     dt = round(time.perf_counter() - t0, 1)
     log(
@@ -484,18 +500,7 @@ def _collect_calibration(
         return None
     t0 = time.perf_counter()
     calib = random_layout(robot, CALIBRATION_TOUCHES, seed=opts.seed + 0xCA1)
-    d = collect(
-        robot,
-        calib,
-        root / "data_instance0_calib",
-        instance=0,
-        configurations=int(sizes["configurations"]),
-        duration_s=float(sizes["duration_s"]),
-        rate_hz=float(sizes["rate_hz"]),
-        points=0,
-        seed=opts.seed,
-        progress=opts.progress,
-    )
+    d = _collect_like_instance0(robot, calib, root / "data_instance0_calib", sizes, opts)
     where = ", ".join(f"{k} {n}" for k, n in calib.region_counts().items())
     log(
         f"   calibration touches: {len(calib)} random surface points ({where}) x "

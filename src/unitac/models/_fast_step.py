@@ -65,6 +65,31 @@ class HeadLoss:
     weight: float = 1.0
 
 
+def _net_parts(
+    net: Any, losses: Mapping[str, HeadLoss]
+) -> tuple[
+    list[nn.Linear],
+    dict[str, nn.Linear],
+    dict[str, torch.Tensor],
+    dict[str, torch.Tensor],
+    list[torch.Tensor],
+]:
+    """What a step needs of ``net``: its trunk's Linear layers, the heads that get a loss, the
+    output scale and offset of the point (and force) head, and every trained parameter
+    (the layers' weights, then their biases, then each head's weight and bias)."""
+    layers = [m for m in net.trunk if isinstance(m, nn.Linear)]
+    heads = {name: net.heads[name] for name in losses}
+    scales = {"point": net.point_scale}
+    offsets = {"point": net.point_offset}
+    if "force" in net.head_names:
+        scales["force"] = net.force_scale
+        offsets["force"] = net.force_offset
+    params = [m.weight for m in layers] + [m.bias for m in layers]
+    for h in heads.values():
+        params += [h.weight, h.bias]
+    return layers, heads, scales, offsets, params
+
+
 class FastStep:
     """One training step of ``net`` on rows ``idx`` of ``x_n`` (inputs already normalised).
 
@@ -94,17 +119,8 @@ class FastStep:
         self.noise = noise
         self._bits = np.random.Generator(np.random.PCG64(seed)).bit_generator
         self._buf: tuple[NDArray[np.bool_], NDArray[np.float32]] | None = None
-        self.layers = [m for m in net.trunk if isinstance(m, nn.Linear)]
-        self.heads = {name: net.heads[name] for name in losses}
+        self.layers, self.heads, self.scales, self.offsets, params = _net_parts(net, losses)
         self.losses = dict(losses)
-        self.scales = {"point": net.point_scale}
-        self.offsets = {"point": net.point_offset}
-        if "force" in net.head_names:
-            self.scales["force"] = net.force_scale
-            self.offsets["force"] = net.force_offset
-        params = [m.weight for m in self.layers] + [m.bias for m in self.layers]
-        for h in self.heads.values():
-            params += [h.weight, h.bias]
         for prm in params:
             prm.grad = torch.zeros_like(prm)
 
@@ -522,17 +538,8 @@ class FlatStep:
         self.p = float(net.dropout)
         self.lr, self.weight_decay = float(lr), float(weight_decay)
         self._bits = np.random.Generator(np.random.PCG64(seed)).bit_generator
-        self.layers = [m for m in net.trunk if isinstance(m, nn.Linear)]
-        self.heads = {name: net.heads[name] for name in losses}
+        self.layers, self.heads, self.scales, self.offsets, params = _net_parts(net, losses)
         self.losses = dict(losses)
-        self.scales = {"point": net.point_scale}
-        self.offsets = {"point": net.point_offset}
-        if "force" in net.head_names:
-            self.scales["force"] = net.force_scale
-            self.offsets["force"] = net.force_offset
-        params = [m.weight for m in self.layers] + [m.bias for m in self.layers]
-        for h in self.heads.values():
-            params += [h.weight, h.bias]
         self._adam_state(params)
         self.widths = [lin.out_features for lin in self.layers]
         self._buffers(int(max_batch), x_n.shape[1])
