@@ -1,0 +1,245 @@
+"""Learned estimate vs learned + floating-base refinement, on a demo's Spot datasets.
+
+    .venv/bin/python benchmarks/refine_floating_compare.py runs/demo/spot_arm \
+        [--cache /tmp/refine_floating_cache] [--grid]
+
+Per split, trains `unitac` (our default) exactly as `unitac demo` does (same options, seed 0,
+the demo's surface sample; bundles kept in --cache when given), then scores on the held-out
+frames ours alone and ours refined by `unitac.models.refine_floating` (the stance response of
+the robot's model, Kp fitted on the split's training frames, whitened by the bundle detector's
+rest σ) under several settings. Printed per row: mean / median L2 [cm] over contact frames, L2
+on frames 0.2 s or more into the press, the median force error [% of |f|] (the refined force
+where the physics chose the point, the network's elsewhere), the share of detected contact
+frames refined, and L2 [cm] per region. Two measurement models (`--kinds`): ``wrench`` (the
+legs' wrench + the arm's torques; its noise and model error fitted on the training frames)
+and ``stance`` (every joint torque through the stance response; Kp fitted on the training
+frames, whitened by the bundle detector's rest σ).
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+GRID = {
+    "radius_m": (0.12, 0.2, 0.3),
+    "prior_m": (0.05, 0.1, 0.2),
+    "model_error": (0.1, 0.2, 0.4),
+    "max_spread_m": (0.1, 1.0),
+}
+
+
+def _bundle(split: str, tr: Any, ctx: dict[str, Any], cache: Path | None) -> Any:
+    from unitac.models.bundle import Bundle
+    from unitac.models.train import train
+
+    path = cache / f"{split}_unitac" if cache is not None else None
+    if path is not None and (path / "config.json").exists():
+        return Bundle.load(path)
+    b = train(
+        "unitac", tr, options=ctx["opts"], **{k: ctx[k] for k in ("robot", "markers", "surface")}
+    )
+    if path is not None:
+        b.save(path)
+    return b
+
+
+def _row(name: str, m: Any, extra: str = "") -> str:
+    reg = " ".join(f"{r} {v['l2_cm']:.1f}" for r, v in m.per_region.items())
+    return (
+        f"| {name} | {m.l2_cm:.2f} | {m.l2_median_cm:.2f} | {m.l2_late_cm:.2f} | "
+        f"{m.force_err_median:.0f} | {extra} | {reg} |"
+    )
+
+
+def stance_kp(robot: Any, frames: Any) -> Any:
+    """Kp (n,) [Nm/rad] fitted on `frames`' touches (as `floating_augment` does)."""
+    from unitac.models.augment import fit_joint_stiffness
+    from unitac.models.frames import rest_postures, rest_torques
+
+    tare, q_rest = rest_torques(frames), rest_postures(frames)
+    rest = frames.kind == "no_contact"
+    q_noise = (frames.q[rest] - q_rest[rest]).std(axis=0)
+    c = frames.contact
+    return fit_joint_stiffness(frames.q[c] - q_rest[c], frames.tau[c] - tare[c], q_noise=q_noise)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("dir", type=Path)
+    ap.add_argument("--splits", default="configuration,instance,points")
+    ap.add_argument("--cache", type=Path, default=None)
+    ap.add_argument("--epochs", type=int, default=30)
+    ap.add_argument("--grid", action="store_true", help="also the grid of settings")
+    ap.add_argument("--kinds", default="wrench,stance", help="measurement models to compare")
+    args = ap.parse_args()
+    from unitac.models.detector import Detector
+    from unitac.models.evaluate import evaluate_bundle, frame_regions
+    from unitac.models.frames import load_training_data, rest_postures, rest_torques
+    from unitac.models.model_based import CandidateSet
+    from unitac.models.refine import RefineConfig
+    from unitac.models.refine_floating import FLOATING_DEFAULT
+    from unitac.models.splits import make_split
+    from unitac.models.train import TrainOptions
+    from unitac.robots import load_robot
+
+    data = load_training_data([args.dir / "data_instance0", args.dir / "data_instance1"])
+    fr, robot = data.frames, load_robot(data.robot)
+    surface = robot.sample_surface(1500, rng=np.random.default_rng([0, 7919]))  # the demo's
+    tare, q_rest = rest_torques(fr), rest_postures(fr)
+    ctx = {
+        "robot": robot,
+        "markers": data.markers,
+        "surface": surface,
+        "opts": TrainOptions(epochs=args.epochs, seed=0),
+    }
+    base = FLOATING_DEFAULT
+    variants: dict[str, RefineConfig] = {
+        "default (floating)": base,
+        "the fixed-base defaults": RefineConfig(),
+        "no physics (the nearest surface sample to ours)": replace(base, model_error=1e6),
+        "no fallback on a flat residual": replace(base, max_spread_m=1.0),
+        "model error 0": replace(base, model_error=0.0),
+        "model error 0.2": replace(base, model_error=0.2),
+        "prior 5 cm": replace(base, prior_m=0.05),
+        "prior 20 cm": replace(base, prior_m=0.2),
+        "radius 12 cm": replace(base, radius_m=0.12),
+        "radius 30 cm": replace(base, radius_m=0.3),
+        "force fitted to the press torque": replace(base, force_torque="press"),
+    }
+    if args.grid:
+        for vals in itertools.product(*GRID.values()):
+            kw = dict(zip(GRID, vals, strict=True))
+            variants[" ".join(f"{k}={v}" for k, v in kw.items())] = replace(base, **kw)
+    print(f"{data.robot}: {len(fr)} frames; {len(surface)} surface candidates")
+    print("| split / variant | L2 | median | late | force [%] | refined | L2 per region |")
+    print("|---|---:|---:|---:|---:|---|---|")
+    cand = CandidateSet.from_points(surface)
+    kinds = args.kinds.split(",")
+    for split in args.splits.split(","):
+        sp = make_split(fr, split, seed=0)
+        tr, te = fr.subset(sp.train), fr.subset(sp.test)
+        ta, qr = tare[sp.test], q_rest[sp.test]
+        regions = frame_regions(te, markers=data.markers, robot=robot)
+        ours = _bundle(split, tr, ctx, args.cache)
+        m_ours, pred = evaluate_bundle(ours, te, tare=ta, q_rest=qr, regions=regions)
+        print(_row(f"{split} / ours", m_ours), flush=True)
+        det = Detector.from_config(ours.config, ours.tensors)
+        if det is None:
+            raise SystemExit("the unitac bundle has no tare-norm detector")
+        press, _ = ours._press(det, te.tau, ta, te.t, te.episode)
+        rows = np.nonzero(pred.p_contact > 0.5)[0]  # refined only while in contact, as live
+        for kind in kinds:
+            t0 = time.perf_counter()
+            ref = _refiner(kind, robot, cand, det.sigma, tr, tare[sp.train], q_rest[sp.train])
+            fit_s = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            outs = _refine_all(
+                ref,
+                press[rows] - ta[rows],
+                te.tau[rows] - ta[rows],
+                te.q[rows],
+                qr[rows],
+                pred.p_base[rows],
+                variants,
+            )
+            dt = time.perf_counter() - t0
+            for cname, (p_r, f_r, used) in outs.items():
+                m = _score(pred, rows, p_r, f_r, te, regions)
+                share = f"{100 * used.mean():.0f} % ({fit_s:.0f} + {dt:.0f} s)"
+                print(_row(f"{split} / {kind}: {cname}", m, share), flush=True)
+
+
+def _refiner(kind: str, robot: Any, cand: Any, sigma: Any, tr: Any, ta: Any, qr: Any) -> Any:
+    """The refiner of `kind` fitted on the training frames: the wrench kind's noise and model
+    error (`fit_scale`), the stance kind's Kp (whitened by the detector's σ)."""
+    from unitac.models.refine_floating import FloatingRefiner
+
+    if kind == "stance":
+        return FloatingRefiner(robot, cand, kind=kind, scale=sigma, kp=stance_kp(robot, tr))
+    nz = 6 + robot.n - len({j for leg in _feet(robot).joints for j in leg})
+    probe = FloatingRefiner(robot, cand, kind="wrench", scale=np.ones(nz))
+    if kind == "wrench-calibrated":
+        probe = probe.with_calibration(probe.fit_calibration(tr, ta, qr))
+    noise, error, f0 = probe.fit_scale(tr, ta, qr)
+    print(
+        f"  {kind}: noise {np.round(noise, 3).tolist()}\n  error/N {np.round(error, 3).tolist()}"
+        f" F0 {f0:.1f} N",
+        flush=True,
+    )
+    scale = np.sqrt(noise**2 + (error * f0) ** 2)
+    return probe.with_scale(scale, noise)
+
+
+def _feet(robot: Any) -> Any:
+    from unitac.models.leg_wrench import find_feet
+
+    return find_feet(robot)
+
+
+def _score(pred: Any, rows: Any, p_r: Any, f_r: Any, te: Any, regions: Any) -> Any:
+    from unitac.models.bundle import Prediction
+    from unitac.models.evaluate import score
+
+    f_net = pred.force if pred.force is not None else np.full_like(pred.p_base, np.nan)
+    p, f = pred.p_base.copy(), f_net.copy()
+    p[rows] = p_r
+    f[rows] = np.where(np.isfinite(f_r), f_r, f_net[rows])
+    return score(Prediction(p, pred.p_contact, None, f), te, regions=regions)
+
+
+def _refine_all(
+    ref: Any,
+    dtau: Any,
+    dtau_f: Any,
+    q: Any,
+    q_rest: Any,
+    p_hat: Any,
+    configs: dict[str, Any],
+    chunk: int = 64,
+) -> dict[str, tuple[Any, Any, Any]]:
+    """Each config's refined points, forces (NaN: the net's) and used flags; the candidate
+    fits are computed once per chunk for all configs (they differ only in the selection)."""
+    from unitac.models.refine import select
+    from unitac.models.refine_floating import batch_fits
+
+    n = dtau.shape[0]
+    r_max = max(c.radius_m for c in configs.values())
+    out = {k: (p_hat.copy(), np.full((n, 3), np.nan), np.zeros(n, dtype=bool)) for k in configs}
+    postures, which = np.unique(q_rest, axis=0, return_inverse=True)
+    which = which.reshape(-1)
+    for c, q_ref in enumerate(postures):
+        cones = ref.cones(q_ref)
+        rows_c = np.nonzero(which == c)[0]
+        z_all = ref.measure(dtau[rows_c], q[rows_c] - q_ref, q_ref)
+        zf_all = ref.measure(dtau_f[rows_c], q[rows_c] - q_ref, q_ref)
+        snr_all = np.linalg.norm(z_all * ref.noise_weights, axis=1)
+        for s in range(0, rows_c.size, chunk):
+            rows = rows_c[s : s + chunk]
+            z, zf, snr = z_all[s : s + chunk], zf_all[s : s + chunk], snr_all[s : s + chunk]
+            d2 = np.sum((cones.geometry.p_base[0][None] - p_hat[rows][:, None]) ** 2, axis=2)
+            near = np.nonzero(np.any(d2 <= r_max**2, axis=0))[0]
+            if near.size == 0:
+                continue
+            fits = batch_fits(cones, z, near)
+            fits_f = batch_fits(cones, zf, near)
+            for name, cfg in configs.items():
+                p, f, k, ok, _ = select(fits, p_hat[rows], cfg)
+                if cfg.force_torque == "frame":
+                    f = fits_f.f_base[np.arange(rows.size), k]
+                ok = ok & (snr >= cfg.min_snr)
+                po, fo, uo = out[name]
+                po[rows] = np.where(ok[:, None], p, po[rows])
+                fo[rows] = np.where(ok[:, None], f if cfg.force else np.nan, np.nan)
+                uo[rows] = ok
+    return out
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,409 @@
+"""Model-based refinement of a learned contact estimate for a robot standing on its feet.
+
+The fixed-base refinement (`unitac.models.refine`) fits −J_pᵀ f over a chain fixed to the
+ground. A standing robot's touch is carried by the feet, and how they share it is set by the
+stance: the full-body quasi-static response of `unitac.models.augment` (joint PD stance on feet
+that do not move, the weight rotating as the body leans) maps a force f at a surface point p to
+the change of every joint torque, Δτ = T(q_rest) J_p(q_rest)ᵀ f: the legs see the wrench
+[f; p × f] spread over the feet, the arm (or a touched leg) sees −J_pᵀ f over its own chain on
+top. So per candidate p and cone edge d_k the predicted torque change is one column
+a_k = T J_pᵀ d_k (n,), and the cone NNLS, the whitening by the rest noise σ, the prior on the
+distance to the learned estimate and the fallbacks are the fixed-base refiner's (`select`).
+
+Measured: Δτ = τ − τ_rest (the press torque the network sees minus the tare; no gravity term:
+the stance response holds the posture's deflection and the weight's rotation). The response is
+linearised at each tare posture q_rest (cached per posture: a live stream has one): the body
+moves millimetres under a touch, and its own relative error (0.06-0.22 against the simulator,
+`tests/models/test_augment.py`) is the model error γ of `RefineConfig.model_error`.
+
+It needs the stance stiffness Kp (n,) [Nm/rad] (`unitac.models.augment.fit_joint_stiffness`
+on the training data's touches), which the bundle records (``refine.kp``).
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, replace
+from typing import Any
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import ConfigError, UnknownNameError
+from ..robots.model import RobotModel
+from ..types import FloatArray
+from .augment import _feet_on_ground, stance_response
+from .frames import LabeledFrames
+from .leg_wrench import find_feet, wrench_map
+from .model_based import CandidateFits, CandidateGeometry, CandidateSet, PreparedCones, cone_edges
+from .refine import RefineConfig, Refined, select
+
+#: the refinement's defaults for a floating base, written before any measurement on the wrench
+#: model: Spot's learned estimate is ~12 cm off (FR3's ~7), so a wider disc and prior; the
+#: model error at a typical force is in the whitening (`FloatingRefiner.fit_scale`), γ only
+#: lets it grow with the force
+FLOATING_DEFAULT = RefineConfig(radius_m=0.2, prior_m=0.1, model_error=0.05)
+
+#: how many tare postures a `FloatingRefiner` keeps prepared (a dataset has one per
+#: configuration and instance, a live stream one)
+MAX_POSTURES = 64
+
+
+#: measurement models: ``wrench`` (the legs' wrench + the torques off the legs), ``stance``
+#: (every joint torque through the stance response)
+KINDS: tuple[str, ...] = ("wrench", "stance")
+
+
+@dataclass(frozen=True)
+class _Posture:
+    """At one tare posture: the prepared cone fits of every candidate (in measurement space)
+    and the measurement maps z = L Δτ + B Δq (`FloatingRefiner.measure`)."""
+
+    cones: PreparedCones
+    lmap: FloatArray
+    bmap: FloatArray
+
+
+class FloatingRefiner:
+    """Refine learned estimates of a standing robot's contacts with its quasi-static model.
+
+    kind: the measurement (`KINDS`): ``wrench``: z = [the legs' touch wrench (6; f [N], m
+    [Nm] about the body origin, the weight's tilt taken out, `leg_wrench.wrench_map`); the
+    torques of the joints off the legs [Nm]], predicted for force f at p as [f; p × f; 0] +
+    M (−J_pᵀ f) (J_p base held: zero for a body point, the arm's or a touched leg's chain
+    otherwise; M the same map z of a torque change); ``stance``: z = Δτ (n,), predicted by the
+    stance response (`unitac.models.augment.stance_response`, needs kp (n,) [Nm/rad]).
+    scale: the σ of each measurement (nz,) (noise and model error at a typical force,
+    `fit_scale`): the whitening of the fit; calibration: (nz, nz) a linear correction of the
+    measured z towards the model's (`fit_calibration`; None: none); noise: the rest noise of
+    each (nz,) (None: scale): ‖z / noise‖ is the SNR that `RefineConfig.min_snr` gates.
+    candidates: surface samples; config: `RefineConfig` (default `FLOATING_DEFAULT`)."""
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        candidates: CandidateSet,
+        *,
+        kind: str,
+        scale: FloatArray,
+        noise: FloatArray | None = None,
+        kp: FloatArray | None = None,
+        calibration: FloatArray | None = None,
+        config: RefineConfig | None = None,
+    ) -> None:
+        if not robot.floating_base:
+            raise ConfigError(
+                f"robot {robot.name!r} has a fixed base: use unitac.models.refine.Refiner",
+                field="robot",
+            )
+        if kind not in KINDS:
+            raise UnknownNameError("kind", kind, KINDS)
+        if len(candidates) == 0:
+            raise ConfigError("need at least one candidate surface point", field="candidates")
+        self.robot, self.kind, self.candidates = robot, kind, candidates
+        self.config = FLOATING_DEFAULT if config is None else config
+        self.feet = find_feet(robot)
+        self.legs = np.array(sorted({j for leg in self.feet.joints for j in leg}), np.int64)
+        self.off_legs = np.setdiff1d(np.arange(robot.n), self.legs)
+        nz = robot.n if kind == "stance" else 6 + self.off_legs.size
+        sc = np.asarray(scale, dtype=np.float64).reshape(-1)
+        if sc.shape != (nz,) or not np.all(sc > 0):
+            raise ConfigError(f"scale must be ({nz},) positive, got {sc.shape}", field="scale")
+        self.weights = 1.0 / sc
+        nv = sc if noise is None else np.asarray(noise, dtype=np.float64).reshape(-1)
+        if nv.shape != (nz,) or not np.all(nv > 0):
+            raise ConfigError(f"noise must be ({nz},) positive, got {nv.shape}", field="noise")
+        self.noise_weights = 1.0 / nv
+        self.calibration = None
+        if calibration is not None:
+            cal = np.asarray(calibration, dtype=np.float64)
+            if cal.shape != (nz, nz) or not np.all(np.isfinite(cal)):
+                raise ConfigError(
+                    f"calibration must be ({nz}, {nz}) finite, got {cal.shape}", field="calibration"
+                )
+            self.calibration = cal
+        self.kp = None if kp is None else np.asarray(kp, dtype=np.float64).reshape(-1)
+        if kind == "stance" and (self.kp is None or self.kp.shape != (robot.n,)):
+            raise ConfigError(f"kind 'stance' needs kp ({robot.n},) [Nm/rad]", field="kp")
+        k = self.config.n_edges
+        self._edges = cone_edges(candidates.n_link, mu=self.config.mu, k=k)  # (M, K, 3) link
+        self.subsets = [
+            list(s) for r in range(1, k + 1) for s in itertools.combinations(range(k), r)
+        ]
+        self._data = mujoco.MjData(robot.model)
+        self._postures: dict[bytes, _Posture] = {}
+
+    def maps(self, q_rest: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """The measurement z = L Δτ + B Δq at tare posture q_rest (n,): L, B (nz, n)."""
+        n = self.robot.n
+        if self.kind == "stance":
+            return np.eye(n), np.zeros((n, n))
+        lw, bw = wrench_map(self.robot, self.feet, np.asarray(q_rest, dtype=np.float64))
+        sel = np.zeros((self.off_legs.size, n))
+        sel[np.arange(self.off_legs.size), self.off_legs] = 1.0
+        return np.vstack([lw, sel]), np.vstack([bw, np.zeros_like(sel)])
+
+    def measure(self, dtau: FloatArray, dq: FloatArray, q_rest: FloatArray) -> FloatArray:
+        """z (N, nz) of tared torques dtau (N, n) [Nm] and posture changes dq = q − q_rest
+        (N, n) [rad] at one tare posture q_rest (n,) [rad]; with a `calibration` C (nz, nz),
+        C z."""
+        post = self.posture(q_rest)
+        out: FloatArray = np.atleast_2d(dtau) @ post.lmap.T + np.atleast_2d(dq) @ post.bmap.T
+        if self.calibration is not None:
+            out = out @ self.calibration.T
+        return out
+
+    def geometry(self, q_rest: FloatArray) -> CandidateGeometry:
+        """The candidates at tare posture q_rest (n,) [rad] (B = 1): a (1, M, K, nz) the
+        measurement per unit force along each cone edge; p_base (1, M, 3) [m] and e_base
+        (1, M, K, 3) in the body frame."""
+        q = np.asarray(q_rest, dtype=np.float64)
+        if self.kind == "stance":
+            return self._stance_geometry(q)
+        robot, cand, k = self.robot, self.candidates, self.config.n_edges
+        lmap, _ = self.maps(q)
+        p_b = np.empty((len(cand), 3))
+        e_b = np.empty((len(cand), k, 3))
+        a = np.empty((len(cand), k, lmap.shape[0]))
+        for j, link in enumerate(cand.links):
+            on = np.nonzero(cand.link_index == j)[0]
+            r_bl, o_bl = robot.link_pose(link, q)
+            p_b[on] = cand.p_link[on] @ r_bl.T + o_bl
+            e_b[on] = self._edges[on] @ r_bl.T
+            for i in on:
+                jac = robot.point_jacobian(link, cand.p_link[i], q)  # (3, n) base held
+                wrench = np.concatenate([e_b[i], np.cross(p_b[i], e_b[i])], axis=1)  # (K, 6)
+                a[i] = -(e_b[i] @ jac) @ lmap.T
+                a[i, :, :6] += wrench
+        return CandidateGeometry(a[None], p_b[None], e_b[None])
+
+    def _stance_geometry(self, q: FloatArray) -> CandidateGeometry:
+        robot, cand, data = self.robot, self.candidates, self._data
+        assert self.kp is not None
+        resp = stance_response(robot, q, self.kp, feet=_feet_on_ground(robot, self.feet, q))
+        resp.kinematics(robot, data)
+        base = robot.body_id(robot.base_link)
+        r_b, x_b = data.xmat[base].reshape(3, 3), data.xpos[base]
+        m, k = len(cand), self.config.n_edges
+        p_w = np.empty((m, 3))
+        e_b = np.empty((m, k, 3))
+        for j, link in enumerate(cand.links):
+            on = cand.link_index == j
+            bid = robot.body_id(link)
+            r_l = data.xmat[bid].reshape(3, 3)
+            p_w[on] = cand.p_link[on] @ r_l.T + data.xpos[bid]
+            e_b[on] = self._edges[on] @ (r_b.T @ r_l).T
+        links = np.repeat(np.array(cand.links)[cand.link_index], k)
+        dtau, _ = resp.touches(
+            robot, links, np.repeat(p_w, k, axis=0), e_b.reshape(-1, 3), data=data
+        )
+        a = dtau.reshape(1, m, k, robot.n)
+        return CandidateGeometry(a, ((p_w - x_b) @ r_b)[None], e_b[None])
+
+    def posture(self, q_rest: FloatArray) -> _Posture:
+        """The prepared fits and maps at tare posture q_rest (n,) [rad], cached per posture."""
+        q = np.ascontiguousarray(q_rest, dtype=np.float64)
+        key = q.tobytes()
+        hit = self._postures.get(key)
+        if hit is None:
+            if len(self._postures) >= MAX_POSTURES:
+                self._postures.pop(next(iter(self._postures)))
+            lmap, bmap = self.maps(q)
+            hit = _Posture(PreparedCones(self.geometry(q), self.weights, self.subsets), lmap, bmap)
+            self._postures[key] = hit
+        return hit
+
+    def cones(self, q_rest: FloatArray) -> PreparedCones:
+        """The prepared cone fits at tare posture q_rest (n,) [rad] (`posture`)."""
+        return self.posture(q_rest).cones
+
+    def refine(
+        self,
+        dtau: FloatArray,
+        q: FloatArray,
+        q_rest: FloatArray,
+        p_learned: FloatArray,
+        *,
+        dtau_force: FloatArray | None = None,
+        chunk: int = 64,
+    ) -> Refined:
+        """Refined points of N frames: dtau (N, n) [Nm] the tared torque τ − τ_rest; q (N, n)
+        [rad] the posture; q_rest (N, n) or (n,) [rad] the tare's; p_learned (N, 3) [m] body
+        frame; dtau_force (N, n) [Nm] the tared torque the chosen candidate's force is fitted
+        to (None: dtau). snr: ‖z / noise‖."""
+        ts = np.atleast_2d(np.asarray(dtau, dtype=np.float64))
+        pl = np.atleast_2d(np.asarray(p_learned, dtype=np.float64))
+        n = ts.shape[0]
+        qq = np.broadcast_to(np.asarray(q, dtype=np.float64), ts.shape)
+        qr = np.broadcast_to(np.asarray(q_rest, dtype=np.float64), ts.shape)
+        tf = None if dtau_force is None else np.atleast_2d(np.asarray(dtau_force, np.float64))
+        p_out, f_out = pl.copy(), np.full((n, 3), np.nan)
+        used = np.zeros(n, dtype=bool)
+        index = np.full(n, -1, dtype=np.int64)
+        spread, snr = np.full(n, np.nan), np.zeros(n)
+        postures, which = np.unique(qr, axis=0, return_inverse=True)
+        which = which.reshape(-1)
+        for c, q_ref in enumerate(postures):
+            rows_c = np.nonzero(which == c)[0]
+            z = self.measure(ts[rows_c], qq[rows_c] - q_ref, q_ref)
+            zf = None if tf is None else self.measure(tf[rows_c], qq[rows_c] - q_ref, q_ref)
+            snr[rows_c] = np.linalg.norm(z * self.noise_weights, axis=1)
+            todo = np.nonzero(snr[rows_c] >= self.config.min_snr)[0]
+            cones = self.cones(q_ref) if todo.size else None
+            for s in range(0, todo.size, chunk):
+                sub = todo[s : s + chunk]
+                rows = rows_c[sub]
+                assert cones is not None
+                out = self._refine_rows(cones, z[sub], None if zf is None else zf[sub], pl[rows])
+                p_out[rows], f_out[rows], used[rows], index[rows], spread[rows] = out
+        return Refined(p_out, f_out, used, index, snr, spread)
+
+    def _refine_rows(
+        self, cones: PreparedCones, z: FloatArray, zf: FloatArray | None, pl: FloatArray
+    ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_], NDArray[np.int64], FloatArray]:
+        """`refine` of B frames at one posture (fitting only candidates within the radius of
+        some frame): point, force (NaN unused), used, index, spread."""
+        b = z.shape[0]
+        d2 = np.sum((cones.geometry.p_base[0][None] - pl[:, None]) ** 2, axis=2)
+        near = np.nonzero(np.any(d2 <= self.config.radius_m**2, axis=0))[0]
+        if near.size == 0:
+            nan = np.full(b, np.nan)
+            return pl, np.full((b, 3), np.nan), np.zeros(b, bool), np.full(b, -1), nan
+        p, f, k, ok, sp = select(batch_fits(cones, z, near), pl, self.config)
+        if zf is not None:
+            f = batch_fits(cones, zf, near).f_base[np.arange(b), k]
+        p = np.where(ok[:, None], p, pl)
+        f = np.where(ok[:, None], f, np.nan)
+        return p, f, ok, np.where(ok, near[k], -1), sp
+
+    def truth(
+        self, q: FloatArray, link: str, p_base: FloatArray, f_base: FloatArray, q_rest: FloatArray
+    ) -> FloatArray:
+        """The model's measurement z (nz,) of force f_base (3,) [N] at p_base (3,) [m] on
+        `link` (body frame, at posture q (n,)) against tare posture q_rest (n,) [rad]."""
+        robot = self.robot
+        r_bl, o_bl = robot.link_pose(link, q)
+        p_link = r_bl.T @ (np.asarray(p_base, dtype=np.float64) - o_bl)
+        if self.kind == "stance":
+            raise ConfigError("truth: the wrench kind only", field="kind")
+        post = self.posture(q_rest)
+        jac = robot.point_jacobian(link, p_link, q)
+        f = np.asarray(f_base, dtype=np.float64)
+        out: FloatArray = post.lmap @ (-jac.T @ f)
+        out[:6] += np.concatenate([f, np.cross(p_base, f)])
+        return out
+
+    def pairs(
+        self,
+        frames: LabeledFrames,
+        tare: FloatArray,
+        q_rest: FloatArray,
+        *,
+        tau: FloatArray | None = None,
+        max_frames: int = 3000,
+        seed: int = 0,
+        min_force_n: float = 3.0,
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Measured (`measure`) and modelled (`truth`) z of up to max_frames contact frames of
+        `frames` with a known force of at least min_force_n [N]: (k, nz), (k, nz) and |f|
+        (k,) [N]. tau: (N, n) [Nm] the torques to measure (e.g. the press torques; None: the
+        frames')."""
+        tau = frames.tau if tau is None else np.asarray(tau, dtype=np.float64)
+        fmag = np.linalg.norm(frames.f_base, axis=1)
+        ok = np.nonzero(frames.contact & np.isfinite(fmag) & (fmag >= min_force_n))[0]
+        if ok.size == 0:
+            raise ConfigError("needs contact frames with a known force", field="frames")
+        rng = np.random.default_rng(seed)
+        ok = np.sort(rng.choice(ok, size=min(max_frames, ok.size), replace=False))
+        z = np.empty((ok.size, self.weights.size))
+        zt = np.empty_like(z)
+        for r, i in enumerate(ok):
+            z[r] = self.measure(tau[i] - tare[i], frames.q[i] - q_rest[i], q_rest[i])[0]
+            link = str(frames.link[i])
+            zt[r] = self.truth(frames.q[i], link, frames.p_base[i], frames.f_base[i], q_rest[i])
+        return z, zt, fmag[ok]
+
+    def fit_calibration(
+        self, frames: LabeledFrames, tare: FloatArray, q_rest: FloatArray, **kw: Any
+    ) -> FloatArray:
+        """C (nz, nz): the least-squares map of the measured z to the model's over a dataset's
+        (training) touches (`pairs`, keywords passed on), each weighted by 1/|f|; with no
+        offset, so that a frame at rest stays at zero. Measured with this refiner's own
+        calibration off."""
+        raw = self.with_calibration(None)
+        z, zt, f = raw.pairs(frames, tare, q_rest, **kw)
+        sol = np.linalg.lstsq(z / f[:, None], zt / f[:, None], rcond=None)[0]
+        cal: FloatArray = np.ascontiguousarray(sol.T, dtype=np.float64)
+        return cal
+
+    def fit_scale(
+        self, frames: LabeledFrames, tare: FloatArray, q_rest: FloatArray, **kw: Any
+    ) -> tuple[FloatArray, FloatArray, float]:
+        """From a dataset's (training) frames: the rest noise (nz,) of z (its no-contact
+        frames), the model error per unit force (nz,) (RMS of z − `truth` per |f| over
+        `pairs`, keywords passed on, noise taken out) and the median force F0 [N] of those
+        touches. The whitening `scale` is then sqrt(noise² + (error F0)²)."""
+        tare = np.asarray(tare, dtype=np.float64)
+        q_rest = np.asarray(q_rest, dtype=np.float64)
+        rest = frames.kind == "no_contact"
+        if not np.any(rest):
+            rest = ~frames.contact
+        zs = []
+        for q_ref in np.unique(q_rest[rest], axis=0):
+            on = rest & np.all(q_rest == q_ref, axis=1)
+            zs.append(self.measure(frames.tau[on] - tare[on], frames.q[on] - q_ref, q_ref))
+        noise = np.maximum(np.concatenate(zs).std(axis=0), 1e-6)
+        z, zt, f = self.pairs(frames, tare, q_rest, **kw)
+        f0 = float(np.median(f))
+        err2 = np.mean(((z - zt) ** 2 - noise**2) / f[:, None] ** 2, axis=0)
+        error = np.sqrt(np.maximum(err2, (1e-3 * noise / f0) ** 2))
+        return noise, error, f0
+
+    def with_calibration(self, calibration: FloatArray | None) -> FloatingRefiner:
+        """This refiner (sharing its prepared postures) with another `calibration`."""
+        out = object.__new__(FloatingRefiner)
+        out.__dict__.update(self.__dict__)
+        out.calibration = None if calibration is None else np.asarray(calibration, np.float64)
+        return out
+
+    def with_scale(self, scale: FloatArray, noise: FloatArray) -> FloatingRefiner:
+        """This refiner with another whitening (its postures prepared again, lazily)."""
+        out = object.__new__(FloatingRefiner)
+        out.__dict__.update(self.__dict__)
+        out.weights = 1.0 / np.asarray(scale, dtype=np.float64)
+        out.noise_weights = 1.0 / np.asarray(noise, dtype=np.float64)
+        out._postures = {}
+        return out
+
+    def with_config(self, config: RefineConfig) -> FloatingRefiner:
+        """A refiner sharing this one's prepared postures, with another selection config
+        (radius, prior, model error, fallbacks; the cone itself must be the same)."""
+        if (config.mu, config.n_edges) != (self.config.mu, self.config.n_edges):
+            raise ConfigError("with_config keeps the friction cone (mu, n_edges)", field="mu")
+        out = object.__new__(FloatingRefiner)
+        out.__dict__.update(self.__dict__)
+        out.config = replace(config)
+        return out
+
+
+def batch_fits(cones: PreparedCones, tau_ext: FloatArray, idx: NDArray[np.int64]) -> CandidateFits:
+    """`PreparedCones.fits` of B frames at once: tau_ext (B, n) [Nm] (unwhitened), candidates
+    idx (k,) -> `CandidateFits` with B rows."""
+    ts = np.atleast_2d(np.asarray(tau_ext, dtype=np.float64))
+    if cones.weights is not None:
+        ts = ts * cones.weights
+    bvec = np.einsum("mkn,bn->bmk", cones.aw[idx], ts)  # (B, k, K)
+    bs = bvec[:, :, None, :] * cones.mask  # (B, k, S, K)
+    ls = np.einsum("msij,bmsj->bmsi", cones.inv[idx], bs)
+    val = np.sum(ls * bs, axis=3)  # (B, k, S)
+    val = np.where(np.all(ls >= 0.0, axis=3) & (val > 0.0), val, 0.0)
+    j = np.argmax(val, axis=2)  # (B, k): the first best, as the enumeration keeps it
+    best = np.take_along_axis(val, j[..., None], axis=2)[..., 0]
+    lam = np.take_along_axis(ls, j[..., None, None], axis=2)[:, :, 0]  # (B, k, K)
+    lam = np.where((best > 0.0)[..., None], lam, 0.0)
+    norm2 = np.einsum("bn,bn->b", ts, ts)
+    geo = cones.geometry
+    f_base = np.einsum("mkx,bmk->bmx", geo.e_base[0, idx], lam)
+    p_base = np.broadcast_to(geo.p_base[:, idx], (ts.shape[0], idx.size, 3))
+    return CandidateFits(p_base, f_base, np.maximum(norm2[:, None] - best, 0.0), norm2)
