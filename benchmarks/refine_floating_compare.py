@@ -103,15 +103,13 @@ def main() -> None:
     variants: dict[str, RefineConfig] = {
         "default (floating)": base,
         "the fixed-base defaults": RefineConfig(),
-        "no physics (the nearest surface sample to ours)": replace(base, model_error=1e6),
         "no fallback on a flat residual": replace(base, max_spread_m=1.0),
-        "model error 0": replace(base, model_error=0.0),
         "model error 0.2": replace(base, model_error=0.2),
         "prior 5 cm": replace(base, prior_m=0.05),
-        "prior 20 cm": replace(base, prior_m=0.2),
-        "radius 12 cm": replace(base, radius_m=0.12),
-        "radius 30 cm": replace(base, radius_m=0.3),
-        "force fitted to the press torque": replace(base, force_torque="press"),
+        "radius 20 cm": replace(base, radius_m=0.2),
+        "radius 20 cm, the refined force (the first defaults)": replace(
+            base, radius_m=0.2, force=True
+        ),
     }
     if args.grid:
         for vals in itertools.product(*GRID.values()):
@@ -123,10 +121,17 @@ def main() -> None:
     cand = CandidateSet.from_points(surface)
     kinds = args.kinds.split(",")
     for split in args.splits.split(","):
-        sp = make_split(fr, split, seed=0)
-        tr, te = fr.subset(sp.train), fr.subset(sp.test)
-        ta, qr = tare[sp.test], q_rest[sp.test]
-        regions = frame_regions(te, markers=data.markers, robot=robot)
+        fs, tare_s, q_rest_s = fr, tare, q_rest
+        ctx["markers"] = data.markers
+        if split == "whole":  # tuning: train on instance 0 (+ extra), test on its calibration
+            fs, tr_idx, te_idx, ctx["markers"] = _whole(args.dir)
+            tare_s, q_rest_s = rest_torques(fs), rest_postures(fs)
+        else:
+            sp = make_split(fr, split, seed=0)
+            tr_idx, te_idx = sp.train, sp.test
+        tr, te = fs.subset(tr_idx), fs.subset(te_idx)
+        ta, qr = tare_s[te_idx], q_rest_s[te_idx]
+        regions = frame_regions(te, markers=ctx["markers"], robot=robot, surface=surface)
         ours = _bundle(split, tr, ctx, args.cache)
         m_ours, pred = evaluate_bundle(ours, te, tare=ta, q_rest=qr, regions=regions)
         print(_row(f"{split} / ours", m_ours), flush=True)
@@ -137,7 +142,7 @@ def main() -> None:
         rows = np.nonzero(pred.p_contact > 0.5)[0]  # refined only while in contact, as live
         for kind in kinds:
             t0 = time.perf_counter()
-            ref = _refiner(kind, robot, cand, det.sigma, tr, tare[sp.train], q_rest[sp.train])
+            ref = _refiner(kind, robot, cand, det.sigma, tr, tare_s[tr_idx], q_rest_s[tr_idx])
             fit_s = time.perf_counter() - t0
             t0 = time.perf_counter()
             outs = _refine_all(
@@ -154,6 +159,24 @@ def main() -> None:
                 m = _score(pred, rows, p_r, f_r, te, regions)
                 share = f"{100 * used.mean():.0f} % ({fit_s:.0f} + {dt:.0f} s)"
                 print(_row(f"{split} / {kind}: {cname}", m, share), flush=True)
+
+
+def _whole(root: Path) -> tuple[Any, Any, Any, Any]:
+    """Instance 0's marker touches (and the extra arm/gripper markers where collected) for
+    training, its calibration-only touches at random points of the whole surface
+    (``data_instance0_calib``, never in the demo's splits) for testing: frames, train and test
+    indices, the training markers."""
+    from unitac.models.frames import load_training_data
+
+    dirs = [root / "data_instance0"]
+    if (root / "data_instance0_extra").exists():
+        dirs.append(root / "data_instance0_extra")
+    train = load_training_data(dirs)
+    n_tr = len(train.frames)
+    fr = load_training_data([*dirs, root / "data_instance0_calib"]).frames
+    if not np.array_equal(fr.q[:n_tr], train.frames.q):
+        raise SystemExit("data_instance0_calib: frames not loaded after the training sets")
+    return fr, np.arange(n_tr), np.arange(n_tr, len(fr)), train.markers
 
 
 def _refiner(kind: str, robot: Any, cand: Any, sigma: Any, tr: Any, ta: Any, qr: Any) -> Any:
@@ -211,7 +234,9 @@ def _refine_all(
 
     n = dtau.shape[0]
     r_max = max(c.radius_m for c in configs.values())
-    out = {k: (p_hat.copy(), np.full((n, 3), np.nan), np.zeros(n, dtype=bool)) for k in configs}
+    names = [*configs, *(f"{k} + the network on the body" for k in configs)]
+    out = {k: (p_hat.copy(), np.full((n, 3), np.nan), np.zeros(n, dtype=bool)) for k in names}
+    on_body = ref._on_body
     postures, which = np.unique(q_rest, axis=0, return_inverse=True)
     which = which.reshape(-1)
     for c, q_ref in enumerate(postures):
@@ -234,10 +259,14 @@ def _refine_all(
                 if cfg.force_torque == "frame":
                     f = fits_f.f_base[np.arange(rows.size), k]
                 ok = ok & (snr >= cfg.min_snr)
-                po, fo, uo = out[name]
-                po[rows] = np.where(ok[:, None], p, po[rows])
-                fo[rows] = np.where(ok[:, None], f if cfg.force else np.nan, np.nan)
-                uo[rows] = ok
+                for key, use in (
+                    (name, ok),
+                    (f"{name} + the network on the body", ok & ~on_body[near[k]]),
+                ):
+                    po, fo, uo = out[key]
+                    po[rows] = np.where(use[:, None], p, po[rows])
+                    fo[rows] = np.where(use[:, None], f if cfg.force else np.nan, np.nan)
+                    uo[rows] = use
     return out
 
 

@@ -4,10 +4,12 @@ bounded, and it falls back where the torque is small or the posterior flat."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
-from unitac.errors import ConfigError, UnknownNameError
+from unitac.errors import BundleError, ConfigError, UnknownNameError
 from unitac.models.leg_wrench import find_feet, foot_positions
 from unitac.models.model_based import CandidateSet
 from unitac.models.refine import RefineConfig
@@ -172,3 +174,149 @@ def test_calibration_and_bad_arguments(spot: RobotModel, cand: CandidateSet) -> 
         FloatingRefiner(spot, cand, kind="stance", scale=np.ones(spot.n))
     with pytest.raises(ConfigError, match="calibration"):
         FloatingRefiner(spot, cand, kind="wrench", scale=np.ones(nz), calibration=np.eye(3))
+
+
+def _standing_frames(spot: RobotModel, *, seed: int) -> tuple[Any, Any]:
+    """Touch recordings of a standing robot generated on its quasi-static stance model (the
+    simulator's kind of joint PD stance): 2 postures, each a no-contact episode and 8 touch
+    episodes of 24 frames (a ramp to a held force in the cone, 8-20 N) at body and arm points,
+    with Spot-like torque noise (0.2 Nm); and the touched points."""
+    import mujoco
+
+    from unitac.models.augment import _feet_on_ground, stance_response
+    from unitac.models.synthetic import _frames_of
+
+    rng = np.random.default_rng(seed)
+    feet = find_feet(spot)
+    pts = [
+        p
+        for p in spot.sample_surface(300, rng=np.random.default_rng(seed + 1))
+        if p.link in ("body", "arm_link_el0", "arm_link_wr0", "arm_link_wr1")
+    ][:8]
+    kp = np.full(spot.n, 600.0)
+    keys = ("q", "tau", "contact", "p", "f", "marker", "conf", "ep", "kind", "link", "region")
+    cols: dict[str, list[object]] = {k: [] for k in keys}
+    data = mujoco.MjData(spot.model)
+    t, ep = 24, 0
+    for c in range(2):
+        q0 = spot.home + rng.uniform(-0.05, 0.05, size=spot.n)
+        tare = rng.normal(0.0, 5.0, size=spot.n)
+        resp = stance_response(spot, q0, kp, feet=_feet_on_ground(spot, feet, q0))
+        resp.kinematics(spot, data)
+        for mid, sp in [(-1, None), *enumerate(pts)]:
+            tau = tare + rng.normal(0.0, 0.2, size=(t, spot.n))
+            q = np.tile(q0, (t, 1))
+            p = np.full((t, 3), np.nan)
+            f = np.full((t, 3), np.nan)
+            if sp is not None:
+                inward = -spot.normal_base(sp.link, sp.normal_link, q0)
+                f1 = rng.uniform(8.0, 20.0) * (inward + 0.2 * rng.normal(size=3))
+                dtau, dq = resp.touch(spot, sp, f1, data=data)
+                ramp = np.minimum(1.0, (np.arange(t) + 1) / 6.0)[:, None]
+                tau, q = tau + ramp * dtau, q + ramp * dq
+                p[:] = spot.point_base(sp.link, sp.p_link, q0)
+                f = ramp * f1
+            cols["q"].append(q)
+            cols["tau"].append(tau)
+            cols["contact"].append(np.full(t, sp is not None))
+            cols["p"].append(p)
+            cols["f"].append(f)
+            cols["marker"].append(np.full(t, mid, dtype=np.int64))
+            cols["conf"].append(np.full(t, c, dtype=np.int64))
+            cols["ep"].append(np.full(t, ep, dtype=np.int64))
+            cols["kind"].append(np.full(t, "no_contact" if sp is None else "marker"))
+            cols["link"].append(np.full(t, "" if sp is None else sp.link, dtype=object))
+            cols["region"].append(np.full(t, "" if sp is None else sp.region, dtype=object))
+            ep += 1
+    return _frames_of(cols, instance=0, rate_hz=30.0), pts
+
+
+@pytest.fixture(scope="module")
+def spot_refined(spot: RobotModel) -> tuple[Any, Any]:
+    import torch
+
+    from unitac.models import TrainOptions, train
+    from unitac.robots import MarkerSet
+
+    torch.set_num_threads(1)
+    frames, pts = _standing_frames(spot, seed=11)
+    markers = MarkerSet.from_points("spot_arm", "test", pts)
+    opts = TrainOptions(epochs=10, seed=0, augment=0, surface_points=400)
+    return train("unitac", frames, robot=spot, markers=markers, options=opts), frames
+
+
+def test_bundle_records_the_floating_refinement(spot_refined: tuple[Any, Any]) -> None:
+    from unitac.models.bundle import Bundle
+    from unitac.models.refine import bundle_refiner
+    from unitac.models.refine_floating import FLOATING_DEFAULT
+
+    b, _ = spot_refined
+    assert RefineConfig.from_json(b.config["refine"]) == FLOATING_DEFAULT
+    assert b.config["refine_floating"]["kind"] == "wrench"
+    assert b.config["refine_floating"]["model_error_fitted"] is True
+    assert b.tensor("refine.scale").shape == (_nz(b.robot_model()),)
+    assert isinstance(bundle_refiner(b), FloatingRefiner)
+    broken = Bundle(dict(b.config, refine_floating={"kind": "legs"}), b.tensors)
+    with pytest.raises(BundleError, match="'kind' in"):
+        bundle_refiner(broken)
+
+
+def test_offline_equals_live_on_a_standing_robot(spot_refined: tuple[Any, Any]) -> None:
+    """`Bundle.predict` (refined) and `TouchSensor` (refined per contact frame) agree on the
+    recorded frames, and the refinement changed the point on some contact frames (so this can
+    fail)."""
+    from unitac.models.bundle import Bundle
+    from unitac.models.frames import rest_postures, rest_torques
+    from unitac.runtime.estimator import TouchSensor
+    from unitac.runtime.filters import NoFilter
+    from unitac.types import JointFrame
+
+    b, frames = spot_refined
+    sel = np.nonzero(frames.configuration == 1)[0]
+    sub = frames.subset(sel)
+    tare, q_rest = rest_torques(frames)[sel], rest_postures(frames)[sel]
+    kw = {"tare": tare, "t": sub.t, "episode": sub.episode, "q_rest": q_rest}
+    pred = b.predict(sub.q, sub.tau, **kw)
+    plain = Bundle(dict(b.config, refine=None), b.tensors).predict(sub.q, sub.tau, **kw)
+    contact = pred.p_contact > 0.5
+    moved = np.linalg.norm(pred.p_base - plain.p_base, axis=1) > 1e-6
+    assert contact.sum() > 40 and moved[contact].mean() > 0.2
+    sensor = TouchSensor.from_bundle(b, filter=NoFilter(), tare=tare[0], cache_tol=1e-12)
+    sensor.set_tare(tare[0], q=q_rest[0])
+    pts, forces = [], []
+    for i in range(len(sub)):
+        if i and sub.episode[i] != sub.episode[i - 1]:
+            sensor.reset()
+        est = sensor.update(
+            JointFrame(10.0 * float(sub.episode[i]) + sub.t[i], sub.q[i], sub.tau[i])
+        )
+        assert est is not None and est.force is not None
+        pts.append(est.p_contact)
+        forces.append(est.force)
+    assert pred.force is not None
+    np.testing.assert_allclose(np.array(pts)[contact], pred.p_base[contact], atol=1e-5)
+    np.testing.assert_allclose(np.array(forces)[contact], pred.force[contact], atol=1e-2)
+
+
+def test_bundle_round_trip_and_schema(spot_refined: tuple[Any, Any], tmp_path: Any) -> None:
+    """Saved and loaded, the refined bundle predicts the same; a bad section is refused with a
+    one-line error naming the key."""
+    import json
+
+    from unitac.models.bundle import Bundle
+    from unitac.models.frames import rest_postures, rest_torques
+
+    b, frames = spot_refined
+    b.save(tmp_path / "b")
+    back = Bundle.load(tmp_path / "b")
+    kw = {"tare": rest_torques(frames), "t": frames.t, "episode": frames.episode}
+    kw["q_rest"] = rest_postures(frames)
+    np.testing.assert_array_equal(
+        back.predict(frames.q, frames.tau, **kw).p_base,
+        b.predict(frames.q, frames.tau, **kw).p_base,
+    )
+    cfg = json.loads((tmp_path / "b" / "config.json").read_text())
+    cfg["refine_floating"]["kind"] = "legs"
+    (tmp_path / "b" / "config.json").write_text(json.dumps(cfg))
+    with pytest.raises(BundleError, match=r"refine_floating.*'kind' must be one of"):
+        Bundle.load(tmp_path / "b")

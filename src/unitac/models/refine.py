@@ -273,11 +273,12 @@ def select(
     return p_c[rows, k], fits.f_base[rows, k], k, ok, spread
 
 
-def bundle_refiner(bundle: Bundle) -> Refiner:
+def bundle_refiner(bundle: Bundle) -> Any:
     """The refiner of a bundle with a ``refine`` section (cached on the bundle): its surface
-    samples as candidates, its detector's rest noise σ as the whitening."""
+    samples as candidates; a `Refiner` (fixed base; whitened by its detector's rest noise σ)
+    or, with a ``refine_floating`` section, a `unitac.models.refine_floating.FloatingRefiner`."""
     ref = bundle._cache.get("refiner")
-    if isinstance(ref, Refiner):
+    if ref is not None:
         return ref
     cfg = RefineConfig.from_json(bundle.config.get("refine"), source="bundle config 'refine'")
     det = bundle.config.get("detector", {})
@@ -286,14 +287,34 @@ def bundle_refiner(bundle: Bundle) -> Refiner:
             "bundle config 'refine' needs the surface samples (surface.*) and the tare-norm "
             "detector's sigma; retrain the bundle with `unitac train`"
         )
-    ref = Refiner(
-        bundle.robot_model(),
-        bundle._surface(),
-        sigma=bundle.tensor(det["sigma"]).astype(np.float64),
-        config=cfg,
-    )
+    robot = bundle.robot_model()
+    if "refine_floating" in bundle.config or robot.floating_base:
+        from .refine_floating import floating_refiner
+
+        ref = floating_refiner(
+            robot, bundle._surface(), bundle.config.get("refine_floating"), bundle.tensors, cfg
+        )
+    else:
+        ref = Refiner(
+            robot,
+            bundle._surface(),
+            sigma=bundle.tensor(det["sigma"]).astype(np.float64),
+            config=cfg,
+        )
     bundle._cache["refiner"] = ref
     return ref
+
+
+def live_refiner(bundle: Bundle, *, cache_tol: float) -> Any:
+    """The per-frame refiner of a bundle with a ``refine`` section: a `LiveRefiner` (fixed
+    base; posture cache at most `LIVE_CACHE_TOL`) or a
+    `unitac.models.refine_floating.LiveFloatingRefiner`."""
+    ref = bundle_refiner(bundle)
+    if isinstance(ref, Refiner):
+        return LiveRefiner(ref, cache_tol=min(cache_tol, LIVE_CACHE_TOL))
+    from .refine_floating import LiveFloatingRefiner
+
+    return LiveFloatingRefiner(ref)
 
 
 def refine_prediction(
@@ -320,12 +341,17 @@ def refine_prediction(
     shape = np.shape(q)
     ta = np.broadcast_to(np.asarray(tare, dtype=np.float64), shape)[rows]
     qr = np.broadcast_to(np.asarray(q if q_rest is None else q_rest, np.float64), shape)[rows]
-    robot = ref.localizer.robot
-    ext = tared_external_torque(robot, q[rows], tau_in[rows], ta, qr)
-    ext_f = None
-    if ref.config.force_torque == "frame" and tau_frame is not None:
-        ext_f = tared_external_torque(robot, q[rows], tau_frame[rows], ta, qr)
-    out = ref.refine(q[rows], ext, pred.p_base[rows], tau_force=ext_f)
+    frame = ref.config.force_torque == "frame" and tau_frame is not None
+    if not isinstance(ref, Refiner):  # a floating base: the tared torque, no gravity term
+        dtau_f = np.asarray(tau_frame)[rows] - ta if frame else None
+        out = ref.refine(tau_in[rows] - ta, q[rows], qr, pred.p_base[rows], dtau_force=dtau_f)
+    else:
+        robot = ref.localizer.robot
+        ext = tared_external_torque(robot, q[rows], tau_in[rows], ta, qr)
+        ext_f = None
+        if frame:
+            ext_f = tared_external_torque(robot, q[rows], np.asarray(tau_frame)[rows], ta, qr)
+        out = ref.refine(q[rows], ext, pred.p_base[rows], tau_force=ext_f)
     p = pred.p_base.copy()
     p[rows] = out.p_base
     force = pred.force

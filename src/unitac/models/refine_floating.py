@@ -39,11 +39,13 @@ from .leg_wrench import find_feet, wrench_map
 from .model_based import CandidateFits, CandidateGeometry, CandidateSet, PreparedCones, cone_edges
 from .refine import RefineConfig, Refined, select
 
-#: the refinement's defaults for a floating base, written before any measurement on the wrench
-#: model: Spot's learned estimate is ~12 cm off (FR3's ~7), so a wider disc and prior; the
-#: model error at a typical force is in the whitening (`FloatingRefiner.fit_scale`), γ only
-#: lets it grow with the force
-FLOATING_DEFAULT = RefineConfig(radius_m=0.2, prior_m=0.1, model_error=0.05)
+#: the refinement's defaults for a floating base: prior 10 cm and model error 0.05 written
+#: before any measurement (Spot's learned estimate is ~12 cm off, FR3's ~7; the model error at
+#: a typical force is in the whitening, `FloatingRefiner.fit_scale`, γ only lets it grow with
+#: the force); radius 30 cm (over 20) and the network's force (the physics' is worse) chosen
+#: on held-out touches outside the demo's splits (instance 0's calibration touches,
+#: `benchmarks/refine_floating_compare.py --splits whole`; docs/results.md, issue 11)
+FLOATING_DEFAULT = RefineConfig(radius_m=0.3, prior_m=0.1, model_error=0.05, force=False)
 
 #: how many tare postures a `FloatingRefiner` keeps prepared (a dataset has one per
 #: configuration and instance, a live stream one)
@@ -78,6 +80,9 @@ class FloatingRefiner:
     `fit_scale`): the whitening of the fit; calibration: (nz, nz) a linear correction of the
     measured z towards the model's (`fit_calibration`; None: none); noise: the rest noise of
     each (nz,) (None: scale): ‖z / noise‖ is the SNR that `RefineConfig.min_snr` gates.
+    body: the physics may choose a point on the body (the base link); False: where it chooses
+    the body the network's point is kept (the legs' wrench locates a body touch only coarsely;
+    a chain's own torques, an arm's or a leg's, locate a touch on it well).
     candidates: surface samples; config: `RefineConfig` (default `FLOATING_DEFAULT`)."""
 
     def __init__(
@@ -90,6 +95,7 @@ class FloatingRefiner:
         noise: FloatArray | None = None,
         kp: FloatArray | None = None,
         calibration: FloatArray | None = None,
+        body: bool = True,
         config: RefineConfig | None = None,
     ) -> None:
         if not robot.floating_base:
@@ -115,6 +121,9 @@ class FloatingRefiner:
         if nv.shape != (nz,) or not np.all(nv > 0):
             raise ConfigError(f"noise must be ({nz},) positive, got {nv.shape}", field="noise")
         self.noise_weights = 1.0 / nv
+        self.body = bool(body)
+        on_body = [i for i, lk in enumerate(candidates.links) if lk == robot.base_link]
+        self._on_body = np.isin(candidates.link_index, on_body)
         self.calibration = None
         if calibration is not None:
             cal = np.asarray(calibration, dtype=np.float64)
@@ -271,6 +280,8 @@ class FloatingRefiner:
             nan = np.full(b, np.nan)
             return pl, np.full((b, 3), np.nan), np.zeros(b, bool), np.full(b, -1), nan
         p, f, k, ok, sp = select(batch_fits(cones, z, near), pl, self.config)
+        if not self.body:
+            ok = ok & ~self._on_body[near[k]]
         if zf is not None:
             f = batch_fits(cones, zf, near).f_base[np.arange(b), k]
         p = np.where(ok[:, None], p, pl)
@@ -344,6 +355,16 @@ class FloatingRefiner:
         frames), the model error per unit force (nz,) (RMS of z − `truth` per |f| over
         `pairs`, keywords passed on, noise taken out) and the median force F0 [N] of those
         touches. The whitening `scale` is then sqrt(noise² + (error F0)²)."""
+        noise = self.fit_noise(frames, tare, q_rest)
+        z, zt, f = self.pairs(frames, tare, q_rest, **kw)
+        f0 = float(np.median(f))
+        err2 = np.mean(((z - zt) ** 2 - noise**2) / f[:, None] ** 2, axis=0)
+        error = np.sqrt(np.maximum(err2, (1e-3 * noise / f0) ** 2))
+        return noise, error, f0
+
+    def fit_noise(self, frames: LabeledFrames, tare: FloatArray, q_rest: FloatArray) -> FloatArray:
+        """The rest noise (nz,) of z: its σ over the no-contact frames of `frames` (tare
+        (N, n) [Nm] and its posture q_rest (N, n) [rad] per frame)."""
         tare = np.asarray(tare, dtype=np.float64)
         q_rest = np.asarray(q_rest, dtype=np.float64)
         rest = frames.kind == "no_contact"
@@ -353,12 +374,8 @@ class FloatingRefiner:
         for q_ref in np.unique(q_rest[rest], axis=0):
             on = rest & np.all(q_rest == q_ref, axis=1)
             zs.append(self.measure(frames.tau[on] - tare[on], frames.q[on] - q_ref, q_ref))
-        noise = np.maximum(np.concatenate(zs).std(axis=0), 1e-6)
-        z, zt, f = self.pairs(frames, tare, q_rest, **kw)
-        f0 = float(np.median(f))
-        err2 = np.mean(((z - zt) ** 2 - noise**2) / f[:, None] ** 2, axis=0)
-        error = np.sqrt(np.maximum(err2, (1e-3 * noise / f0) ** 2))
-        return noise, error, f0
+        out: FloatArray = np.maximum(np.concatenate(zs).std(axis=0), 1e-6)
+        return out
 
     def with_calibration(self, calibration: FloatArray | None) -> FloatingRefiner:
         """This refiner (sharing its prepared postures) with another `calibration`."""
@@ -407,3 +424,128 @@ def batch_fits(cones: PreparedCones, tau_ext: FloatArray, idx: NDArray[np.int64]
     f_base = np.einsum("mkx,bmk->bmx", geo.e_base[0, idx], lam)
     p_base = np.broadcast_to(geo.p_base[:, idx], (ts.shape[0], idx.size, 3))
     return CandidateFits(p_base, f_base, np.maximum(norm2[:, None] - best, 0.0), norm2)
+
+
+#: the model error per unit force (z units per N) of a ``wrench`` measurement where a dataset
+#: carries no forces to fit it (`fit_scale`): the legs' horizontal force ~0.3, vertical 0.15;
+#: the roll/pitch moment 0.04 m, the yaw moment 0.1 m (foot friction carries part of it, unseen
+#: by the joints); the off-leg joints 0.01 m (an arm's statics: −J_pᵀ f is exact). Measured on
+#: the demo's Spot training frames (docs/results.md, issue 11); F0: a typical touch [N].
+DEFAULT_ERROR_WRENCH = (0.3, 0.3, 0.15, 0.04, 0.04, 0.1)
+DEFAULT_ERROR_OFF_LEGS = 0.01
+DEFAULT_F0_N = 10.0
+
+
+def fit_floating(
+    robot: RobotModel,
+    frames: LabeledFrames,
+    candidates: CandidateSet,
+    *,
+    calibrate: bool = False,
+    seed: int = 0,
+) -> tuple[dict[str, Any], dict[str, FloatArray]]:
+    """The bundle's ``refine_floating`` section and ``refine.*`` tensors for a standing robot
+    (kind ``wrench``), fitted on its training frames: the measurement's rest noise, its model
+    error per unit force (from the touches with a known force; `DEFAULT_ERROR_WRENCH` where
+    there are none) and, with `calibrate`, the linear calibration (`fit_calibration`)."""
+    from .frames import rest_postures, rest_torques
+
+    tare, q_rest = rest_torques(frames), rest_postures(frames)
+    probe = FloatingRefiner(robot, candidates, kind="wrench", scale=np.ones(_nz(robot)))
+    tensors: dict[str, FloatArray] = {}
+    fmag = np.linalg.norm(frames.f_base, axis=1)
+    forces = bool(np.any(frames.contact & np.isfinite(fmag) & (fmag >= 3.0)))
+    if calibrate and forces:
+        cal = probe.fit_calibration(frames, tare, q_rest, seed=seed)
+        probe = probe.with_calibration(cal)
+        tensors["refine.calibration"] = cal
+    if forces:
+        noise, error, f0 = probe.fit_scale(frames, tare, q_rest, seed=seed)
+    else:
+        noise = probe.fit_noise(frames, tare, q_rest)
+        error = np.r_[DEFAULT_ERROR_WRENCH, np.full(_nz(robot) - 6, DEFAULT_ERROR_OFF_LEGS)]
+        f0 = DEFAULT_F0_N
+    tensors["refine.noise"] = noise
+    tensors["refine.scale"] = np.sqrt(noise**2 + (error * f0) ** 2)
+    section = {
+        "kind": "wrench",
+        "f0_n": f0,
+        "model_error_fitted": forces,
+        "calibrated": "refine.calibration" in tensors,
+    }
+    return section, tensors
+
+
+def _nz(robot: RobotModel) -> int:
+    legs = {j for leg in find_feet(robot).joints for j in leg}
+    return 6 + robot.n - len(legs)
+
+
+def floating_refiner(
+    robot: RobotModel,
+    candidates: CandidateSet,
+    section: Any,
+    tensors: dict[str, Any],
+    config: RefineConfig,
+) -> FloatingRefiner:
+    """The `FloatingRefiner` of a bundle's ``refine_floating`` section and tensors; a one-line
+    `BundleError` naming what is missing otherwise."""
+    from ..errors import BundleError
+
+    if not isinstance(section, dict) or section.get("kind") not in KINDS:
+        raise BundleError(
+            f"bundle config 'refine_floating': must be an object with 'kind' in {list(KINDS)}"
+        )
+    need = ["refine.scale", "refine.noise"] + (["refine.kp"] if section["kind"] == "stance" else [])
+    missing = [k for k in need if k not in tensors]
+    if missing:
+        raise BundleError(f"bundle config 'refine_floating' needs tensor {missing[0]!r}")
+    try:
+        return FloatingRefiner(
+            robot,
+            candidates,
+            kind=str(section["kind"]),
+            scale=np.asarray(tensors["refine.scale"], np.float64),
+            noise=np.asarray(tensors["refine.noise"], np.float64),
+            kp=None if "refine.kp" not in tensors else np.asarray(tensors["refine.kp"]),
+            calibration=tensors.get("refine.calibration"),
+            config=config,
+        )
+    except ConfigError as e:
+        raise BundleError(f"bundle config 'refine_floating': {e}") from None
+
+
+class LiveFloatingRefiner:
+    """`FloatingRefiner` for a live stream, one contact frame at a time (the same computation
+    as offline: the tare posture's prepared fits are cached by the refiner), with the step
+    signature of `unitac.models.refine.LiveRefiner`."""
+
+    def __init__(self, refiner: FloatingRefiner) -> None:
+        self.refiner = refiner
+
+    def step(
+        self,
+        q: FloatArray,
+        tau_in: FloatArray,
+        tare: FloatArray,
+        q_rest: FloatArray,
+        p_learned: FloatArray,
+        *,
+        tau_frame: FloatArray | None = None,
+    ) -> Refined:
+        """One frame: q (n,) [rad], tau_in (n,) [Nm] (the press torque), tare (n,) [Nm], q_rest
+        (n,) [rad] the tare's posture (NaN: q), p_learned (3,) [m]; tau_frame (n,) [Nm] the
+        measured torque (None: tau_in)."""
+        q = np.asarray(q, dtype=np.float64)
+        qr = np.where(np.isfinite(q_rest), q_rest, q)
+        ref = self.refiner
+        df = None
+        if ref.config.force_torque == "frame" and tau_frame is not None:
+            df = (np.asarray(tau_frame, np.float64) - tare)[None]
+        return ref.refine(
+            (np.asarray(tau_in, np.float64) - tare)[None],
+            q[None],
+            qr,
+            np.reshape(p_learned, (1, 3)),
+            dtau_force=df,
+        )

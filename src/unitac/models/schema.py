@@ -103,6 +103,13 @@ def _refine(v: Any, where: str) -> None:
     RefineConfig.from_json(v, source=where)
 
 
+def _refine_floating(v: Any, where: str) -> None:
+    from .refine_floating import KINDS
+
+    if v.get("kind") not in KINDS:
+        raise _fail(where, f"'kind' must be one of {list(KINDS)}, got {v.get('kind')!r}")
+
+
 def _version(v: Any, where: str) -> None:
     if v not in READABLE_VERSIONS:
         raise _fail(
@@ -157,6 +164,7 @@ BUNDLE_KEYS: tuple[Key, ...] = (
     Key("augment", (dict,)),
     Key("press", (dict, NONE), False, _press),  # issue 11: whole-press estimate (runtime.press)
     Key("refine", (dict, NONE), False, _refine),  # issue 11: model-based refinement (models.refine)
+    Key("refine_floating", (dict,), False, _refine_floating),  # its floating-base model
     Key("training", (dict,)),
     Key("calibration", (dict,)),  # issue 11: held-out errors (unitac.runtime.confidence)
 )

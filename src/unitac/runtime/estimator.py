@@ -274,16 +274,16 @@ class TouchSensor:
             options=opts,
         )
         if b.config.get("refine") is not None:  # the robot model refines contact frames
-            from ..models.refine import LIVE_CACHE_TOL, LiveRefiner, bundle_refiner
+            from ..models.refine import live_refiner
 
-            tol = min(opts.cache_tol, LIVE_CACHE_TOL)
-            sensor.set_refiner(LiveRefiner(bundle_refiner(b), cache_tol=tol))
+            sensor.set_refiner(live_refiner(b, cache_tol=opts.cache_tol))
         return sensor
 
     def set_refiner(self, refiner: Any) -> None:
         """Refine contact frames (p_contact > 0.5) with the robot model: a
-        `unitac.models.refine.LiveRefiner` whose candidates are the first points of this
-        sensor's surface (a bundle's own surface samples are), or None: off."""
+        `unitac.models.refine.LiveRefiner` (or `LiveFloatingRefiner`) whose candidates are the
+        first points of this sensor's surface (a bundle's own surface samples are), or None:
+        off."""
         self._refiner = refiner
 
     # -- properties -----------------------------------------------------------------------

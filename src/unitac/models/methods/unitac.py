@@ -30,6 +30,7 @@ from .base import BundleParts, FitContext, Prediction, register
 if TYPE_CHECKING:
     from ...robots.model import RobotModel
     from ..bundle import Bundle
+    from ..frames import LabeledFrames
     from ..train import TrainOptions
     from ._network import RuntimeSpec
 
@@ -47,8 +48,8 @@ class UnitacConfig(MlpConfig):
     restart threshold (noise units) and frame cap; force head on/off, ``joint`` | ``probe``,
     its loss weight; leg_wrench feature on floating bases; detector_subspace: also try the
     tare-norm detector's signal-subspace scores (ranks `unitac.models.train.DETECTOR_RANKS`;
-    off); refine: the model-based refinement of contact estimates (`unitac.models.refine`;
-    None: on for fixed-base arms, never on floating bases)."""
+    off); refine: the model-based refinement of contact estimates (`unitac.models.refine`,
+    `unitac.models.refine_floating` on a floating base; None: on where it can run)."""
 
     detector: str = "tare_norm"
     point_frames: str = "detected"
@@ -129,7 +130,7 @@ class Unitac(FeatureMethod):
             point_mask=mask,
             force_mask=force_mask if use_force else None,
         )
-        _fit_refine(config, ctx, parts)
+        _fit_refine(config, ctx, parts, frames)
 
     def predict_on(self, bundle: Bundle, q: FloatArray, x_n: FloatArray, output: str) -> Prediction:
         if output == "point_contact":
@@ -189,26 +190,45 @@ def _fit_tare_norm(
     return x, mask, press
 
 
-def _fit_refine(config: UnitacConfig, ctx: FitContext, parts: BundleParts) -> None:
-    """With ``refine`` (None: on for fixed-base arms with the tare-norm detector, where it can
-    run): the surface samples (its candidates) and the ``refine`` section
-    (`unitac.models.refine.RefineConfig`)."""
+def _fit_refine(
+    config: UnitacConfig, ctx: FitContext, parts: BundleParts, frames: LabeledFrames
+) -> None:
+    """With ``refine`` (None: on where it can run: the tare-norm detector and a robot model,
+    fixed base or standing on feet): the surface samples (its candidates) and the ``refine``
+    section (`unitac.models.refine.RefineConfig`); on a floating base also the
+    ``refine_floating`` section and tensors, fitted on the training frames
+    (`unitac.models.refine_floating.fit_floating`)."""
     robot = ctx.robot
-    able = robot is not None and not robot.floating_base and config.detector == "tare_norm"
+    able = robot is not None and config.detector == "tare_norm"
     on = able if config.refine is None else config.refine
     if not on:
         return
     if robot is None or not able:
         raise ConfigError(
-            "the model-based refinement needs a fixed-base arm's robot model and the "
-            "'tare_norm' detector",
+            "the model-based refinement needs the robot model and the 'tare_norm' detector",
             field="refine",
         )
     from ..refine import RefineConfig
     from ..train import _surface
 
-    _surface(robot, config.apply_to(ctx.options), parts.sections, parts.tensors, points=ctx.surface)
-    parts.sections["refine"] = RefineConfig().to_json()
+    opts = config.apply_to(ctx.options)
+    _surface(robot, opts, parts.sections, parts.tensors, points=ctx.surface)
+    if not robot.floating_base:
+        parts.sections["refine"] = RefineConfig().to_json()
+        return
+    from ..model_based import CandidateSet
+    from ..refine_floating import FLOATING_DEFAULT, fit_floating
+
+    cand = CandidateSet(
+        tuple(parts.sections["surface_links"]),
+        parts.tensors["surface.link_index"],
+        parts.tensors["surface.p_link"],
+        parts.tensors["surface.n_link"],
+    )
+    section, tensors = fit_floating(robot, frames, cand, seed=opts.seed)
+    parts.sections["refine"] = FLOATING_DEFAULT.to_json()
+    parts.sections["refine_floating"] = section
+    parts.tensors.update(tensors)
 
 
 def _augmented(
