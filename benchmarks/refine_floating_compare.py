@@ -97,7 +97,7 @@ def main() -> None:
         "robot": robot,
         "markers": data.markers,
         "surface": surface,
-        "opts": TrainOptions(epochs=args.epochs, seed=0),
+        "opts": TrainOptions(epochs=args.epochs, seed=0, refine=False),  # the network alone
     }
     base = FLOATING_DEFAULT
     variants: dict[str, RefineConfig] = {
@@ -159,6 +159,39 @@ def main() -> None:
                 m = _score(pred, rows, p_r, f_r, te, regions)
                 share = f"{100 * used.mean():.0f} % ({fit_s:.0f} + {dt:.0f} s)"
                 print(_row(f"{split} / {kind}: {cname}", m, share), flush=True)
+        # the wired default: the same network with the sections `unitac train` now writes,
+        # through `Bundle.predict`
+        wired = _with_refine(ours, robot, tr, cand)
+        t0 = time.perf_counter()
+        m_w, _ = evaluate_bundle(wired, te, tare=ta, q_rest=qr, regions=regions)
+        dt = time.perf_counter() - t0
+        print(
+            _row(f"{split} / wired: Bundle.predict, the default", m_w, f"({dt:.0f} s)"), flush=True
+        )
+
+
+def _with_refine(bundle: Any, robot: Any, tr: Any, cand: Any) -> Any:
+    """A copy of `bundle` with the surface samples and the floating refinement fitted on the
+    training frames `tr` (what `UnitacConfig(refine=None)` writes on a floating base)."""
+    from unitac.models.bundle import Bundle
+    from unitac.models.refine_floating import FLOATING_DEFAULT, fit_floating
+
+    section, tensors = fit_floating(robot, tr, cand, seed=0)
+    config = dict(
+        bundle.config,
+        surface_links=list(cand.links),
+        refine=FLOATING_DEFAULT.to_json(),
+        refine_floating=section,
+    )
+    tensors = dict(bundle.tensors, **tensors)
+    tensors.update(
+        {
+            "surface.link_index": cand.link_index,
+            "surface.p_link": cand.p_link,
+            "surface.n_link": cand.n_link,
+        }
+    )
+    return Bundle(config, tensors)
 
 
 def _whole(root: Path) -> tuple[Any, Any, Any, Any]:

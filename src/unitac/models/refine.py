@@ -342,6 +342,8 @@ def refine_prediction(
     ta = np.broadcast_to(np.asarray(tare, dtype=np.float64), shape)[rows]
     qr = np.broadcast_to(np.asarray(q if q_rest is None else q_rest, np.float64), shape)[rows]
     frame = ref.config.force_torque == "frame" and tau_frame is not None
+    if not isinstance(ref, Refiner) and not ref.config.force:
+        frame = False  # the network's force is kept: no second fit
     if not isinstance(ref, Refiner):  # a floating base: the tared torque, no gravity term
         dtau_f = np.asarray(tau_frame)[rows] - ta if frame else None
         out = ref.refine(tau_in[rows] - ta, q[rows], qr, pred.p_base[rows], dtau_force=dtau_f)

@@ -540,7 +540,7 @@ class LiveFloatingRefiner:
         qr = np.where(np.isfinite(q_rest), q_rest, q)
         ref = self.refiner
         df = None
-        if ref.config.force_torque == "frame" and tau_frame is not None:
+        if ref.config.force and ref.config.force_torque == "frame" and tau_frame is not None:
             df = (np.asarray(tau_frame, np.float64) - tare)[None]
         return ref.refine(
             (np.asarray(tau_in, np.float64) - tare)[None],

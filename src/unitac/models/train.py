@@ -107,7 +107,8 @@ class TrainOptions:
     produced no touch event for 113 of 246 touches (35 with the per-joint score) and FR3's gated
     right actions fell from 38 to 29 of 156 (docs/behaviors.md); not understood yet.
     refine (``unitac``): refine contact estimates with the robot model's friction-cone fit
-    (`unitac.models.refine`; fixed-base arms only; None: on for fixed-base arms).
+    (`unitac.models.refine`; on a floating base `unitac.models.refine_floating`, the legs'
+    wrench and the off-leg torques; None: on where it can run, the tare-norm detector).
     """
 
     epochs: int = 30
