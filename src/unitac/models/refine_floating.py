@@ -47,6 +47,10 @@ from .refine import RefineConfig, Refined, select
 #: `benchmarks/refine_floating_compare.py --splits whole`; docs/results.md, issue 11)
 FLOATING_DEFAULT = RefineConfig(radius_m=0.3, prior_m=0.1, model_error=0.05, force=False)
 
+#: the cell size [m] frames are grouped by (their learned estimates) before they are fitted
+#: in chunks
+VOXEL_M = 0.1
+
 #: how many tare postures a `FloatingRefiner` keeps prepared (a dataset has one per
 #: configuration and instance, a live stream one)
 MAX_POSTURES = 64
@@ -235,7 +239,7 @@ class FloatingRefiner:
         p_learned: FloatArray,
         *,
         dtau_force: FloatArray | None = None,
-        chunk: int = 64,
+        chunk: int = 32,
     ) -> Refined:
         """Refined points of N frames: dtau (N, n) [Nm] the tared torque τ − τ_rest; q (N, n)
         [rad] the posture; q_rest (N, n) or (n,) [rad] the tare's; p_learned (N, 3) [m] body
@@ -259,6 +263,10 @@ class FloatingRefiner:
             zf = None if tf is None else self.measure(tf[rows_c], qq[rows_c] - q_ref, q_ref)
             snr[rows_c] = np.linalg.norm(z * self.noise_weights, axis=1)
             todo = np.nonzero(snr[rows_c] >= self.config.min_snr)[0]
+            # chunks of nearby estimates fit fewer candidates (the union of their discs);
+            # each frame's result is its own, whatever the order
+            cell = np.floor(pl[rows_c[todo]] / VOXEL_M).astype(np.int64)
+            todo = todo[np.lexsort(cell.T[::-1])]
             cones = self.cones(q_ref) if todo.size else None
             for s in range(0, todo.size, chunk):
                 sub = todo[s : s + chunk]
