@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 
 
 class UniTacError(Exception):
@@ -112,3 +112,17 @@ class DatasetLockedError(UniTacError):
         self.path = path
         self.holder = holder
         super().__init__(f"{path}: {message}")
+
+
+def joint_mismatch(first: Sequence[str], second: Sequence[str]) -> str:
+    """How two joint lists differ, short enough for a one-line error: the counts and the first
+    position where they differ (a 19-joint list spelled out would hide the difference)."""
+    a, b = list(first), list(second)
+    head = f"{len(a)} joints against {len(b)}" if len(a) != len(b) else f"{len(a)} joints each"
+    for i in range(min(len(a), len(b))):
+        if a[i] != b[i]:
+            return f"{head}; joint {i} is {a[i]!r} against {b[i]!r}"
+    if len(a) != len(b):
+        longer, extra = (a, "first") if len(a) > len(b) else (b, "second")
+        return f"{head}; the {extra} goes on with {longer[min(len(a), len(b))]!r}"
+    return head

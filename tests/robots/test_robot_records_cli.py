@@ -173,7 +173,8 @@ def test_bundle_and_data_of_different_robots_is_one_line(
         assert main(cmd) == 2
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1
-        assert "bundle is for robot 'two_link' (joints j1, j2)" in err
+        assert "bundle is for robot 'two_link'" in err
+        assert "2 joints against 7; joint 0 is 'j1' against 'fr3_joint1'" in err
         assert "is from robot 'fr3'" in err and "use a bundle trained on 'fr3' data" in err
 
 

@@ -8,7 +8,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from ..errors import ConfigError
+from ..errors import ConfigError, joint_mismatch
 from ..robots import MarkerSet, RobotModel, builtin_names, load_robot
 from ..robots.profile import SENSOR_PRESETS
 
@@ -182,8 +182,8 @@ def robot_for_data(args: argparse.Namespace, data_paths: Sequence[str | Path]) -
             name, joints = dataset_robot(d)
             if joints and tuple(joints) != tuple(robot.joint_names):
                 raise ConfigError(
-                    f"dataset is from robot {name!r} (joints {', '.join(joints)}), not the "
-                    f"robot given, {robot.name!r} (joints {', '.join(robot.joint_names)}); give "
+                    f"dataset is from robot {name!r}, not the robot given, {robot.name!r} "
+                    f"({joint_mismatch(joints, robot.joint_names)}); give "
                     "the robot the data was recorded from, or none (the dataset records it)",
                     path=str(d),
                 )
@@ -219,8 +219,8 @@ def check_same_robot(
     robots: the names or the joint lists differ."""
     if tuple(joint_names) != tuple(other_joints):
         raise ConfigError(
-            f"{what} is for robot {robot_name!r} (joints {', '.join(joint_names)}), {other} is "
-            f"from robot {other_name!r} (joints {', '.join(other_joints)}); use a {what} "
+            f"{what} is for robot {robot_name!r}, {other} is from robot {other_name!r} "
+            f"({joint_mismatch(joint_names, other_joints)}); use a {what} "
             f"trained on {other_name!r} data",
             path=path,
         )

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import BundleError, ConfigError
+from ..errors import BundleError, ConfigError, joint_mismatch
 from ..types import ContactEstimate, FloatArray, SurfacePoint, TouchEvent
 from ._common import (
     add_robot_args,
@@ -201,8 +201,8 @@ def _run_replay(args: argparse.Namespace, robot: Any, sensor: Any, loop_cls: Any
     src = ReplaySource(args.data, realtime=args.realtime)
     if tuple(src.joint_names) != tuple(robot.joint_names):
         raise ConfigError(
-            f"dataset {args.data} joints {list(src.joint_names)} are not robot {robot.name!r}'s "
-            f"{list(robot.joint_names)}",
+            f"dataset {args.data}'s joints are not robot {robot.name!r}'s "
+            f"({joint_mismatch(src.joint_names, robot.joint_names)})",
             field="data",
         )
     print(

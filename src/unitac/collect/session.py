@@ -28,7 +28,7 @@ from ..data.writer import (
     write_dataset_json,
     write_episode,
 )
-from ..errors import ConfigError, OutputFolderError, SourceError
+from ..errors import ConfigError, OutputFolderError, SourceError, joint_mismatch
 from ..robots.markers import MarkerSet
 from ..robots.model import RobotModel
 from ..sources.base import Source
@@ -133,8 +133,8 @@ class StreamRecorder(Recorder):
     def __init__(self, source: Source, robot: RobotModel) -> None:
         if tuple(source.joint_names) != tuple(robot.joint_names):
             raise SourceError(
-                f"source joints {list(source.joint_names)} differ from robot "
-                f"{robot.name!r} joints {list(robot.joint_names)}"
+                f"the source's joints differ from robot {robot.name!r}'s "
+                f"({joint_mismatch(source.joint_names, robot.joint_names)})"
             )
         self.source = source
         self.robot = robot
@@ -333,8 +333,8 @@ class CollectionSession:
                 raise ConfigError("a collection that records needs a source")
             if tuple(self.recorder.joint_names) != tuple(self.robot.joint_names):
                 raise SourceError(
-                    f"source joints {list(self.recorder.joint_names)} differ from robot "
-                    f"{self.robot.name!r} joints {list(self.robot.joint_names)}"
+                    f"the source's joints differ from robot {self.robot.name!r}'s "
+                    f"({joint_mismatch(self.recorder.joint_names, self.robot.joint_names)})"
                 )
             if parallel is not None and parallel.active and self.recorder.real:
                 raise ConfigError(

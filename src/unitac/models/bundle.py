@@ -42,7 +42,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import BundleError
+from ..errors import BundleError, joint_mismatch
 from ..robots.markers import MarkerSet
 from ..types import FloatArray
 from .detector import Detector
@@ -110,8 +110,8 @@ class Bundle:
         """Use this robot model (FK, gravity, projection) instead of loading it by name."""
         if tuple(robot.joint_names) != self.joint_names:
             raise BundleError(
-                f"robot {robot.name!r} joints {list(robot.joint_names)} do not match the bundle's "
-                f"{list(self.joint_names)}"
+                f"robot {robot.name!r}'s joints do not match the bundle's "
+                f"({joint_mismatch(robot.joint_names, self.joint_names)})"
             )
         self._robot = robot
         self._cache.clear()

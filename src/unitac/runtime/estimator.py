@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any, Unpack
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import BundleError, ConfigError
+from ..errors import BundleError, ConfigError, joint_mismatch
 from ..models.methods import live_method_names
 from ..types import ContactEstimate, FloatArray, JointFrame, TouchEvent
 from ._fastmlp import (
@@ -582,8 +582,8 @@ def _check_inputs(
         )
     if robot is not None and tuple(robot.joint_names) != joint_names:
         raise ConfigError(
-            f"robot {robot.name!r} joints {list(robot.joint_names)} differ from the network's "
-            f"{list(joint_names)}",
+            f"robot {robot.name!r}'s joints differ from the network's "
+            f"({joint_mismatch(robot.joint_names, joint_names)})",
             field="robot",
         )
     if surface is not None and robot is None:
