@@ -257,7 +257,7 @@ def test_stream_recorder_labels_from_the_protocol(fr3: RobotModel, fr3_markers: 
 def test_stream_recorder_refuses_other_joints(fr3: RobotModel) -> None:
     src = StillRobot(fr3)
     src.joint_names = ("a",) * fr3.n
-    with pytest.raises(SourceError, match=r"source joints .* differ from robot 'fr3' joints"):
+    with pytest.raises(SourceError, match=r"the source's joints differ from robot 'fr3'"):
         StreamRecorder(src, fr3)
 
 
