@@ -192,7 +192,7 @@ def test_spot_leg_wrench_feature_live_equals_batch(spot: Any) -> None:
     frames = synthetic_frames(
         spot, pts, n_configurations=2, frames_per_episode=12, seed=2, spread_rad=0.05
     )
-    opts = TrainOptions(epochs=3, seed=0, surface_points=100)
+    opts = TrainOptions(epochs=3, seed=0, surface_points=100, refine=False)  # the network alone
     b = train("unitac", frames, robot=spot, options=opts)
     assert [s["kind"] for s in b.features][-1] == "leg_wrench"
     tare, q_rest = rest_torques(frames), rest_postures(frames)
