@@ -136,6 +136,13 @@ def test_falls_back_on_small_torque_and_flat_residual(spot: RobotModel, cand: Ca
     assert not out.used[0]
     assert out.spread[0] > 0.05
     np.testing.assert_array_equal(out.p_base, p_hat)
+    # a torque no candidate in the disc explains (a touch elsewhere): kept with max_fit
+    cfg = RefineConfig(radius_m=0.3, min_snr=0.0, max_spread_m=10.0, model_error=0.0)
+    odd = np.random.default_rng(5).normal(scale=3.0, size=spot.n)
+    assert _refiner(spot, cand, cfg).refine(odd[None], q[None], q, p_hat).used[0]
+    strict = _refiner(spot, cand, RefineConfig(**{**cfg.to_json(), "max_fit": 50.0}))
+    assert not strict.refine(odd[None], q[None], q, p_hat).used[0]
+    assert strict.refine(dtau[None], q[None], q, p_hat).used[0]  # exact: residual 0
 
 
 def test_stance_kind_recovers_its_own_touch(spot: RobotModel, cand: CandidateSet) -> None:

@@ -58,7 +58,9 @@ class RefineConfig:
     ‖τ_ext‖ [noise units] to refine; max_spread_m: largest posterior spread [m] to refine;
     force: report the chosen candidate's NNLS force, fitted to the per-frame torque
     (force_torque ``frame``: the force now) or to the torque the point used (``press``: the
-    press mean, which lags a ramp); mu, n_edges: the friction pyramid."""
+    press mean, which lags a ramp); mu, n_edges: the friction pyramid; max_fit: the largest
+    residual of the chosen candidate over its variance to refine (no candidate in the disc
+    explains the torques: a touch elsewhere; 0: no limit)."""
 
     radius_m: float = 0.12
     prior_m: float = 0.05
@@ -69,14 +71,16 @@ class RefineConfig:
     force_torque: str = "frame"
     mu: float = 0.5
     n_edges: int = 4
+    max_fit: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("radius_m", "prior_m", "max_spread_m", "mu"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"must be > 0, got {getattr(self, name)}", field=name)
-        if self.model_error < 0 or self.min_snr < 0:
+        if self.model_error < 0 or self.min_snr < 0 or self.max_fit < 0:
             raise ConfigError(
-                f"model_error ({self.model_error}) and min_snr ({self.min_snr}) must be >= 0",
+                f"model_error ({self.model_error}), min_snr ({self.min_snr}) and max_fit "
+                f"({self.max_fit}) must be >= 0",
                 field="refine",
             )
         if self.force_torque not in FORCE_TORQUES:
@@ -270,6 +274,8 @@ def select(
     mean = np.einsum("bm,bmx->bx", wgt, p_c)
     spread = np.sqrt(np.einsum("bm,bm->b", wgt, np.sum((p_c - mean[:, None]) ** 2, axis=2)))
     ok = np.any(inside, axis=1) & (spread <= cfg.max_spread_m)
+    if cfg.max_fit > 0:
+        ok &= phys[rows, k] <= cfg.max_fit
     return p_c[rows, k], fits.f_base[rows, k], k, ok, spread
 
 
