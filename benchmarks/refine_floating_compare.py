@@ -215,15 +215,15 @@ def _whole(root: Path) -> tuple[Any, Any, Any, Any]:
 def _refiner(kind: str, robot: Any, cand: Any, sigma: Any, tr: Any, ta: Any, qr: Any) -> Any:
     """The refiner of `kind` fitted on the training frames: the wrench kind's noise and model
     error (`fit_scale`), the stance kind's Kp (whitened by the detector's σ)."""
-    from unitac.models.refine_floating import FloatingRefiner
+    from unitac.models.refine_floating import FloatingRefiner, fit_calibration, fit_scale
 
     if kind == "stance":
         return FloatingRefiner(robot, cand, kind=kind, scale=sigma, kp=stance_kp(robot, tr))
     nz = 6 + robot.n - len({j for leg in _feet(robot).joints for j in leg})
     probe = FloatingRefiner(robot, cand, kind="wrench", scale=np.ones(nz))
     if kind == "wrench-calibrated":
-        probe = probe.with_calibration(probe.fit_calibration(tr, ta, qr))
-    noise, error, f0 = probe.fit_scale(tr, ta, qr)
+        probe = probe.with_calibration(fit_calibration(probe, tr, ta, qr))
+    noise, error, f0 = fit_scale(probe, tr, ta, qr)
     print(
         f"  {kind}: noise {np.round(noise, 3).tolist()}\n  error/N {np.round(error, 3).tolist()}"
         f" F0 {f0:.1f} N",

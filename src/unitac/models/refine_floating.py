@@ -1,23 +1,28 @@
 """Model-based refinement of a learned contact estimate for a robot standing on its feet.
 
 The fixed-base refinement (`unitac.models.refine`) fits −J_pᵀ f over a chain fixed to the
-ground. A standing robot's touch is carried by the feet, and how they share it is set by the
-stance: the full-body quasi-static response of `unitac.models.augment` (joint PD stance on feet
-that do not move, the weight rotating as the body leans) maps a force f at a surface point p to
-the change of every joint torque, Δτ = T(q_rest) J_p(q_rest)ᵀ f: the legs see the wrench
-[f; p × f] spread over the feet, the arm (or a touched leg) sees −J_pᵀ f over its own chain on
-top. So per candidate p and cone edge d_k the predicted torque change is one column
-a_k = T J_pᵀ d_k (n,), and the cone NNLS, the whitening by the rest noise σ, the prior on the
-distance to the learned estimate and the fallbacks are the fixed-base refiner's (`select`).
+ground. A standing robot's touch is carried by the feet, and how they share it depends on the
+stance; what its joints give exactly (quasi-static) is, per frame, the measurement
 
-Measured: Δτ = τ − τ_rest (the press torque the network sees minus the tare; no gravity term:
-the stance response holds the posture's deflection and the weight's rotation). The response is
-linearised at each tare posture q_rest (cached per posture: a live stream has one): the body
-moves millimetres under a touch, and its own relative error (0.06-0.22 against the simulator,
-`tests/models/test_augment.py`) is the model error γ of `RefineConfig.model_error`.
+    z = [the legs' touch wrench (6: force, moment about the body origin; per leg
+         pinv(J_kᵀ) Δτ_k, the weight's tilt from the feet plane taken out,
+         `unitac.models.leg_wrench.wrench_map` at the tare posture);
+         the torques of the joints off the legs (an arm's)]
 
-It needs the stance stiffness Kp (n,) [Nm/rad] (`unitac.models.augment.fit_joint_stiffness`
-on the training data's touches), which the bundle records (``refine.kp``).
+of the tared torque Δτ = τ − τ_rest (the press torque the network sees; no gravity term) and
+the posture change. A force f at candidate point p predicts z = [f; p × f; 0] + M (−J_pᵀ f)
+(J_p with the base held: zero on the body, the arm's chain on the arm or gripper, the touched
+leg's own chain on a leg; M the same map of a torque change), whatever the feet's share. Per
+candidate and friction-cone edge that is one column of a (`CandidateGeometry`), so the cone
+NNLS, the prior on the distance to the learned estimate and the fallbacks are the fixed-base
+refiner's (`select`). The whitening is each component's rest noise plus its model error per
+newton at a typical force (`fit_scale`, from the training frames: the legs'
+horizontal force is ~0.3 off per newton, the yaw moment, which the feet's friction carries,
+~0.1 m). The fits are prepared once per tare posture (a live stream has one).
+
+The alternative kind ``stance`` predicts every joint torque through the stance response of
+`unitac.models.augment` (needs Kp): on the demo's Spot data it lost (its foot sharing is ~0.25
+off), so ``wrench`` is what bundles use (docs/results.md, issue 11).
 """
 
 from __future__ import annotations
@@ -41,7 +46,7 @@ from .refine import RefineConfig, Refined, select
 
 #: the refinement's defaults for a floating base: prior 10 cm and model error 0.05 written
 #: before any measurement (Spot's learned estimate is ~12 cm off, FR3's ~7; the model error at
-#: a typical force is in the whitening, `FloatingRefiner.fit_scale`, γ only lets it grow with
+#: a typical force is in the whitening, `fit_scale`, γ only lets it grow with
 #: the force); radius 30 cm (over 20) and the network's force (the physics' is worse) chosen
 #: on held-out touches outside the demo's splits (instance 0's calibration touches,
 #: `benchmarks/refine_floating_compare.py --splits whole`; docs/results.md, issue 11)
@@ -313,78 +318,6 @@ class FloatingRefiner:
         out[:6] += np.concatenate([f, np.cross(p_base, f)])
         return out
 
-    def pairs(
-        self,
-        frames: LabeledFrames,
-        tare: FloatArray,
-        q_rest: FloatArray,
-        *,
-        tau: FloatArray | None = None,
-        max_frames: int = 3000,
-        seed: int = 0,
-        min_force_n: float = 3.0,
-    ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Measured (`measure`) and modelled (`truth`) z of up to max_frames contact frames of
-        `frames` with a known force of at least min_force_n [N]: (k, nz), (k, nz) and |f|
-        (k,) [N]. tau: (N, n) [Nm] the torques to measure (e.g. the press torques; None: the
-        frames')."""
-        tau = frames.tau if tau is None else np.asarray(tau, dtype=np.float64)
-        fmag = np.linalg.norm(frames.f_base, axis=1)
-        ok = np.nonzero(frames.contact & np.isfinite(fmag) & (fmag >= min_force_n))[0]
-        if ok.size == 0:
-            raise ConfigError("needs contact frames with a known force", field="frames")
-        rng = np.random.default_rng(seed)
-        ok = np.sort(rng.choice(ok, size=min(max_frames, ok.size), replace=False))
-        z = np.empty((ok.size, self.weights.size))
-        zt = np.empty_like(z)
-        for r, i in enumerate(ok):
-            z[r] = self.measure(tau[i] - tare[i], frames.q[i] - q_rest[i], q_rest[i])[0]
-            link = str(frames.link[i])
-            zt[r] = self.truth(frames.q[i], link, frames.p_base[i], frames.f_base[i], q_rest[i])
-        return z, zt, fmag[ok]
-
-    def fit_calibration(
-        self, frames: LabeledFrames, tare: FloatArray, q_rest: FloatArray, **kw: Any
-    ) -> FloatArray:
-        """C (nz, nz): the least-squares map of the measured z to the model's over a dataset's
-        (training) touches (`pairs`, keywords passed on), each weighted by 1/|f|; with no
-        offset, so that a frame at rest stays at zero. Measured with this refiner's own
-        calibration off."""
-        raw = self.with_calibration(None)
-        z, zt, f = raw.pairs(frames, tare, q_rest, **kw)
-        sol = np.linalg.lstsq(z / f[:, None], zt / f[:, None], rcond=None)[0]
-        cal: FloatArray = np.ascontiguousarray(sol.T, dtype=np.float64)
-        return cal
-
-    def fit_scale(
-        self, frames: LabeledFrames, tare: FloatArray, q_rest: FloatArray, **kw: Any
-    ) -> tuple[FloatArray, FloatArray, float]:
-        """From a dataset's (training) frames: the rest noise (nz,) of z (its no-contact
-        frames), the model error per unit force (nz,) (RMS of z − `truth` per |f| over
-        `pairs`, keywords passed on, noise taken out) and the median force F0 [N] of those
-        touches. The whitening `scale` is then sqrt(noise² + (error F0)²)."""
-        noise = self.fit_noise(frames, tare, q_rest)
-        z, zt, f = self.pairs(frames, tare, q_rest, **kw)
-        f0 = float(np.median(f))
-        err2 = np.mean(((z - zt) ** 2 - noise**2) / f[:, None] ** 2, axis=0)
-        error = np.sqrt(np.maximum(err2, (1e-3 * noise / f0) ** 2))
-        return noise, error, f0
-
-    def fit_noise(self, frames: LabeledFrames, tare: FloatArray, q_rest: FloatArray) -> FloatArray:
-        """The rest noise (nz,) of z: its σ over the no-contact frames of `frames` (tare
-        (N, n) [Nm] and its posture q_rest (N, n) [rad] per frame)."""
-        tare = np.asarray(tare, dtype=np.float64)
-        q_rest = np.asarray(q_rest, dtype=np.float64)
-        rest = frames.kind == "no_contact"
-        if not np.any(rest):
-            rest = ~frames.contact
-        zs = []
-        for q_ref in np.unique(q_rest[rest], axis=0):
-            on = rest & np.all(q_rest == q_ref, axis=1)
-            zs.append(self.measure(frames.tau[on] - tare[on], frames.q[on] - q_ref, q_ref))
-        out: FloatArray = np.maximum(np.concatenate(zs).std(axis=0), 1e-6)
-        return out
-
     def with_calibration(self, calibration: FloatArray | None) -> FloatingRefiner:
         """This refiner (sharing its prepared postures) with another `calibration`."""
         out = object.__new__(FloatingRefiner)
@@ -410,6 +343,83 @@ class FloatingRefiner:
         out.__dict__.update(self.__dict__)
         out.config = replace(config)
         return out
+
+
+def touch_pairs(
+    ref: FloatingRefiner,
+    frames: LabeledFrames,
+    tare: FloatArray,
+    q_rest: FloatArray,
+    *,
+    tau: FloatArray | None = None,
+    max_frames: int = 3000,
+    seed: int = 0,
+    min_force_n: float = 3.0,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Measured (`measure`) and modelled (`truth`) z of up to max_frames contact frames of
+    `frames` with a known force of at least min_force_n [N]: (k, nz), (k, nz) and |f|
+    (k,) [N]. tau: (N, n) [Nm] the torques to measure (e.g. the press torques; None: the
+    frames')."""
+    tau = frames.tau if tau is None else np.asarray(tau, dtype=np.float64)
+    fmag = np.linalg.norm(frames.f_base, axis=1)
+    ok = np.nonzero(frames.contact & np.isfinite(fmag) & (fmag >= min_force_n))[0]
+    if ok.size == 0:
+        raise ConfigError("needs contact frames with a known force", field="frames")
+    rng = np.random.default_rng(seed)
+    ok = np.sort(rng.choice(ok, size=min(max_frames, ok.size), replace=False))
+    z = np.empty((ok.size, ref.weights.size))
+    zt = np.empty_like(z)
+    for r, i in enumerate(ok):
+        z[r] = ref.measure(tau[i] - tare[i], frames.q[i] - q_rest[i], q_rest[i])[0]
+        link = str(frames.link[i])
+        zt[r] = ref.truth(frames.q[i], link, frames.p_base[i], frames.f_base[i], q_rest[i])
+    return z, zt, fmag[ok]
+
+
+def fit_calibration(
+    ref: FloatingRefiner, frames: LabeledFrames, tare: FloatArray, q_rest: FloatArray, **kw: Any
+) -> FloatArray:
+    """C (nz, nz): the least-squares map of the measured z to the model's over a dataset's
+    (training) touches (`touch_pairs`, keywords passed on), each weighted by 1/|f|; with no
+    offset, so that a frame at rest stays at zero. Measured with `ref`'s own calibration
+    off."""
+    z, zt, f = touch_pairs(ref.with_calibration(None), frames, tare, q_rest, **kw)
+    sol = np.linalg.lstsq(z / f[:, None], zt / f[:, None], rcond=None)[0]
+    cal: FloatArray = np.ascontiguousarray(sol.T, dtype=np.float64)
+    return cal
+
+
+def fit_scale(
+    ref: FloatingRefiner, frames: LabeledFrames, tare: FloatArray, q_rest: FloatArray, **kw: Any
+) -> tuple[FloatArray, FloatArray, float]:
+    """From a dataset's (training) frames: the rest noise (nz,) of z (its no-contact
+    frames), the model error per unit force (nz,) (RMS of z − `truth` per |f| over
+    `touch_pairs`, keywords passed on, noise taken out) and the median force F0 [N] of those
+    touches. The whitening `scale` is then sqrt(noise² + (error F0)²)."""
+    noise = fit_noise(ref, frames, tare, q_rest)
+    z, zt, f = touch_pairs(ref, frames, tare, q_rest, **kw)
+    f0 = float(np.median(f))
+    err2 = np.mean(((z - zt) ** 2 - noise**2) / f[:, None] ** 2, axis=0)
+    error = np.sqrt(np.maximum(err2, (1e-3 * noise / f0) ** 2))
+    return noise, error, f0
+
+
+def fit_noise(
+    ref: FloatingRefiner, frames: LabeledFrames, tare: FloatArray, q_rest: FloatArray
+) -> FloatArray:
+    """The rest noise (nz,) of z: its σ over the no-contact frames of `frames` (tare
+    (N, n) [Nm] and its posture q_rest (N, n) [rad] per frame)."""
+    tare = np.asarray(tare, dtype=np.float64)
+    q_rest = np.asarray(q_rest, dtype=np.float64)
+    rest = frames.kind == "no_contact"
+    if not np.any(rest):
+        rest = ~frames.contact
+    zs = []
+    for q_ref in np.unique(q_rest[rest], axis=0):
+        on = rest & np.all(q_rest == q_ref, axis=1)
+        zs.append(ref.measure(frames.tau[on] - tare[on], frames.q[on] - q_ref, q_ref))
+    out: FloatArray = np.maximum(np.concatenate(zs).std(axis=0), 1e-6)
+    return out
 
 
 def batch_fits(cones: PreparedCones, tau_ext: FloatArray, idx: NDArray[np.int64]) -> CandidateFits:
@@ -464,13 +474,13 @@ def fit_floating(
     fmag = np.linalg.norm(frames.f_base, axis=1)
     forces = bool(np.any(frames.contact & np.isfinite(fmag) & (fmag >= 3.0)))
     if calibrate and forces:
-        cal = probe.fit_calibration(frames, tare, q_rest, seed=seed)
+        cal = fit_calibration(probe, frames, tare, q_rest, seed=seed)
         probe = probe.with_calibration(cal)
         tensors["refine.calibration"] = cal
     if forces:
-        noise, error, f0 = probe.fit_scale(frames, tare, q_rest, seed=seed)
+        noise, error, f0 = fit_scale(probe, frames, tare, q_rest, seed=seed)
     else:
-        noise = probe.fit_noise(frames, tare, q_rest)
+        noise = fit_noise(probe, frames, tare, q_rest)
         error = np.r_[DEFAULT_ERROR_WRENCH, np.full(_nz(robot) - 6, DEFAULT_ERROR_OFF_LEGS)]
         f0 = DEFAULT_F0_N
     tensors["refine.noise"] = noise
