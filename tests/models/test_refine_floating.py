@@ -327,3 +327,20 @@ def test_bundle_round_trip_and_schema(spot_refined: tuple[Any, Any], tmp_path: A
     (tmp_path / "b" / "config.json").write_text(json.dumps(cfg))
     with pytest.raises(BundleError, match=r"refine_floating.*'kind' must be one of"):
         Bundle.load(tmp_path / "b")
+
+
+def test_geometry_is_the_statics_of_each_point(spot: RobotModel, cand: CandidateSet) -> None:
+    """Each candidate's column for edge d is [d; p × d] + M(−J_pᵀ d), J_p the point's own
+    Jacobian (the per-link affine form used to build them all at once)."""
+    ref = _refiner(spot, cand, EXACT)
+    q = spot.home + 0.02
+    geo = ref.geometry(q)
+    lmap, _ = ref.maps(q)
+    for i in range(0, len(cand), 23):
+        link = cand.links[int(cand.link_index[i])]
+        jac = spot.point_jacobian(link, cand.p_link[i], q)
+        e = geo.e_base[0, i]
+        want = -(e @ jac) @ lmap.T
+        want[:, :6] += np.concatenate([e, np.cross(geo.p_base[0, i], e)], axis=1)
+        np.testing.assert_allclose(geo.a[0, i], want, atol=1e-12)
+        np.testing.assert_allclose(geo.p_base[0, i], spot.point_base(link, cand.p_link[i], q))

@@ -189,11 +189,15 @@ class FloatingRefiner:
             r_bl, o_bl = robot.link_pose(link, q)
             p_b[on] = cand.p_link[on] @ r_bl.T + o_bl
             e_b[on] = self._edges[on] @ r_bl.T
-            for i in on:
-                jac = robot.point_jacobian(link, cand.p_link[i], q)  # (3, n) base held
-                wrench = np.concatenate([e_b[i], np.cross(p_b[i], e_b[i])], axis=1)  # (K, 6)
-                a[i] = -(e_b[i] @ jac) @ lmap.T
-                a[i, :, :6] += wrench
+            # J_p (3, n), base held, is affine in the point's link coordinates: J(0) plus
+            # Σ_c p_c (J(e_c) − J(0)); four Jacobians per link instead of one per point
+            j0 = robot.point_jacobian(link, np.zeros(3), q)
+            dj = np.stack([robot.point_jacobian(link, e, q) - j0 for e in np.eye(3)])
+            jac = j0[None] + np.einsum("mc,cxn->mxn", cand.p_link[on], dj)  # (m, 3, n)
+            a[on] = -np.einsum("mkx,mxn->mkn", e_b[on], jac) @ lmap.T
+            a[on, :, :6] += np.concatenate(
+                [e_b[on], np.cross(p_b[on][:, None, :], e_b[on])], axis=2
+            )
         return CandidateGeometry(a[None], p_b[None], e_b[None])
 
     def _stance_geometry(self, q: FloatArray) -> CandidateGeometry:
