@@ -35,3 +35,55 @@ def test_rest_frames_sit_well_under_contact_with_mostly_contact_recordings() -> 
     assert det_cfg["threshold"] >= det_cfg["threshold_floor"] > np.quantile(z[:n_rest], 0.995)
     # pressed frames are still found
     assert np.mean(det.probability(tau[n_rest + n_ramp :], tare[n_rest + n_ramp :]) > 0.5) > 0.95
+
+
+def _light_press_frames(rng: np.random.Generator) -> Any:
+    """30 rest recordings and 60 press recordings (2 s at 30 Hz, contact from 0.3 s to the
+    end): a third of the presses strong, the others light: per-joint z 1.4, about where the
+    threshold lands above the rest noise, so their smoothed score hovers around it."""
+    n, sigma, m = 8, 0.3, 60
+    d = rng.normal(size=n)
+    d /= np.linalg.norm(d)
+    taus, contact, kind, ep, t = [], [], [], [], []
+    for i in range(90):
+        tau = rng.normal(0.0, sigma, (m, n))
+        c = np.zeros(m, bool)
+        if i >= 30:
+            c[9:] = True
+            amp = 2.5 if i % 3 == 0 else 1.4
+            tau[9:] += amp * sigma * np.sqrt(n) * d * rng.uniform(0.9, 1.1)
+        taus.append(tau)
+        contact.append(c)
+        kind.append(np.full(m, "marker" if i >= 30 else "no_contact"))
+        ep.append(np.full(m, i))
+        t.append(np.arange(m) / 30.0)
+    cat = np.concatenate
+    return SimpleNamespace(
+        tau=cat(taus), contact=cat(contact), kind=cat(kind), episode=cat(ep), t=cat(t)
+    )
+
+
+def test_release_is_fitted_where_light_presses_flicker() -> None:
+    from unitac.models.methods.base import BundleParts
+    from unitac.models.methods.unitac import UnitacConfig, fit_press_detector
+    from unitac.models.train import PRESS_RELEASES
+
+    frames = _light_press_frames(np.random.default_rng(2))
+    tare = np.zeros_like(frames.tau)
+    parts = BundleParts()
+    press, z = fit_press_detector(frames, tare, UnitacConfig(), parts)
+    det = parts.sections["detector"]
+    choice = det["release_choice"]
+    assert sorted(choice) == sorted(f"train_f1_release_{r:g}" for r in PRESS_RELEASES)
+    # the light presses' frames are kept in the press: a release below 1 wins on F1
+    assert press.release < 1.0
+    assert choice[f"train_f1_release_{press.release:g}"] > choice["train_f1_release_1"]
+    assert parts.sections["press"]["release"] == press.release
+    # and the scores returned are the ones of that press (the point head's frame mask)
+    hit = z > det["threshold"]
+    assert np.sum(hit & frames.contact) / np.sum(hit) >= 0.98
+    # a given release is used as given
+    fixed = BundleParts()
+    press1, _ = fit_press_detector(frames, tare, UnitacConfig(press_release=1.0), fixed)
+    assert press1.release == 1.0
+    assert list(fixed.sections["detector"]["release_choice"]) == ["train_f1_release_1"]

@@ -89,6 +89,54 @@ def test_stream_starts_and_spec_validation() -> None:
     with pytest.raises(ConfigError, match=r"press\.max_frames"):
         PressSpec(max_frames=-2)
     assert PressSpec.from_json(PressSpec(smooth_s=0.2).to_json()) == PressSpec(smooth_s=0.2)
+    assert PressSpec.from_json(PressSpec(release=0.6).to_json()) == PressSpec(release=0.6)
+    # a bundle written before the release existed: no hysteresis
+    old = {k: v for k, v in PressSpec().to_json().items() if k != "release"}
+    assert PressSpec.from_json(old).release == 1.0
+    for bad in (0.0, 1.5, float("nan")):
+        with pytest.raises(ConfigError, match=r"press\.release"):
+            PressSpec(release=bad)
+
+
+def _starts(z: Any, thr: float) -> int:
+    """How many times the score z (T,) rises above thr (press onsets)."""
+    above = z > thr
+    return int(np.sum(above[1:] & ~above[:-1]) + above[0])
+
+
+@pytest.mark.parametrize("backend", ["c", "numpy"])
+def test_release_keeps_a_light_press_one_press(backend: str) -> None:
+    """A light press whose score hovers at the threshold flickers in and out of the press
+    without hysteresis; with release 0.6 it is one press from onset to release, its score
+    divided by the release inside (so p(z) >= 0.5 throughout) and C == numpy."""
+    if backend == "c" and load_library() is None:
+        pytest.skip("no C compiler")
+    rng = np.random.default_rng(5)
+    d = rng.normal(size=N)
+    d /= np.linalg.norm(d)
+    thr = 2.0
+    e = np.zeros((150, N))
+    e[20:110] = d * thr * 0.3 * np.sqrt(N)  # per-joint z of e: exactly the threshold
+    tau = e + rng.normal(0.0, 0.3, size=e.shape)
+    t = np.arange(150) / 30.0
+    tare = np.zeros(N)
+    kw: dict[str, Any] = {"sigma": SIGMA, "threshold": thr, "backend": backend}
+    _, z1 = press_batch(tau, tare, t, spec=PressSpec(), **kw)
+    teff, z6 = press_batch(tau, tare, t, spec=PressSpec(release=0.6), **kw)
+    assert _starts(z1, thr) >= 3  # flickers
+    assert _starts(z6, thr) == 1
+    pressed = z6 > thr
+    on = int(np.argmax(pressed))
+    off = on + int(np.argmin(pressed[on:]))
+    assert 18 <= on <= 30 and 108 <= off <= 120  # one press, the touch's length
+    # inside, the score is the unhysteretic one over the release (the same smoothed torque)
+    np.testing.assert_allclose(z6[on + 1 : off], z1[on + 1 : off] / 0.6, rtol=1e-12)
+    # the press torque is the onset mean all along: near the true press, not the frame
+    held = slice(60, 105)
+    assert np.linalg.norm(teff[held] - e[held]) < 0.3 * np.linalg.norm(tau[held] - e[held])
+    if backend == "c":
+        _, zn = press_batch(tau, tare, t, spec=PressSpec(release=0.6), **{**kw, "backend": "numpy"})
+        np.testing.assert_allclose(z6, zn, atol=1e-12)
 
 
 @pytest.fixture(scope="module")
@@ -103,14 +151,24 @@ def noisy_fr3(fr3: Any) -> tuple[Any, Any, Any]:
     return fr3, markers, frames
 
 
-@pytest.fixture(scope="module", params=[False, True], ids=["per-joint", "subspace"])
+@pytest.fixture(
+    scope="module",
+    params=[(False, None), (True, None), (False, 0.6)],
+    ids=["per-joint", "subspace", "release-0.6"],
+)
 def press_bundle(noisy_fr3: tuple[Any, Any, Any], request: pytest.FixtureRequest) -> Any:
     import torch
 
     torch.set_num_threads(1)
     fr3, markers, frames = noisy_fr3
+    subspace, release = request.param
     opts = TrainOptions(
-        epochs=40, seed=0, augment=0, surface_points=150, detector_subspace=request.param
+        epochs=40,
+        seed=0,
+        augment=0,
+        surface_points=150,
+        detector_subspace=subspace,
+        press_release=release,
     )
     return train("unitac", frames, robot=fr3, markers=markers, options=opts)
 
@@ -126,6 +184,9 @@ def test_live_sensor_equals_the_batch_path(
     _, _, frames = noisy_fr3
     b = press_bundle
     assert b.config["press"]["kind"] == "onset_mean" and "force" in b.config["network"]["heads"]
+    release = b.config["training"]["options"]["press_release"]
+    if release is not None:
+        assert b.config["press"]["release"] == release
     # the subspace detector's fit keeps a projection here (rank 2 on these frames)
     assert (b.config["detector"]["rank"] > 0) == b.config["training"]["options"][
         "detector_subspace"

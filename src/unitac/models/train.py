@@ -95,7 +95,9 @@ class TrainOptions:
     `unitac.runtime.press`) and the detector on the tared torque smoothed over press_smooth_s
     [s] (or unsmoothed, when that fits the detector better on the training frames: best F1 at
     the precision floor); press_reset_k, press_max_frames: its restart threshold (noise units)
-    and frame cap (0: none); force (``unitac``): a force head trained on the frames' true force
+    and frame cap (0: none); press_release: a press goes on while the detector score exceeds this
+    share of the threshold (hysteresis, in (0, 1]; None: fitted from PRESS_RELEASES by training F1
+    at the precision floor); force (``unitac``): a force head trained on the frames' true force
     (f_base, where the dataset has it; simulated datasets do) and on the augmentation's forces,
     trained with the point head (``force_head="joint"``, the default, its loss weighted by
     force_weight) or fitted after it on its trained trunk (``"probe"``, ridge); leg_wrench
@@ -138,6 +140,7 @@ class TrainOptions:
     press_smooth_s: float = 0.1
     press_reset_k: float = 4.0
     press_max_frames: int = 0
+    press_release: float | None = None
     force: bool = True
     force_head: str = "joint"
     force_weight: float = 1.0
@@ -353,6 +356,10 @@ def _press_spec(opts: Any) -> Any:
         smooth_s=opts.press_smooth_s, reset_k=opts.press_reset_k, max_frames=opts.press_max_frames
     )
 
+
+PRESS_RELEASES: tuple[float, ...] = (1.0, 0.8, 0.6)
+"""Releases (hysteresis, `unitac.runtime.press.PressSpec.release`) the fit tries when
+``press_release`` is None."""
 
 DETECTOR_RANKS: tuple[int, ...] = (2, 3, 4, 6)
 """Ranks of the signal-subspace scores `_fit_detector` tries beside the per-joint one."""

@@ -51,6 +51,7 @@ enum {
     D_FSCALE,       /* 3: force de-normalisation f = y * scale + offset [N] */
     D_FOFF = D_FSCALE + 3,
     D_DROWS = D_FOFF + 3, /* detector: rows k of the subspace projection (0: per joint, sigma) */
+    D_PREL,         /* press: it goes on while z > D_PREL * threshold (hysteresis; 1: none) */
     D_COUNT
 };
 
@@ -251,10 +252,12 @@ static double proj_z(int n, const double *restrict x, const double *restrict x0,
  * joints of smooth / sigma (or, kr > 0, proj_z of smooth). While z > thr (a press), teff = tare + the mean of e over the press
  * so far; the mean restarts at this frame when e's part orthogonal to the mean (in noise units,
  * RMS over joints) exceeds k (a slide moved the contact), and holds at most maxf frames (older
- * frames fade as (maxf - 1) / maxf per frame). Outside a press teff = tare + smooth. Returns z. */
+ * frames fade as (maxf - 1) / maxf per frame). Outside a press teff = tare + smooth. A press
+ * starts at z > thr and goes on while z > rel * thr (hysteresis, rel in (0, 1]); inside it the
+ * returned score is z / rel (so p(z) >= 0.5 until it ends). Returns z. */
 static double press_step(int n, const double *restrict tau, const double *restrict tare,
                          const double *restrict sig, const double *restrict proj, int kr,
-                         double t, double thr, double ts, double k, double maxf,
+                         double t, double thr, double ts, double k, double maxf, double rel,
                          double *restrict ps) {
     double *sum = ps + 3, *sm = ps + 3 + n, *te = ps + 3 + 2 * n;
     double a = 0.0;
@@ -269,13 +272,15 @@ static double press_step(int n, const double *restrict tau, const double *restri
     }
     ps[1] = t;
     ps[2] = 1.0;
-    const double z = kr > 0 ? proj_z(n, sm, 0, proj, kr) : sqrt(zs / n);
-    if (!(z > thr)) {
+    double z = kr > 0 ? proj_z(n, sm, 0, proj, kr) : sqrt(zs / n);
+    double cnt = ps[0];
+    const double zr = cnt > 0.0 ? z / rel : z; /* in a press: it goes on down to rel * thr */
+    if (!(zr > thr)) {
         ps[0] = 0.0;
         for (int j = 0; j < n; ++j) te[j] = tare[j] + sm[j];
         return z;
     }
-    double cnt = ps[0];
+    z = zr;
     if (cnt > 0.0 && k > 0.0) {
         double uu = 0.0, um = 0.0, mm = 0.0;
         for (int j = 0; j < n; ++j) {
@@ -302,7 +307,7 @@ static double press_step(int n, const double *restrict tau, const double *restri
 
 /* The press torque of many frames (BatchEstimator, training): rows of tau, tare (rows, n) [Nm]
  * and t (rows,) [s]; start[i] != 0 begins a new stream at row i (a recording). prm = [thr, ts, k,
- * maxf, kr]; proj (n, n) the detector projection (first kr rows; kr = 0: per joint, sig); ps
+ * maxf, kr, rel]; proj (n, n) the detector projection (first kr rows; kr = 0: per joint, sig); ps
  * scratch (3 + 3n). Writes teff (rows, n) and z (rows,). */
 int ut_press_batch(const double *restrict tau, const double *restrict tare,
                    const double *restrict t, const uint8_t *restrict start, int64_t rows,
@@ -312,7 +317,7 @@ int ut_press_batch(const double *restrict tau, const double *restrict tare,
     for (int64_t i = 0; i < rows; ++i) {
         if (i == 0 || start[i]) { ps[0] = 0.0; ps[2] = 0.0; }
         zout[i] = press_step((int)n, tau + i * n, tare + i * n, sig, proj, (int)prm[4], t[i],
-                             prm[0], prm[1], prm[2], prm[3], ps);
+                             prm[0], prm[1], prm[2], prm[3], prm[5], ps);
         memcpy(teff + i * n, ps + 3 + 2 * n, (size_t)n * sizeof(double));
     }
     return 0;
@@ -365,7 +370,7 @@ int ut_step(void **ptrs) {
         double *ps = (double *)ptrs[P_PRESS];
         zdet = press_step(n, tau, tare, sig, (const double *)ptrs[P_DPROJ], (int)dbl[D_DROWS],
                           raw[2 * n], dbl[D_DTHR], dbl[D_PSMOOTH], dbl[D_PRESETK], dbl[D_PMAX],
-                          ps);
+                          dbl[D_PREL], ps);
         tau = ps + 3 + 2 * n;
         out[O_PRESSN] = ps[0];
     }

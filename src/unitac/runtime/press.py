@@ -7,7 +7,11 @@ live kernel, ``press_step`` in `_kernel.c`, the same maths) turns each frame's t
 - the tared torque e = τ − τ_rest, low-passed with time constant ``smooth_s`` [s] (exact
   exponential over each frame's dt), gives the detector score z = RMS_j(ē_j / σ_j), or, with a
   signal-subspace projection P (k, n), z = RMS_r((P ē)_r) (`unitac.models.detector`);
-- while z > threshold (a press), the press torque is τ_rest + the mean of e since the detected
+- a press starts when z > threshold and goes on while z > ``release`` × threshold (hysteresis,
+  ``release`` in (0, 1]; 1: none): a light press whose score hovers around the threshold stays
+  one press instead of flickering in and out. Inside a press the returned score is z / release,
+  so the detector's probability p(z) (0.5 at the threshold) stays >= 0.5 until the press ends;
+- while in a press, the press torque is τ_rest + the mean of e since the detected
   onset (noise falls as 1/√frames); the mean restarts at the current frame when e departs from
   it, orthogonally to its direction, by more than ``reset_k`` noise units (RMS over joints): a
   slide moved the contact (a change of magnitude along the same direction does not restart it);
@@ -40,12 +44,15 @@ class PressSpec:
     """How the press torque is formed (see the module docstring).
 
     smooth_s: time constant of the smoothing of the tared torque [s] (0: none); reset_k: restart
-    threshold in noise units (0: never restart); max_frames: most frames in the mean (0: all).
+    threshold in noise units (0: never restart); max_frames: most frames in the mean (0: all);
+    release: a press goes on while the score exceeds release × the detector's threshold, in
+    (0, 1] (1: no hysteresis, the previous behaviour).
     """
 
     smooth_s: float = 0.1
     reset_k: float = 4.0
     max_frames: int = 0
+    release: float = 1.0
 
     def __post_init__(self) -> None:
         for name in ("smooth_s", "reset_k"):
@@ -56,6 +63,9 @@ class PressSpec:
             raise ConfigError(
                 f"must be an integer >= 0, got {self.max_frames!r}", field="press.max_frames"
             )
+        r = self.release
+        if not (isinstance(r, (int, float)) and math.isfinite(r) and 0.0 < r <= 1.0):
+            raise ConfigError(f"must be a number in (0, 1], got {r!r}", field="press.release")
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -63,6 +73,7 @@ class PressSpec:
             "smooth_s": float(self.smooth_s),
             "reset_k": float(self.reset_k),
             "max_frames": int(self.max_frames),
+            "release": float(self.release),
         }
 
     @staticmethod
@@ -73,6 +84,7 @@ class PressSpec:
             smooth_s=float(d.get("smooth_s", 0.1)),
             reset_k=float(d.get("reset_k", 4.0)),
             max_frames=int(d.get("max_frames", 0)),
+            release=float(d.get("release", 1.0)),
         )
 
 
@@ -93,7 +105,8 @@ def press_step_numpy(
 ) -> float:
     """One frame of ``press_step`` (`_kernel.c`) in numpy: updates `ps` (the press torque in
     ``ps[3 + 2n:]``) and returns the detector score z of the smoothed tared torque (per joint,
-    or through the subspace projection `proj` (k, n) [1/Nm] when given)."""
+    or through the subspace projection `proj` (k, n) [1/Nm] when given), divided by
+    ``spec.release`` while a press goes on (see the module docstring)."""
     n = tau.shape[0]
     s_sum = ps[PS_HDR : PS_HDR + n]
     s_sm = ps[PS_HDR + n : PS_HDR + 2 * n]
@@ -109,11 +122,13 @@ def press_step_numpy(
         z = math.sqrt(float(np.sum((s_sm / sigma) ** 2)) / n)
     else:
         z = float(detector_z(s_sm, sigma, proj)[0])
-    if not z > threshold:
+    cnt = float(ps[PS_COUNT])
+    zr = z / spec.release if cnt > 0.0 else z  # in a press: it goes on down to the release
+    if not zr > threshold:
         ps[PS_COUNT] = 0.0
         s_te[:] = tare + s_sm
         return z
-    cnt = float(ps[PS_COUNT])
+    z = zr
     if cnt > 0.0 and spec.reset_k > 0.0:
         u = e / sigma
         m = s_sum / (cnt * sigma)
@@ -165,10 +180,10 @@ def press_batch(
     """Press torques (N, n) [Nm] and detector scores z (N,) of N frames in time order.
 
     tau: (N, n) [Nm]; tare: (n,) or (N, n) [Nm]; t: (N,) [s]; sigma: (n,) torque noise [Nm];
-    threshold: detector z of a press; proj: (k, n) [1/Nm] signal-subspace projection of the
-    detector (`unitac.models.detector`; None: per joint); episode: (N,) recording id (a change
-    restarts the state; so does a time that does not increase); backend: ``auto`` (compiled
-    helper when it builds), ``c`` or ``numpy``.
+    threshold: detector z of a press (`PressSpec.release`: where it ends); proj: (k, n) [1/Nm]
+    signal-subspace projection of the detector (`unitac.models.detector`; None: per joint); episode:
+    (N,) recording id (a change restarts the state; so does a time that does not increase);
+    backend: ``auto`` (compiled helper when it builds), ``c`` or ``numpy``.
     """
     tau = np.ascontiguousarray(np.atleast_2d(np.asarray(tau, dtype=np.float64)))
     n_rows, n = tau.shape
@@ -207,7 +222,9 @@ def press_batch(
             )
     if lib is not None and n_rows:
         k_rows = 0.0 if pj is None else float(pj.shape[0])
-        prm = np.array([threshold, spec.smooth_s, spec.reset_k, float(spec.max_frames), k_rows])
+        prm = np.array(
+            [threshold, spec.smooth_s, spec.reset_k, float(spec.max_frames), k_rows, spec.release]
+        )
         lib.ut_press_batch(
             tau.ctypes.data,
             tare_a.ctypes.data,

@@ -42,13 +42,13 @@ POINT_FRAMES: tuple[str, ...] = ("contact", "detected")
 @dataclass(frozen=True)
 class UnitacConfig(MlpConfig):
     """Our default's config (the options are described in `unitac.models.train.TrainOptions`):
-    detector ``tare_norm`` | ``head``; point_frames ``detected`` | ``contact``; augment frames
-    (0: off), their posture spread [rad] and force range [N]; press and its smoothing [s],
-    restart threshold (noise units) and frame cap; force head on/off, ``joint`` | ``probe``,
-    its loss weight; leg_wrench feature on floating bases; detector_subspace: also try the
-    tare-norm detector's signal-subspace scores (ranks `unitac.models.train.DETECTOR_RANKS`;
-    off); refine: the model-based refinement of contact estimates (`unitac.models.refine`;
-    None: on for fixed-base arms, never on floating bases)."""
+    detector ``tare_norm`` | ``head``; point_frames ``detected`` | ``contact``; augment frames (0:
+    off), their posture spread [rad] and force range [N]; press and its smoothing [s], restart
+    threshold (noise units), frame cap and release (hysteresis; None: fitted); force head on/off,
+    ``joint`` | ``probe``, its loss weight; leg_wrench feature on floating bases;
+    detector_subspace: also try the tare-norm detector's signal-subspace scores (ranks
+    `unitac.models.train.DETECTOR_RANKS`; off); refine: the model-based refinement of contact
+    estimates (`unitac.models.refine`; None: on for fixed-base arms, never on floating bases)."""
 
     detector: str = "tare_norm"
     point_frames: str = "detected"
@@ -60,6 +60,7 @@ class UnitacConfig(MlpConfig):
     press_smooth_s: float = 0.1
     press_reset_k: float = 4.0
     press_max_frames: int = 0
+    press_release: float | None = None
     force: bool = True
     force_head: str = "joint"
     force_weight: float = 1.0
@@ -149,14 +150,34 @@ class Unitac(FeatureMethod):
 def _fit_tare_norm(
     inp: Inputs, config: UnitacConfig, parts: BundleParts
 ) -> tuple[FloatArray, Any, Any]:
-    """The tare-norm detector (with the press smoothing, and with ``detector_subspace`` the
-    score, that fit the training frames better) and the inputs on it: features (N, d), the point
-    head's frame mask (N,), the press or None."""
-    from ..train import DETECTOR_RANKS, _fit_detector, _press_spec, _press_torque
+    """The tare-norm detector (`fit_press_detector`) and the inputs on it: features (N, d), the
+    point head's frame mask (N,), the press or None."""
+    from ..train import _press_torque
 
     frames, tare = inp.frames, inp.tare
     if tare is None:
         raise ConfigError("detector 'tare_norm' needs tared features", field="detector")
+    sections, tensors = parts.sections, parts.tensors
+    press, z = fit_press_detector(frames, tare, config, parts)
+    x = inp.x
+    if press is not None:
+        x = inp.features(_press_torque(frames, tare, sections, tensors, press))
+    mask = frames.contact
+    if config.point_frames == "detected":
+        mask = mask & (z > float(sections["detector"]["threshold"]))
+    return x, mask, press
+
+
+def fit_press_detector(
+    frames: Any, tare: FloatArray, config: UnitacConfig, parts: BundleParts
+) -> tuple[Any, FloatArray]:
+    """Fit the tare-norm detector into `parts` (its ``detector`` and ``press`` sections and
+    tensors): the press smoothing, and with ``detector_subspace`` the score, that fit the
+    training frames better, then the press's release (`_fit_release`). frames: the training
+    frames (N); tare: their rest torques (N, n) [Nm]. Returns the press spec (None without
+    press estimation) and the detector scores z (N,) of the training frames."""
+    from ..train import DETECTOR_RANKS, _fit_detector, _press_spec
+
     sections, tensors = parts.sections, parts.tensors
     press = _press_spec(config) if config.press else None
     ranks = DETECTOR_RANKS if config.detector_subspace else ()
@@ -179,14 +200,67 @@ def _fit_tare_norm(
             "train_f1_unsmoothed": f1_0,
             "chosen_smooth_s": press.smooth_s,
         }
-    x = inp.x
     if press is not None:
-        x = inp.features(_press_torque(frames, tare, sections, tensors, press))
+        press, z = _fit_release(frames, tare, sections, tensors, press, config.press_release)
         sections["press"] = press.to_json()
-    mask = frames.contact
-    if config.point_frames == "detected":
-        mask = mask & (z > float(sections["detector"]["threshold"]))
-    return x, mask, press
+    return press, z
+
+
+def _fit_release(
+    frames: Any,
+    tare: FloatArray,
+    sections: dict[str, Any],
+    tensors: dict[str, Any],
+    press: Any,
+    release: float | None,
+) -> tuple[Any, FloatArray]:
+    """The press's release (hysteresis: a press goes on while z > release × threshold): the
+    given one, or (None) the one of `unitac.models.train.PRESS_RELEASES` with the best training
+    F1 among those keeping DETECTOR_MIN_PRECISION on the training frames, at the fitted
+    threshold. Why: a light press's score hovers around the threshold, so without it the
+    detector flickers in and out of the press (frames missed, and a touch that bounces).
+    Returns the press spec and the detector scores (N,) of the training frames with it."""
+    from ..train import DETECTOR_MIN_PRECISION, PRESS_RELEASES
+
+    det = sections["detector"]
+    cands = PRESS_RELEASES if release is None else (float(release),)
+    c = frames.contact
+    best: tuple[float, Any, FloatArray] | None = None
+    choice: dict[str, float] = {}
+    for r in cands:
+        spec = replace(press, release=r)
+        z = _press_scores(frames, tare, tensors, det, spec)
+        hit = z > float(det["threshold"])
+        tp, fp = float(np.sum(hit & c)), float(np.sum(hit & ~c))
+        prec = tp / (tp + fp) if tp + fp > 0 else 0.0
+        f1 = 2 * tp / (2 * tp + fp + float(np.sum(~hit & c)))
+        choice[f"train_f1_release_{r:g}"] = f1
+        ok = prec >= DETECTOR_MIN_PRECISION or r == 1.0 or len(cands) == 1
+        if ok and (best is None or f1 > best[0]):
+            best = (f1, spec, z)
+    if best is None:  # pragma: no cover  (1.0 is always a candidate when fitted)
+        raise ConfigError("no press release keeps the training precision", field="press_release")
+    det["release_choice"] = choice
+    return best[1], best[2]
+
+
+def _press_scores(
+    frames: Any, tare: FloatArray, tensors: dict[str, Any], det: dict[str, Any], spec: Any
+) -> FloatArray:
+    """Detector scores z (N,) of the training frames through the press (causal per recording)."""
+    from ...runtime.press import press_batch
+
+    _, z = press_batch(
+        frames.tau,
+        tare,
+        frames.t,
+        sigma=tensors["detector.sigma"],
+        threshold=float(det["threshold"]),
+        spec=spec,
+        episode=frames.episode,
+        proj=tensors.get("detector.proj"),
+    )
+    return z
 
 
 def _fit_refine(config: UnitacConfig, ctx: FitContext, parts: BundleParts) -> None:
