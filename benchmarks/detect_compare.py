@@ -11,9 +11,11 @@ held-out part (`unitac.runtime.press.press_batch`, what the live sensor computes
 p > 0.5. Printed: recall and precision over all frames, and "late" (issue 11's target): recall
 on contact frames 0.2 s or more after their press started, precision over those and every
 no-contact frame (as `unitac.models.evaluate.score`); then the fitted threshold and release.
-Seconds: the fit's wall time. Variants: ``main`` (no hysteresis, the previous default),
-``default`` (the release fitted), ``release X`` (fixed), ``subspace`` (whitened signal-subspace
-score, release fitted).
+Seconds: the fit's wall time. Variants: ``main`` (the previous default: no hysteresis, no
+drop or ring), ``default`` (this code's: drop and ring on floating bases, no hysteresis),
+``rebound`` (drop and ring on any robot), ``fitted release``
+(default + the release fitted), ``release only`` (the release fitted, no drop or ring),
+``release X`` (fixed), ``subspace`` (whitened signal-subspace score).
 """
 
 from __future__ import annotations
@@ -26,8 +28,11 @@ from typing import Any
 import numpy as np
 
 VARIANTS: dict[str, dict[str, Any]] = {
-    "main": {"press_release": 1.0},
+    "main": {"press_release": 1.0, "press_rebound": False},
     "default": {},
+    "rebound": {"press_rebound": True},
+    "fitted release": {"press_release": None},
+    "release only": {"press_release": None, "press_rebound": False},
     "release 0.8": {"press_release": 0.8},
     "release 0.6": {"press_release": 0.6},
     "release 0.4": {"press_release": 0.4},
@@ -49,8 +54,9 @@ def detection(contact: Any, late: Any, hit: Any) -> tuple[float, float, float, f
     return rec, prec, rec_l, prec_l
 
 
-def run_split(fr: Any, tare: Any, split: str, names: list[str]) -> None:
-    """Fit and score every variant on one split (prints one table row each)."""
+def run_split(fr: Any, tare: Any, split: str, names: list[str], *, floating: bool) -> None:
+    """Fit and score every variant on one split (prints one table row each); floating: the
+    robot has a floating base (as `unitac train` passes it)."""
     from unitac.models.evaluate import late_contact
     from unitac.models.methods.base import BundleParts
     from unitac.models.methods.unitac import UnitacConfig, fit_press_detector
@@ -63,7 +69,8 @@ def run_split(fr: Any, tare: Any, split: str, names: list[str]) -> None:
     for name in names:
         t0 = time.perf_counter()
         parts = BundleParts()
-        press, _ = fit_press_detector(tr, tare[sp.train], UnitacConfig(**VARIANTS[name]), parts)
+        cfg = UnitacConfig(**VARIANTS[name])
+        press, _ = fit_press_detector(tr, tare[sp.train], cfg, parts, floating=floating)
         fit_s = time.perf_counter() - t0
         det = parts.sections["detector"]
         _, z = press_batch(
@@ -93,6 +100,7 @@ def main() -> None:
     ap.add_argument("--variants", default="main,default")
     args = ap.parse_args()
     from unitac.models.frames import load_training_data, rest_torques
+    from unitac.robots import load_robot
 
     names = args.variants.split(",")
     for n in names:
@@ -102,6 +110,7 @@ def main() -> None:
         data = load_training_data([d / "data_instance0", d / "data_instance1"])
         fr = data.frames
         tare = rest_torques(fr)
+        floating = load_robot(data.robot).floating_base
         print(f"\n{data.robot}: {len(fr)} frames ({d})")
         print(
             "| split | variant | recall | precision | recall late | precision late | threshold "
@@ -109,7 +118,7 @@ def main() -> None:
         )
         print("|---|---|---:|---:|---:|---:|---:|---:|---|---:|")
         for split in args.splits.split(","):
-            run_split(fr, tare, split, names)
+            run_split(fr, tare, split, names, floating=floating)
 
 
 if __name__ == "__main__":

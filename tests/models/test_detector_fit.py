@@ -71,7 +71,7 @@ def test_release_is_fitted_where_light_presses_flicker() -> None:
     frames = _light_press_frames(np.random.default_rng(2))
     tare = np.zeros_like(frames.tau)
     parts = BundleParts()
-    press, z = fit_press_detector(frames, tare, UnitacConfig(), parts)
+    press, z = fit_press_detector(frames, tare, UnitacConfig(press_release=None), parts)
     det = parts.sections["detector"]
     choice = det["release_choice"]
     assert sorted(choice) == sorted(f"train_f1_release_{r:g}" for r in PRESS_RELEASES)
@@ -87,3 +87,25 @@ def test_release_is_fitted_where_light_presses_flicker() -> None:
     press1, _ = fit_press_detector(frames, tare, UnitacConfig(press_release=1.0), fixed)
     assert press1.release == 1.0
     assert list(fixed.sections["detector"]["release_choice"]) == ["train_f1_release_1"]
+
+
+def test_rebound_logic_is_on_for_floating_bases_only() -> None:
+    from unitac.models.methods.base import BundleParts
+    from unitac.models.methods.unitac import UnitacConfig, fit_press_detector
+
+    frames = _light_press_frames(np.random.default_rng(3))
+    tare = np.zeros_like(frames.tau)
+    cfg = UnitacConfig()
+    fixed, _ = fit_press_detector(frames, tare, cfg, BundleParts(), floating=False)
+    legged, _ = fit_press_detector(frames, tare, cfg, BundleParts(), floating=True)
+    assert (fixed.drop, fixed.ring) == (0.0, 0.0)
+    assert (legged.drop, legged.ring, legged.ring_s) == (
+        cfg.press_drop,
+        cfg.press_ring,
+        cfg.press_ring_s,
+    )
+    assert legged.drop > 0.0 and legged.ring > 0.0
+    forced, _ = fit_press_detector(
+        frames, tare, UnitacConfig(press_rebound=True), BundleParts(), floating=False
+    )
+    assert forced.drop == cfg.press_drop

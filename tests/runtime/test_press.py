@@ -96,6 +96,14 @@ def test_stream_starts_and_spec_validation() -> None:
     for bad in (0.0, 1.5, float("nan")):
         with pytest.raises(ConfigError, match=r"press\.release"):
             PressSpec(release=bad)
+    with pytest.raises(ConfigError, match=r"press\.drop"):
+        PressSpec(drop=1.0)
+    with pytest.raises(ConfigError, match=r"press\.ring\b"):
+        PressSpec(ring=-0.1)
+    with pytest.raises(ConfigError, match=r"press\.ring_s"):
+        PressSpec(ring_s=0.0)
+    full = PressSpec(release=0.8, drop=0.3, ring=0.7, ring_s=0.8)
+    assert PressSpec.from_json(full.to_json()) == full
 
 
 def _starts(z: Any, thr: float) -> int:
@@ -276,3 +284,44 @@ def test_spot_leg_wrench_feature_live_equals_batch(spot: Any) -> None:
             assert sensor.update(JointFrame(_t(sub, i), sub.q[i], sub.tau[i])) is not None
             pts_live.append(sensor.raw[0])
         assert np.max(np.abs(np.array(pts_live) - pred.p_base)) < 1e-5, backend
+
+
+def _rebound_stream(rng: np.random.Generator) -> tuple[Any, Any, Any]:
+    """A 1 s press (frames 20-50 at 30 Hz), then the stance's rebound: a 1.8 Hz swing against the
+    press, as large, decaying with 0.6 s; a second press in another direction from frame
+    110. Returns tau (T, n), t (T,), contact (T,)."""
+    d1, d2 = rng.normal(size=N), rng.normal(size=N)
+    d1, d2 = d1 / np.linalg.norm(d1), d2 / np.linalg.norm(d2)
+    t = np.arange(160) / 30.0
+    e = np.zeros((160, N))
+    amp = 6.0 * 0.3 * np.sqrt(N)  # per-joint z 6
+    e[20:50] = amp * d1
+    dt = t[50:110] - t[50]
+    e[50:110] = -1.0 * amp * d1 * (np.exp(-dt / 0.6) * np.sin(2 * np.pi * 1.8 * dt))[:, None]
+    e[110:140] = amp * d2
+    contact = np.zeros(160, bool)
+    contact[20:50] = contact[110:140] = True
+    return e + rng.normal(0.0, 0.3, size=e.shape), t, contact
+
+
+@pytest.mark.parametrize("backend", ["c", "numpy"])
+def test_drop_and_ring_end_a_press_at_its_release(backend: str) -> None:
+    """Without release logic the rebound after a press reads as press frames (the swing's score
+    is above the threshold); with drop and ring the press ends at the release, the rebound
+    starts no press, the next touch does, and C == numpy."""
+    if backend == "c" and load_library() is None:
+        pytest.skip("no C compiler")
+    tau, t, _ = _rebound_stream(np.random.default_rng(9))
+    kw: dict[str, Any] = {"sigma": SIGMA, "threshold": 1.5, "backend": backend}
+    _, z0 = press_batch(tau, np.zeros(N), t, spec=PressSpec(), **kw)
+    spec = PressSpec(drop=0.3, ring=0.7, ring_s=0.8)
+    teff, z1 = press_batch(tau, np.zeros(N), t, spec=spec, **kw)
+    rebound = slice(52, 110)
+    assert np.sum(z0[rebound] > 1.5) >= 8  # the swing reads as contact without the logic
+    assert np.sum(z1[rebound] > 1.5) == 0
+    assert _starts(z1, 1.5) == 2  # the two touches, each one press
+    assert np.all(z1[np.r_[23:50, 113:140]] > 1.5)  # pressed frames kept (past the ramp-in)
+    if backend == "c":
+        tn, zn = press_batch(tau, np.zeros(N), t, spec=spec, **{**kw, "backend": "numpy"})
+        np.testing.assert_allclose(z1, zn, atol=1e-12)
+        np.testing.assert_allclose(teff, tn, atol=1e-12)

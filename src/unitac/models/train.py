@@ -97,8 +97,15 @@ class TrainOptions:
     the precision floor); press_reset_k, press_max_frames: its restart threshold (noise units)
     and frame cap (0: none); press_release: a press goes on while the detector score exceeds this
     share of the threshold (hysteresis, in (0, 1]; None: fitted from PRESS_RELEASES by training F1
-    at the precision floor); force (``unitac``): a force head trained on the frames' true force
-    (f_base, where the dataset has it; simulated datasets do) and on the augmentation's forces,
+    at the precision floor; 1, the default: none, since in `unitac react` it merged touches with the
+    stance's rebound, docs/results.md); press_drop, press_ring, press_ring_s: a press ends when the
+    smoothed tared torque along the press mean falls below press_drop of it, and a new one starts
+    only above press_ring × the ended press's peak score, decaying with press_ring_s [s] (the
+    standing robot's rebound after a release reads as a touch otherwise; 0: off;
+    `unitac.runtime.press.PressSpec`), used when press_rebound is True (None, the default: on
+    floating bases only; on FR3 they cost late recall, 88.2 -> 84.4 %); force (``unitac``): a force
+    head trained on the frames' true force (f_base, where the dataset has it; simulated datasets
+    do) and on the augmentation's forces,
     trained with the point head (``force_head="joint"``, the default, its loss weighted by
     force_weight) or fitted after it on its trained trunk (``"probe"``, ridge); leg_wrench
     (``unitac``, floating bases, default features): add the touch wrench the legs carry
@@ -140,7 +147,11 @@ class TrainOptions:
     press_smooth_s: float = 0.1
     press_reset_k: float = 4.0
     press_max_frames: int = 0
-    press_release: float | None = None
+    press_release: float | None = 1.0
+    press_drop: float = 0.3
+    press_ring: float = 0.7
+    press_ring_s: float = 0.8
+    press_rebound: bool | None = None
     force: bool = True
     force_head: str = "joint"
     force_weight: float = 1.0
@@ -349,11 +360,17 @@ DETECTOR_REST_ODDS = 4.0
 
 def _press_spec(opts: Any) -> Any:
     """The `unitac.runtime.press.PressSpec` of the options (press_smooth_s [s], press_reset_k
-    (noise units), press_max_frames)."""
+    (noise units), press_max_frames, press_drop, press_ring, press_ring_s [s]; the release is
+    set by the fit)."""
     from ..runtime.press import PressSpec
 
     return PressSpec(
-        smooth_s=opts.press_smooth_s, reset_k=opts.press_reset_k, max_frames=opts.press_max_frames
+        smooth_s=opts.press_smooth_s,
+        reset_k=opts.press_reset_k,
+        max_frames=opts.press_max_frames,
+        drop=opts.press_drop,
+        ring=opts.press_ring,
+        ring_s=opts.press_ring_s,
     )
 
 

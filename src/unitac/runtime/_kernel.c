@@ -52,6 +52,8 @@ enum {
     D_FOFF = D_FSCALE + 3,
     D_DROWS = D_FOFF + 3, /* detector: rows k of the subspace projection (0: per joint, sigma) */
     D_PREL,         /* press: it goes on while z > D_PREL * threshold (hysteresis; 1: none) */
+    D_PDROP,        /* press: it ends when smooth along the mean < D_PDROP * the mean (0: off) */
+    D_PRING, D_PRINGS, /* press: onset above D_PRING * last peak * exp(-dt / D_PRINGS) */
     D_COUNT
 };
 
@@ -100,7 +102,7 @@ enum {
     P_CLOUDSOA,     /* double (3, mpad): the cloud as x[], y[], z[], padded to a multiple of 8
                        with 1e300 (never nearest) */
     P_SIGMA,        /* double (n): detector noise per joint [Nm] */
-    P_PRESS,        /* double (3 + 3n): press state, see press_step */
+    P_PRESS,        /* double (PS_HDR + 3n): press state, see press_step */
     P_LEGW,         /* double (13n): leg wrench maps L (6, n), B (6, n) and their posture q_ref (n):
                        wrench = L (tau - tare) + B (q - q_ref) */
     P_DPROJ,        /* double (n, n): detector subspace projection, first D_DROWS rows [1/Nm] */
@@ -247,19 +249,33 @@ static double proj_z(int n, const double *restrict x, const double *restrict x0,
 
 /* The press torque of one frame.
  *
- * ps = [count, t_prev, have, sum (n), smooth (n), teff (n)]. smooth: the tared torque e = tau -
- * tare low-passed with time constant ts [s] (exact exponential over the frame's dt); z = RMS over
- * joints of smooth / sigma (or, kr > 0, proj_z of smooth). While z > thr (a press), teff = tare + the mean of e over the press
- * so far; the mean restarts at this frame when e's part orthogonal to the mean (in noise units,
- * RMS over joints) exceeds k (a slide moved the contact), and holds at most maxf frames (older
- * frames fade as (maxf - 1) / maxf per frame). Outside a press teff = tare + smooth. A press
- * starts at z > thr and goes on while z > rel * thr (hysteresis, rel in (0, 1]); inside it the
- * returned score is z / rel (so p(z) >= 0.5 until it ends). Returns z. */
+ * ps = [count, t_prev, have, peak, last peak, t_release, sum (n), smooth (n), teff (n)] (PS_HDR
+ * header values first). smooth: the tared torque e = tau - tare low-passed with time constant
+ * ts [s] (exact exponential over the frame's dt); z = RMS over joints of smooth / sigma (or,
+ * kr > 0, proj_z of smooth). A press starts when z exceeds the onset threshold (thr, or the
+ * last press's ringing: ring * its peak z * exp(-(t - t_release) / ring_s), whichever is
+ * larger; outside a press the returned score is z * thr / onset) and goes on while z > rel * thr
+ * (hysteresis; inside, the returned score is z / rel) and, with drop > 0, until smooth's
+ * component along the press mean falls below drop * the mean without leaving its direction (a
+ * release). In a press teff = tare + the mean of e over the press so far; the mean restarts at
+ * this frame when e's part orthogonal to the mean (in noise units, RMS over joints) exceeds k
+ * (a slide moved the contact), and holds at most maxf frames (older frames fade as
+ * (maxf - 1) / maxf per frame). Outside a press teff = tare + smooth. Returns the score. */
+#define PS_HDR 6
+static double press_onset(const double *ps, double t, double thr, double ring, double ring_s) {
+    if (!(ring > 0.0) || !(ps[4] > 0.0)) return thr;
+    const double env = ring * ps[4] * exp(-(t - ps[5]) / ring_s);
+    return env > thr ? env : thr;
+}
+
 static double press_step(int n, const double *restrict tau, const double *restrict tare,
                          const double *restrict sig, const double *restrict proj, int kr,
-                         double t, double thr, double ts, double k, double maxf, double rel,
+                         double t, double thr, const double *restrict pp,
                          double *restrict ps) {
-    double *sum = ps + 3, *sm = ps + 3 + n, *te = ps + 3 + 2 * n;
+    /* pp = [ts, k, maxf, rel, drop, ring, ring_s] */
+    const double ts = pp[0], k = pp[1], maxf = pp[2], rel = pp[3], drop = pp[4];
+    const double ring = pp[5], ring_s = pp[6];
+    double *sum = ps + PS_HDR, *sm = ps + PS_HDR + n, *te = ps + PS_HDR + 2 * n;
     double a = 0.0;
     if (ps[2] != 0.0 && t > ps[1] && ts > 0.0) a = exp(-(t - ps[1]) / ts);
     if (ps[2] == 0.0) a = 0.0;
@@ -272,15 +288,39 @@ static double press_step(int n, const double *restrict tau, const double *restri
     }
     ps[1] = t;
     ps[2] = 1.0;
-    double z = kr > 0 ? proj_z(n, sm, 0, proj, kr) : sqrt(zs / n);
+    const double zraw = kr > 0 ? proj_z(n, sm, 0, proj, kr) : sqrt(zs / n);
+    double z = zraw;
     double cnt = ps[0];
-    const double zr = cnt > 0.0 ? z / rel : z; /* in a press: it goes on down to rel * thr */
-    if (!(zr > thr)) {
-        ps[0] = 0.0;
-        for (int j = 0; j < n; ++j) te[j] = tare[j] + sm[j];
-        return z;
+    if (cnt > 0.0) {
+        z = zraw / rel;
+        int ended = !(z > thr);
+        if (!ended && drop > 0.0) {
+            double uu = 0.0, um = 0.0, mm = 0.0;
+            for (int j = 0; j < n; ++j) {
+                const double u = sm[j] / sig[j], m = sum[j] / (cnt * sig[j]);
+                uu += u * u; um += u * m; mm += m * m;
+            }
+            if (mm > 0.0 && um < drop * mm && (!(k > 0.0) || uu - um * um / mm <= k * k * n))
+                ended = 1;
+        }
+        if (ended) {
+            ps[4] = ps[3];
+            ps[5] = t;
+            ps[0] = 0.0;
+            for (int j = 0; j < n; ++j) te[j] = tare[j] + sm[j];
+            const double on = press_onset(ps, t, thr, ring, ring_s);
+            const double zo = on > thr ? zraw * thr / on : zraw;
+            return zo < thr ? zo : thr;
+        }
+    } else {
+        const double on = press_onset(ps, t, thr, ring, ring_s);
+        if (!(z > on)) {
+            for (int j = 0; j < n; ++j) te[j] = tare[j] + sm[j];
+            return on > thr ? z * thr / on : z; /* (thr may be inf: scores only) */
+        }
+        ps[3] = 0.0;
     }
-    z = zr;
+    if (zraw > ps[3]) ps[3] = zraw;
     if (cnt > 0.0 && k > 0.0) {
         double uu = 0.0, um = 0.0, mm = 0.0;
         for (int j = 0; j < n; ++j) {
@@ -307,18 +347,19 @@ static double press_step(int n, const double *restrict tau, const double *restri
 
 /* The press torque of many frames (BatchEstimator, training): rows of tau, tare (rows, n) [Nm]
  * and t (rows,) [s]; start[i] != 0 begins a new stream at row i (a recording). prm = [thr, ts, k,
- * maxf, kr, rel]; proj (n, n) the detector projection (first kr rows; kr = 0: per joint, sig); ps
+ * maxf, kr, rel, drop, ring, ring_s]; proj (n, n) the detector projection (first kr rows; kr = 0: per joint, sig); ps
  * scratch (3 + 3n). Writes teff (rows, n) and z (rows,). */
 int ut_press_batch(const double *restrict tau, const double *restrict tare,
                    const double *restrict t, const uint8_t *restrict start, int64_t rows,
                    int64_t n, const double *restrict sig, const double *restrict proj,
                    const double *restrict prm, double *restrict ps, double *restrict teff,
                    double *restrict zout) {
+    const double pp[7] = {prm[1], prm[2], prm[3], prm[5], prm[6], prm[7], prm[8]};
     for (int64_t i = 0; i < rows; ++i) {
-        if (i == 0 || start[i]) { ps[0] = 0.0; ps[2] = 0.0; }
+        if (i == 0 || start[i]) for (int h = 0; h < PS_HDR; ++h) ps[h] = 0.0;
         zout[i] = press_step((int)n, tau + i * n, tare + i * n, sig, proj, (int)prm[4], t[i],
-                             prm[0], prm[1], prm[2], prm[3], prm[5], ps);
-        memcpy(teff + i * n, ps + 3 + 2 * n, (size_t)n * sizeof(double));
+                             prm[0], pp, ps);
+        memcpy(teff + i * n, ps + PS_HDR + 2 * n, (size_t)n * sizeof(double));
     }
     return 0;
 }
@@ -368,10 +409,11 @@ int ut_step(void **ptrs) {
     if (ints[I_PRESS]) {
         /* inputs from the press torque; the detector from the smoothed z */
         double *ps = (double *)ptrs[P_PRESS];
+        const double pp[7] = {dbl[D_PSMOOTH], dbl[D_PRESETK], dbl[D_PMAX], dbl[D_PREL],
+                              dbl[D_PDROP], dbl[D_PRING], dbl[D_PRINGS]};
         zdet = press_step(n, tau, tare, sig, (const double *)ptrs[P_DPROJ], (int)dbl[D_DROWS],
-                          raw[2 * n], dbl[D_DTHR], dbl[D_PSMOOTH], dbl[D_PRESETK], dbl[D_PMAX],
-                          dbl[D_PREL], ps);
-        tau = ps + 3 + 2 * n;
+                          raw[2 * n], dbl[D_DTHR], pp, ps);
+        tau = ps + PS_HDR + 2 * n;
         out[O_PRESSN] = ps[0];
     }
     double tnorm = -1.0; /* |tau - tare| [Nm], computed when an input needs it */

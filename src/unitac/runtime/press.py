@@ -35,8 +35,9 @@ from ..errors import ConfigError
 from ..models.detector import detector_z
 from ..types import FloatArray
 
-#: press state layout: [count, t_prev, have, sum (n), smooth (n), teff (n)]
-PS_COUNT, PS_TPREV, PS_HAVE, PS_HDR = 0, 1, 2, 3
+#: press state layout: [count, t_prev, have, peak, last peak, t_release, sum (n), smooth (n),
+#: teff (n)]
+PS_COUNT, PS_TPREV, PS_HAVE, PS_PEAK, PS_LAST, PS_TREL, PS_HDR = 0, 1, 2, 3, 4, 5, 6
 
 
 @dataclass(frozen=True)
@@ -46,13 +47,21 @@ class PressSpec:
     smooth_s: time constant of the smoothing of the tared torque [s] (0: none); reset_k: restart
     threshold in noise units (0: never restart); max_frames: most frames in the mean (0: all);
     release: a press goes on while the score exceeds release × the detector's threshold, in
-    (0, 1] (1: no hysteresis, the previous behaviour).
+    (0, 1] (1: no hysteresis, the previous behaviour); drop: a press also ends when the smoothed
+    tared torque's component along the press mean falls below this share of the mean (a
+    release, though the stance's rebound keeps the score up; in [0, 1), 0: off); ring, ring_s
+    [s]: after a press ends, a new one starts only above ring × the ended press's peak score,
+    decaying with time constant ring_s (the standing robot's free response to the release;
+    ring 0: off).
     """
 
     smooth_s: float = 0.1
     reset_k: float = 4.0
     max_frames: int = 0
     release: float = 1.0
+    drop: float = 0.0
+    ring: float = 0.0
+    ring_s: float = 0.6
 
     def __post_init__(self) -> None:
         for name in ("smooth_s", "reset_k"):
@@ -66,6 +75,14 @@ class PressSpec:
         r = self.release
         if not (isinstance(r, (int, float)) and math.isfinite(r) and 0.0 < r <= 1.0):
             raise ConfigError(f"must be a number in (0, 1], got {r!r}", field="press.release")
+        for name, lo, hi in (("drop", 0.0, 1.0), ("ring", 0.0, math.inf)):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and lo <= v < hi):
+                raise ConfigError(f"must be in [{lo:g}, {hi:g}), got {v!r}", field=f"press.{name}")
+        if not (isinstance(self.ring_s, (int, float)) and 0.0 < self.ring_s < math.inf):
+            raise ConfigError(
+                f"must be a finite number > 0 [s], got {self.ring_s!r}", field="press.ring_s"
+            )
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -74,6 +91,9 @@ class PressSpec:
             "reset_k": float(self.reset_k),
             "max_frames": int(self.max_frames),
             "release": float(self.release),
+            "drop": float(self.drop),
+            "ring": float(self.ring),
+            "ring_s": float(self.ring_s),
         }
 
     @staticmethod
@@ -85,6 +105,9 @@ class PressSpec:
             reset_k=float(d.get("reset_k", 4.0)),
             max_frames=int(d.get("max_frames", 0)),
             release=float(d.get("release", 1.0)),
+            drop=float(d.get("drop", 0.0)),
+            ring=float(d.get("ring", 0.0)),
+            ring_s=float(d.get("ring_s", 0.6)),
         )
 
 
@@ -104,7 +127,7 @@ def press_step_numpy(
     proj: FloatArray | None = None,
 ) -> float:
     """One frame of ``press_step`` (`_kernel.c`) in numpy: updates `ps` (the press torque in
-    ``ps[3 + 2n:]``) and returns the detector score z of the smoothed tared torque (per joint,
+    ``ps[PS_HDR + 2n:]``) and returns the detector score z of the smoothed tared torque (per joint,
     or through the subspace projection `proj` (k, n) [1/Nm] when given), divided by
     ``spec.release`` while a press goes on (see the module docstring)."""
     n = tau.shape[0]
@@ -123,12 +146,23 @@ def press_step_numpy(
     else:
         z = float(detector_z(s_sm, sigma, proj)[0])
     cnt = float(ps[PS_COUNT])
-    zr = z / spec.release if cnt > 0.0 else z  # in a press: it goes on down to the release
-    if not zr > threshold:
-        ps[PS_COUNT] = 0.0
-        s_te[:] = tare + s_sm
-        return z
-    z = zr
+    z_raw = z
+    if cnt > 0.0:  # in a press: it goes on down to the release, unless it dropped
+        z = z_raw / spec.release
+        if not z > threshold or _dropped(s_sm, s_sum, cnt, sigma, spec):
+            ps[PS_LAST] = ps[PS_PEAK]
+            ps[PS_TREL] = t
+            ps[PS_COUNT] = 0.0
+            s_te[:] = tare + s_sm
+            on = _onset(ps, t, threshold, spec)
+            return min(z_raw * threshold / on if on > threshold else z_raw, threshold)
+    else:  # a new press starts above the threshold and the last press's ringing
+        on = _onset(ps, t, threshold, spec)
+        if not z > on:
+            s_te[:] = tare + s_sm
+            return z * threshold / on if on > threshold else z
+        ps[PS_PEAK] = 0.0
+    ps[PS_PEAK] = max(ps[PS_PEAK], z_raw)
     if cnt > 0.0 and spec.reset_k > 0.0:
         u = e / sigma
         m = s_sum / (cnt * sigma)
@@ -147,6 +181,34 @@ def press_step_numpy(
     s_te[:] = tare + s_sum / cnt
     ps[PS_COUNT] = cnt
     return z
+
+
+def _onset(ps: FloatArray, t: float, threshold: float, spec: PressSpec) -> float:
+    """The score a new press must exceed at time t [s]: the threshold, or the ringing of the
+    last press, ``ring`` × its peak score decaying with ``ring_s`` since its end."""
+    if spec.ring <= 0.0 or ps[PS_LAST] <= 0.0:
+        return threshold
+    env = spec.ring * float(ps[PS_LAST]) * math.exp(-(t - float(ps[PS_TREL])) / spec.ring_s)
+    return max(threshold, env)
+
+
+def _dropped(
+    s_sm: FloatArray, s_sum: FloatArray, cnt: float, sigma: FloatArray, spec: PressSpec
+) -> bool:
+    """Whether the smoothed tared torque s_sm (n,) [Nm] fell, along the press mean s_sum / cnt,
+    below ``drop`` × the mean, without departing from its direction (that is a slide: the
+    mean restarts instead; noise units, RMS over joints, as ``reset_k``)."""
+    if spec.drop <= 0.0:
+        return False
+    u = s_sm / sigma
+    m = s_sum / (cnt * sigma)
+    mm = float(m @ m)
+    if not mm > 0.0:
+        return False
+    um = float(u @ m)
+    if not um < spec.drop * mm:
+        return False
+    return spec.reset_k <= 0.0 or float(u @ u) - um * um / mm <= spec.reset_k**2 * u.shape[0]
 
 
 def stream_starts(episode: NDArray[Any] | None, t: FloatArray) -> NDArray[np.uint8]:
@@ -223,7 +285,10 @@ def press_batch(
     if lib is not None and n_rows:
         k_rows = 0.0 if pj is None else float(pj.shape[0])
         prm = np.array(
-            [threshold, spec.smooth_s, spec.reset_k, float(spec.max_frames), k_rows, spec.release]
+            [
+                *(threshold, spec.smooth_s, spec.reset_k, float(spec.max_frames), k_rows),
+                *(spec.release, spec.drop, spec.ring, spec.ring_s),
+            ]
         )
         lib.ut_press_batch(
             tau.ctypes.data,
@@ -242,8 +307,7 @@ def press_batch(
         return teff, z
     for i in range(n_rows):
         if starts[i]:
-            ps[PS_COUNT] = 0.0
-            ps[PS_HAVE] = 0.0
+            ps[:PS_HDR] = 0.0
         z[i] = press_step_numpy(ps, tau[i], tare_a[i], sig, float(t[i]), threshold, spec, pj)
         teff[i] = ps[PS_HDR + 2 * n :]
     return teff, z

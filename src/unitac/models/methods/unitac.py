@@ -44,7 +44,9 @@ class UnitacConfig(MlpConfig):
     """Our default's config (the options are described in `unitac.models.train.TrainOptions`):
     detector ``tare_norm`` | ``head``; point_frames ``detected`` | ``contact``; augment frames (0:
     off), their posture spread [rad] and force range [N]; press and its smoothing [s], restart
-    threshold (noise units), frame cap and release (hysteresis; None: fitted); force head on/off,
+    threshold (noise units), frame cap, release (hysteresis; None: fitted), drop and ring (the end
+    of a press at its release, `unitac.runtime.press.PressSpec`; press_rebound: use them, None:
+    on floating bases); force head on/off,
     ``joint`` | ``probe``, its loss weight; leg_wrench feature on floating bases;
     detector_subspace: also try the tare-norm detector's signal-subspace scores (ranks
     `unitac.models.train.DETECTOR_RANKS`; off); refine: the model-based refinement of contact
@@ -60,7 +62,11 @@ class UnitacConfig(MlpConfig):
     press_smooth_s: float = 0.1
     press_reset_k: float = 4.0
     press_max_frames: int = 0
-    press_release: float | None = None
+    press_release: float | None = 1.0
+    press_drop: float = 0.3
+    press_ring: float = 0.7
+    press_ring_s: float = 0.8
+    press_rebound: bool | None = None
     force: bool = True
     force_head: str = "joint"
     force_weight: float = 1.0
@@ -107,7 +113,8 @@ class Unitac(FeatureMethod):
         targets: dict[str, Any] = {"point": np.nan_to_num(frames.p_base)}
         press: Any = None  # a `unitac.runtime.press.PressSpec`
         if config.detector == "tare_norm":
-            x, mask, press = _fit_tare_norm(inp, config, parts)
+            floating = ctx.robot is not None and ctx.robot.floating_base
+            x, mask, press = _fit_tare_norm(inp, config, parts, floating=floating)
             parts.sections["output"] = "point_detector"
         else:
             targets["contact"] = frames.contact.astype(np.float64)
@@ -148,17 +155,18 @@ class Unitac(FeatureMethod):
 
 
 def _fit_tare_norm(
-    inp: Inputs, config: UnitacConfig, parts: BundleParts
+    inp: Inputs, config: UnitacConfig, parts: BundleParts, *, floating: bool
 ) -> tuple[FloatArray, Any, Any]:
-    """The tare-norm detector (`fit_press_detector`) and the inputs on it: features (N, d), the
-    point head's frame mask (N,), the press or None."""
+    """The tare-norm detector (`fit_press_detector`; floating: the robot has a floating base)
+    and the inputs on it: features (N, d), the point head's frame mask (N,), the press or
+    None."""
     from ..train import _press_torque
 
     frames, tare = inp.frames, inp.tare
     if tare is None:
         raise ConfigError("detector 'tare_norm' needs tared features", field="detector")
     sections, tensors = parts.sections, parts.tensors
-    press, z = fit_press_detector(frames, tare, config, parts)
+    press, z = fit_press_detector(frames, tare, config, parts, floating=floating)
     x = inp.x
     if press is not None:
         x = inp.features(_press_torque(frames, tare, sections, tensors, press))
@@ -169,17 +177,27 @@ def _fit_tare_norm(
 
 
 def fit_press_detector(
-    frames: Any, tare: FloatArray, config: UnitacConfig, parts: BundleParts
+    frames: Any,
+    tare: FloatArray,
+    config: UnitacConfig,
+    parts: BundleParts,
+    *,
+    floating: bool = False,
 ) -> tuple[Any, FloatArray]:
     """Fit the tare-norm detector into `parts` (its ``detector`` and ``press`` sections and
     tensors): the press smoothing, and with ``detector_subspace`` the score, that fit the
     training frames better, then the press's release (`_fit_release`). frames: the training
-    frames (N); tare: their rest torques (N, n) [Nm]. Returns the press spec (None without
-    press estimation) and the detector scores z (N,) of the training frames."""
+    frames (N); tare: their rest torques (N, n) [Nm]; floating: the robot stands on a floating
+    base (``press_rebound`` None: the press's drop and ring are on only then, since a fixed
+    arm does not rebound after a release and on FR3 they cost recall). Returns the press spec
+    (None without press estimation) and the detector scores z (N,) of the training frames."""
     from ..train import DETECTOR_RANKS, _fit_detector, _press_spec
 
     sections, tensors = parts.sections, parts.tensors
     press = _press_spec(config) if config.press else None
+    rebound = floating if config.press_rebound is None else config.press_rebound
+    if press is not None and not rebound:
+        press = replace(press, drop=0.0, ring=0.0)
     ranks = DETECTOR_RANKS if config.detector_subspace else ()
     z = _fit_detector(frames, tare, sections, tensors, press=press, ranks=ranks)
     if press is not None and press.smooth_s > 0:
