@@ -161,15 +161,15 @@ def noisy_fr3(fr3: Any) -> tuple[Any, Any, Any]:
 
 @pytest.fixture(
     scope="module",
-    params=[(False, None), (True, None), (False, 0.6)],
-    ids=["per-joint", "subspace", "release-0.6"],
+    params=[(False, 1.0, None), (True, 1.0, None), (False, 0.6, None), (False, 1.0, True)],
+    ids=["per-joint", "subspace", "release-0.6", "rebound"],
 )
 def press_bundle(noisy_fr3: tuple[Any, Any, Any], request: pytest.FixtureRequest) -> Any:
     import torch
 
     torch.set_num_threads(1)
     fr3, markers, frames = noisy_fr3
-    subspace, release = request.param
+    subspace, release, rebound = request.param
     opts = TrainOptions(
         epochs=40,
         seed=0,
@@ -177,6 +177,7 @@ def press_bundle(noisy_fr3: tuple[Any, Any, Any], request: pytest.FixtureRequest
         surface_points=150,
         detector_subspace=subspace,
         press_release=release,
+        press_rebound=rebound,
     )
     return train("unitac", frames, robot=fr3, markers=markers, options=opts)
 
@@ -192,9 +193,10 @@ def test_live_sensor_equals_the_batch_path(
     _, _, frames = noisy_fr3
     b = press_bundle
     assert b.config["press"]["kind"] == "onset_mean" and "force" in b.config["network"]["heads"]
-    release = b.config["training"]["options"]["press_release"]
-    if release is not None:
-        assert b.config["press"]["release"] == release
+    opts = b.config["training"]["options"]
+    assert b.config["press"]["release"] == opts["press_release"]
+    # a fixed arm has no rebound logic unless asked for
+    assert (b.config["press"]["drop"] > 0.0) == bool(opts["press_rebound"])
     # the subspace detector's fit keeps a projection here (rank 2 on these frames)
     assert (b.config["detector"]["rank"] > 0) == b.config["training"]["options"][
         "detector_subspace"
@@ -286,15 +288,15 @@ def test_spot_leg_wrench_feature_live_equals_batch(spot: Any) -> None:
         assert np.max(np.abs(np.array(pts_live) - pred.p_base)) < 1e-5, backend
 
 
-def _rebound_stream(rng: np.random.Generator) -> tuple[Any, Any, Any]:
+def _rebound_stream(rng: np.random.Generator, *, n: int = N) -> tuple[Any, Any, Any]:
     """A 1 s press (frames 20-50 at 30 Hz), then the stance's rebound: a 1.8 Hz swing against the
     press, as large, decaying with 0.6 s; a second press in another direction from frame
     110. Returns tau (T, n), t (T,), contact (T,)."""
-    d1, d2 = rng.normal(size=N), rng.normal(size=N)
+    d1, d2 = rng.normal(size=n), rng.normal(size=n)
     d1, d2 = d1 / np.linalg.norm(d1), d2 / np.linalg.norm(d2)
     t = np.arange(160) / 30.0
-    e = np.zeros((160, N))
-    amp = 6.0 * 0.3 * np.sqrt(N)  # per-joint z 6
+    e = np.zeros((160, n))
+    amp = 6.0 * 0.3 * np.sqrt(n)  # per-joint z 6 for 0.3 Nm noise
     e[20:50] = amp * d1
     dt = t[50:110] - t[50]
     e[50:110] = -1.0 * amp * d1 * (np.exp(-dt / 0.6) * np.sin(2 * np.pi * 1.8 * dt))[:, None]
@@ -325,3 +327,37 @@ def test_drop_and_ring_end_a_press_at_its_release(backend: str) -> None:
         tn, zn = press_batch(tau, np.zeros(N), t, spec=spec, **{**kw, "backend": "numpy"})
         np.testing.assert_allclose(z1, zn, atol=1e-12)
         np.testing.assert_allclose(teff, tn, atol=1e-12)
+
+
+@pytest.mark.parametrize("backend", ["c", "numpy"])
+def test_live_sensor_runs_the_rebound_logic(
+    backend: str, noisy_fr3: tuple[Any, Any, Any], press_bundle: Any
+) -> None:
+    """The live sensor's per-frame score equals the batch path's on a press with a rebound,
+    and the rebound logic changes it there (so the kernel reads the press's drop and ring)."""
+    if backend == "c" and load_library() is None:
+        pytest.skip("no C compiler")
+    b = press_bundle
+    spec = PressSpec.from_json(b.config["press"])
+    if spec.drop == 0.0:
+        pytest.skip("this bundle has no rebound logic")
+    _, _, frames = noisy_fr3
+    sigma = np.asarray(b.tensors["detector.sigma"])
+    thr = float(b.config["detector"]["threshold"])
+    n = sigma.shape[0]
+    tau_u, t, _ = _rebound_stream(np.random.default_rng(4), n=n)  # in units of 0.3 Nm noise
+    tare = frames.tau[0]
+    tau = tare + tau_u / 0.3 * sigma * thr / 1.5  # scaled so that the swing crosses thr
+    q = np.tile(frames.q[0], (len(t), 1))
+    sensor = TouchSensor.from_bundle(
+        b, filter=NoFilter(), tare=tare, project=False, backend=backend, rest_track_s=None
+    )
+    live = []
+    for i in range(len(t)):
+        assert sensor.update(JointFrame(float(t[i]), q[i], tau[i])) is not None
+        live.append(sensor.last_score)
+    kw: dict[str, Any] = {"sigma": sigma, "threshold": thr, "proj": b.tensors.get("detector.proj")}
+    _, z = press_batch(tau, tare, t, spec=spec, **kw)
+    _, z_off = press_batch(tau, tare, t, spec=PressSpec(smooth_s=spec.smooth_s), **kw)
+    np.testing.assert_allclose(live, z, rtol=1e-9, atol=1e-9)
+    assert np.sum(z[52:110] > thr) < np.sum(z_off[52:110] > thr)

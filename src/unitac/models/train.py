@@ -103,7 +103,7 @@ class TrainOptions:
     only above press_ring × the ended press's peak score, decaying with press_ring_s [s] (the
     standing robot's rebound after a release reads as a touch otherwise; 0: off;
     `unitac.runtime.press.PressSpec`), used when press_rebound is True (None, the default: on
-    floating bases only; on FR3 they cost late recall, 88.2 -> 84.4 %); force (``unitac``): a force
+    floating bases only; on FR3 they cost late recall, 88.2 -> 83.5 %); force (``unitac``): a force
     head trained on the frames' true force (f_base, where the dataset has it; simulated datasets
     do) and on the augmentation's forces,
     trained with the point head (``force_head="joint"``, the default, its loss weighted by
@@ -149,8 +149,8 @@ class TrainOptions:
     press_max_frames: int = 0
     press_release: float | None = 1.0
     press_drop: float = 0.3
-    press_ring: float = 0.7
-    press_ring_s: float = 0.8
+    press_ring: float = 0.8
+    press_ring_s: float = 1.0
     press_rebound: bool | None = None
     force: bool = True
     force_head: str = "joint"

@@ -64,8 +64,8 @@ class UnitacConfig(MlpConfig):
     press_max_frames: int = 0
     press_release: float | None = 1.0
     press_drop: float = 0.3
-    press_ring: float = 0.7
-    press_ring_s: float = 0.8
+    press_ring: float = 0.8
+    press_ring_s: float = 1.0
     press_rebound: bool | None = None
     force: bool = True
     force_head: str = "joint"
