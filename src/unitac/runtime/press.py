@@ -11,6 +11,13 @@ live kernel, ``press_step`` in `_kernel.c`, the same maths) turns each frame's t
   ``release`` in (0, 1]; 1: none): a light press whose score hovers around the threshold stays
   one press instead of flickering in and out. Inside a press the returned score is z / release,
   so the detector's probability p(z) (0.5 at the threshold) stays >= 0.5 until the press ends;
+- the end of a press on a standing robot (``drop``, ``ring``, ``ring_s``; 0: off): after a
+  release the body rebounds (Spot's stance mode, ~1.8 Hz) and the rebound's score stays above
+  the threshold, so one touch would run into the next. A press also ends when ē's component
+  along the press mean falls below ``drop`` × the mean (and ē has not left the mean's
+  direction: that is a slide); after it, a new press starts only above ``ring`` × its peak
+  score decaying as exp(−Δt / ``ring_s``) (outside a press the returned score is z × threshold
+  / that onset level, so p(z) < 0.5 below it);
 - while in a press, the press torque is τ_rest + the mean of e since the detected
   onset (noise falls as 1/√frames); the mean restarts at the current frame when e departs from
   it, orthogonally to its direction, by more than ``reset_k`` noise units (RMS over joints): a
