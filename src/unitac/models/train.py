@@ -406,6 +406,26 @@ def _press_torque(
     return teff
 
 
+def _press_scores(
+    frames: LabeledFrames, tare: FloatArray, tensors: dict[str, Any], det: dict[str, Any], spec: Any
+) -> FloatArray:
+    """Detector scores z (N,) of the training frames through the press `spec` (causal per
+    recording) with the fitted detector section `det` and its tensors."""
+    from ..runtime.press import press_batch
+
+    _, z = press_batch(
+        frames.tau,
+        tare,
+        frames.t,
+        sigma=tensors["detector.sigma"],
+        threshold=float(det["threshold"]),
+        spec=spec,
+        episode=frames.episode,
+        proj=tensors.get("detector.proj"),
+    )
+    return z
+
+
 def _pick_threshold(z: FloatArray, frames: LabeledFrames) -> tuple[float, float, float, float]:
     """(threshold, train F1 (-1: none reaches the precision), rest z quantile, floor) of scores
     z (N,) on the training frames (see `_fit_detector`)."""

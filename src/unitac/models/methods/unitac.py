@@ -238,7 +238,7 @@ def _fit_release(
     threshold. Why: a light press's score hovers around the threshold, so without it the
     detector flickers in and out of the press (frames missed, and a touch that bounces).
     Returns the press spec and the detector scores (N,) of the training frames with it."""
-    from ..train import DETECTOR_MIN_PRECISION, PRESS_RELEASES
+    from ..train import DETECTOR_MIN_PRECISION, PRESS_RELEASES, _press_scores
 
     det = sections["detector"]
     cands = PRESS_RELEASES if release is None else (float(release),)
@@ -260,25 +260,6 @@ def _fit_release(
         raise ConfigError("no press release keeps the training precision", field="press_release")
     det["release_choice"] = choice
     return best[1], best[2]
-
-
-def _press_scores(
-    frames: Any, tare: FloatArray, tensors: dict[str, Any], det: dict[str, Any], spec: Any
-) -> FloatArray:
-    """Detector scores z (N,) of the training frames through the press (causal per recording)."""
-    from ...runtime.press import press_batch
-
-    _, z = press_batch(
-        frames.tau,
-        tare,
-        frames.t,
-        sigma=tensors["detector.sigma"],
-        threshold=float(det["threshold"]),
-        spec=spec,
-        episode=frames.episode,
-        proj=tensors.get("detector.proj"),
-    )
-    return z
 
 
 def _fit_refine(config: UnitacConfig, ctx: FitContext, parts: BundleParts) -> None:
