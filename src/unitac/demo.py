@@ -477,7 +477,10 @@ def _score_methods(
 
 
 #: calibration-only touches per configuration of the demo, at random points of the whole surface
-CALIBRATION_TOUCHES = 16
+#: (96, not 16: with 6x the held-out pairs, and k growing as their square root, FR3's region
+#: probabilities on held-out presses reach 0.9 on 93 of 110 presses instead of 77, 0 wrong;
+#: docs/behaviors.md, "Issue 11, session 13: decisions")
+CALIBRATION_TOUCHES = 96
 
 
 def _collect_calibration(

@@ -144,7 +144,8 @@ def test_live_bundle_is_calibrated_on_whole_surface_touches_too(
         np.testing.assert_allclose(cal_q[c], paper[c], atol=1e-9)
     cal = Calibration.from_bundle(Bundle.load(root / "bundle"))
     assert cal is not None and "data_instance0_calib" in cal.source
-    assert any("calibration touches: 16 random surface points" in ln for ln in summary["log"])
+    said = f"calibration touches: {CALIBRATION_TOUCHES} random surface points"
+    assert any(said in ln for ln in summary["log"])
 
 
 def test_merged_calibrations_keep_their_recordings_apart() -> None:

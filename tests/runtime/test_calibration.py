@@ -97,3 +97,44 @@ def test_pairs_are_the_frames_the_dispatcher_decides_on() -> None:
     # frame 9 (0.7 < peak 1.0 - 0.25): frames 10, 11 are not decided on though sure again
     assert [k[0] for k in keep] == [6, 7, 8]
     np.testing.assert_allclose(keep[0][1], [7.0, 0.0, 0.0])
+
+
+def test_auto_k_grows_as_the_root_of_the_pairs() -> None:
+    from unitac.runtime.confidence import K_MIN, auto_k
+
+    assert auto_k(1) == K_MIN and auto_k(100) == K_MIN  # small calibrations: the floor
+    assert auto_k(1450) == 48  # 16 whole-surface touches per configuration (FR3's demo)
+    assert auto_k(4 * 1450) == pytest.approx(2 * 48, abs=1)  # 4x the pairs: 2x the neighbours
+    assert all(auto_k(m) <= auto_k(m + 1) for m in range(1, 5000, 37))
+    with pytest.raises(ConfigError, match="pairs=0"):
+        auto_k(0)
+
+
+def test_calibration_only_datasets_are_kept_whole(tmp_path: Path) -> None:
+    """`calibrate_bundle(calib_only=...)`: every recording of a calibration-only dataset is
+    measured (its touches are marker touches, which ``held-out`` alone would drop), merged
+    with the held-out point touches, and k is `auto_k` of all the pairs."""
+    pytest.importorskip("torch", reason="training needs the train extra")
+    from unitac import cli
+    from unitac.runtime.confidence import auto_k, calibrate_bundle
+
+    def ok(*argv: str) -> None:
+        assert cli.main(list(argv)) == 0, argv
+
+    m, c, d, cd, b = (str(tmp_path / x) for x in ("m.json", "c.json", "d", "cd", "b"))
+    ok("markers", "--robot", "fr3", "--layout", "random", "--n", "4", "--seed", "1", "--out", m)
+    ok("markers", "--robot", "fr3", "--layout", "random", "--n", "3", "--seed", "2", "--out", c)
+    common = ("--robot", "fr3", "--configurations", "2", "--duration", "1.5", "--seed", "3")
+    quiet = ("--no-progress", "--quiet")
+    ok("collect", *common, "--points", "2", "--markers", m, "--out", d, *quiet)
+    ok("collect", *common, "--points", "0", "--markers", c, "--out", cd, *quiet)
+    ok("train", "--data", d, "--method", "paper-regression", "--epochs", "1", "--out", b, "--quiet")
+    _, held = calibrate_bundle(b, [d], out=tmp_path / "held")
+    _, both = calibrate_bundle(b, [d], calib_only=[cd], out=tmp_path / "both")
+    assert np.unique(both.episode).size > np.unique(held.episode).size
+    np.testing.assert_allclose(both.p_est[: held.p_est.shape[0]], held.p_est)
+    assert cd in both.source and both.k == auto_k(both.p_est.shape[0])
+    _, fixed = calibrate_bundle(b, [d], calib_only=[cd], k=7, out=tmp_path / "fixed")
+    assert fixed.k == 7
+    back = Calibration.from_bundle(Bundle.load(tmp_path / "both"))
+    assert back is not None and back.k == both.k and back.p_est.shape == both.p_est.shape

@@ -88,11 +88,12 @@ class RegionConfidence:
             tree = self._pose(q)
             _, near = tree.query(cal.p_est[rows], k=1)
             li = self._link_of[np.asarray(near, dtype=np.int64)]
-            for r, lk in zip(rows, li, strict=True):
-                rot, pos = model.link_pose(self._links[int(lk)], cal.q[r])
-                link_i[r] = lk
-                e_link[r] = rot.T @ (cal.p_est[r] - pos)
-                t_link[r] = rot.T @ (cal.p_true[r] - pos)
+            link_i[rows] = li
+            for lk in np.unique(li):  # one pose per link and posture (rows alike to 1e-3 rad)
+                sel = rows[li == lk]
+                rot, pos = model.link_pose(self._links[int(lk)], q)
+                e_link[sel] = (cal.p_est[sel] - pos) @ rot
+                t_link[sel] = (cal.p_true[sel] - pos) @ rot
         for lk in np.unique(link_i):
             sel = link_i == lk
             if int(sel.sum()) >= max(2, self._k // 2):

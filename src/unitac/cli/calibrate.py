@@ -3,7 +3,11 @@
 The calibration is what lets a robot know how sure a touch is (`unitac react` acts only on
 region probabilities of at least the map's ``min_confidence``). Give recordings the bundle did
 not train on: ``--select held-out`` (default) keeps the ``point`` recordings of instance 0,
-touches at non-marker points, which the demo's bundle never sees.
+touches at non-marker points, which the demo's bundle never sees; ``--calib-only DIR...``
+adds every recording of calibration-only datasets. What the demo calibrates its bundle with:
+
+    unitac calibrate runs/demo/fr3/bundle --data runs/demo/fr3/data_instance0 \
+        --calib-only runs/demo/fr3/data_instance0_calib
 
 ``--check DIR...`` then measures how well calibrated the region probabilities are on other
 held-out recordings (e.g. another robot instance), with the robot's region map (``--map``).
@@ -39,9 +43,21 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="held-out: instance 0's point recordings (default); all: every recording given",
     )
     p.add_argument(
+        "--calib-only",
+        metavar="DIR",
+        nargs="+",
+        default=[],
+        help="datasets of calibration-only touches, every recording kept (the demo's "
+        "data_instance0_calib: random points of the whole surface)",
+    )
+    p.add_argument(
         "--out", metavar="DIR", help="write the calibrated bundle here (default: in place)"
     )
-    p.add_argument("--k", type=int, default=48, help="neighbours per estimate (default 48)")
+    p.add_argument(
+        "--k",
+        type=int,
+        help="neighbours per estimate (default: 1.25 sqrt(pairs), at least 16; 48 for ~1450 pairs)",
+    )
     p.add_argument("--check", metavar="DIR", nargs="+", help="recordings to measure reliability on")
     p.add_argument("--map", metavar="YAML", help="region map for --check (default: built-in)")
     p.add_argument("--json", metavar="PATH", help="write the reliability report as JSON")
@@ -55,16 +71,24 @@ _is_report = json_has_keys("n", "ece", "ms_per_estimate", "data", "map")
 def run(args: argparse.Namespace) -> int:
     from ..runtime.confidence import calibrate_bundle
 
-    if args.k < 1:
+    if args.k is not None and args.k < 1:
         raise ConfigError(f"--k must be >= 1, got {args.k}", field="k")
     if args.json:  # before the work: replace only an earlier reliability report
         check_output_file(args.json, kind="a reliability report", is_ours=_is_report)
     check_inputs(args)
-    path, cal = calibrate_bundle(args.bundle, args.data, out=args.out, select=args.select, k=args.k)
+    path, cal = calibrate_bundle(
+        args.bundle,
+        args.data,
+        out=args.out,
+        select=args.select,
+        k=args.k,
+        calib_only=args.calib_only,
+    )
     err = cal.errors_m
     print(
         f"unitac calibrate: {cal.p_est.shape[0]} held-out estimates from "
-        f"{np.unique(cal.episode).size} recordings; error median {100 * np.median(err):.1f} cm, "
+        f"{np.unique(cal.episode).size} recordings (k = {cal.k}); "
+        f"error median {100 * np.median(err):.1f} cm, "
         f"90th percentile {100 * np.percentile(err, 90):.1f} cm -> {path}"
     )
     if args.check:
@@ -94,7 +118,7 @@ def check_inputs(args: argparse.Namespace) -> None:
             field="--map",
         )
     bundle = Bundle.load(args.bundle)
-    for folder in [*args.data, *(args.check or [])]:
+    for folder in [*args.data, *args.calib_only, *(args.check or [])]:
         meta = read_dataset_json(folder)
         check_same_robot(
             bundle.robot_name,

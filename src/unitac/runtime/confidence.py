@@ -18,7 +18,7 @@ around an estimate say where the true touch likely was.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -42,6 +42,21 @@ T_TRUE = "calibration.p_true"
 T_Q = "calibration.q"
 #: which recordings `calibrate_bundle` measures on
 SELECTS = ("held-out", "all")
+#: `auto_k`: neighbours per estimate = K_PER_ROOT * sqrt(pairs), at least K_MIN
+K_PER_ROOT = 1.25
+K_MIN = 16
+
+
+def auto_k(pairs: int) -> int:
+    """Neighbours per estimate for a calibration of `pairs` held-out pairs: k grows as the
+    square root of the pairs (the usual k-nearest-neighbour rate: each neighbourhood holds more
+    presses *and* covers less of the surface as the calibration grows). 48 for the ~1450 pairs
+    of 16 whole-surface touches per configuration, ~100 for the ~6800 of 96: measured on FR3's
+    held-out instance-1 presses, a fixed k = 48 with 96 touches or k = 96 with 16 gained
+    nothing, k ~ 1.25 sqrt(pairs) with 96 did (docs/behaviors.md, "session 13")."""
+    if pairs < 1:
+        raise ConfigError(f"pairs={pairs} must be >= 1", field="calibration.k")
+    return max(K_MIN, round(K_PER_ROOT * float(np.sqrt(pairs))))
 
 
 @dataclass(frozen=True)
@@ -165,7 +180,9 @@ class Calibration:
 class HeldOutPairs:
     """What `stream_pairs` keeps: p_est, p_true (M, 3) [m] base frame; q (M, n) [rad];
     episode (M,); label (M,) the episode target's region label ("" when unknown); age (M,)
-    time since the sensor's onset of the press [s] (in order within a recording)."""
+    time since the sensor's onset of the press [s] (in order within a recording); contact
+    (M,): the sensor's contact probability; force_n (M,): |estimated force| [N] (NaN where the
+    sensor gives none). contact and force_n are None where unknown."""
 
     p_est: FloatArray
     p_true: FloatArray
@@ -173,6 +190,8 @@ class HeldOutPairs:
     episode: NDArray[np.int64]
     label: NDArray[np.str_]
     age: FloatArray
+    contact: FloatArray | None = None
+    force_n: FloatArray | None = None
 
 
 def stream_pairs(
@@ -207,6 +226,7 @@ def stream_pairs(
     rows_kept: list[int] = []
     est_all: list[FloatArray] = []
     age_all: list[float] = []
+    feat_all: list[tuple[float, float]] = []
     t_off = 0.0
     for ep in np.unique(frames.episode[frames.contact]):
         rows = np.flatnonzero(frames.episode == ep)
@@ -221,6 +241,7 @@ def stream_pairs(
             rows_kept.append(keep[j][0])
             est_all.append(keep[j][1])
             age_all.append(keep[j][2])
+            feat_all.append(keep[j][3])
     if not est_all:
         raise ConfigError(
             "no held-out frame in contact that the sensor detected: cannot calibrate "
@@ -228,6 +249,7 @@ def stream_pairs(
             field="calibration",
         )
     r = np.array(rows_kept, dtype=np.int64)
+    feat = np.array(feat_all, dtype=np.float64).reshape(-1, 2)
     return HeldOutPairs(
         np.array(est_all),
         frames.p_base[r].copy(),
@@ -235,6 +257,8 @@ def stream_pairs(
         frames.episode[r].astype(np.int64),
         frames.region[r].astype(str),
         np.array(age_all),
+        contact=feat[:, 0].copy(),
+        force_n=feat[:, 1].copy(),
     )
 
 
@@ -245,12 +269,13 @@ def _decision_frames(
     t_off: float,
     skip_s: float,
     release_drop: float,
-) -> list[tuple[int, FloatArray, float]]:
-    """(row, estimate (3,) [m], age [s]) of one recording's frames that a dispatcher would decide on
-    (see `stream_pairs`); `sensor` is reset and tared for this recording."""
+) -> list[tuple[int, FloatArray, float, tuple[float, float]]]:
+    """(row, estimate (3,) [m], age [s], (contact probability, |force| [N] or NaN)) of one
+    recording's frames that a dispatcher would decide on (see `stream_pairs`); `sensor` is
+    reset and tared for this recording."""
     onset: float | None = None
     peak = 0.0
-    keep: list[tuple[int, FloatArray, float]] = []
+    keep: list[tuple[int, FloatArray, float, tuple[float, float]]] = []
     for i in rows:
         t = float(frames.t[i]) + t_off
         est = sensor.update(JointFrame(t, frames.q[i], frames.tau[i]))
@@ -265,7 +290,8 @@ def _decision_frames(
         if c < peak - release_drop:
             break  # released: the dispatcher decides this press no more
         if frames.contact[i] and c >= 0.5 and t - onset >= skip_s:
-            keep.append((int(i), np.asarray(est.p_contact, dtype=np.float64), t - onset))
+            f_n = float("nan") if est.force is None else float(np.linalg.norm(est.force))
+            keep.append((int(i), np.asarray(est.p_contact, dtype=np.float64), t - onset, (c, f_n)))
     return keep
 
 
@@ -276,12 +302,13 @@ def measure_calibration(
     robot: RobotModel | None = None,
     skip_s: float = 0.25,
     per_recording: int = 6,
-    k: int = 48,
+    k: int | None = None,
     source: str = "",
 ) -> Calibration:
-    """The bundle's `Calibration` from held-out recordings (`stream_pairs`)."""
+    """The bundle's `Calibration` from held-out recordings (`stream_pairs`); k None: `auto_k`."""
     pairs = stream_pairs(bundle, frames, robot=robot, skip_s=skip_s, per_recording=per_recording)
-    return Calibration(pairs.p_est, pairs.p_true, pairs.episode, k=k, source=source, q=pairs.q)
+    kk = auto_k(pairs.p_est.shape[0]) if k is None else k
+    return Calibration(pairs.p_est, pairs.p_true, pairs.episode, k=kk, source=source, q=pairs.q)
 
 
 def calibrate_bundle(
@@ -290,8 +317,9 @@ def calibrate_bundle(
     *,
     out: str | Path | None = None,
     select: str = "held-out",
-    k: int = 48,
+    k: int | None = None,
     extra: Calibration | None = None,
+    calib_only: Sequence[str | Path] = (),
 ) -> tuple[Path, Calibration]:
     """Measure a bundle's calibration on recordings and save the bundle with it.
 
@@ -300,7 +328,10 @@ def calibrate_bundle(
     for measuring), ``all`` keeps every recording (give only recordings the bundle did not
     train on). out: where to write the calibrated bundle (default: in place; the original
     bundle folder is then rewritten atomically). extra: more held-out pairs to store with them
-    (e.g. a cross-validation sibling's errors on held-out configurations, see `unitac demo`)."""
+    (e.g. a cross-validation sibling's errors on held-out configurations). calib_only:
+    dataset folders of calibration-only touches, every recording kept whatever `select` says
+    (the demo's ``data_instance0_calib``: random points of the whole surface, never trained
+    on). k: neighbours per estimate (None: `auto_k` of all the pairs stored)."""
     from ..models.bundle import Bundle
     from ..models.frames import load_training_data
 
@@ -314,8 +345,13 @@ def calibrate_bundle(
         fr = fr.subset(np.flatnonzero(keep))
     src = f"{select} recordings of {', '.join(str(d) for d in data)}"
     cal = measure_calibration(b, fr, k=k, source=src)
+    if calib_only:
+        whole = load_training_data(list(calib_only)).frames
+        src_w = f"all recordings of {', '.join(str(d) for d in calib_only)}"
+        cal = cal.merged(measure_calibration(b, whole, k=k, source=src_w))
     if extra is not None:
         cal = cal.merged(extra)
+    cal = replace(cal, k=auto_k(cal.p_est.shape[0]) if k is None else k)
     cal.store(b)
     dest = Path(out) if out is not None else Path(bundle_dir)
     if dest.exists() and not (dest / "config.json").is_file():
