@@ -43,6 +43,10 @@ def test_held_out_pairs_are_the_sensors_estimates_of_true_contacts(
     assert 0 < pairs.p_est.shape[0] <= 4 * n_rec
     for p in pairs.p_true:
         assert np.min(np.linalg.norm(held.p_base[held.contact] - p, axis=1)) < 1e-12
+    # what the sensor knew of each estimate: its contact probability (>= 0.5 where decided)
+    assert pairs.contact is not None and pairs.force_n is not None
+    assert pairs.contact.shape == pairs.force_n.shape == (pairs.p_est.shape[0],)
+    assert np.all((pairs.contact >= 0.5) & (pairs.contact <= 1.0))
     cal = measure_calibration(b, held, robot=fr3, skip_s=0.0, per_recording=4, k=5)
     cal.store(b)
     saved = Bundle.load(b.save(tmp_path / "b"))
@@ -97,6 +101,9 @@ def test_pairs_are_the_frames_the_dispatcher_decides_on() -> None:
     # frame 9 (0.7 < peak 1.0 - 0.25): frames 10, 11 are not decided on though sure again
     assert [k[0] for k in keep] == [6, 7, 8]
     np.testing.assert_allclose(keep[0][1], [7.0, 0.0, 0.0])
+    # the contact probability of each kept frame, and no force (the sensor gives none: NaN)
+    assert [k[3][0] for k in keep] == [1.0, 0.95, 0.9]
+    assert all(np.isnan(k[3][1]) for k in keep)
 
 
 def test_auto_k_grows_as_the_root_of_the_pairs() -> None:
