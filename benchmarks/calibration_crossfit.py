@@ -10,13 +10,15 @@ Calibrations: ``held-out`` = instance 0's point recordings (`calibrate_bundle` d
 ``unseen`` = those + instance 1's recordings of the *other* half of its postures. Both are
 scored on each half of instance 1's postures (even / odd configuration index) and summed:
 `unitac.behaviors.confidence.check_pairs` (reliability on the dispatcher's decision frames, the
-dispatcher replayed per press).
+dispatcher replayed per press). k: `unitac.runtime.confidence.auto_k` of each calibration's pairs
+(as `unitac calibrate` chooses it since session 13; the H4 numbers in docs/behaviors.md had k 48).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +28,7 @@ from unitac.behaviors.confidence import RegionConfidence, check_pairs
 from unitac.behaviors.regions import builtin_region_map
 from unitac.models.bundle import Bundle
 from unitac.models.frames import load_training_data
-from unitac.runtime.confidence import measure_calibration, stream_pairs
+from unitac.runtime.confidence import auto_k, measure_calibration, stream_pairs
 
 
 def _sum(reps: list[dict[str, Any]]) -> dict[str, Any]:
@@ -68,6 +70,7 @@ def main(argv: list[str] | None = None) -> int:
         other = f1.subset(np.flatnonzero(~half))
         pairs = stream_pairs(b, test, robot=robot, per_recording=1_000_000)
         cal_u = cal0.merged(measure_calibration(b, other, robot=robot, source="inst1 half"))
+        cal_u = replace(cal_u, k=auto_k(cal_u.p_est.shape[0]))  # as `calibrate_bundle` does
         for name, cal in (("held-out", cal0), ("unseen", cal_u)):
             rep = check_pairs(RegionConfidence(cls, cal), pairs, sustain_s=rmap.dispatch.sustain_s)
             reps[name].append(rep)
