@@ -89,6 +89,62 @@ def test_stream_starts_and_spec_validation() -> None:
     with pytest.raises(ConfigError, match=r"press\.max_frames"):
         PressSpec(max_frames=-2)
     assert PressSpec.from_json(PressSpec(smooth_s=0.2).to_json()) == PressSpec(smooth_s=0.2)
+    assert PressSpec.from_json(PressSpec(release=0.6).to_json()) == PressSpec(release=0.6)
+    # a bundle written before the release existed: no hysteresis
+    old = {k: v for k, v in PressSpec().to_json().items() if k != "release"}
+    assert PressSpec.from_json(old).release == 1.0
+    for bad in (0.0, 1.5, float("nan")):
+        with pytest.raises(ConfigError, match=r"press\.release"):
+            PressSpec(release=bad)
+    with pytest.raises(ConfigError, match=r"press\.drop"):
+        PressSpec(drop=1.0)
+    with pytest.raises(ConfigError, match=r"press\.ring\b"):
+        PressSpec(ring=-0.1)
+    with pytest.raises(ConfigError, match=r"press\.ring_s"):
+        PressSpec(ring_s=0.0)
+    full = PressSpec(release=0.8, drop=0.3, ring=0.7, ring_s=0.8)
+    assert PressSpec.from_json(full.to_json()) == full
+
+
+def _starts(z: Any, thr: float) -> int:
+    """How many times the score z (T,) rises above thr (press onsets)."""
+    above = z > thr
+    return int(np.sum(above[1:] & ~above[:-1]) + above[0])
+
+
+@pytest.mark.parametrize("backend", ["c", "numpy"])
+def test_release_keeps_a_light_press_one_press(backend: str) -> None:
+    """A light press whose score hovers at the threshold flickers in and out of the press
+    without hysteresis; with release 0.6 it is one press from onset to release, its score
+    divided by the release inside (so p(z) >= 0.5 throughout) and C == numpy."""
+    if backend == "c" and load_library() is None:
+        pytest.skip("no C compiler")
+    rng = np.random.default_rng(5)
+    d = rng.normal(size=N)
+    d /= np.linalg.norm(d)
+    thr = 2.0
+    e = np.zeros((150, N))
+    e[20:110] = d * thr * 0.3 * np.sqrt(N)  # per-joint z of e: exactly the threshold
+    tau = e + rng.normal(0.0, 0.3, size=e.shape)
+    t = np.arange(150) / 30.0
+    tare = np.zeros(N)
+    kw: dict[str, Any] = {"sigma": SIGMA, "threshold": thr, "backend": backend}
+    _, z1 = press_batch(tau, tare, t, spec=PressSpec(), **kw)
+    teff, z6 = press_batch(tau, tare, t, spec=PressSpec(release=0.6), **kw)
+    assert _starts(z1, thr) >= 3  # flickers
+    assert _starts(z6, thr) == 1
+    pressed = z6 > thr
+    on = int(np.argmax(pressed))
+    off = on + int(np.argmin(pressed[on:]))
+    assert 18 <= on <= 30 and 108 <= off <= 120  # one press, the touch's length
+    # inside, the score is the unhysteretic one over the release (the same smoothed torque)
+    np.testing.assert_allclose(z6[on + 1 : off], z1[on + 1 : off] / 0.6, rtol=1e-12)
+    # the press torque is the onset mean all along: near the true press, not the frame
+    held = slice(60, 105)
+    assert np.linalg.norm(teff[held] - e[held]) < 0.3 * np.linalg.norm(tau[held] - e[held])
+    if backend == "c":
+        _, zn = press_batch(tau, tare, t, spec=PressSpec(release=0.6), **{**kw, "backend": "numpy"})
+        np.testing.assert_allclose(z6, zn, atol=1e-12)
 
 
 @pytest.fixture(scope="module")
@@ -103,14 +159,25 @@ def noisy_fr3(fr3: Any) -> tuple[Any, Any, Any]:
     return fr3, markers, frames
 
 
-@pytest.fixture(scope="module", params=[False, True], ids=["per-joint", "subspace"])
+@pytest.fixture(
+    scope="module",
+    params=[(False, 1.0, None), (True, 1.0, None), (False, 0.6, None), (False, 1.0, True)],
+    ids=["per-joint", "subspace", "release-0.6", "rebound"],
+)
 def press_bundle(noisy_fr3: tuple[Any, Any, Any], request: pytest.FixtureRequest) -> Any:
     import torch
 
     torch.set_num_threads(1)
     fr3, markers, frames = noisy_fr3
+    subspace, release, rebound = request.param
     opts = TrainOptions(
-        epochs=40, seed=0, augment=0, surface_points=150, detector_subspace=request.param
+        epochs=40,
+        seed=0,
+        augment=0,
+        surface_points=150,
+        detector_subspace=subspace,
+        press_release=release,
+        press_rebound=rebound,
     )
     return train("unitac", frames, robot=fr3, markers=markers, options=opts)
 
@@ -126,6 +193,10 @@ def test_live_sensor_equals_the_batch_path(
     _, _, frames = noisy_fr3
     b = press_bundle
     assert b.config["press"]["kind"] == "onset_mean" and "force" in b.config["network"]["heads"]
+    opts = b.config["training"]["options"]
+    assert b.config["press"]["release"] == opts["press_release"]
+    # a fixed arm has no rebound logic unless asked for
+    assert (b.config["press"]["drop"] > 0.0) == bool(opts["press_rebound"])
     # the subspace detector's fit keeps a projection here (rank 2 on these frames)
     assert (b.config["detector"]["rank"] > 0) == b.config["training"]["options"][
         "detector_subspace"
@@ -215,3 +286,78 @@ def test_spot_leg_wrench_feature_live_equals_batch(spot: Any) -> None:
             assert sensor.update(JointFrame(_t(sub, i), sub.q[i], sub.tau[i])) is not None
             pts_live.append(sensor.raw[0])
         assert np.max(np.abs(np.array(pts_live) - pred.p_base)) < 1e-5, backend
+
+
+def _rebound_stream(rng: np.random.Generator, *, n: int = N) -> tuple[Any, Any, Any]:
+    """A 1 s press (frames 20-50 at 30 Hz), then the stance's rebound: a 1.8 Hz swing against the
+    press, as large, decaying with 0.6 s; a second press in another direction from frame
+    110. Returns tau (T, n), t (T,), contact (T,)."""
+    d1, d2 = rng.normal(size=n), rng.normal(size=n)
+    d1, d2 = d1 / np.linalg.norm(d1), d2 / np.linalg.norm(d2)
+    t = np.arange(160) / 30.0
+    e = np.zeros((160, n))
+    amp = 6.0 * 0.3 * np.sqrt(n)  # per-joint z 6 for 0.3 Nm noise
+    e[20:50] = amp * d1
+    dt = t[50:110] - t[50]
+    e[50:110] = -1.0 * amp * d1 * (np.exp(-dt / 0.6) * np.sin(2 * np.pi * 1.8 * dt))[:, None]
+    e[110:140] = amp * d2
+    contact = np.zeros(160, bool)
+    contact[20:50] = contact[110:140] = True
+    return e + rng.normal(0.0, 0.3, size=e.shape), t, contact
+
+
+@pytest.mark.parametrize("backend", ["c", "numpy"])
+def test_drop_and_ring_end_a_press_at_its_release(backend: str) -> None:
+    """Without release logic the rebound after a press reads as press frames (the swing's score
+    is above the threshold); with drop and ring the press ends at the release, the rebound
+    starts no press, the next touch does, and C == numpy."""
+    if backend == "c" and load_library() is None:
+        pytest.skip("no C compiler")
+    tau, t, _ = _rebound_stream(np.random.default_rng(9))
+    kw: dict[str, Any] = {"sigma": SIGMA, "threshold": 1.5, "backend": backend}
+    _, z0 = press_batch(tau, np.zeros(N), t, spec=PressSpec(), **kw)
+    spec = PressSpec(drop=0.3, ring=0.7, ring_s=0.8)
+    teff, z1 = press_batch(tau, np.zeros(N), t, spec=spec, **kw)
+    rebound = slice(52, 110)
+    assert np.sum(z0[rebound] > 1.5) >= 8  # the swing reads as contact without the logic
+    assert np.sum(z1[rebound] > 1.5) == 0
+    assert _starts(z1, 1.5) == 2  # the two touches, each one press
+    assert np.all(z1[np.r_[23:50, 113:140]] > 1.5)  # pressed frames kept (past the ramp-in)
+    if backend == "c":
+        tn, zn = press_batch(tau, np.zeros(N), t, spec=spec, **{**kw, "backend": "numpy"})
+        np.testing.assert_allclose(z1, zn, atol=1e-12)
+        np.testing.assert_allclose(teff, tn, atol=1e-12)
+
+
+@pytest.mark.parametrize("backend", ["c", "numpy"])
+def test_live_sensor_runs_the_rebound_logic(
+    backend: str, noisy_fr3: tuple[Any, Any, Any], press_bundle: Any
+) -> None:
+    """The live sensor's per-frame score equals the batch path's on a press with a rebound,
+    and the rebound logic changes it there (so the kernel reads the press's drop and ring)."""
+    if backend == "c" and load_library() is None:
+        pytest.skip("no C compiler")
+    b = press_bundle
+    spec = PressSpec.from_json(b.config["press"])
+    if spec.drop == 0.0:
+        pytest.skip("this bundle has no rebound logic")
+    _, _, frames = noisy_fr3
+    sigma = np.asarray(b.tensors["detector.sigma"])
+    thr = float(b.config["detector"]["threshold"])
+    n = sigma.shape[0]
+    tau_u, t, _ = _rebound_stream(np.random.default_rng(4), n=n)  # in units of 0.3 Nm noise
+    tare = frames.tau[0]
+    tau = tare + tau_u / 0.3 * sigma * thr / 1.5  # scaled so that the swing crosses thr
+    q = np.tile(frames.q[0], (len(t), 1))
+    sensor = TouchSensor.from_bundle(
+        b, filter=NoFilter(), tare=tare, project=False, backend=backend, rest_track_s=None
+    )
+    live = []
+    for i in range(len(t)):
+        assert sensor.update(JointFrame(float(t[i]), q[i], tau[i])) is not None
+        live.append(sensor.last_score)
+    kw: dict[str, Any] = {"sigma": sigma, "threshold": thr, "proj": b.tensors.get("detector.proj")}
+    _, z = press_batch(tau, tare, t, spec=spec, **kw)
+    _, z_off = press_batch(tau, tare, t, spec=PressSpec(smooth_s=spec.smooth_s), **kw)
+    np.testing.assert_allclose(live, z, rtol=1e-9, atol=1e-9)
+    assert np.sum(z[52:110] > thr) < np.sum(z_off[52:110] > thr)
