@@ -21,7 +21,7 @@ from unitac.runtime.confidence import (
 
 
 def test_held_out_pairs_are_the_sensors_estimates_of_true_contacts(
-    tmp_path: Path, fr3: RobotModel
+    tmp_path: Path, fr3: RobotModel, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     torch = pytest.importorskip("torch", reason="training needs the train extra")
     torch.set_num_threads(1)
@@ -37,6 +37,19 @@ def test_held_out_pairs_are_the_sensors_estimates_of_true_contacts(
     b = train("unitac", frames.subset(keep), robot=fr3, markers=markers, options=opts)
     held = frames.subset(np.flatnonzero(frames.kind != "marker"))
     pairs = stream_pairs(b, held, robot=fr3, skip_s=0.0, per_recording=4)
+    # the refinement deferred to the kept frames gives the pairs of refining every frame as
+    # it streams (exactly, with the refiner's posture cache off: it is the only difference)
+    assert b.config.get("refine") is not None  # FR3 refines its estimate by default
+    monkeypatch.setattr("unitac.models.refine.LIVE_CACHE_TOL", 0.0)
+    fast = stream_pairs(b, held, robot=fr3, skip_s=0.0, per_recording=4)
+    ref = stream_pairs(b, held, robot=fr3, skip_s=0.0, per_recording=4, defer_refine=False)
+    np.testing.assert_array_equal(fast.p_est, ref.p_est)
+    np.testing.assert_array_equal(fast.force_n, ref.force_n)  # type: ignore[arg-type]
+    np.testing.assert_array_equal(fast.age, ref.age)
+    section = b.config.pop("refine")  # the network alone: the refinement did move the pairs
+    plain = stream_pairs(b, held, robot=fr3, skip_s=0.0, per_recording=4)
+    b.config["refine"] = section
+    assert np.array_equal(plain.age, ref.age) and not np.allclose(plain.p_est, ref.p_est)
     # every kept pair is a frame in contact; its truth is that frame's contact point
     assert pairs.p_est.shape == pairs.p_true.shape and pairs.p_est.shape[1] == 3
     n_rec = np.unique(held.episode[held.contact]).size

@@ -202,6 +202,7 @@ def stream_pairs(
     skip_s: float = 0.25,
     per_recording: int = 6,
     release_drop: float = 0.25,
+    defer_refine: bool = True,
 ) -> HeldOutPairs:
     """Stream every recording of `frames` with a touch through the bundle's live sensor and
     keep (estimate, truth) pairs of the frames the dispatcher decides on.
@@ -215,6 +216,10 @@ def stream_pairs(
     (the contact probability `release_drop` below the press's peak, where the dispatcher
     stops deciding, `unitac.behaviors.dispatch`), at most `per_recording` of them, evenly
     spread over that span: one press weighs the same however long it lasts.
+
+    defer_refine: where the bundle refines its estimate with the robot model, refine only the
+    frames kept, after the stream (`_DeferredRefinement`: the same pairs, ~20x less
+    refinement); False refines every contact frame as it streams (the reference).
     """
     from ..models.frames import rest_torques
     from .estimator import TouchSensor
@@ -223,6 +228,7 @@ def stream_pairs(
         raise ConfigError(f"per_recording={per_recording} must be >= 1", field="per_recording")
     tare = rest_torques(frames)
     sensor = TouchSensor.from_bundle(bundle, robot=robot, tare=tare[0], tare_steady=None)
+    deferred = _DeferredRefinement.install(sensor) if defer_refine else None
     rows_kept: list[int] = []
     est_all: list[FloatArray] = []
     age_all: list[float] = []
@@ -232,16 +238,19 @@ def stream_pairs(
         rows = np.flatnonzero(frames.episode == ep)
         sensor.reset()
         sensor.set_tare(tare[rows[0]])
-        keep = _decision_frames(sensor, frames, rows, t_off, skip_s, release_drop)
+        keep = _decision_frames(sensor, frames, rows, t_off, skip_s, release_drop, deferred)
         t_off += float(frames.t[rows[-1]]) + 1.0
         if not keep:
             continue
         pick = np.unique(np.linspace(0, len(keep) - 1, min(per_recording, len(keep))).round())
         for j in pick.astype(int):
-            rows_kept.append(keep[j][0])
-            est_all.append(keep[j][1])
-            age_all.append(keep[j][2])
-            feat_all.append(keep[j][3])
+            row, est, age, feat, inputs = keep[j]
+            if deferred is not None and inputs is not None:
+                est, feat = deferred.apply(inputs, est, feat)
+            rows_kept.append(row)
+            est_all.append(est)
+            age_all.append(age)
+            feat_all.append(feat)
     if not est_all:
         raise ConfigError(
             "no held-out frame in contact that the sensor detected: cannot calibrate "
@@ -269,15 +278,18 @@ def _decision_frames(
     t_off: float,
     skip_s: float,
     release_drop: float,
-) -> list[tuple[int, FloatArray, float, tuple[float, float]]]:
-    """(row, estimate (3,) [m], age [s], (contact probability, |force| [N] or NaN)) of one
-    recording's frames that a dispatcher would decide on (see `stream_pairs`); `sensor` is
-    reset and tared for this recording."""
+    deferred: _DeferredRefinement | None = None,
+) -> list[tuple[int, FloatArray, float, tuple[float, float], _RefineInputs | None]]:
+    """(row, estimate (3,) [m], age [s], (contact probability, |force| [N] or NaN), the
+    frame's deferred refinement inputs or None) of one recording's frames that a dispatcher
+    would decide on (see `stream_pairs`); `sensor` is reset and tared for this recording."""
     onset: float | None = None
     peak = 0.0
-    keep: list[tuple[int, FloatArray, float, tuple[float, float]]] = []
+    keep: list[tuple[int, FloatArray, float, tuple[float, float], _RefineInputs | None]] = []
     for i in rows:
         t = float(frames.t[i]) + t_off
+        if deferred is not None:
+            deferred.inputs = None
         est = sensor.update(JointFrame(t, frames.q[i], frames.tau[i]))
         if est is None:
             continue
@@ -291,8 +303,87 @@ def _decision_frames(
             break  # released: the dispatcher decides this press no more
         if frames.contact[i] and c >= 0.5 and t - onset >= skip_s:
             f_n = float("nan") if est.force is None else float(np.linalg.norm(est.force))
-            keep.append((int(i), np.asarray(est.p_contact, dtype=np.float64), t - onset, (c, f_n)))
+            inputs = None if deferred is None else deferred.inputs
+            p = np.asarray(est.p_contact, dtype=np.float64)
+            keep.append((int(i), p, t - onset, (c, f_n), inputs))
     return keep
+
+
+#: one contact frame's refinement inputs: q, the press torque, the tare, the tare's posture,
+#: the network's point, the frame's torque (`unitac.models.refine.LiveRefiner.step`)
+_RefineInputs = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray | None]
+
+
+@dataclass(frozen=True)
+class _Unrefined:
+    """What a refiner's step returns where it keeps the network's estimate (index -1)."""
+
+    index: NDArray[np.int64]
+
+
+_UNREFINED = _Unrefined(np.array([-1], dtype=np.int64))
+
+
+class _DeferredRefinement:
+    """Stands in for a sensor's refiner while held-out recordings are streamed: each contact
+    frame's refinement inputs are kept (`inputs`, copies: the sensor's buffers change every
+    frame) and the estimate left as the network's; `apply` refines a kept frame afterwards
+    with the real refiner. The refinement is a per-frame post-process: the contact
+    probability, the press state and the filter all come from the network, so nothing the
+    sensor does next depends on it, and the pairs are those of refining while streaming (up
+    to the refiner's posture cache, `cache_tol`), for the <= `per_recording` frames kept
+    instead of every contact frame."""
+
+    def __init__(self, live: Any) -> None:
+        self.live = live
+        self.refiner = live.refiner
+        self.inputs: _RefineInputs | None = None
+
+    @staticmethod
+    def install(sensor: Any) -> _DeferredRefinement | None:
+        """Put a deferral in place of `sensor`'s refiner (None: the sensor refines nothing)."""
+        live = sensor.refiner
+        if live is None:
+            return None
+        deferred = _DeferredRefinement(live)
+        sensor.set_refiner(deferred)
+        return deferred
+
+    def step(
+        self,
+        q: FloatArray,
+        tau_in: FloatArray,
+        tare: FloatArray,
+        q_rest: FloatArray,
+        p_learned: FloatArray,
+        *,
+        tau_frame: FloatArray | None = None,
+    ) -> _Unrefined:
+        """Keep this frame's inputs; the estimate stays the network's."""
+        frame = None if tau_frame is None else np.array(tau_frame, dtype=np.float64)
+        self.inputs = (
+            np.array(q, dtype=np.float64),
+            np.array(tau_in, dtype=np.float64),
+            np.array(tare, dtype=np.float64),
+            np.array(q_rest, dtype=np.float64),
+            np.array(p_learned, dtype=np.float64),
+            frame,
+        )
+        return _UNREFINED
+
+    def apply(
+        self, inputs: _RefineInputs, est: FloatArray, feat: tuple[float, float]
+    ) -> tuple[FloatArray, tuple[float, float]]:
+        """A kept frame's estimate (3,) [m] and (contact probability, |force| [N]) as the
+        sensor refining it would have given them."""
+        q, tau_in, tare, q_rest, p_learned, frame = inputs
+        out = self.live.step(q, tau_in, tare, q_rest, p_learned, tau_frame=frame)
+        if int(out.index[0]) < 0:
+            return est, feat
+        f_n = feat[1]
+        if self.refiner.config.force:
+            f_n = float(np.linalg.norm(out.force[0]))
+        return np.array(out.p_base[0], dtype=np.float64), (feat[0], f_n)
 
 
 def measure_calibration(

@@ -279,6 +279,11 @@ class TouchSensor:
             sensor.set_refiner(live_refiner(b, cache_tol=opts.cache_tol))
         return sensor
 
+    @property
+    def refiner(self) -> Any:
+        """The live refiner of contact frames (`set_refiner`), or None."""
+        return self._refiner
+
     def set_refiner(self, refiner: Any) -> None:
         """Refine contact frames (p_contact > 0.5) with the robot model: a
         `unitac.models.refine.LiveRefiner` (or `LiveFloatingRefiner`) whose candidates are the
