@@ -329,6 +329,7 @@ def test_drop_and_ring_end_a_press_at_its_release(backend: str) -> None:
         np.testing.assert_allclose(teff, tn, atol=1e-12)
 
 
+@pytest.mark.parametrize("press_bundle", [(False, 1.0, True)], indirect=True, ids=["rebound"])
 @pytest.mark.parametrize("backend", ["c", "numpy"])
 def test_live_sensor_runs_the_rebound_logic(
     backend: str, noisy_fr3: tuple[Any, Any, Any], press_bundle: Any
@@ -339,8 +340,7 @@ def test_live_sensor_runs_the_rebound_logic(
         pytest.skip("no C compiler")
     b = press_bundle
     spec = PressSpec.from_json(b.config["press"])
-    if spec.drop == 0.0:
-        pytest.skip("this bundle has no rebound logic")
+    assert spec.drop > 0.0  # the rebound bundle runs the logic
     _, _, frames = noisy_fr3
     sigma = np.asarray(b.tensors["detector.sigma"])
     thr = float(b.config["detector"]["threshold"])
