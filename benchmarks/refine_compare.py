@@ -32,7 +32,9 @@ GRID = {
 }
 
 
-def _bundle(method: str, split: str, tr: Any, ctx: dict[str, Any], cache: Path | None) -> Any:
+def train_cached(method: str, split: str, tr: Any, ctx: dict[str, Any], cache: Path | None) -> Any:
+    """`method` trained on `tr` as the demo trains it (ctx: robot, markers, surface, opts),
+    kept in / loaded from ``cache/<split>_<method>`` when a cache folder is given."""
     from unitac.models.bundle import Bundle
     from unitac.models.train import train
 
@@ -47,11 +49,16 @@ def _bundle(method: str, split: str, tr: Any, ctx: dict[str, Any], cache: Path |
     return b
 
 
-def _row(name: str, m: Any, extra: str = "") -> str:
-    return (
+def row(name: str, m: Any, extra: str = "", *, per_region: bool = False) -> str:
+    """One table row of metrics `m` (`unitac.models.evaluate`): L2 mean / median / late [cm],
+    median force error [%], `extra`, and with `per_region` the L2 [cm] of each region."""
+    cells = (
         f"| {name} | {m.l2_cm:.2f} | {m.l2_median_cm:.2f} | {m.l2_late_cm:.2f} | "
         f"{m.force_err_median:.0f} | {extra} |"
     )
+    if per_region:
+        cells += " " + " ".join(f"{r} {v['l2_cm']:.1f}" for r, v in m.per_region.items()) + " |"
+    return cells
 
 
 def main() -> None:
@@ -102,12 +109,12 @@ def main() -> None:
         sp = make_split(fr, split, seed=0)
         tr, te = fr.subset(sp.train), fr.subset(sp.test)
         ta, qr = tare[sp.test], q_rest[sp.test]
-        ours = _bundle("unitac", split, tr, ctx, args.cache)
-        mb = _bundle("model-based", split, tr, ctx, args.cache)
+        ours = train_cached("unitac", split, tr, ctx, args.cache)
+        mb = train_cached("model-based", split, tr, ctx, args.cache)
         m_ours, pred = evaluate_bundle(ours, te, tare=ta, q_rest=qr)
         m_mb, _ = evaluate_bundle(mb, te, tare=ta, q_rest=qr)
-        print(_row(f"{split} / ours", m_ours), flush=True)
-        print(_row(f"{split} / model-based", m_mb), flush=True)
+        print(row(f"{split} / ours", m_ours), flush=True)
+        print(row(f"{split} / model-based", m_mb), flush=True)
         det = Detector.from_config(ours.config, ours.tensors)
         if det is None:
             raise SystemExit("the unitac bundle has no tare-norm detector")
@@ -130,17 +137,17 @@ def main() -> None:
                 m = score(Prediction(p, pred.p_contact, None, f), te)
                 share = f"{100 * used.mean():.0f} % ({dt:.0f} s)"
                 label = f"{split} / refine, physics on the {src} torque: {cname}"
-                print(_row(label, m, share), flush=True)
+                print(row(label, m, share), flush=True)
                 if src == "press" and cname == "default":
                     m2 = score(Prediction(pred.p_base, pred.p_contact, None, f), te)
-                    print(_row(f"{split} / ours, the refined force only", m2), flush=True)
+                    print(row(f"{split} / ours, the refined force only", m2), flush=True)
         # the wired option: the same network with the bundle's `refine` section (what
         # `UnitacConfig(refine=True)` writes), through `Bundle.predict`
         wired = _with_refine(ours, surface, base)
         t0 = time.perf_counter()
         m_w, p_w = evaluate_bundle(wired, te, tare=ta, q_rest=qr)
         print(
-            _row(
+            row(
                 f"{split} / wired: Bundle.predict, refine on",
                 m_w,
                 f"({time.perf_counter() - t0:.0f} s)",

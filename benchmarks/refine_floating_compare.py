@@ -27,35 +27,14 @@ from typing import Any
 
 import numpy as np
 
+from refine_compare import row, train_cached
+
 GRID = {
     "radius_m": (0.12, 0.2, 0.3),
     "prior_m": (0.05, 0.1, 0.2),
     "model_error": (0.1, 0.2, 0.4),
     "max_spread_m": (0.1, 1.0),
 }
-
-
-def _bundle(split: str, tr: Any, ctx: dict[str, Any], cache: Path | None) -> Any:
-    from unitac.models.bundle import Bundle
-    from unitac.models.train import train
-
-    path = cache / f"{split}_unitac" if cache is not None else None
-    if path is not None and (path / "config.json").exists():
-        return Bundle.load(path)
-    b = train(
-        "unitac", tr, options=ctx["opts"], **{k: ctx[k] for k in ("robot", "markers", "surface")}
-    )
-    if path is not None:
-        b.save(path)
-    return b
-
-
-def _row(name: str, m: Any, extra: str = "") -> str:
-    reg = " ".join(f"{r} {v['l2_cm']:.1f}" for r, v in m.per_region.items())
-    return (
-        f"| {name} | {m.l2_cm:.2f} | {m.l2_median_cm:.2f} | {m.l2_late_cm:.2f} | "
-        f"{m.force_err_median:.0f} | {extra} | {reg} |"
-    )
 
 
 def stance_kp(robot: Any, frames: Any) -> Any:
@@ -132,9 +111,9 @@ def main() -> None:
         tr, te = fs.subset(tr_idx), fs.subset(te_idx)
         ta, qr = tare_s[te_idx], q_rest_s[te_idx]
         regions = frame_regions(te, markers=ctx["markers"], robot=robot, surface=surface)
-        ours = _bundle(split, tr, ctx, args.cache)
+        ours = train_cached("unitac", split, tr, ctx, args.cache)
         m_ours, pred = evaluate_bundle(ours, te, tare=ta, q_rest=qr, regions=regions)
-        print(_row(f"{split} / ours", m_ours), flush=True)
+        print(row(f"{split} / ours", m_ours, per_region=True), flush=True)
         det = Detector.from_config(ours.config, ours.tensors)
         if det is None:
             raise SystemExit("the unitac bundle has no tare-norm detector")
@@ -158,7 +137,7 @@ def main() -> None:
             for cname, (p_r, f_r, used) in outs.items():
                 m = _score(pred, rows, p_r, f_r, te, regions)
                 share = f"{100 * used.mean():.0f} % ({fit_s:.0f} + {dt:.0f} s)"
-                print(_row(f"{split} / {kind}: {cname}", m, share), flush=True)
+                print(row(f"{split} / {kind}: {cname}", m, share, per_region=True), flush=True)
         # the wired default: the same network with the sections `unitac train` now writes,
         # through `Bundle.predict`
         wired = _with_refine(ours, robot, tr, cand)
@@ -166,7 +145,13 @@ def main() -> None:
         m_w, _ = evaluate_bundle(wired, te, tare=ta, q_rest=qr, regions=regions)
         dt = time.perf_counter() - t0
         print(
-            _row(f"{split} / wired: Bundle.predict, the default", m_w, f"({dt:.0f} s)"), flush=True
+            row(
+                f"{split} / wired: Bundle.predict, the default",
+                m_w,
+                f"({dt:.0f} s)",
+                per_region=True,
+            ),
+            flush=True,
         )
 
 

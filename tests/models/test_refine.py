@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from refine_live import check_live_equals_offline
 from unitac.errors import BundleError, ConfigError
 from unitac.models.model_based import CandidateSet
 from unitac.models.refine import RefineConfig, Refiner, tared_external_torque
@@ -192,38 +193,8 @@ def test_refusals_name_the_option(arm: RobotModel, arm_frames: Any) -> None:
 def test_offline_equals_live_on_recorded_frames(fr3_refined: tuple[Any, Any]) -> None:
     """`Bundle.predict` (refined) and `TouchSensor` (refined per contact frame) agree, and the
     refinement changed the point on most contact frames (so this can fail)."""
-    from unitac.models.bundle import Bundle
-    from unitac.models.frames import rest_postures, rest_torques
-    from unitac.runtime.estimator import TouchSensor
-    from unitac.runtime.filters import NoFilter
-    from unitac.types import JointFrame
-
     b, frames = fr3_refined
-    sel = np.nonzero(frames.configuration == 1)[0]
-    sub = frames.subset(sel)
-    tare, q_rest = rest_torques(frames)[sel], rest_postures(frames)[sel]
-    kw = {"tare": tare, "t": sub.t, "episode": sub.episode, "q_rest": q_rest}
-    pred = b.predict(sub.q, sub.tau, **kw)
-    plain = Bundle(dict(b.config, refine=None), b.tensors).predict(sub.q, sub.tau, **kw)
-    contact = pred.p_contact > 0.5
-    moved = np.linalg.norm(pred.p_base - plain.p_base, axis=1) > 1e-6
-    assert contact.sum() > 40 and moved[contact].mean() > 0.5
-    sensor = TouchSensor.from_bundle(b, filter=NoFilter(), tare=tare[0], cache_tol=1e-12)
-    pts, forces = [], []
-    for i in range(len(sub)):
-        if i and sub.episode[i] != sub.episode[i - 1]:
-            sensor.reset()
-        est = sensor.update(
-            JointFrame(10.0 * float(sub.episode[i]) + sub.t[i], sub.q[i], sub.tau[i])
-        )
-        assert est is not None and est.force is not None
-        pts.append(est.p_contact)
-        forces.append(est.force)
-    assert pred.force is not None
-    np.testing.assert_allclose(np.array(pts)[contact], pred.p_base[contact], atol=1e-5)
-    # the live NNLS inverts each active set once per posture (`PreparedCones`); offline
-    # eliminates per frame: ill-conditioned sets differ by ~1 mN
-    np.testing.assert_allclose(np.array(forces)[contact], pred.force[contact], atol=1e-2)
+    check_live_equals_offline(b, frames, moved_share=0.5)
 
 
 def test_prepared_cones_equal_the_enumeration(arm: RobotModel) -> None:
