@@ -558,9 +558,31 @@ def _final_bundle(
             f"   bundle calibrated on {cal.p_est.shape[0]} held-out estimates (median error "
             f"{100 * float(np.median(cal.errors_m)):.1f} cm)"
         )
+        if live.calib is not None and final.config.get("refine") is not None:
+            _physics_confidence(bundle_path, live.calib, log=log)
     except ConfigError as e:  # e.g. --points 0: no held-out touch to measure errors on
         log(f"   bundle NOT calibrated ({e}); `unitac react` needs `unitac calibrate`")
     return bundle_path
+
+
+def _physics_confidence(bundle_path: Path, calib: Path, *, log: Callable[[str], None]) -> None:
+    """Fit the live bundle's physics region confidence on the calibration-only touches and
+    store it (`unitac.behaviors.physics_confidence`, as `unitac calibrate --calib-only`)."""
+    from .behaviors import physics_confidence as pc
+    from .behaviors.regions import builtin_region_map
+    from .models.bundle import Bundle
+    from .models.frames import load_training_data
+
+    b = Bundle.load(bundle_path)
+    robot = b.robot_model()
+    frames = load_training_data([calib]).frames
+    cfg, rep = pc.fit_on_frames(b, builtin_region_map(robot.name).bind(robot), frames)
+    pc.store(b, cfg, rep)
+    b.save(bundle_path)
+    log(
+        f"   physics confidence fitted on {rep['frames']} held-out estimates: temperature "
+        f"{cfg.temperature:g}, weight {cfg.weight:g}"
+    )
 
 
 def _whole_surface_pairs(

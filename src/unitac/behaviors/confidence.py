@@ -300,12 +300,19 @@ def _first_sure(
 
 
 def check_pairs(
-    conf: RegionConfidence, pairs: HeldOutPairs, *, sustain_s: float = 0.25
+    conf: RegionConfidence,
+    pairs: HeldOutPairs,
+    *,
+    sustain_s: float = 0.25,
+    probs: list[Mapping[str, float]] | None = None,
 ) -> dict[str, Any]:
     """How well `conf` does on held-out decision frames `pairs` (`stream_pairs` with every
     frame kept): `reliability` on at most 6 frames per press (one press weighs the same however
-    long it lasts), plus ``presses``, ``frames`` and ``decisions`` (`press_decisions`)."""
-    probs = [conf.region_probs(p, q) for p, q in zip(pairs.p_est, pairs.q, strict=True)]
+    long it lasts), plus ``presses``, ``frames`` and ``decisions`` (`press_decisions`).
+    probs: the region probabilities of the pairs when computed otherwise (e.g. with the
+    physics, `unitac.behaviors.physics_confidence`); None: `conf`'s."""
+    if probs is None:
+        probs = [conf.region_probs(p, q) for p, q in zip(pairs.p_est, pairs.q, strict=True)]
     truth = true_regions(conf, pairs.p_true, pairs.q, pairs.label)
     six = _per_press(pairs.episode, 6)
     rep: dict[str, Any] = reliability([probs[i] for i in six], [truth[i] for i in six])

@@ -58,6 +58,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         type=int,
         help="neighbours per estimate (default: 1.25 sqrt(pairs), at least 16; 48 for ~1450 pairs)",
     )
+    p.add_argument(
+        "--no-physics",
+        action="store_true",
+        help="do not fit the physics region confidence (bundles that refine, with --calib-only)",
+    )
     p.add_argument("--check", metavar="DIR", nargs="+", help="recordings to measure reliability on")
     p.add_argument("--map", metavar="YAML", help="region map for --check (default: built-in)")
     p.add_argument("--json", metavar="PATH", help="write the reliability report as JSON")
@@ -85,6 +90,7 @@ def run(args: argparse.Namespace) -> int:
         calib_only=args.calib_only,
     )
     err = cal.errors_m
+    _physics(path, args)
     print(
         f"unitac calibrate: {cal.p_est.shape[0]} held-out estimates from "
         f"{np.unique(cal.episode).size} recordings (k = {cal.k}); "
@@ -135,10 +141,37 @@ def check_inputs(args: argparse.Namespace) -> None:
         rmap.bind(robot)
 
 
+def _physics(path: Path, args: argparse.Namespace) -> None:
+    """Fit the physics region confidence of a bundle that refines on the calibration-only
+    touches and store it (`unitac.behaviors.physics_confidence`); else drop a stale one."""
+    from ..behaviors import physics_confidence as pc
+    from ..behaviors.regions import builtin_region_map, load_region_map
+    from ..models.bundle import Bundle
+    from ..models.frames import load_training_data
+
+    b = Bundle.load(path)
+    if b.config.get("refine") is None or not args.calib_only or args.no_physics:
+        if b.config.pop(pc.CONFIG_KEY, None) is not None:
+            b.save(path)  # the residuals changed: an earlier fit is stale
+        return
+    robot = b.robot_model()
+    rmap = load_region_map(args.map) if args.map else builtin_region_map(robot.name)
+    frames = load_training_data(list(args.calib_only)).frames
+    cfg, rep = pc.fit_on_frames(b, rmap.bind(robot), frames)
+    pc.store(b, cfg, rep)
+    b.save(path)
+    print(
+        f"unitac calibrate: physics confidence fitted on {rep['frames']} held-out estimates "
+        f"({rep['used']} refined): temperature {cfg.temperature:g}, weight {cfg.weight:g} "
+        f"(log loss {rep['log_loss']:.3f})"
+    )
+
+
 def check(bundle: str | Path, data: list[str], *, map_path: str | None = None) -> dict[str, Any]:
     """Reliability of the calibrated region probabilities on held-out recordings `data`, on
     the frames the dispatcher decides on (6 per press for the reliability table, every one for
     the replayed decisions, `press_decisions`)."""
+    from ..behaviors import physics_confidence as pc
     from ..behaviors.confidence import RegionConfidence, check_pairs
     from ..behaviors.regions import builtin_region_map, load_region_map
     from ..models.bundle import Bundle
@@ -151,10 +184,25 @@ def check(bundle: str | Path, data: list[str], *, map_path: str | None = None) -
         raise ConfigError(f"bundle {bundle} has no calibration", field="calibration")
     robot = b.robot_model()
     rmap = load_region_map(map_path) if map_path else builtin_region_map(robot.name)
-    conf = RegionConfidence(rmap.bind(robot), cal)
-    pairs = stream_pairs(b, load_training_data(data).frames, per_recording=1_000_000)
+    cls = rmap.bind(robot)
+    conf = RegionConfidence(cls, cal)
+    phys = b.config.get(pc.CONFIG_KEY) is not None and b.config.get("refine") is not None
+    pairs = stream_pairs(
+        b, load_training_data(data).frames, per_recording=1_000_000, posterior=phys
+    )
     t0 = time.perf_counter()
-    rep = check_pairs(conf, pairs, sustain_s=rmap.dispatch.sustain_s)
+    probs = None
+    if phys and pairs.posterior is not None:
+        cfg = pc.PhysicsConfig.from_json(b.config[pc.CONFIG_KEY])
+        pconf = pc.PhysicsConfidence(
+            cls, conf, labels=pc.candidate_labels(b), source=lambda p: None, config=cfg
+        )
+        probs = [
+            pconf.probs_of(post, p, q)
+            for post, p, q in zip(pairs.posterior, pairs.p_est, pairs.q, strict=True)
+        ]
+    rep = check_pairs(conf, pairs, sustain_s=rmap.dispatch.sustain_s, probs=probs)
+    rep["physics"] = b.config.get(pc.CONFIG_KEY) if phys else None
     rep["ms_per_estimate"] = round(1e3 * (time.perf_counter() - t0) / max(1, rep["frames"]), 3)
     rep["data"] = list(data)
     rep["map"] = rmap.source

@@ -149,8 +149,12 @@ def _sensor(args: argparse.Namespace, robot: Any, sim: Any, source: Any = None) 
     )
 
 
-def _confidence(args: argparse.Namespace, classifier: Any, seed: int) -> tuple[Any, str]:
-    """The region probabilities the dispatcher decides on, and a line saying which."""
+def _confidence(
+    args: argparse.Namespace, classifier: Any, seed: int, sensor: Any = None
+) -> tuple[Any, str]:
+    """The region probabilities the dispatcher decides on, and a line saying which: with a
+    bundle that records a physics confidence and a sensor that refines, the refiner's
+    posterior mixed with the residual transfer (`unitac.behaviors.physics_confidence`)."""
     from ..behaviors.confidence import RegionConfidence
     from ..runtime.confidence import Calibration
 
@@ -163,17 +167,27 @@ def _confidence(args: argparse.Namespace, classifier: Any, seed: int) -> tuple[A
     from ..models.bundle import Bundle
 
     path = Path(args.bundle) if args.bundle else _default_bundle(classifier.model.name)
-    cal = Calibration.from_bundle(Bundle.load(path))
+    bundle = Bundle.load(path)
+    cal = Calibration.from_bundle(bundle)
     if cal is None:
         raise ConfigError(
             f"bundle {path} has no calibration (its errors on held-out touches), so the robot "
             f"cannot know how sure a touch is: run `unitac calibrate {path} --data DATASET...` "
             "with recordings it did not train on, or pass --no-confidence"
         )
-    return RegionConfidence(classifier, cal, seed=seed), (
+    from ..behaviors.physics_confidence import PhysicsConfidence, bundle_confidence
+
+    line = (
         f"calibrated on {cal.p_est.shape[0]} held-out estimates "
         f"(median error {100 * float(np.median(cal.errors_m)):.1f} cm)"
     )
+    conf = bundle_confidence(
+        bundle, classifier, RegionConfidence(classifier, cal, seed=seed), sensor
+    )
+    if isinstance(conf, PhysicsConfidence):
+        c = conf.config
+        line += f", with the refiner's posterior (T {c.temperature:g}, weight {c.weight:g})"
+    return conf, line
 
 
 def _generated(args: argparse.Namespace, classifier: Any, q: Any) -> Any:
@@ -366,7 +380,7 @@ def _run_sim(args: argparse.Namespace, robot: Any, rmap: Any, markers: Any) -> i
     sensor, sensor_name = _sensor(args, robot, sim)
     echo = lambda line: print("  " + line, flush=True)  # noqa: E731
     executor = _sim_executor(args, robot, sim_robot, sim, scene, echo)
-    confidence, conf_name = _confidence(args, classifier, args.seed)
+    confidence, conf_name = _confidence(args, classifier, args.seed, sensor)
     settings = _settings(args, rmap)
     dispatcher = Dispatcher(classifier, executor, settings=settings, confidence=confidence)
     t0 = time.perf_counter()
@@ -526,7 +540,7 @@ def _run_real(args: argparse.Namespace, robot: Any, rmap: Any, markers: Any) -> 
     source, executor, session = _open_robot(args, robot, host)
     print(f"unitac react: {robot.name} at {host}: keep the robot untouched (tare)", flush=True)
     sensor, sensor_name = _sensor(args, robot, None, source)
-    confidence, conf_name = _confidence(args, classifier, 0)
+    confidence, conf_name = _confidence(args, classifier, 0, sensor)
     dispatcher = Dispatcher(
         classifier, executor, settings=_settings(args, rmap), confidence=confidence
     )

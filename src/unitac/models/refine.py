@@ -107,11 +107,38 @@ class RefineConfig:
 
 
 @dataclass(frozen=True)
+class Posterior:
+    """The refiner's posterior over the contact point of one frame: the candidates within the
+    radius of the learned estimate, given this frame's torques and that estimate.
+
+    index (M,): the candidates (surface samples of the refiner's `CandidateSet`); p_base
+    (M, 3) [m] their points, base (body) frame, at the frame's posture; cost (M,): `select`'s
+    cost r_i²/(1 + γ²‖τ‖²) + ‖p_i − p̂‖²/s² (dimensionless), so that the posterior at a
+    temperature T is exp(−cost/2T) normalised (`weights`); used: the refiner chose the point
+    (False: it fell back to the learned estimate: ambiguous physics or no candidate)."""
+
+    index: NDArray[np.int64]
+    p_base: FloatArray
+    cost: FloatArray
+    used: bool
+
+    def weights(self, temperature: float = 1.0) -> FloatArray:
+        """The normalised posterior exp(−cost/2T) / Σ (M,), summing to 1 (empty: none)."""
+        if self.cost.size == 0:
+            return np.zeros(0)
+        e = -0.5 * (self.cost - float(np.min(self.cost))) / float(temperature)
+        w: FloatArray = np.exp(e)
+        return w / float(w.sum())
+
+
+@dataclass(frozen=True)
 class Refined:
     """Per frame: p_base (N, 3) [m]; force (N, 3) [N] on the robot, base frame (NaN where the
     physics was not used); used (N,) the physics chose the point; index (N,) the chosen
     candidate (-1: not used); snr (N,) ‖τ_ext‖ [noise units]; spread (N,) [m] the physics'
-    posterior spread over the candidates in the radius (NaN where not computed)."""
+    posterior spread over the candidates in the radius (NaN where not computed); posterior:
+    per frame its `Posterior` (None where the torque was too small or no candidate was in the
+    radius), only when asked for (``posterior=True``), else None."""
 
     p_base: FloatArray
     force: FloatArray
@@ -119,6 +146,7 @@ class Refined:
     index: NDArray[np.int64]
     snr: FloatArray
     spread: FloatArray
+    posterior: tuple[Posterior | None, ...] | None = None
 
 
 def tared_external_torque(
@@ -169,12 +197,13 @@ class Refiner:
         tau_force: FloatArray | None = None,
         geometry: CandidateGeometry | None = None,
         chunk: int = 32,
+        posterior: bool = False,
     ) -> Refined:
         """Refined points of N frames: q, tau_ext (N, n) [rad], [Nm] (`tared_external_torque`),
         p_learned (N, 3) [m] base frame. tau_force: (N, n) [Nm] the external torque the force
         at the chosen candidate is fitted to (e.g. the per-frame one, where tau_ext is the
         press mean; None: tau_ext). geometry: the candidates at q when all N frames share one
-        posture."""
+        posture. posterior: also return each frame's `Posterior` (`Refined.posterior`)."""
         q = np.atleast_2d(np.asarray(q, dtype=np.float64))
         ts = np.atleast_2d(np.asarray(tau_ext, dtype=np.float64))
         tf = None if tau_force is None else np.atleast_2d(np.asarray(tau_force, np.float64))
@@ -186,6 +215,7 @@ class Refiner:
         spread = np.full(n, np.nan)
         snr = np.linalg.norm(ts * self.weights, axis=1)
         todo = np.nonzero(snr >= self.config.min_snr)[0]
+        post: list[Posterior | None] = [None] * n
         for s in range(0, todo.size, chunk):
             rows = todo[s : s + chunk]
             geo = self.localizer.geometry(q[rows]) if geometry is None else geometry
@@ -197,14 +227,17 @@ class Refiner:
                 continue
             geo = geo.take(near)
             fits = self.localizer.candidate_fits(None, ts[rows], weights=self.weights, geometry=geo)
-            p, f, k, ok, sp = select(fits, pl[rows], self.config)
+            p, f, k, ok, sp, cost = select_cost(fits, pl[rows], self.config)
+            if posterior:
+                for r, po in zip(rows, posteriors(cost, fits.p_base, near, ok), strict=True):
+                    post[int(r)] = po
             if tf is not None:
                 f = self.force_at(geo, k, tf[rows])
             p_out[rows] = np.where(ok[:, None], p, pl[rows])
             f_out[rows] = np.where(ok[:, None], f, np.nan)
             used[rows], spread[rows] = ok, sp
             index[rows] = np.where(ok, near[k], -1)
-        return Refined(p_out, f_out, used, index, snr, spread)
+        return Refined(p_out, f_out, used, index, snr, spread, tuple(post) if posterior else None)
 
     def force_at(
         self, geometry: CandidateGeometry, k: NDArray[np.int64], tau_ext: FloatArray
@@ -229,27 +262,32 @@ class Refiner:
         geometry: CandidateGeometry,
         *,
         tau_force: FloatArray | None = None,
+        posterior: bool = False,
     ) -> Refined:
         """`refine` of one frame at the posture of `geometry` (`ModelBasedLocalizer.geometry`
         of one q), fitting only the candidates within the radius (the same result, faster):
-        tau_ext, tau_force (n,) [Nm], p_learned (3,) [m]."""
+        tau_ext, tau_force (n,) [Nm], p_learned (3,) [m]; posterior: as in `refine`."""
         ts = np.asarray(tau_ext, dtype=np.float64).reshape(1, -1)
         pl = np.asarray(p_learned, dtype=np.float64).reshape(1, 3)
         snr = np.linalg.norm(ts * self.weights, axis=1)
         d2 = np.sum((geometry.p_base[0] - pl) ** 2, axis=1)
         near = np.nonzero(d2 <= self.config.radius_m**2)[0]
+        none_post = (None,) if posterior else None
         if snr[0] < self.config.min_snr or near.size == 0:
             nan3 = np.full((1, 3), np.nan)
-            return Refined(pl, nan3, np.zeros(1, bool), np.full(1, -1), snr, np.full(1, np.nan))
+            return Refined(
+                pl, nan3, np.zeros(1, bool), np.full(1, -1), snr, np.full(1, np.nan), none_post
+            )
         fits = self.localizer.candidate_fits(
             None, ts, weights=self.weights, geometry=geometry.take(near)
         )
-        p, f, k, ok, sp = select(fits, pl, self.config)
+        p, f, k, ok, sp, cost = select_cost(fits, pl, self.config)
+        post = posteriors(cost, fits.p_base, near, ok) if posterior else None
         if not ok[0]:
-            return Refined(pl, np.full((1, 3), np.nan), ok, np.full(1, -1), snr, sp)
+            return Refined(pl, np.full((1, 3), np.nan), ok, np.full(1, -1), snr, sp, post)
         if tau_force is not None:
             f = self.force_at(geometry, near[k], np.asarray(tau_force, np.float64).reshape(1, -1))
-        return Refined(p, f, ok, near[k], snr, sp)
+        return Refined(p, f, ok, near[k], snr, sp, post)
 
 
 def select(
@@ -258,6 +296,15 @@ def select(
     """The least-cost candidate within the radius of the learned estimates p_hat (B, 3) [m]
     per frame: point (B, 3) [m], its NNLS force (B, 3) [N], its index (B,), refined? (B,), and
     the physics' posterior spread (B,) [m] (see the module's docstring)."""
+    p, f, k, ok, spread, _ = select_cost(fits, p_hat, config)
+    return p, f, k, ok, spread
+
+
+def select_cost(
+    fits: CandidateFits, p_hat: FloatArray, config: RefineConfig
+) -> tuple[FloatArray, FloatArray, NDArray[np.int64], NDArray[np.bool_], FloatArray, FloatArray]:
+    """`select`, and the cost of every candidate (B, M) (inf outside the radius): the
+    posterior over the candidates is exp(−cost/2) normalised (`posteriors`)."""
     cfg = config
     p_c, res2 = fits.p_base, fits.res2
     d2 = np.sum((p_c - p_hat[:, None, :]) ** 2, axis=2)  # (B, M)
@@ -276,7 +323,24 @@ def select(
     ok = np.any(inside, axis=1) & (spread <= cfg.max_spread_m)
     if cfg.max_fit > 0:
         ok &= phys[rows, k] <= cfg.max_fit
-    return p_c[rows, k], fits.f_base[rows, k], k, ok, spread
+    return p_c[rows, k], fits.f_base[rows, k], k, ok, spread, cost
+
+
+def posteriors(
+    cost: FloatArray, p_c: FloatArray, near: NDArray[np.int64], ok: NDArray[np.bool_]
+) -> tuple[Posterior | None, ...]:
+    """Per frame b, the `Posterior` of `select_cost`'s cost (B, M) over the candidates
+    near (M,) (their indices in the candidate set) at points p_c (B, M, 3) or (1, M, 3) [m]
+    (None: no candidate in the radius); ok (B,): the refiner used the physics."""
+    out: list[Posterior | None] = []
+    for b in range(cost.shape[0]):
+        cols = np.flatnonzero(np.isfinite(cost[b]))
+        if cols.size == 0:
+            out.append(None)
+            continue
+        pts = p_c[b if p_c.shape[0] == cost.shape[0] else 0, cols]
+        out.append(Posterior(near[cols], np.array(pts), cost[b, cols].copy(), bool(ok[b])))
+    return tuple(out)
 
 
 def bundle_refiner(bundle: Bundle) -> Any:
@@ -311,16 +375,17 @@ def bundle_refiner(bundle: Bundle) -> Any:
     return ref
 
 
-def live_refiner(bundle: Bundle, *, cache_tol: float) -> Any:
+def live_refiner(bundle: Bundle, *, cache_tol: float, posterior: bool = False) -> Any:
     """The per-frame refiner of a bundle with a ``refine`` section: a `LiveRefiner` (fixed
     base; posture cache at most `LIVE_CACHE_TOL`) or a
-    `unitac.models.refine_floating.LiveFloatingRefiner`."""
+    `unitac.models.refine_floating.LiveFloatingRefiner`; posterior: its steps also return
+    the frame's `Posterior`."""
     ref = bundle_refiner(bundle)
     if isinstance(ref, Refiner):
-        return LiveRefiner(ref, cache_tol=min(cache_tol, LIVE_CACHE_TOL))
+        return LiveRefiner(ref, cache_tol=min(cache_tol, LIVE_CACHE_TOL), posterior=posterior)
     from .refine_floating import LiveFloatingRefiner
 
-    return LiveFloatingRefiner(ref)
+    return LiveFloatingRefiner(ref, posterior=posterior)
 
 
 def refine_prediction(
@@ -376,9 +441,12 @@ class LiveRefiner:
     moved more than `cache_tol` [rad] (max over joints) since they were, and only the
     candidates within the radius are fitted."""
 
-    def __init__(self, refiner: Refiner, *, cache_tol: float) -> None:
+    def __init__(self, refiner: Refiner, *, cache_tol: float, posterior: bool = False) -> None:
         self.refiner = refiner
         self.cache_tol = float(cache_tol)
+        #: also return each frame's `Posterior` (`Refined.posterior`; for the region
+        #: confidence of `unitac.behaviors.physics_confidence`)
+        self.posterior = posterior
         self._q = np.full(refiner.localizer.robot.n, np.nan)
         self._cones: PreparedCones | None = None
         self.refreshes = 0
@@ -413,14 +481,22 @@ class LiveRefiner:
         d2 = np.sum((cones.geometry.p_base[0] - pl) ** 2, axis=1)
         near = np.nonzero(d2 <= ref.config.radius_m**2)[0]
         none = Refined(
-            pl, np.full((1, 3), np.nan), np.zeros(1, bool), np.full(1, -1), snr, snr * np.nan
+            pl,
+            np.full((1, 3), np.nan),
+            np.zeros(1, bool),
+            np.full(1, -1),
+            snr,
+            snr * np.nan,
+            (None,) if self.posterior else None,
         )
         if snr[0] < ref.config.min_snr or near.size == 0:
             return none
-        p, f, k, ok, sp = select(cones.fits(ext, near), pl, ref.config)
+        fits = cones.fits(ext, near)
+        p, f, k, ok, sp, cost = select_cost(fits, pl, ref.config)
+        post = posteriors(cost, fits.p_base, near, ok) if self.posterior else None
         if not ok[0]:
-            return replace(none, spread=sp)
+            return replace(none, spread=sp, posterior=post)
         if ref.config.force_torque == "frame" and tau_frame is not None:
             ext_f = tared_external_torque(robot, q[None], tau_frame[None], tare, qr)[0]
             f = cones.fits(ext_f, near[k]).f_base[0]
-        return Refined(p, f, ok, near[k], snr, sp)
+        return Refined(p, f, ok, near[k], snr, sp, post)

@@ -42,7 +42,7 @@ from .augment import _feet_on_ground, stance_response
 from .frames import LabeledFrames
 from .leg_wrench import find_feet, wrench_map
 from .model_based import CandidateFits, CandidateGeometry, CandidateSet, PreparedCones, cone_edges
-from .refine import RefineConfig, Refined, select
+from .refine import Posterior, RefineConfig, Refined, posteriors, select_cost
 
 #: the refinement's defaults for a floating base: prior 10 cm and model error 0.05 written
 #: before any measurement (Spot's learned estimate is ~12 cm off, FR3's ~7; the model error at
@@ -249,11 +249,12 @@ class FloatingRefiner:
         *,
         dtau_force: FloatArray | None = None,
         chunk: int = 32,
+        posterior: bool = False,
     ) -> Refined:
         """Refined points of N frames: dtau (N, n) [Nm] the tared torque τ − τ_rest; q (N, n)
         [rad] the posture; q_rest (N, n) or (n,) [rad] the tare's; p_learned (N, 3) [m] body
         frame; dtau_force (N, n) [Nm] the tared torque the chosen candidate's force is fitted
-        to (None: dtau). snr: ‖z / noise‖."""
+        to (None: dtau). snr: ‖z / noise‖. posterior: also each frame's `Posterior`."""
         ts = np.atleast_2d(np.asarray(dtau, dtype=np.float64))
         pl = np.atleast_2d(np.asarray(p_learned, dtype=np.float64))
         n = ts.shape[0]
@@ -264,6 +265,7 @@ class FloatingRefiner:
         used = np.zeros(n, dtype=bool)
         index = np.full(n, -1, dtype=np.int64)
         spread, snr = np.full(n, np.nan), np.zeros(n)
+        post: list[Posterior | None] = [None] * n
         postures, which = np.unique(qr, axis=0, return_inverse=True)
         which = which.reshape(-1)
         for c, q_ref in enumerate(postures):
@@ -282,28 +284,40 @@ class FloatingRefiner:
                 rows = rows_c[sub]
                 assert cones is not None
                 out = self._refine_rows(cones, z[sub], None if zf is None else zf[sub], pl[rows])
-                p_out[rows], f_out[rows], used[rows], index[rows], spread[rows] = out
-        return Refined(p_out, f_out, used, index, snr, spread)
+                p_out[rows], f_out[rows], used[rows], index[rows], spread[rows] = out[:5]
+                if posterior:
+                    for r, po in zip(rows, out[5], strict=True):
+                        post[int(r)] = po
+        return Refined(p_out, f_out, used, index, snr, spread, tuple(post) if posterior else None)
 
     def _refine_rows(
         self, cones: PreparedCones, z: FloatArray, zf: FloatArray | None, pl: FloatArray
-    ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_], NDArray[np.int64], FloatArray]:
+    ) -> tuple[
+        FloatArray,
+        FloatArray,
+        NDArray[np.bool_],
+        NDArray[np.int64],
+        FloatArray,
+        tuple[Posterior | None, ...],
+    ]:
         """`refine` of B frames at one posture (fitting only candidates within the radius of
-        some frame): point, force (NaN unused), used, index, spread."""
+        some frame): point, force (NaN unused), used, index, spread, posteriors."""
         b = z.shape[0]
         d2 = np.sum((cones.geometry.p_base[0][None] - pl[:, None]) ** 2, axis=2)
         near = np.nonzero(np.any(d2 <= self.config.radius_m**2, axis=0))[0]
         if near.size == 0:
             nan = np.full(b, np.nan)
-            return pl, np.full((b, 3), np.nan), np.zeros(b, bool), np.full(b, -1), nan
-        p, f, k, ok, sp = select(batch_fits(cones, z, near), pl, self.config)
+            return pl, np.full((b, 3), np.nan), np.zeros(b, bool), np.full(b, -1), nan, (None,) * b
+        fits = batch_fits(cones, z, near)
+        p, f, k, ok, sp, cost = select_cost(fits, pl, self.config)
         if not self.body:
             ok = ok & ~self._on_body[near[k]]
+        post = posteriors(cost, fits.p_base, near, ok)
         if zf is not None:
             f = batch_fits(cones, zf, near).f_base[np.arange(b), k]
         p = np.where(ok[:, None], p, pl)
         f = np.where(ok[:, None], f, np.nan)
-        return p, f, ok, np.where(ok, near[k], -1), sp
+        return p, f, ok, np.where(ok, near[k], -1), sp, post
 
     def truth(
         self, q: FloatArray, link: str, p_base: FloatArray, f_base: FloatArray, q_rest: FloatArray
@@ -542,8 +556,10 @@ class LiveFloatingRefiner:
     as offline: the tare posture's prepared fits are cached by the refiner), with the step
     signature of `unitac.models.refine.LiveRefiner`."""
 
-    def __init__(self, refiner: FloatingRefiner) -> None:
+    def __init__(self, refiner: FloatingRefiner, *, posterior: bool = False) -> None:
         self.refiner = refiner
+        #: also return each frame's `Posterior` (`Refined.posterior`)
+        self.posterior = posterior
 
     def step(
         self,
@@ -570,4 +586,5 @@ class LiveFloatingRefiner:
             qr,
             np.reshape(p_learned, (1, 3)),
             dtau_force=df,
+            posterior=self.posterior,
         )

@@ -182,7 +182,9 @@ class HeldOutPairs:
     episode (M,); label (M,) the episode target's region label ("" when unknown); age (M,)
     time since the sensor's onset of the press [s] (in order within a recording); contact
     (M,): the sensor's contact probability; force_n (M,): |estimated force| [N] (NaN where the
-    sensor gives none). contact and force_n are None where unknown."""
+    sensor gives none). contact and force_n are None where unknown. posterior: per pair the
+    refiner's `unitac.models.refine.Posterior` of that frame (None where it gave none), when
+    asked for (`stream_pairs(posterior=True)`), else None."""
 
     p_est: FloatArray
     p_true: FloatArray
@@ -192,6 +194,7 @@ class HeldOutPairs:
     age: FloatArray
     contact: FloatArray | None = None
     force_n: FloatArray | None = None
+    posterior: tuple[Any, ...] | None = None
 
 
 def stream_pairs(
@@ -203,6 +206,7 @@ def stream_pairs(
     per_recording: int = 6,
     release_drop: float = 0.25,
     defer_refine: bool = True,
+    posterior: bool = False,
 ) -> HeldOutPairs:
     """Stream every recording of `frames` with a touch through the bundle's live sensor and
     keep (estimate, truth) pairs of the frames the dispatcher decides on.
@@ -220,6 +224,8 @@ def stream_pairs(
     defer_refine: where the bundle refines its estimate with the robot model, refine only the
     frames kept, after the stream (`_DeferredRefinement`: the same pairs, ~20x less
     refinement); False refines every contact frame as it streams (the reference).
+    posterior: also keep each pair's refiner posterior (`HeldOutPairs.posterior`; the
+    bundle must refine).
     """
     from ..models.frames import rest_torques
     from .estimator import TouchSensor
@@ -228,11 +234,18 @@ def stream_pairs(
         raise ConfigError(f"per_recording={per_recording} must be >= 1", field="per_recording")
     tare = rest_torques(frames)
     sensor = TouchSensor.from_bundle(bundle, robot=robot, tare=tare[0], tare_steady=None)
+    if posterior:
+        if sensor.refiner is None:
+            raise ConfigError(
+                "posterior=True needs a bundle that refines (config 'refine')", field="posterior"
+            )
+        sensor.refiner.posterior = True
     deferred = _DeferredRefinement.install(sensor) if defer_refine else None
     rows_kept: list[int] = []
     est_all: list[FloatArray] = []
     age_all: list[float] = []
     feat_all: list[tuple[float, float]] = []
+    post_all: list[Any] = []
     t_off = 0.0
     for ep in np.unique(frames.episode[frames.contact]):
         rows = np.flatnonzero(frames.episode == ep)
@@ -245,8 +258,10 @@ def stream_pairs(
         pick = np.unique(np.linspace(0, len(keep) - 1, min(per_recording, len(keep))).round())
         for j in pick.astype(int):
             row, est, age, feat, inputs = keep[j]
+            post = inputs[-1] if deferred is None and inputs is not None else None
             if deferred is not None and inputs is not None:
-                est, feat = deferred.apply(inputs, est, feat)
+                est, feat, post = deferred.apply_posterior(inputs, est, feat)
+            post_all.append(post)
             rows_kept.append(row)
             est_all.append(est)
             age_all.append(age)
@@ -268,6 +283,7 @@ def stream_pairs(
         np.array(age_all),
         contact=feat[:, 0].copy(),
         force_n=feat[:, 1].copy(),
+        posterior=tuple(post_all) if posterior else None,
     )
 
 
@@ -279,13 +295,14 @@ def _decision_frames(
     skip_s: float,
     release_drop: float,
     deferred: _DeferredRefinement | None = None,
-) -> list[tuple[int, FloatArray, float, tuple[float, float], _RefineInputs | None]]:
+) -> list[tuple[int, FloatArray, float, tuple[float, float], Any]]:
     """(row, estimate (3,) [m], age [s], (contact probability, |force| [N] or NaN), the
-    frame's deferred refinement inputs or None) of one recording's frames that a dispatcher
+    frame's deferred refinement inputs (`_RefineInputs`), or, refining while streaming,
+    (the sensor's posterior of the frame,)) of one recording's frames that a dispatcher
     would decide on (see `stream_pairs`); `sensor` is reset and tared for this recording."""
     onset: float | None = None
     peak = 0.0
-    keep: list[tuple[int, FloatArray, float, tuple[float, float], _RefineInputs | None]] = []
+    keep: list[tuple[int, FloatArray, float, tuple[float, float], Any]] = []
     for i in rows:
         t = float(frames.t[i]) + t_off
         if deferred is not None:
@@ -303,8 +320,8 @@ def _decision_frames(
             break  # released: the dispatcher decides this press no more
         if frames.contact[i] and c >= 0.5 and t - onset >= skip_s:
             f_n = float("nan") if est.force is None else float(np.linalg.norm(est.force))
-            inputs = None if deferred is None else deferred.inputs
             p = np.asarray(est.p_contact, dtype=np.float64)
+            inputs: Any = (sensor.posterior(p),) if deferred is None else deferred.inputs
             keep.append((int(i), p, t - onset, (c, f_n), inputs))
     return keep
 
@@ -376,14 +393,24 @@ class _DeferredRefinement:
     ) -> tuple[FloatArray, tuple[float, float]]:
         """A kept frame's estimate (3,) [m] and (contact probability, |force| [N]) as the
         sensor refining it would have given them."""
+        est, feat, _ = self.apply_posterior(inputs, est, feat)
+        return est, feat
+
+    def apply_posterior(
+        self, inputs: _RefineInputs, est: FloatArray, feat: tuple[float, float]
+    ) -> tuple[FloatArray, tuple[float, float], Any]:
+        """`apply`, and the refiner's `Posterior` of the frame (None: none, or not asked for:
+        the live refiner's ``posterior``)."""
         q, tau_in, tare, q_rest, p_learned, frame = inputs
         out = self.live.step(q, tau_in, tare, q_rest, p_learned, tau_frame=frame)
+        post = getattr(out, "posterior", None)
+        post = None if post is None else post[0]
         if int(out.index[0]) < 0:
-            return est, feat
+            return est, feat, post
         f_n = feat[1]
         if self.refiner.config.force:
             f_n = float(np.linalg.norm(out.force[0]))
-        return np.array(out.p_base[0], dtype=np.float64), (feat[0], f_n)
+        return np.array(out.p_base[0], dtype=np.float64), (feat[0], f_n), post
 
 
 def measure_calibration(

@@ -158,6 +158,8 @@ class TouchSensor:
         self._frames = self._nonfinite = self._bad_shape = self._bad_time = 0
         self._feet: Any = None
         self._refiner: Any = None  # a `unitac.models.refine.LiveRefiner` (`set_refiner`)
+        #: the refiner's `Posterior` of the last frame, with that frame's point (`posterior`)
+        self._post: tuple[FloatArray, Any] | None = None
         self._legw_pending = False  # leg-wrench maps to compute at the next frame's posture
         if spec.needs_legs and robot is not None:
             from ..models.leg_wrench import find_feet
@@ -283,6 +285,15 @@ class TouchSensor:
     def refiner(self) -> Any:
         """The live refiner of contact frames (`set_refiner`), or None."""
         return self._refiner
+
+    def posterior(self, point: FloatArray) -> Any:
+        """The refiner's `unitac.models.refine.Posterior` of the last frame when `point` (3,)
+        [m] is that frame's estimate (None: not refined, no posterior asked for,
+        `LiveRefiner.posterior`, or another point). Read by
+        `unitac.behaviors.physics_confidence.PhysicsConfidence` while a touch is decided."""
+        if self._post is None or not np.array_equal(self._post[0], point):
+            return None
+        return self._post[1]
 
     def set_refiner(self, refiner: Any) -> None:
         """Refine contact frames (p_contact > 0.5) with the robot model: a
@@ -421,6 +432,7 @@ class TouchSensor:
         """Clear the filter and the touch state (e.g. after the stream went stale)."""
         self._buf.reset_filter()
         self._detector.reset()
+        self._post = None
         if self._track is not None:
             self._track.hold()  # quiet again from the next frame on
 
@@ -487,6 +499,8 @@ class TouchSensor:
         force = self._f_view.copy() if self._has_force else None
         if self._refiner is not None and prob > 0.5:
             p, link, region, force = self._refined(p, link, region, force)
+        elif self._post is not None:
+            self._post = None
         # ContactEstimate(t, p, prob, link, region) without the frozen dataclass's __init__
         # (0.65 us of object.__setattr__ calls): the slot descriptors set the same fields
         if _FAST_ESTIMATE:
@@ -520,14 +534,18 @@ class TouchSensor:
         out = self._refiner.step(
             self._rq, tau_in, self._buf.tare, self._tare.q, self._p_view, tau_frame=self._rtau
         )
+        post = getattr(out, "posterior", None)
         k = int(out.index[0])
         if k < 0:
+            self._post = None if post is None or post[0] is None else (p, post[0])
             return p, link, region, force
         if k < len(self._point_link):
             link, region = self._point_link[k], self._point_region[k]
         if self._refiner.refiner.config.force:
             force = out.force[0].copy()
-        return out.p_base[0].copy(), link, region, force
+        p = out.p_base[0].copy()
+        self._post = None if post is None or post[0] is None else (p, post[0])
+        return p, link, region, force
 
     def _posture_moved(self, t: float) -> bool:
         """The kernel saw the posture move beyond the cache tolerance: refresh the cache, or,

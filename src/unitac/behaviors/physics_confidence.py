@@ -1,0 +1,423 @@
+"""Region probabilities from the physics of this touch: the refiner's posterior per region.
+
+`unitac.models.refine.select` scores, per contact frame, every surface candidate within its
+radius of the network's estimate p̂: cost_i = r_i²/(1 + γ²‖τ‖²) + ‖p_i − p̂‖²/s², r_i² the
+whitened residual of the candidate's cone NNLS fit to this frame's torques. So
+exp(−cost_i/2T), normalised over the candidates, is a posterior over the contact point given
+this frame's torques and the network's estimate (`unitac.models.refine.Posterior`), sharp
+where the torques pin the contact down (FR3's hand: 7 torques at 0.005 Nm noise) and wide
+where they do not (links near the base, lines of action). `PhysicsConfidence`:
+
+1. takes the posterior of the frame being decided from the live sensor
+   (`TouchSensor.posterior`, the same frame's estimate);
+2. classifies each candidate by the region map at the posture, with its face label (the
+   robot's ``region_of`` of the bundle's surface sample);
+3. a region's probability is its candidates' weight, mixed with the residual-transfer
+   confidence (`RegionConfidence`): p = w p_phys + (1 − w) p_res;
+4. where the refiner fell back (small torque, ambiguous physics, no candidate in the radius)
+   it is the residual-transfer confidence alone.
+
+The temperature T and the weight w are fitted on held-out touches (`fit_physics`: the
+calibration-only recordings, never the scenarios that measure the behaviours) and stored in
+the bundle (config ``physics_confidence``). A bundle without that section, or a sensor without
+a refiner, decides with `RegionConfidence` as before (`bundle_confidence`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import asdict, dataclass
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import BundleError, ConfigError
+from ..runtime.confidence import Calibration, HeldOutPairs, auto_k
+from ..types import FloatArray
+from .confidence import RegionConfidence, true_regions
+from .regions import RegionClassifier
+
+#: the bundle config key of `PhysicsConfig`
+CONFIG_KEY = "physics_confidence"
+
+
+class Posterior(Protocol):
+    """The refiner's posterior of one frame (`unitac.models.refine.Posterior`; behaviours
+    know nothing of models): index (M,) candidates, p_base (M, 3) [m], cost (M,), used."""
+
+    @property
+    def index(self) -> NDArray[np.int64]: ...
+    @property
+    def p_base(self) -> FloatArray: ...
+    @property
+    def used(self) -> bool: ...
+    def weights(self, temperature: float = 1.0) -> FloatArray: ...
+
+
+#: the posterior of the frame whose estimate is the given point (3,) [m], or None
+#: (`unitac.runtime.estimator.TouchSensor.posterior`)
+PosteriorSource = Callable[[FloatArray], Posterior | None]
+
+
+@dataclass(frozen=True)
+class PhysicsConfig:
+    """temperature: T of exp(−cost/2T) (> 0; 1: the refiner's own cost); weight: w of the
+    physics in [0, 1] (0: the residual transfer alone); min_weight: candidates lighter than
+    this share of the posterior are not classified (their weight stays "no region")."""
+
+    temperature: float = 1.0
+    weight: float = 1.0
+    min_weight: float = 1e-4
+    version: int = 1
+
+    def __post_init__(self) -> None:
+        if not self.temperature > 0:
+            raise ConfigError(f"must be > 0, got {self.temperature}", field="temperature")
+        if not 0.0 <= self.weight <= 1.0:
+            raise ConfigError(f"must be in [0, 1], got {self.weight}", field="weight")
+        if not 0.0 <= self.min_weight < 1.0:
+            raise ConfigError(f"must be in [0, 1), got {self.min_weight}", field="min_weight")
+        if self.version != 1:
+            raise ConfigError(f"unknown version {self.version}; valid: 1", field="version")
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @staticmethod
+    def from_json(doc: Any, *, source: str = CONFIG_KEY) -> PhysicsConfig:
+        """Read `to_json`'s object (extra keys of a fit report are allowed under ``fit``); a
+        one-line `BundleError` naming the key otherwise."""
+        if not isinstance(doc, dict):
+            raise BundleError(f"{source}: must be an object, got {type(doc).__name__}")
+        valid = set(PhysicsConfig.__dataclass_fields__)
+        unknown = sorted(set(doc) - valid - {"fit"})
+        if unknown:
+            raise BundleError(f"{source}: unknown key {unknown[0]!r}; valid keys: {sorted(valid)}")
+        try:
+            return PhysicsConfig(**{k: v for k, v in doc.items() if k in valid})
+        except (ConfigError, TypeError) as e:
+            raise BundleError(f"{source}: {e}") from None
+
+
+def candidate_labels(bundle: Any) -> NDArray[np.object_]:
+    """The face label (the robot's ``region_of``) of each of a bundle's surface samples, the
+    refiner's candidates, (M,)."""
+    robot = bundle.robot_model()
+    cs = bundle._surface()
+    return np.array(
+        [
+            robot.region_of(cs.links[int(li)], p, n)
+            for li, p, n in zip(cs.link_index, cs.p_link, cs.n_link, strict=True)
+        ],
+        dtype=object,
+    )
+
+
+def physics_probs(
+    classifier: RegionClassifier,
+    posterior: Posterior,
+    q: FloatArray,
+    labels: NDArray[np.object_],
+    *,
+    temperature: float = 1.0,
+    min_weight: float = 1e-4,
+) -> dict[str, float]:
+    """Region -> probability of the posterior's candidates at temperature T (sum <= 1): each
+    candidate classified by the map at posture q (n,) [rad] with its label (labels: per
+    candidate index). Candidates below `min_weight` are left out (their weight: no region)."""
+    w = posterior.weights(temperature)
+    keep = np.flatnonzero(w >= min_weight)
+    if keep.size == 0:
+        return {}
+    found = classifier.classify_many(
+        posterior.p_base[keep], q, [str(x) for x in labels[posterior.index[keep]]]
+    )
+    out: dict[str, float] = {}
+    for r, wi in zip(found, w[keep], strict=True):
+        if r is not None:
+            out[r.name] = out.get(r.name, 0.0) + float(wi)
+    return out
+
+
+def mix(phys: Mapping[str, float], res: Mapping[str, float], weight: float) -> dict[str, float]:
+    """w phys + (1 − w) res, region by region (each sums to <= 1, so does the mixture)."""
+    out = {k: weight * v for k, v in phys.items()}
+    for k, v in res.items():
+        out[k] = out.get(k, 0.0) + (1.0 - weight) * v
+    return out
+
+
+class PhysicsConfidence:
+    """Region probabilities from the refiner's posterior of the frame being decided, mixed
+    with the residual transfer `fallback` (see the module docstring).
+
+    classifier: the region map bound to the robot; fallback: the residual-transfer
+    confidence (also used alone where the refiner fell back); labels: the face label of each
+    refiner candidate (`candidate_labels`); source: the posterior of the frame whose estimate
+    is the given point (`TouchSensor.posterior`)."""
+
+    def __init__(
+        self,
+        classifier: RegionClassifier,
+        fallback: RegionConfidence,
+        *,
+        labels: NDArray[np.object_],
+        source: PosteriorSource,
+        config: PhysicsConfig | None = None,
+    ) -> None:
+        self.classifier = classifier
+        self.fallback = fallback
+        self.labels = labels
+        self.source = source
+        self.config = PhysicsConfig() if config is None else config
+        #: decided frames that used the physics / fell back to the residual transfer
+        self.used = 0
+        self.fell_back = 0
+
+    def region_probs(
+        self, point: FloatArray, q: FloatArray, label: str | None = None
+    ) -> Mapping[str, float]:
+        """point: estimate (3,) [m] base frame; q: (n,) [rad]; label: the sensor's label
+        (unused). Returns region -> probability (sum <= 1)."""
+        post = self.source(np.asarray(point, dtype=np.float64))
+        return self.probs_of(post, point, q)
+
+    def probs_of(
+        self, post: Posterior | None, point: FloatArray, q: FloatArray
+    ) -> Mapping[str, float]:
+        """`region_probs` of an estimate (3,) [m] given its frame's posterior (None: none)."""
+        cfg = self.config
+        qv = np.asarray(q, dtype=np.float64)
+        if post is None or not post.used or cfg.weight == 0.0:
+            self.fell_back += 1
+            return self.fallback.region_probs(point, qv)
+        self.used += 1
+        phys = physics_probs(
+            self.classifier,
+            post,
+            qv,
+            self.labels,
+            temperature=cfg.temperature,
+            min_weight=cfg.min_weight,
+        )
+        if cfg.weight >= 1.0:
+            return phys
+        return mix(phys, self.fallback.region_probs(point, qv), cfg.weight)
+
+
+def bundle_confidence(
+    bundle: Any, classifier: RegionClassifier, fallback: RegionConfidence, sensor: Any
+) -> RegionConfidence | PhysicsConfidence:
+    """The region confidence a bundle's sensor decides with: `PhysicsConfidence` when the
+    bundle records one (config ``physics_confidence``) and the sensor refines (its refiner
+    is then asked for posteriors), else `fallback` (old bundles: as before)."""
+    doc = bundle.config.get(CONFIG_KEY)
+    refiner = getattr(sensor, "refiner", None)
+    if doc is None or refiner is None or not hasattr(refiner, "posterior"):
+        return fallback
+    cfg = PhysicsConfig.from_json(doc, source=f"bundle config {CONFIG_KEY!r}")
+    refiner.posterior = True
+    return PhysicsConfidence(
+        classifier, fallback, labels=candidate_labels(bundle), source=sensor.posterior, config=cfg
+    )
+
+
+@dataclass(frozen=True)
+class PhysicsFrames:
+    """Held-out decision frames for fitting: per frame the posterior (None: the refiner gave
+    none), the estimate (3,) [m], the posture (n,) [rad], the residual-transfer probabilities
+    and the true region (None: no region); press (M,) the press of each frame."""
+
+    posterior: Sequence[Posterior | None]
+    p_est: FloatArray
+    q: FloatArray
+    residual: Sequence[Mapping[str, float]]
+    truth: Sequence[str | None]
+    press: NDArray[np.int64]
+
+
+#: the temperatures and weights `fit_physics` tries
+TEMPERATURES = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0)
+WEIGHTS = (0.0, 0.25, 0.5, 0.75, 0.9, 1.0)
+
+
+def frame_probs(
+    classifier: RegionClassifier,
+    frames: PhysicsFrames,
+    labels: NDArray[np.object_],
+    config: PhysicsConfig,
+    *,
+    classified: Sequence[tuple[tuple[str, ...], NDArray[np.int64]] | None] | None = None,
+) -> list[Mapping[str, float]]:
+    """`PhysicsConfidence.probs_of` of every frame, from its stored residual probabilities
+    (the same numbers). classified: `classify_candidates` of each frame's posterior, to try
+    many configs without classifying again."""
+    out: list[Mapping[str, float]] = []
+    for i, (post, q, res) in enumerate(
+        zip(frames.posterior, frames.q, frames.residual, strict=True)
+    ):
+        if post is None or not post.used or config.weight == 0.0:
+            out.append(res)
+            continue
+        c = classified[i] if classified is not None else None
+        if c is None:
+            c = classify_candidates(classifier, post, q, labels)
+        w = post.weights(config.temperature)
+        w = np.where(w >= config.min_weight, w, 0.0)
+        hit = c[1] >= 0
+        sums = np.bincount(c[1][hit], weights=w[hit], minlength=len(c[0]))
+        phys = {n: float(v) for n, v in zip(c[0], sums, strict=True) if v > 0.0}
+        out.append(mix(phys, res, config.weight) if config.weight < 1.0 else phys)
+    return out
+
+
+def classify_candidates(
+    classifier: RegionClassifier,
+    posterior: Posterior,
+    q: FloatArray,
+    labels: NDArray[np.object_],
+) -> tuple[tuple[str, ...], NDArray[np.int64]]:
+    """Every candidate of a posterior classified at posture q: (the map's region names, per
+    candidate the index of its region among them, -1: none)."""
+    names = tuple(r.name for r in classifier.map.regions)
+    found = classifier.classify_many(posterior.p_base, q, [str(x) for x in labels[posterior.index]])
+    idx = np.array([-1 if r is None else names.index(r.name) for r in found], dtype=np.int64)
+    return names, idx
+
+
+def log_loss(probs: Sequence[Mapping[str, float]], truth: Sequence[str | None]) -> float:
+    """Mean −log p(true outcome) (a true "no region": 1 − Σ p), p clipped at 1e-3."""
+    tot = 0.0
+    for pr, tr in zip(probs, truth, strict=True):
+        p = max(0.0, 1.0 - sum(pr.values())) if tr is None else pr.get(tr, 0.0)
+        tot -= float(np.log(max(p, 1e-3)))
+    return tot / max(1, len(truth))
+
+
+def fit_physics(
+    classifier: RegionClassifier,
+    frames: PhysicsFrames,
+    labels: NDArray[np.object_],
+    *,
+    temperatures: Sequence[float] = TEMPERATURES,
+    weights: Sequence[float] = WEIGHTS,
+) -> tuple[PhysicsConfig, dict[str, Any]]:
+    """The (T, w) of least `log_loss` on held-out frames, and a report: the loss of every
+    pair tried (``grid``), the frames that had a posterior the refiner used (``used``)."""
+    grid: list[tuple[float, float, float]] = []
+    best: tuple[float, PhysicsConfig] | None = None
+    classified = [
+        None if p is None or not p.used else classify_candidates(classifier, p, q, labels)
+        for p, q in zip(frames.posterior, frames.q, strict=True)
+    ]
+    for t in temperatures:
+        for w in weights:
+            if w == 0.0 and t != temperatures[0]:
+                continue  # the residual transfer alone: T does not matter
+            cfg = PhysicsConfig(temperature=float(t), weight=float(w))
+            probs = frame_probs(classifier, frames, labels, cfg, classified=classified)
+            loss = log_loss(probs, frames.truth)
+            grid.append((float(t), float(w), round(loss, 4)))
+            if best is None or loss < best[0] - 1e-12:
+                best = (loss, cfg)
+    if best is None:
+        raise ConfigError("no temperature and weight to try", field="temperatures")
+    used = sum(1 for p in frames.posterior if p is not None and p.used)
+    rep: dict[str, Any] = {"frames": len(frames.truth), "used": used, "log_loss": round(best[0], 4)}
+    rep["grid"] = grid
+    return best[1], rep
+
+
+def crossfit_residual(
+    classifier: RegionClassifier,
+    calibration: Calibration,
+    pairs: HeldOutPairs,
+    fold: NDArray[np.int64],
+    *,
+    tol_rad: float = 0.05,
+) -> list[Mapping[str, float]]:
+    """The residual-transfer probabilities of held-out `pairs` that are themselves in the
+    `calibration`, each from the calibration pairs of the *other* folds only (fold (M,): per
+    pair, e.g. its configuration's parity): a calibration pair is left out of fold f's
+    confidence when its posture is within `tol_rad` (max over joints) of a posture of fold f.
+    Without this, a pair's own residual and its press's are among its neighbours, and the
+    residual transfer looks better than it is. k: `auto_k` of the pairs kept."""
+    if calibration.q is None:
+        raise ConfigError("the calibration has no postures to cross-fit by", field="calibration")
+    out: list[Mapping[str, float]] = [{} for _ in range(pairs.p_est.shape[0])]
+    for f in np.unique(fold):
+        rows = np.flatnonzero(fold == f)
+        qf = np.unique(np.round(pairs.q[rows], 2), axis=0)
+        near = np.zeros(calibration.q.shape[0], dtype=bool)
+        for q in qf:
+            near |= np.max(np.abs(calibration.q - q), axis=1) <= tol_rad
+        keep = np.flatnonzero(~near)
+        if keep.size < 2:
+            raise ConfigError(
+                f"fold {int(f)}: fewer than 2 calibration pairs away from its postures",
+                field="calibration",
+            )
+        sub = Calibration(
+            calibration.p_est[keep],
+            calibration.p_true[keep],
+            calibration.episode[keep],
+            k=auto_k(int(keep.size)),
+            q=calibration.q[keep],
+        )
+        conf = RegionConfidence(classifier, sub)
+        for i in rows:
+            out[int(i)] = conf.region_probs(pairs.p_est[i], pairs.q[i])
+    return out
+
+
+def fit_bundle(
+    bundle: Any,
+    classifier: RegionClassifier,
+    pairs: HeldOutPairs,
+    fold: NDArray[np.int64],
+) -> tuple[PhysicsConfig, dict[str, Any]]:
+    """The `PhysicsConfig` of a calibrated bundle that refines, fitted (`fit_physics`) on
+    held-out `pairs` with their posteriors (`stream_pairs(posterior=True)`), the residual
+    transfer cross-fitted over `fold` (`crossfit_residual`). Returns it and the fit report."""
+    cal = Calibration.from_bundle(bundle)
+    if cal is None or pairs.posterior is None:
+        raise ConfigError(
+            "fitting the physics confidence needs a calibrated bundle and pairs with "
+            "posteriors (stream_pairs(posterior=True))",
+            field="calibration",
+        )
+    fallback = RegionConfidence(classifier, cal)
+    truth = true_regions(fallback, pairs.p_true, pairs.q, pairs.label)
+    res = crossfit_residual(classifier, cal, pairs, fold)
+    frames = PhysicsFrames(pairs.posterior, pairs.p_est, pairs.q, res, truth, pairs.episode)
+    return fit_physics(classifier, frames, candidate_labels(bundle))
+
+
+def fit_on_frames(
+    bundle: Any, classifier: RegionClassifier, frames: Any
+) -> tuple[PhysicsConfig, dict[str, Any]]:
+    """`fit_bundle` on held-out recordings `frames` (`unitac.models.frames.LabeledFrames`,
+    e.g. the demo's calibration-only touches): streamed through the bundle's live sensor
+    (`stream_pairs`, posteriors kept), cross-fitted over the parity of each recording's
+    configuration."""
+    from ..runtime.confidence import stream_pairs
+
+    pairs = stream_pairs(bundle, frames, posterior=True)
+    conf_of = {int(e): int(c) for e, c in zip(frames.episode, frames.configuration, strict=True)}
+    fold = np.array([conf_of[int(e)] % 2 for e in pairs.episode], dtype=np.int64)
+    if np.unique(fold).size < 2:
+        raise ConfigError(
+            "fitting the physics confidence needs held-out touches in at least two configurations",
+            field="calibration",
+        )
+    return fit_bundle(bundle, classifier, pairs, fold)
+
+
+def store(bundle: Any, config: PhysicsConfig, report: Mapping[str, Any]) -> None:
+    """Record `config` in the bundle's config (``physics_confidence``), with the fit report
+    less its grid under ``fit``; `unitac react` and the live sensor then decide with it."""
+    bundle.config[CONFIG_KEY] = {
+        **config.to_json(),
+        "fit": {k: v for k, v in report.items() if k != "grid"},
+    }

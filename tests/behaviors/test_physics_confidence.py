@@ -1,0 +1,277 @@
+"""Region probabilities from the refiner's posterior (`unitac.behaviors.physics_confidence`):
+a touch whose torques pin it down is sure of its region next to a boundary where the
+residual transfer is not; a touch the torques cannot place (the link at the base) is not;
+the probabilities sum to <= 1; the fit and its config round-trip."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from inline_robot import inline_robot
+from unitac.behaviors.confidence import RegionConfidence
+from unitac.behaviors.physics_confidence import (
+    PhysicsConfidence,
+    PhysicsConfig,
+    PhysicsFrames,
+    fit_physics,
+    log_loss,
+    mix,
+    physics_probs,
+)
+from unitac.behaviors.regions import RegionClassifier, parse_region_map
+from unitac.errors import BundleError, ConfigError
+from unitac.models.model_based import CandidateSet
+from unitac.models.refine import Posterior, RefineConfig, Refiner
+from unitac.robots.model import RobotModel
+from unitac.runtime.confidence import Calibration
+
+ARM = """
+<mujoco>
+  <compiler angle="radian"/>
+  <option gravity="0 0 -9.81"/>
+  <worldbody>
+    <body name="base">
+      <geom type="cylinder" size=".08 .05" mass="3" contype="0" conaffinity="0"/>
+      <body name="l1" pos="0 0 .05">
+        <joint name="j1" axis="0 0 1" range="-2.5 2.5"/>
+        <geom type="capsule" fromto="0 0 0 0 0 .3" size=".05" mass="2"/>
+        <body name="l2" pos="0 0 .3">
+          <joint name="j2" axis="0 1 0" range="-1.5 1.5"/>
+          <geom type="capsule" fromto="0 0 0 .35 0 0" size=".045" mass="1.5"/>
+          <body name="l3" pos=".35 0 0">
+            <joint name="j3" axis="0 1 0" range="-2 2"/>
+            <geom type="capsule" fromto="0 0 0 .3 0 0" size=".04" mass="1"/>
+            <body name="l4" pos=".3 0 0">
+              <joint name="j4" axis="1 0 0" range="-2.5 2.5"/>
+              <geom type="box" pos=".06 0 0" size=".06 .04 .04" mass=".5"/>
+            </body>
+          </body>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+# the hand's top face and its +y side face (meeting at an edge); two halves of the first link
+MAP = """
+robot: toy_arm
+regions:
+  - name: hand_top
+    link: l4
+    box: {min: [-0.1, -0.039, 0.039], max: [0.2, 0.039, 0.1]}
+    action: wave
+  - name: hand_side
+    link: l4
+    box: {min: [-0.1, 0.039, -0.1], max: [0.2, 0.1, 0.1]}
+    action: beep
+  - name: low
+    link: l1
+    box: {min: [-0.1, -0.1, -0.1], max: [0.1, 0.1, 0.15]}
+    action: wave
+  - name: high
+    link: l1
+    box: {min: [-0.1, -0.1, 0.15], max: [0.1, 0.1, 0.4]}
+    action: beep
+"""
+Q = np.array([0.3, -0.6, 1.1, 0.4])
+SIGMA = np.full(4, 0.005)  # [Nm], FR3's torque noise
+
+
+@pytest.fixture(scope="module")
+def arm() -> RobotModel:
+    return inline_robot(
+        ARM,
+        name="toy_arm",
+        joints=("a1", "a2", "a3", "a4"),
+        mj_joints=("j1", "j2", "j3", "j4"),
+        home=(0.0, -0.5, 0.9, 0.0),
+        links=("l1", "l2", "l3", "l4"),
+    )
+
+
+@pytest.fixture(scope="module")
+def setup(arm: RobotModel) -> tuple[Refiner, CandidateSet, np.ndarray, RegionClassifier]:
+    cand = CandidateSet.from_points(arm.sample_surface(1500, rng=np.random.default_rng(2)))
+    ref = Refiner(arm, cand, sigma=SIGMA, config=RefineConfig(radius_m=0.15))
+    labels = np.array([cand.links[int(i)] for i in cand.link_index], dtype=object)
+    return ref, cand, labels, parse_region_map(MAP).bind(arm)
+
+
+def _touch(arm: RobotModel, cand: CandidateSet, i: int) -> np.ndarray:
+    """Noisy torques of a 12 N push into the surface at candidate i, (4,) [Nm]."""
+    link = cand.links[int(cand.link_index[i])]
+    f = -12.0 * arm.normal_base(link, cand.n_link[i], Q)
+    tau = -arm.point_jacobian(link, cand.p_link[i], Q).T @ f
+    out: np.ndarray = tau + np.random.default_rng(i).normal(scale=0.005, size=4)
+    return out
+
+
+def _wide_residuals(arm: RobotModel, cls: RegionClassifier) -> RegionConfidence:
+    """A residual transfer that has seen a quarter of its estimates on the hand's top face
+    really 2 cm off across the edge, on the side face: near that edge it is ~0.75 sure of
+    the top at best."""
+    rot, pos = arm.link_pose("l4", Q)
+    xs = np.linspace(0.0, 0.12, 25)
+    across = rot @ np.array([0.0, 0.02, -0.02])  # from y 0.02-0.04 on the top to the side
+    p_est, p_true, ep = [], [], []
+    for x in xs:
+        for y in (0.02, 0.03):
+            p = pos + rot @ np.array([x, y, 0.04])
+            for d in (0.0, 0.0, 0.0, 1.0):
+                p_est.append(p)
+                p_true.append(p + d * across)
+                ep.append(len(ep))
+    cal = Calibration(np.array(p_est), np.array(p_true), np.array(ep), k=8)
+    return RegionConfidence(cls, cal)
+
+
+def _on(cand: CandidateSet, link: str, lo: float, hi: float, axis: int) -> list[int]:
+    li = cand.links.index(link)
+    return [
+        i for i in range(len(cand)) if cand.link_index[i] == li and lo <= cand.p_link[i][axis] <= hi
+    ]
+
+
+def test_unambiguous_touch_near_a_boundary_is_sure(arm: RobotModel, setup: tuple) -> None:
+    """Touches on the hand's top face 0.5-2 cm from its edge with the side face (and 7 cm or
+    more from the forearm: along the link, the model error spreads the posterior ~3 cm), the
+    network exact: the residual transfer is unsure (< 0.9), the physics (a push down is no
+    push sideways) sure (>= 0.9) of the top, every time."""
+    ref, cand, labels, cls = setup
+    res = _wide_residuals(arm, cls)
+    geo = ref.localizer.geometry(Q[None])
+    li = cand.links.index("l4")
+    rows = [
+        i
+        for i in range(len(cand))
+        if cand.link_index[i] == li
+        and cand.p_link[i][2] > 0.0399
+        and 0.02 <= cand.p_link[i][1] <= 0.035
+        and cand.p_link[i][0] >= 0.07
+    ]
+    assert len(rows) >= 3
+    for i in rows:
+        p_true = geo.p_base[0, i]
+        out = ref.refine_one(_touch(arm, cand, i), p_true, geo, posterior=True)
+        assert out.posterior is not None
+        post = out.posterior[0]
+        assert post is not None and post.used
+        conf = PhysicsConfidence(cls, res, labels=labels, source=lambda p, post=post: post)
+        pr_res = res.region_probs(p_true, Q)
+        pr = conf.region_probs(p_true, Q)
+        assert pr_res.get("hand_top", 0.0) < 0.9
+        assert pr["hand_top"] >= 0.9
+        assert sum(pr.values()) <= 1.0 + 1e-12
+        assert conf.used == 1 and conf.fell_back == 0
+
+
+def test_ambiguous_touch_at_the_base_is_not_sure(arm: RobotModel, setup: tuple) -> None:
+    """A touch on the first link loads joint 1 alone: the posterior spreads along the link
+    (over both halves), the refiner falls back, and so does the confidence; even forced to use
+    the posterior, neither half is sure."""
+    ref, cand, labels, cls = setup
+    geo = ref.localizer.geometry(Q[None])
+    rows = _on(cand, "l1", 0.2, 0.25, 2)
+    assert rows
+    fallback = _wide_residuals(arm, cls)
+    for i in rows[:3]:
+        p_true = geo.p_base[0, i]
+        tau = _touch(arm, cand, i)
+        out = ref.refine_one(tau, p_true, geo, posterior=True)
+        post = None if out.posterior is None else out.posterior[0]
+        if post is None:  # too little torque to refine: the fallback, too
+            assert out.snr[0] < ref.config.min_snr
+            continue
+        assert not post.used
+        conf = PhysicsConfidence(cls, fallback, labels=labels, source=lambda p, post=post: post)
+        assert conf.region_probs(p_true, Q) == fallback.region_probs(p_true, Q)
+        assert conf.fell_back == 1
+        forced = physics_probs(cls, post, Q, labels)
+        assert max(forced.values()) < 0.9
+        assert forced.get("low", 0.0) > 0.05 and forced.get("high", 0.0) > 0.05
+
+
+def test_no_posterior_falls_back(arm: RobotModel, setup: tuple) -> None:
+    _, _, labels, cls = setup
+    res = _wide_residuals(arm, cls)
+    conf = PhysicsConfidence(cls, res, labels=labels, source=lambda p: None)
+    p = arm.link_pose("l4", Q)[1]
+    assert conf.region_probs(p, Q) == res.region_probs(p, Q)
+
+
+def test_probabilities_sum_to_at_most_one(arm: RobotModel, setup: tuple) -> None:
+    ref, cand, labels, cls = setup
+    res = _wide_residuals(arm, cls)
+    geo = ref.localizer.geometry(Q[None])
+    rng = np.random.default_rng(4)
+    for i in rng.choice(len(cand), size=20, replace=False):
+        p_hat = geo.p_base[0, i] + rng.normal(scale=0.03, size=3)
+        out = ref.refine_one(_touch(arm, cand, int(i)), p_hat, geo, posterior=True)
+        post = None if out.posterior is None else out.posterior[0]
+        for t in (0.25, 1.0, 8.0):
+            for w in (0.0, 0.5, 1.0):
+                cfg = PhysicsConfig(temperature=t, weight=w)
+                conf = PhysicsConfidence(
+                    cls, res, labels=labels, source=lambda p, post=post: post, config=cfg
+                )
+                pr = conf.region_probs(p_hat, Q)
+                assert all(v >= 0.0 for v in pr.values())
+                assert sum(pr.values()) <= 1.0 + 1e-9
+
+
+def test_mix_and_log_loss() -> None:
+    m = mix({"a": 1.0}, {"a": 0.5, "b": 0.5}, 0.5)
+    assert m == pytest.approx({"a": 0.75, "b": 0.25})
+    # right and sure costs nothing; a sure "no region" when the truth is a region costs -log 1e-3
+    assert log_loss([{"a": 1.0}], ["a"]) == pytest.approx(0.0)
+    assert log_loss([{}], ["a"]) == pytest.approx(-np.log(1e-3))
+    assert log_loss([{"a": 0.25}], [None]) == pytest.approx(-np.log(0.75))
+
+
+def test_fit_prefers_the_physics_where_it_is_right(arm: RobotModel, setup: tuple) -> None:
+    """Held-out touches on the hand's top and side faces next to their edge, whose posteriors
+    peak at the true face, the residual transfer 50/50: the fit gives the physics weight; told
+    the other face was true, it gives the residual transfer all the weight."""
+    ref, cand, labels, cls = setup
+    geo = ref.localizer.geometry(Q[None])
+    li = cand.links.index("l4")
+    rows, truth = [], []
+    for i in range(len(cand)):
+        x, y, z = cand.p_link[i]
+        if cand.link_index[i] != li or x < 0.07:
+            continue
+        if z > 0.0399 and 0.02 <= y <= 0.035:
+            rows.append(i)
+            truth.append("hand_top")
+        elif y > 0.0399 and 0.02 <= z <= 0.035:
+            rows.append(i)
+            truth.append("hand_side")
+    assert {"hand_top", "hand_side"} <= set(truth)
+    posts: list[Posterior | None] = []
+    for i in rows:
+        out = ref.refine_one(_touch(arm, cand, i), geo.p_base[0, i], geo, posterior=True)
+        assert out.posterior is not None
+        posts.append(out.posterior[0])
+    n = len(rows)
+    half = [{"hand_top": 0.5, "hand_side": 0.5}] * n
+    q = np.tile(Q, (n, 1))
+    p = geo.p_base[0, rows]
+    good = PhysicsFrames(posts, p, q, half, list(truth), np.arange(n))
+    cfg, rep = fit_physics(cls, good, labels)
+    assert cfg.weight > 0.5 and rep["used"] == n
+    flipped: list[str | None] = ["hand_side" if t == "hand_top" else "hand_top" for t in truth]
+    bad = PhysicsFrames(posts, p, q, half, flipped, np.arange(n))
+    cfg_bad, _ = fit_physics(cls, bad, labels)
+    assert cfg_bad.weight == 0.0
+
+
+def test_config_round_trip_and_errors() -> None:
+    cfg = PhysicsConfig(temperature=2.0, weight=0.5)
+    assert PhysicsConfig.from_json({**cfg.to_json(), "fit": {"frames": 3}}) == cfg
+    with pytest.raises(BundleError, match="unknown key 'temp'"):
+        PhysicsConfig.from_json({"temp": 1.0})
+    with pytest.raises(BundleError, match="weight"):
+        PhysicsConfig.from_json({"weight": 2.0})
+    with pytest.raises(ConfigError, match="must be > 0"):
+        PhysicsConfig(temperature=0.0)
