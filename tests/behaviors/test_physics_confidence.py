@@ -275,3 +275,90 @@ def test_config_round_trip_and_errors() -> None:
         PhysicsConfig.from_json({"weight": 2.0})
     with pytest.raises(ConfigError, match="must be > 0"):
         PhysicsConfig(temperature=0.0)
+
+
+@pytest.fixture(scope="module")
+def toy_bundle(arm: RobotModel) -> tuple[object, object]:
+    """A small trained bundle of the toy arm that refines, and its recordings."""
+    import torch
+
+    from unitac.models import TrainOptions, train
+    from unitac.models.synthetic import synthetic_frames
+    from unitac.robots import MarkerSet
+
+    torch.set_num_threads(1)
+    pts = arm.sample_surface(6, rng=np.random.default_rng(3), links=("l3", "l4"))
+    frames = synthetic_frames(
+        arm, pts, n_configurations=3, frames_per_episode=25, seed=5, noise_nm=0.01
+    )
+    markers = MarkerSet.from_points(arm.name, "test", pts)
+    opts = TrainOptions(epochs=8, seed=0, augment=0, surface_points=300)
+    b = train("unitac", frames, robot=arm, markers=markers, options=opts)
+    assert b.config.get("refine") is not None
+    return b, frames
+
+
+def test_live_sensor_posteriors_equal_offline(toy_bundle: tuple) -> None:
+    """The held-out pairs' posteriors from refining while streaming through the live sensor
+    (`TouchSensor.posterior`) equal those of refining the kept frames afterwards, and most
+    kept frames have one (so this can fail)."""
+    from unitac.runtime.confidence import stream_pairs
+
+    b, frames = toy_bundle
+    live = stream_pairs(b, frames, posterior=True, defer_refine=False)
+    after = stream_pairs(b, frames, posterior=True, defer_refine=True)
+    assert live.posterior is not None and after.posterior is not None
+    np.testing.assert_allclose(live.p_est, after.p_est, atol=1e-9)
+    have = [p is not None for p in live.posterior]
+    assert sum(have) > 0.5 * len(have)
+    for a, c in zip(live.posterior, after.posterior, strict=True):
+        assert (a is None) == (c is None)
+        if a is not None and c is not None:
+            np.testing.assert_array_equal(a.index, c.index)
+            np.testing.assert_allclose(a.cost, c.cost, rtol=1e-9, atol=1e-9)
+            assert a.used == c.used
+
+
+def test_bundle_confidence_uses_the_physics_only_when_recorded(
+    arm: RobotModel, toy_bundle: tuple
+) -> None:
+    """A bundle without ``physics_confidence`` decides with the residual transfer, as before;
+    with one, `PhysicsConfidence` on the sensor's posteriors (its refiner asked for them);
+    a sensor without a refiner falls back too; a bad section names its key."""
+    from unitac.behaviors.physics_confidence import CONFIG_KEY, bundle_confidence
+    from unitac.models.bundle import Bundle
+    from unitac.runtime.estimator import TouchSensor
+
+    b, frames = toy_bundle
+    cls = parse_region_map(MAP).bind(arm)
+    res = RegionConfidence(cls, Calibration.exact())
+    sensor = TouchSensor.from_bundle(b, tare=frames.tau[0])
+    assert bundle_confidence(b, cls, res, sensor) is res
+    assert not sensor.refiner.posterior
+    with_phys = Bundle(dict(b.config, **{CONFIG_KEY: {"temperature": 2.0}}), b.tensors)
+    with_phys.attach_robot(arm)
+    conf = bundle_confidence(with_phys, cls, res, sensor)
+    assert isinstance(conf, PhysicsConfidence) and conf.config.temperature == 2.0
+    assert sensor.refiner.posterior
+    sensor.set_refiner(None)
+    assert bundle_confidence(with_phys, cls, res, sensor) is res
+    bad = Bundle(dict(b.config, **{CONFIG_KEY: {"temp": 2.0}}), b.tensors)
+    with pytest.raises(BundleError, match=r"physics_confidence.*unknown key 'temp'"):
+        bundle_confidence(bad, cls, res, TouchSensor.from_bundle(b, tare=frames.tau[0]))
+
+
+def test_stored_config_survives_save_and_load(toy_bundle: tuple, tmp_path: object) -> None:
+    from pathlib import Path
+
+    from unitac.behaviors.physics_confidence import CONFIG_KEY, store
+    from unitac.models.bundle import Bundle
+
+    b, _ = toy_bundle
+    copy = Bundle(dict(b.config), b.tensors)
+    cfg = PhysicsConfig(temperature=0.5, weight=0.75)
+    store(copy, cfg, {"frames": 10, "used": 4, "log_loss": 0.3, "grid": [(1.0, 1.0, 0.3)]})
+    path = copy.save(Path(str(tmp_path)) / "b")
+    loaded = Bundle.load(path)
+    assert PhysicsConfig.from_json(loaded.config[CONFIG_KEY]) == cfg
+    assert loaded.config[CONFIG_KEY]["fit"] == {"frames": 10, "used": 4, "log_loss": 0.3}
+    assert CONFIG_KEY not in b.config

@@ -167,6 +167,8 @@ BUNDLE_KEYS: tuple[Key, ...] = (
     Key("refine_floating", (dict,), False, _refine_floating),  # its floating-base model
     Key("training", (dict,)),
     Key("calibration", (dict,)),  # issue 11: held-out errors (unitac.runtime.confidence)
+    # issue 11 item 4: the refiner posterior's region confidence (behaviors.physics_confidence)
+    Key("physics_confidence", (dict,)),
 )
 KEYS_BY_NAME: dict[str, Key] = {k.name: k for k in BUNDLE_KEYS}
 
