@@ -576,7 +576,11 @@ def _physics_confidence(bundle_path: Path, calib: Path, *, log: Callable[[str], 
     b = Bundle.load(bundle_path)
     robot = b.robot_model()
     frames = load_training_data([calib]).frames
-    cfg, rep = pc.fit_on_frames(b, builtin_region_map(robot.name).bind(robot), frames)
+    try:
+        cfg, rep = pc.fit_on_frames(b, builtin_region_map(robot.name).bind(robot), frames)
+    except ConfigError as e:  # e.g. touches in one configuration only
+        log(f"   physics confidence not fitted ({e})")
+        return
     pc.store(b, cfg, rep)
     b.save(bundle_path)
     log(

@@ -157,7 +157,13 @@ def _physics(path: Path, args: argparse.Namespace) -> None:
     robot = b.robot_model()
     rmap = load_region_map(args.map) if args.map else builtin_region_map(robot.name)
     frames = load_training_data(list(args.calib_only)).frames
-    cfg, rep = pc.fit_on_frames(b, rmap.bind(robot), frames)
+    try:
+        cfg, rep = pc.fit_on_frames(b, rmap.bind(robot), frames)
+    except ConfigError as e:  # e.g. touches in one configuration only
+        print(f"unitac calibrate: physics confidence not fitted ({e})")
+        if b.config.pop(pc.CONFIG_KEY, None) is not None:
+            b.save(path)
+        return
     pc.store(b, cfg, rep)
     b.save(path)
     print(

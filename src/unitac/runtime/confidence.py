@@ -302,6 +302,8 @@ def _decision_frames(
     would decide on (see `stream_pairs`); `sensor` is reset and tared for this recording."""
     onset: float | None = None
     peak = 0.0
+    # the sensor's refiner posterior of a frame (a sensor without one: none)
+    posterior_of = getattr(sensor, "posterior", lambda p: None)
     keep: list[tuple[int, FloatArray, float, tuple[float, float], Any]] = []
     for i in rows:
         t = float(frames.t[i]) + t_off
@@ -321,7 +323,7 @@ def _decision_frames(
         if frames.contact[i] and c >= 0.5 and t - onset >= skip_s:
             f_n = float("nan") if est.force is None else float(np.linalg.norm(est.force))
             p = np.asarray(est.p_contact, dtype=np.float64)
-            inputs: Any = (sensor.posterior(p),) if deferred is None else deferred.inputs
+            inputs: Any = deferred.inputs if deferred is not None else (posterior_of(p),)
             keep.append((int(i), p, t - onset, (c, f_n), inputs))
     return keep
 
