@@ -88,7 +88,7 @@ def main() -> None:
     cfg, fit_rep = fit_bundle(b, cls, fit_pairs, fold)
     print(f"fitted {cfg} {fit_rep['log_loss']} used {fit_rep['used']}", flush=True)
     for row in fit_rep["grid"]:
-        print(f"  T {row[0]:6.2f}  w {row[1]:.2f}  loss {row[2]:.4f}")
+        print(f"  T {row[0]:6.2f}  w {row[1]:.2f}  loss {row[2]:.4f}  wrong {row[3]}")
     chk = stream_pairs(
         b, load_training_data(a.check).frames, per_recording=1_000_000, posterior=True
     )

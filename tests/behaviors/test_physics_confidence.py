@@ -264,6 +264,18 @@ def test_fit_prefers_the_physics_where_it_is_right(arm: RobotModel, setup: tuple
     bad = PhysicsFrames(posts, p, q, half, flipped, np.arange(n))
     cfg_bad, _ = fit_physics(cls, bad, labels)
     assert cfg_bad.weight == 0.0
+    # one press of many told the other face: the log loss alone takes a physics that fires a
+    # wrong action on it when the dispatcher is replayed on the presses (ages known); with the
+    # ages, the fit takes one that fires no more wrong actions than the residual transfer (none)
+    one_off = list(truth)
+    one_off[0] = flipped[0]
+    loose, _ = fit_physics(cls, PhysicsFrames(posts, p, q, half, one_off, np.arange(n)), labels)
+    timed = PhysicsFrames(posts, p, q, half, one_off, np.arange(n), np.zeros(n))
+    safe, rep_safe = fit_physics(cls, timed, labels)
+    wrong = {(t, w): wr for t, w, _, wr in rep_safe["grid"]}
+    assert rep_safe["wrong_residual"] == [0, 0, 0]
+    assert max(wrong[(loose.temperature, loose.weight)]) >= 1
+    assert wrong[(safe.temperature, safe.weight)] == [0, 0, 0] and safe != loose
 
 
 def test_config_round_trip_and_errors() -> None:

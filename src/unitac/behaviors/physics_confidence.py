@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 from ..errors import BundleError, ConfigError
 from ..runtime.confidence import Calibration, HeldOutPairs, auto_k
 from ..types import FloatArray
-from .confidence import RegionConfidence, true_regions
+from .confidence import RegionConfidence, press_decisions, true_regions
 from .regions import RegionClassifier
 
 #: the bundle config key of `PhysicsConfig`
@@ -227,7 +227,9 @@ def bundle_confidence(
 class PhysicsFrames:
     """Held-out decision frames for fitting: per frame the posterior (None: the refiner gave
     none), the estimate (3,) [m], the posture (n,) [rad], the residual-transfer probabilities
-    and the true region (None: no region); press (M,) the press of each frame."""
+    and the true region (None: no region); press (M,) the press of each frame; age (M,) [s]
+    the time since the sensor's onset of the press (None: unknown; then the fit cannot replay
+    the dispatcher)."""
 
     posterior: Sequence[Posterior | None]
     p_est: FloatArray
@@ -235,7 +237,12 @@ class PhysicsFrames:
     residual: Sequence[Mapping[str, float]]
     truth: Sequence[str | None]
     press: NDArray[np.int64]
+    age: FloatArray | None = None
 
+
+#: the dispatcher thresholds at which `fit_physics` allows no more wrong presses than the
+#: residual transfer (the default ``min_confidence`` 0.9 and one step either side)
+GATES = (0.85, 0.9, 0.95)
 
 #: the temperatures and weights `fit_physics` tries
 TEMPERATURES = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0)
@@ -302,11 +309,19 @@ def fit_physics(
     *,
     temperatures: Sequence[float] = TEMPERATURES,
     weights: Sequence[float] = WEIGHTS,
+    gates: Sequence[float] = GATES,
+    sustain_s: float = 0.25,
 ) -> tuple[PhysicsConfig, dict[str, Any]]:
-    """The (T, w) of least `log_loss` on held-out frames, and a report: the loss of every
-    pair tried (``grid``), the frames that had a posterior the refiner used (``used``)."""
-    grid: list[tuple[float, float, float]] = []
+    """The (T, w) of least `log_loss` on held-out frames among those that act wrongly no
+    more often than the residual transfer alone (w = 0) when the dispatcher is replayed on
+    the held-out presses (`press_decisions`, at every threshold of `gates`; needs
+    ``frames.age``, else the least log loss alone): a wrong action is worse than none, and
+    a proper score alone may trade a few sure wrong presses for many better ones. Returns it
+    and a report: per pair tried (``grid``) T, w, log loss and the wrong presses per gate;
+    the frames that had a posterior the refiner used (``used``)."""
+    grid: list[tuple[float, float, float, list[int]]] = []
     best: tuple[float, PhysicsConfig] | None = None
+    base_wrong: list[int] | None = None
     classified = [
         None if p is None or not p.used else classify_candidates(classifier, p, q, labels)
         for p, q in zip(frames.posterior, frames.q, strict=True)
@@ -318,15 +333,38 @@ def fit_physics(
             cfg = PhysicsConfig(temperature=float(t), weight=float(w))
             probs = frame_probs(classifier, frames, labels, cfg, classified=classified)
             loss = log_loss(probs, frames.truth)
-            grid.append((float(t), float(w), round(loss, 4)))
-            if best is None or loss < best[0] - 1e-12:
+            wrong = _wrong(probs, frames, gates, sustain_s)
+            grid.append((float(t), float(w), round(loss, 4), wrong))
+            if w == 0.0:
+                base_wrong = wrong
+            safe = base_wrong is None or all(a <= b for a, b in zip(wrong, base_wrong, strict=True))
+            if safe and (best is None or loss < best[0] - 1e-12):
                 best = (loss, cfg)
     if best is None:
         raise ConfigError("no temperature and weight to try", field="temperatures")
     used = sum(1 for p in frames.posterior if p is not None and p.used)
     rep: dict[str, Any] = {"frames": len(frames.truth), "used": used, "log_loss": round(best[0], 4)}
+    rep["gates"] = list(gates)
+    rep["wrong_residual"] = base_wrong
     rep["grid"] = grid
     return best[1], rep
+
+
+def _wrong(
+    probs: list[Mapping[str, float]], frames: PhysicsFrames, gates: Sequence[float], sustain: float
+) -> list[int]:
+    """Wrong presses of the dispatcher replayed on the frames at each gate ([] without ages)."""
+    if frames.age is None or not gates:
+        return []
+    dec = press_decisions(
+        probs,
+        list(frames.truth),
+        frames.press,
+        frames.age,
+        sustain_s=sustain,
+        thresholds=tuple(gates),
+    )
+    return [dec[f"{g:g}"]["wrong"] for g in gates]
 
 
 def crossfit_residual(
@@ -390,7 +428,9 @@ def fit_bundle(
     fallback = RegionConfidence(classifier, cal)
     truth = true_regions(fallback, pairs.p_true, pairs.q, pairs.label)
     res = crossfit_residual(classifier, cal, pairs, fold)
-    frames = PhysicsFrames(pairs.posterior, pairs.p_est, pairs.q, res, truth, pairs.episode)
+    frames = PhysicsFrames(
+        pairs.posterior, pairs.p_est, pairs.q, res, truth, pairs.episode, pairs.age
+    )
     return fit_physics(classifier, frames, candidate_labels(bundle))
 
 
