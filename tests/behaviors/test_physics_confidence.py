@@ -11,6 +11,8 @@ import pytest
 from inline_robot import inline_robot
 from unitac.behaviors.confidence import RegionConfidence
 from unitac.behaviors.physics_confidence import (
+    GATES,
+    WEIGHTS,
     PhysicsConfidence,
     PhysicsConfig,
     PhysicsFrames,
@@ -259,7 +261,7 @@ def test_fit_prefers_the_physics_where_it_is_right(arm: RobotModel, setup: tuple
     p = geo.p_base[0, rows]
     good = PhysicsFrames(posts, p, q, half, list(truth), np.arange(n))
     cfg, rep = fit_physics(cls, good, labels)
-    assert cfg.weight > 0.5 and rep["used"] == n
+    assert cfg.weight == max(WEIGHTS) and rep["used"] == n
     flipped: list[str | None] = ["hand_side" if t == "hand_top" else "hand_top" for t in truth]
     bad = PhysicsFrames(posts, p, q, half, flipped, np.arange(n))
     cfg_bad, _ = fit_physics(cls, bad, labels)
@@ -269,9 +271,11 @@ def test_fit_prefers_the_physics_where_it_is_right(arm: RobotModel, setup: tuple
     # ages, the fit takes one that fires no more wrong actions than the residual transfer (none)
     one_off = list(truth)
     one_off[0] = flipped[0]
-    loose, _ = fit_physics(cls, PhysicsFrames(posts, p, q, half, one_off, np.arange(n)), labels)
-    timed = PhysicsFrames(posts, p, q, half, one_off, np.arange(n), np.zeros(n))
-    safe, rep_safe = fit_physics(cls, timed, labels)
+    # the residual transfer 0.8 sure of each touch's face (below every gate alone)
+    agree = [{t: 0.8, ("hand_side" if t == "hand_top" else "hand_top"): 0.2} for t in truth]
+    loose, _ = fit_physics(cls, PhysicsFrames(posts, p, q, agree, one_off, np.arange(n)), labels)
+    timed = PhysicsFrames(posts, p, q, agree, one_off, np.arange(n), np.zeros(n))
+    safe, rep_safe = fit_physics(cls, timed, labels, gates=GATES)
     wrong = {(t, w): wr for t, w, _, wr in rep_safe["grid"]}
     assert rep_safe["wrong_residual"] == [0, 0, 0]
     assert max(wrong[(loose.temperature, loose.weight)]) >= 1

@@ -240,13 +240,17 @@ class PhysicsFrames:
     age: FloatArray | None = None
 
 
-#: the dispatcher thresholds at which `fit_physics` allows no more wrong presses than the
-#: residual transfer (the default ``min_confidence`` 0.9 and one step either side)
-GATES = (0.85, 0.9, 0.95)
-
-#: the temperatures and weights `fit_physics` tries
+#: the temperatures and weights `fit_physics` tries. The weight stops at 0.5: then a region
+#: reaches the dispatcher's 0.9 only where the physics and the held-out errors both give it
+#: >= 0.8 (neither alone makes a touch sure). Measured (docs/behaviors.md, session 14): the
+#: log loss alone took 0.75 for Spot, which acted wrongly on 3 of 246 tuning touches (1.2 %)
 TEMPERATURES = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0)
-WEIGHTS = (0.0, 0.25, 0.5, 0.75, 0.9, 1.0)
+WEIGHTS = (0.0, 0.25, 0.5)
+
+#: thresholds at which `fit_physics` may replay the dispatcher (off by default: on 6 frames
+#: per press the replay's wrong counts move by 1-3 presses between neighbouring configs, and
+#: requiring no more than the residual transfer's took FR3's gain away; docs/behaviors.md)
+GATES = (0.85, 0.9, 0.95)
 
 
 def frame_probs(
@@ -309,16 +313,15 @@ def fit_physics(
     *,
     temperatures: Sequence[float] = TEMPERATURES,
     weights: Sequence[float] = WEIGHTS,
-    gates: Sequence[float] = GATES,
+    gates: Sequence[float] = (),
     sustain_s: float = 0.25,
 ) -> tuple[PhysicsConfig, dict[str, Any]]:
-    """The (T, w) of least `log_loss` on held-out frames among those that act wrongly no
-    more often than the residual transfer alone (w = 0) when the dispatcher is replayed on
-    the held-out presses (`press_decisions`, at every threshold of `gates`; needs
-    ``frames.age``, else the least log loss alone): a wrong action is worse than none, and
-    a proper score alone may trade a few sure wrong presses for many better ones. Returns it
-    and a report: per pair tried (``grid``) T, w, log loss and the wrong presses per gate;
-    the frames that had a posterior the refiner used (``used``)."""
+    """The (T, w) of least `log_loss` on held-out frames; with `gates` (e.g. `GATES`) and
+    ``frames.age``, only among those that act wrongly no more often than the residual
+    transfer alone (w = 0) when the dispatcher is replayed on the held-out presses
+    (`press_decisions` at every threshold of `gates`). Returns it and a report: per pair
+    tried (``grid``) T, w, log loss and the wrong presses per gate ([] without gates); the
+    frames that had a posterior the refiner used (``used``)."""
     grid: list[tuple[float, float, float, list[int]]] = []
     best: tuple[float, PhysicsConfig] | None = None
     base_wrong: list[int] | None = None
