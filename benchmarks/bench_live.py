@@ -158,21 +158,22 @@ def part_single(args: argparse.Namespace) -> dict[str, Any]:
     for f in frames[:m]:
         ns.update(f)
     out["numpy_fps"] = m / (time.perf_counter() - t0)
-    # baseline: PyTorch eager, one frame at a time
+    # baseline: PyTorch eager, one frame at a time, on the same raw inputs as the sensor's
     net = _torch_net(spec)
     scale = torch.from_numpy(spec.in_scale.astype(np.float32))
     off = torch.from_numpy(spec.in_offset.astype(np.float32))
     m = min(len(frames), 20000)
     blat = np.empty(m, dtype=np.int64)
     n = spec.n_joints
+    raw = _raw_inputs(spec, ns)
     with torch.inference_mode():
         for f in frames[:200]:
-            x = torch.from_numpy(np.concatenate([f.tau, f.q]).astype(np.float32))[None]
+            x = torch.from_numpy(raw(f).astype(np.float32))[None]
             net(x * scale + off)
         t0 = time.perf_counter()
         for i, f in enumerate(frames[:m]):
             a = pc()
-            x = torch.from_numpy(np.concatenate([f.tau, f.q]).astype(np.float32))[None]
+            x = torch.from_numpy(raw(f).astype(np.float32))[None]
             net(x * scale + off)
             blat[i] = pc() - a
         bwall = time.perf_counter() - t0
@@ -185,6 +186,21 @@ def part_single(args: argparse.Namespace) -> dict[str, Any]:
         "version": torch.__version__,
     }
     return out
+
+
+def _raw_inputs(spec: Any, twin: Any) -> Any:
+    """frame -> the network's raw inputs (in_dim,): [tau, q] concatenated for the plain
+    features; otherwise the numpy twin's own input columns (its tare and leg-wrench maps, e.g.
+    a floating base's ``leg_wrench`` feature), so that the baseline computes what the sensor
+    does."""
+    import numpy as np
+
+    if tuple(spec.features) == ("tau", "q"):
+        return lambda f: np.concatenate([f.tau, f.q])
+    kernel = twin._kernel
+    return lambda f: kernel._inputs(
+        np.asarray(f.q, dtype=np.float64), np.asarray(f.tau, dtype=np.float64)
+    )
 
 
 def _torch_net(spec: Any) -> Any:
