@@ -13,7 +13,11 @@ where the physics chose the point, the network's elsewhere), the share of detect
 frames refined, and L2 [cm] per region. Two measurement models (`--kinds`): ``wrench`` (the
 legs' wrench + the arm's torques; its noise and model error fitted on the training frames)
 and ``stance`` (every joint torque through the stance response; Kp fitted on the training
-frames, whitened by the bundle detector's rest σ).
+frames, whitened by the bundle detector's rest σ). ``statics`` (session 14: the legs' wrench
+with the second-order statics, `leg_wrench.StandingStatics`, its ground stiffness fitted on the
+training frames; ``statics-rigid``: the ground rigid) is what `fit_floating` writes; ``wrench``
+is session 13's first-order map. Each kind wired as `unitac train` writes it is scored through
+`Bundle.predict` too.
 """
 
 from __future__ import annotations
@@ -130,6 +134,7 @@ def main() -> None:
                 te.tau[rows] - ta[rows],
                 te.q[rows],
                 qr[rows],
+                ta[rows],
                 pred.p_base[rows],
                 variants,
             )
@@ -138,30 +143,25 @@ def main() -> None:
                 m = _score(pred, rows, p_r, f_r, te, regions)
                 share = f"{100 * used.mean():.0f} % ({fit_s:.0f} + {dt:.0f} s)"
                 print(row(f"{split} / {kind}: {cname}", m, share, per_region=True), flush=True)
-        # the wired default: the same network with the sections `unitac train` now writes,
-        # through `Bundle.predict`
-        wired = _with_refine(ours, robot, tr, cand)
-        t0 = time.perf_counter()
-        m_w, _ = evaluate_bundle(wired, te, tare=ta, q_rest=qr, regions=regions)
-        dt = time.perf_counter() - t0
-        print(
-            row(
-                f"{split} / wired: Bundle.predict, the default",
-                m_w,
-                f"({dt:.0f} s)",
-                per_region=True,
-            ),
-            flush=True,
-        )
+        # the wired refinement of each kind: the same network with the sections `unitac
+        # train` writes (`fit_floating`), through `Bundle.predict`
+        for kind in [k for k in kinds if k in ("statics", "wrench")]:
+            wired = _with_refine(ours, robot, tr, cand, kind)
+            t0 = time.perf_counter()
+            m_w, _ = evaluate_bundle(wired, te, tare=ta, q_rest=qr, regions=regions)
+            dt = time.perf_counter() - t0
+            name = f"{split} / wired {kind}: Bundle.predict"
+            print(row(name, m_w, f"({dt:.0f} s)", per_region=True), flush=True)
 
 
-def _with_refine(bundle: Any, robot: Any, tr: Any, cand: Any) -> Any:
-    """A copy of `bundle` with the surface samples and the floating refinement fitted on the
-    training frames `tr` (what `UnitacConfig(refine=None)` writes on a floating base)."""
+def _with_refine(bundle: Any, robot: Any, tr: Any, cand: Any, kind: str) -> Any:
+    """A copy of `bundle` with the surface samples and the floating refinement of `kind`
+    fitted on the training frames `tr` (what `UnitacConfig(refine=None)` writes on a floating
+    base)."""
     from unitac.models.bundle import Bundle
     from unitac.models.refine_floating import FLOATING_DEFAULT, fit_floating
 
-    section, tensors = fit_floating(robot, tr, cand, seed=0)
+    section, tensors = fit_floating(robot, tr, cand, seed=0, kind=kind)
     config = dict(
         bundle.config,
         surface_links=list(cand.links),
@@ -200,18 +200,28 @@ def _whole(root: Path) -> tuple[Any, Any, Any, Any]:
 def _refiner(kind: str, robot: Any, cand: Any, sigma: Any, tr: Any, ta: Any, qr: Any) -> Any:
     """The refiner of `kind` fitted on the training frames: the wrench kind's noise and model
     error (`fit_scale`), the stance kind's Kp (whitened by the detector's σ)."""
-    from unitac.models.refine_floating import FloatingRefiner, fit_calibration, fit_scale
+    from unitac.models.refine_floating import (
+        FloatingRefiner,
+        fit_calibration,
+        fit_ground,
+        fit_scale,
+    )
 
     if kind == "stance":
         return FloatingRefiner(robot, cand, kind=kind, scale=sigma, kp=stance_kp(robot, tr))
     nz = 6 + robot.n - len({j for leg in _feet(robot).joints for j in leg})
-    probe = FloatingRefiner(robot, cand, kind="wrench", scale=np.ones(nz))
+    ground, base = None, "wrench"
+    if kind.startswith("statics"):
+        base = "statics"
+        if kind == "statics":
+            ground = fit_ground(robot, tr, cand, ta, qr)
+    probe = FloatingRefiner(robot, cand, kind=base, scale=np.ones(nz), ground_stiffness=ground)
     if kind == "wrench-calibrated":
         probe = probe.with_calibration(fit_calibration(probe, tr, ta, qr))
     noise, error, f0 = fit_scale(probe, tr, ta, qr)
     print(
         f"  {kind}: noise {np.round(noise, 3).tolist()}\n  error/N {np.round(error, 3).tolist()}"
-        f" F0 {f0:.1f} N",
+        f" F0 {f0:.1f} N; ground stiffness {ground} N/m",
         flush=True,
     )
     scale = np.sqrt(noise**2 + (error * f0) ** 2)
@@ -241,6 +251,7 @@ def _refine_all(
     dtau_f: Any,
     q: Any,
     q_rest: Any,
+    tare: Any,
     p_hat: Any,
     configs: dict[str, Any],
     chunk: int = 64,
@@ -255,13 +266,15 @@ def _refine_all(
     names = [*configs, *(f"{k} + the network on the body" for k in configs)]
     out = {k: (p_hat.copy(), np.full((n, 3), np.nan), np.zeros(n, dtype=bool)) for k in names}
     on_body = ref._on_body
-    postures, which = np.unique(q_rest, axis=0, return_inverse=True)
+    nq = q_rest.shape[1]
+    postures, which = np.unique(np.concatenate([q_rest, tare], axis=1), axis=0, return_inverse=True)
     which = which.reshape(-1)
-    for c, q_ref in enumerate(postures):
-        cones = ref.cones(q_ref)
+    for c, both in enumerate(postures):
+        q_ref, t_ref = both[:nq], both[nq:]
+        cones = ref.cones(q_ref, t_ref)
         rows_c = np.nonzero(which == c)[0]
-        z_all = ref.measure(dtau[rows_c], q[rows_c] - q_ref, q_ref)
-        zf_all = ref.measure(dtau_f[rows_c], q[rows_c] - q_ref, q_ref)
+        z_all = ref.measure(dtau[rows_c], q[rows_c] - q_ref, q_ref, t_ref)
+        zf_all = ref.measure(dtau_f[rows_c], q[rows_c] - q_ref, q_ref, t_ref)
         snr_all = np.linalg.norm(z_all * ref.noise_weights, axis=1)
         for s in range(0, rows_c.size, chunk):
             rows = rows_c[s : s + chunk]

@@ -90,6 +90,39 @@ def test_recovers_planted_touch(spot: RobotModel, cand: CandidateSet, link: str)
         np.testing.assert_allclose(out.force[0], f, rtol=1e-4, atol=1e-4)  # the 1e-9 ridge
 
 
+def test_statics_kind_recovers_a_touch_at_a_deflected_posture(
+    spot: RobotModel, cand: CandidateSet
+) -> None:
+    """The body swayed and tilted under a 20 N push, the feet carrying the weight (the planted
+    quasi-static stand of `test_leg_wrench_statics`): the ``statics`` kind finds the touched
+    candidate and its force within 1 %; the first-order ``wrench`` kind's force is off by more
+    than 10 %. Without the rest torques the ``statics`` kind refuses, naming them."""
+    from test_leg_wrench_statics import _stand
+
+    from unitac.sources.sim.postures import BodyPose, body_pose_joints, detect_legs
+
+    feet, legs = find_feet(spot), detect_legs(spot)
+    q0 = spot.home.copy()
+    rest = _stand(spot, feet, q0, np.eye(3))
+    pose = BodyPose(dz=-0.002, roll=-0.006, pitch=0.004, yaw=0.005, dx=-0.003, dy=0.003)
+    q1 = body_pose_joints(spot, legs, q0, pose)
+    i = _pick(cand, "body")
+    statics = FloatingRefiner(
+        spot, cand, kind="statics", scale=np.full(_nz(spot), 0.2), config=EXACT
+    )
+    geo = statics.cones(q0, rest.tau).geometry
+    f = 20.0 * geo.e_base[0, i].mean(axis=0)
+    pushed = _stand(spot, feet, q1, pose.rotation(), ("body", cand.p_link[i], f))
+    dtau, p_hat = pushed.tau - rest.tau, geo.p_base[0, i] + np.array([0.04, -0.03, 0.02])
+    out = statics.refine(dtau[None], q1[None], q0, p_hat[None], tau_rest=rest.tau)
+    assert out.used[0] and out.index[0] == i
+    assert np.linalg.norm(out.force[0] - f) < 0.01 * np.linalg.norm(f)
+    first = _refiner(spot, cand, EXACT).refine(dtau[None], q1[None], q0, p_hat[None])
+    assert np.linalg.norm(first.force[0] - f) > 0.1 * np.linalg.norm(f)
+    with pytest.raises(ConfigError, match="tau_rest"):
+        statics.refine(dtau[None], q1[None], q0, p_hat[None])
+
+
 def test_noisy_touches_stay_close(spot: RobotModel, cand: CandidateSet) -> None:
     """Spot-like noise (σ 0.3 Nm per joint) on 15 N touches at 12 body and arm points, the
     learned estimate 8 cm off: the refined point is within 6 cm on average, better than the
@@ -260,13 +293,40 @@ def test_bundle_records_the_floating_refinement(spot_refined: tuple[Any, Any]) -
 
     b, _ = spot_refined
     assert RefineConfig.from_json(b.config["refine"]) == FLOATING_DEFAULT
-    assert b.config["refine_floating"]["kind"] == "wrench"
+    assert b.config["refine_floating"]["kind"] == "statics"
     assert b.config["refine_floating"]["model_error_fitted"] is True
+    assert "ground_stiffness_n_per_m" in b.config["refine_floating"]
     assert b.tensor("refine.scale").shape == (_nz(b.robot_model()),)
     assert isinstance(bundle_refiner(b), FloatingRefiner)
     broken = Bundle(dict(b.config, refine_floating={"kind": "legs"}), b.tensors)
     with pytest.raises(BundleError, match="'kind' in"):
         bundle_refiner(broken)
+    bad = dict(b.config["refine_floating"], ground_stiffness_n_per_m="soft")
+    with pytest.raises(BundleError, match="ground_stiffness_n_per_m"):
+        bundle_refiner(Bundle(dict(b.config, refine_floating=bad), b.tensors))
+
+
+def test_session_13_bundles_keep_their_measurement(spot_refined: tuple[Any, Any]) -> None:
+    """A bundle whose section says kind ``wrench`` (session 13's, no rest torques in the
+    measurement) loads with the first-order map and still refines."""
+    from unitac.models.bundle import Bundle
+    from unitac.models.frames import rest_postures, rest_torques
+    from unitac.models.refine import bundle_refiner
+    from unitac.models.refine_floating import fit_floating
+
+    b, frames = spot_refined
+    section, tensors = fit_floating(b.robot_model(), frames, b._surface(), kind="wrench")
+    assert set(section) == {"kind", "f0_n", "model_error_fitted", "calibrated"}  # as in s13
+    old = Bundle(dict(b.config, refine_floating=section), dict(b.tensors, **tensors))
+    ref = bundle_refiner(old)
+    assert ref.kind == "wrench" and ref.statics is None
+    kw = {"tare": rest_torques(frames), "t": frames.t, "episode": frames.episode}
+    kw["q_rest"] = rest_postures(frames)
+    new, was = b.predict(frames.q, frames.tau, **kw), old.predict(frames.q, frames.tau, **kw)
+    plain = Bundle(dict(b.config, refine=None), b.tensors).predict(frames.q, frames.tau, **kw)
+    moved = np.linalg.norm(was.p_base - plain.p_base, axis=1) > 1e-6
+    assert moved.mean() > 0.05
+    assert not np.allclose(new.p_base, was.p_base)
 
 
 def test_offline_equals_live_on_a_standing_robot(spot_refined: tuple[Any, Any]) -> None:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 
 from ..errors import ConfigError
@@ -28,12 +29,14 @@ GRAVITY = 9.81
 
 @dataclass(frozen=True)
 class Feet:
-    """Foot links, foot-centre points in their link frames (k, 3) [m] and the indices of each
-    leg's joints (into the robot's declared joints)."""
+    """Foot links, foot-centre points in their link frames (k, 3) [m], the indices of each
+    leg's joints (into the robot's declared joints) and the foot radius [m] (the ground
+    contact is that far below the centre, along the world's down)."""
 
     links: tuple[str, ...]
     points: tuple[FloatArray, ...]
     joints: tuple[tuple[int, ...], ...]
+    radius: float = 0.0
 
 
 def find_feet(robot: RobotModel) -> Feet:
@@ -43,7 +46,7 @@ def find_feet(robot: RobotModel) -> Feet:
     from ..sources.sim.postures import detect_legs
 
     legs = detect_legs(robot)
-    return Feet(legs.links, legs.points, legs.joints)
+    return Feet(legs.links, legs.points, legs.joints, float(legs.radius))
 
 
 def foot_positions(robot: RobotModel, feet: Feet, q: FloatArray) -> FloatArray:
@@ -158,3 +161,188 @@ def wrench_map(
             )
             bmap[:3, j] = scale * d_up / (2 * dq)
     return lmap, bmap
+
+
+#: fixed-point iterations of the feet's sinking (`StandingStatics`, ground_stiffness)
+SINK_ITERATIONS = 2
+
+#: the torque step of the central differences of L where the feet sink [Nm]
+DTAU_NM = 1e-3
+
+
+class StandingStatics:
+    """The quasi-static measurement of a standing robot, exact to second order (version 2 of
+    the legs' wrench; `wrench_map` is version 1, its first-order part at the tare posture).
+
+    s(τ, q) = [f; m; τ_o − g_o]: the touch's wrench on the robot (body frame, moment about the
+    body origin) from the whole robot's equilibrium, f = −Σ f_k − W, m = −Σ p_k × f_k − c × W,
+    and the torques of the joints off the legs (an arm's) less their gravity, with
+
+    - f_k = −pinv(J_k(q)ᵀ) (τ_k − g_k(q)): each foot's ground force from its leg's torques,
+      J_k (3, m_k) the Jacobian of the foot's ground contact (the foot centre `radius` below,
+      along the world's down) at the leg's joints, base held; g the robot's gravity torques,
+      base held, with the world's up from the feet plane (`up_from_feet`: the body's tilt);
+    - W = −M g up the weight, at the centre of mass c(q) (body frame).
+
+    What the first-order map misses, each of the order of a touch on a robot whose feet carry
+    its weight (f_k ~ M g / k): the legs' geometric stiffness (J_k(q) at the deflected posture,
+    −δJ_kᵀ f_k), the feet's lever change (δp_k × f_k as the body sways over the feet), the
+    limbs' own gravity torques changing with the posture and the tilt, and the centre of mass
+    moving. Measured against a tare, z = s(τ, q) − s(τ_rest, q_rest) (constant sensor offsets
+    cancel to first order); `maps` linearises it around the tare: z ≈ L Δτ + B Δq.
+    """
+
+    def __init__(
+        self, robot: RobotModel, feet: Feet, *, ground_stiffness: float | None = None
+    ) -> None:
+        if not robot.floating_base:
+            raise ConfigError(f"robot {robot.name!r} has a fixed base: no legs", field="robot")
+        if ground_stiffness is not None and not (
+            np.isfinite(ground_stiffness) and ground_stiffness > 0
+        ):
+            raise ConfigError(
+                f"ground_stiffness must be > 0 N/m or None (rigid), got {ground_stiffness}",
+                field="ground_stiffness",
+            )
+        self.robot, self.feet = robot, feet
+        self.ground_stiffness = None if ground_stiffness is None else float(ground_stiffness)
+        self.legs = np.array(sorted({j for leg in feet.joints for j in leg}), np.int64)
+        self.off_legs = np.setdiff1d(np.arange(robot.n), self.legs)
+        self._data = mujoco.MjData(robot.model)
+        self._bias = np.zeros(robot.model.nv)
+        self._jac = np.zeros((3, robot.model.nv))
+        self._base = robot.body_id(robot.base_link)
+        self._root = int(robot.model.body_rootid[self._base])
+        self._feet = [robot.body_id(lk) for lk in feet.links]
+
+    @property
+    def nz(self) -> int:
+        """The measurement's size: 6 + the joints off the legs."""
+        return 6 + int(self.off_legs.size)
+
+    def _pose(self, q: FloatArray, quat: FloatArray) -> mujoco.MjData:
+        d = self._data
+        d.qpos[:] = self.robot.qpos(q, base_pose=np.concatenate([np.zeros(3), quat]))
+        d.qvel[:] = 0.0
+        mujoco.mj_kinematics(self.robot.model, d)
+        mujoco.mj_comPos(self.robot.model, d)  # cdof: the Jacobians need it
+        return d
+
+    def terms(
+        self, q: FloatArray, *, up: FloatArray | None = None
+    ) -> tuple[FloatArray, tuple[FloatArray, ...], FloatArray, FloatArray, FloatArray]:
+        """At posture q (n,) [rad]: the feet's ground contacts p (k, 3) [m], their Jacobians
+        J_k (3, m_k) [m/rad], the world's up (3,) (from the feet plane; or given: a robot's
+        attitude estimate), the gravity torques g (n,) [Nm] at that tilt (base held) and the
+        centre of mass c (3,) [m], all in the body frame."""
+        robot, m = self.robot, self.robot.model
+        q = np.asarray(q, dtype=np.float64)
+        d = self._pose(q, np.array([1.0, 0.0, 0.0, 0.0]))  # body frame = world frame
+        x0 = d.xpos[self._base].copy()
+        centres = np.array(
+            [
+                d.xmat[b].reshape(3, 3) @ p + d.xpos[b]
+                for b, p in zip(self._feet, self.feet.points, strict=True)
+            ]
+        )
+        if up is None:
+            up = up_from_feet(centres - x0)
+        else:
+            up = np.asarray(up, dtype=np.float64) / np.linalg.norm(up)
+        p_contact = centres - self.feet.radius * up
+        jacs = []
+        for b, pc, jix in zip(self._feet, p_contact, self.feet.joints, strict=True):
+            mujoco.mj_jac(m, d, self._jac, None, pc, b)
+            jacs.append(self._jac[:, robot.dof_adr[list(jix)]].copy())
+        # the tilt: a base orientation whose world z is `up` in the body frame (yaw free)
+        quat = np.zeros(4)
+        mujoco.mju_quatZ2Vec(quat, up)  # rotates z to up: R_wbᵀ
+        quat[1:] = -quat[1:]
+        d = self._pose(q, quat)
+        mujoco.mj_comVel(m, d)
+        mujoco.mj_rne(m, d, 0, self._bias)
+        r_wb = d.xmat[self._base].reshape(3, 3)
+        com = r_wb.T @ (d.subtree_com[self._root] - d.xpos[self._base])
+        g: FloatArray = self._bias[robot.dof_adr].copy()
+        return p_contact - x0, tuple(jacs), up, g, com
+
+    def measure(
+        self, q: FloatArray, tau: FloatArray, *, up: FloatArray | None = None
+    ) -> FloatArray:
+        """s(τ, q) (nz,) of one frame: q (n,) [rad], tau (n,) [Nm] the measured torques: the
+        touch's force [N] and moment about the body origin [Nm] (body frame), then the off-leg
+        joints' torques less gravity [Nm]. At rest it is zero up to sensor offsets. up: the
+        world's up in the body frame (None: from the feet plane)."""
+        tau = np.asarray(tau, dtype=np.float64)
+        p, jacs, up_b, g, com = self.terms(q, up=up)
+        f_feet = self._forces(jacs, tau - g)
+        k_g = self.ground_stiffness
+        if up is None and k_g is not None:
+            # the feet sink into the ground by their normal force / k_g: the ground is that
+            # far above each foot's lowest point (a loaded foot's centre is lower)
+            for _ in range(SINK_ITERATIONS):
+                centres = p + self.feet.radius * up_b
+                sink = (f_feet @ up_b) / k_g
+                up_b = up_from_feet(centres + sink[:, None] * up_b)
+                p, jacs, up_b, g, com = self.terms(q, up=up_b)
+                f_feet = self._forces(jacs, tau - g)
+        r = tau - g
+        up = up_b
+        weight = -self.robot.total_mass * GRAVITY * up
+        force = -f_feet.sum(axis=0) - weight
+        moment = -np.cross(p, f_feet).sum(axis=0) - np.cross(com, weight)
+        return np.concatenate([force, moment, r[self.off_legs]])
+
+    def _forces(self, jacs: tuple[FloatArray, ...], r: FloatArray) -> FloatArray:
+        """f_k (k, 3) [N]: the feet's ground forces from the torques less gravity r (n,)."""
+        return np.array(
+            [
+                -np.linalg.lstsq(jac.T, r[list(jix)], rcond=None)[0]
+                for jac, jix in zip(jacs, self.feet.joints, strict=True)
+            ]
+        )
+
+    def torque_map(self, q: FloatArray) -> FloatArray:
+        """L = ∂s/∂τ (nz, n) at posture q (n,) [rad]: per leg pinv(J_kᵀ) (force rows) and
+        [p_k]× pinv(J_kᵀ) (moment rows), the identity on the off-leg joints."""
+        p, jacs, _, _, _ = self.terms(np.asarray(q, dtype=np.float64))
+        lmap = np.zeros((self.nz, self.robot.n))
+        for k, (jac, jix) in enumerate(zip(jacs, self.feet.joints, strict=True)):
+            cols = list(jix)
+            pinv = np.linalg.pinv(jac.T)  # (3, m_k): Δf_k = -pinv Δτ_k
+            lmap[:3, cols] += pinv
+            lmap[3:6, cols] += _skew(p[k]) @ pinv
+        lmap[6 + np.arange(self.off_legs.size), self.off_legs] = 1.0
+        return lmap
+
+    def maps(
+        self, q_rest: FloatArray, tau_rest: FloatArray, *, dq: float = 1e-6
+    ) -> tuple[FloatArray, FloatArray]:
+        """The linearisation around the tare (q_rest (n,) [rad], tau_rest (n,) [Nm]):
+        s(τ, q) − s(τ_rest, q_rest) ≈ L Δτ + B Δq, L = ∂s/∂τ (nz, n) (per leg pinv(J_kᵀ)
+        and [p_k]× pinv(J_kᵀ); the off-leg joints' identity), B = ∂s/∂q (nz, n) (central
+        differences of step dq [rad]): geometric stiffness, lever, gravity and tilt terms."""
+        q0 = np.asarray(q_rest, dtype=np.float64)
+        t0 = np.asarray(tau_rest, dtype=np.float64)
+        n = self.robot.n
+        if self.ground_stiffness is None:
+            lmap = self.torque_map(q0)
+        else:  # the tilt depends on the torques too (the feet's sinking)
+            lmap = np.zeros((self.nz, n))
+            for j in range(n):
+                tp, tm = t0.copy(), t0.copy()
+                tp[j] += DTAU_NM
+                tm[j] -= DTAU_NM
+                lmap[:, j] = (self.measure(q0, tp) - self.measure(q0, tm)) / (2 * DTAU_NM)
+        bmap = np.zeros((self.nz, n))
+        for j in range(n):
+            qp, qm = q0.copy(), q0.copy()
+            qp[j] += dq
+            qm[j] -= dq
+            bmap[:, j] = (self.measure(qp, t0) - self.measure(qm, t0)) / (2 * dq)
+        return lmap, bmap
+
+
+def _skew(v: FloatArray) -> FloatArray:
+    """[v]× (3, 3): [v]× x = v × x."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])

@@ -352,7 +352,9 @@ def refine_prediction(
         frame = False  # the network's force is kept: no second fit
     if not isinstance(ref, Refiner):  # a floating base: the tared torque, no gravity term
         dtau_f = np.asarray(tau_frame)[rows] - ta if frame else None
-        out = ref.refine(tau_in[rows] - ta, q[rows], qr, pred.p_base[rows], dtau_force=dtau_f)
+        out = ref.refine(
+            tau_in[rows] - ta, q[rows], qr, pred.p_base[rows], dtau_force=dtau_f, tau_rest=ta
+        )
     else:
         robot = ref.localizer.robot
         ext = tared_external_torque(robot, q[rows], tau_in[rows], ta, qr)

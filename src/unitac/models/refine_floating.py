@@ -40,7 +40,7 @@ from ..robots.model import RobotModel
 from ..types import FloatArray
 from .augment import _feet_on_ground, stance_response
 from .frames import LabeledFrames
-from .leg_wrench import find_feet, wrench_map
+from .leg_wrench import StandingStatics, find_feet, wrench_map
 from .model_based import CandidateFits, CandidateGeometry, CandidateSet, PreparedCones, cone_edges
 from .refine import RefineConfig, Refined, select
 
@@ -61,9 +61,15 @@ VOXEL_M = 0.1
 MAX_POSTURES = 64
 
 
-#: measurement models: ``wrench`` (the legs' wrench + the torques off the legs), ``stance``
-#: (every joint torque through the stance response)
-KINDS: tuple[str, ...] = ("wrench", "stance")
+#: measurement models: ``statics`` (the legs' wrench + the torques off the legs, linearised
+#: around the tare with its second-order statics, `leg_wrench.StandingStatics`; needs the rest
+#: torques), ``wrench`` (the same, first order at the tare posture, `leg_wrench.wrench_map`:
+#: session 13's bundles), ``stance`` (every joint torque through the stance response)
+KINDS: tuple[str, ...] = ("statics", "wrench", "stance")
+
+#: the kind `fit_floating` writes (docs/results.md, issue 11: the statics' model error per
+#: newton is a third to a fifth of the first-order map's)
+DEFAULT_KIND = "statics"
 
 
 @dataclass(frozen=True)
@@ -79,11 +85,14 @@ class _Posture:
 class FloatingRefiner:
     """Refine learned estimates of a standing robot's contacts with its quasi-static model.
 
-    kind: the measurement (`KINDS`): ``wrench``: z = [the legs' touch wrench (6; f [N], m
-    [Nm] about the body origin, the weight's tilt taken out, `leg_wrench.wrench_map`); the
-    torques of the joints off the legs [Nm]], predicted for force f at p as [f; p × f; 0] +
-    M (−J_pᵀ f) (J_p base held: zero for a body point, the arm's or a touched leg's chain
-    otherwise; M the same map z of a torque change); ``stance``: z = Δτ (n,), predicted by the
+    kind: the measurement (`KINDS`): ``statics``: z = [the legs' touch wrench (6; f [N], m
+    [Nm] about the body origin); the torques of the joints off the legs less gravity [Nm]],
+    z = L Δτ + B Δq linearised around the tare (q_rest, tau_rest) with the second-order
+    statics (`leg_wrench.StandingStatics.maps`: geometric stiffness, lever, gravity, tilt),
+    predicted for force f at p as [f; p × f; 0] + L (−J_pᵀ f) (J_p base held: zero for a body
+    point, the arm's or a touched leg's chain otherwise); ``wrench``: the same, first order
+    (L at the tare posture, B the weight's tilt only, `leg_wrench.wrench_map`; needs no rest
+    torques); ``stance``: z = Δτ (n,), predicted by the
     stance response (`unitac.models.augment.stance_response`, needs kp (n,) [Nm/rad]).
     scale: the σ of each measurement (nz,) (noise and model error at a typical force,
     `fit_scale`): the whitening of the fit; calibration: (nz, nz) a linear correction of the
@@ -106,6 +115,7 @@ class FloatingRefiner:
         calibration: FloatArray | None = None,
         body: bool = True,
         config: RefineConfig | None = None,
+        ground_stiffness: float | None = None,
     ) -> None:
         if not robot.floating_base:
             raise ConfigError(
@@ -119,6 +129,11 @@ class FloatingRefiner:
         self.robot, self.kind, self.candidates = robot, kind, candidates
         self.config = FLOATING_DEFAULT if config is None else config
         self.feet = find_feet(robot)
+        self.statics = (
+            StandingStatics(robot, self.feet, ground_stiffness=ground_stiffness)
+            if kind == "statics"
+            else None
+        )
         self.legs = np.array(sorted({j for leg in self.feet.joints for j in leg}), np.int64)
         self.off_legs = np.setdiff1d(np.arange(robot.n), self.legs)
         nz = robot.n if kind == "stance" else 6 + self.off_legs.size
@@ -151,36 +166,63 @@ class FloatingRefiner:
         ]
         self._data = mujoco.MjData(robot.model)
         self._postures: dict[bytes, _Posture] = {}
+        self._maps: dict[bytes, tuple[FloatArray, FloatArray]] = {}
 
-    def maps(self, q_rest: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """The measurement z = L Δτ + B Δq at tare posture q_rest (n,): L, B (nz, n)."""
+    def maps(
+        self, q_rest: FloatArray, tau_rest: FloatArray | None = None
+    ) -> tuple[FloatArray, FloatArray]:
+        """The measurement z = L Δτ + B Δq at the tare q_rest (n,) [rad], tau_rest (n,) [Nm]
+        (the ``statics`` kind's B needs it): L, B (nz, n)."""
         n = self.robot.n
         if self.kind == "stance":
             return np.eye(n), np.zeros((n, n))
+        if self.statics is not None:
+            return self.statics.maps(np.asarray(q_rest, np.float64), self._tau_rest(tau_rest))
         lw, bw = wrench_map(self.robot, self.feet, np.asarray(q_rest, dtype=np.float64))
         sel = np.zeros((self.off_legs.size, n))
         sel[np.arange(self.off_legs.size), self.off_legs] = 1.0
         return np.vstack([lw, sel]), np.vstack([bw, np.zeros_like(sel)])
 
-    def measure(self, dtau: FloatArray, dq: FloatArray, q_rest: FloatArray) -> FloatArray:
+    def _tau_rest(self, tau_rest: FloatArray | None) -> FloatArray:
+        if tau_rest is None:
+            raise ConfigError(
+                f"the {self.kind!r} measurement needs the rest torques tau_rest (n,) [Nm]",
+                field="tau_rest",
+            )
+        out: FloatArray = np.asarray(tau_rest, dtype=np.float64)
+        if out.shape != (self.robot.n,):
+            raise ConfigError(
+                f"tau_rest must be ({self.robot.n},) [Nm], got {out.shape}", field="tau_rest"
+            )
+        return out
+
+    def measure(
+        self,
+        dtau: FloatArray,
+        dq: FloatArray,
+        q_rest: FloatArray,
+        tau_rest: FloatArray | None = None,
+    ) -> FloatArray:
         """z (N, nz) of tared torques dtau (N, n) [Nm] and posture changes dq = q − q_rest
-        (N, n) [rad] at one tare posture q_rest (n,) [rad]; with a `calibration` C (nz, nz),
-        C z."""
-        post = self.posture(q_rest)
-        out: FloatArray = np.atleast_2d(dtau) @ post.lmap.T + np.atleast_2d(dq) @ post.bmap.T
+        (N, n) [rad] at one tare q_rest (n,) [rad], tau_rest (n,) [Nm] (the ``statics`` kind
+        needs it); with a `calibration` C (nz, nz), C z."""
+        lmap, bmap = self.cached_maps(q_rest, tau_rest)
+        out: FloatArray = np.atleast_2d(dtau) @ lmap.T + np.atleast_2d(dq) @ bmap.T
         if self.calibration is not None:
             out = out @ self.calibration.T
         return out
 
-    def geometry(self, q_rest: FloatArray) -> CandidateGeometry:
+    def geometry(self, q_rest: FloatArray, lmap: FloatArray | None = None) -> CandidateGeometry:
         """The candidates at tare posture q_rest (n,) [rad] (B = 1): a (1, M, K, nz) the
         measurement per unit force along each cone edge; p_base (1, M, 3) [m] and e_base
-        (1, M, K, 3) in the body frame."""
+        (1, M, K, 3) in the body frame. lmap: the measurement's L (nz, n) at this tare
+        (None: `maps` at q_rest; the ``statics`` kind's L at q_rest, rigid ground)."""
         q = np.asarray(q_rest, dtype=np.float64)
         if self.kind == "stance":
             return self._stance_geometry(q)
         robot, cand, k = self.robot, self.candidates, self.config.n_edges
-        lmap, _ = self.maps(q)
+        if lmap is None:
+            lmap = self.statics.torque_map(q) if self.statics is not None else self.maps(q)[0]
         p_b = np.empty((len(cand), 3))
         e_b = np.empty((len(cand), k, 3))
         a = np.empty((len(cand), k, lmap.shape[0]))
@@ -223,22 +265,43 @@ class FloatingRefiner:
         a = dtau.reshape(1, m, k, robot.n)
         return CandidateGeometry(a, ((p_w - x_b) @ r_b)[None], e_b[None])
 
-    def posture(self, q_rest: FloatArray) -> _Posture:
-        """The prepared fits and maps at tare posture q_rest (n,) [rad], cached per posture."""
+    def _key(self, q_rest: FloatArray, tau_rest: FloatArray | None) -> bytes:
+        key = np.ascontiguousarray(q_rest, dtype=np.float64).tobytes()
+        if self.statics is not None:
+            key += np.ascontiguousarray(self._tau_rest(tau_rest)).tobytes()
+        return key
+
+    def cached_maps(
+        self, q_rest: FloatArray, tau_rest: FloatArray | None = None
+    ) -> tuple[FloatArray, FloatArray]:
+        """`maps` at the tare, cached per tare (without the candidates' fits)."""
+        key = self._key(q_rest, tau_rest)
+        hit = self._maps.get(key)
+        if hit is None:
+            if len(self._maps) >= MAX_POSTURES:
+                self._maps.pop(next(iter(self._maps)))
+            hit = self.maps(np.ascontiguousarray(q_rest, dtype=np.float64), tau_rest)
+            self._maps[key] = hit
+        return hit
+
+    def posture(self, q_rest: FloatArray, tau_rest: FloatArray | None = None) -> _Posture:
+        """The prepared fits and maps at the tare q_rest (n,) [rad] (and, for the ``statics``
+        kind, tau_rest (n,) [Nm]), cached per tare."""
         q = np.ascontiguousarray(q_rest, dtype=np.float64)
-        key = q.tobytes()
+        key = self._key(q, tau_rest)
         hit = self._postures.get(key)
         if hit is None:
             if len(self._postures) >= MAX_POSTURES:
                 self._postures.pop(next(iter(self._postures)))
-            lmap, bmap = self.maps(q)
-            hit = _Posture(PreparedCones(self.geometry(q), self.weights, self.subsets), lmap, bmap)
+            lmap, bmap = self.cached_maps(q, tau_rest)
+            geo = self.geometry(q, lmap)
+            hit = _Posture(PreparedCones(geo, self.weights, self.subsets), lmap, bmap)
             self._postures[key] = hit
         return hit
 
-    def cones(self, q_rest: FloatArray) -> PreparedCones:
-        """The prepared cone fits at tare posture q_rest (n,) [rad] (`posture`)."""
-        return self.posture(q_rest).cones
+    def cones(self, q_rest: FloatArray, tau_rest: FloatArray | None = None) -> PreparedCones:
+        """The prepared cone fits at the tare q_rest (n,) [rad], tau_rest (`posture`)."""
+        return self.posture(q_rest, tau_rest).cones
 
     def refine(
         self,
@@ -248,12 +311,14 @@ class FloatingRefiner:
         p_learned: FloatArray,
         *,
         dtau_force: FloatArray | None = None,
+        tau_rest: FloatArray | None = None,
         chunk: int = 32,
     ) -> Refined:
         """Refined points of N frames: dtau (N, n) [Nm] the tared torque τ − τ_rest; q (N, n)
         [rad] the posture; q_rest (N, n) or (n,) [rad] the tare's; p_learned (N, 3) [m] body
         frame; dtau_force (N, n) [Nm] the tared torque the chosen candidate's force is fitted
-        to (None: dtau). snr: ‖z / noise‖."""
+        to (None: dtau); tau_rest (N, n) or (n,) [Nm] the tare (the ``statics`` kind needs
+        it). snr: ‖z / noise‖."""
         ts = np.atleast_2d(np.asarray(dtau, dtype=np.float64))
         pl = np.atleast_2d(np.asarray(p_learned, dtype=np.float64))
         n = ts.shape[0]
@@ -264,19 +329,25 @@ class FloatingRefiner:
         used = np.zeros(n, dtype=bool)
         index = np.full(n, -1, dtype=np.int64)
         spread, snr = np.full(n, np.nan), np.zeros(n)
-        postures, which = np.unique(qr, axis=0, return_inverse=True)
+        nq = qr.shape[1]
+        tares = qr
+        if self.statics is not None:
+            tr = np.broadcast_to(np.asarray(self._tau_rest_rows(tau_rest), np.float64), ts.shape)
+            tares = np.concatenate([qr, tr], axis=1)
+        postures, which = np.unique(tares, axis=0, return_inverse=True)
         which = which.reshape(-1)
-        for c, q_ref in enumerate(postures):
+        for c, tare_c in enumerate(postures):
+            q_ref, t_ref = tare_c[:nq], (tare_c[nq:] if self.statics is not None else None)
             rows_c = np.nonzero(which == c)[0]
-            z = self.measure(ts[rows_c], qq[rows_c] - q_ref, q_ref)
-            zf = None if tf is None else self.measure(tf[rows_c], qq[rows_c] - q_ref, q_ref)
+            z = self.measure(ts[rows_c], qq[rows_c] - q_ref, q_ref, t_ref)
+            zf = None if tf is None else self.measure(tf[rows_c], qq[rows_c] - q_ref, q_ref, t_ref)
             snr[rows_c] = np.linalg.norm(z * self.noise_weights, axis=1)
             todo = np.nonzero(snr[rows_c] >= self.config.min_snr)[0]
             # chunks of nearby estimates fit fewer candidates (the union of their discs);
             # each frame's result is its own, whatever the order
             cell = np.floor(pl[rows_c[todo]] / VOXEL_M).astype(np.int64)
             todo = todo[np.lexsort(cell.T[::-1])]
-            cones = self.cones(q_ref) if todo.size else None
+            cones = self.cones(q_ref, t_ref) if todo.size else None
             for s in range(0, todo.size, chunk):
                 sub = todo[s : s + chunk]
                 rows = rows_c[sub]
@@ -284,6 +355,12 @@ class FloatingRefiner:
                 out = self._refine_rows(cones, z[sub], None if zf is None else zf[sub], pl[rows])
                 p_out[rows], f_out[rows], used[rows], index[rows], spread[rows] = out
         return Refined(p_out, f_out, used, index, snr, spread)
+
+    def _tau_rest_rows(self, tau_rest: FloatArray | None) -> FloatArray:
+        if tau_rest is None:
+            return self._tau_rest(None)
+        out: FloatArray = np.asarray(tau_rest, dtype=np.float64)
+        return out
 
     def _refine_rows(
         self, cones: PreparedCones, z: FloatArray, zf: FloatArray | None, pl: FloatArray
@@ -306,19 +383,26 @@ class FloatingRefiner:
         return p, f, ok, np.where(ok, near[k], -1), sp
 
     def truth(
-        self, q: FloatArray, link: str, p_base: FloatArray, f_base: FloatArray, q_rest: FloatArray
+        self,
+        q: FloatArray,
+        link: str,
+        p_base: FloatArray,
+        f_base: FloatArray,
+        q_rest: FloatArray,
+        tau_rest: FloatArray | None = None,
     ) -> FloatArray:
         """The model's measurement z (nz,) of force f_base (3,) [N] at p_base (3,) [m] on
-        `link` (body frame, at posture q (n,)) against tare posture q_rest (n,) [rad]."""
+        `link` (body frame, at posture q (n,)) against the tare q_rest (n,) [rad], tau_rest
+        (n,) [Nm] (the ``statics`` kind needs it)."""
         robot = self.robot
         r_bl, o_bl = robot.link_pose(link, q)
         p_link = r_bl.T @ (np.asarray(p_base, dtype=np.float64) - o_bl)
         if self.kind == "stance":
             raise ConfigError("truth: the wrench kind only", field="kind")
-        post = self.posture(q_rest)
+        lmap, _ = self.cached_maps(q_rest, tau_rest)
         jac = robot.point_jacobian(link, p_link, q)
         f = np.asarray(f_base, dtype=np.float64)
-        out: FloatArray = post.lmap @ (-jac.T @ f)
+        out: FloatArray = lmap @ (-jac.T @ f)
         out[:6] += np.concatenate([f, np.cross(p_base, f)])
         return out
 
@@ -374,9 +458,9 @@ def touch_pairs(
     z = np.empty((ok.size, ref.weights.size))
     zt = np.empty_like(z)
     for r, i in enumerate(ok):
-        z[r] = ref.measure(tau[i] - tare[i], frames.q[i] - q_rest[i], q_rest[i])[0]
+        z[r] = ref.measure(tau[i] - tare[i], frames.q[i] - q_rest[i], q_rest[i], tare[i])[0]
         link = str(frames.link[i])
-        zt[r] = ref.truth(frames.q[i], link, frames.p_base[i], frames.f_base[i], q_rest[i])
+        zt[r] = ref.truth(frames.q[i], link, frames.p_base[i], frames.f_base[i], q_rest[i], tare[i])
     return z, zt, fmag[ok]
 
 
@@ -419,9 +503,11 @@ def fit_noise(
     if not np.any(rest):
         rest = ~frames.contact
     zs = []
-    for q_ref in np.unique(q_rest[rest], axis=0):
-        on = rest & np.all(q_rest == q_ref, axis=1)
-        zs.append(ref.measure(frames.tau[on] - tare[on], frames.q[on] - q_ref, q_ref))
+    n = q_rest.shape[1]
+    for both in np.unique(np.concatenate([q_rest[rest], tare[rest]], axis=1), axis=0):
+        q_ref, t_ref = both[:n], both[n:]
+        on = rest & np.all(q_rest == q_ref, axis=1) & np.all(tare == t_ref, axis=1)
+        zs.append(ref.measure(frames.tau[on] - tare[on], frames.q[on] - q_ref, q_ref, t_ref))
     out: FloatArray = np.maximum(np.concatenate(zs).std(axis=0), 1e-6)
     return out
 
@@ -454,8 +540,18 @@ def batch_fits(cones: PreparedCones, tau_ext: FloatArray, idx: NDArray[np.int64]
 #: by the joints); the off-leg joints 0.01 m (an arm's statics: −J_pᵀ f is exact). Measured on
 #: the demo's Spot training frames (docs/results.md, issue 11); F0: a typical touch [N].
 DEFAULT_ERROR_WRENCH = (0.3, 0.3, 0.15, 0.04, 0.04, 0.1)
+#: the same for the ``statics`` kind (measured on the same frames)
+DEFAULT_ERROR_STATICS = (0.3, 0.3, 0.15, 0.04, 0.04, 0.1)
+DEFAULT_ERROR = {"statics": DEFAULT_ERROR_STATICS, "wrench": DEFAULT_ERROR_WRENCH}
 DEFAULT_ERROR_OFF_LEGS = 0.01
 DEFAULT_F0_N = 10.0
+
+#: the ground stiffnesses [N/m] per foot (None: rigid) that `fit_floating` chooses among for
+#: the ``statics`` kind (the feet sink into a soft floor, or their rubber gives, in proportion
+#: to their load, which tilts the feet plane; `leg_wrench.StandingStatics`); where a dataset
+#: carries no forces, `DEFAULT_GROUND_N_PER_M`
+GROUND_GRID_N_PER_M: tuple[float | None, ...] = (None, 1e5, 5e4, 3e4, 2e4)
+DEFAULT_GROUND_N_PER_M: float | None = None
 
 
 def fit_floating(
@@ -465,18 +561,27 @@ def fit_floating(
     *,
     calibrate: bool = False,
     seed: int = 0,
+    kind: str = DEFAULT_KIND,
 ) -> tuple[dict[str, Any], dict[str, FloatArray]]:
     """The bundle's ``refine_floating`` section and ``refine.*`` tensors for a standing robot
-    (kind ``wrench``), fitted on its training frames: the measurement's rest noise, its model
-    error per unit force (from the touches with a known force; `DEFAULT_ERROR_WRENCH` where
-    there are none) and, with `calibrate`, the linear calibration (`fit_calibration`)."""
+    (kind ``statics`` or ``wrench``), fitted on its training frames: the measurement's rest
+    noise, its model error per unit force (from the touches with a known force;
+    `DEFAULT_ERROR` where there are none) and, with `calibrate`, the linear calibration
+    (`fit_calibration`)."""
     from .frames import rest_postures, rest_torques
 
+    if kind not in DEFAULT_ERROR:
+        raise UnknownNameError("kind", kind, tuple(DEFAULT_ERROR))
     tare, q_rest = rest_torques(frames), rest_postures(frames)
-    probe = FloatingRefiner(robot, candidates, kind="wrench", scale=np.ones(_nz(robot)))
     tensors: dict[str, FloatArray] = {}
     fmag = np.linalg.norm(frames.f_base, axis=1)
     forces = bool(np.any(frames.contact & np.isfinite(fmag) & (fmag >= 3.0)))
+    ground = DEFAULT_GROUND_N_PER_M
+    if kind == "statics" and forces:
+        ground = fit_ground(robot, frames, candidates, tare, q_rest, seed=seed)
+    probe = FloatingRefiner(
+        robot, candidates, kind=kind, scale=np.ones(_nz(robot)), ground_stiffness=ground
+    )
     if calibrate and forces:
         cal = fit_calibration(probe, frames, tare, q_rest, seed=seed)
         probe = probe.with_calibration(cal)
@@ -485,17 +590,45 @@ def fit_floating(
         noise, error, f0 = fit_scale(probe, frames, tare, q_rest, seed=seed)
     else:
         noise = fit_noise(probe, frames, tare, q_rest)
-        error = np.r_[DEFAULT_ERROR_WRENCH, np.full(_nz(robot) - 6, DEFAULT_ERROR_OFF_LEGS)]
+        error = np.r_[DEFAULT_ERROR[kind], np.full(_nz(robot) - 6, DEFAULT_ERROR_OFF_LEGS)]
         f0 = DEFAULT_F0_N
     tensors["refine.noise"] = noise
     tensors["refine.scale"] = np.sqrt(noise**2 + (error * f0) ** 2)
-    section = {
-        "kind": "wrench",
+    section: dict[str, Any] = {
+        "kind": kind,
         "f0_n": f0,
         "model_error_fitted": forces,
         "calibrated": "refine.calibration" in tensors,
     }
+    if kind == "statics":
+        section["ground_stiffness_n_per_m"] = ground
     return section, tensors
+
+
+def fit_ground(
+    robot: RobotModel,
+    frames: LabeledFrames,
+    candidates: CandidateSet,
+    tare: FloatArray,
+    q_rest: FloatArray,
+    *,
+    seed: int = 0,
+    grid: tuple[float | None, ...] = GROUND_GRID_N_PER_M,
+) -> float | None:
+    """The ground stiffness [N/m] (None: rigid) of `grid` under which the ``statics``
+    measurement of `frames`' touches (with known forces) is most likely: the smallest
+    Σ log σ_c over the wrench's six components, σ_c = the whitening `fit_scale` gives (rest
+    noise and model error at the median force)."""
+    best, best_cost = None, np.inf
+    for k in grid:
+        ref = FloatingRefiner(
+            robot, candidates, kind="statics", scale=np.ones(_nz(robot)), ground_stiffness=k
+        )
+        noise, error, f0 = fit_scale(ref, frames, tare, q_rest, seed=seed)
+        cost = float(np.sum(np.log(noise[:6] ** 2 + (error[:6] * f0) ** 2)))
+        if cost < best_cost:
+            best, best_cost = k, cost
+    return best
 
 
 def _nz(robot: RobotModel) -> int:
@@ -522,11 +655,18 @@ def floating_refiner(
     missing = [k for k in need if k not in tensors]
     if missing:
         raise BundleError(f"bundle config 'refine_floating' needs tensor {missing[0]!r}")
+    ground = section.get("ground_stiffness_n_per_m")
+    if ground is not None and not isinstance(ground, int | float):
+        raise BundleError(
+            "bundle config 'refine_floating': 'ground_stiffness_n_per_m' must be a number "
+            f"[N/m] or null, got {ground!r}"
+        )
     try:
         return FloatingRefiner(
             robot,
             candidates,
             kind=str(section["kind"]),
+            ground_stiffness=None if ground is None else float(ground),
             scale=np.asarray(tensors["refine.scale"], np.float64),
             noise=np.asarray(tensors["refine.noise"], np.float64),
             kp=None if "refine.kp" not in tensors else np.asarray(tensors["refine.kp"]),
@@ -570,4 +710,5 @@ class LiveFloatingRefiner:
             qr,
             np.reshape(p_learned, (1, 3)),
             dtau_force=df,
+            tau_rest=tare,
         )
