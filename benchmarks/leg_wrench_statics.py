@@ -1,7 +1,7 @@
 """The legs' touch wrench against the true one, on noise-free simulated pushes of a standing robot.
 
     .venv/bin/python benchmarks/leg_wrench_statics.py [--robot spot_arm] [--configs 4]
-        [--pushes 12] [--instance 0] [--nominal]
+        [--pushes 12] [--instance 0] [--nominal] [--ground 3e4 5e4] [--noise]
 
 The simulator (`unitac.sources.sim.SimSource`, ideal sensors: no noise, offsets, gain error or
 drift) stands the robot in a configuration, tares (mean q, τ of 0.5 s at rest), then holds a
@@ -14,11 +14,15 @@ touches: the arm's joints see nothing but gravity) by
 - ``v1``: session 13's map, L Δτ + B Δq at the tare posture (`leg_wrench.wrench_map`);
 - ``v2 linear``: the statics linearised around the tare (`StandingStatics.maps`, needs τ_rest);
 - ``v2 exact``: s(τ, q) − s(τ_rest, q_rest) (`StandingStatics.measure`);
-- ``v2 centres``: v2 exact with the foot centres as the contact points (radius 0).
+- ``v2 centres``: v2 exact with the foot centres as the contact points (radius 0);
+- ``ground k``: v2 with the feet sinking into the floor by load / k (``--ground`` k [N/m]),
+  exact and linearised;
+- oracles: v2 exact with the ground's contact torques known (MuJoCo's torsional and rolling
+  friction: no leg joint sees them apart), and with the true tilt instead of the feet plane.
 
-Printed: the model error per newton of each component, RMS over pushes of (z − z_true) / |f|
-(what `fit_floating` whitens with), per region; and the feet's torsional friction moment about
-the vertical (MuJoCo's contact torques), which no leg measurement sees apart.
+``--noise``: the robot's own sensor model instead (noise, offsets, gains, drift). Printed: the
+model error per newton of each component, RMS over pushes of (z − z_true) / |f| (what
+`fit_floating` whitens with), per region; and the ground's contact torques per newton.
 """
 
 from __future__ import annotations
@@ -77,6 +81,7 @@ def main() -> None:
     ap.add_argument("--instance", type=int, default=0)
     ap.add_argument("--nominal", action="store_true", help="the nominal masses (no instance)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--noise", action="store_true", help="the robot's own sensor model")
     ap.add_argument(
         "--ground", type=float, nargs="*", default=[], help="ground stiffnesses to try [N/m]"
     )
@@ -92,7 +97,9 @@ def main() -> None:
     st_c = StandingStatics(robot, replace(feet, radius=0.0))
     st_k = {k: StandingStatics(robot, feet, ground_stiffness=k) for k in args.ground}
     inst = InstanceModel(mass_rel=0.0, com_shift_m=0.0) if args.nominal else None
-    src = SimSource(robot, noise=False, seed=args.seed, instance=args.instance, instance_model=inst)
+    src = SimSource(
+        robot, noise=args.noise, seed=args.seed, instance=args.instance, instance_model=inst
+    )
     rate = src.rate_hz
     rng = np.random.default_rng([args.seed, 5])
     pts = robot.sample_surface(4000, rng=rng, regions=REGIONS)
@@ -105,6 +112,7 @@ def main() -> None:
         r_wb0 = src.base_pose_world()[0]
         lw, bw = wrench_map(robot, feet, q0)
         l2, b2 = st.maps(q0, t0)
+        maps_k = {k: stk.maps(q0, t0) for k, stk in st_k.items()}
         s0, s0c = st.measure(q0, t0), st_c.measure(q0, t0)
         for _ in range(args.pushes):
             sp = pts[int(rng.integers(len(pts)))]
@@ -133,9 +141,10 @@ def main() -> None:
             z[3:6] -= cm[1] - cm0[1]
             zs["v2 exact, contact torques known"] = z
             for k_g, stk in st_k.items():
-                zs[f"v2 exact, ground {k_g / 1e3:.0f} N/mm"] = stk.measure(q, tau) - stk.measure(
-                    q0, t0
-                )
+                name = f"ground {k_g / 1e3:.0f} N/mm"
+                zs[f"v2 exact, {name}"] = stk.measure(q, tau) - stk.measure(q0, t0)
+                lk, bk = maps_k[k_g]
+                zs[f"v2 linear, {name}"] = lk @ dt + bk @ dq
             zs["v2 exact, true tilt"] = st.measure(q, tau, up=up1) - st.measure(q0, t0, up=up0)
             fmag = float(np.linalg.norm(truth.f_base))
             errs = {k: (v - z_true) / fmag for k, v in zs.items()}

@@ -123,16 +123,24 @@ def main() -> None:
             raise SystemExit("the unitac bundle has no tare-norm detector")
         press, _ = ours._press(det, te.tau, ta, te.t, te.episode)
         rows = np.nonzero(pred.p_contact > 0.5)[0]  # refined only while in contact, as live
+        press_tr = None
+        if any(k.endswith("-press") for k in kinds):  # the training frames' press torques
+            press_tr, _ = ours._press(det, tr.tau, tare_s[tr_idx], tr.t, tr.episode)
         for kind in kinds:
             t0 = time.perf_counter()
-            ref = _refiner(kind, robot, cand, det.sigma, tr, tare_s[tr_idx], q_rest_s[tr_idx])
+            ref = _refiner(
+                kind, robot, cand, det.sigma, tr, tare_s[tr_idx], q_rest_s[tr_idx], press_tr
+            )
+            q_in = te.q[rows]
+            if kind.endswith("-kp"):  # the posture change of the press torque: −Kp⁻¹ Δτ
+                q_in = qr[rows] - (press[rows] - ta[rows]) / stance_kp(robot, tr)
             fit_s = time.perf_counter() - t0
             t0 = time.perf_counter()
             outs = _refine_all(
                 ref,
                 press[rows] - ta[rows],
                 te.tau[rows] - ta[rows],
-                te.q[rows],
+                q_in,
                 qr[rows],
                 ta[rows],
                 pred.p_base[rows],
@@ -197,9 +205,14 @@ def _whole(root: Path) -> tuple[Any, Any, Any, Any]:
     return fr, np.arange(n_tr), np.arange(n_tr, len(fr)), train.markers
 
 
-def _refiner(kind: str, robot: Any, cand: Any, sigma: Any, tr: Any, ta: Any, qr: Any) -> Any:
+def _refiner(
+    kind: str, robot: Any, cand: Any, sigma: Any, tr: Any, ta: Any, qr: Any, press: Any = None
+) -> Any:
     """The refiner of `kind` fitted on the training frames: the wrench kind's noise and model
-    error (`fit_scale`), the stance kind's Kp (whitened by the detector's σ)."""
+    error (`fit_scale`), the stance kind's Kp (whitened by the detector's σ). A kind ending in
+    ``-press``: its whitening from the press torques `press` (N, n) of the training frames,
+    the error per newton of z at the true touch with the noise in it (what the refinement
+    sees), the rest noise for the SNR gate only."""
     from unitac.models.refine_floating import (
         FloatingRefiner,
         fit_calibration,
@@ -213,12 +226,20 @@ def _refiner(kind: str, robot: Any, cand: Any, sigma: Any, tr: Any, ta: Any, qr:
     ground, base = None, "wrench"
     if kind.startswith("statics"):
         base = "statics"
-        if kind == "statics":
+        if kind in ("statics", "statics-kp", "statics-press"):
             ground = fit_ground(robot, tr, cand, ta, qr)
     probe = FloatingRefiner(robot, cand, kind=base, scale=np.ones(nz), ground_stiffness=ground)
     if kind == "wrench-calibrated":
         probe = probe.with_calibration(fit_calibration(probe, tr, ta, qr))
     noise, error, f0 = fit_scale(probe, tr, ta, qr)
+    if kind.endswith("-press"):
+        from unitac.models.refine_floating import touch_pairs
+
+        z, zt, f = touch_pairs(probe, tr, ta, qr, tau=press)
+        f0 = float(np.median(f))
+        error = np.sqrt(np.mean((z - zt) ** 2 / f[:, None] ** 2, axis=0))
+        print(f"  {kind}: the press's error/N {np.round(error, 3).tolist()}", flush=True)
+        return probe.with_scale(error * f0, noise)
     print(
         f"  {kind}: noise {np.round(noise, 3).tolist()}\n  error/N {np.round(error, 3).tolist()}"
         f" F0 {f0:.1f} N; ground stiffness {ground} N/m",
