@@ -293,9 +293,8 @@ def test_bundle_records_the_floating_refinement(spot_refined: tuple[Any, Any]) -
 
     b, _ = spot_refined
     assert RefineConfig.from_json(b.config["refine"]) == FLOATING_DEFAULT
-    assert b.config["refine_floating"]["kind"] == "statics"
+    assert b.config["refine_floating"]["kind"] == "wrench"
     assert b.config["refine_floating"]["model_error_fitted"] is True
-    assert "ground_stiffness_n_per_m" in b.config["refine_floating"]
     assert b.tensor("refine.scale").shape == (_nz(b.robot_model()),)
     assert isinstance(bundle_refiner(b), FloatingRefiner)
     broken = Bundle(dict(b.config, refine_floating={"kind": "legs"}), b.tensors)
@@ -306,27 +305,55 @@ def test_bundle_records_the_floating_refinement(spot_refined: tuple[Any, Any]) -
         bundle_refiner(Bundle(dict(b.config, refine_floating=bad), b.tensors))
 
 
-def test_session_13_bundles_keep_their_measurement(spot_refined: tuple[Any, Any]) -> None:
-    """A bundle whose section says kind ``wrench`` (session 13's, no rest torques in the
-    measurement) loads with the first-order map and still refines."""
+@pytest.fixture(scope="module")
+def spot_statics(spot_refined: tuple[Any, Any]) -> tuple[Any, Any]:
+    """The same bundle with the ``statics`` kind fitted on its training frames."""
     from unitac.models.bundle import Bundle
-    from unitac.models.frames import rest_postures, rest_torques
-    from unitac.models.refine import bundle_refiner
     from unitac.models.refine_floating import fit_floating
 
     b, frames = spot_refined
-    section, tensors = fit_floating(b.robot_model(), frames, b._surface(), kind="wrench")
-    assert set(section) == {"kind", "f0_n", "model_error_fitted", "calibrated"}  # as in s13
-    old = Bundle(dict(b.config, refine_floating=section), dict(b.tensors, **tensors))
-    ref = bundle_refiner(old)
-    assert ref.kind == "wrench" and ref.statics is None
+    section, tensors = fit_floating(b.robot_model(), frames, b._surface(), kind="statics")
+    return Bundle(dict(b.config, refine_floating=section), dict(b.tensors, **tensors)), frames
+
+
+def test_statics_bundle_records_its_kind_and_ground(
+    spot_refined: tuple[Any, Any], spot_statics: tuple[Any, Any], tmp_path: Any
+) -> None:
+    """A ``statics`` bundle records its kind and fitted ground stiffness, round-trips, and
+    refines differently from the ``wrench`` bundle (session 13's section, no rest torques in
+    the measurement and no ground key, which still loads and refines)."""
+    from unitac.models.bundle import Bundle
+    from unitac.models.frames import rest_postures, rest_torques
+    from unitac.models.refine import bundle_refiner
+    from unitac.models.refine_floating import GROUND_GRID_N_PER_M
+
+    old, frames = spot_refined
+    b, _ = spot_statics
+    section = b.config["refine_floating"]
+    assert section["kind"] == "statics"
+    assert section["ground_stiffness_n_per_m"] in GROUND_GRID_N_PER_M
+    assert set(old.config["refine_floating"]) == {
+        "kind",
+        "f0_n",
+        "model_error_fitted",
+        "calibrated",
+    }  # as session 13 wrote it
+    ref = bundle_refiner(b)
+    assert ref.kind == "statics" and ref.statics is not None
+    assert bundle_refiner(old).statics is None
     kw = {"tare": rest_torques(frames), "t": frames.t, "episode": frames.episode}
     kw["q_rest"] = rest_postures(frames)
     new, was = b.predict(frames.q, frames.tau, **kw), old.predict(frames.q, frames.tau, **kw)
-    plain = Bundle(dict(b.config, refine=None), b.tensors).predict(frames.q, frames.tau, **kw)
-    moved = np.linalg.norm(was.p_base - plain.p_base, axis=1) > 1e-6
-    assert moved.mean() > 0.05
     assert not np.allclose(new.p_base, was.p_base)
+    b.save(tmp_path / "s")
+    back = Bundle.load(tmp_path / "s")
+    np.testing.assert_array_equal(back.predict(frames.q, frames.tau, **kw).p_base, new.p_base)
+
+
+def test_statics_offline_equals_live(spot_statics: tuple[Any, Any]) -> None:
+    """The ``statics`` kind live (its tare's rest torques passed per frame) == offline."""
+    b, frames = spot_statics
+    check_live_equals_offline(b, frames, moved_share=0.2)
 
 
 def test_offline_equals_live_on_a_standing_robot(spot_refined: tuple[Any, Any]) -> None:

@@ -67,9 +67,11 @@ MAX_POSTURES = 64
 #: session 13's bundles), ``stance`` (every joint torque through the stance response)
 KINDS: tuple[str, ...] = ("statics", "wrench", "stance")
 
-#: the kind `fit_floating` writes (docs/results.md, issue 11: the statics' model error per
-#: newton is a third to a fifth of the first-order map's)
-DEFAULT_KIND = "statics"
+#: the kind `fit_floating` writes. ``statics`` is the exact quasi-static measurement (on
+#: settled simulated pushes its model error per newton is a quarter to a tenth of the
+#: first-order map's) but on the demo's Spot recordings, whose touches are never still, the
+#: refinement with it did not win (docs/results.md, issue 11, session 14): ``wrench`` stays
+DEFAULT_KIND = "wrench"
 
 
 @dataclass(frozen=True)
@@ -540,8 +542,9 @@ def batch_fits(cones: PreparedCones, tau_ext: FloatArray, idx: NDArray[np.int64]
 #: by the joints); the off-leg joints 0.01 m (an arm's statics: −J_pᵀ f is exact). Measured on
 #: the demo's Spot training frames (docs/results.md, issue 11); F0: a typical touch [N].
 DEFAULT_ERROR_WRENCH = (0.3, 0.3, 0.15, 0.04, 0.04, 0.1)
-#: the same for the ``statics`` kind (measured on the same frames)
-DEFAULT_ERROR_STATICS = (0.3, 0.3, 0.15, 0.04, 0.04, 0.1)
+#: the same for the ``statics`` kind (measured on the same frames, session 14: 0.18, 0.25,
+#: 0.10, 0.02, 0.05, 0.10)
+DEFAULT_ERROR_STATICS = (0.2, 0.25, 0.1, 0.03, 0.05, 0.1)
 DEFAULT_ERROR = {"statics": DEFAULT_ERROR_STATICS, "wrench": DEFAULT_ERROR_WRENCH}
 DEFAULT_ERROR_OFF_LEGS = 0.01
 DEFAULT_F0_N = 10.0
