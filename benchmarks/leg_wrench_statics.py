@@ -20,9 +20,10 @@ touches: the arm's joints see nothing but gravity) by
 - oracles: v2 exact with the ground's contact torques known (MuJoCo's torsional and rolling
   friction: no leg joint sees them apart), and with the true tilt instead of the feet plane.
 
-``--noise``: the robot's own sensor model instead (noise, offsets, gains, drift). Printed: the
-model error per newton of each component, RMS over pushes of (z − z_true) / |f| (what
-`fit_floating` whitens with), per region; and the ground's contact torques per newton.
+``--hold 0.3 0.05``: measured while the body still moves (0.25-0.3 s into the push) instead of
+settled. ``--noise``: the robot's own sensor model instead (noise, offsets, gains, drift).
+Printed: the model error per newton of each component, RMS over pushes of (z − z_true) / |f|
+(what `fit_floating` whitens with), per region; and the ground's contact torques per newton.
 """
 
 from __future__ import annotations
@@ -83,6 +84,15 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--noise", action="store_true", help="the robot's own sensor model")
     ap.add_argument(
+        "--hold",
+        type=float,
+        nargs=2,
+        default=(1.5, 0.25),
+        metavar=("HOLD_S", "MEAN_S"),
+        help="how long the force is held and the last part of it averaged [s] (default 1.5 "
+        "0.25: settled; e.g. 0.3 0.05: still moving)",
+    )
+    ap.add_argument(
         "--ground", type=float, nargs="*", default=[], help="ground stiffnesses to try [N/m]"
     )
     args = ap.parse_args()
@@ -120,7 +130,8 @@ def main() -> None:
             d = -n_b + np.tan(np.radians(30)) * rng.uniform(0, 1) * _perp(n_b, rng)
             f_b = rng.uniform(5.0, 25.0) * d / np.linalg.norm(d)
             src.apply_force(sp, f_b)
-            q, tau, truth = _settled(src, round(1.5 * rate), round(0.25 * rate))
+            hold, mean = args.hold
+            q, tau, truth = _settled(src, round(hold * rate), max(1, round(mean * rate)))
             cm = _contact_moments(src)
             up1, up0 = src.base_pose_world()[0][2], r_wb0[2]  # the world's z in the body frame
             src.apply_force(None)
