@@ -11,6 +11,11 @@ span the ground plane, so the plane of the four feet (forward kinematics only) g
 up direction in the body frame. With ``tilt``, the weight's change, ΔW = −M g (up − up_rest)
 acting at the centre of mass, is taken out: f = −Σ Δf_k − ΔW, m = −Σ p_k × Δf_k − c × ΔW.
 Foot friction carries part of the yaw moment unseen by the joints; that part is not recovered.
+
+This is the first order at the tare posture. `StandingStatics` is the measurement exact to
+second order on a robot whose feet carry its weight (the feet's forces at the deflected posture,
+their lever, the limbs' gravity and the tilt, the centre of mass, the feet sinking into the
+floor), against the tare's posture and torques.
 """
 
 from __future__ import annotations

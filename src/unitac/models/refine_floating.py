@@ -20,6 +20,13 @@ newton at a typical force (`fit_scale`, from the training frames: the legs'
 horizontal force is ~0.3 off per newton, the yaw moment, which the feet's friction carries,
 ~0.1 m). The fits are prepared once per tare posture (a live stream has one).
 
+The kind ``statics`` measures the same z with the legs' second-order statics
+(`leg_wrench.StandingStatics`: the feet's forces at the deflected posture, their lever, the
+limbs' gravity and the tilt, the feet sinking into the floor), linearised around the tare
+(q_rest and τ_rest: it needs the rest torques); exact on settled pushes, it did not win on the
+demo's recordings (the feet's friction carries the yaw moment while a touch moves), so
+``wrench`` is still the default (docs/results.md, issue 11, session 14).
+
 The alternative kind ``stance`` predicts every joint torque through the stance response of
 `unitac.models.augment` (needs Kp): on the demo's Spot data it lost (its foot sharing is ~0.25
 off), so ``wrench`` is what bundles use (docs/results.md, issue 11).
