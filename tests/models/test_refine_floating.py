@@ -403,3 +403,28 @@ def test_geometry_is_the_statics_of_each_point(spot: RobotModel, cand: Candidate
         want[:, :6] += np.concatenate([e, np.cross(geo.p_base[0, i], e)], axis=1)
         np.testing.assert_allclose(geo.a[0, i], want, atol=1e-12)
         np.testing.assert_allclose(geo.p_base[0, i], spot.point_base(link, cand.p_link[i], q))
+
+
+def test_statics_without_forces_uses_the_defaults(spot_refined: tuple[Any, Any]) -> None:
+    """A user's recording carries no forces: the ``statics`` section keeps a rigid floor and
+    the default model error (`DEFAULT_ERROR_STATICS`), and says so."""
+    from dataclasses import replace
+
+    from unitac.models.refine_floating import (
+        DEFAULT_ERROR_STATICS,
+        DEFAULT_F0_N,
+        DEFAULT_GROUND_N_PER_M,
+        fit_floating,
+    )
+
+    b, frames = spot_refined
+    bare = replace(frames, f_base=np.full((len(frames), 3), np.nan))
+    section, tensors = fit_floating(b.robot_model(), bare, b._surface(), kind="statics")
+    assert section["model_error_fitted"] is False
+    assert section["ground_stiffness_n_per_m"] == DEFAULT_GROUND_N_PER_M
+    noise, scale = tensors["refine.noise"], tensors["refine.scale"]
+    np.testing.assert_allclose(
+        scale[:6], np.sqrt(noise[:6] ** 2 + (np.array(DEFAULT_ERROR_STATICS) * DEFAULT_F0_N) ** 2)
+    )
+    with pytest.raises(UnknownNameError, match="statics"):
+        fit_floating(b.robot_model(), bare, b._surface(), kind="legs")
