@@ -1,0 +1,142 @@
+"""The decision bound (`unitac.models.identifiability`): a touch on FR3's link 7 (seven
+torques) is decidable, one on link 2 (two torques) away from the green button's centre is
+not (its posterior spreads over the link); posteriors sum to 1; a touch on Spot's top is
+decidable; the stable cone residual agrees with the enumeration of `model_based`."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from unitac.behaviors.regions import Sphere, builtin_region_map
+from unitac.errors import ConfigError
+from unitac.models.identifiability import (
+    UNMAPPED,
+    BoundOptions,
+    ConeResiduals,
+    DecisionBound,
+    normal_force,
+)
+from unitac.models.model_based import CandidateSet, ModelBasedLocalizer
+from unitac.robots import load_robot
+from unitac.sources.sim.sensors import SensorModel
+from unitac.types import SurfacePoint
+
+SAMPLES = 1500
+
+
+def _bound(name: str, *, n_frames: int = 15) -> DecisionBound:
+    robot = load_robot(name)
+    cl = builtin_region_map(name).bind(robot)
+    db = DecisionBound(
+        cl,
+        robot.home,
+        sensor=SensorModel.for_profile(robot.profile),
+        rate_hz=float(robot.profile.rate_hz),
+        options=BoundOptions(samples=SAMPLES, seed=1),
+    )
+    return db.with_noise(n_frames=n_frames)
+
+
+@pytest.fixture(scope="module")
+def fr3() -> DecisionBound:
+    return _bound("fr3")
+
+
+def _sample_on(db: DecisionBound, link: str, region: str, far_m: float = 0.0) -> int:
+    """A sample on `link` in `region`, at least far_m from the region's sphere centre."""
+    c = db.candidates
+    idx = np.flatnonzero(
+        (c.link_index == c.links.index(link)) & (db.region == db.names.index(region))
+    )
+    if far_m > 0:
+        reg = builtin_region_map("fr3").region("green_button")
+        rot, pos = db.robot.link_pose(str(reg.link), db.q)
+        assert isinstance(reg.shape, Sphere)
+        centre = rot @ reg.shape.center + pos
+        idx = idx[np.linalg.norm(db.p_base[idx] - centre, axis=1) >= far_m]
+    assert idx.size, f"no sample on {link} in {region}"
+    return int(idx[0])
+
+
+def test_link7_touch_is_decidable(fr3: DecisionBound) -> None:
+    k = _sample_on(fr3, "fr3_link7", "yellow_button")
+    sp = fr3.points[k]
+    b = fr3.bound(sp, normal_force(sp, 10.0), draws=4, rng=np.random.default_rng(0))
+    assert b.truth == "yellow_button" and b.snap_m == 0.0
+    assert b.right == 1.0 and b.best_wrong == 0.0
+    # seven torques pin the point down: the posterior sits within 2 cm of the touch
+    post = fr3.posterior(fr3.truth(k, normal_force(sp, 10.0))[None])[0]
+    d = np.linalg.norm(fr3.p_base - fr3.p_base[k], axis=1)
+    assert float(post[d < 0.02].sum()) > 0.99
+
+
+def test_link2_touch_off_centre_is_not_decidable(fr3: DecisionBound) -> None:
+    """A touch on link 2 outside the green button (unmapped, > 13 cm from its centre): two
+    torques cannot tell it from the button; the posterior spreads over the link."""
+    k = _sample_on(fr3, "fr3_link2", UNMAPPED, far_m=0.13)
+    sp = fr3.points[k]
+    b = fr3.bound(sp, normal_force(sp, 10.0), draws=4, rng=np.random.default_rng(1))
+    assert b.truth == UNMAPPED
+    assert b.right == 0.0  # no estimator reaches p >= 0.9 for "no action"
+    assert np.all(b.probs[:, b.names.index("green_button")] > 0.1)
+    post = fr3.posterior(fr3.truth(k, normal_force(sp, 10.0))[None])[0]
+    on2 = fr3.candidates.link_index == fr3.candidates.links.index("fr3_link2")
+    d = np.linalg.norm(fr3.p_base - fr3.p_base[k], axis=1)
+    assert float(post[on2].sum()) > 0.9
+    assert float(post @ d) > 0.05  # spread over the link, not around the touch
+
+
+def test_posterior_sums_to_one(fr3: DecisionBound) -> None:
+    rng = np.random.default_rng(2)
+    z = rng.normal(size=(3, fr3.robot.n))
+    post = fr3.posterior(z)
+    assert post.shape == (3, len(fr3.candidates))
+    assert np.all(post >= 0) and np.allclose(post.sum(axis=1), 1.0)
+    assert np.allclose(fr3.region_probs(post).sum(axis=1), 1.0)
+
+
+def test_more_noise_spreads_the_posterior(fr3: DecisionBound) -> None:
+    """One frame's noise (and a model error) flatten what a press's averaging decides."""
+    k = _sample_on(fr3, "fr3_link4", "red_button")
+    z = fr3.truth(k, normal_force(fr3.points[k], 10.0))[None]
+    sharp = fr3.posterior(z)[0, k]
+    noisy = fr3.with_noise(n_frames=1, model_sigma=np.full(7, 0.2)).posterior(z)[0, k]
+    assert sharp > noisy
+
+
+def test_spot_top_touch_is_decidable() -> None:
+    db = _bound("spot_arm", n_frames=30)
+    k = _sample_on(db, "body", "top_middle")
+    sp = db.points[k]
+    b = db.bound(sp, normal_force(sp, 15.0), draws=4, rng=np.random.default_rng(3))
+    assert b.truth == "top_middle" and b.right == 1.0 and b.sure_wrong == 0.0
+
+
+def test_cone_residuals_match_the_enumeration() -> None:
+    """In torque units the SVD residual equals `candidate_fits`' (the exact NNLS both solve),
+    and it is never negative or above ‖z‖²."""
+    robot = load_robot("fr3")
+    pts = robot.sample_surface(200, rng=np.random.default_rng(4))
+    loc = ModelBasedLocalizer(robot, CandidateSet.from_points(pts))
+    geo = loc.geometry(robot.home[None])
+    z = np.random.default_rng(5).normal(size=(2, robot.n))
+    ref = loc.candidate_fits(None, z, geometry=geo).res2
+    got = ConeResiduals(geo.a[0], loc.subsets).res2(z)
+    # the same minimum; candidate_fits' 1e-9 ridge only ever raises its residual a little
+    assert np.allclose(got, ref, rtol=1e-3) and np.all(got <= ref + 1e-9)
+    assert np.all(got >= 0) and np.all(got <= np.sum(z**2, axis=1)[:, None] + 1e-12)
+
+
+def test_bad_options_name_the_field() -> None:
+    with pytest.raises(ConfigError, match="n_frames must be >= 1"):
+        _bound("fr3", n_frames=0)
+    with pytest.raises(ConfigError, match="p_min"):
+        BoundOptions(p_min=0.0)
+
+
+def test_snap_refuses_an_unknown_link(fr3: DecisionBound) -> None:
+    sp = SurfacePoint("nope", np.zeros(3), np.array([0.0, 0.0, 1.0]), "nope")
+    msg = r"link 'nope' has no surface sample; links: fr3_hand, fr3_link1"
+    with pytest.raises(ConfigError, match=msg):
+        fr3.snap(sp)
