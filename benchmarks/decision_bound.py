@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/decision_bound.py [--robots fr3 spot_arm] [--seeds 3 4 5]
         [--instances 0 1] [--generate 20] [--draws 16] [--samples 6000] [--out X.json]
+        [--react OUTCOMES.json ...] [--rows EARLIER.json]
 
 The touches of `benchmarks/react_outcomes.py`'s runs, built as ``unitac react`` builds them
 (the shipped examples/touches_*.yaml with the region touch points of the run's seed, and
@@ -14,6 +15,9 @@ through the built-in region map), over `draws` noise draws, for the variants
 
 - ``press``: the noise of a 0.5 s press (the frames averaged) and of the 0.5 s tare;
 - ``frame``: a single frame's noise (and the tare's);
+- ``press+prior``: the press, with the generated scenarios' own prior instead of a uniform
+  one (each mapped region as likely as any other whatever its area, the unmapped surface
+  15 %; `scenario_prior`): what an estimator that knew how the touches are drawn could do;
 - ``press+model`` (standing robots): the press, plus the refiner's model error of the legs'
   wrench at a typical force (`refine_floating.DEFAULT_ERROR_WRENCH` x F0 = 10 N: foot
   friction carries part of a push unseen), which no averaging removes.
@@ -21,6 +25,12 @@ through the built-in region map), over `draws` noise draws, for the variants
 Per robot, variant and true region: the share of touches an ideal torque-only estimator
 could act on rightly (the true region reaches p >= 0.9), the share where its most probable
 region is wrong, and where a wrong region even reaches p >= 0.9. Prints markdown tables.
+
+``--react``: `benchmarks/react_outcomes.py` result files of the same seeds and instances;
+each touch's react outcome is set beside its bound (a touch is "decidable" when the true
+region reaches p >= 0.9 in at least half the draws of the ``press`` variant): how many of
+react's misses the torques could have decided at all. ``--rows``: the touches' bounds from
+an earlier ``--out`` file instead of computing them.
 """
 
 from __future__ import annotations
@@ -54,6 +64,7 @@ from unitac.types import SurfacePoint
 ROOT = Path(__file__).resolve().parent.parent
 SHIPPED = {"spot_arm": "examples/touches_spot.yaml", "fr3": "examples/touches_fr3.yaml"}
 PRESS_S = 0.5
+VARIANTS = ("press", "frame", "press+prior", "press+model")
 
 
 def scenario_touches(
@@ -97,6 +108,7 @@ def bounds_of_run(
     )
     n_press = max(1, round(PRESS_S * rate))
     variants = {"press": base.with_noise(n_frames=n_press), "frame": base.with_noise(n_frames=1)}
+    variants["press+prior"] = variants["press"].with_prior(scenario_prior(variants["press"]))
     if robot.floating_base:
         nz = base.frame_cov.shape[0]
         err = np.r_[DEFAULT_ERROR_WRENCH, np.full(nz - 6, DEFAULT_ERROR_OFF_LEGS)] * DEFAULT_F0_N
@@ -131,6 +143,19 @@ def bounds_of_run(
     return rows
 
 
+def scenario_prior(db: DecisionBound) -> np.ndarray:
+    """The generated scenarios' own prior over the samples: every mapped region equally
+    likely (whatever its area), the unmapped surface `GenerateOptions.unmapped_share`;
+    area-uniform within each."""
+    share = GenerateOptions().unmapped_share
+    count = np.bincount(db.region, minlength=len(db.names)).astype(np.float64)
+    unmapped = len(db.names) - 1
+    mapped = int(np.count_nonzero(count[:unmapped]))
+    per = np.where(np.arange(len(db.names)) == unmapped, share, (1.0 - share) / max(mapped, 1))
+    out: np.ndarray = per[db.region] / count[db.region]
+    return out
+
+
 def _options(args: argparse.Namespace) -> Any:
     from unitac.models.identifiability import BoundOptions
 
@@ -142,7 +167,7 @@ def tables(rows: list[dict[str, Any]]) -> str:
     out = []
     for robot in sorted({r["robot"] for r in rows}):
         mine = [r for r in rows if r["robot"] == robot]
-        variants = [v for v in ("press", "frame", "press+model") if v in mine[0]]
+        variants = [v for v in VARIANTS if v in mine[0]]
         out.append(
             f"\n{robot}: {len(mine)} touches; per true region, % of touches "
             "(right = the true region reaches p >= 0.9 / most probable region wrong / "
@@ -166,6 +191,31 @@ def tables(rows: list[dict[str, Any]]) -> str:
     return "\n".join(out)
 
 
+def join_react(rows: list[dict[str, Any]], paths: list[Path]) -> str:
+    """React outcome x press bound per robot (touches found in both): a markdown table."""
+    outcome: dict[tuple[Any, ...], str] = {}
+    for path in paths:
+        for run in json.loads(path.read_text())["runs"]:
+            for k, t in enumerate(run["touches"]):
+                key = (run["robot"], run["seed"], run["instance"], run["scenario"], k)
+                outcome[key] = str(t["outcome"])
+    out = [
+        "\n| robot | react outcome | touches | decidable (press bound) | not decidable |",
+        "|---|---|---:|---:|---:|",
+    ]
+    for robot in sorted({r["robot"] for r in rows}):
+        got: dict[str, list[bool]] = defaultdict(list)
+        for r in rows:
+            key = (r["robot"], r["seed"], r["instance"], r["scenario"], r["index"])
+            if r["robot"] == robot and key in outcome:
+                r["react"] = outcome[key]
+                got[outcome[key]].append(r["press"]["right"] >= 0.5)
+        for oc in sorted(got):
+            d = got[oc]
+            out.append(f"| {robot} | {oc} | {len(d)} | {sum(d)} | {len(d) - sum(d)} |")
+    return "\n".join(out)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robots", nargs="+", default=["fr3", "spot_arm"])
@@ -175,9 +225,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--draws", type=int, default=16)
     ap.add_argument("--samples", type=int, default=6000)
     ap.add_argument("--out", type=Path)
+    ap.add_argument("--react", type=Path, nargs="+", default=[])
+    ap.add_argument("--rows", type=Path)
     args = ap.parse_args(argv)
     rows: list[dict[str, Any]] = []
-    for name in args.robots:
+    if args.rows:
+        rows = json.loads(args.rows.read_text())["rows"]
+    for name in [] if args.rows else args.robots:
         robot = load_robot(name)
         for inst in args.instances:
             for seed in args.seeds:
@@ -191,6 +245,8 @@ def main(argv: list[str] | None = None) -> int:
                 )
                 rows.extend(got)
     text = tables(rows)
+    if args.react:
+        text += "\n" + join_react(rows, args.react)
     print(text)
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)

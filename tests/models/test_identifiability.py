@@ -105,6 +105,22 @@ def test_more_noise_spreads_the_posterior(fr3: DecisionBound) -> None:
     assert sharp > noisy
 
 
+def test_a_region_prior_moves_the_posterior(fr3: DecisionBound) -> None:
+    """The link-2 touch off the button: a prior that makes every region (the unmapped
+    surface included) as likely as any other, whatever its area, raises the button's share."""
+    k = _sample_on(fr3, "fr3_link2", UNMAPPED, far_m=0.13)
+    z = fr3.truth(k, normal_force(fr3.points[k], 10.0))[None]
+    count = np.bincount(fr3.region, minlength=len(fr3.names))
+    prior = fr3.with_prior(1.0 / count[fr3.region])
+    green = fr3.names.index("green_button")
+    assert (
+        prior.region_probs(prior.posterior(z))[0, green]
+        > (fr3.region_probs(fr3.posterior(z))[0, green])
+    )
+    with pytest.raises(ConfigError, match="prior weights must be"):
+        fr3.with_prior(np.zeros(3))
+
+
 def test_spot_top_touch_is_decidable() -> None:
     db = _bound("spot_arm", n_frames=30)
     k = _sample_on(db, "body", "top_middle")

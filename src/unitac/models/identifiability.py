@@ -211,6 +211,8 @@ class DecisionBound:
         )
         #: the white noise of one frame's measurement, (nz, nz) [z units²]
         self.frame_cov = (lmap * sig_tau**2) @ lmap.T + (bmap * sensor.q_noise**2) @ bmap.T
+        #: log prior (M,) over the samples (uniform: area-uniform samples, a uniform surface)
+        self.log_prior = np.zeros(len(self.candidates))
         self._set_noise(n_frames, model_sigma)
 
     def with_noise(self, *, n_frames: int, model_sigma: FloatArray | None = None) -> DecisionBound:
@@ -314,10 +316,25 @@ class DecisionBound:
         """p(sample | z) (B, M) for measurements z (B, nz) of one press each; every row sums
         to 1."""
         zw = np.atleast_2d(np.asarray(z, dtype=np.float64)) @ self._white.T
-        res2 = self.cones.res2(zw)
-        logp = -0.5 * (res2 - res2.min(axis=1, keepdims=True))
-        p = np.exp(logp)
+        logp = -0.5 * self.cones.res2(zw) + self.log_prior
+        p = np.exp(logp - logp.max(axis=1, keepdims=True))
         out: FloatArray = p / p.sum(axis=1, keepdims=True)
+        return out
+
+    def with_prior(self, weights: FloatArray) -> DecisionBound:
+        """This bound with a prior over the samples other than the uniform one: weights (M,)
+        >= 0, relative (e.g. each region as likely as any other, whatever its area)."""
+        w = np.asarray(weights, dtype=np.float64).reshape(-1)
+        if w.shape != (len(self.candidates),) or not np.all(w >= 0) or not w.sum() > 0:
+            raise ConfigError(
+                f"prior weights must be ({len(self.candidates)},) >= 0 with a positive sum, "
+                f"got shape {w.shape}",
+                field="weights",
+            )
+        out = object.__new__(DecisionBound)
+        out.__dict__.update(self.__dict__)
+        with np.errstate(divide="ignore"):
+            out.log_prior = np.log(w / w.sum())
         return out
 
     def region_probs(self, post: FloatArray) -> FloatArray:
