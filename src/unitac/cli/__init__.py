@@ -29,6 +29,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "demo",
     "live",
     "react",
+    "regions",
     "blocks",
     "view",
     "bench",
