@@ -78,8 +78,10 @@ def test_link2_touch_off_centre_is_not_decidable(fr3: DecisionBound) -> None:
     sp = fr3.points[k]
     b = fr3.bound(sp, normal_force(sp, 10.0), draws=4, rng=np.random.default_rng(1))
     assert b.truth == UNMAPPED
-    assert b.right == 0.0  # no estimator reaches p >= 0.9 for "no action"
-    assert np.all(b.probs[:, b.names.index("green_button")] > 0.1)
+    green = b.probs[:, b.names.index("green_button")]
+    assert np.all((green > 0.1) & (green < 0.9))  # no estimator can tell: unsure either way
+    assert b.right == 1.0 and b.sure_wrong == 0.0  # so nothing fires: right for "none"
+    assert np.all(b.p_true < 0.9)
     post = fr3.posterior(fr3.truth(k, normal_force(sp, 10.0))[None])[0]
     on2 = fr3.candidates.link_index == fr3.candidates.links.index("fr3_link2")
     d = np.linalg.norm(fr3.p_base - fr3.p_base[k], axis=1)

@@ -6,7 +6,8 @@ the measurement z the robot's joints see: for a fixed base the tared torque z = 
 (`unitac.models.refine_floating.FloatingRefiner.truth`, kind ``wrench``). The sensor's noise
 (`SensorModel`: white noise, its load-proportional part at the rest torques, quantisation as
 uniform noise; offsets and drift cancel in the tare) is added, averaged over `n_frames` of a
-press and over the tare window. Then the posterior over ALL area-uniform surface samples i,
+press and over the tare window, and optionally a model error that no averaging removes.
+Then the posterior over ALL area-uniform surface samples i,
 with a uniform prior over the surface and over the forces in the friction cone, the force
 profiled out (the cone NNLS of `unitac.models.model_based`):
 
@@ -14,11 +15,14 @@ profiled out (the cone NNLS of `unitac.models.model_based`):
 
 W the whitening of the noise (Cholesky of its covariance, so the legs' wrench's correlated
 noise counts right). The region probabilities follow through the region map
-(`RegionClassifier`, each sample with its own face label). The bound of a touch: the largest
-region probability and whether it is the true region. No estimator that sees only these
-torques can be surer of the right region than this posterior (the model is exact, the noise
-the sensor's own): where it is flat over a link, the torques do not say where on the link the
-touch was.
+(`RegionClassifier`, each sample with its own face label; models take it as a
+`RegionLookup`). The bound of a touch: the largest region probability and whether it is the
+true region; the right outcome is possible when the true region reaches p >= 0.9 or, for a
+touch off every region, when no region does (nothing fires, as ``unitac react`` counts it).
+No estimator that sees only these torques, with this prior, can be surer of the right region
+than this posterior (the model is exact, the noise the sensor's own): where it is flat over a
+link, the torques do not say where on the link the touch was. Another prior (`with_prior`,
+e.g. touches mostly on the regions) changes the bound.
 
 The true point is snapped to the nearest sample on its link and face (`DecisionBound.snap`),
 so that the discretisation of the surface does not penalise the truth; with an exact model
@@ -147,8 +151,18 @@ class TouchBound:
         return out
 
     @property
+    def p_mapped(self) -> FloatArray:
+        """The largest probability of a region of the map (`UNMAPPED` left out), (D,)."""
+        keep = [i for i, n in enumerate(self.names) if n != UNMAPPED]
+        out: FloatArray = np.max(self.probs[:, keep], axis=1)
+        return out
+
+    @property
     def right(self) -> float:
-        """Share of draws where the true region reaches p_min (an action could be right)."""
+        """Share of draws where the right outcome is possible: the true region reaches p_min
+        (its action fires), or for a touch off every region, no region does (none fires)."""
+        if self.truth == UNMAPPED:
+            return float(np.mean(self.p_mapped < self.p_min))
         return float(np.mean(self.p_true >= self.p_min))
 
     @property
@@ -158,8 +172,10 @@ class TouchBound:
 
     @property
     def sure_wrong(self) -> float:
-        """Share of draws where a wrong region reaches p_min (even the ideal estimator would
-        act wrongly: the torques of a touch there look like this one's)."""
+        """Share of draws where a wrong region of the map reaches p_min (even the ideal
+        estimator would act wrongly: the torques of a touch there look like this one's)."""
+        if self.truth == UNMAPPED:
+            return float(np.mean(self.p_mapped >= self.p_min))
         wrong = np.array([b != self.truth for b in self.best])
         return float(np.mean(wrong & (self.p_best >= self.p_min)))
 
