@@ -89,18 +89,36 @@ def run(args: argparse.Namespace) -> int:
         res = [_touch(db, int(k), args.force_n, rng) for k in pick]
         right = float(np.mean([a for a, _ in res]))
         p_med = float(np.median([p for _, p in res]))
-        line = f"  {name:24s} {len(res):3d} touches: {100 * right:3.0f} % decidable"
-        print(f"{line} at p >= 0.9 (median p of the true region {p_med:.2f})")
+        if name == UNMAPPED:
+            print(
+                f"  {name:24s} {len(res):3d} touches: {100 * right:3.0f} % where no region "
+                "reaches p >= 0.9 (nothing fires)"
+            )
+        else:
+            print(
+                f"  {name:24s} {len(res):3d} touches: {100 * right:3.0f} % decidable at "
+                f"p >= 0.9 (median p of the true region {p_med:.2f})"
+            )
         if right < WARN_BELOW:
             warned += 1
-            what = "touches off every region" if name == UNMAPPED else f"region {name!r}"
-            print(
-                f"  warning: {what}: the joint torques decide only {100 * right:.0f} % of its "
-                "touches at p >= 0.9; no estimator can act on it surely (merge it with its "
-                "neighbours on the same link or move it to a link further out the chain)"
-            )
+            print("  warning: " + _warning(name, right, unmapped=name == UNMAPPED))
     print(f"unitac regions check: {warned} warning(s)")
     return 0
+
+
+def _warning(name: str, right: float, *, unmapped: bool) -> str:
+    """The warning line of a region the torques cannot decide (right: its decidable share)."""
+    if unmapped:
+        return (
+            f"touches off every region: for {100 * (1 - right):.0f} % of them a region of the "
+            "map looks as likely (p >= 0.9) from the joint torques; keep regions apart from "
+            "the unmapped surface of their link"
+        )
+    return (
+        f"region {name!r}: the joint torques decide only {100 * right:.0f} % of its touches at "
+        "p >= 0.9; no estimator can act on it surely (merge it with its neighbours on the same "
+        "link, or move it to a link further out the chain)"
+    )
 
 
 def _touch(
