@@ -192,7 +192,8 @@ def tables(rows: list[dict[str, Any]]) -> str:
 
 
 def join_react(rows: list[dict[str, Any]], paths: list[Path]) -> str:
-    """React outcome x press bound per robot (touches found in both): a markdown table."""
+    """React outcome x bound per robot (touches found in both): how many touches of each
+    outcome are decidable (true region p >= 0.9 in half the draws or more) per variant."""
     outcome: dict[tuple[Any, ...], str] = {}
     for path in paths:
         for run in json.loads(path.read_text())["runs"]:
@@ -200,19 +201,24 @@ def join_react(rows: list[dict[str, Any]], paths: list[Path]) -> str:
                 key = (run["robot"], run["seed"], run["instance"], run["scenario"], k)
                 outcome[key] = str(t["outcome"])
     out = [
-        "\n| robot | react outcome | touches | decidable (press bound) | not decidable |",
-        "|---|---|---:|---:|---:|",
+        "\nreact outcome x decidable touches (per variant)\n",
+        "| robot | react outcome | touches | " + " | ".join(VARIANTS) + " |",
+        "|---|---|---:|" + "---:|" * len(VARIANTS),
     ]
     for robot in sorted({r["robot"] for r in rows}):
-        got: dict[str, list[bool]] = defaultdict(list)
+        got: dict[str, list[dict[str, Any]]] = defaultdict(list)
         for r in rows:
             key = (r["robot"], r["seed"], r["instance"], r["scenario"], r["index"])
             if r["robot"] == robot and key in outcome:
                 r["react"] = outcome[key]
-                got[outcome[key]].append(r["press"]["right"] >= 0.5)
+                got[outcome[key]].append(r)
         for oc in sorted(got):
-            d = got[oc]
-            out.append(f"| {robot} | {oc} | {len(d)} | {sum(d)} | {len(d) - sum(d)} |")
+            sel = got[oc]
+            cells = [
+                str(sum(r[v]["right"] >= 0.5 for r in sel)) if v in sel[0] else "-"
+                for v in VARIANTS
+            ]
+            out.append(f"| {robot} | {oc} | {len(sel)} | " + " | ".join(cells) + " |")
     return "\n".join(out)
 
 
