@@ -158,3 +158,17 @@ def test_snap_refuses_an_unknown_link(fr3: DecisionBound) -> None:
     msg = r"link 'nope' has no surface sample; links: fr3_hand, fr3_link1"
     with pytest.raises(ConfigError, match=msg):
         fr3.snap(sp)
+
+
+def test_touch_bound_counts_outcomes_as_react_does() -> None:
+    """Right: the true region reaches p_min, or (a touch off every region) no region does;
+    sure wrong: another region of the map reaches it ('none' at p_min fires nothing)."""
+    from unitac.models.identifiability import TouchBound
+
+    names = ("a", "b", UNMAPPED)
+    probs = np.array([[0.95, 0.05, 0.0], [0.5, 0.5, 0.0], [0.0, 0.0, 1.0], [0.02, 0.93, 0.05]])
+    on_a = TouchBound("a", names, probs, 0.0, 0.9)
+    assert on_a.right == 0.25 and on_a.sure_wrong == 0.25
+    assert on_a.best_wrong == 0.5  # draws 3 and 4 (draw 2's tie goes to 'a')
+    off = TouchBound(UNMAPPED, names, probs, 0.0, 0.9)
+    assert off.right == 0.5 and off.sure_wrong == 0.5

@@ -172,12 +172,13 @@ class TouchBound:
 
     @property
     def sure_wrong(self) -> float:
-        """Share of draws where a wrong region of the map reaches p_min (even the ideal
-        estimator would act wrongly: the torques of a touch there look like this one's)."""
-        if self.truth == UNMAPPED:
-            return float(np.mean(self.p_mapped >= self.p_min))
-        wrong = np.array([b != self.truth for b in self.best])
-        return float(np.mean(wrong & (self.p_best >= self.p_min)))
+        """Share of draws where a wrong region of the map reaches p_min: a wrong action even
+        for the ideal estimator (the torques of a touch there look like this one's). The
+        unmapped surface reaching p_min fires nothing, so it is not counted."""
+        others = [i for i, n in enumerate(self.names) if n not in (UNMAPPED, self.truth)]
+        if not others:
+            return 0.0
+        return float(np.mean(np.max(self.probs[:, others], axis=1) >= self.p_min))
 
 
 class DecisionBound:
