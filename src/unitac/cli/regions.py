@@ -116,8 +116,8 @@ def _warning(name: str, right: float, *, unmapped: bool) -> str:
         )
     return (
         f"region {name!r}: the joint torques decide only {100 * right:.0f} % of its touches at "
-        "p >= 0.9; no estimator can act on it surely (merge it with its neighbours on the same "
-        "link, or move it to a link further out the chain)"
+        "p >= 0.9; no estimator can act on it surely (merge it with the neighbours it is "
+        "confused with, or move it where more joints see a touch, further out a chain)"
     )
 
 
