@@ -215,3 +215,31 @@ def test_prepared_cones_equal_the_enumeration(arm: RobotModel) -> None:
         np.testing.assert_allclose(b.res2[0], a.res2[0, idx], rtol=1e-3, atol=1e-6)
         np.testing.assert_allclose(b.res2[0, distal], a.res2[0, idx[distal]], rtol=1e-7)
         np.testing.assert_allclose(b.f_base[0, distal], a.f_base[0, idx[distal]], atol=1e-6)
+
+
+def test_prepared_cones_residual_at_press_noise(arm: RobotModel) -> None:
+    """At a press's whitening (torques ~1e3 noise units) the live NNLS's residuals equal the
+    brute-force min over feasible active sets of ‖z − A λ‖² (`np.linalg.lstsq`), on the
+    rank-deficient links near the base too, where an inverse of the singular Gram matrix
+    (regularised by 1e-9 I) made the explained part exceed ‖z‖² (by up to ~1e3 on FR3)."""
+    from unitac.models.model_based import PreparedCones
+
+    ref, cand = _refiner(arm)
+    geo = ref.localizer.geometry(Q[None])
+    weights = np.full(arm.n, 1.0 / 1e-3)  # σ 1 mNm: a press's mean of ~30 frames at 5 mNm
+    cones = PreparedCones(geo, weights, ref.localizer.subsets)
+    idx = np.arange(len(cand))
+    a = geo.a[0] * weights  # (M, K, n)
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        i = int(rng.integers(len(cand)))
+        z = geo.a[0, i].T @ rng.uniform(0.0, 5.0, a.shape[1]) + rng.normal(0.0, 1e-3, arm.n)
+        zw = z * weights
+        got = cones.fits(z, idx).res2[0]
+        want = np.full(len(cand), float(zw @ zw))
+        for sub in ref.localizer.subsets:
+            for m in range(len(cand)):
+                lam, *_ = np.linalg.lstsq(a[m, sub].T, zw, rcond=None)
+                if np.all(lam >= 0.0):
+                    want[m] = min(want[m], float(np.sum((zw - a[m, sub].T @ lam) ** 2)))
+        np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-3)

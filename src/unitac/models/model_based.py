@@ -270,9 +270,11 @@ class ModelBasedLocalizer:
         best = np.zeros((b, m))
         lam = np.zeros((b, m, k))
         for sub in self.subsets:
-            ls = spd_solve(g[:, :, sub][:, :, :, sub] + 1e-9 * np.eye(len(sub)), bvec[:, :, sub])
+            gs = g[:, :, sub][:, :, :, sub]
+            indep = _independent(gs)  # dependent sets are skipped: see PreparedCones
+            ls = spd_solve(gs + 1e-9 * np.eye(len(sub)), bvec[:, :, sub])
             val = np.sum(ls * bvec[:, :, sub], axis=2)  # ‖τ‖² − ‖r‖² at this active set
-            ok = np.all(ls >= 0.0, axis=2) & (val > best)
+            ok = np.all(ls >= 0.0, axis=2) & (val > best) & indep
             best = np.where(ok, val, best)
             full = np.zeros((b, m, k))
             full[:, :, sub] = ls
@@ -315,6 +317,14 @@ class ModelBasedLocalizer:
         return p, contact
 
 
+def _independent(gram: FloatArray) -> NDArray[np.bool_]:
+    """Whether each Gram matrix (..., s, s) of an active set's edge torques is far from
+    singular: det(G) / Π diag(G) (1 for orthogonal edges, 0 for dependent ones) > 1e-10."""
+    diag = np.prod(np.diagonal(gram, axis1=-2, axis2=-1), axis=-1)
+    out: NDArray[np.bool_] = np.linalg.det(gram) > 1e-10 * np.maximum(diag, 1e-300)
+    return out
+
+
 class PreparedCones:
     """The cone NNLS of `ModelBasedLocalizer.candidate_fits` at one posture, with the Gram
     matrix of every active set inverted once, so that a frame costs a few small products
@@ -337,11 +347,20 @@ class PreparedCones:
         # every active set's inverse, zero-padded to K x K: (M, S, K, K); mask (S, K)
         self.mask = np.zeros((len(self.subsets), k))
         self.inv = np.zeros((m, len(self.subsets), k, k))
+        # An active set whose edge torques are (numerically) dependent has a singular Gram
+        # matrix: more edges than the candidate's torques have rank (at most 3, a force; fewer
+        # on a link near the base that fewer joints move). It is skipped (zero inverse: never
+        # chosen): the NNLS optimum always has a support of independent edges, which a smaller
+        # set enumerates. A regularised inverse (+1e-9 I) amplified rounding in the null space
+        # by ~1e9 and made the explained part exceed ‖τ‖² by up to ~1e3 noise units² on FR3
+        # (residuals far too small).
         for j, sub in enumerate(self.subsets):
             self.mask[j, sub] = 1.0
-            self.inv[:, j][:, np.ix_(sub, sub)[0], np.ix_(sub, sub)[1]] = np.linalg.inv(
-                g[:, sub][:, :, sub] + 1e-9 * np.eye(len(sub))
-            )
+            gs = g[:, sub][:, :, sub]
+            ok = _independent(gs)
+            inv = np.zeros_like(gs)
+            inv[ok] = np.linalg.inv(gs[ok])
+            self.inv[:, j][:, np.ix_(sub, sub)[0], np.ix_(sub, sub)[1]] = inv
 
     def fits(self, tau_ext: FloatArray, idx: NDArray[np.int64]) -> CandidateFits:
         """`CandidateFits` (B = 1) of the candidates `idx` (k,) for tau_ext (n,) [Nm]."""
