@@ -13,11 +13,9 @@ from unitac.errors import ConfigError
 from unitac.models.identifiability import (
     UNMAPPED,
     BoundOptions,
-    ConeResiduals,
     DecisionBound,
     normal_force,
 )
-from unitac.models.model_based import CandidateSet, ModelBasedLocalizer
 from unitac.robots import load_robot
 from unitac.sources.sim.sensors import SensorModel
 from unitac.types import SurfacePoint
@@ -129,21 +127,6 @@ def test_spot_top_touch_is_decidable() -> None:
     sp = db.points[k]
     b = db.bound(sp, normal_force(sp, 15.0), draws=4, rng=np.random.default_rng(3))
     assert b.truth == "top_middle" and b.right == 1.0 and b.sure_wrong == 0.0
-
-
-def test_cone_residuals_match_the_enumeration() -> None:
-    """In torque units the SVD residual equals `candidate_fits`' (the exact NNLS both solve),
-    and it is never negative or above ‖z‖²."""
-    robot = load_robot("fr3")
-    pts = robot.sample_surface(200, rng=np.random.default_rng(4))
-    loc = ModelBasedLocalizer(robot, CandidateSet.from_points(pts))
-    geo = loc.geometry(robot.home[None])
-    z = np.random.default_rng(5).normal(size=(2, robot.n))
-    ref = loc.candidate_fits(None, z, geometry=geo).res2
-    got = ConeResiduals(geo.a[0], loc.subsets).res2(z)
-    # the same minimum; candidate_fits' 1e-9 ridge only ever raises its residual a little
-    assert np.allclose(got, ref, rtol=1e-3) and np.all(got <= ref + 1e-9)
-    assert np.all(got >= 0) and np.all(got <= np.sum(z**2, axis=1)[:, None] + 1e-12)
 
 
 def test_bad_options_name_the_field() -> None:

@@ -41,7 +41,7 @@ from numpy.typing import NDArray
 from ..errors import ConfigError
 from ..robots.model import RobotModel
 from ..types import FloatArray, SurfacePoint
-from .model_based import CandidateGeometry, CandidateSet, ModelBasedLocalizer
+from .model_based import CandidateGeometry, CandidateSet, ModelBasedLocalizer, PreparedCones
 from .refine_floating import FLOATING_DEFAULT, FloatingRefiner
 
 #: the name of "no region" (the unmapped surface: no action must fire)
@@ -262,7 +262,11 @@ class DecisionBound:
         self._white = np.linalg.inv(self.chol)
         geo = self._geo
         aw = geo.a @ self._white.T  # (1, M, K, nz): whitened per unit force along each edge
-        self.cones = ConeResiduals(aw[0], self._subsets)
+        # the live refiner's cone NNLS (independent active sets, exact at a press's noise)
+        self.cones = PreparedCones(
+            CandidateGeometry(aw, geo.p_base, geo.e_base), None, self._subsets
+        )
+        self._all = np.arange(aw.shape[1])
 
     def _measurement(
         self,
@@ -333,7 +337,8 @@ class DecisionBound:
         """p(sample | z) (B, M) for measurements z (B, nz) of one press each; every row sums
         to 1."""
         zw = np.atleast_2d(np.asarray(z, dtype=np.float64)) @ self._white.T
-        logp = -0.5 * self.cones.res2(zw) + self.log_prior
+        res2 = np.stack([self.cones.fits(zb, self._all).res2[0] for zb in zw])
+        logp = -0.5 * res2 + self.log_prior
         p = np.exp(logp - logp.max(axis=1, keepdims=True))
         out: FloatArray = p / p.sum(axis=1, keepdims=True)
         return out
@@ -374,37 +379,6 @@ class DecisionBound:
         return TouchBound(
             self.names[int(self.region[k])], self.names, probs, dist, self.options.p_min
         )
-
-
-class ConeResiduals:
-    """The cone NNLS residual min_{λ ≥ 0} ‖z − A_i λ‖² of every candidate i, computed stably.
-
-    `ModelBasedLocalizer.candidate_fits` / `PreparedCones` take the residual as ‖z‖² minus
-    the explained part, which loses it when the noise is small against the torque (a
-    press's whitened ‖z‖² is ~1e6 and the differences that matter ~1): here every active
-    set's least-squares solution comes from a pseudo-inverse (SVD) and the residual is
-    ‖z − A λ‖² itself. a: (M, K, nz) the (whitened) measurement per unit force along each
-    cone edge; subsets: the active sets (lists of edge indices)."""
-
-    def __init__(self, a: FloatArray, subsets: list[list[int]]) -> None:
-        self.a = np.asarray(a, dtype=np.float64)
-        m, k, nz = self.a.shape
-        self.pinv = np.zeros((m, len(subsets), k, nz))
-        for j, sub in enumerate(subsets):
-            at = np.swapaxes(self.a[:, sub], 1, 2)  # (M, nz, s)
-            self.pinv[:, j, sub] = np.linalg.pinv(at, rcond=1e-10)
-
-    def res2(self, z: FloatArray) -> FloatArray:
-        """The residual (B, M) of measurements z (B, nz) (same units as `a`)."""
-        zs = np.atleast_2d(np.asarray(z, dtype=np.float64))
-        out = np.empty((zs.shape[0], self.a.shape[0]))
-        for b, zb in enumerate(zs):
-            lam = self.pinv @ zb  # (M, S, K)
-            fit = np.einsum("mkn,msk->msn", self.a, lam)  # (M, S, nz)
-            r2 = np.sum((zb - fit) ** 2, axis=2)
-            r2 = np.where(np.all(lam >= 0.0, axis=2), r2, np.inf)
-            out[b] = np.minimum(r2.min(axis=1), float(zb @ zb))  # λ = 0 is feasible too
-        return out
 
 
 def normal_force(point: SurfacePoint, force_n: float) -> FloatArray:
