@@ -90,6 +90,39 @@ def test_recovers_planted_touch(spot: RobotModel, cand: CandidateSet, link: str)
         np.testing.assert_allclose(out.force[0], f, rtol=1e-4, atol=1e-4)  # the 1e-9 ridge
 
 
+def test_statics_kind_recovers_a_touch_at_a_deflected_posture(
+    spot: RobotModel, cand: CandidateSet
+) -> None:
+    """The body swayed and tilted under a 20 N push, the feet carrying the weight (the planted
+    quasi-static stand of `test_leg_wrench_statics`): the ``statics`` kind finds the touched
+    candidate and its force within 1 %; the first-order ``wrench`` kind's force is off by more
+    than 10 %. Without the rest torques the ``statics`` kind refuses, naming them."""
+    from test_leg_wrench_statics import _stand
+
+    from unitac.sources.sim.postures import BodyPose, body_pose_joints, detect_legs
+
+    feet, legs = find_feet(spot), detect_legs(spot)
+    q0 = spot.home.copy()
+    rest = _stand(spot, feet, q0, np.eye(3))
+    pose = BodyPose(dz=-0.002, roll=-0.006, pitch=0.004, yaw=0.005, dx=-0.003, dy=0.003)
+    q1 = body_pose_joints(spot, legs, q0, pose)
+    i = _pick(cand, "body")
+    statics = FloatingRefiner(
+        spot, cand, kind="statics", scale=np.full(_nz(spot), 0.2), config=EXACT
+    )
+    geo = statics.cones(q0, rest.tau).geometry
+    f = 20.0 * geo.e_base[0, i].mean(axis=0)
+    pushed = _stand(spot, feet, q1, pose.rotation(), ("body", cand.p_link[i], f))
+    dtau, p_hat = pushed.tau - rest.tau, geo.p_base[0, i] + np.array([0.04, -0.03, 0.02])
+    out = statics.refine(dtau[None], q1[None], q0, p_hat[None], tau_rest=rest.tau)
+    assert out.used[0] and out.index[0] == i
+    assert np.linalg.norm(out.force[0] - f) < 0.01 * np.linalg.norm(f)
+    first = _refiner(spot, cand, EXACT).refine(dtau[None], q1[None], q0, p_hat[None])
+    assert np.linalg.norm(first.force[0] - f) > 0.1 * np.linalg.norm(f)
+    with pytest.raises(ConfigError, match="tau_rest"):
+        statics.refine(dtau[None], q1[None], q0, p_hat[None])
+
+
 def test_noisy_touches_stay_close(spot: RobotModel, cand: CandidateSet) -> None:
     """Spot-like noise (σ 0.3 Nm per joint) on 15 N touches at 12 body and arm points, the
     learned estimate 8 cm off: the refined point is within 6 cm on average, better than the
@@ -267,6 +300,60 @@ def test_bundle_records_the_floating_refinement(spot_refined: tuple[Any, Any]) -
     broken = Bundle(dict(b.config, refine_floating={"kind": "legs"}), b.tensors)
     with pytest.raises(BundleError, match="'kind' in"):
         bundle_refiner(broken)
+    bad = dict(b.config["refine_floating"], ground_stiffness_n_per_m="soft")
+    with pytest.raises(BundleError, match="ground_stiffness_n_per_m"):
+        bundle_refiner(Bundle(dict(b.config, refine_floating=bad), b.tensors))
+
+
+@pytest.fixture(scope="module")
+def spot_statics(spot_refined: tuple[Any, Any]) -> tuple[Any, Any]:
+    """The same bundle with the ``statics`` kind fitted on its training frames."""
+    from unitac.models.bundle import Bundle
+    from unitac.models.refine_floating import fit_floating
+
+    b, frames = spot_refined
+    section, tensors = fit_floating(b.robot_model(), frames, b._surface(), kind="statics")
+    return Bundle(dict(b.config, refine_floating=section), dict(b.tensors, **tensors)), frames
+
+
+def test_statics_bundle_records_its_kind_and_ground(
+    spot_refined: tuple[Any, Any], spot_statics: tuple[Any, Any], tmp_path: Any
+) -> None:
+    """A ``statics`` bundle records its kind and fitted ground stiffness, round-trips, and
+    refines differently from the ``wrench`` bundle (session 13's section, no rest torques in
+    the measurement and no ground key, which still loads and refines)."""
+    from unitac.models.bundle import Bundle
+    from unitac.models.frames import rest_postures, rest_torques
+    from unitac.models.refine import bundle_refiner
+    from unitac.models.refine_floating import GROUND_GRID_N_PER_M
+
+    old, frames = spot_refined
+    b, _ = spot_statics
+    section = b.config["refine_floating"]
+    assert section["kind"] == "statics"
+    assert section["ground_stiffness_n_per_m"] in GROUND_GRID_N_PER_M
+    assert set(old.config["refine_floating"]) == {
+        "kind",
+        "f0_n",
+        "model_error_fitted",
+        "calibrated",
+    }  # as session 13 wrote it
+    ref = bundle_refiner(b)
+    assert ref.kind == "statics" and ref.statics is not None
+    assert bundle_refiner(old).statics is None
+    kw = {"tare": rest_torques(frames), "t": frames.t, "episode": frames.episode}
+    kw["q_rest"] = rest_postures(frames)
+    new, was = b.predict(frames.q, frames.tau, **kw), old.predict(frames.q, frames.tau, **kw)
+    assert not np.allclose(new.p_base, was.p_base)
+    b.save(tmp_path / "s")
+    back = Bundle.load(tmp_path / "s")
+    np.testing.assert_array_equal(back.predict(frames.q, frames.tau, **kw).p_base, new.p_base)
+
+
+def test_statics_offline_equals_live(spot_statics: tuple[Any, Any]) -> None:
+    """The ``statics`` kind live (its tare's rest torques passed per frame) == offline."""
+    b, frames = spot_statics
+    check_live_equals_offline(b, frames, moved_share=0.2)
 
 
 def test_offline_equals_live_on_a_standing_robot(spot_refined: tuple[Any, Any]) -> None:
@@ -316,3 +403,28 @@ def test_geometry_is_the_statics_of_each_point(spot: RobotModel, cand: Candidate
         want[:, :6] += np.concatenate([e, np.cross(geo.p_base[0, i], e)], axis=1)
         np.testing.assert_allclose(geo.a[0, i], want, atol=1e-12)
         np.testing.assert_allclose(geo.p_base[0, i], spot.point_base(link, cand.p_link[i], q))
+
+
+def test_statics_without_forces_uses_the_defaults(spot_refined: tuple[Any, Any]) -> None:
+    """A user's recording carries no forces: the ``statics`` section keeps a rigid floor and
+    the default model error (`DEFAULT_ERROR_STATICS`), and says so."""
+    from dataclasses import replace
+
+    from unitac.models.refine_floating import (
+        DEFAULT_ERROR_STATICS,
+        DEFAULT_F0_N,
+        DEFAULT_GROUND_N_PER_M,
+        fit_floating,
+    )
+
+    b, frames = spot_refined
+    bare = replace(frames, f_base=np.full((len(frames), 3), np.nan))
+    section, tensors = fit_floating(b.robot_model(), bare, b._surface(), kind="statics")
+    assert section["model_error_fitted"] is False
+    assert section["ground_stiffness_n_per_m"] == DEFAULT_GROUND_N_PER_M
+    noise, scale = tensors["refine.noise"], tensors["refine.scale"]
+    np.testing.assert_allclose(
+        scale[:6], np.sqrt(noise[:6] ** 2 + (np.array(DEFAULT_ERROR_STATICS) * DEFAULT_F0_N) ** 2)
+    )
+    with pytest.raises(UnknownNameError, match="statics"):
+        fit_floating(b.robot_model(), bare, b._surface(), kind="legs")
