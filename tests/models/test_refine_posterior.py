@@ -47,12 +47,10 @@ def _same(a: Posterior | None, b: Posterior | None, *, atol: float = 1e-9) -> No
         return
     order_a, order_b = np.argsort(a.index), np.argsort(b.index)
     np.testing.assert_array_equal(a.index[order_a], b.index[order_b])
-    if atol < 1e-6:
-        np.testing.assert_allclose(a.cost[order_a], b.cost[order_b], rtol=1e-12, atol=atol)
-    # the live NNLS inverts each active set once per posture (`PreparedCones`), offline per
-    # frame: ill-conditioned sets differ (here a candidate's cost of ~2.1 by up to 0.27), so
-    # live against offline compares the weights, and the chosen candidate
-    np.testing.assert_allclose(a.weights()[order_a], b.weights()[order_b], atol=max(atol, 1e-9))
+    # live: one prepared inverse per active set and posture (`PreparedCones`); offline: per
+    # frame (measured apart by <= 5e-7 of a cost since the cone NNLS skips dependent sets)
+    np.testing.assert_allclose(a.cost[order_a], b.cost[order_b], rtol=0.0, atol=atol)
+    np.testing.assert_allclose(a.weights()[order_a], b.weights()[order_b], atol=atol)
     assert a.index[int(np.argmin(a.cost))] == b.index[int(np.argmin(b.cost))]
     assert a.used == b.used
 
@@ -72,7 +70,7 @@ def test_fixed_base_batch_one_frame_and_live_agree(arm: RobotModel) -> None:
         step = live.step(Q, tau[i], zero, Q, p_hat[i])
         assert one.posterior is not None and step.posterior is not None
         _same(batch.posterior[i], one.posterior[0])
-        _same(batch.posterior[i], step.posterior[0], atol=0.05)
+        _same(batch.posterior[i], step.posterior[0], atol=1e-5)
     # without asking: no posterior, the same points
     plain = ref.refine(np.tile(Q, (n, 1)), tau, p_hat, chunk=5)
     assert plain.posterior is None
@@ -152,5 +150,5 @@ def test_floating_base_batch_and_live_agree(spot: RobotModel) -> None:
     for i in range(n):
         step = live.step(q, dtau[i], zero, q, p_hat[i])
         assert step.posterior is not None
-        _same(batch.posterior[i], step.posterior[0], atol=0.05)
+        _same(batch.posterior[i], step.posterior[0], atol=1e-5)
     assert any(p is not None for p in batch.posterior)
