@@ -14,8 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from inline_robot import inline_robot
-from models.conftest import ARM
+from inline_robot import ARM, inline_robot
 from unitac.models.synthetic import synthetic_frames
 from unitac.models.train import TrainOptions, train
 
