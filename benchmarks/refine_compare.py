@@ -61,6 +61,29 @@ def row(name: str, m: Any, extra: str = "", *, per_region: bool = False) -> str:
     return cells
 
 
+def demo_context(
+    root: Path, **train_opts: Any
+) -> tuple[Any, Any, Any, Any, Any, Any, dict[str, Any]]:
+    """A demo folder's datasets (instances 0 and 1) as the demo scores them: (data, frames,
+    robot, the demo's surface sample, rest torques, rest postures, the `train_cached`
+    context with `TrainOptions(**train_opts)`)."""
+    from unitac.models.frames import load_training_data, rest_postures, rest_torques
+    from unitac.models.train import TrainOptions
+    from unitac.robots import load_robot
+
+    data = load_training_data([root / "data_instance0", root / "data_instance1"])
+    fr, robot = data.frames, load_robot(data.robot)
+    surface = robot.sample_surface(1500, rng=np.random.default_rng([0, 7919]))  # the demo's
+    tare, q_rest = rest_torques(fr), rest_postures(fr)
+    ctx = {
+        "robot": robot,
+        "markers": data.markers,
+        "surface": surface,
+        "opts": TrainOptions(**train_opts),
+    }
+    return data, fr, robot, surface, tare, q_rest, ctx
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("dir", type=Path)
@@ -73,22 +96,10 @@ def main() -> None:
     from unitac.models.bundle import Prediction
     from unitac.models.detector import Detector
     from unitac.models.evaluate import evaluate_bundle, score
-    from unitac.models.frames import load_training_data, rest_postures, rest_torques
     from unitac.models.refine import RefineConfig, tared_external_torque
     from unitac.models.splits import make_split
-    from unitac.models.train import TrainOptions
-    from unitac.robots import load_robot
 
-    data = load_training_data([args.dir / "data_instance0", args.dir / "data_instance1"])
-    fr, robot = data.frames, load_robot(data.robot)
-    surface = robot.sample_surface(1500, rng=np.random.default_rng([0, 7919]))  # the demo's
-    tare, q_rest = rest_torques(fr), rest_postures(fr)
-    ctx = {
-        "robot": robot,
-        "markers": data.markers,
-        "surface": surface,
-        "opts": TrainOptions(epochs=args.epochs, seed=0),
-    }
+    data, fr, robot, surface, tare, q_rest, ctx = demo_context(args.dir, epochs=args.epochs, seed=0)
     base = RefineConfig()
     variants = {
         "default": base,

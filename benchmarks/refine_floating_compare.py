@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from refine_compare import row, train_cached
+from refine_compare import demo_context, row, train_cached
 
 GRID = {
     "radius_m": (0.12, 0.2, 0.3),
@@ -64,24 +64,16 @@ def main() -> None:
     args = ap.parse_args()
     from unitac.models.detector import Detector
     from unitac.models.evaluate import evaluate_bundle, frame_regions
-    from unitac.models.frames import load_training_data, rest_postures, rest_torques
+    from unitac.models.frames import rest_postures, rest_torques
     from unitac.models.model_based import CandidateSet
     from unitac.models.refine import RefineConfig
     from unitac.models.refine_floating import FLOATING_DEFAULT
     from unitac.models.splits import make_split
-    from unitac.models.train import TrainOptions
-    from unitac.robots import load_robot
 
-    data = load_training_data([args.dir / "data_instance0", args.dir / "data_instance1"])
-    fr, robot = data.frames, load_robot(data.robot)
-    surface = robot.sample_surface(1500, rng=np.random.default_rng([0, 7919]))  # the demo's
-    tare, q_rest = rest_torques(fr), rest_postures(fr)
-    ctx = {
-        "robot": robot,
-        "markers": data.markers,
-        "surface": surface,
-        "opts": TrainOptions(epochs=args.epochs, seed=0, refine=False),  # the network alone
-    }
+    # the network alone (refine=False): each kind's refinement is added below
+    data, fr, robot, surface, tare, q_rest, ctx = demo_context(
+        args.dir, epochs=args.epochs, seed=0, refine=False
+    )
     base = FLOATING_DEFAULT
     variants: dict[str, RefineConfig] = {
         "default (floating)": base,
