@@ -15,7 +15,8 @@ Seconds: the fit's wall time. Variants: ``main`` (the previous default: no hyste
 drop or ring), ``default`` (this code's: drop and ring on floating bases, no hysteresis),
 ``rebound`` (drop and ring on any robot), ``fitted release``
 (default + the release fitted), ``release only`` (the release fitted, no drop or ring),
-``release X`` (fixed), ``subspace`` (whitened signal-subspace score).
+``release X`` (fixed), ``subspace`` (whitened signal-subspace score; on a floating base without
+the stance's internal foot forces), ``subspace with stance`` (with them, as before session 15).
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "release 0.4": {"press_release": 0.4},
     "subspace": {"detector_subspace": True},
     "subspace main": {"detector_subspace": True, "press_release": 1.0},
+    "subspace with stance": {"detector_subspace": True, "detector_stance": False},
 }
 
 
@@ -54,9 +56,11 @@ def detection(contact: Any, late: Any, hit: Any) -> tuple[float, float, float, f
     return rec, prec, rec_l, prec_l
 
 
-def run_split(fr: Any, tare: Any, split: str, names: list[str], *, floating: bool) -> None:
+def run_split(
+    fr: Any, tare: Any, split: str, names: list[str], *, floating: bool, robot: Any
+) -> None:
     """Fit and score every variant on one split (prints one table row each); floating: the
-    robot has a floating base (as `unitac train` passes it)."""
+    robot has a floating base, robot: its model (as `unitac train` passes them)."""
     from unitac.models.evaluate import late_contact
     from unitac.models.methods.base import BundleParts
     from unitac.models.methods.unitac import UnitacConfig, fit_press_detector
@@ -70,7 +74,9 @@ def run_split(fr: Any, tare: Any, split: str, names: list[str], *, floating: boo
         t0 = time.perf_counter()
         parts = BundleParts()
         cfg = UnitacConfig(**VARIANTS[name])
-        press, _ = fit_press_detector(tr, tare[sp.train], cfg, parts, floating=floating)
+        press, _ = fit_press_detector(
+            tr, tare[sp.train], cfg, parts, floating=floating, robot=robot
+        )
         fit_s = time.perf_counter() - t0
         det = parts.sections["detector"]
         _, z = press_batch(
@@ -110,7 +116,8 @@ def main() -> None:
         data = load_training_data([d / "data_instance0", d / "data_instance1"])
         fr = data.frames
         tare = rest_torques(fr)
-        floating = load_robot(data.robot).floating_base
+        robot = load_robot(data.robot)
+        floating = robot.floating_base
         print(f"\n{data.robot}: {len(fr)} frames ({d})")
         print(
             "| split | variant | recall | precision | recall late | precision late | threshold "
@@ -118,7 +125,7 @@ def main() -> None:
         )
         print("|---|---|---:|---:|---:|---:|---:|---:|---|---:|")
         for split in args.splits.split(","):
-            run_split(fr, tare, split, names, floating=floating)
+            run_split(fr, tare, split, names, floating=floating, robot=robot)
 
 
 if __name__ == "__main__":

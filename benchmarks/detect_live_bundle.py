@@ -5,6 +5,7 @@ touches and the calibration-only touches), for measuring a detector change on ``
 without recollecting.
 
     .venv/bin/python benchmarks/detect_live_bundle.py ROBOT DEMO_DIR OUT_DIR [--epochs 30]
+        [--subspace]
     # e.g. spot_arm /work/runs_s13 /tmp/L  ->  /tmp/L/spot_arm/bundle (calibrated)
 
 DEMO_DIR/<robot> must hold data_instance0, data_instance1 and (where the demo made them)
@@ -26,6 +27,7 @@ def main() -> None:
     ap.add_argument("demo", type=Path)
     ap.add_argument("out", type=Path)
     ap.add_argument("--epochs", type=int, default=30)
+    ap.add_argument("--subspace", action="store_true", help="TrainOptions(detector_subspace=True)")
     args = ap.parse_args()
     from unitac.demo import (
         _final_bundle,
@@ -61,7 +63,12 @@ def main() -> None:
     root = args.out / args.robot
     root.mkdir(parents=True, exist_ok=False)
     path = _final_bundle(
-        scored, dirs, root, TrainOptions(epochs=args.epochs, seed=0), live=live, log=print
+        scored,
+        dirs,
+        root,
+        TrainOptions(epochs=args.epochs, seed=0, detector_subspace=args.subspace),
+        live=live,
+        log=print,
     )
     print(f"{path} in {time.perf_counter() - t0:.0f} s")
 

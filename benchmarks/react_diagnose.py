@@ -13,6 +13,17 @@ offline), and the tare offset: the sensor's tare minus the mean torque of the 0.
 before the touch [Nm] (legs: max |.| over the 12 leg joints and |sum| of the knee joints; arm:
 max |.|). A tare taken in another state than the rest before the touch is a constant torque
 offset the network reads as a touch somewhere.
+
+Then the detector's frame-level numbers inside the scene (`frame_stats`): recall over contact
+frames and over the "late" ones (0.2 s or more after the simulator's touch began), precision
+over the late and every no-contact frame (issue 11's target, as offline), and the share of
+no-contact frames in the 1 s after a release that read as contact (the stance's rebound).
+
+    .venv/bin/python benchmarks/react_diagnose.py --replay F.npz --bundle B [--bundle B2 ...]
+
+replays the frames of a saved run (``--frames``: its torques and the live tare) through each
+bundle's detector and press logic offline (`unitac.runtime.press.press_batch`, what the live
+sensor computes) and prints the same numbers: detectors compared on one scene.
 """
 
 from __future__ import annotations
@@ -28,6 +39,7 @@ from unitac.behaviors.dispatch import Dispatcher
 from unitac.behaviors.regions import builtin_region_map
 from unitac.behaviors.scenario import calibrated_sensor, run_scenario, spot_executor
 from unitac.behaviors.script import load_touch_script, region_touch_points
+from unitac.errors import BundleError
 from unitac.models.bundle import Bundle
 from unitac.robots import load_robot
 from unitac.runtime.sensor_options import SensorOptions
@@ -133,6 +145,12 @@ def report(res: Any, a: dict[str, Any], bundle: Bundle) -> None:
     )
     print("|---|---|---|---|---:|---|---|---:|---:|---|")
     rows: list[tuple[float | None, float, float, str]] = []
+    ok = np.isfinite(a["tare"][:, 0])
+    off_all = np.full_like(a["p_est"], np.nan)  # offline, the whole run at once (press state)
+    try:
+        off_all[ok] = bundle.predict(a["q"][ok], a["tau"][ok], tare=a["tare"][ok], t=t[ok]).p_base
+    except BundleError as e:  # e.g. the leg-wrench feature needs the tare's posture
+        print(f"offline == live not compared: {e}")
     for o in res.outcomes:
         w = (t >= o.t_start) & (t <= o.t_end)
         touch = w & np.isfinite(a["p_true"][:, 0])
@@ -141,8 +159,7 @@ def report(res: Any, a: dict[str, Any], bundle: Bundle) -> None:
         p_true = a["p_true"][touch].mean(0) if touch.any() else np.full(3, np.nan)
         if press.any():
             live = a["p_est"][press].mean(0)
-            tare = a["tare"][press]
-            off = bundle.predict(a["q"][press], a["tau"][press], tare=tare).p_base
+            off = off_all[press]
             diff = float(np.abs(off - a["p_est"][press]).max()) * 100
             err_mean = float(np.linalg.norm(live - p_true)) * 100
         else:
@@ -178,9 +195,71 @@ def report(res: Any, a: dict[str, Any], bundle: Bundle) -> None:
     )
 
 
+def frame_stats(a: dict[str, Any], hit: Any) -> dict[str, float]:
+    """Frame-level detection in a recorded scene: recall [%] over contact frames (the
+    simulator applies a force: ``p_true`` finite) and over late ones (>= 0.2 s after that
+    touch began), precision [%] over the late and every no-contact frame, and the share [%]
+    of no-contact frames within 1 s after a touch ended that read as contact; hit (N,) bool."""
+    t = np.asarray(a["t"])
+    c = np.isfinite(a["p_true"][:, 0])
+    edge = np.diff(c.astype(np.int8), prepend=0)
+    start = np.maximum.accumulate(np.where(edge == 1, t, -np.inf))
+    end = np.maximum.accumulate(np.where(np.diff(c.astype(np.int8), append=0) == -1, t, -np.inf))
+    late = c & (t - start >= 0.2)
+    post = ~c & (t - end <= 1.0)
+    tp_l, fp = float(np.sum(hit & late)), float(np.sum(hit & ~c))
+    pct = lambda num, den: 100.0 * num / den if den > 0 else float("nan")  # noqa: E731
+    return {
+        "recall": pct(float(np.sum(hit & c)), float(c.sum())),
+        "recall_late": pct(tp_l, float(late.sum())),
+        "precision_late": pct(tp_l, tp_l + fp),
+        "post_release_hit": pct(float(np.sum(hit & post)), float(post.sum())),
+        "touches": float(np.sum(edge == 1)),
+    }
+
+
+def replay(bundle_dir: Path, a: dict[str, Any]) -> tuple[Any, Any]:
+    """The bundle's detector over a saved run's frames (torques, the live tare, times):
+    (hit (N,) bool, z (N,)); frames before the sensor's first tare are no hit."""
+    from unitac.models.detector import Detector
+    from unitac.runtime.press import PressSpec, press_batch
+
+    b = Bundle.load(bundle_dir)
+    det = Detector.from_config(b.config, b.tensors)
+    if det is None:
+        raise SystemExit(f"{bundle_dir}: no tare-norm detector")
+    ok = np.isfinite(a["tare"][:, 0])
+    _, z = press_batch(
+        a["tau"][ok],
+        a["tare"][ok],
+        a["t"][ok],
+        sigma=det.sigma,
+        threshold=det.threshold,
+        spec=PressSpec.from_json(b.config["press"]),
+        proj=det.proj,
+    )
+    zz = np.zeros(ok.shape[0])
+    zz[ok] = z
+    return zz > det.threshold, zz
+
+
+def print_stats(name: str, st: dict[str, float]) -> None:
+    print(
+        f"| {name} | {st['touches']:.0f} | {st['recall']:.1f} | {st['recall_late']:.1f} | "
+        f"{st['precision_late']:.1f} | {st['post_release_hit']:.1f} |"
+    )
+
+
+STATS_HEAD = (
+    "| detector | touches | recall | recall late | precision late | post-release read as "
+    "contact |\n|---|---:|---:|---:|---:|---:|"
+)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--bundle", type=Path, required=True)
+    ap.add_argument("--bundle", type=Path, required=True, action="append")
+    ap.add_argument("--replay", type=Path, help="a saved run's frames (npz): replay only")
     ap.add_argument("--robot", default="spot_arm")
     ap.add_argument("--script", type=Path, default=ROOT / "examples/touches_spot.yaml")
     ap.add_argument("--generate", type=int, default=0)
@@ -197,12 +276,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rest-quiet-s", type=float, default=SensorOptions().rest_quiet_s)
     ap.add_argument("--frames", type=Path, help="save every frame (npz)")
     args = ap.parse_args(argv)
+    if args.replay:
+        a = dict(np.load(args.replay))
+        print(STATS_HEAD)
+        print_stats("live (as recorded)", frame_stats(a, a["p_contact"] >= 0.5))
+        for b in args.bundle:
+            print_stats(str(b), frame_stats(a, replay(b, a)[0]))
+        return 0
+    args.bundle = args.bundle[0]
     res, a, robot = run(args)
     bundle = Bundle.load(args.bundle)
     bundle.attach_robot(robot)
-    report(res, a, bundle)
     if args.frames:
         np.savez_compressed(args.frames, **a)
+    report(res, a, bundle)
+    print(STATS_HEAD)
+    print_stats("live", frame_stats(a, a["p_contact"] >= 0.5))
     return 0
 
 

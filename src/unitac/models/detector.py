@@ -15,6 +15,13 @@ kinds:
   n − k noise dimensions; whitening first accounts for joint noise that is correlated (a legged
   robot's legs share the body's load).
 
+On a robot standing on feet the subspace is taken without the torques of the stance's internal
+foot forces (`stance_internal_torques`, ``TrainOptions(detector_stance=...)``): four feet on
+the ground are statically indeterminate, so after a push the feet keep a changed set of forces
+that pull against each other (held by friction) with no net wrench on the body. Those leg
+torques persist until the next tare, grow touch after touch, and are no touch; the whitened
+score, trained on short recordings that never see them, would read them as one.
+
 Both are linear in e before the square, so the smoothed score is the score of the smoothed
 torque (`unitac.runtime.press`, the C kernel's ``proj_z``: the same maths).
 
@@ -32,7 +39,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import BundleError, ConfigError
+from ..errors import BundleError, ConfigError, UniTacError
 from ..types import FloatArray
 
 DETECTOR_KINDS: tuple[str, ...] = ("tare_norm",)
@@ -96,6 +103,41 @@ def subspace_projection(w: FloatArray, e_touch: FloatArray, rank: int) -> FloatA
     _, _, vt = np.linalg.svd(e_touch @ w.T, full_matrices=False)
     p: FloatArray = np.ascontiguousarray(vt[:rank] @ w)
     return p
+
+
+def stance_internal_torques(robot: Any, q: FloatArray) -> FloatArray:
+    """N (n, m) [-]: an orthonormal basis of the joint-torque changes of a standing robot's
+    internal foot forces at posture q (n,) [rad]: leg torques Δτ whose foot-force changes
+    Δf_k = −pinv(J_kᵀ) Δτ_k have zero net force and moment on the body (the null space of the
+    leg-wrench map L of `unitac.models.leg_wrench.wrench_map` over the leg joints; m = 3 × feet
+    − 6). Zero on the other joints; m = 0 (shape (n, 0)) for a robot without feet.
+
+    The basis hardly depends on the stance's posture (Spot's six demo configurations: under
+    0.2 % of one posture's internal torques lie outside the basis at their mean posture)."""
+    from .leg_wrench import find_feet, wrench_map
+
+    try:
+        feet = find_feet(robot)
+    except UniTacError:  # a fixed base, or no feet found: nothing internal
+        return np.zeros((robot.n, 0))
+    lmap, _ = wrench_map(robot, feet, np.asarray(q, dtype=np.float64), tilt=False)
+    legs = sorted({j for leg in feet.joints for j in leg})
+    _, sv, vt = np.linalg.svd(lmap[:, legs])
+    m_wrench = int(np.sum(sv > 1e-9 * max(float(sv[0]), 1e-300)))
+    out = np.zeros((robot.n, len(legs) - m_wrench))
+    out[legs] = vt[m_wrench:].T
+    return out
+
+
+def complement(basis: FloatArray) -> FloatArray:
+    """C (n, n − m): an orthonormal basis of the directions orthogonal to the orthonormal
+    columns of basis (n, m); the identity for m = 0."""
+    n, m = basis.shape
+    if m == 0:
+        return np.eye(n)
+    u, _, _ = np.linalg.svd(basis, full_matrices=True)
+    c: FloatArray = np.ascontiguousarray(u[:, m:])
+    return c
 
 
 def detector_probability(z: FloatArray, threshold: float, slope: float) -> FloatArray:

@@ -47,8 +47,8 @@ from ..robots.model import RobotModel
 from ..robots.record import robot_entry
 from ..types import FloatArray, SurfacePoint
 from .bundle import Bundle
+from .detector import complement, subspace_projection, whitener
 from .detector import detector_score as detector_score
-from .detector import subspace_projection, whitener
 from .features import compute_features
 from .frames import LabeledFrames, rest_torques
 from .methods import FitContext, get_method, method_names
@@ -114,7 +114,10 @@ class TrainOptions:
     frames (`_fit_detector`, `unitac.models.detector`). Off by default: offline it meets issue
     11's recall target on both robots, but in `unitac react`'s simulated scenes Spot then
     produced no touch event for 113 of 246 touches (35 with the per-joint score) and FR3's gated
-    right actions fell from 38 to 29 of 156 (docs/behaviors.md); not understood yet.
+    right actions fell from 38 to 29 of 156 (docs/behaviors.md); session 15: with the rebound
+    logic, see docs/results.md "Session 15 (H1)". detector_stance (subspace scores, robots
+    standing on feet): fit them without the torques of the stance's internal foot forces
+    (`unitac.models.detector.stance_internal_torques`; None: on for floating bases).
     refine (``unitac``): refine contact estimates with the robot model's friction-cone fit
     (`unitac.models.refine`; on a floating base `unitac.models.refine_floating`, the legs'
     wrench and the off-leg torques; None: on where it can run, the tare-norm detector).
@@ -158,6 +161,7 @@ class TrainOptions:
     force_weight: float = 1.0
     leg_wrench: bool = True
     detector_subspace: bool = False
+    detector_stance: bool | None = None
     refine: bool | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -460,21 +464,31 @@ def _pick_threshold(z: FloatArray, frames: LabeledFrames) -> tuple[float, float,
 
 
 def _subspace_projections(
-    frames: LabeledFrames, tare: FloatArray, ranks: Sequence[int]
+    frames: LabeledFrames,
+    tare: FloatArray,
+    ranks: Sequence[int],
+    *,
+    ignore: FloatArray | None = None,
 ) -> dict[int, FloatArray]:
     """Projection (k, n) [1/Nm] of each rank k (`unitac.models.detector`): rest noise whitened
     over the no-touch frames, directions from the touch frames 0.2 s or more after their press
-    started (all touch frames when there are none): ramp-in frames carry little signal."""
+    started (all touch frames when there are none): ramp-in frames carry little signal.
+    ignore: (n, m) orthonormal torque directions the score must not see (a standing robot's
+    internal foot forces, `stance_internal_torques`; None: none): everything is fitted on the
+    torques' part orthogonal to them, so P ignore = 0."""
     from .evaluate import late_contact
 
-    e = frames.tau - tare
+    keep = complement(ignore) if ignore is not None else np.eye(frames.tau.shape[1])
+    e = (frames.tau - tare) @ keep
     n = e.shape[1]
     touch = late_contact(frames)
     if not np.any(touch):
         touch = frames.contact
     w = whitener(e[~frames.contact])
     return {
-        k: subspace_projection(w, e[touch], k) for k in ranks if k < n and int(touch.sum()) >= k
+        k: np.ascontiguousarray(subspace_projection(w, e[touch], k) @ keep.T)
+        for k in ranks
+        if k < n and int(touch.sum()) >= k
     }
 
 
@@ -512,13 +526,15 @@ def _fit_detector(
     *,
     press: Any = None,
     ranks: Sequence[int] = (),
+    ignore: FloatArray | None = None,
 ) -> FloatArray:
     """Contact iff z > threshold; p = sigmoid(slope · ln(z / threshold)). The score is the
     per-joint one (σ the per-joint std of τ − τ_rest at rest) or a whitened signal-subspace one
     of a rank in `ranks` (`unitac.models.detector`), whichever has the best training F1; the
     threshold is the one of best F1 on the training frames among those of training precision >=
     DETECTOR_MIN_PRECISION (the most precise one when none is), at or above a floor that puts
-    the still robot well below contact. Returns the chosen score of every frame (N,).
+    the still robot well below contact; ignore: (n, m) torque directions the subspace scores
+    leave out (`_subspace_projections`). Returns the chosen score of every frame (N,).
 
     The floor: the 99.5th percentile of z over the no-contact episodes (the still robot, what a
     live tare sees; all no-contact frames if there is none) times ``4^(1/slope)``, so that
@@ -534,7 +550,7 @@ def _fit_detector(
         )
     sigma = np.maximum((frames.tau[rest] - tare[rest]).std(axis=0), 1e-3)
     projs: dict[int, FloatArray | None] = {0: None}
-    projs.update(_subspace_projections(frames, tare, ranks) if ranks else {})
+    projs.update(_subspace_projections(frames, tare, ranks, ignore=ignore) if ranks else {})
     choice: dict[str, float] = {}
     z: FloatArray = sigma
     rank, thr, f1, rest_q, floor = -1, 0.0, -np.inf, 0.0, 0.0

@@ -50,9 +50,10 @@ class UnitacConfig(MlpConfig):
     on floating bases); force head on/off,
     ``joint`` | ``probe``, its loss weight; leg_wrench feature on floating bases;
     detector_subspace: also try the tare-norm detector's signal-subspace scores (ranks
-    `unitac.models.train.DETECTOR_RANKS`; off); refine: the model-based refinement of contact
-    estimates (`unitac.models.refine`, `unitac.models.refine_floating` on a floating base;
-    None: on where it can run)."""
+    `unitac.models.train.DETECTOR_RANKS`; off) and, standing on feet, without the stance's
+    internal foot forces (detector_stance, None: on for floating bases); refine: the
+    model-based refinement of contact estimates (`unitac.models.refine`,
+    `unitac.models.refine_floating` on a floating base; None: on where it can run)."""
 
     detector: str = "tare_norm"
     point_frames: str = "detected"
@@ -74,6 +75,7 @@ class UnitacConfig(MlpConfig):
     force_weight: float = 1.0
     leg_wrench: bool = True
     detector_subspace: bool = False
+    detector_stance: bool | None = None
     refine: bool | None = None
 
     def __post_init__(self) -> None:
@@ -115,8 +117,7 @@ class Unitac(FeatureMethod):
         targets: dict[str, Any] = {"point": np.nan_to_num(frames.p_base)}
         press: Any = None  # a `unitac.runtime.press.PressSpec`
         if config.detector == "tare_norm":
-            floating = ctx.robot is not None and ctx.robot.floating_base
-            x, mask, press = _fit_tare_norm(inp, config, parts, floating=floating)
+            x, mask, press = _fit_tare_norm(inp, config, parts, robot=ctx.robot)
             parts.sections["output"] = "point_detector"
         else:
             targets["contact"] = frames.contact.astype(np.float64)
@@ -157,18 +158,18 @@ class Unitac(FeatureMethod):
 
 
 def _fit_tare_norm(
-    inp: Inputs, config: UnitacConfig, parts: BundleParts, *, floating: bool
+    inp: Inputs, config: UnitacConfig, parts: BundleParts, *, robot: Any
 ) -> tuple[FloatArray, Any, Any]:
-    """The tare-norm detector (`fit_press_detector`; floating: the robot has a floating base)
-    and the inputs on it: features (N, d), the point head's frame mask (N,), the press or
-    None."""
+    """The tare-norm detector (`fit_press_detector`; robot: the robot model or None) and the
+    inputs on it: features (N, d), the point head's frame mask (N,), the press or None."""
     from ..train import _press_torque
 
     frames, tare = inp.frames, inp.tare
     if tare is None:
         raise ConfigError("detector 'tare_norm' needs tared features", field="detector")
     sections, tensors = parts.sections, parts.tensors
-    press, z = fit_press_detector(frames, tare, config, parts, floating=floating)
+    floating = robot is not None and robot.floating_base
+    press, z = fit_press_detector(frames, tare, config, parts, floating=floating, robot=robot)
     x = inp.x
     if press is not None:
         x = inp.features(_press_torque(frames, tare, sections, tensors, press))
@@ -185,14 +186,17 @@ def fit_press_detector(
     parts: BundleParts,
     *,
     floating: bool = False,
+    robot: Any = None,
 ) -> tuple[Any, FloatArray]:
     """Fit the tare-norm detector into `parts` (its ``detector`` and ``press`` sections and
     tensors): the press smoothing, and with ``detector_subspace`` the score, that fit the
     training frames better, then the press's release (`_fit_release`). frames: the training
     frames (N); tare: their rest torques (N, n) [Nm]; floating: the robot stands on a floating
     base (``press_rebound`` None: the press's drop and ring are on only then, since a fixed
-    arm does not rebound after a release and on FR3 they cost recall). Returns the press spec
-    (None without press estimation) and the detector scores z (N,) of the training frames."""
+    arm does not rebound after a release and on FR3 they cost recall); robot: the robot model
+    (None: none), for the stance's internal foot forces the subspace scores leave out
+    (``detector_stance``). Returns the press spec (None without press estimation) and the
+    detector scores z (N,) of the training frames."""
     from ..train import DETECTOR_RANKS, _fit_detector, _press_spec
 
     sections, tensors = parts.sections, parts.tensors
@@ -201,13 +205,16 @@ def fit_press_detector(
     if press is not None and not rebound:
         press = replace(press, drop=0.0, ring=0.0)
     ranks = DETECTOR_RANKS if config.detector_subspace else ()
-    z = _fit_detector(frames, tare, sections, tensors, press=press, ranks=ranks)
+    ignore = _stance_directions(frames, config, robot, floating=floating) if ranks else None
+    z = _fit_detector(frames, tare, sections, tensors, press=press, ranks=ranks, ignore=ignore)
     if press is not None and press.smooth_s > 0:
         # smoothing pays where the rest noise is white (Spot's); where slow offsets dominate it
         # (FR3's) it only lags: keep the detector that fits better
         flat = replace(press, smooth_s=0.0)
         alt = BundleParts()
-        z2 = _fit_detector(frames, tare, alt.sections, alt.tensors, press=flat, ranks=ranks)
+        z2 = _fit_detector(
+            frames, tare, alt.sections, alt.tensors, press=flat, ranks=ranks, ignore=ignore
+        )
         f1_s = float(sections["detector"]["train_f1"])
         f1_0 = float(alt.sections["detector"]["train_f1"])
         if f1_0 > f1_s:
@@ -223,7 +230,25 @@ def fit_press_detector(
     if press is not None:
         press, z = _fit_release(frames, tare, sections, tensors, press, config.press_release)
         sections["press"] = press.to_json()
+    if ignore is not None and sections["detector"].get("rank", 0):
+        sections["detector"]["ignored_directions"] = int(ignore.shape[1])
     return press, z
+
+
+def _stance_directions(
+    frames: Any, config: UnitacConfig, robot: Any, *, floating: bool
+) -> FloatArray | None:
+    """The torque directions (n, m) the subspace scores leave out: the stance's internal foot
+    forces at the training frames' mean posture (`unitac.models.detector.stance_internal_torques`)
+    when ``detector_stance`` (None: on a floating base) and the robot model is known; else
+    None."""
+    on = floating if config.detector_stance is None else config.detector_stance
+    if not on or robot is None:
+        return None
+    from ..detector import stance_internal_torques
+
+    basis = stance_internal_torques(robot, np.asarray(frames.q, dtype=np.float64).mean(axis=0))
+    return basis if basis.shape[1] else None
 
 
 def _fit_release(
