@@ -161,3 +161,26 @@ def test_an_internal_force_offset_after_a_press_starts_no_press(spot: Any) -> No
         assert np.mean(z0[after] > thr_0) > 0.5  # fitted on the torques alone, it is a touch
     # the kernel's score is the detector's formula
     np.testing.assert_allclose(detector_z(offset, sigma, proj), 0.0, atol=1e-9)
+
+
+def test_training_leaves_the_internal_forces_out_on_feet_only(spot: Any) -> None:
+    from unitac.models.methods.base import BundleParts
+    from unitac.models.methods.unitac import UnitacConfig, fit_press_detector
+
+    frames = _recordings(spot, np.random.default_rng(3))
+    tare = np.zeros_like(frames.tau)
+    basis = stance_internal_torques(spot, spot.home.copy())
+
+    def fit(floating: bool, **kw: Any) -> Any:
+        parts = BundleParts()
+        cfg = UnitacConfig(detector_subspace=True, **kw)
+        fit_press_detector(frames, tare, cfg, parts, floating=floating, robot=spot)
+        return parts
+
+    on = fit(True)
+    assert on.sections["detector"]["rank"] > 0
+    assert on.sections["detector"]["ignored_directions"] == basis.shape[1]
+    np.testing.assert_allclose(on.tensors["detector.proj"] @ basis, 0.0, atol=1e-9)
+    for parts in (fit(True, detector_stance=False), fit(False)):  # as before session 15
+        assert "ignored_directions" not in parts.sections["detector"]
+        assert np.abs(parts.tensors["detector.proj"] @ basis).max() > 1e-3
