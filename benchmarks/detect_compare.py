@@ -11,8 +11,9 @@ held-out part (`unitac.runtime.press.press_batch`, what the live sensor computes
 p > 0.5. Printed: recall and precision over all frames, and "late" (issue 11's target): recall
 on contact frames 0.2 s or more after their press started, precision over those and every
 no-contact frame (as `unitac.models.evaluate.score`); then the fitted threshold and release.
-Seconds: the fit's wall time. Variants: ``main`` (the previous default: no hysteresis, no
-drop or ring), ``default`` (this code's: drop and ring on floating bases, no hysteresis),
+Seconds: the fit's wall time. Variants: ``main`` (session 12's default: per joint, no
+hysteresis, no drop or ring), ``default`` (this code's: drop and ring on floating bases, no
+hysteresis, the subspace score on fixed bases), ``per joint`` (default, per-joint score),
 ``rebound`` (drop and ring on any robot), ``fitted release``
 (default + the release fitted), ``release only`` (the release fitted, no drop or ring),
 ``release X`` (fixed), ``subspace`` (whitened signal-subspace score; on a floating base without
@@ -29,8 +30,9 @@ from typing import Any
 import numpy as np
 
 VARIANTS: dict[str, dict[str, Any]] = {
-    "main": {"press_release": 1.0, "press_rebound": False},
+    "main": {"press_release": 1.0, "press_rebound": False, "detector_subspace": False},
     "default": {},
+    "per joint": {"detector_subspace": False},
     "rebound": {"press_rebound": True},
     "fitted release": {"press_release": None},
     "release only": {"press_release": None, "press_rebound": False},

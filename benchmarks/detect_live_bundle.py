@@ -5,7 +5,7 @@ touches and the calibration-only touches), for measuring a detector change on ``
 without recollecting.
 
     .venv/bin/python benchmarks/detect_live_bundle.py ROBOT DEMO_DIR OUT_DIR [--epochs 30]
-        [--subspace]
+        [--subspace | --per-joint]   (default: TrainOptions' choice)
     # e.g. spot_arm /work/runs_s13 /tmp/L  ->  /tmp/L/spot_arm/bundle (calibrated)
 
 DEMO_DIR/<robot> must hold data_instance0, data_instance1 and (where the demo made them)
@@ -28,7 +28,11 @@ def main() -> None:
     ap.add_argument("out", type=Path)
     ap.add_argument("--epochs", type=int, default=30)
     ap.add_argument("--subspace", action="store_true", help="TrainOptions(detector_subspace=True)")
+    ap.add_argument(
+        "--per-joint", action="store_true", help="TrainOptions(detector_subspace=False)"
+    )
     args = ap.parse_args()
+    subspace = True if args.subspace else False if args.per_joint else None
     from unitac.demo import (
         _final_bundle,
         _LiveData,
@@ -66,7 +70,7 @@ def main() -> None:
         scored,
         dirs,
         root,
-        TrainOptions(epochs=args.epochs, seed=0, detector_subspace=args.subspace),
+        TrainOptions(epochs=args.epochs, seed=0, detector_subspace=subspace),
         live=live,
         log=print,
     )

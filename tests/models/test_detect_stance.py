@@ -184,3 +184,20 @@ def test_training_leaves_the_internal_forces_out_on_feet_only(spot: Any) -> None
     for parts in (fit(True, detector_stance=False), fit(False)):  # as before session 15
         assert "ignored_directions" not in parts.sections["detector"]
         assert np.abs(parts.tensors["detector.proj"] @ basis).max() > 1e-3
+
+
+def test_the_default_detector_is_the_subspace_on_fixed_bases_only(spot: Any) -> None:
+    from unitac.models.methods.base import BundleParts
+    from unitac.models.methods.unitac import UnitacConfig, fit_press_detector
+    from unitac.models.train import TrainOptions
+
+    assert TrainOptions().detector_subspace is None and UnitacConfig().detector_subspace is None
+    frames = _recordings(spot, np.random.default_rng(4))
+    tare = np.zeros_like(frames.tau)
+    ranks = {}
+    for floating in (False, True):
+        parts = BundleParts()
+        fit_press_detector(frames, tare, UnitacConfig(), parts, floating=floating, robot=spot)
+        ranks[floating] = parts.sections["detector"]["rank"]
+        assert ("detector.proj" in parts.tensors) == (ranks[floating] > 0)
+    assert ranks[False] > 0 and ranks[True] == 0  # a standing robot keeps the per-joint score

@@ -71,7 +71,9 @@ def test_release_is_fitted_where_light_presses_flicker() -> None:
     frames = _light_press_frames(np.random.default_rng(2))
     tare = np.zeros_like(frames.tau)
     parts = BundleParts()
-    press, z = fit_press_detector(frames, tare, UnitacConfig(press_release=None), parts)
+    # the per-joint score (a fixed base's default is the subspace one since session 15)
+    cfg = UnitacConfig(press_release=None, detector_subspace=False)
+    press, z = fit_press_detector(frames, tare, cfg, parts)
     det = parts.sections["detector"]
     choice = det["release_choice"]
     assert sorted(choice) == sorted(f"train_f1_release_{r:g}" for r in PRESS_RELEASES)
@@ -84,7 +86,8 @@ def test_release_is_fitted_where_light_presses_flicker() -> None:
     assert np.sum(hit & frames.contact) / np.sum(hit) >= 0.98
     # a given release is used as given
     fixed = BundleParts()
-    press1, _ = fit_press_detector(frames, tare, UnitacConfig(press_release=1.0), fixed)
+    cfg1 = UnitacConfig(press_release=1.0, detector_subspace=False)
+    press1, _ = fit_press_detector(frames, tare, cfg1, fixed)
     assert press1.release == 1.0
     assert list(fixed.sections["detector"]["release_choice"]) == ["train_f1_release_1"]
 
@@ -95,7 +98,7 @@ def test_rebound_logic_is_on_for_floating_bases_only() -> None:
 
     frames = _light_press_frames(np.random.default_rng(3))
     tare = np.zeros_like(frames.tau)
-    cfg = UnitacConfig()
+    cfg = UnitacConfig(detector_subspace=False)
     fixed, _ = fit_press_detector(frames, tare, cfg, BundleParts(), floating=False)
     legged, _ = fit_press_detector(frames, tare, cfg, BundleParts(), floating=True)
     assert (fixed.drop, fixed.ring) == (0.0, 0.0)
@@ -106,6 +109,10 @@ def test_rebound_logic_is_on_for_floating_bases_only() -> None:
     )
     assert legged.drop > 0.0 and legged.ring > 0.0
     forced, _ = fit_press_detector(
-        frames, tare, UnitacConfig(press_rebound=True), BundleParts(), floating=False
+        frames,
+        tare,
+        UnitacConfig(press_rebound=True, detector_subspace=False),
+        BundleParts(),
+        floating=False,
     )
     assert forced.drop == cfg.press_drop

@@ -7,7 +7,8 @@ kinds:
 
 - per joint (``proj`` None, the default): z = sqrt(mean_j((e_j / σ_j)²)), σ (n,) the rest
   noise [Nm];
-- signal subspace (``proj`` (k, n) [1/Nm], opt-in: ``TrainOptions(detector_subspace=True)``):
+- signal subspace (``proj`` (k, n) [1/Nm]; ``TrainOptions(detector_subspace=...)``, None: on
+  fixed-base arms):
   z = sqrt(mean_r((P e)_r²)). P = V_kᵀ W: W whitens the rest noise (W Σ_rest Wᵀ = I, so W e has
   unit, uncorrelated noise at rest) and V_k holds the k leading directions of whitened touch
   torques in training. A touch is a force (3) or wrench (6), so its torque lives in a few

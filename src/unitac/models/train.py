@@ -111,11 +111,11 @@ class TrainOptions:
     (``unitac``, floating bases, default features): add the touch wrench the legs carry
     (`unitac.models.leg_wrench`) as a feature; detector_subspace (tare-norm detector): also try
     the whitened signal-subspace scores of ranks DETECTOR_RANKS and keep the best on the training
-    frames (`_fit_detector`, `unitac.models.detector`). Off by default: offline it meets issue
-    11's recall target on both robots, but in `unitac react`'s simulated scenes Spot then
-    produced no touch event for 113 of 246 touches (35 with the per-joint score) and FR3's gated
-    right actions fell from 38 to 29 of 156 (docs/behaviors.md); session 15: with the rebound
-    logic, see docs/results.md "Session 15 (H1)". detector_stance (subspace scores, robots
+    frames (`_fit_detector`, `unitac.models.detector`); None (the default): on fixed-base arms
+    only. Offline it meets issue 11's recall target on both robots; on FR3 it also keeps `unitac
+    react`'s right and wrong actions (session 15, tuning seeds: 67 / 89 / 0 against 64 / 92 /
+    0), on Spot it does not (29 / 213 / 4 against 32 / 213 / 1; docs/results.md "Session 15
+    (H1)"). detector_stance (subspace scores, robots
     standing on feet): fit them without the torques of the stance's internal foot forces
     (`unitac.models.detector.stance_internal_torques`; None: on for floating bases).
     refine (``unitac``): refine contact estimates with the robot model's friction-cone fit
@@ -160,7 +160,7 @@ class TrainOptions:
     force_head: str = "joint"
     force_weight: float = 1.0
     leg_wrench: bool = True
-    detector_subspace: bool = False
+    detector_subspace: bool | None = None
     detector_stance: bool | None = None
     refine: bool | None = None
     extra: dict[str, Any] = field(default_factory=dict)

@@ -5,8 +5,9 @@ tens of postures the network generalises to new postures better without it), plu
 bases, the touch wrench the legs carry. Contact from a threshold on the tared torque in noise
 units (``detector="tare_norm"``, `unitac.models.detector`; per joint, or with
 ``detector_subspace`` the whitened signal-subspace score when it fits the training frames
-better), or a contact-probability head (``"head"``, BCE). With ``press``, the features are of
-the press torque (the tared torque averaged since the detected onset; `unitac.runtime.press`).
+better: the default on fixed-base arms), or a contact-probability head (``"head"``, BCE).
+With ``press``, the features are of the press torque (the tared torque averaged since the
+detected onset; `unitac.runtime.press`).
 The point head (UniTac-Net trunk, targets standardised) trains on the contact frames the
 detector sees; a force head beside it on the frames' true force; ``augment`` extra frames from
 the robot model at random surface points near the training postures (fixed-base arms
@@ -50,9 +51,9 @@ class UnitacConfig(MlpConfig):
     on floating bases); force head on/off,
     ``joint`` | ``probe``, its loss weight; leg_wrench feature on floating bases;
     detector_subspace: also try the tare-norm detector's signal-subspace scores (ranks
-    `unitac.models.train.DETECTOR_RANKS`; off) and, standing on feet, without the stance's
-    internal foot forces (detector_stance, None: on for floating bases); refine: the
-    model-based refinement of contact estimates (`unitac.models.refine`,
+    `unitac.models.train.DETECTOR_RANKS`; None: on fixed-base arms only) and, standing on
+    feet, without the stance's internal foot forces (detector_stance, None: on for floating
+    bases); refine: the model-based refinement of contact estimates (`unitac.models.refine`,
     `unitac.models.refine_floating` on a floating base; None: on where it can run)."""
 
     detector: str = "tare_norm"
@@ -74,7 +75,7 @@ class UnitacConfig(MlpConfig):
     force_head: str = "joint"
     force_weight: float = 1.0
     leg_wrench: bool = True
-    detector_subspace: bool = False
+    detector_subspace: bool | None = None
     detector_stance: bool | None = None
     refine: bool | None = None
 
@@ -189,12 +190,13 @@ def fit_press_detector(
     robot: Any = None,
 ) -> tuple[Any, FloatArray]:
     """Fit the tare-norm detector into `parts` (its ``detector`` and ``press`` sections and
-    tensors): the press smoothing, and with ``detector_subspace`` the score, that fit the
-    training frames better, then the press's release (`_fit_release`). frames: the training
-    frames (N); tare: their rest torques (N, n) [Nm]; floating: the robot stands on a floating
-    base (``press_rebound`` None: the press's drop and ring are on only then, since a fixed
-    arm does not rebound after a release and on FR3 they cost recall); robot: the robot model
-    (None: none), for the stance's internal foot forces the subspace scores leave out
+    tensors): the press smoothing, and with ``detector_subspace`` (None: on a fixed base) the
+    score, that fit the training frames better, then the press's release (`_fit_release`).
+    frames: the training frames (N); tare: their rest torques (N, n) [Nm]; floating: the robot
+    stands on a floating base (``press_rebound`` None: the press's drop and ring are on only
+    then, since a fixed arm does not rebound after a release and on FR3 they cost recall;
+    ``detector_subspace`` None: the subspace only without it); robot: the robot model (None:
+    none), for the stance's internal foot forces the subspace scores leave out
     (``detector_stance``). Returns the press spec (None without press estimation) and the
     detector scores z (N,) of the training frames."""
     from ..train import DETECTOR_RANKS, _fit_detector, _press_spec
@@ -204,7 +206,8 @@ def fit_press_detector(
     rebound = floating if config.press_rebound is None else config.press_rebound
     if press is not None and not rebound:
         press = replace(press, drop=0.0, ring=0.0)
-    ranks = DETECTOR_RANKS if config.detector_subspace else ()
+    subspace = not floating if config.detector_subspace is None else config.detector_subspace
+    ranks = DETECTOR_RANKS if subspace else ()
     ignore = _stance_directions(frames, config, robot, floating=floating) if ranks else None
     z = _fit_detector(frames, tare, sections, tensors, press=press, ranks=ranks, ignore=ignore)
     if press is not None and press.smooth_s > 0:
