@@ -2,13 +2,17 @@
 bundle that refines, on held-out recordings only.
 
     .venv/bin/python benchmarks/physics_confidence.py BUNDLE --fit CALIB_DATA... \
-        --check CHECK_DATA... [--out report.json] [--write BUNDLE_OUT]
+        --check CHECK_DATA... [--scope radius|whole] [--veto P] [--weights W...] \
+        [--temperatures T...] [--vetoes P...] [--out report.json] [--write BUNDLE_OUT]
 
 --fit: recordings to fit the temperature and weight on (the demo's calibration-only touches,
 ``data_instance0_calib``: every recording kept); --check: other held-out recordings (another
 robot instance) for the reliability table and the dispatcher replayed on each press, for the
 residual transfer alone and with the physics. --write: save the bundle with the fitted
-``physics_confidence`` section.
+``physics_confidence`` section. --scope, --veto, --weights, --temperatures: what the fit
+tries (`fit_physics`; default the library's); --vetoes: the fitted config with each veto
+also checked. Also prints the cost of the physics per decided
+frame (ms, the check's first 200 frames: the whole posterior's fit included).
 """
 
 from __future__ import annotations
@@ -48,6 +52,58 @@ def configuration_parity(frames: Any, pairs: HeldOutPairs) -> np.ndarray:
     return np.array([conf_of[int(e)] % 2 for e in pairs.episode], dtype=np.int64)
 
 
+def ms_per_frame(cls: Any, fr: PhysicsFrames, labels: Any, cfg: PhysicsConfig, n: int) -> float:
+    """The physics part of `frame_probs` on the first n frames with a posterior [ms/frame]
+    (run before anything else reads them, so that the lazy whole posteriors fit here)."""
+    rows = [i for i, p in enumerate(fr.posterior) if p is not None][:n]
+    sub = PhysicsFrames(
+        [fr.posterior[i] for i in rows],
+        fr.p_est[rows],
+        fr.q[rows],
+        [fr.residual[i] for i in rows],
+        [fr.truth[i] for i in rows],
+        fr.press[rows],
+    )
+    t0 = time.perf_counter()
+    frame_probs(cls, sub, labels, cfg)
+    return 1e3 * (time.perf_counter() - t0) / max(1, len(rows))
+
+
+def diagnose(cls: Any, fr: PhysicsFrames, labels: Any, cfg: PhysicsConfig) -> dict[str, Any]:
+    """Where the check's decision frames of a true region go at the gate 0.9: per region,
+    frames; those the whole posterior (T = 1, no network prior) makes sure (>= 0.9) of the
+    truth ("decidable"); of these, the ones the config is not sure of, split by why: the
+    radius posterior unused (the refiner fell back: spread, no candidate, small torque), used
+    but itself < 0.9, or >= 0.9 and the mixture with the residual transfer < 0.9."""
+    c_rad = PhysicsConfig(temperature=cfg.temperature, weight=1.0)
+    c_whole = PhysicsConfig(temperature=1.0, weight=1.0, scope="whole")
+    got = frame_probs(cls, fr, labels, cfg)
+    rad = frame_probs(cls, fr, labels, c_rad)
+    who = frame_probs(cls, fr, labels, c_whole)
+    out: dict[str, Any] = {}
+    for i, t in enumerate(fr.truth):
+        if t is None:
+            continue
+        row = out.setdefault(
+            t,
+            dict.fromkeys(("frames", "decidable", "sure", "unused", "radius_low", "mixed_low"), 0),
+        )
+        row["frames"] += 1
+        post = fr.posterior[i]
+        if who[i].get(t, 0.0) < 0.9 or getattr(post, "whole", None) is None:
+            continue
+        row["decidable"] += 1
+        if got[i].get(t, 0.0) >= 0.9:
+            row["sure"] += 1
+        elif post is None or not post.used:
+            row["unused"] += 1
+        elif rad[i].get(t, 0.0) < 0.9:
+            row["radius_low"] += 1
+        else:
+            row["mixed_low"] += 1
+    return out
+
+
 def frames_of(conf: RegionConfidence, pairs: HeldOutPairs) -> PhysicsFrames:
     assert pairs.posterior is not None
     res = [conf.region_probs(p, q) for p, q in zip(pairs.p_est, pairs.q, strict=True)]
@@ -71,7 +127,18 @@ def main() -> None:
     ap.add_argument("--check", nargs="+", required=True)
     ap.add_argument("--out")
     ap.add_argument("--write")
+    ap.add_argument("--scope", default="radius")
+    ap.add_argument("--veto", type=float, default=0.0)
+    ap.add_argument("--weights", type=float, nargs="+")
+    ap.add_argument("--temperatures", type=float, nargs="+")
+    ap.add_argument("--vetoes", type=float, nargs="*", default=[])
     a = ap.parse_args()
+    opts: dict[str, Any] = {"scope": a.scope, "veto": a.veto}
+    if a.weights:
+        opts["weights"] = tuple(a.weights)
+    if a.temperatures:
+        opts["temperatures"] = tuple(a.temperatures)
+    whole = a.scope == "whole" or a.veto > 0 or bool(a.vetoes)
     b = Bundle.load(a.bundle)
     robot = b.robot_model()
     rmap = builtin_region_map(robot.name)
@@ -82,17 +149,19 @@ def main() -> None:
     labels = candidate_labels(b)
     t0 = time.perf_counter()
     fit_frames = load_training_data(a.fit).frames
-    fit_pairs = stream_pairs(b, fit_frames, posterior=True)
+    fit_pairs = stream_pairs(b, fit_frames, posterior=True, whole=whole)
     print(f"fit frames {fit_pairs.p_est.shape[0]} ({time.perf_counter() - t0:.0f} s)", flush=True)
     fold = configuration_parity(fit_frames, fit_pairs)
-    cfg, fit_rep = fit_bundle(b, cls, fit_pairs, fold)
+    cfg, fit_rep = fit_bundle(b, cls, fit_pairs, fold, **opts)
     print(f"fitted {cfg} {fit_rep['log_loss']} used {fit_rep['used']}", flush=True)
     for row in fit_rep["grid"]:
         print(f"  T {row[0]:6.2f}  w {row[1]:.2f}  loss {row[2]:.4f}  wrong {row[3]}")
     chk = stream_pairs(
-        b, load_training_data(a.check).frames, per_recording=1_000_000, posterior=True
+        b, load_training_data(a.check).frames, per_recording=1_000_000, posterior=True, whole=whole
     )
     chk_fr = frames_of(conf, chk)
+    ms = ms_per_frame(cls, chk_fr, labels, cfg, 200)
+    print(f"physics part: {ms:.2f} ms per decided frame", flush=True)
     sus = rmap.dispatch.sustain_s
     out: dict[str, Any] = {
         "bundle": a.bundle,
@@ -100,13 +169,23 @@ def main() -> None:
         "check": a.check,
         "config": cfg.to_json(),
         "fit_report": fit_rep,
+        "ms_per_frame": round(ms, 3),
     }
     out["residual"] = report(list(chk_fr.residual), chk_fr, chk, sus)
     out["physics"] = report(frame_probs(cls, chk_fr, labels, cfg), chk_fr, chk, sus)
     for w in (0.5, 1.0):
-        c2 = PhysicsConfig(temperature=cfg.temperature, weight=w)
+        c2 = PhysicsConfig(temperature=cfg.temperature, weight=w, scope=cfg.scope, veto=cfg.veto)
         out[f"physics_w{w}"] = report(frame_probs(cls, chk_fr, labels, c2), chk_fr, chk, sus)
-    for k in ("residual", "physics", "physics_w0.5", "physics_w1.0"):
+    if whole:
+        out["diagnosis"] = diagnose(cls, chk_fr, labels, cfg)
+        for region, row in out["diagnosis"].items():
+            print("diagnosis", region, row)
+    keys = ["residual", "physics", "physics_w0.5", "physics_w1.0"]
+    for v in a.vetoes:
+        c3 = PhysicsConfig(temperature=cfg.temperature, weight=cfg.weight, scope=cfg.scope, veto=v)
+        out[f"physics_veto{v:g}"] = report(frame_probs(cls, chk_fr, labels, c3), chk_fr, chk, sus)
+        keys.append(f"physics_veto{v:g}")
+    for k in keys:
         r = out[k]
         print(k, "ECE", r["ece"], "bins", r["bins"])
         print(

@@ -17,6 +17,7 @@ from unitac.behaviors.physics_confidence import (
     PhysicsConfig,
     PhysicsFrames,
     fit_physics,
+    frame_probs,
     log_loss,
     mix,
     physics_probs,
@@ -24,7 +25,7 @@ from unitac.behaviors.physics_confidence import (
 from unitac.behaviors.regions import RegionClassifier, parse_region_map
 from unitac.errors import BundleError, ConfigError
 from unitac.models.model_based import CandidateSet
-from unitac.models.refine import Posterior, RefineConfig, Refiner
+from unitac.models.refine import LiveRefiner, Posterior, RefineConfig, Refiner
 from unitac.robots.model import RobotModel
 from unitac.runtime.confidence import Calibration
 
@@ -344,3 +345,153 @@ def test_stored_config_survives_save_and_load(toy_bundle: tuple, tmp_path: objec
     assert PhysicsConfig.from_json(loaded.config[CONFIG_KEY]) == cfg
     assert loaded.config[CONFIG_KEY]["fit"] == {"frames": 10, "used": 4, "log_loss": 0.3}
     assert CONFIG_KEY not in b.config
+
+
+def _exact_residuals(arm: RobotModel, cls: RegionClassifier) -> RegionConfidence:
+    """A residual transfer whose held-out estimates on the hand's top face were all exact:
+    sure (>= 0.9) of ``hand_top`` for an estimate there, whatever the torques say."""
+    rot, pos = arm.link_pose("l4", Q)
+    pts = [
+        pos + rot @ np.array([x, y, 0.04]) for x in np.linspace(0.0, 0.12, 13) for y in (0.0, 0.02)
+    ]
+    p = np.array(pts)
+    return RegionConfidence(cls, Calibration(p, p.copy(), np.arange(len(pts)), k=8))
+
+
+def _live(ref: Refiner) -> LiveRefiner:
+    live = LiveRefiner(ref, cache_tol=1e-12, posterior=True)
+    live.whole = True
+    return live
+
+
+def test_whole_posterior_covers_every_candidate_and_sums_to_one(
+    arm: RobotModel, setup: tuple
+) -> None:
+    """The posterior over every candidate: one weight per surface sample, summing to 1 at any
+    temperature, its cost the cone fit's residual over its variance (no network prior), and
+    peaked near the planted touch even when the network's estimate is 1 m off (no candidate
+    in the radius: no radius posterior, the whole one all the same)."""
+    ref, cand, _, _ = setup
+    live = _live(ref)
+    geo = ref.localizer.geometry(Q[None])
+    li = cand.links.index("l4")
+    i = next(k for k in range(len(cand)) if cand.link_index[k] == li and cand.p_link[k][0] > 0.07)
+    tau = _touch(arm, cand, i)
+    for p_hat in (geo.p_base[0, i], geo.p_base[0, i] + np.array([1.0, 0.0, 0.0])):
+        out = live.step(Q, tau, np.zeros(4), Q, p_hat)
+        assert out.posterior is not None and out.posterior[0] is not None
+        whole = out.posterior[0].whole
+        assert whole is not None and whole.used
+        np.testing.assert_array_equal(whole.index, np.arange(len(cand)))
+        for t in (0.25, 1.0, 8.0):
+            w = whole.weights(t)
+            assert w.shape == (len(cand),) and np.all(w >= 0.0)
+            assert float(w.sum()) == pytest.approx(1.0)
+        d = np.linalg.norm(geo.p_base[0] - geo.p_base[0, i], axis=1)
+        # 4 joints and the model error spread it along the hand; near the touch it is dense
+        assert float(whole.weights()[d < 0.03].sum()) > 5.0 * float(np.mean(d < 0.03))
+    # the estimate far off: nothing in the radius, so the radius posterior is empty and unused
+    assert not out.posterior[0].used and out.posterior[0].index.size == 0
+    # without asking for it: none attached
+    plain = LiveRefiner(ref, cache_tol=1e-12, posterior=True).step(Q, tau, np.zeros(4), Q, p_hat)
+    assert plain.posterior == (None,)
+
+
+def test_veto_removes_a_region_the_torques_rule_out(arm: RobotModel, setup: tuple) -> None:
+    """A touch on the second link (joints 1-2 loaded, not 3-4) that the network puts on the
+    hand: the residual transfer alone is sure of ``hand_top`` (a wrong action at 0.9); the
+    veto, from the posterior over every candidate (a push on the hand would load joints 3-4),
+    takes ``hand_top`` away. A touch on the hand itself keeps its sure ``hand_top`` under the
+    same veto."""
+    ref, cand, labels, cls = setup
+    res = _exact_residuals(arm, cls)
+    live = _live(ref)
+    geo = ref.localizer.geometry(Q[None])
+    rot, pos = arm.link_pose("l4", Q)
+    on_hand = pos + rot @ np.array([0.06, 0.0, 0.04])
+    alone = PhysicsConfig(weight=0.0)  # the residual transfer alone
+    veto = PhysicsConfig(weight=0.0, veto=0.01)
+    li2 = cand.links.index("l2")
+    tried = 0
+    for i in [k for k in range(len(cand)) if cand.link_index[k] == li2][:6]:
+        out = live.step(Q, _touch(arm, cand, i), np.zeros(4), Q, on_hand)
+        post = None if out.posterior is None else out.posterior[0]
+        if post is None:
+            continue  # too little torque to refine, or to veto
+        tried += 1
+        before = PhysicsConfidence(
+            cls, res, labels=labels, source=lambda p, post=post: post, config=alone
+        )
+        assert before.region_probs(on_hand, Q).get("hand_top", 0.0) >= 0.9
+        after = PhysicsConfidence(
+            cls, res, labels=labels, source=lambda p, post=post: post, config=veto
+        )
+        assert after.region_probs(on_hand, Q).get("hand_top", 0.0) == 0.0
+        assert after.vetoes == 1
+    assert tried >= 4
+    li = cand.links.index("l4")
+    hand = [
+        k
+        for k in range(len(cand))
+        if cand.link_index[k] == li and cand.p_link[k][2] > 0.0399 and cand.p_link[k][0] > 0.04
+    ]
+    for i in hand[:4]:
+        p_true = geo.p_base[0, i]
+        out = live.step(Q, _touch(arm, cand, i), np.zeros(4), Q, p_true)
+        assert out.posterior is not None
+        post = out.posterior[0]
+        conf = PhysicsConfidence(
+            cls, res, labels=labels, source=lambda p, post=post: post, config=veto
+        )
+        assert conf.region_probs(p_true, Q).get("hand_top", 0.0) >= 0.9
+
+
+def test_whole_scope_and_veto_offline_equal_live(arm: RobotModel, setup: tuple) -> None:
+    """`frame_probs` (the fit's and the benchmark's path) gives what `PhysicsConfidence`
+    gives live, for the whole posterior's scope and the veto; probabilities sum to <= 1."""
+    ref, cand, labels, cls = setup
+    res = _wide_residuals(arm, cls)
+    live = _live(ref)
+    geo = ref.localizer.geometry(Q[None])
+    rng = np.random.default_rng(6)
+    rows = rng.choice(len(cand), size=16, replace=False)
+    posts, p_hat = [], []
+    for i in rows:
+        ph = geo.p_base[0, i] + rng.normal(scale=0.04, size=3)
+        out = live.step(Q, _touch(arm, cand, int(i)), np.zeros(4), Q, ph)
+        posts.append(None if out.posterior is None else out.posterior[0])
+        p_hat.append(ph)
+    assert sum(p is not None and p.whole is not None for p in posts) >= 8
+    p_est = np.array(p_hat)
+    q = np.tile(Q, (len(rows), 1))
+    resid = [res.region_probs(p, Q) for p in p_est]
+    frames = PhysicsFrames(posts, p_est, q, resid, [None] * len(rows), np.arange(len(rows)))
+    for cfg in (
+        PhysicsConfig(temperature=2.0, weight=0.5, scope="whole"),
+        PhysicsConfig(temperature=0.5, weight=1.0, scope="whole", veto=0.05),
+        PhysicsConfig(temperature=1.0, weight=0.5, veto=0.05),
+    ):
+        offline = frame_probs(cls, frames, labels, cfg)
+        for k, post in enumerate(posts):
+            conf = PhysicsConfidence(
+                cls, res, labels=labels, source=lambda p, post=post: post, config=cfg
+            )
+            got = conf.region_probs(p_est[k], Q)
+            assert sum(got.values()) <= 1.0 + 1e-9
+            assert set(got) == set(offline[k])
+            for r, v in got.items():
+                assert offline[k][r] == pytest.approx(v, abs=1e-9)
+
+
+def test_scope_and_veto_config() -> None:
+    cfg = PhysicsConfig(temperature=0.5, weight=1.0, scope="whole", veto=0.02)
+    assert PhysicsConfig.from_json(cfg.to_json()) == cfg
+    # an old bundle's section (no scope, no veto) reads as the radius posterior, no veto
+    old = PhysicsConfig.from_json(
+        {"temperature": 1.0, "weight": 0.5, "min_weight": 1e-4, "version": 1}
+    )
+    assert old.scope == "radius" and old.veto == 0.0
+    with pytest.raises(BundleError, match=r"unknown scope 'all'; valid: \['radius', 'whole'\]"):
+        PhysicsConfig.from_json({"scope": "all"})
+    with pytest.raises(ConfigError, match="veto"):
+        PhysicsConfig(veto=1.0)

@@ -43,16 +43,37 @@ CONFIG_KEY = "physics_confidence"
 
 
 class Posterior(Protocol):
-    """The refiner's posterior of one frame (`unitac.models.refine.Posterior`; behaviours
-    know nothing of models): index (M,) candidates, p_base (M, 3) [m], cost (M,), used."""
+    """The refiner's posterior of one frame (`unitac.models.refine.Posterior`, or the
+    `unitac.models.refine.WholePosterior` over every candidate attached to it as ``whole``;
+    behaviours know nothing of models): index (M,) candidates, p_base (M, 3) [m], cost (M,),
+    used."""
 
     @property
     def index(self) -> NDArray[np.int64]: ...
     @property
     def p_base(self) -> FloatArray: ...
     @property
+    def cost(self) -> FloatArray: ...
+    @property
     def used(self) -> bool: ...
     def weights(self, temperature: float = 1.0) -> FloatArray: ...
+
+
+#: the temperatures `fit_veto` tries for the veto's whole posterior (1: the refiner's cost)
+VETO_TEMPERATURES = (1.0, 2.0, 4.0, 8.0, 16.0, 32.0)
+#: the largest share of held-out frames whose true region `fit_veto` lets the veto remove
+MAX_FALSE_VETO = 0.01
+
+
+def whole_of(post: Posterior | None) -> Posterior | None:
+    """The posterior over every candidate attached to a frame's posterior (None: none)."""
+    return None if post is None else getattr(post, "whole", None)
+
+
+def vetoed(probs: Mapping[str, float], whole: Mapping[str, float], veto: float) -> dict[str, float]:
+    """`probs` less the regions the whole posterior's region probabilities `whole` give less
+    than `veto` (their probability becomes 0: never acted on)."""
+    return {k: v for k, v in probs.items() if whole.get(k, 0.0) >= veto}
 
 
 #: the posterior of the frame whose estimate is the given point (3,) [m], or None
@@ -60,20 +81,43 @@ class Posterior(Protocol):
 PosteriorSource = Callable[[FloatArray], Posterior | None]
 
 
+#: the physics posteriors `PhysicsConfig.scope` chooses among: the refiner's candidates in its
+#: radius of the network's estimate (with its prior), or every surface candidate
+SCOPES = ("radius", "whole")
+
+
 @dataclass(frozen=True)
 class PhysicsConfig:
     """temperature: T of exp(−cost/2T) (> 0; 1: the refiner's own cost); weight: w of the
     physics in [0, 1] (0: the residual transfer alone); min_weight: candidates lighter than
-    this share of the posterior are not classified (their weight stays "no region")."""
+    this share of the posterior are not classified (their weight stays "no region").
+
+    scope: the physics posterior mixed in (`SCOPES`): ``radius`` the refiner's, over the
+    candidates within its radius of the network's estimate, used only where the refiner
+    chose a point; ``whole`` the `unitac.models.refine.WholePosterior` over every surface
+    candidate (uniform prior), used wherever the torque is large enough to refine.
+    veto: act on a region only if the whole posterior at `veto_temperature` (1: the
+    refiner's model-error whitening) gives it at least this probability (0: no veto): a
+    region the torques make implausible (a touch with no arm-joint torque on the arm) gets
+    probability 0 (`fit_veto` chooses the temperature on held-out touches)."""
 
     temperature: float = 1.0
     weight: float = 1.0
     min_weight: float = 1e-4
+    scope: str = "radius"
+    veto: float = 0.0
+    veto_temperature: float = 1.0
     version: int = 1
 
     def __post_init__(self) -> None:
         if not self.temperature > 0:
             raise ConfigError(f"must be > 0, got {self.temperature}", field="temperature")
+        if self.scope not in SCOPES:
+            raise ConfigError(f"unknown scope {self.scope!r}; valid: {list(SCOPES)}", field="scope")
+        if not 0.0 <= self.veto < 1.0:
+            raise ConfigError(f"must be in [0, 1), got {self.veto}", field="veto")
+        if not self.veto_temperature > 0:
+            raise ConfigError(f"must be > 0, got {self.veto_temperature}", field="veto_temperature")
         if not 0.0 <= self.weight <= 1.0:
             raise ConfigError(f"must be in [0, 1], got {self.weight}", field="weight")
         if not 0.0 <= self.min_weight < 1.0:
@@ -174,6 +218,8 @@ class PhysicsConfidence:
         #: decided frames that used the physics / fell back to the residual transfer
         self.used = 0
         self.fell_back = 0
+        #: decided frames that the veto checked
+        self.vetoes = 0
 
     def region_probs(
         self, point: FloatArray, q: FloatArray, label: str | None = None
@@ -189,21 +235,33 @@ class PhysicsConfidence:
         """`region_probs` of an estimate (3,) [m] given its frame's posterior (None: none)."""
         cfg = self.config
         qv = np.asarray(q, dtype=np.float64)
-        if post is None or not post.used or cfg.weight == 0.0:
+        whole = whole_of(post)
+        phys_post = whole if cfg.scope == "whole" else post
+        if phys_post is None or not phys_post.used or cfg.weight == 0.0:
             self.fell_back += 1
-            return self.fallback.region_probs(point, qv)
-        self.used += 1
-        phys = physics_probs(
+            out: Mapping[str, float] = self.fallback.region_probs(point, qv)
+        else:
+            self.used += 1
+            phys = self._probs(phys_post, qv, cfg.temperature)
+            out = (
+                phys
+                if cfg.weight >= 1.0
+                else mix(phys, self.fallback.region_probs(point, qv), cfg.weight)
+            )
+        if cfg.veto > 0.0 and whole is not None:
+            self.vetoes += 1
+            out = vetoed(out, self._probs(whole, qv, cfg.veto_temperature), cfg.veto)
+        return out
+
+    def _probs(self, post: Posterior, q: FloatArray, temperature: float) -> dict[str, float]:
+        return physics_probs(
             self.classifier,
             post,
-            qv,
+            q,
             self.labels,
-            temperature=cfg.temperature,
-            min_weight=cfg.min_weight,
+            temperature=temperature,
+            min_weight=self.config.min_weight,
         )
-        if cfg.weight >= 1.0:
-            return phys
-        return mix(phys, self.fallback.region_probs(point, qv), cfg.weight)
 
 
 def bundle_confidence(
@@ -218,6 +276,7 @@ def bundle_confidence(
         return fallback
     cfg = PhysicsConfig.from_json(doc, source=f"bundle config {CONFIG_KEY!r}")
     refiner.posterior = True
+    refiner.whole = cfg.scope == "whole" or cfg.veto > 0.0
     return PhysicsConfidence(
         classifier, fallback, labels=candidate_labels(bundle), source=sensor.posterior, config=cfg
     )
@@ -253,33 +312,89 @@ WEIGHTS = (0.0, 0.25, 0.5)
 GATES = (0.85, 0.9, 0.95)
 
 
+#: one frame's candidates classified (`classify_candidates`): the map's region names and per
+#: candidate the index of its region among them (-1: none)
+Classified = tuple[tuple[str, ...], NDArray[np.int64]]
+
+
+def classify_frames(
+    classifier: RegionClassifier,
+    frames: PhysicsFrames,
+    labels: NDArray[np.object_],
+    *,
+    max_temperature: float,
+    min_weight: float = 1e-4,
+) -> list[tuple[Classified | None, Classified | None]]:
+    """Per frame, its radius posterior's and its whole posterior's candidates classified
+    (None: no such posterior, or a radius one the refiner did not use). Of a whole posterior
+    only the candidates that can weigh `min_weight` at some temperature <= `max_temperature`
+    (cost − min cost <= 2 T ln(1/min_weight)) are classified, the others are -1."""
+    out: list[tuple[Classified | None, Classified | None]] = []
+    for post, q in zip(frames.posterior, frames.q, strict=True):
+        rad = (
+            None
+            if post is None or not post.used
+            else classify_candidates(classifier, post, q, labels)
+        )
+        whole = whole_of(post)
+        wcl = None
+        if whole is not None:
+            cost = whole.cost
+            keep = np.flatnonzero(
+                cost - np.min(cost) <= 2.0 * max_temperature * np.log(1 / min_weight)
+            )
+            names = tuple(r.name for r in classifier.map.regions)
+            idx = np.full(cost.size, -1, dtype=np.int64)
+            found = classifier.classify_many(
+                whole.p_base[keep], q, [str(x) for x in labels[whole.index[keep]]]
+            )
+            idx[keep] = [-1 if r is None else names.index(r.name) for r in found]
+            wcl = (names, idx)
+        out.append((rad, wcl))
+    return out
+
+
+def _sums(
+    post: Posterior, c: Classified, temperature: float, min_weight: float
+) -> dict[str, float]:
+    """Region -> weight of a classified posterior at temperature T."""
+    w = post.weights(temperature)
+    w = np.where(w >= min_weight, w, 0.0)
+    hit = c[1] >= 0
+    sums = np.bincount(c[1][hit], weights=w[hit], minlength=len(c[0]))
+    return {n: float(v) for n, v in zip(c[0], sums, strict=True) if v > 0.0}
+
+
 def frame_probs(
     classifier: RegionClassifier,
     frames: PhysicsFrames,
     labels: NDArray[np.object_],
     config: PhysicsConfig,
     *,
-    classified: Sequence[tuple[tuple[str, ...], NDArray[np.int64]] | None] | None = None,
+    classified: Sequence[tuple[Classified | None, Classified | None]] | None = None,
 ) -> list[Mapping[str, float]]:
     """`PhysicsConfidence.probs_of` of every frame, from its stored residual probabilities
-    (the same numbers). classified: `classify_candidates` of each frame's posterior, to try
-    many configs without classifying again."""
+    (the same numbers, up to the candidates `classify_frames` leaves out). classified:
+    `classify_frames` of the frames, to try many configs without classifying again."""
+    cfg = config
+    if classified is None:
+        t_max = max(cfg.temperature, cfg.veto_temperature)
+        classified = classify_frames(
+            classifier, frames, labels, max_temperature=t_max, min_weight=cfg.min_weight
+        )
     out: list[Mapping[str, float]] = []
-    for i, (post, q, res) in enumerate(
-        zip(frames.posterior, frames.q, frames.residual, strict=True)
+    for post, res, (c_rad, c_whole) in zip(
+        frames.posterior, frames.residual, classified, strict=True
     ):
-        if post is None or not post.used or config.weight == 0.0:
-            out.append(res)
-            continue
-        c = classified[i] if classified is not None else None
-        if c is None:
-            c = classify_candidates(classifier, post, q, labels)
-        w = post.weights(config.temperature)
-        w = np.where(w >= config.min_weight, w, 0.0)
-        hit = c[1] >= 0
-        sums = np.bincount(c[1][hit], weights=w[hit], minlength=len(c[0]))
-        phys = {n: float(v) for n, v in zip(c[0], sums, strict=True) if v > 0.0}
-        out.append(mix(phys, res, config.weight) if config.weight < 1.0 else phys)
+        whole = whole_of(post)
+        phys_post, c = (whole, c_whole) if cfg.scope == "whole" else (post, c_rad)
+        p: Mapping[str, float] = res
+        if phys_post is not None and phys_post.used and c is not None and cfg.weight > 0.0:
+            phys = _sums(phys_post, c, cfg.temperature, cfg.min_weight)
+            p = mix(phys, res, cfg.weight) if cfg.weight < 1.0 else phys
+        if cfg.veto > 0.0 and whole is not None and c_whole is not None:
+            p = vetoed(p, _sums(whole, c_whole, cfg.veto_temperature, cfg.min_weight), cfg.veto)
+        out.append(p)
     return out
 
 
@@ -288,7 +403,7 @@ def classify_candidates(
     posterior: Posterior,
     q: FloatArray,
     labels: NDArray[np.object_],
-) -> tuple[tuple[str, ...], NDArray[np.int64]]:
+) -> Classified:
     """Every candidate of a posterior classified at posture q: (the map's region names, per
     candidate the index of its region among them, -1: none)."""
     names = tuple(r.name for r in classifier.map.regions)
@@ -306,6 +421,40 @@ def log_loss(probs: Sequence[Mapping[str, float]], truth: Sequence[str | None]) 
     return tot / max(1, len(truth))
 
 
+def fit_veto(
+    frames: PhysicsFrames,
+    classified: Sequence[tuple[Classified | None, Classified | None]],
+    *,
+    veto: float,
+    temperatures: Sequence[float] = VETO_TEMPERATURES,
+    max_false: float = MAX_FALSE_VETO,
+    min_weight: float = 1e-4,
+) -> tuple[float | None, list[tuple[float, float]]]:
+    """The least veto temperature (of `temperatures`) at which the veto removes the true
+    region of at most `max_false` of the held-out frames that have a true region and a whole
+    posterior (`classify_frames`' classification), and per temperature tried that share.
+    None: no temperature is safe enough (the veto must stay off)."""
+    rows = [
+        i
+        for i, (t, c) in enumerate(zip(frames.truth, classified, strict=True))
+        if t is not None and c[1] is not None and whole_of(frames.posterior[i]) is not None
+    ]
+    shares: list[tuple[float, float]] = []
+    best: float | None = None
+    for tv in sorted(temperatures):
+        false = 0
+        for i in rows:
+            whole = whole_of(frames.posterior[i])
+            c = classified[i][1]
+            assert whole is not None and c is not None
+            false += _sums(whole, c, tv, min_weight).get(str(frames.truth[i]), 0.0) < veto
+        share = false / max(1, len(rows))
+        shares.append((float(tv), round(share, 4)))
+        if best is None and share <= max_false:
+            best = float(tv)
+    return best, shares
+
+
 def fit_physics(
     classifier: RegionClassifier,
     frames: PhysicsFrames,
@@ -315,25 +464,41 @@ def fit_physics(
     weights: Sequence[float] = WEIGHTS,
     gates: Sequence[float] = (),
     sustain_s: float = 0.25,
+    scope: str = "radius",
+    veto: float = 0.0,
 ) -> tuple[PhysicsConfig, dict[str, Any]]:
     """The (T, w) of least `log_loss` on held-out frames; with `gates` (e.g. `GATES`) and
     ``frames.age``, only among those that act wrongly no more often than the residual
     transfer alone (w = 0) when the dispatcher is replayed on the held-out presses
     (`press_decisions` at every threshold of `gates`). Returns it and a report: per pair
     tried (``grid``) T, w, log loss and the wrong presses per gate ([] without gates); the
-    frames that had a posterior the refiner used (``used``)."""
+    frames that had a posterior the refiner used (``used``). scope, veto: those of every
+    `PhysicsConfig` tried (``whole`` and a veto need the frames' whole posteriors); the veto's
+    temperature is `fit_veto`'s on the same frames (its shares of true regions vetoed per
+    temperature: ``veto_false``; none safe: the veto is off)."""
     grid: list[tuple[float, float, float, list[int]]] = []
     best: tuple[float, PhysicsConfig] | None = None
     base_wrong: list[int] | None = None
-    classified = [
-        None if p is None or not p.used else classify_candidates(classifier, p, q, labels)
-        for p, q in zip(frames.posterior, frames.q, strict=True)
-    ]
+    t_max = max(*temperatures, *(VETO_TEMPERATURES if veto > 0.0 else ()))
+    classified = classify_frames(classifier, frames, labels, max_temperature=t_max)
+    veto_t, veto_false = 1.0, list[tuple[float, float]]()
+    if veto > 0.0:
+        found, veto_false = fit_veto(frames, classified, veto=veto)
+        if found is None:
+            veto = 0.0  # no temperature vetoes few enough true regions: no veto
+        else:
+            veto_t = found
     for t in temperatures:
         for w in weights:
             if w == 0.0 and t != temperatures[0]:
                 continue  # the residual transfer alone: T does not matter
-            cfg = PhysicsConfig(temperature=float(t), weight=float(w))
+            cfg = PhysicsConfig(
+                temperature=float(t),
+                weight=float(w),
+                scope=scope,
+                veto=veto,
+                veto_temperature=veto_t,
+            )
             probs = frame_probs(classifier, frames, labels, cfg, classified=classified)
             loss = log_loss(probs, frames.truth)
             wrong = _wrong(probs, frames, gates, sustain_s)
@@ -347,6 +512,7 @@ def fit_physics(
         raise ConfigError("no temperature and weight to try", field="temperatures")
     used = sum(1 for p in frames.posterior if p is not None and p.used)
     rep: dict[str, Any] = {"frames": len(frames.truth), "used": used, "log_loss": round(best[0], 4)}
+    rep["veto_false"] = veto_false
     rep["gates"] = list(gates)
     rep["wrong_residual"] = base_wrong
     rep["grid"] = grid
@@ -417,10 +583,12 @@ def fit_bundle(
     classifier: RegionClassifier,
     pairs: HeldOutPairs,
     fold: NDArray[np.int64],
+    **fit: Any,
 ) -> tuple[PhysicsConfig, dict[str, Any]]:
-    """The `PhysicsConfig` of a calibrated bundle that refines, fitted (`fit_physics`) on
-    held-out `pairs` with their posteriors (`stream_pairs(posterior=True)`), the residual
-    transfer cross-fitted over `fold` (`crossfit_residual`). Returns it and the fit report."""
+    """The `PhysicsConfig` of a calibrated bundle that refines, fitted (`fit_physics`, with
+    its options `fit`) on held-out `pairs` with their posteriors
+    (`stream_pairs(posterior=True)`), the residual transfer cross-fitted over `fold`
+    (`crossfit_residual`). Returns it and the fit report."""
     cal = Calibration.from_bundle(bundle)
     if cal is None or pairs.posterior is None:
         raise ConfigError(
@@ -434,19 +602,20 @@ def fit_bundle(
     frames = PhysicsFrames(
         pairs.posterior, pairs.p_est, pairs.q, res, truth, pairs.episode, pairs.age
     )
-    return fit_physics(classifier, frames, candidate_labels(bundle))
+    return fit_physics(classifier, frames, candidate_labels(bundle), **fit)
 
 
 def fit_on_frames(
-    bundle: Any, classifier: RegionClassifier, frames: Any
+    bundle: Any, classifier: RegionClassifier, frames: Any, **fit: Any
 ) -> tuple[PhysicsConfig, dict[str, Any]]:
     """`fit_bundle` on held-out recordings `frames` (`unitac.models.frames.LabeledFrames`,
     e.g. the demo's calibration-only touches): streamed through the bundle's live sensor
     (`stream_pairs`, posteriors kept), cross-fitted over the parity of each recording's
-    configuration."""
+    configuration. fit: `fit_physics`'s options (scope, veto, temperatures, weights)."""
     from ..runtime.confidence import stream_pairs
 
-    pairs = stream_pairs(bundle, frames, posterior=True)
+    whole = fit.get("scope", "radius") == "whole" or fit.get("veto", 0.0) > 0.0
+    pairs = stream_pairs(bundle, frames, posterior=True, whole=whole)
     conf_of = {int(e): int(c) for e, c in zip(frames.episode, frames.configuration, strict=True)}
     fold = np.array([conf_of[int(e)] % 2 for e in pairs.episode], dtype=np.int64)
     if np.unique(fold).size < 2:

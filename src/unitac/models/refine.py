@@ -21,6 +21,7 @@ not. Combined, per contact frame:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from typing import TYPE_CHECKING, Any
 
@@ -121,14 +122,79 @@ class Posterior:
     p_base: FloatArray
     cost: FloatArray
     used: bool
+    #: the posterior over every candidate (`WholePosterior`), when the live refiner was asked
+    #: for it (``whole``), else None
+    whole: WholePosterior | None = None
 
     def weights(self, temperature: float = 1.0) -> FloatArray:
         """The normalised posterior exp(−cost/2T) / Σ (M,), summing to 1 (empty: none)."""
-        if self.cost.size == 0:
-            return np.zeros(0)
-        e = -0.5 * (self.cost - float(np.min(self.cost))) / float(temperature)
-        w: FloatArray = np.exp(e)
-        return w / float(w.sum())
+        return _weights(self.cost, temperature)
+
+
+def _weights(cost: FloatArray, temperature: float) -> FloatArray:
+    """exp(−cost/2T) normalised (M,) (empty: empty)."""
+    if cost.size == 0:
+        return np.zeros(0)
+    e = -0.5 * (cost - float(np.min(cost))) / float(temperature)
+    w: FloatArray = np.exp(e)
+    return w / float(w.sum())
+
+
+class WholePosterior:
+    """The physics' posterior over *every* surface candidate of one frame, not only those in
+    the radius of the learned estimate: a uniform prior over the (area-uniform) candidates
+    and the cone NNLS likelihood, cost_i = r_i² / (1 + γ²‖τ‖²) (the residual over its
+    variance, as in `select_cost`, without the learned estimate's prior term). So it can say
+    that a point far from the learned estimate explains the torques, or that a region does
+    not (`unitac.behaviors.physics_confidence`'s veto).
+
+    Lazy: the candidates are fitted on the first read of `cost` or `weights` (a live sensor
+    decides a press a few times, not every frame); only the cost (M,) is kept. fit: returns
+    the `CandidateFits` (B = 1) of all candidates; p_base (M, 3) [m] their points at the
+    frame's posture, base (body) frame (held by reference: the prepared geometry's);
+    model_error: γ."""
+
+    used = True
+
+    def __init__(
+        self, fit: Callable[[], CandidateFits], *, p_base: FloatArray, model_error: float
+    ) -> None:
+        self._fit = fit
+        self.p_base = p_base
+        self.model_error = float(model_error)
+        self._cost: FloatArray | None = None
+
+    @property
+    def index(self) -> NDArray[np.int64]:
+        """Every candidate (M,), in the candidate set's order."""
+        return np.arange(self.p_base.shape[0], dtype=np.int64)
+
+    @property
+    def cost(self) -> FloatArray:
+        """r_i² / (1 + γ²‖τ‖²) (M,), dimensionless (fitted on the first read)."""
+        if self._cost is None:
+            fits = self._fit()
+            var = 1.0 + self.model_error**2 * float(fits.norm2[0])
+            self._cost = np.asarray(fits.res2[0], dtype=np.float64) / var
+        return self._cost
+
+    def weights(self, temperature: float = 1.0) -> FloatArray:
+        """The normalised posterior exp(−cost/2T) (M,), summing to 1."""
+        return _weights(self.cost, temperature)
+
+
+def with_whole(
+    post: tuple[Posterior | None, ...] | None, whole: WholePosterior | None
+) -> tuple[Posterior | None, ...] | None:
+    """One frame's posteriors (None: not asked for) with its `WholePosterior` attached (a
+    frame without a posterior in the radius gets an empty one, ``used`` False)."""
+    if post is None or whole is None:
+        return post
+    p0 = post[0]
+    if p0 is None:
+        empty = np.zeros(0, dtype=np.int64)
+        return (Posterior(empty, np.zeros((0, 3)), np.zeros(0), False, whole),)
+    return (replace(p0, whole=whole),)
 
 
 @dataclass(frozen=True)
@@ -449,6 +515,8 @@ class LiveRefiner:
         #: also return each frame's `Posterior` (`Refined.posterior`; for the region
         #: confidence of `unitac.behaviors.physics_confidence`)
         self.posterior = posterior
+        #: with ``posterior``, also attach each frame's `WholePosterior` (lazy: fitted on read)
+        self.whole = False
         self._q = np.full(refiner.localizer.robot.n, np.nan)
         self._cones: PreparedCones | None = None
         self.refreshes = 0
@@ -491,11 +559,22 @@ class LiveRefiner:
             snr * np.nan,
             (None,) if self.posterior else None,
         )
-        if snr[0] < ref.config.min_snr or near.size == 0:
+        if snr[0] < ref.config.min_snr:
             return none
+        whole = None
+        if self.posterior and self.whole:
+            every = np.arange(cones.geometry.p_base.shape[1], dtype=np.int64)
+            whole = WholePosterior(
+                lambda: cones.fits(ext, every),
+                p_base=cones.geometry.p_base[0],
+                model_error=ref.config.model_error,
+            )
+        if near.size == 0:
+            return replace(none, posterior=with_whole(none.posterior, whole))
         fits = cones.fits(ext, near)
         p, f, k, ok, sp, cost = select_cost(fits, pl, ref.config)
         post = posteriors(cost, fits.p_base, near, ok) if self.posterior else None
+        post = with_whole(post, whole)
         if not ok[0]:
             return replace(none, spread=sp, posterior=post)
         if ref.config.force_torque == "frame" and tau_frame is not None:

@@ -49,7 +49,15 @@ from .augment import _feet_on_ground, stance_response
 from .frames import LabeledFrames
 from .leg_wrench import StandingStatics, find_feet, wrench_map
 from .model_based import CandidateFits, CandidateGeometry, CandidateSet, PreparedCones, cone_edges
-from .refine import Posterior, RefineConfig, Refined, posteriors, select_cost
+from .refine import (
+    Posterior,
+    RefineConfig,
+    Refined,
+    WholePosterior,
+    posteriors,
+    select_cost,
+    with_whole,
+)
 
 #: the refinement's defaults for a floating base: prior 10 cm and model error 0.05 written
 #: before any measurement (Spot's learned estimate is ~12 cm off, FR3's ~7; the model error at
@@ -323,12 +331,14 @@ class FloatingRefiner:
         tau_rest: FloatArray | None = None,
         chunk: int = 32,
         posterior: bool = False,
+        whole: bool = False,
     ) -> Refined:
         """Refined points of N frames: dtau (N, n) [Nm] the tared torque τ − τ_rest; q (N, n)
         [rad] the posture; q_rest (N, n) or (n,) [rad] the tare's; p_learned (N, 3) [m] body
         frame; dtau_force (N, n) [Nm] the tared torque the chosen candidate's force is fitted
         to (None: dtau); tau_rest (N, n) or (n,) [Nm] the tare (the ``statics`` kind needs
-        it). snr: ‖z / noise‖. posterior: also each frame's `Posterior`."""
+        it). snr: ‖z / noise‖. posterior: also each frame's `Posterior`; whole: with it, each
+        frame's `WholePosterior` over every candidate (lazy) attached."""
         ts = np.atleast_2d(np.asarray(dtau, dtype=np.float64))
         pl = np.atleast_2d(np.asarray(p_learned, dtype=np.float64))
         n = ts.shape[0]
@@ -366,9 +376,21 @@ class FloatingRefiner:
                 out = self._refine_rows(cones, z[sub], None if zf is None else zf[sub], pl[rows])
                 p_out[rows], f_out[rows], used[rows], index[rows], spread[rows] = out[:5]
                 if posterior:
-                    for r, po in zip(rows, out[5], strict=True):
-                        post[int(r)] = po
+                    for i, (r, po) in enumerate(zip(rows, out[5], strict=True)):
+                        wp = self._whole(cones, z[sub[i]]) if whole else None
+                        got = with_whole((po,), wp)
+                        post[int(r)] = None if got is None else got[0]
         return Refined(p_out, f_out, used, index, snr, spread, tuple(post) if posterior else None)
+
+    def _whole(self, cones: PreparedCones, z: FloatArray) -> WholePosterior:
+        """The lazy `WholePosterior` of one frame's measurement z (nz,) at a posture's cones."""
+        every = np.arange(cones.geometry.p_base.shape[1], dtype=np.int64)
+        zz = np.array(z, dtype=np.float64)[None]
+        return WholePosterior(
+            lambda: batch_fits(cones, zz, every),
+            p_base=cones.geometry.p_base[0],
+            model_error=self.config.model_error,
+        )
 
     def _tau_rest_rows(self, tau_rest: FloatArray | None) -> FloatArray:
         if tau_rest is None:
@@ -710,6 +732,8 @@ class LiveFloatingRefiner:
         self.refiner = refiner
         #: also return each frame's `Posterior` (`Refined.posterior`)
         self.posterior = posterior
+        #: with ``posterior``, also attach each frame's `WholePosterior` (lazy: fitted on read)
+        self.whole = False
 
     def step(
         self,
@@ -738,4 +762,5 @@ class LiveFloatingRefiner:
             dtau_force=df,
             tau_rest=tare,
             posterior=self.posterior,
+            whole=self.whole,
         )

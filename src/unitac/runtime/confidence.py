@@ -207,6 +207,7 @@ def stream_pairs(
     release_drop: float = 0.25,
     defer_refine: bool = True,
     posterior: bool = False,
+    whole: bool = False,
 ) -> HeldOutPairs:
     """Stream every recording of `frames` with a touch through the bundle's live sensor and
     keep (estimate, truth) pairs of the frames the dispatcher decides on.
@@ -225,7 +226,8 @@ def stream_pairs(
     frames kept, after the stream (`_DeferredRefinement`: the same pairs, ~20x less
     refinement); False refines every contact frame as it streams (the reference).
     posterior: also keep each pair's refiner posterior (`HeldOutPairs.posterior`; the
-    bundle must refine).
+    bundle must refine); whole: with it, each posterior also carries the frame's lazy
+    posterior over every candidate (`unitac.models.refine.WholePosterior`).
     """
     from ..models.frames import rest_torques
     from .estimator import TouchSensor
@@ -240,6 +242,7 @@ def stream_pairs(
                 "posterior=True needs a bundle that refines (config 'refine')", field="posterior"
             )
         sensor.refiner.posterior = True
+        sensor.refiner.whole = whole
     deferred = _DeferredRefinement.install(sensor) if defer_refine else None
     rows_kept: list[int] = []
     est_all: list[FloatArray] = []
