@@ -16,7 +16,9 @@ from unitac.behaviors.physics_confidence import (
     PhysicsConfidence,
     PhysicsConfig,
     PhysicsFrames,
+    classify_frames,
     fit_physics,
+    fit_veto,
     frame_probs,
     log_loss,
     mix,
@@ -288,8 +290,8 @@ def test_live_sensor_posteriors_equal_offline(toy_bundle: tuple) -> None:
     from unitac.runtime.confidence import stream_pairs
 
     b, frames = toy_bundle
-    live = stream_pairs(b, frames, posterior=True, defer_refine=False)
-    after = stream_pairs(b, frames, posterior=True, defer_refine=True)
+    live = stream_pairs(b, frames, posterior=True, defer_refine=False, whole=True)
+    after = stream_pairs(b, frames, posterior=True, defer_refine=True, whole=True)
     assert live.posterior is not None and after.posterior is not None
     np.testing.assert_allclose(live.p_est, after.p_est, atol=1e-9)
     have = [p is not None for p in live.posterior]
@@ -300,6 +302,10 @@ def test_live_sensor_posteriors_equal_offline(toy_bundle: tuple) -> None:
             np.testing.assert_array_equal(a.index, c.index)
             np.testing.assert_allclose(a.cost, c.cost, rtol=1e-9, atol=1e-9)
             assert a.used == c.used
+            # the posterior over every candidate too (fitted lazily, after the stream)
+            assert a.whole is not None and c.whole is not None
+            np.testing.assert_allclose(a.whole.cost, c.whole.cost, rtol=1e-9, atol=1e-9)
+            assert a.whole.cost.size == b._surface().p_link.shape[0]
 
 
 def test_bundle_confidence_uses_the_physics_only_when_recorded(
@@ -495,3 +501,36 @@ def test_scope_and_veto_config() -> None:
         PhysicsConfig.from_json({"scope": "all"})
     with pytest.raises(ConfigError, match="veto"):
         PhysicsConfig(veto=1.0)
+
+
+def test_fit_veto_keeps_true_regions(arm: RobotModel, setup: tuple) -> None:
+    """`fit_veto` takes the least temperature whose veto removes at most 1 % of the held-out
+    true regions: hand touches labelled with their face keep T = 1; labelled with a region
+    the torques rule out (the first link, which no torque sees), no temperature is safe and
+    the veto stays off, in `fit_physics` too."""
+    ref, cand, labels, cls = setup
+    live = _live(ref)
+    geo = ref.localizer.geometry(Q[None])
+    li = cand.links.index("l4")
+    rows = [
+        k
+        for k in range(len(cand))
+        if cand.link_index[k] == li and cand.p_link[k][2] > 0.0399 and cand.p_link[k][0] > 0.04
+    ][:6]
+    posts = []
+    for i in rows:
+        out = live.step(Q, _touch(arm, cand, i), np.zeros(4), Q, geo.p_base[0, i])
+        assert out.posterior is not None
+        posts.append(out.posterior[0])
+    n = len(rows)
+    p = geo.p_base[0, rows]
+    res = [{"hand_top": 0.5}] * n
+    right = PhysicsFrames(posts, p, np.tile(Q, (n, 1)), res, ["hand_top"] * n, np.arange(n))
+    cl = classify_frames(cls, right, labels, max_temperature=32.0)
+    t, shares = fit_veto(right, cl, veto=0.01)
+    assert t == 1.0 and shares[0] == (1.0, 0.0)
+    wrong = PhysicsFrames(posts, p, np.tile(Q, (n, 1)), res, ["low"] * n, np.arange(n))
+    t_bad, shares_bad = fit_veto(wrong, cl, veto=0.01)
+    assert t_bad is None and all(s > 0.5 for _, s in shares_bad)
+    cfg, rep = fit_physics(cls, wrong, labels, veto=0.01)
+    assert cfg.veto == 0.0 and rep["veto_false"] == shares_bad
