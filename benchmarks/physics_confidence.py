@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -34,10 +35,13 @@ from unitac.behaviors.confidence import (
 )
 from unitac.behaviors.physics_confidence import (
     CONFIG_KEY,
+    VETO_TEMPERATURES,
     PhysicsConfig,
     PhysicsFrames,
     candidate_labels,
+    classify_frames,
     fit_bundle,
+    fit_veto,
     frame_probs,
 )
 from unitac.behaviors.regions import builtin_region_map
@@ -69,17 +73,20 @@ def ms_per_frame(cls: Any, fr: PhysicsFrames, labels: Any, cfg: PhysicsConfig, n
     return 1e3 * (time.perf_counter() - t0) / max(1, len(rows))
 
 
-def diagnose(cls: Any, fr: PhysicsFrames, labels: Any, cfg: PhysicsConfig) -> dict[str, Any]:
+def diagnose(
+    cls: Any, fr: PhysicsFrames, labels: Any, cfg: PhysicsConfig, cl: Any
+) -> dict[str, Any]:
     """Where the check's decision frames of a true region go at the gate 0.9: per region,
     frames; those the whole posterior (T = 1, no network prior) makes sure (>= 0.9) of the
     truth ("decidable"); of these, the ones the config is not sure of, split by why: the
     radius posterior unused (the refiner fell back: spread, no candidate, small torque), used
-    but itself < 0.9, or >= 0.9 and the mixture with the residual transfer < 0.9."""
+    but itself < 0.9, or >= 0.9 and the mixture with the residual transfer < 0.9. cl:
+    `classify_frames` of the frames (whole posteriors classified up to T >= 1)."""
     c_rad = PhysicsConfig(temperature=cfg.temperature, weight=1.0)
     c_whole = PhysicsConfig(temperature=1.0, weight=1.0, scope="whole")
-    got = frame_probs(cls, fr, labels, cfg)
-    rad = frame_probs(cls, fr, labels, c_rad)
-    who = frame_probs(cls, fr, labels, c_whole)
+    got = frame_probs(cls, fr, labels, cfg, classified=cl)
+    rad = frame_probs(cls, fr, labels, c_rad, classified=cl)
+    who = frame_probs(cls, fr, labels, c_whole, classified=cl)
     out: dict[str, Any] = {}
     for i, t in enumerate(fr.truth):
         if t is None:
@@ -171,19 +178,30 @@ def main() -> None:
         "fit_report": fit_rep,
         "ms_per_frame": round(ms, 3),
     }
+    t_whole = max(1.0, cfg.temperature, cfg.veto_temperature) if whole else None
+    cl = classify_frames(cls, chk_fr, labels, max_temperature=t_whole)
     out["residual"] = report(list(chk_fr.residual), chk_fr, chk, sus)
-    out["physics"] = report(frame_probs(cls, chk_fr, labels, cfg), chk_fr, chk, sus)
+    out["physics"] = report(frame_probs(cls, chk_fr, labels, cfg, classified=cl), chk_fr, chk, sus)
     for w in (0.5, 1.0):
-        c2 = PhysicsConfig(temperature=cfg.temperature, weight=w, scope=cfg.scope, veto=cfg.veto)
-        out[f"physics_w{w}"] = report(frame_probs(cls, chk_fr, labels, c2), chk_fr, chk, sus)
+        c2 = replace(cfg, weight=w)
+        out[f"physics_w{w}"] = report(
+            frame_probs(cls, chk_fr, labels, c2, classified=cl), chk_fr, chk, sus
+        )
     if whole:
-        out["diagnosis"] = diagnose(cls, chk_fr, labels, cfg)
+        out["diagnosis"] = diagnose(cls, chk_fr, labels, cfg, cl)
         for region, row in out["diagnosis"].items():
             print("diagnosis", region, row)
+        veto = cfg.veto if cfg.veto > 0 else 0.01
+        _, out["check_veto_false"] = fit_veto(
+            chk_fr, cl, veto=veto, temperatures=[t for t in VETO_TEMPERATURES if t <= t_whole]
+        )
+        print(f"check: share of true regions vetoed at {veto:g} per T", out["check_veto_false"])
     keys = ["residual", "physics", "physics_w0.5", "physics_w1.0"]
     for v in a.vetoes:
-        c3 = PhysicsConfig(temperature=cfg.temperature, weight=cfg.weight, scope=cfg.scope, veto=v)
-        out[f"physics_veto{v:g}"] = report(frame_probs(cls, chk_fr, labels, c3), chk_fr, chk, sus)
+        c3 = replace(cfg, veto=v)
+        out[f"physics_veto{v:g}"] = report(
+            frame_probs(cls, chk_fr, labels, c3, classified=cl), chk_fr, chk, sus
+        )
         keys.append(f"physics_veto{v:g}")
     for k in keys:
         r = out[k]

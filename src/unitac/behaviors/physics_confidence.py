@@ -60,7 +60,7 @@ class Posterior(Protocol):
 
 
 #: the temperatures `fit_veto` tries for the veto's whole posterior (1: the refiner's cost)
-VETO_TEMPERATURES = (1.0, 2.0, 4.0, 8.0, 16.0, 32.0)
+VETO_TEMPERATURES = (1.0, 2.0, 4.0, 8.0, 16.0)
 #: the largest share of held-out frames whose true region `fit_veto` lets the veto remove
 MAX_FALSE_VETO = 0.01
 
@@ -322,13 +322,14 @@ def classify_frames(
     frames: PhysicsFrames,
     labels: NDArray[np.object_],
     *,
-    max_temperature: float,
+    max_temperature: float | None,
     min_weight: float = 1e-4,
 ) -> list[tuple[Classified | None, Classified | None]]:
     """Per frame, its radius posterior's and its whole posterior's candidates classified
     (None: no such posterior, or a radius one the refiner did not use). Of a whole posterior
     only the candidates that can weigh `min_weight` at some temperature <= `max_temperature`
-    (cost − min cost <= 2 T ln(1/min_weight)) are classified, the others are -1."""
+    (cost − min cost <= 2 T ln(1/min_weight)) are classified, the others are -1 (None: whole
+    posteriors are not classified)."""
     out: list[tuple[Classified | None, Classified | None]] = []
     for post, q in zip(frames.posterior, frames.q, strict=True):
         rad = (
@@ -338,7 +339,7 @@ def classify_frames(
         )
         whole = whole_of(post)
         wcl = None
-        if whole is not None:
+        if whole is not None and max_temperature is not None:
             cost = whole.cost
             keep = np.flatnonzero(
                 cost - np.min(cost) <= 2.0 * max_temperature * np.log(1 / min_weight)
@@ -352,6 +353,14 @@ def classify_frames(
             wcl = (names, idx)
         out.append((rad, wcl))
     return out
+
+
+def _whole_temperature(
+    scope: str, temperatures: Sequence[float], veto: float, veto_temperatures: Sequence[float]
+) -> float | None:
+    """The largest temperature the whole posteriors are read at (None: not read)."""
+    ts = [*(temperatures if scope == "whole" else ()), *(veto_temperatures if veto > 0 else ())]
+    return max(ts) if ts else None
 
 
 def _sums(
@@ -378,7 +387,7 @@ def frame_probs(
     `classify_frames` of the frames, to try many configs without classifying again."""
     cfg = config
     if classified is None:
-        t_max = max(cfg.temperature, cfg.veto_temperature)
+        t_max = _whole_temperature(cfg.scope, [cfg.temperature], cfg.veto, [cfg.veto_temperature])
         classified = classify_frames(
             classifier, frames, labels, max_temperature=t_max, min_weight=cfg.min_weight
         )
@@ -479,7 +488,7 @@ def fit_physics(
     grid: list[tuple[float, float, float, list[int]]] = []
     best: tuple[float, PhysicsConfig] | None = None
     base_wrong: list[int] | None = None
-    t_max = max(*temperatures, *(VETO_TEMPERATURES if veto > 0.0 else ()))
+    t_max = _whole_temperature(scope, temperatures, veto, VETO_TEMPERATURES)
     classified = classify_frames(classifier, frames, labels, max_temperature=t_max)
     veto_t, veto_false = 1.0, list[tuple[float, float]]()
     if veto > 0.0:
