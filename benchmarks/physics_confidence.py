@@ -159,8 +159,13 @@ def main() -> None:
     fit_pairs = stream_pairs(b, fit_frames, posterior=True, whole=whole)
     print(f"fit frames {fit_pairs.p_est.shape[0]} ({time.perf_counter() - t0:.0f} s)", flush=True)
     fold = configuration_parity(fit_frames, fit_pairs)
+    t1 = time.perf_counter()
     cfg, fit_rep = fit_bundle(b, cls, fit_pairs, fold, **opts)
-    print(f"fitted {cfg} {fit_rep['log_loss']} used {fit_rep['used']}", flush=True)
+    print(
+        f"fitted {cfg} {fit_rep['log_loss']} used {fit_rep['used']} "
+        f"({time.perf_counter() - t1:.0f} s)",
+        flush=True,
+    )
     for row in fit_rep["grid"]:
         print(f"  T {row[0]:6.2f}  w {row[1]:.2f}  loss {row[2]:.4f}  wrong {row[3]}")
     chk = stream_pairs(
@@ -197,6 +202,14 @@ def main() -> None:
         )
         print(f"check: share of true regions vetoed at {veto:g} per T", out["check_veto_false"])
     keys = ["residual", "physics", "physics_w0.5", "physics_w1.0"]
+    if cfg.veto > 0:  # the same without the veto
+        out["physics_noveto"] = report(
+            frame_probs(cls, chk_fr, labels, replace(cfg, veto=0.0), classified=cl),
+            chk_fr,
+            chk,
+            sus,
+        )
+        keys.append("physics_noveto")
     for v in a.vetoes:
         c3 = replace(cfg, veto=v)
         out[f"physics_veto{v:g}"] = report(

@@ -63,6 +63,11 @@ class Posterior(Protocol):
 VETO_TEMPERATURES = (1.0, 2.0, 4.0, 8.0, 16.0)
 #: the largest share of held-out frames whose true region `fit_veto` lets the veto remove
 MAX_FALSE_VETO = 0.01
+#: the veto `fit_on_frames` fits by default (`unitac calibrate --calib-only`, `unitac demo`):
+#: a region the whole posterior gives less than 1 % is not acted on. Measured (docs/behaviors.md,
+#: session 15): it lowers the log loss on the calibration-only touches (FR3 0.3919 -> 0.3902,
+#: Spot 0.8601 -> 0.8236) and vetoes at most 0.6 % of true regions on robot instance 1
+DEFAULT_VETO = 0.01
 
 
 def whole_of(post: Posterior | None) -> Posterior | None:
@@ -442,7 +447,7 @@ def fit_veto(
     """The least veto temperature (of `temperatures`) at which the veto removes the true
     region of at most `max_false` of the held-out frames that have a true region and a whole
     posterior (`classify_frames`' classification), and per temperature tried that share.
-    None: no temperature is safe enough (the veto must stay off)."""
+    None: no temperature is safe enough, or no frame to tell (the veto must stay off)."""
     rows = [
         i
         for i, (t, c) in enumerate(zip(frames.truth, classified, strict=True))
@@ -450,6 +455,8 @@ def fit_veto(
     ]
     shares: list[tuple[float, float]] = []
     best: float | None = None
+    if not rows:  # nothing to check the veto on: it stays off
+        return None, shares
     for tv in sorted(temperatures):
         false = 0
         for i in rows:
@@ -481,10 +488,10 @@ def fit_physics(
     transfer alone (w = 0) when the dispatcher is replayed on the held-out presses
     (`press_decisions` at every threshold of `gates`). Returns it and a report: per pair
     tried (``grid``) T, w, log loss and the wrong presses per gate ([] without gates); the
-    frames that had a posterior the refiner used (``used``). scope, veto: those of every
-    `PhysicsConfig` tried (``whole`` and a veto need the frames' whole posteriors); the veto's
-    temperature is `fit_veto`'s on the same frames (its shares of true regions vetoed per
-    temperature: ``veto_false``; none safe: the veto is off)."""
+    frames that had a posterior the refiner used (``used``), a whole posterior (``whole``).
+    scope, veto: those of every `PhysicsConfig` tried (``whole`` and a veto need the frames'
+    whole posteriors); the veto's temperature is `fit_veto`'s on the same frames (its shares
+    of true regions vetoed per temperature: ``veto_false``; none safe: the veto is off)."""
     grid: list[tuple[float, float, float, list[int]]] = []
     best: tuple[float, PhysicsConfig] | None = None
     base_wrong: list[int] | None = None
@@ -521,6 +528,7 @@ def fit_physics(
         raise ConfigError("no temperature and weight to try", field="temperatures")
     used = sum(1 for p in frames.posterior if p is not None and p.used)
     rep: dict[str, Any] = {"frames": len(frames.truth), "used": used, "log_loss": round(best[0], 4)}
+    rep["whole"] = sum(1 for p in frames.posterior if whole_of(p) is not None)
     rep["veto_false"] = veto_false
     rep["gates"] = list(gates)
     rep["wrong_residual"] = base_wrong
@@ -620,10 +628,12 @@ def fit_on_frames(
     """`fit_bundle` on held-out recordings `frames` (`unitac.models.frames.LabeledFrames`,
     e.g. the demo's calibration-only touches): streamed through the bundle's live sensor
     (`stream_pairs`, posteriors kept), cross-fitted over the parity of each recording's
-    configuration. fit: `fit_physics`'s options (scope, veto, temperatures, weights)."""
+    configuration. fit: `fit_physics`'s options (scope, veto, temperatures, weights; veto
+    `DEFAULT_VETO` unless given: its temperature fitted, or off where none is safe)."""
     from ..runtime.confidence import stream_pairs
 
-    whole = fit.get("scope", "radius") == "whole" or fit.get("veto", 0.0) > 0.0
+    fit.setdefault("veto", DEFAULT_VETO)
+    whole = fit.get("scope", "radius") == "whole" or fit["veto"] > 0.0
     pairs = stream_pairs(bundle, frames, posterior=True, whole=whole)
     conf_of = {int(e): int(c) for e, c in zip(frames.episode, frames.configuration, strict=True)}
     fold = np.array([conf_of[int(e)] % 2 for e in pairs.episode], dtype=np.int64)
