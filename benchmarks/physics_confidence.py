@@ -111,6 +111,25 @@ def diagnose(
     return out
 
 
+def veto_matrix(fr: PhysicsFrames, cl: Any, cfg: PhysicsConfig) -> dict[str, dict[str, int]]:
+    """Per true region ("none": no region), how many of its frames with a whole posterior
+    have each map region vetoed (the whole posterior at the veto temperature gives it less
+    than the veto): the diagonal is what the veto costs, the rest what it guards against."""
+    out: dict[str, dict[str, int]] = {}
+    for post, truth, (_, c) in zip(fr.posterior, fr.truth, cl, strict=True):
+        whole = getattr(post, "whole", None)
+        if whole is None or c is None:
+            continue
+        w = whole.weights(cfg.veto_temperature)
+        sums = np.bincount(c[1][c[1] >= 0], weights=w[c[1] >= 0], minlength=len(c[0]))
+        row = out.setdefault(str(truth) if truth is not None else "none", {"frames": 0})
+        row["frames"] += 1
+        for name, v in zip(c[0], sums, strict=True):
+            if v < cfg.veto:
+                row[name] = row.get(name, 0) + 1
+    return out
+
+
 def frames_of(conf: RegionConfidence, pairs: HeldOutPairs) -> PhysicsFrames:
     assert pairs.posterior is not None
     res = [conf.region_probs(p, q) for p, q in zip(pairs.p_est, pairs.q, strict=True)]
@@ -201,6 +220,16 @@ def main() -> None:
             chk_fr, cl, veto=veto, temperatures=[t for t in VETO_TEMPERATURES if t <= t_whole]
         )
         print(f"check: share of true regions vetoed at {veto:g} per T", out["check_veto_false"])
+        if cfg.veto > 0:
+            out["veto_matrix"] = veto_matrix(chk_fr, cl, cfg)
+            for truth, row in out["veto_matrix"].items():
+                n = row["frames"]
+                print(
+                    f"vetoed, true {truth} ({n} frames): own {row.get(truth, 0)},",
+                    ", ".join(
+                        f"{k} {v}" for k, v in sorted(row.items()) if k not in (truth, "frames")
+                    ),
+                )
     keys = ["residual", "physics", "physics_w0.5", "physics_w1.0"]
     if cfg.veto > 0:  # the same without the veto
         out["physics_noveto"] = report(
