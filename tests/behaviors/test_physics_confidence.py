@@ -328,7 +328,12 @@ def test_bundle_confidence_uses_the_physics_only_when_recorded(
     with_phys.attach_robot(arm)
     conf = bundle_confidence(with_phys, cls, res, sensor)
     assert isinstance(conf, PhysicsConfidence) and conf.config.temperature == 2.0
-    assert sensor.refiner.posterior
+    assert sensor.refiner.posterior and not sensor.refiner.whole
+    # a veto (or the whole scope) asks the refiner for the posterior over every candidate
+    vetoing = Bundle(dict(b.config, **{CONFIG_KEY: {"veto": 0.01}}), b.tensors)
+    vetoing.attach_robot(arm)
+    assert isinstance(bundle_confidence(vetoing, cls, res, sensor), PhysicsConfidence)
+    assert sensor.refiner.whole
     sensor.set_refiner(None)
     assert bundle_confidence(with_phys, cls, res, sensor) is res
     bad = Bundle(dict(b.config, **{CONFIG_KEY: {"temp": 2.0}}), b.tensors)
