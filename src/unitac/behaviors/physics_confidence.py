@@ -15,12 +15,19 @@ where they do not (links near the base, lines of action). `PhysicsConfidence`:
 3. a region's probability is its candidates' weight, mixed with the residual-transfer
    confidence (`RegionConfidence`): p = w p_phys + (1 − w) p_res;
 4. where the refiner fell back (small torque, ambiguous physics, no candidate in the radius)
-   it is the residual-transfer confidence alone.
+   it is the residual-transfer confidence alone;
+5. optionally (``scope: whole``) the physics term is the posterior over *every* surface
+   candidate instead (`unitac.models.refine.WholePosterior`: uniform prior, no network
+   prior), and (``veto``) a region that posterior makes implausible (< `veto` at
+   `veto_temperature`) gets probability 0 whatever the mixture says: a touch whose torques no
+   push on the arm could give is never acted on as the arm, wherever the network put it.
 
-The temperature T and the weight w are fitted on held-out touches (`fit_physics`: the
-calibration-only recordings, never the scenarios that measure the behaviours) and stored in
-the bundle (config ``physics_confidence``). A bundle without that section, or a sensor without
-a refiner, decides with `RegionConfidence` as before (`bundle_confidence`).
+The temperature T, the weight w and the veto's temperature are fitted on held-out touches
+(`fit_physics`, `fit_veto`: the calibration-only recordings, never the scenarios that measure
+the behaviours) and stored in the bundle (config ``physics_confidence``). A bundle without
+that section, or a sensor without a refiner, decides with `RegionConfidence` as before
+(`bundle_confidence`); a section without ``scope`` and ``veto`` (older bundles) reads as the
+radius posterior without a veto.
 """
 
 from __future__ import annotations
