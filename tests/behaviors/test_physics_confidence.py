@@ -539,3 +539,27 @@ def test_fit_veto_keeps_true_regions(arm: RobotModel, setup: tuple) -> None:
     assert t_bad is None and all(s > 0.5 for _, s in shares_bad)
     cfg, rep = fit_physics(cls, wrong, labels, veto=0.01)
     assert cfg.veto == 0.0 and rep["veto_false"] == shares_bad
+
+
+def test_fit_on_frames_fits_the_veto_by_default(arm: RobotModel, toy_bundle: tuple) -> None:
+    """The demo's and `calibrate --calib-only`'s fit (`fit_on_frames`) checks the default
+    veto on the held-out touches (its shares per temperature reported) and keeps it only at a
+    safe temperature; asked for no veto, it checks none."""
+    from unitac.behaviors.physics_confidence import DEFAULT_VETO, MAX_FALSE_VETO, fit_on_frames
+    from unitac.models.bundle import Bundle
+    from unitac.runtime.confidence import measure_calibration
+
+    b, frames = toy_bundle
+    copy = Bundle(dict(b.config), b.tensors)
+    copy.attach_robot(arm)
+    measure_calibration(copy, frames).store(copy)
+    cls = parse_region_map(MAP).bind(arm)
+    cfg, rep = fit_on_frames(copy, cls, frames)
+    assert rep["whole"] > 0 and len(rep["veto_false"]) == 5
+    if cfg.veto > 0.0:
+        assert cfg.veto == DEFAULT_VETO
+        assert dict(rep["veto_false"])[cfg.veto_temperature] <= MAX_FALSE_VETO
+    else:
+        assert all(s > MAX_FALSE_VETO for _, s in rep["veto_false"])
+    off, rep_off = fit_on_frames(copy, cls, frames, veto=0.0)
+    assert off.veto == 0.0 and rep_off["veto_false"] == []

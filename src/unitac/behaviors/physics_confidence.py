@@ -649,7 +649,7 @@ def fit_on_frames(
             "fitting the physics confidence needs held-out touches in at least two configurations",
             field="calibration",
         )
-    return fit_bundle(bundle, classifier, pairs, fold)
+    return fit_bundle(bundle, classifier, pairs, fold, **fit)
 
 
 def store(bundle: Any, config: PhysicsConfig, report: Mapping[str, Any]) -> None:
