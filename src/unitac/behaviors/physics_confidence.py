@@ -455,23 +455,18 @@ def fit_veto(
     region of at most `max_false` of the held-out frames that have a true region and a whole
     posterior (`classify_frames`' classification), and per temperature tried that share.
     None: no temperature is safe enough, or no frame to tell (the veto must stay off)."""
-    rows = [
-        i
-        for i, (t, c) in enumerate(zip(frames.truth, classified, strict=True))
-        if t is not None and c[1] is not None and whole_of(frames.posterior[i]) is not None
-    ]
+    rows: list[tuple[Posterior, Classified, str]] = []
+    for post, truth, (_, c) in zip(frames.posterior, frames.truth, classified, strict=True):
+        whole = whole_of(post)
+        if truth is not None and c is not None and whole is not None:
+            rows.append((whole, c, truth))
     shares: list[tuple[float, float]] = []
     best: float | None = None
     if not rows:  # nothing to check the veto on: it stays off
         return None, shares
     for tv in sorted(temperatures):
-        false = 0
-        for i in rows:
-            whole = whole_of(frames.posterior[i])
-            c = classified[i][1]
-            assert whole is not None and c is not None
-            false += _sums(whole, c, tv, min_weight).get(str(frames.truth[i]), 0.0) < veto
-        share = false / max(1, len(rows))
+        false = sum(_sums(w, c, tv, min_weight).get(t, 0.0) < veto for w, c, t in rows)
+        share = false / len(rows)
         shares.append((float(tv), round(share, 4)))
         if best is None and share <= max_false:
             best = float(tv)
