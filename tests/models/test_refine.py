@@ -9,6 +9,7 @@ import pytest
 
 from refine_live import check_live_equals_offline
 from unitac.errors import BundleError, ConfigError
+from unitac.models.force import FORCE_PRIOR
 from unitac.models.model_based import CandidateSet
 from unitac.models.refine import RefineConfig, Refiner, tared_external_torque
 from unitac.robots.model import RobotModel
@@ -174,8 +175,12 @@ def fr3_refined(fr3: RobotModel) -> tuple[Any, Any]:
 
 def test_bundle_records_the_refinement_on_fixed_bases(fr3_refined: tuple[Any, Any]) -> None:
     b, _ = fr3_refined
-    assert RefineConfig.from_json(b.config["refine"]) == RefineConfig()
+    # new bundles fit the force with the network's as its prior (`unitac.models.force`)
+    assert RefineConfig.from_json(b.config["refine"]) == RefineConfig(force_prior=FORCE_PRIOR)
     assert b.tensor("surface.p_link").shape == (400, 3)
+    # a bundle written before the key existed loads with the cone NNLS force alone
+    old = {k: v for k, v in b.config["refine"].items() if k != "force_prior"}
+    assert RefineConfig.from_json(old).force_prior == 0.0
 
 
 def test_refusals_name_the_option(arm: RobotModel, arm_frames: Any) -> None:

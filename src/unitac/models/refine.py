@@ -60,7 +60,10 @@ class RefineConfig:
     (force_torque ``frame``: the force now) or to the torque the point used (``press``: the
     press mean, which lags a ramp); mu, n_edges: the friction pyramid; max_fit: the largest
     residual of the chosen candidate over its variance to refine (no candidate in the disc
-    explains the torques: a touch elsewhere; 0: no limit)."""
+    explains the torques: a touch elsewhere; 0: no limit); force_prior: ρ, the network's force
+    as the prior of the fitted force, with σ ρ·‖f_net‖ (`unitac.models.force`: the physics
+    where the torques see the force, the network elsewhere; 0: the cone NNLS force alone, what
+    bundles without the key get)."""
 
     radius_m: float = 0.12
     prior_m: float = 0.05
@@ -72,15 +75,16 @@ class RefineConfig:
     mu: float = 0.5
     n_edges: int = 4
     max_fit: float = 0.0
+    force_prior: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("radius_m", "prior_m", "max_spread_m", "mu"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"must be > 0, got {getattr(self, name)}", field=name)
-        if self.model_error < 0 or self.min_snr < 0 or self.max_fit < 0:
+        if min(self.model_error, self.min_snr, self.max_fit, self.force_prior) < 0:
             raise ConfigError(
-                f"model_error ({self.model_error}), min_snr ({self.min_snr}) and max_fit "
-                f"({self.max_fit}) must be >= 0",
+                f"model_error ({self.model_error}), min_snr ({self.min_snr}), max_fit "
+                f"({self.max_fit}) and force_prior ({self.force_prior}) must be >= 0",
                 field="refine",
             )
         if self.force_torque not in FORCE_TORQUES:
@@ -195,6 +199,7 @@ class Refiner:
         p_learned: FloatArray,
         *,
         tau_force: FloatArray | None = None,
+        force_prior: FloatArray | None = None,
         geometry: CandidateGeometry | None = None,
         chunk: int = 32,
         posterior: bool = False,
@@ -203,10 +208,13 @@ class Refiner:
         p_learned (N, 3) [m] base frame. tau_force: (N, n) [Nm] the external torque the force
         at the chosen candidate is fitted to (e.g. the per-frame one, where tau_ext is the
         press mean; None: tau_ext). geometry: the candidates at q when all N frames share one
-        posture. posterior: also return each frame's `Posterior` (`Refined.posterior`)."""
+        posture. posterior: also return each frame's `Posterior` (`Refined.posterior`).
+        force_prior: (N, 3) [N] the network's force, the fitted force's prior where
+        `RefineConfig.force_prior` > 0 (None: no prior)."""
         q = np.atleast_2d(np.asarray(q, dtype=np.float64))
         ts = np.atleast_2d(np.asarray(tau_ext, dtype=np.float64))
         tf = None if tau_force is None else np.atleast_2d(np.asarray(tau_force, np.float64))
+        fp = self._prior(force_prior, q.shape[0])
         pl = np.atleast_2d(np.asarray(p_learned, dtype=np.float64))
         n = q.shape[0]
         p_out, f_out = pl.copy(), np.full((n, 3), np.nan)
@@ -231,8 +239,13 @@ class Refiner:
             if posterior:
                 for r, po in zip(rows, posteriors(cost, fits.p_base, near, ok), strict=True):
                     post[int(r)] = po
-            if tf is not None:
-                f = self.force_at(geo, k, tf[rows])
+            if tf is not None or fp is not None:
+                f = self.force_at(
+                    geo,
+                    k,
+                    (ts if tf is None else tf)[rows],
+                    prior=None if fp is None else fp[rows],
+                )
             p_out[rows] = np.where(ok[:, None], p, pl[rows])
             f_out[rows] = np.where(ok[:, None], f, np.nan)
             used[rows], spread[rows] = ok, sp
@@ -240,10 +253,17 @@ class Refiner:
         return Refined(p_out, f_out, used, index, snr, spread, tuple(post) if posterior else None)
 
     def force_at(
-        self, geometry: CandidateGeometry, k: NDArray[np.int64], tau_ext: FloatArray
+        self,
+        geometry: CandidateGeometry,
+        k: NDArray[np.int64],
+        tau_ext: FloatArray,
+        *,
+        prior: FloatArray | None = None,
     ) -> FloatArray:
         """The cone NNLS force (B, 3) [N] at candidate k[b] of each frame for tau_ext (B, n)
-        [Nm]; geometry of the B frames (or of one posture shared by all)."""
+        [Nm]; geometry of the B frames (or of one posture shared by all). prior: (B, 3) [N]
+        the network's force: with `RefineConfig.force_prior` > 0 the force is the physics'
+        with this prior (`unitac.models.force.fuse_force`; the NNLS where it is not finite)."""
         b = k.shape[0]
         rb = np.arange(b) if geometry.a.shape[0] == b else np.zeros(b, dtype=np.int64)
         one = CandidateGeometry(
@@ -253,6 +273,42 @@ class Refiner:
         )
         fits = self.localizer.candidate_fits(None, tau_ext, weights=self.weights, geometry=one)
         out: FloatArray = fits.f_base[:, 0]
+        return self.with_prior(one.a[:, 0], one.e_base[:, 0], tau_ext, out, prior)
+
+    def _prior(self, force_prior: FloatArray | None, n: int) -> FloatArray | None:
+        """The network's forces (n, 3) [N] as the fit's prior, or None (no prior given, or
+        `RefineConfig.force_prior` 0)."""
+        if force_prior is None or not self.config.force_prior > 0:
+            return None
+        fp = np.asarray(force_prior, dtype=np.float64).reshape(n, 3)
+        return fp
+
+    def with_prior(
+        self,
+        a: FloatArray,
+        e_base: FloatArray,
+        tau_ext: FloatArray,
+        f_nnls: FloatArray,
+        prior: FloatArray | None,
+    ) -> FloatArray:
+        """The force (B, 3) [N] of B frames at their chosen candidates, a (B, K, n) and
+        e_base (B, K, 3) (`CandidateGeometry` rows), for tau_ext (B, n) [Nm]: f_nnls, the
+        cone NNLS force, without a prior (None, or `RefineConfig.force_prior` 0) or where
+        the prior (B, 3) [N] is not finite; else the physics with the prior
+        (`unitac.models.force.fuse_force`)."""
+        if prior is None or not self.config.force_prior > 0:
+            return f_nnls
+        from .force import edge_map, fuse_force
+
+        fused = fuse_force(
+            edge_map(a, e_base),
+            tau_ext,
+            prior,
+            weights=self.weights,
+            prior_rel=self.config.force_prior,
+            model_error=self.config.model_error,
+        )
+        out: FloatArray = np.where(np.isfinite(fused), fused, f_nnls)
         return out
 
     def refine_one(
@@ -262,11 +318,13 @@ class Refiner:
         geometry: CandidateGeometry,
         *,
         tau_force: FloatArray | None = None,
+        force_prior: FloatArray | None = None,
         posterior: bool = False,
     ) -> Refined:
         """`refine` of one frame at the posture of `geometry` (`ModelBasedLocalizer.geometry`
         of one q), fitting only the candidates within the radius (the same result, faster):
-        tau_ext, tau_force (n,) [Nm], p_learned (3,) [m]; posterior: as in `refine`."""
+        tau_ext, tau_force (n,) [Nm], p_learned (3,) [m]; force_prior (3,) [N], posterior: as
+        in `refine`."""
         ts = np.asarray(tau_ext, dtype=np.float64).reshape(1, -1)
         pl = np.asarray(p_learned, dtype=np.float64).reshape(1, 3)
         snr = np.linalg.norm(ts * self.weights, axis=1)
@@ -285,8 +343,10 @@ class Refiner:
         post = posteriors(cost, fits.p_base, near, ok) if posterior else None
         if not ok[0]:
             return Refined(pl, np.full((1, 3), np.nan), ok, np.full(1, -1), snr, sp, post)
-        if tau_force is not None:
-            f = self.force_at(geometry, near[k], np.asarray(tau_force, np.float64).reshape(1, -1))
+        fp = self._prior(force_prior, 1)
+        if tau_force is not None or fp is not None:
+            tf = ts if tau_force is None else np.asarray(tau_force, np.float64).reshape(1, -1)
+            f = self.force_at(geometry, near[k], tf, prior=fp)
         return Refined(p, f, ok, near[k], snr, sp, post)
 
 
@@ -426,7 +486,8 @@ def refine_prediction(
         ext_f = None
         if frame:
             ext_f = tared_external_torque(robot, q[rows], np.asarray(tau_frame)[rows], ta, qr)
-        out = ref.refine(q[rows], ext, pred.p_base[rows], tau_force=ext_f)
+        fp = None if pred.force is None else pred.force[rows]
+        out = ref.refine(q[rows], ext, pred.p_base[rows], tau_force=ext_f, force_prior=fp)
     p = pred.p_base.copy()
     p[rows] = out.p_base
     force = pred.force
@@ -462,10 +523,12 @@ class LiveRefiner:
         p_learned: FloatArray,
         *,
         tau_frame: FloatArray | None = None,
+        force_prior: FloatArray | None = None,
     ) -> Refined:
         """One frame: q (n,) [rad], tau_in (n,) [Nm] (the press torque), tare (n,) [Nm], q_rest
         (n,) [rad] the tare's posture (NaN: q), p_learned (3,) [m]; tau_frame (n,) [Nm] the
-        measured torque (None: tau_in). The same as `Refiner.refine` of the frame at the
+        measured torque (None: tau_in); force_prior (3,) [N] the network's force (the fitted
+        force's prior, `Refiner.force_at`). The same as `Refiner.refine` of the frame at the
         cached posture."""
         q = np.asarray(q, dtype=np.float64)
         ref = self.refiner
@@ -498,7 +561,12 @@ class LiveRefiner:
         post = posteriors(cost, fits.p_base, near, ok) if self.posterior else None
         if not ok[0]:
             return replace(none, spread=sp, posterior=post)
+        ext_f = ext
         if ref.config.force_torque == "frame" and tau_frame is not None:
             ext_f = tared_external_torque(robot, q[None], tau_frame[None], tare, qr)[0]
             f = cones.fits(ext_f, near[k]).f_base[0]
+        fp = ref._prior(force_prior, 1)
+        if fp is not None:
+            geo, kk = cones.geometry, near[k]
+            f = ref.with_prior(geo.a[0, kk], geo.e_base[0, kk], ext_f[None], f, fp)
         return Refined(p, f, ok, near[k], snr, sp, post)

@@ -720,10 +720,12 @@ class LiveFloatingRefiner:
         p_learned: FloatArray,
         *,
         tau_frame: FloatArray | None = None,
+        force_prior: FloatArray | None = None,
     ) -> Refined:
         """One frame: q (n,) [rad], tau_in (n,) [Nm] (the press torque), tare (n,) [Nm], q_rest
         (n,) [rad] the tare's posture (NaN: q), p_learned (3,) [m]; tau_frame (n,) [Nm] the
-        measured torque (None: tau_in)."""
+        measured torque (None: tau_in); force_prior: the network's force, not used (the
+        fixed-base `LiveRefiner.step`'s signature: the floating base keeps the network's)."""
         q = np.asarray(q, dtype=np.float64)
         qr = np.where(np.isfinite(q_rest), q_rest, q)
         ref = self.refiner

@@ -329,8 +329,11 @@ def _decision_frames(
 
 
 #: one contact frame's refinement inputs: q, the press torque, the tare, the tare's posture,
-#: the network's point, the frame's torque (`unitac.models.refine.LiveRefiner.step`)
-_RefineInputs = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray | None]
+#: the network's point, the frame's torque, the network's force
+#: (`unitac.models.refine.LiveRefiner.step`)
+_RefineInputs = tuple[
+    FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray | None, FloatArray | None
+]
 
 
 @dataclass(frozen=True)
@@ -377,9 +380,11 @@ class _DeferredRefinement:
         p_learned: FloatArray,
         *,
         tau_frame: FloatArray | None = None,
+        force_prior: FloatArray | None = None,
     ) -> _Unrefined:
         """Keep this frame's inputs; the estimate stays the network's."""
         frame = None if tau_frame is None else np.array(tau_frame, dtype=np.float64)
+        prior = None if force_prior is None else np.array(force_prior, dtype=np.float64)
         self.inputs = (
             np.array(q, dtype=np.float64),
             np.array(tau_in, dtype=np.float64),
@@ -387,6 +392,7 @@ class _DeferredRefinement:
             np.array(q_rest, dtype=np.float64),
             np.array(p_learned, dtype=np.float64),
             frame,
+            prior,
         )
         return _UNREFINED
 
@@ -403,8 +409,8 @@ class _DeferredRefinement:
     ) -> tuple[FloatArray, tuple[float, float], Any]:
         """`apply`, and the refiner's `Posterior` of the frame (None: none, or not asked for:
         the live refiner's ``posterior``)."""
-        q, tau_in, tare, q_rest, p_learned, frame = inputs
-        out = self.live.step(q, tau_in, tare, q_rest, p_learned, tau_frame=frame)
+        q, tau_in, tare, q_rest, p_learned, frame, prior = inputs
+        out = self.live.step(q, tau_in, tare, q_rest, p_learned, tau_frame=frame, force_prior=prior)
         post = getattr(out, "posterior", None)
         post = None if post is None else post[0]
         if int(out.index[0]) < 0:

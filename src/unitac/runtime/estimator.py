@@ -532,7 +532,13 @@ class TouchSensor:
         n = self._n
         tau_in = self._buf.press[PS_HDR + 2 * n : PS_HDR + 3 * n] if self.spec.press else self._rtau
         out = self._refiner.step(
-            self._rq, tau_in, self._buf.tare, self._tare.q, self._p_view, tau_frame=self._rtau
+            self._rq,
+            tau_in,
+            self._buf.tare,
+            self._tare.q,
+            self._p_view,
+            tau_frame=self._rtau,
+            force_prior=force,
         )
         post = getattr(out, "posterior", None)
         k = int(out.index[0])

@@ -271,7 +271,8 @@ def _fit_refine(
     fixed base or standing on feet): the surface samples (its candidates) and the ``refine``
     section (`unitac.models.refine.RefineConfig`); on a floating base also the
     ``refine_floating`` section and tensors, fitted on the training frames
-    (`unitac.models.refine_floating.fit_floating`)."""
+    (`unitac.models.refine_floating.fit_floating`). On a fixed base the refined force has the
+    network's force as its prior (`unitac.models.force`)."""
     robot = ctx.robot
     able = robot is not None and config.detector == "tare_norm"
     on = able if config.refine is None else config.refine
@@ -288,7 +289,9 @@ def _fit_refine(
     opts = config.apply_to(ctx.options)
     _surface(robot, opts, parts.sections, parts.tensors, points=ctx.surface)
     if not robot.floating_base:
-        parts.sections["refine"] = RefineConfig().to_json()
+        from ..force import FORCE_PRIOR
+
+        parts.sections["refine"] = RefineConfig(force_prior=FORCE_PRIOR).to_json()
         return
     from ..model_based import CandidateSet
     from ..refine_floating import FLOATING_DEFAULT, fit_floating
