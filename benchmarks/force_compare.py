@@ -6,7 +6,14 @@
 Per split, trains `unitac` as `unitac demo` does (seed 0; bundles kept in --cache) and scores
 its force on the held-out contact frames with a known force of at least 1 N (the metric of
 `unitac.models.evaluate`, median |f̂ − f| / |f| [%]), broken down by detection, time since the
-press started, |f|, point error and region; then variants of the force, each scored the same way.
+press started, |f|, point error and region; then variants of the force, each scored the same way:
+main (the bundle as trained, refine config as written), head (the force head alone), head x
+scale (the head's force times the frame's tared torque over the press torque, projected: the
+press's direction with the frame's magnitude), phys@est / phys@true (fixed base: the cone NNLS
+force at the surface sample nearest the estimated / the true point, per-frame torque), and
+refine with ``force_prior`` 0 (the physics alone at the refiner's point) and `FORCE_PRIOR` (the
+physics with the network's force as its prior, `unitac.models.force`; on a floating base with
+the refined force on).
 """
 
 from __future__ import annotations
@@ -131,11 +138,12 @@ def force_variants(b: Any, te: Any, ta: Any, qr: Any, pred: Any) -> dict[str, An
             )
             out[f"refine, force_prior {rho}"] = fr_.force
     elif "refine" in cfg:
-        cfg2 = dict(b.config, refine=dict(b.config["refine"], force=True))
-        fb = Bundle(cfg2, b.tensors).predict(
-            te.q, te.tau, tare=ta, t=te.t, episode=te.episode, q_rest=qr
-        )
-        out["floating refiner force"] = fb.force
+        for rho in (0.0, FORCE_PRIOR):
+            cfg_r = dict(b.config, refine=dict(b.config["refine"], force=True, force_prior=rho))
+            fb = Bundle(cfg_r, b.tensors).predict(
+                te.q, te.tau, tare=ta, t=te.t, episode=te.episode, q_rest=qr
+            )
+            out[f"refine, force_prior {rho}"] = fb.force
     return out
 
 

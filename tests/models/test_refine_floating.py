@@ -4,6 +4,7 @@ bounded, and it falls back where the torque is small or the posterior flat."""
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -11,6 +12,7 @@ import pytest
 
 from refine_live import check_live_equals_offline
 from unitac.errors import BundleError, ConfigError, UnknownNameError
+from unitac.models.force import FORCE_PRIOR
 from unitac.models.leg_wrench import find_feet, foot_positions
 from unitac.models.model_based import CandidateSet
 from unitac.models.refine import RefineConfig
@@ -292,7 +294,9 @@ def test_bundle_records_the_floating_refinement(spot_refined: tuple[Any, Any]) -
     from unitac.models.refine_floating import FLOATING_DEFAULT
 
     b, _ = spot_refined
-    assert RefineConfig.from_json(b.config["refine"]) == FLOATING_DEFAULT
+    # the refined force with the network's as its prior (`unitac.models.force`)
+    want = replace(FLOATING_DEFAULT, force=True, force_prior=FORCE_PRIOR)
+    assert RefineConfig.from_json(b.config["refine"]) == want
     assert b.config["refine_floating"]["kind"] == "wrench"
     assert b.config["refine_floating"]["model_error_fitted"] is True
     assert b.tensor("refine.scale").shape == (_nz(b.robot_model()),)

@@ -478,7 +478,13 @@ def refine_prediction(
     if not isinstance(ref, Refiner):  # a floating base: the tared torque, no gravity term
         dtau_f = np.asarray(tau_frame)[rows] - ta if frame else None
         out = ref.refine(
-            tau_in[rows] - ta, q[rows], qr, pred.p_base[rows], dtau_force=dtau_f, tau_rest=ta
+            tau_in[rows] - ta,
+            q[rows],
+            qr,
+            pred.p_base[rows],
+            dtau_force=dtau_f,
+            tau_rest=ta,
+            force_prior=None if pred.force is None else pred.force[rows],
         )
     else:
         robot = ref.localizer.robot

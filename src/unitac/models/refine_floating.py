@@ -321,6 +321,7 @@ class FloatingRefiner:
         *,
         dtau_force: FloatArray | None = None,
         tau_rest: FloatArray | None = None,
+        force_prior: FloatArray | None = None,
         chunk: int = 32,
         posterior: bool = False,
     ) -> Refined:
@@ -328,13 +329,18 @@ class FloatingRefiner:
         [rad] the posture; q_rest (N, n) or (n,) [rad] the tare's; p_learned (N, 3) [m] body
         frame; dtau_force (N, n) [Nm] the tared torque the chosen candidate's force is fitted
         to (None: dtau); tau_rest (N, n) or (n,) [Nm] the tare (the ``statics`` kind needs
-        it). snr: ‖z / noise‖. posterior: also each frame's `Posterior`."""
+        it). snr: ‖z / noise‖. posterior: also each frame's `Posterior`. force_prior: (N, 3)
+        [N] the network's force, the fitted force's prior where `RefineConfig.force_prior` > 0
+        (`unitac.models.force`; None: none)."""
         ts = np.atleast_2d(np.asarray(dtau, dtype=np.float64))
         pl = np.atleast_2d(np.asarray(p_learned, dtype=np.float64))
         n = ts.shape[0]
         qq = np.broadcast_to(np.asarray(q, dtype=np.float64), ts.shape)
         qr = np.broadcast_to(np.asarray(q_rest, dtype=np.float64), ts.shape)
         tf = None if dtau_force is None else np.atleast_2d(np.asarray(dtau_force, np.float64))
+        fp = None
+        if force_prior is not None and self.config.force_prior > 0:
+            fp = np.asarray(force_prior, dtype=np.float64).reshape(n, 3)
         p_out, f_out = pl.copy(), np.full((n, 3), np.nan)
         used = np.zeros(n, dtype=bool)
         index = np.full(n, -1, dtype=np.int64)
@@ -363,7 +369,10 @@ class FloatingRefiner:
                 sub = todo[s : s + chunk]
                 rows = rows_c[sub]
                 assert cones is not None
-                out = self._refine_rows(cones, z[sub], None if zf is None else zf[sub], pl[rows])
+                zs = None if zf is None else zf[sub]
+                out = self._refine_rows(
+                    cones, z[sub], zs, pl[rows], prior=None if fp is None else fp[rows]
+                )
                 p_out[rows], f_out[rows], used[rows], index[rows], spread[rows] = out[:5]
                 if posterior:
                     for r, po in zip(rows, out[5], strict=True):
@@ -377,7 +386,13 @@ class FloatingRefiner:
         return out
 
     def _refine_rows(
-        self, cones: PreparedCones, z: FloatArray, zf: FloatArray | None, pl: FloatArray
+        self,
+        cones: PreparedCones,
+        z: FloatArray,
+        zf: FloatArray | None,
+        pl: FloatArray,
+        *,
+        prior: FloatArray | None = None,
     ) -> tuple[
         FloatArray,
         FloatArray,
@@ -387,7 +402,8 @@ class FloatingRefiner:
         tuple[Posterior | None, ...],
     ]:
         """`refine` of B frames at one posture (fitting only candidates within the radius of
-        some frame): point, force (NaN unused), used, index, spread, posteriors."""
+        some frame): point, force (NaN unused), used, index, spread, posteriors; prior (B, 3)
+        [N]: the network's force as the force's prior (`unitac.models.force.fuse_force`)."""
         b = z.shape[0]
         d2 = np.sum((cones.geometry.p_base[0][None] - pl[:, None]) ** 2, axis=2)
         near = np.nonzero(np.any(d2 <= self.config.radius_m**2, axis=0))[0]
@@ -401,6 +417,19 @@ class FloatingRefiner:
         post = posteriors(cost, fits.p_base, near, ok)
         if zf is not None:
             f = batch_fits(cones, zf, near).f_base[np.arange(b), k]
+        if prior is not None:
+            from .force import edge_map, fuse_force
+
+            geo, kk = cones.geometry, near[k]
+            fused = fuse_force(
+                edge_map(geo.a[0, kk], geo.e_base[0, kk]),
+                z if zf is None else zf,
+                prior,
+                weights=self.weights,
+                prior_rel=self.config.force_prior,
+                model_error=self.config.model_error,
+            )
+            f = np.where(np.isfinite(fused), fused, f)
         p = np.where(ok[:, None], p, pl)
         f = np.where(ok[:, None], f, np.nan)
         return p, f, ok, np.where(ok, near[k], -1), sp, post
@@ -724,8 +753,8 @@ class LiveFloatingRefiner:
     ) -> Refined:
         """One frame: q (n,) [rad], tau_in (n,) [Nm] (the press torque), tare (n,) [Nm], q_rest
         (n,) [rad] the tare's posture (NaN: q), p_learned (3,) [m]; tau_frame (n,) [Nm] the
-        measured torque (None: tau_in); force_prior: the network's force, not used (the
-        fixed-base `LiveRefiner.step`'s signature: the floating base keeps the network's)."""
+        measured torque (None: tau_in); force_prior (3,) [N]: the network's force, the fitted
+        force's prior (`FloatingRefiner.refine`)."""
         q = np.asarray(q, dtype=np.float64)
         qr = np.where(np.isfinite(q_rest), q_rest, q)
         ref = self.refiner
@@ -739,5 +768,6 @@ class LiveFloatingRefiner:
             np.reshape(p_learned, (1, 3)),
             dtau_force=df,
             tau_rest=tare,
+            force_prior=None if force_prior is None else np.reshape(force_prior, (1, 3)),
             posterior=self.posterior,
         )

@@ -283,14 +283,13 @@ def _fit_refine(
             "the model-based refinement needs the robot model and the 'tare_norm' detector",
             field="refine",
         )
+    from ..force import FORCE_PRIOR
     from ..refine import RefineConfig
     from ..train import _surface
 
     opts = config.apply_to(ctx.options)
     _surface(robot, opts, parts.sections, parts.tensors, points=ctx.surface)
     if not robot.floating_base:
-        from ..force import FORCE_PRIOR
-
         parts.sections["refine"] = RefineConfig(force_prior=FORCE_PRIOR).to_json()
         return
     from ..model_based import CandidateSet
@@ -303,7 +302,9 @@ def _fit_refine(
         parts.tensors["surface.n_link"],
     )
     section, tensors = fit_floating(robot, frames, cand, seed=opts.seed)
-    parts.sections["refine"] = FLOATING_DEFAULT.to_json()
+    # the refined force with the network's as its prior (the physics alone is worse)
+    refine = replace(FLOATING_DEFAULT, force=True, force_prior=FORCE_PRIOR)
+    parts.sections["refine"] = refine.to_json()
     parts.sections["refine_floating"] = section
     parts.tensors.update(tensors)
 
