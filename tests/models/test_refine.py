@@ -202,6 +202,29 @@ def test_offline_equals_live_on_recorded_frames(fr3_refined: tuple[Any, Any]) ->
     check_live_equals_offline(b, frames, moved_share=0.5)
 
 
+def test_refined_force_has_the_network_force_as_prior(fr3_refined: tuple[Any, Any]) -> None:
+    """The bundle's refined force (``force_prior`` > 0, live == offline above) is not the cone
+    NNLS force alone on the refined frames (whether it is closer to the true force is
+    measured on the demo's held-out data: benchmarks/force_compare.py)."""
+    from unitac.models.bundle import Bundle
+    from unitac.models.frames import rest_postures, rest_torques
+
+    b, frames = fr3_refined
+    kw = {
+        "tare": rest_torques(frames),
+        "t": frames.t,
+        "episode": frames.episode,
+        "q_rest": rest_postures(frames),
+    }
+    fused = b.predict(frames.q, frames.tau, **kw)
+    nnls_cfg = dict(b.config, refine=dict(b.config["refine"], force_prior=0.0))
+    nnls = Bundle(nnls_cfg, b.tensors).predict(frames.q, frames.tau, **kw)
+    assert fused.force is not None and nnls.force is not None
+    rows = (fused.p_contact > 0.5) & frames.contact
+    changed = np.linalg.norm(fused.force - nnls.force, axis=1) > 1e-6
+    assert rows.sum() > 40 and changed[rows].mean() > 0.5
+
+
 def test_prepared_cones_equal_the_enumeration(arm: RobotModel) -> None:
     """The live form of the cone NNLS (inverses per active set, per posture) gives the same
     residuals and forces as `candidate_fits`."""
