@@ -32,7 +32,7 @@ def med(rel: Any, sel: Any) -> str:
     """Median of rel[sel] [%] and the count."""
     if not np.any(sel):
         return "– (0)"
-    return f"{100 * float(np.median(rel[sel])):.0f} ({int(np.sum(sel))})"
+    return f"{100 * float(np.median(rel[sel])):.1f} ({int(np.sum(sel))})"
 
 
 def rel_err(f_hat: Any, f: Any) -> Any:

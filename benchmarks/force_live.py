@@ -6,9 +6,11 @@ as its prior (`unitac.models.force`), against the cone NNLS force alone, in the 
 
 Trains (or loads from --cache, as `benchmarks/force_compare.py` keeps them) `unitac` on the
 split's training part, then streams the first --frames held-out frames through `TouchSensor`
-(no filter, the default posture cache) with ``refine.force_prior`` 0 and the bundle's own,
-alternately twice each: the median time per contact frame [µs], and the largest difference of
-the live force from `Bundle.predict`'s on contact frames [N].
+(no filter, the default posture cache) with ``refine.force_prior`` 0 and `FORCE_PRIOR`,
+alternately twice each: the median time per contact frame [µs], and how many contact frames'
+live force is within 0.01 N of `Bundle.predict`'s (the posture cache, 1 mrad, lets the live
+refiner choose another candidate on a few frames; exact at cache 0:
+tests/refine_live.py).
 """
 
 from __future__ import annotations
@@ -64,13 +66,14 @@ def main() -> None:
     args = ap.parse_args()
     from refine_compare import demo_context, train_cached
     from unitac.models.bundle import Bundle
+    from unitac.models.force import FORCE_PRIOR
     from unitac.models.splits import make_split
 
     data, fr, _, _, tare, q_rest, ctx = demo_context(args.dir, epochs=30, seed=0)
     sp = make_split(fr, args.split, seed=0)
     te, ta, qr = fr.subset(sp.test), tare[sp.test], q_rest[sp.test]
     b = train_cached("unitac", args.split, fr.subset(sp.train), ctx, args.cache)
-    rho = float(b.config["refine"].get("force_prior", 0.0))
+    rho = FORCE_PRIOR
     n = min(args.frames, len(te))
     sub = te.subset(np.arange(n))
     for r in (0.0, rho, 0.0, rho):
@@ -80,11 +83,12 @@ def main() -> None:
         off = br.predict(sub.q, sub.tau, tare=ta[:n], t=sub.t, episode=sub.episode, q_rest=qr[:n])
         assert off.force is not None
         both = contact & (off.p_contact > 0.5)
-        diff = float(np.max(np.abs(forces[both] - off.force[both]))) if both.any() else 0.0
+        diff = np.max(np.abs(forces[both] - off.force[both]), axis=1)
         print(
             f"{data.robot} {args.split} force_prior {r}: contact frame median "
-            f"{1e6 * np.median(dts):.0f} µs ({len(dts)} frames); max |live - offline| force "
-            f"{diff:.1e} N",
+            f"{1e6 * np.median(dts):.0f} µs ({len(dts)} frames); live force within 0.01 N of "
+            f"offline on {100 * np.mean(diff < 0.01):.1f} % of {both.sum()} contact frames "
+            f"(median |live - offline| {np.median(diff):.1e} N)",
             flush=True,
         )
 
