@@ -6,7 +6,8 @@ as its prior (`unitac.models.force`), against the cone NNLS force alone, in the 
 
 Trains (or loads from --cache, as `benchmarks/force_compare.py` keeps them) `unitac` on the
 split's training part, then streams the first --frames held-out frames through `TouchSensor`
-(no filter, the default posture cache) with ``refine.force_prior`` 0 and `FORCE_PRIOR`,
+(no filter, the default posture cache) with the refined force on and ``refine.force_prior``
+0 (the cone NNLS force alone) and `FORCE_PRIOR`,
 alternately twice each: the median time per contact frame [µs], and how many contact frames'
 live force is within 0.01 N of `Bundle.predict`'s (the posture cache, 1 mrad, lets the live
 refiner choose another candidate on a few frames; exact at cache 0:
@@ -77,7 +78,7 @@ def main() -> None:
     n = min(args.frames, len(te))
     sub = te.subset(np.arange(n))
     for r in (0.0, rho, 0.0, rho):
-        cfg = dict(b.config, refine=dict(b.config["refine"], force_prior=r))
+        cfg = dict(b.config, refine=dict(b.config["refine"], force=True, force_prior=r))
         br = Bundle(cfg, b.tensors)
         dts, forces, contact = stream(br, sub, ta[:n], qr[:n], n)
         off = br.predict(sub.q, sub.tau, tare=ta[:n], t=sub.t, episode=sub.episode, q_rest=qr[:n])

@@ -41,7 +41,8 @@ def edge_map(a: FloatArray, e_base: FloatArray) -> FloatArray:
         raise ConfigError(
             f"a {a.shape} must be (B, K, n) and e_base {e.shape} (B, K, 3)", field="a"
         )
-    out: FloatArray = np.swapaxes(np.linalg.pinv(e) @ a, 1, 2)
+    et = np.swapaxes(e, 1, 2)  # (B, 3, K); E⁺ = (EᵀE)⁻¹Eᵀ (the edges span 3-D)
+    out: FloatArray = np.swapaxes(np.linalg.solve(et @ e, et @ a), 1, 2)
     return out
 
 
@@ -65,16 +66,18 @@ def fuse_force(
             field="force_prior",
         )
     w = np.asarray(weights, dtype=np.float64)
-    a = np.asarray(a_map, dtype=np.float64) * w[None, :, None]
+    a = np.asarray(a_map, dtype=np.float64) * w[:, None]
     e = np.atleast_2d(np.asarray(tau_ext, dtype=np.float64)) * w
     f0 = np.atleast_2d(np.asarray(f_prior, dtype=np.float64))
-    ok = np.all(np.isfinite(f0), axis=1)
-    f0 = np.nan_to_num(f0)
-    v = 1.0 + (model_error * np.linalg.norm(e, axis=1)) ** 2  # (B,)
-    s2 = (prior_rel * np.maximum(np.linalg.norm(f0, axis=1), 1.0)) ** 2  # (B,)
+    ok = np.isfinite(f0).all(axis=1)
+    f0 = np.where(ok[:, None], f0, 0.0)
+    # scaled by s² (the prior's variance): (s²/v AᵀA + I) f = s²/v Aᵀe + f₀
+    v = 1.0 + model_error**2 * np.einsum("bn,bn->b", e, e)  # (B,)
+    s2 = prior_rel**2 * np.maximum(np.einsum("bx,bx->b", f0, f0), 1.0)  # (B,)
     at = np.swapaxes(a, 1, 2)  # (B, 3, n)
-    p = at @ a / v[:, None, None] + np.eye(3)[None] / s2[:, None, None]
-    rhs = np.einsum("bxn,bn->bx", at, e) / v[:, None] + f0 / s2[:, None]
+    c = (s2 / v)[:, None]
+    p = (at @ a) * c[:, :, None] + np.eye(3)
+    rhs = np.einsum("bxn,bn->bx", at, e) * c + f0
     out: FloatArray = np.linalg.solve(p, rhs[..., None])[..., 0]
     out[~ok] = np.nan
     return out

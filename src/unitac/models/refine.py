@@ -276,9 +276,9 @@ class Refiner:
         return self.with_prior(one.a[:, 0], one.e_base[:, 0], tau_ext, out, prior)
 
     def _prior(self, force_prior: FloatArray | None, n: int) -> FloatArray | None:
-        """The network's forces (n, 3) [N] as the fit's prior, or None (no prior given, or
-        `RefineConfig.force_prior` 0)."""
-        if force_prior is None or not self.config.force_prior > 0:
+        """The network's forces (n, 3) [N] as the fit's prior, or None (no prior given, no
+        refined force, or `RefineConfig.force_prior` 0)."""
+        if force_prior is None or not (self.config.force and self.config.force_prior > 0):
             return None
         fp = np.asarray(force_prior, dtype=np.float64).reshape(n, 3)
         return fp

@@ -339,7 +339,7 @@ class FloatingRefiner:
         qr = np.broadcast_to(np.asarray(q_rest, dtype=np.float64), ts.shape)
         tf = None if dtau_force is None else np.atleast_2d(np.asarray(dtau_force, np.float64))
         fp = None
-        if force_prior is not None and self.config.force_prior > 0:
+        if force_prior is not None and self.config.force and self.config.force_prior > 0:
             fp = np.asarray(force_prior, dtype=np.float64).reshape(n, 3)
         p_out, f_out = pl.copy(), np.full((n, 3), np.nan)
         used = np.zeros(n, dtype=bool)

@@ -528,7 +528,8 @@ class TouchSensor:
         self, p: FloatArray, link: str | None, region: str | None, force: FloatArray | None
     ) -> tuple[FloatArray, str | None, str | None, FloatArray | None]:
         """The refinement of this contact frame's estimate (unchanged where the physics is
-        ambiguous or the torque small): point (3,) [m], link, region, force (3,) [N]."""
+        ambiguous or the torque small): point (3,) [m], link, region, force (3,) [N] (the
+        force head's output `force` is the refined force's prior, `unitac.models.force`)."""
         n = self._n
         tau_in = self._buf.press[PS_HDR + 2 * n : PS_HDR + 3 * n] if self.spec.press else self._rtau
         out = self._refiner.step(
