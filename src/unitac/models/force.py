@@ -22,6 +22,7 @@ the network. Closed form: (AᵀWᵀWA / v + I / s²) f̂ = AᵀWᵀWτ_ext / v +
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..errors import ConfigError
 from ..types import FloatArray
@@ -69,7 +70,7 @@ def fuse_force(
     a = np.asarray(a_map, dtype=np.float64) * w[:, None]
     e = np.atleast_2d(np.asarray(tau_ext, dtype=np.float64)) * w
     f0 = np.atleast_2d(np.asarray(f_prior, dtype=np.float64))
-    ok = np.isfinite(f0).all(axis=1)
+    ok: NDArray[np.bool_] = np.all(np.isfinite(f0), axis=1)
     f0 = np.where(ok[:, None], f0, 0.0)
     # scaled by s² (the prior's variance): (s²/v AᵀA + I) f = s²/v Aᵀe + f₀
     v = 1.0 + model_error**2 * np.einsum("bn,bn->b", e, e)  # (B,)
