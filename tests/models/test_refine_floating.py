@@ -432,3 +432,32 @@ def test_statics_without_forces_uses_the_defaults(spot_refined: tuple[Any, Any])
     )
     with pytest.raises(UnknownNameError, match="statics"):
         fit_floating(b.robot_model(), bare, b._surface(), kind="legs")
+
+
+@pytest.mark.parametrize("link", ["body", "front_left_lower_leg", "arm_link_wr1"])
+def test_planted_force_with_the_network_force_as_prior(
+    spot: RobotModel, cand: CandidateSet, link: str
+) -> None:
+    """A planted touch, the force refined with a prior 30 % off (`force_prior`): the force
+    comes back within 5 % of |f| where the measurement sees all of it (body, arm); on a lower
+    leg, where a force along the line to the foot goes to the ground unseen, the fused force
+    explains the measurement and takes the unseen part from the prior (the NNLS alone cannot
+    know it)."""
+    ref = _refiner(spot, cand, replace(EXACT, force_prior=0.2))
+    q = spot.home.copy()
+    i = _pick(cand, link)
+    geo = ref.cones(q).geometry
+    p_true = geo.p_base[0, i]
+    f = geo.e_base[0, i].T @ np.array([4.0, 1.0, 2.0, 3.0])  # inside the cone
+    dtau = _planted(spot, q, link, cand.p_link[i], f)
+    prior = f + 0.3 * np.linalg.norm(f) * np.array([0.6, -0.8, 0.0])
+    out = ref.refine(dtau[None], q[None], q, p_true[None], force_prior=prior[None])
+    assert out.used[0] and out.index[0] == i
+    z = ref.measure(dtau[None], np.zeros(spot.n), q)[0]
+    fit = ref.truth(q, link, p_true, out.force[0], q)
+    assert np.linalg.norm((fit - z) * ref.weights) < 0.1 * np.linalg.norm(z * ref.weights)
+    if "leg" not in link:
+        assert np.linalg.norm(out.force[0] - f) < 0.05 * np.linalg.norm(f)
+    plain = ref.with_config(EXACT).refine(dtau[None], q[None], q, p_true[None])
+    if "leg" in link:  # the prior's part along the unseen direction is kept
+        assert np.linalg.norm(out.force[0] - prior) < np.linalg.norm(plain.force[0] - prior)
