@@ -49,7 +49,15 @@ from .augment import _feet_on_ground, stance_response
 from .frames import LabeledFrames
 from .leg_wrench import StandingStatics, find_feet, wrench_map
 from .model_based import CandidateFits, CandidateGeometry, CandidateSet, PreparedCones, cone_edges
-from .refine import Posterior, RefineConfig, Refined, posteriors, select_cost
+from .refine import (
+    Posterior,
+    RefineConfig,
+    Refined,
+    WholePosterior,
+    posteriors,
+    select_cost,
+    with_whole,
+)
 
 #: the refinement's defaults for a floating base: prior 10 cm and model error 0.05 written
 #: before any measurement (Spot's learned estimate is ~12 cm off, FR3's ~7; the model error at
@@ -324,13 +332,15 @@ class FloatingRefiner:
         force_prior: FloatArray | None = None,
         chunk: int = 32,
         posterior: bool = False,
+        whole: bool = False,
     ) -> Refined:
         """Refined points of N frames: dtau (N, n) [Nm] the tared torque τ − τ_rest; q (N, n)
         [rad] the posture; q_rest (N, n) or (n,) [rad] the tare's; p_learned (N, 3) [m] body
         frame; dtau_force (N, n) [Nm] the tared torque the chosen candidate's force is fitted
         to (None: dtau); tau_rest (N, n) or (n,) [Nm] the tare (the ``statics`` kind needs
-        it). snr: ‖z / noise‖. posterior: also each frame's `Posterior`. force_prior: (N, 3)
-        [N] the network's force, the fitted force's prior where `RefineConfig.force_prior` > 0
+        it). snr: ‖z / noise‖. posterior: also each frame's `Posterior`; whole: with it, each
+        frame's `WholePosterior` over every candidate (lazy) attached. force_prior: (N, 3) [N]
+        the network's force, the fitted force's prior where `RefineConfig.force_prior` > 0
         (`unitac.models.force`; None: none)."""
         ts = np.atleast_2d(np.asarray(dtau, dtype=np.float64))
         pl = np.atleast_2d(np.asarray(p_learned, dtype=np.float64))
@@ -375,9 +385,21 @@ class FloatingRefiner:
                 )
                 p_out[rows], f_out[rows], used[rows], index[rows], spread[rows] = out[:5]
                 if posterior:
-                    for r, po in zip(rows, out[5], strict=True):
-                        post[int(r)] = po
+                    for i, (r, po) in enumerate(zip(rows, out[5], strict=True)):
+                        wp = self._whole(cones, z[sub[i]]) if whole else None
+                        got = with_whole((po,), wp)
+                        post[int(r)] = None if got is None else got[0]
         return Refined(p_out, f_out, used, index, snr, spread, tuple(post) if posterior else None)
+
+    def _whole(self, cones: PreparedCones, z: FloatArray) -> WholePosterior:
+        """The lazy `WholePosterior` of one frame's measurement z (nz,) at a posture's cones."""
+        every = np.arange(cones.geometry.p_base.shape[1], dtype=np.int64)
+        zz = np.array(z, dtype=np.float64)[None]
+        return WholePosterior(
+            lambda: batch_fits(cones, zz, every),
+            p_base=cones.geometry.p_base[0],
+            model_error=self.config.model_error,
+        )
 
     def _tau_rest_rows(self, tau_rest: FloatArray | None) -> FloatArray:
         if tau_rest is None:
@@ -739,6 +761,8 @@ class LiveFloatingRefiner:
         self.refiner = refiner
         #: also return each frame's `Posterior` (`Refined.posterior`)
         self.posterior = posterior
+        #: with ``posterior``, also attach each frame's `WholePosterior` (lazy: fitted on read)
+        self.whole = False
 
     def step(
         self,
@@ -770,4 +794,5 @@ class LiveFloatingRefiner:
             tau_rest=tare,
             force_prior=None if force_prior is None else np.reshape(force_prior, (1, 3)),
             posterior=self.posterior,
+            whole=self.whole,
         )
