@@ -9,6 +9,7 @@ import pytest
 
 from refine_live import check_live_equals_offline
 from unitac.errors import BundleError, ConfigError
+from unitac.models.force import FORCE_PRIOR
 from unitac.models.model_based import CandidateSet
 from unitac.models.refine import RefineConfig, Refiner, tared_external_torque
 from unitac.robots.model import RobotModel
@@ -174,8 +175,12 @@ def fr3_refined(fr3: RobotModel) -> tuple[Any, Any]:
 
 def test_bundle_records_the_refinement_on_fixed_bases(fr3_refined: tuple[Any, Any]) -> None:
     b, _ = fr3_refined
-    assert RefineConfig.from_json(b.config["refine"]) == RefineConfig()
+    # new bundles fit the force with the network's as its prior (`unitac.models.force`)
+    assert RefineConfig.from_json(b.config["refine"]) == RefineConfig(force_prior=FORCE_PRIOR)
     assert b.tensor("surface.p_link").shape == (400, 3)
+    # a bundle written before the key existed loads with the cone NNLS force alone
+    old = {k: v for k, v in b.config["refine"].items() if k != "force_prior"}
+    assert RefineConfig.from_json(old).force_prior == 0.0
 
 
 def test_refusals_name_the_option(arm: RobotModel, arm_frames: Any) -> None:
@@ -195,6 +200,29 @@ def test_offline_equals_live_on_recorded_frames(fr3_refined: tuple[Any, Any]) ->
     refinement changed the point on most contact frames (so this can fail)."""
     b, frames = fr3_refined
     check_live_equals_offline(b, frames, moved_share=0.5)
+
+
+def test_refined_force_has_the_network_force_as_prior(fr3_refined: tuple[Any, Any]) -> None:
+    """The bundle's refined force (``force_prior`` > 0, live == offline above) is not the cone
+    NNLS force alone on the refined frames (whether it is closer to the true force is
+    measured on the demo's held-out data: benchmarks/force_compare.py)."""
+    from unitac.models.bundle import Bundle
+    from unitac.models.frames import rest_postures, rest_torques
+
+    b, frames = fr3_refined
+    kw = {
+        "tare": rest_torques(frames),
+        "t": frames.t,
+        "episode": frames.episode,
+        "q_rest": rest_postures(frames),
+    }
+    fused = b.predict(frames.q, frames.tau, **kw)
+    nnls_cfg = dict(b.config, refine=dict(b.config["refine"], force_prior=0.0))
+    nnls = Bundle(nnls_cfg, b.tensors).predict(frames.q, frames.tau, **kw)
+    assert fused.force is not None and nnls.force is not None
+    rows = (fused.p_contact > 0.5) & frames.contact
+    changed = np.linalg.norm(fused.force - nnls.force, axis=1) > 1e-6
+    assert rows.sum() > 40 and changed[rows].mean() > 0.5
 
 
 def test_prepared_cones_equal_the_enumeration(arm: RobotModel) -> None:

@@ -4,6 +4,7 @@ bounded, and it falls back where the torque is small or the posterior flat."""
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -11,6 +12,7 @@ import pytest
 
 from refine_live import check_live_equals_offline
 from unitac.errors import BundleError, ConfigError, UnknownNameError
+from unitac.models.force import FORCE_PRIOR
 from unitac.models.leg_wrench import find_feet, foot_positions
 from unitac.models.model_based import CandidateSet
 from unitac.models.refine import RefineConfig
@@ -292,7 +294,9 @@ def test_bundle_records_the_floating_refinement(spot_refined: tuple[Any, Any]) -
     from unitac.models.refine_floating import FLOATING_DEFAULT
 
     b, _ = spot_refined
-    assert RefineConfig.from_json(b.config["refine"]) == FLOATING_DEFAULT
+    # the refined force with the network's as its prior (`unitac.models.force`)
+    want = replace(FLOATING_DEFAULT, force=True, force_prior=FORCE_PRIOR)
+    assert RefineConfig.from_json(b.config["refine"]) == want
     assert b.config["refine_floating"]["kind"] == "wrench"
     assert b.config["refine_floating"]["model_error_fitted"] is True
     assert b.tensor("refine.scale").shape == (_nz(b.robot_model()),)
@@ -428,3 +432,32 @@ def test_statics_without_forces_uses_the_defaults(spot_refined: tuple[Any, Any])
     )
     with pytest.raises(UnknownNameError, match="statics"):
         fit_floating(b.robot_model(), bare, b._surface(), kind="legs")
+
+
+@pytest.mark.parametrize("link", ["body", "front_left_lower_leg", "arm_link_wr1"])
+def test_planted_force_with_the_network_force_as_prior(
+    spot: RobotModel, cand: CandidateSet, link: str
+) -> None:
+    """A planted touch, the force refined with a prior 30 % off (`force_prior`): the force
+    comes back within 5 % of |f| where the measurement sees all of it (body, arm); on a lower
+    leg, where a force along the line to the foot goes to the ground unseen, the fused force
+    explains the measurement and takes the unseen part from the prior (the NNLS alone cannot
+    know it)."""
+    ref = _refiner(spot, cand, replace(EXACT, force_prior=0.2))
+    q = spot.home.copy()
+    i = _pick(cand, link)
+    geo = ref.cones(q).geometry
+    p_true = geo.p_base[0, i]
+    f = geo.e_base[0, i].T @ np.array([4.0, 1.0, 2.0, 3.0])  # inside the cone
+    dtau = _planted(spot, q, link, cand.p_link[i], f)
+    prior = f + 0.3 * np.linalg.norm(f) * np.array([0.6, -0.8, 0.0])
+    out = ref.refine(dtau[None], q[None], q, p_true[None], force_prior=prior[None])
+    assert out.used[0] and out.index[0] == i
+    z = ref.measure(dtau[None], np.zeros(spot.n), q)[0]
+    fit = ref.truth(q, link, p_true, out.force[0], q)
+    assert np.linalg.norm((fit - z) * ref.weights) < 0.1 * np.linalg.norm(z * ref.weights)
+    if "leg" not in link:
+        assert np.linalg.norm(out.force[0] - f) < 0.05 * np.linalg.norm(f)
+    plain = ref.with_config(EXACT).refine(dtau[None], q[None], q, p_true[None])
+    if "leg" in link:  # the prior's part along the unseen direction is kept
+        assert np.linalg.norm(out.force[0] - prior) < np.linalg.norm(plain.force[0] - prior)

@@ -528,11 +528,18 @@ class TouchSensor:
         self, p: FloatArray, link: str | None, region: str | None, force: FloatArray | None
     ) -> tuple[FloatArray, str | None, str | None, FloatArray | None]:
         """The refinement of this contact frame's estimate (unchanged where the physics is
-        ambiguous or the torque small): point (3,) [m], link, region, force (3,) [N]."""
+        ambiguous or the torque small): point (3,) [m], link, region, force (3,) [N] (the
+        force head's output `force` is the refined force's prior, `unitac.models.force`)."""
         n = self._n
         tau_in = self._buf.press[PS_HDR + 2 * n : PS_HDR + 3 * n] if self.spec.press else self._rtau
         out = self._refiner.step(
-            self._rq, tau_in, self._buf.tare, self._tare.q, self._p_view, tau_frame=self._rtau
+            self._rq,
+            tau_in,
+            self._buf.tare,
+            self._tare.q,
+            self._p_view,
+            tau_frame=self._rtau,
+            force_prior=force,
         )
         post = getattr(out, "posterior", None)
         k = int(out.index[0])

@@ -299,7 +299,8 @@ def _fit_refine(
     fixed base or standing on feet): the surface samples (its candidates) and the ``refine``
     section (`unitac.models.refine.RefineConfig`); on a floating base also the
     ``refine_floating`` section and tensors, fitted on the training frames
-    (`unitac.models.refine_floating.fit_floating`)."""
+    (`unitac.models.refine_floating.fit_floating`). On a fixed base the refined force has the
+    network's force as its prior (`unitac.models.force`)."""
     robot = ctx.robot
     able = robot is not None and config.detector == "tare_norm"
     on = able if config.refine is None else config.refine
@@ -310,13 +311,14 @@ def _fit_refine(
             "the model-based refinement needs the robot model and the 'tare_norm' detector",
             field="refine",
         )
+    from ..force import FORCE_PRIOR
     from ..refine import RefineConfig
     from ..train import _surface
 
     opts = config.apply_to(ctx.options)
     _surface(robot, opts, parts.sections, parts.tensors, points=ctx.surface)
     if not robot.floating_base:
-        parts.sections["refine"] = RefineConfig().to_json()
+        parts.sections["refine"] = RefineConfig(force_prior=FORCE_PRIOR).to_json()
         return
     from ..model_based import CandidateSet
     from ..refine_floating import FLOATING_DEFAULT, fit_floating
@@ -328,7 +330,9 @@ def _fit_refine(
         parts.tensors["surface.n_link"],
     )
     section, tensors = fit_floating(robot, frames, cand, seed=opts.seed)
-    parts.sections["refine"] = FLOATING_DEFAULT.to_json()
+    # the refined force with the network's as its prior (the physics alone is worse)
+    refine = replace(FLOATING_DEFAULT, force=True, force_prior=FORCE_PRIOR)
+    parts.sections["refine"] = refine.to_json()
     parts.sections["refine_floating"] = section
     parts.tensors.update(tensors)
 
