@@ -99,6 +99,8 @@ CASES: list[tuple[str, str, int, str]] = [
     ("train-lr-inf", "train --data {D} --lr inf --out {x}/b10", 2, "--lr: must be a finite number > 0"),
     ("eval-eps-negative", "eval --bundle {B} --data {D} --eps -1 --out {x}/e4", 2, "eps must be > 0 [m]"),
     ("calibrate-k-zero", "calibrate {B} --data {D} --k 0", 2, "--k must be >= 1"),
+    ("calibrate-veto-one", "calibrate {B} --data {D} --veto 1", 2, "--veto must be in [0, 1), got 1.0"),
+    ("calibrate-veto-nan", "calibrate {B} --data {D} --veto nan", 2, "--veto must be in [0, 1), got nan"),
     ("export-opset-zero", "export --bundle {NB} --onnx {x}/m.onnx --opset 0", 2, "opset: must be an integer in 9.."),
     ("live-rate-nan", "live --bundle {B} --rate nan", 2, "--rate: must be a finite number > 0 Hz"),
     ("live-seconds-inf", "live --bundle {B} --seconds inf", 2, "--seconds: must be a finite number > 0 s"),

@@ -541,25 +541,26 @@ def test_fit_veto_keeps_true_regions(arm: RobotModel, setup: tuple) -> None:
     assert cfg.veto == 0.0 and rep["veto_false"] == shares_bad
 
 
-def test_fit_on_frames_fits_the_veto_by_default(arm: RobotModel, toy_bundle: tuple) -> None:
-    """The demo's and `calibrate --calib-only`'s fit (`fit_on_frames`) checks the default
-    veto on the held-out touches (its shares per temperature reported) and keeps it only at a
-    safe temperature; asked for no veto, it checks none."""
+def test_fit_on_frames_fits_the_veto_when_asked(arm: RobotModel, toy_bundle: tuple) -> None:
+    """`fit_on_frames` (the demo's and `calibrate --calib-only`'s fit) fits no veto by default;
+    asked for one (`calibrate --veto`), it checks it on the held-out touches (its shares per
+    temperature reported) and keeps it only at a safe temperature."""
     from unitac.behaviors.physics_confidence import DEFAULT_VETO, MAX_FALSE_VETO, fit_on_frames
     from unitac.models.bundle import Bundle
     from unitac.runtime.confidence import measure_calibration
 
+    assert DEFAULT_VETO == 0.0
     b, frames = toy_bundle
     copy = Bundle(dict(b.config), b.tensors)
     copy.attach_robot(arm)
     measure_calibration(copy, frames).store(copy)
     cls = parse_region_map(MAP).bind(arm)
-    cfg, rep = fit_on_frames(copy, cls, frames)
+    cfg, rep = fit_on_frames(copy, cls, frames, veto=0.01)
     assert rep["whole"] > 0 and len(rep["veto_false"]) == 5
     if cfg.veto > 0.0:
-        assert cfg.veto == DEFAULT_VETO
+        assert cfg.veto == 0.01
         assert dict(rep["veto_false"])[cfg.veto_temperature] <= MAX_FALSE_VETO
     else:
         assert all(s > MAX_FALSE_VETO for _, s in rep["veto_false"])
-    off, rep_off = fit_on_frames(copy, cls, frames, veto=0.0)
+    off, rep_off = fit_on_frames(copy, cls, frames)
     assert off.veto == 0.0 and rep_off["veto_false"] == []

@@ -71,10 +71,13 @@ VETO_TEMPERATURES = (1.0, 2.0, 4.0, 8.0, 16.0)
 #: the largest share of held-out frames whose true region `fit_veto` lets the veto remove
 MAX_FALSE_VETO = 0.01
 #: the veto `fit_on_frames` fits by default (`unitac calibrate --calib-only`, `unitac demo`):
-#: a region the whole posterior gives less than 1 % is not acted on. Measured (docs/behaviors.md,
-#: session 15): it lowers the log loss on the calibration-only touches (FR3 0.3919 -> 0.3902,
-#: Spot 0.8601 -> 0.8236) and vetoes at most 0.6 % of true regions on robot instance 1
-DEFAULT_VETO = 0.01
+#: none. Asked for (`unitac calibrate --veto 0.01`), a region the whole posterior gives less
+#: than that is not acted on. Measured (docs/behaviors.md, session 15): at 0.01 it lowers the
+#: log loss on the calibration-only touches (FR3 0.3919 -> 0.3902, Spot 0.8601 -> 0.8236) and
+#: vetoes at most 0.6 % of true regions on robot instance 1, but it changed no decision on the
+#: tuning seeds or on instance 1, worsened Spot's reliability there (ECE 0.119 -> 0.175) and
+#: made the demo's fit ~50 s of CPU and ~6 GB of memory dearer, so it is off by default
+DEFAULT_VETO = 0.0
 
 
 def whole_of(post: Posterior | None) -> Posterior | None:

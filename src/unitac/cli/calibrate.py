@@ -63,6 +63,15 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         action="store_true",
         help="do not fit the physics region confidence (bundles that refine, with --calib-only)",
     )
+    p.add_argument(
+        "--veto",
+        type=float,
+        default=0.0,
+        metavar="P",
+        help="with the physics confidence: never act on a region the physics over the whole "
+        "surface gives less than P (e.g. 0.01; its temperature fitted on the calibration-only "
+        "touches, or off where that is unsafe; default 0: no veto)",
+    )
     p.add_argument("--check", metavar="DIR", nargs="+", help="recordings to measure reliability on")
     p.add_argument("--map", metavar="YAML", help="region map for --check (default: built-in)")
     p.add_argument("--json", metavar="PATH", help="write the reliability report as JSON")
@@ -78,6 +87,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.k is not None and args.k < 1:
         raise ConfigError(f"--k must be >= 1, got {args.k}", field="k")
+    if not 0.0 <= args.veto < 1.0:
+        raise ConfigError(f"--veto must be in [0, 1), got {args.veto}", field="veto")
     if args.json:  # before the work: replace only an earlier reliability report
         check_output_file(args.json, kind="a reliability report", is_ours=_is_report)
     check_inputs(args)
@@ -158,7 +169,7 @@ def _physics(path: Path, args: argparse.Namespace) -> None:
     rmap = load_region_map(args.map) if args.map else builtin_region_map(robot.name)
     frames = load_training_data(list(args.calib_only)).frames
     try:
-        cfg, rep = pc.fit_on_frames(b, rmap.bind(robot), frames)
+        cfg, rep = pc.fit_on_frames(b, rmap.bind(robot), frames, veto=args.veto)
     except ConfigError as e:  # e.g. touches in one configuration only
         print(f"unitac calibrate: physics confidence not fitted ({e})")
         if b.config.pop(pc.CONFIG_KEY, None) is not None:
