@@ -1,6 +1,6 @@
 """``unitac demo``: the paper's protocol simulated on FR3 and Spot, every method, every split.
 
-    unitac demo                       # both robots, default sizes (~8 min on 2 quiet cores)
+    unitac demo                       # both robots, default sizes (~9 min on 2 quiet cores)
     unitac demo --robots fr3 --configurations 4 --out runs/quick
     unitac demo --docs docs           # also write docs/results.md and the curves
 
