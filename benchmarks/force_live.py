@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -29,26 +28,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 def stream(b: Any, te: Any, ta: Any, qr: Any, n: int) -> tuple[list[float], Any, Any]:
     """Per-contact-frame times [s], the live forces (n, 3) [N] and contact flags (n,)."""
+    from refine_compare import replay
     from unitac.runtime.estimator import TouchSensor
     from unitac.runtime.filters import NoFilter
-    from unitac.types import JointFrame
 
     sensor = TouchSensor.from_bundle(b, filter=NoFilter())
-    sensor.set_tare(ta[0], q=qr[0])
-    sensor.update(JointFrame(-1.0, te.q[0], ta[0]))  # warm up (kernel build)
-    sensor.reset()
-    sensor.set_tare(ta[0], q=qr[0])
     dts: list[float] = []
     forces = np.full((n, 3), np.nan)
     contact = np.zeros(n, dtype=bool)
-    for i in range(n):
-        if i and (te.episode[i] != te.episode[i - 1] or np.any(ta[i] != ta[i - 1])):
-            sensor.reset()
-            sensor.set_tare(ta[i], q=qr[i])
-        frame = JointFrame(10.0 * float(te.episode[i]) + float(te.t[i]), te.q[i], te.tau[i])
-        t0 = time.perf_counter()
-        est = sensor.update(frame)
-        dt = time.perf_counter() - t0
+    for i, est, dt in replay(sensor, te, ta, qr, n):
         if est is None or est.force is None:
             continue
         forces[i] = est.force

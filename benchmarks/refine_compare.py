@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import time
+from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -170,6 +171,27 @@ def main() -> None:
             print(f"{split} / {live}", flush=True)
 
 
+def replay(sensor: Any, te: Any, ta: Any, qr: Any, n: int) -> Iterator[tuple[int, Any, float]]:
+    """Stream the first `n` frames of `te` (`LabeledFrames`; ta, qr: each frame's tare torque
+    and posture) through the live `sensor` as `unitac live` would, re-tared at every recording
+    (after one warm-up frame that builds its kernel): (frame index, estimate or None, the
+    update's wall time [s])."""
+    from unitac.types import JointFrame
+
+    sensor.set_tare(ta[0], q=qr[0])
+    sensor.update(JointFrame(-1.0, te.q[0], ta[0]))  # warm up (kernel build)
+    sensor.reset()
+    sensor.set_tare(ta[0], q=qr[0])
+    for i in range(n):
+        if i and (te.episode[i] != te.episode[i - 1] or np.any(ta[i] != ta[i - 1])):
+            sensor.reset()
+            sensor.set_tare(ta[i], q=qr[i])
+        frame = JointFrame(10.0 * float(te.episode[i]) + float(te.t[i]), te.q[i], te.tau[i])
+        t0 = time.perf_counter()
+        est = sensor.update(frame)
+        yield i, est, time.perf_counter() - t0
+
+
 def _live(wired: Any, te: Any, ta: Any, qr: Any, pred_p: Any, frames: int, cache_tol: float) -> str:
     """`TouchSensor` on the first `frames` test frames (no filter; cache_tol 1e-12: Jacobians
     recomputed at every posture change, as offline; 0.01: the default): per-frame time of
@@ -177,22 +199,12 @@ def _live(wired: Any, te: Any, ta: Any, qr: Any, pred_p: Any, frames: int, cache
     frames [m]."""
     from unitac.runtime.estimator import TouchSensor
     from unitac.runtime.filters import NoFilter
-    from unitac.types import JointFrame
 
     sensor = TouchSensor.from_bundle(wired, filter=NoFilter(), cache_tol=cache_tol)
-    sensor.set_tare(ta[0], q=qr[0])
-    sensor.update(JointFrame(-1.0, te.q[0], ta[0]))  # warm up (kernel build)
     dt_c: list[float] = []
     dt_i: list[float] = []
     diff = 0.0
-    for i in range(min(frames, len(te))):
-        if i and (te.episode[i] != te.episode[i - 1] or np.any(ta[i] != ta[i - 1])):
-            sensor.reset()
-            sensor.set_tare(ta[i], q=qr[i])
-        frame = JointFrame(10.0 * float(te.episode[i]) + float(te.t[i]), te.q[i], te.tau[i])
-        t0 = time.perf_counter()
-        est = sensor.update(frame)
-        dt = time.perf_counter() - t0
+    for i, est, dt in replay(sensor, te, ta, qr, min(frames, len(te))):
         if est is None:
             continue
         if est.in_contact > 0.5:

@@ -68,15 +68,23 @@ def _pick(cand: CandidateSet, link: str) -> int:
     return int(np.nonzero(cand.link_index == cand.links.index(link))[0][0])
 
 
-@pytest.mark.parametrize("link", ["body", "front_left_lower_leg", "arm_link_el0", "arm_link_wr1"])
-def test_recovers_planted_touch(spot: RobotModel, cand: CandidateSet, link: str) -> None:
-    ref = _refiner(spot, cand, EXACT)
+def _planted_at_home(
+    spot: RobotModel, cand: CandidateSet, ref: Any, link: str
+) -> tuple[np.ndarray, int, np.ndarray, np.ndarray, np.ndarray]:
+    """A touch planted at the home posture on `link`'s first candidate, its force inside the
+    friction cone: (q, candidate index, contact point [m], force [N], torque change [Nm])."""
     q = spot.home.copy()
     i = _pick(cand, link)
     geo = ref.cones(q).geometry
     p_true = geo.p_base[0, i]
     f = geo.e_base[0, i].T @ np.array([4.0, 1.0, 2.0, 3.0])  # inside the cone
-    dtau = _planted(spot, q, link, cand.p_link[i], f)
+    return q, i, p_true, f, _planted(spot, q, link, cand.p_link[i], f)
+
+
+@pytest.mark.parametrize("link", ["body", "front_left_lower_leg", "arm_link_el0", "arm_link_wr1"])
+def test_recovers_planted_touch(spot: RobotModel, cand: CandidateSet, link: str) -> None:
+    ref = _refiner(spot, cand, EXACT)
+    q, i, p_true, f, dtau = _planted_at_home(spot, cand, ref, link)
     p_hat = p_true + np.array([0.05, -0.04, 0.03])  # the network: 7 cm off
     out = ref.refine(dtau[None], q[None], q, p_hat[None])
     assert out.used[0]
@@ -444,12 +452,7 @@ def test_planted_force_with_the_network_force_as_prior(
     explains the measurement and takes the unseen part from the prior (the NNLS alone cannot
     know it)."""
     ref = _refiner(spot, cand, replace(EXACT, force_prior=0.2))
-    q = spot.home.copy()
-    i = _pick(cand, link)
-    geo = ref.cones(q).geometry
-    p_true = geo.p_base[0, i]
-    f = geo.e_base[0, i].T @ np.array([4.0, 1.0, 2.0, 3.0])  # inside the cone
-    dtau = _planted(spot, q, link, cand.p_link[i], f)
+    q, i, p_true, f, dtau = _planted_at_home(spot, cand, ref, link)
     prior = f + 0.3 * np.linalg.norm(f) * np.array([0.6, -0.8, 0.0])
     out = ref.refine(dtau[None], q[None], q, p_true[None], force_prior=prior[None])
     assert out.used[0] and out.index[0] == i
