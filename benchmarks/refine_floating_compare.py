@@ -116,14 +116,35 @@ def main() -> None:
         press, _ = ours._press(det, te.tau, ta, te.t, te.episode)
         rows = np.nonzero(pred.p_contact > 0.5)[0]  # refined only while in contact, as live
         press_tr = None
-        if any(k.endswith("-press") for k in kinds):  # the training frames' press torques
+        moving = any(k in MOVING for k in kinds)
+        if any(k.endswith("-press") for k in kinds) or moving:  # the training frames' press
             press_tr, _ = ours._press(det, tr.tau, tare_s[tr_idx], tr.t, tr.episode)
+        mo_tr = mo_te = None
+        if moving:  # the press's mean posture and mean acceleration since the onset
+            mf = int(ours.config["press"].get("max_frames", 0))
+            t0 = time.perf_counter()
+            mo_tr = _press_motion(robot, tr, press_tr, tare_s[tr_idx], mf)
+            mo_te = _press_motion(robot, te, press, ta, mf)
+            print(f"  press motion: {time.perf_counter() - t0:.0f} s", flush=True)
         for kind in kinds:
             t0 = time.perf_counter()
             ref = _refiner(
-                kind, robot, cand, det.sigma, tr, tare_s[tr_idx], q_rest_s[tr_idx], press_tr
+                kind,
+                robot,
+                cand,
+                det.sigma,
+                tr,
+                tare_s[tr_idx],
+                q_rest_s[tr_idx],
+                press_tr,
+                mo_tr,
             )
             q_in = te.q[rows]
+            motion = None
+            if kind in MOVING:
+                assert mo_te is not None
+                q_in = mo_te[0][rows]
+                motion = mo_te[1][rows] if kind == "dynamics" else None
             if kind.endswith("-kp"):  # the posture change of the press torque: −Kp⁻¹ Δτ
                 q_in = qr[rows] - (press[rows] - ta[rows]) / stance_kp(robot, tr)
             fit_s = time.perf_counter() - t0
@@ -137,6 +158,7 @@ def main() -> None:
                 ta[rows],
                 pred.p_base[rows],
                 variants,
+                motion=motion,
             )
             dt = time.perf_counter() - t0
             for cname, (p_r, f_r, used) in outs.items():
@@ -197,8 +219,30 @@ def _whole(root: Path) -> tuple[Any, Any, Any, Any]:
     return fr, np.arange(n_tr), np.arange(n_tr, len(fr)), train.markers
 
 
+#: kinds on the press's mean posture (and, ``dynamics``, its mean acceleration; session 16)
+MOVING = ("statics-qmean", "dynamics")
+
+
+def _press_motion(robot: Any, fr: Any, press: Any, tare: Any, max_frames: int) -> Any:
+    """The press's mean posture and mean acceleration per frame (`press_motion`)."""
+    from unitac.models.refine_floating import press_counts, press_motion
+
+    ep = np.asarray(fr.episode)
+    starts = np.r_[True, ep[1:] != ep[:-1]]
+    counts = press_counts(press, fr.tau, tare, starts=starts, max_frames=max_frames)
+    return press_motion(robot, fr.q, fr.t, counts, starts=starts)
+
+
 def _refiner(
-    kind: str, robot: Any, cand: Any, sigma: Any, tr: Any, ta: Any, qr: Any, press: Any = None
+    kind: str,
+    robot: Any,
+    cand: Any,
+    sigma: Any,
+    tr: Any,
+    ta: Any,
+    qr: Any,
+    press: Any = None,
+    motion: Any = None,
 ) -> Any:
     """The refiner of `kind` fitted on the training frames: the wrench kind's noise and model
     error (`fit_scale`), the stance kind's Kp (whitened by the detector's σ). A kind ending in
@@ -216,18 +260,19 @@ def _refiner(
         return FloatingRefiner(robot, cand, kind=kind, scale=sigma, kp=stance_kp(robot, tr))
     nz = 6 + robot.n - len({j for leg in _feet(robot).joints for j in leg})
     ground, base = None, "wrench"
-    if kind.startswith("statics"):
-        base = "statics"
-        if kind in ("statics", "statics-kp", "statics-press"):
+    if kind.startswith("statics") or kind == "dynamics":
+        base = "dynamics" if kind == "dynamics" else "statics"
+        if kind in ("statics", "statics-kp", "statics-press", *MOVING):
             ground = fit_ground(robot, tr, cand, ta, qr)
     probe = FloatingRefiner(robot, cand, kind=base, scale=np.ones(nz), ground_stiffness=ground)
     if kind == "wrench-calibrated":
         probe = probe.with_calibration(fit_calibration(probe, tr, ta, qr))
     noise, error, f0 = fit_scale(probe, tr, ta, qr)
-    if kind.endswith("-press"):
+    if kind.endswith("-press") or kind in MOVING:
         from unitac.models.refine_floating import touch_pairs
 
-        z, zt, f = touch_pairs(probe, tr, ta, qr, tau=press)
+        kw = {} if kind not in MOVING else {"q": motion[0], "motion": motion[1]}
+        z, zt, f = touch_pairs(probe, tr, ta, qr, tau=press, **kw)
         f0 = float(np.median(f))
         error = np.sqrt(np.mean((z - zt) ** 2 / f[:, None] ** 2, axis=0))
         print(f"  {kind}: the press's error/N {np.round(error, 3).tolist()}", flush=True)
@@ -268,6 +313,7 @@ def _refine_all(
     p_hat: Any,
     configs: dict[str, Any],
     chunk: int = 64,
+    motion: Any = None,
 ) -> dict[str, tuple[Any, Any, Any]]:
     """Each config's refined points, forces (NaN: the net's) and used flags; the candidate
     fits are computed once per chunk for all configs (they differ only in the selection)."""
@@ -286,8 +332,9 @@ def _refine_all(
         q_ref, t_ref = both[:nq], both[nq:]
         cones = ref.cones(q_ref, t_ref)
         rows_c = np.nonzero(which == c)[0]
-        z_all = ref.measure(dtau[rows_c], q[rows_c] - q_ref, q_ref, t_ref)
-        zf_all = ref.measure(dtau_f[rows_c], q[rows_c] - q_ref, q_ref, t_ref)
+        mo = None if motion is None else motion[rows_c]
+        z_all = ref.measure(dtau[rows_c], q[rows_c] - q_ref, q_ref, t_ref, mo)
+        zf_all = ref.measure(dtau_f[rows_c], q[rows_c] - q_ref, q_ref, t_ref, mo)
         snr_all = np.linalg.norm(z_all * ref.noise_weights, axis=1)
         for s in range(0, rows_c.size, chunk):
             rows = rows_c[s : s + chunk]

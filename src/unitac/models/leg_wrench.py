@@ -168,6 +168,22 @@ def wrench_map(
     return lmap, bmap
 
 
+@dataclass(frozen=True)
+class BodyMotion:
+    """What the statics leave out: the robot's motion at one frame, in an inertial frame
+    (the planted feet's), all expressed in the body frame. a (3,) [m/s²]: the body origin's
+    acceleration (gravity not included); alpha (3,) [rad/s²]: the body's angular acceleration;
+    qdd (n,) [rad/s²]: the joints' accelerations; v (3,) [m/s], w (3,) [rad/s], qd (n,)
+    [rad/s]: the velocities (None: zero; their terms are second order in the motion)."""
+
+    a: FloatArray
+    alpha: FloatArray
+    qdd: FloatArray
+    v: FloatArray | None = None
+    w: FloatArray | None = None
+    qd: FloatArray | None = None
+
+
 #: fixed-point iterations of the feet's sinking (`StandingStatics`, ground_stiffness)
 SINK_ITERATIONS = 2
 
@@ -219,6 +235,8 @@ class StandingStatics:
         self._base = robot.body_id(robot.base_link)
         self._root = int(robot.model.body_rootid[self._base])
         self._feet = [robot.body_id(lk) for lk in feet.links]
+        free = [j for j in range(robot.model.njnt) if robot.model.jnt_type[j] == 0]
+        self._free = int(robot.model.jnt_dofadr[free[0]])
 
     @property
     def nz(self) -> int:
@@ -271,13 +289,54 @@ class StandingStatics:
         g: FloatArray = self._bias[robot.dof_adr].copy()
         return p_contact - x0, tuple(jacs), up, g, com
 
+    def inertial(
+        self, q: FloatArray, up: FloatArray, motion: BodyMotion
+    ) -> tuple[FloatArray, FloatArray]:
+        """The inverse dynamics' part beyond gravity at posture q (n,) [rad], tilt up (3,)
+        (body frame) and `motion`: the joints' torques M q̈ + C (n,) [Nm] (base accelerating
+        with them) and the whole robot's rate of momentum (6,): [Σ m_i a_i [N]; the rate of
+        angular momentum about the body origin (moving with it) + c × M a_c [Nm]], body frame:
+        the net external wrench the motion needs beyond the weight's."""
+        robot, m = self.robot, self.robot.model
+        quat = np.zeros(4)
+        mujoco.mju_quatZ2Vec(quat, np.asarray(up, np.float64) / np.linalg.norm(up))
+        quat[1:] = -quat[1:]
+        d = self._pose(np.asarray(q, dtype=np.float64), quat)
+        mujoco.mj_comVel(m, d)
+        mujoco.mj_rne(m, d, 0, self._bias)
+        static = self._bias.copy()
+        r_wb = d.xmat[self._base].reshape(3, 3)
+        fb = self._free
+        zero3 = np.zeros(3)
+        d.qvel[fb : fb + 3] = r_wb @ (zero3 if motion.v is None else motion.v)
+        d.qvel[fb + 3 : fb + 6] = zero3 if motion.w is None else motion.w
+        d.qvel[robot.dof_adr] = 0.0 if motion.qd is None else motion.qd
+        d.qacc[:] = 0.0
+        d.qacc[fb : fb + 3] = r_wb @ motion.a
+        d.qacc[fb + 3 : fb + 6] = motion.alpha
+        d.qacc[robot.dof_adr] = motion.qdd
+        mujoco.mj_comVel(m, d)
+        mujoco.mj_rne(m, d, 1, self._bias)
+        extra = self._bias - static
+        base = np.concatenate([r_wb.T @ extra[fb : fb + 3], extra[fb + 3 : fb + 6]])
+        out: FloatArray = extra[robot.dof_adr].copy()
+        return out, base
+
     def measure(
-        self, q: FloatArray, tau: FloatArray, *, up: FloatArray | None = None
+        self,
+        q: FloatArray,
+        tau: FloatArray,
+        *,
+        up: FloatArray | None = None,
+        motion: BodyMotion | None = None,
     ) -> FloatArray:
         """s(τ, q) (nz,) of one frame: q (n,) [rad], tau (n,) [Nm] the measured torques: the
         touch's force [N] and moment about the body origin [Nm] (body frame), then the off-leg
         joints' torques less gravity [Nm]. At rest it is zero up to sensor offsets. up: the
-        world's up in the body frame (None: from the feet plane)."""
+        world's up in the body frame (None: from the feet plane). motion: the robot's motion
+        (`BodyMotion`; None: static): the joints' inertial torques are taken out of τ before
+        the feet's forces, and the rate of momentum is added, f = m a_c − Σ f_k − W (the
+        moment likewise, `inertial`)."""
         tau = np.asarray(tau, dtype=np.float64)
         p, jacs, up_b, g, com = self.terms(q, up=up)
         f_feet = self._forces(jacs, tau - g)
@@ -291,11 +350,16 @@ class StandingStatics:
                 up_b = up_from_feet(centres + sink[:, None] * up_b)
                 p, jacs, up_b, g, com = self.terms(q, up=up_b)
                 f_feet = self._forces(jacs, tau - g)
+        base = np.zeros(6)
+        if motion is not None:
+            extra, base = self.inertial(q, up_b, motion)
+            g = g + extra
+            f_feet = self._forces(jacs, tau - g)
         r = tau - g
         up = up_b
         weight = -self.robot.total_mass * GRAVITY * up
-        force = -f_feet.sum(axis=0) - weight
-        moment = -np.cross(p, f_feet).sum(axis=0) - np.cross(com, weight)
+        force = -f_feet.sum(axis=0) - weight + base[:3]
+        moment = -np.cross(p, f_feet).sum(axis=0) - np.cross(com, weight) + base[3:]
         return np.concatenate([force, moment, r[self.off_legs]])
 
     def _forces(self, jacs: tuple[FloatArray, ...], r: FloatArray) -> FloatArray:
@@ -319,6 +383,23 @@ class StandingStatics:
             lmap[3:6, cols] += _skew(p[k]) @ pinv
         lmap[6 + np.arange(self.off_legs.size), self.off_legs] = 1.0
         return lmap
+
+    def motion_map(self, q_rest: FloatArray, tau_rest: FloatArray) -> FloatArray:
+        """D = ∂s/∂[a; α; q̈] (nz, 6 + n) at the tare (q_rest (n,) [rad], tau_rest (n,) [Nm]),
+        velocities zero: the measurement's part that is linear in the motion (`BodyMotion`'s
+        accelerations: the base's a [m/s²] and α [rad/s²], body frame, then the joints' q̈
+        [rad/s²]), exact since the inverse dynamics are linear in the accelerations."""
+        q0 = np.asarray(q_rest, dtype=np.float64)
+        t0 = np.asarray(tau_rest, dtype=np.float64)
+        n = self.robot.n
+        s0 = self.measure(q0, t0)
+        out = np.zeros((self.nz, 6 + n))
+        for j in range(6 + n):
+            e = np.zeros(6 + n)
+            e[j] = 1.0
+            mo = BodyMotion(a=e[:3], alpha=e[3:6], qdd=e[6:])
+            out[:, j] = self.measure(q0, t0, motion=mo) - s0
+        return out
 
     def maps(
         self, q_rest: FloatArray, tau_rest: FloatArray, *, dq: float = 1e-6
@@ -351,3 +432,96 @@ class StandingStatics:
 def _skew(v: FloatArray) -> FloatArray:
     """[v]× (3, 3): [v]× x = v × x."""
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _kabsch(p: FloatArray, p_ref: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """R (3, 3), x (3,) with R p_k + x ≈ p_ref_k in the least squares (p, p_ref: (k, 3))."""
+    cp, cr = p.mean(axis=0), p_ref.mean(axis=0)
+    h = (p - cp).T @ (p_ref - cr)
+    u, _, vt = np.linalg.svd(h)
+    s = np.eye(3)
+    s[2, 2] = np.sign(np.linalg.det(vt.T @ u.T))
+    r = vt.T @ s @ u.T
+    return r, cr - r @ cp
+
+
+def _rotvec(r: FloatArray) -> FloatArray:
+    """The rotation vector (3,) [rad] of R (3, 3) (angle below π)."""
+    c = np.clip((np.trace(r) - 1.0) / 2.0, -1.0, 1.0)
+    ang = float(np.arccos(c))
+    v = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]]) / 2.0
+    if ang < 1e-9:
+        return v
+    out: FloatArray = v * ang / np.sin(ang)
+    return out
+
+
+def endpoint_derivatives(x: FloatArray, *, rate_hz: float) -> tuple[FloatArray, FloatArray]:
+    """The first and second time derivatives at the LAST of W equally spaced samples x (W, d)
+    (causal Savitzky-Golay end-point fit of a quadratic over the window; W >= 3): (d,) per
+    second and (d,) per second². A sample's derivatives depend on it and the W − 1 before it
+    only."""
+    x = np.asarray(x, dtype=np.float64)
+    w = x.shape[0]
+    if w < 3:
+        raise ConfigError(f"endpoint_derivatives needs >= 3 samples, got {w}", field="window")
+    t = (np.arange(w) - (w - 1)) / float(rate_hz)
+    basis = np.stack([np.ones(w), t, t * t], axis=1)
+    coef = np.linalg.lstsq(basis, x.reshape(w, -1), rcond=None)[0]
+    return coef[1].reshape(x.shape[1:]), 2.0 * coef[2].reshape(x.shape[1:])
+
+
+def base_track(
+    robot: RobotModel, feet: Feet, q: FloatArray, q_rest: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """The base's pose per frame from the joints alone, the feet planted where they are at the
+    posture q_rest (n,) [rad] (that frame's body frame is the inertial frame): q (N, n) [rad]
+    → positions and rotation vectors [x, θ] (N, 6) [m, rad] and the rotations R (N, 3, 3)
+    (body to the feet's frame), from `_kabsch` of the feet's forward kinematics. Each frame's
+    pose depends on its own q only."""
+    qq = np.atleast_2d(np.asarray(q, dtype=np.float64))
+    m = robot.model
+    d = mujoco.MjData(m)
+    base = robot.body_id(robot.base_link)
+    bodies = [robot.body_id(lk) for lk in feet.links]
+    pts = np.array(feet.points, dtype=np.float64)
+
+    def feet_at(qi: FloatArray) -> FloatArray:
+        d.qpos[:] = robot.qpos(qi)
+        mujoco.mj_kinematics(m, d)
+        r_b = d.xmat[base].reshape(3, 3)
+        w = np.einsum("kij,kj->ki", d.xmat[bodies].reshape(-1, 3, 3), pts) + d.xpos[bodies]
+        out_k: FloatArray = (w - d.xpos[base]) @ r_b
+        return out_k
+
+    p_ref = feet_at(np.asarray(q_rest, dtype=np.float64))
+    out = np.empty((qq.shape[0], 6))
+    rots = np.empty((qq.shape[0], 3, 3))
+    for i, qi in enumerate(qq):
+        r, x = _kabsch(feet_at(qi), p_ref)
+        out[i, :3], out[i, 3:] = x, _rotvec(r)
+        rots[i] = r
+    return out, rots
+
+
+def motion_from_joints(
+    robot: RobotModel, feet: Feet, q_window: FloatArray, q_rest: FloatArray, *, rate_hz: float
+) -> BodyMotion:
+    """The robot's motion (`BodyMotion`, at the last frame) from its joint positions alone, the
+    feet planted: q_window (W, n) [rad] the last W frames at rate_hz [Hz] (W >= 3, the current
+    one last), q_rest (n,) [rad] a posture whose feet define the inertial frame. The base's
+    pose per frame (`base_track`), then causal end-point derivatives (`endpoint_derivatives`)
+    of its position and rotation vector and of the joints, turned into the body frame of the
+    last frame."""
+    qw = np.asarray(q_window, dtype=np.float64)
+    pose, rots = base_track(robot, feet, qw, q_rest)
+    vel, acc = endpoint_derivatives(np.concatenate([pose, qw], axis=1), rate_hz=rate_hz)
+    rt = rots[-1].T
+    return BodyMotion(
+        a=rt @ acc[:3],
+        alpha=rt @ acc[3:6],
+        qdd=acc[6:],
+        v=rt @ vel[:3],
+        w=rt @ vel[3:6],
+        qd=vel[6:],
+    )

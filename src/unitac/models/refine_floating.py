@@ -80,7 +80,10 @@ MAX_POSTURES = 64
 #: around the tare with its second-order statics, `leg_wrench.StandingStatics`; needs the rest
 #: torques), ``wrench`` (the same, first order at the tare posture, `leg_wrench.wrench_map`:
 #: session 13's bundles), ``stance`` (every joint torque through the stance response)
-KINDS: tuple[str, ...] = ("statics", "wrench", "stance")
+KINDS: tuple[str, ...] = ("statics", "wrench", "stance", "dynamics")
+
+#: the kinds measured with `leg_wrench.StandingStatics` (they need the rest torques)
+STATICS_KINDS = ("statics", "dynamics")
 
 #: the kind `fit_floating` writes. ``statics`` is the exact quasi-static measurement (on
 #: settled simulated pushes its model error per newton is a quarter to a tenth of the
@@ -148,7 +151,7 @@ class FloatingRefiner:
         self.feet = find_feet(robot)
         self.statics = (
             StandingStatics(robot, self.feet, ground_stiffness=ground_stiffness)
-            if kind == "statics"
+            if kind in STATICS_KINDS
             else None
         )
         self.legs = np.array(sorted({j for leg in self.feet.joints for j in leg}), np.int64)
@@ -184,6 +187,7 @@ class FloatingRefiner:
         self._data = mujoco.MjData(robot.model)
         self._postures: dict[bytes, _Posture] = {}
         self._maps: dict[bytes, tuple[FloatArray, FloatArray]] = {}
+        self._motion_maps: dict[bytes, FloatArray] = {}
 
     def maps(
         self, q_rest: FloatArray, tau_rest: FloatArray | None = None
@@ -213,18 +217,38 @@ class FloatingRefiner:
             )
         return out
 
+    def motion_map(self, q_rest: FloatArray, tau_rest: FloatArray | None = None) -> FloatArray:
+        """D (nz, 6 + n) at the tare (`leg_wrench.StandingStatics.motion_map`: z's part linear
+        in the motion [a; α; q̈]), cached per tare; the ``dynamics`` kind only."""
+        if self.kind != "dynamics" or self.statics is None:
+            raise ConfigError(f"kind {self.kind!r} has no motion term", field="kind")
+        key = self._key(q_rest, tau_rest)
+        hit = self._motion_maps.get(key)
+        if hit is None:
+            if len(self._motion_maps) >= MAX_POSTURES:
+                self._motion_maps.pop(next(iter(self._motion_maps)))
+            hit = self.statics.motion_map(
+                np.asarray(q_rest, dtype=np.float64), self._tau_rest(tau_rest)
+            )
+            self._motion_maps[key] = hit
+        return hit
+
     def measure(
         self,
         dtau: FloatArray,
         dq: FloatArray,
         q_rest: FloatArray,
         tau_rest: FloatArray | None = None,
+        motion: FloatArray | None = None,
     ) -> FloatArray:
         """z (N, nz) of tared torques dtau (N, n) [Nm] and posture changes dq = q − q_rest
-        (N, n) [rad] at one tare q_rest (n,) [rad], tau_rest (n,) [Nm] (the ``statics`` kind
-        needs it); with a `calibration` C (nz, nz), C z."""
+        (N, n) [rad] at one tare q_rest (n,) [rad], tau_rest (n,) [Nm] (the ``statics`` and
+        ``dynamics`` kinds need it); motion (N, 6 + n): the ``dynamics`` kind's accelerations
+        [a; α; q̈] (`press_motion`; None: none); with a `calibration` C (nz, nz), C z."""
         lmap, bmap = self.cached_maps(q_rest, tau_rest)
         out: FloatArray = np.atleast_2d(dtau) @ lmap.T + np.atleast_2d(dq) @ bmap.T
+        if motion is not None and self.kind == "dynamics":
+            out = out + np.atleast_2d(motion) @ self.motion_map(q_rest, tau_rest).T
         if self.calibration is not None:
             out = out @ self.calibration.T
         return out
@@ -333,6 +357,7 @@ class FloatingRefiner:
         chunk: int = 32,
         posterior: bool = False,
         whole: bool = False,
+        motion: FloatArray | None = None,
     ) -> Refined:
         """Refined points of N frames: dtau (N, n) [Nm] the tared torque τ − τ_rest; q (N, n)
         [rad] the posture; q_rest (N, n) or (n,) [rad] the tare's; p_learned (N, 3) [m] body
@@ -341,13 +366,15 @@ class FloatingRefiner:
         it). snr: ‖z / noise‖. posterior: also each frame's `Posterior`; whole: with it, each
         frame's `WholePosterior` over every candidate (lazy) attached. force_prior: (N, 3) [N]
         the network's force, the fitted force's prior where `RefineConfig.force_prior` > 0
-        (`unitac.models.force`; None: none)."""
+        (`unitac.models.force`; None: none). motion: (N, 6 + n) the ``dynamics`` kind's
+        accelerations (`press_motion`; None: none)."""
         ts = np.atleast_2d(np.asarray(dtau, dtype=np.float64))
         pl = np.atleast_2d(np.asarray(p_learned, dtype=np.float64))
         n = ts.shape[0]
         qq = np.broadcast_to(np.asarray(q, dtype=np.float64), ts.shape)
         qr = np.broadcast_to(np.asarray(q_rest, dtype=np.float64), ts.shape)
         tf = None if dtau_force is None else np.atleast_2d(np.asarray(dtau_force, np.float64))
+        mo = None if motion is None else np.atleast_2d(np.asarray(motion, np.float64))
         fp = None
         if force_prior is not None and self.config.force and self.config.force_prior > 0:
             fp = np.asarray(force_prior, dtype=np.float64).reshape(n, 3)
@@ -366,7 +393,8 @@ class FloatingRefiner:
         for c, tare_c in enumerate(postures):
             q_ref, t_ref = tare_c[:nq], (tare_c[nq:] if self.statics is not None else None)
             rows_c = np.nonzero(which == c)[0]
-            z = self.measure(ts[rows_c], qq[rows_c] - q_ref, q_ref, t_ref)
+            mo_c = None if mo is None else mo[rows_c]
+            z = self.measure(ts[rows_c], qq[rows_c] - q_ref, q_ref, t_ref, mo_c)
             zf = None if tf is None else self.measure(tf[rows_c], qq[rows_c] - q_ref, q_ref, t_ref)
             snr[rows_c] = np.linalg.norm(z * self.noise_weights, axis=1)
             todo = np.nonzero(snr[rows_c] >= self.config.min_snr)[0]
@@ -517,12 +545,16 @@ def touch_pairs(
     max_frames: int = 3000,
     seed: int = 0,
     min_force_n: float = 3.0,
+    q: FloatArray | None = None,
+    motion: FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Measured (`measure`) and modelled (`truth`) z of up to max_frames contact frames of
     `frames` with a known force of at least min_force_n [N]: (k, nz), (k, nz) and |f|
     (k,) [N]. tau: (N, n) [Nm] the torques to measure (e.g. the press torques; None: the
-    frames')."""
+    frames'); q: (N, n) [rad] the postures to measure (e.g. the press's mean, `press_motion`;
+    None: the frames'); motion: (N, 6 + n) the ``dynamics`` kind's accelerations."""
     tau = frames.tau if tau is None else np.asarray(tau, dtype=np.float64)
+    qm = frames.q if q is None else np.asarray(q, dtype=np.float64)
     fmag = np.linalg.norm(frames.f_base, axis=1)
     ok = np.nonzero(frames.contact & np.isfinite(fmag) & (fmag >= min_force_n))[0]
     if ok.size == 0:
@@ -532,7 +564,8 @@ def touch_pairs(
     z = np.empty((ok.size, ref.weights.size))
     zt = np.empty_like(z)
     for r, i in enumerate(ok):
-        z[r] = ref.measure(tau[i] - tare[i], frames.q[i] - q_rest[i], q_rest[i], tare[i])[0]
+        mo = None if motion is None else motion[i]
+        z[r] = ref.measure(tau[i] - tare[i], qm[i] - q_rest[i], q_rest[i], tare[i], mo)[0]
         link = str(frames.link[i])
         zt[r] = ref.truth(frames.q[i], link, frames.p_base[i], frames.f_base[i], q_rest[i], tare[i])
     return z, zt, fmag[ok]
@@ -750,6 +783,114 @@ def floating_refiner(
         )
     except ConfigError as e:
         raise BundleError(f"bundle config 'refine_floating': {e}") from None
+
+
+#: the ``dynamics`` kind's velocity window [s] (`press_motion`: a causal Savitzky-Golay
+#: end-point fit of the base's pose and the joints), also the shortest time its velocity
+#: change is divided by
+MOTION_WINDOW_S = 0.15
+
+
+def press_counts(
+    press: FloatArray,
+    tau: FloatArray,
+    tare: FloatArray,
+    *,
+    starts: NDArray[np.bool_],
+    max_frames: int = 0,
+    rtol: float = 1e-6,
+) -> NDArray[np.int64]:
+    """The frames in each frame's press mean (N,) (0: not in a press), recovered from the press
+    torques press (N, n) [Nm] (`unitac.runtime.press`: τ_rest + the mean of τ − τ_rest since
+    the onset), the frames' torques tau (N, n) [Nm] and the tare (N, n) or (n,) [Nm]; starts
+    (N,): a recording starts at the frame; max_frames: the press's cap (0: none). With
+    m = press − tare and e = τ − tare, a press goes on where m_t = (c m_{t−1} + e_t) / (c + 1)
+    and (re)starts where m_t = e_t (to rtol). Causal: a frame's count depends on it and the
+    frames before only."""
+    m = np.atleast_2d(np.asarray(press, np.float64)) - tare
+    e = np.atleast_2d(np.asarray(tau, np.float64)) - tare
+    out = np.zeros(m.shape[0], dtype=np.int64)
+    c = 0
+    for i in range(m.shape[0]):
+        if starts[i]:
+            c = 0
+        tol = rtol * (float(np.abs(m[i]).max()) + float(np.abs(e[i]).max()) + 1e-9)
+        if c > 0:
+            cp = min(c, max_frames - 1) if max_frames > 0 else c
+            if float(np.abs(m[i] - (cp * m[i - 1] + e[i]) / (cp + 1)).max()) <= tol:
+                c = cp + 1
+                out[i] = c
+                continue
+        c = 1 if float(np.abs(m[i] - e[i]).max()) <= tol else 0
+        out[i] = c
+    return out
+
+
+def sg_velocity_weights(w: int, rate_hz: float) -> FloatArray:
+    """The causal Savitzky-Golay end-point velocity filter (w,) [1/s] of a quadratic over w
+    equally spaced samples at rate_hz [Hz] (the last sample is the current one): v = Σ w_i x_i
+    (`leg_wrench.endpoint_derivatives`)."""
+    t = (np.arange(w) - (w - 1)) / float(rate_hz)
+    basis = np.stack([np.ones(w), t, t * t], axis=1)
+    out: FloatArray = np.linalg.pinv(basis)[1]
+    return out
+
+
+def press_motion(
+    robot: RobotModel,
+    q: FloatArray,
+    t: FloatArray,
+    counts: NDArray[np.int64],
+    *,
+    starts: NDArray[np.bool_],
+    window_s: float = MOTION_WINDOW_S,
+) -> tuple[FloatArray, FloatArray]:
+    """The press so far, per frame (causal): the mean posture q̄ (N, n) [rad] over the frames
+    of the press mean (counts (N,), `press_counts`; the frame's own q outside a press) and
+    the mean acceleration since the onset ā (N, 6 + n): [a [m/s²], α [rad/s²] of the base,
+    body frame; q̈ [rad/s²]] = (v_t − v_{t−c}) / max(t_t − t_{t−c}, window_s), v the base's
+    velocity from the planted feet (`leg_wrench.base_track`) and the joints', by a causal
+    Savitzky-Golay end-point fit over window_s (`sg_velocity_weights`); zero outside a press
+    or where the recording has fewer than 3 frames yet. q (N, n) [rad], t (N,) [s], starts
+    (N,): a recording starts at the frame (frames in time order per recording)."""
+    from .leg_wrench import base_track
+
+    qq = np.atleast_2d(np.asarray(q, dtype=np.float64))
+    tt = np.asarray(t, dtype=np.float64)
+    n_rows, n = qq.shape
+    q_mean, acc = qq.copy(), np.zeros((n_rows, 6 + n))
+    feet = find_feet(robot)
+    edges = [*np.flatnonzero(starts), n_rows]
+    if not edges or edges[0] != 0:
+        edges = [0, *edges]
+    for s0, s1 in itertools.pairwise(edges):
+        if s1 <= s0:
+            continue
+        seg = slice(s0, s1)
+        pose, rots = base_track(robot, feet, qq[seg], qq[s0])
+        x = np.concatenate([pose, qq[seg]], axis=1)
+        dt = np.diff(tt[seg])
+        rate = 1.0 / float(np.median(dt)) if dt.size else 1.0
+        w = max(3, round(window_s * rate))
+        vel = np.zeros_like(x)
+        for i in range(2, x.shape[0]):
+            k = min(w, i + 1)
+            vel[i] = sg_velocity_weights(k, rate) @ x[i - k + 1 : i + 1]
+        csum = np.concatenate([np.zeros((1, n)), np.cumsum(qq[seg], axis=0)])
+        for i in range(x.shape[0]):
+            c = int(counts[s0 + i])
+            if c <= 0:
+                continue
+            c = min(c, i + 1)
+            q_mean[s0 + i] = (csum[i + 1] - csum[i + 1 - c]) / c
+            j = i - c
+            if j < 0:
+                continue
+            span = max(float(tt[s0 + i] - tt[s0 + j]), window_s)
+            a = (vel[i] - vel[j]) / span
+            rt = rots[i].T
+            acc[s0 + i] = np.concatenate([rt @ a[:3], rt @ a[3:6], a[6:]])
+    return q_mean, acc
 
 
 class LiveFloatingRefiner:
