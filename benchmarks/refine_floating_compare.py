@@ -61,6 +61,9 @@ def main() -> None:
     ap.add_argument("--epochs", type=int, default=30)
     ap.add_argument("--grid", action="store_true", help="also the grid of settings")
     ap.add_argument("--kinds", default="wrench,stance", help="measurement models to compare")
+    ap.add_argument(
+        "--no-wired", action="store_true", help="skip scoring the wired kinds by Bundle.predict"
+    )
     args = ap.parse_args()
     from unitac.models.detector import Detector
     from unitac.models.evaluate import evaluate_bundle, frame_regions
@@ -167,7 +170,7 @@ def main() -> None:
                 print(row(f"{split} / {kind}: {cname}", m, share, per_region=True), flush=True)
         # the wired refinement of each kind: the same network with the sections `unitac
         # train` writes (`fit_floating`), through `Bundle.predict`
-        for kind in [k for k in kinds if k in ("statics", "wrench")]:
+        for kind in [k for k in kinds if k in ("statics", "wrench") and not args.no_wired]:
             wired = _with_refine(ours, robot, tr, cand, kind)
             t0 = time.perf_counter()
             m_w, _ = evaluate_bundle(wired, te, tare=ta, q_rest=qr, regions=regions)

@@ -120,3 +120,19 @@ def test_dynamics_kind_adds_the_motion_term(spot: RobotModel) -> None:
     m = spot.total_mass
     np.testing.assert_allclose(d[:3, :3], m * np.eye(3), atol=0.1 * m)
     assert not np.allclose(d[:3, :3], m * np.eye(3), atol=0.01 * m)
+
+
+def test_bundles_cannot_carry_the_dynamics_kind_yet(spot: RobotModel) -> None:
+    """A bundle section of kind ``dynamics`` is refused in one line (its motion input is not
+    wired through `Bundle.predict` and the live sensor); ``statics`` still loads."""
+    from unitac.errors import BundleError
+    from unitac.models.refine import RefineConfig
+    from unitac.models.refine_floating import floating_refiner
+
+    cand = CandidateSet.from_points(spot.sample_surface(20, rng=np.random.default_rng(0)))
+    nz = StandingStatics(spot, find_feet(spot)).nz
+    tensors = {"refine.scale": np.ones(nz), "refine.noise": np.ones(nz)}
+    with pytest.raises(BundleError, match="'kind' in"):
+        floating_refiner(spot, cand, {"kind": "dynamics"}, tensors, RefineConfig())
+    ref = floating_refiner(spot, cand, {"kind": "statics"}, tensors, RefineConfig())
+    assert ref.kind == "statics"

@@ -27,6 +27,13 @@ limbs' gravity and the tilt, the feet sinking into the floor), linearised around
 demo's recordings (the feet's friction carries the yaw moment while a touch moves), so
 ``wrench`` is still the default (docs/results.md, issue 11, session 14).
 
+The kind ``dynamics`` (session 16) adds the whole body's rate of momentum to the statics: the
+touch is f = m a_c − Σ f_k − W while the body still moves. Its input is the press's mean
+posture and mean acceleration since the onset from the joints alone (`press_motion`: the base's
+pose from the planted feet, one causal derivative, Δv / Δt), for the press torque that is a
+mean since the onset too; `Bundle.predict` and the live sensor do not pass it yet, so bundles
+cannot carry it (`BUNDLE_KINDS`).
+
 The alternative kind ``stance`` predicts every joint torque through the stance response of
 `unitac.models.augment` (needs Kp): on the demo's Spot data it lost (its foot sharing is ~0.25
 off), so ``wrench`` is what bundles use (docs/results.md, issue 11).
@@ -79,11 +86,17 @@ MAX_POSTURES = 64
 #: measurement models: ``statics`` (the legs' wrench + the torques off the legs, linearised
 #: around the tare with its second-order statics, `leg_wrench.StandingStatics`; needs the rest
 #: torques), ``wrench`` (the same, first order at the tare posture, `leg_wrench.wrench_map`:
-#: session 13's bundles), ``stance`` (every joint torque through the stance response)
+#: session 13's bundles), ``stance`` (every joint torque through the stance response),
+#: ``dynamics`` (``statics`` + the whole body's rate of momentum, linear in the press's mean
+#: acceleration since its onset from the joints alone, `press_motion`; session 16)
 KINDS: tuple[str, ...] = ("statics", "wrench", "stance", "dynamics")
 
 #: the kinds measured with `leg_wrench.StandingStatics` (they need the rest torques)
 STATICS_KINDS = ("statics", "dynamics")
+
+#: the kinds a bundle may carry: ``dynamics`` needs each frame's press motion
+#: (`press_motion`), which neither `Bundle.predict` nor the live sensor passes yet
+BUNDLE_KINDS = ("statics", "wrench", "stance")
 
 #: the kind `fit_floating` writes. ``statics`` is the exact quasi-static measurement (on
 #: settled simulated pushes its model error per newton is a quarter to a tenth of the
@@ -112,7 +125,10 @@ class FloatingRefiner:
     predicted for force f at p as [f; p × f; 0] + L (−J_pᵀ f) (J_p base held: zero for a body
     point, the arm's or a touched leg's chain otherwise); ``wrench``: the same, first order
     (L at the tare posture, B the weight's tilt only, `leg_wrench.wrench_map`; needs no rest
-    torques); ``stance``: z = Δτ (n,), predicted by the
+    torques); ``dynamics``: ``statics`` + D ā, ā (6 + n) the press's mean acceleration since
+    its onset [a, α of the base; q̈] (`press_motion`, passed to `refine`/`measure`), D its
+    linear map (`motion_map`: the rate of momentum, the legs' inertial torques); ``stance``:
+    z = Δτ (n,), predicted by the
     stance response (`unitac.models.augment.stance_response`, needs kp (n,) [Nm/rad]).
     scale: the σ of each measurement (nz,) (noise and model error at a typical force,
     `fit_scale`): the whitening of the fit; calibration: (nz, nz) a linear correction of the
@@ -755,9 +771,10 @@ def floating_refiner(
     `BundleError` naming what is missing otherwise."""
     from ..errors import BundleError
 
-    if not isinstance(section, dict) or section.get("kind") not in KINDS:
+    if not isinstance(section, dict) or section.get("kind") not in BUNDLE_KINDS:
         raise BundleError(
-            f"bundle config 'refine_floating': must be an object with 'kind' in {list(KINDS)}"
+            "bundle config 'refine_floating': must be an object with 'kind' in "
+            f"{list(BUNDLE_KINDS)}"
         )
     need = ["refine.scale", "refine.noise"] + (["refine.kp"] if section["kind"] == "stance" else [])
     missing = [k for k in need if k not in tensors]
@@ -787,8 +804,9 @@ def floating_refiner(
 
 #: the ``dynamics`` kind's velocity window [s] (`press_motion`: a causal Savitzky-Golay
 #: end-point fit of the base's pose and the joints), also the shortest time its velocity
-#: change is divided by
-MOTION_WINDOW_S = 0.15
+#: change is divided by: 0.3 s chosen among 0.15-0.6 on the tuning split's training frames
+#: (the demo's Spot data at 30 Hz; docs/results.md, session 16)
+MOTION_WINDOW_S = 0.3
 
 
 def press_counts(
