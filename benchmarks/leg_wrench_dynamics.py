@@ -107,7 +107,14 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--ground", type=float, default=2e4, help="ground stiffness [N/m] (0: rigid)")
     ap.add_argument("--noise", action="store_true", help="Spot's sensor model (measured stream)")
-    ap.add_argument("--window", type=float, nargs="*", default=[0.15], help="smoother [s]")
+    ap.add_argument(
+        "--window",
+        type=float,
+        nargs="*",
+        default=[0.15],
+        help="velocity windows [s] (the first: the press rows' Δv / Δt)",
+    )
+    ap.add_argument("--rate", type=float, default=None, help="frame rate [Hz] (the robot's)")
     args = ap.parse_args()
     from dataclasses import replace
 
@@ -127,7 +134,14 @@ def main() -> None:
     feet = find_feet(robot)
     st = StandingStatics(robot, feet, ground_stiffness=args.ground or None)
     inst = InstanceModel(mass_rel=0.0, com_shift_m=0.0)
-    src = SimSource(robot, noise=args.noise, seed=args.seed, instance=0, instance_model=inst)
+    src = SimSource(
+        robot,
+        noise=args.noise,
+        seed=args.seed,
+        instance=0,
+        instance_model=inst,
+        rate_hz=args.rate,
+    )
     rate = src.rate_hz
     rng = np.random.default_rng([args.seed, 5])
     pts = robot.sample_surface(4000, rng=rng, regions=REGIONS)
@@ -226,7 +240,7 @@ def main() -> None:
                         q,
                         fr,
                         vel - v_on,
-                        (i - onset + 1) / rate,
+                        max((i - onset + 1) / rate, args.window[0]),
                         (s0, st.measure(qm0, np.mean(hist_t[-keep:], axis=0))),
                     )
                 qa = np.array(qs)
