@@ -14,6 +14,9 @@ newton, RMS of (z − z_true) / |f| (noise in), of z = L Δτ_press + B Δq (+ D
 - ``press mean q + dynamics (W s)``: and the press's mean acceleration since its onset,
   Δv / max(Δt, W), v from the planted feet's forward kinematics (`press_motion`, window W).
 
+- ``the press's later half``: the mean of τ and q over the press's later half only (the feet's
+  torsional friction, which carries the yaw moment early in a push, creeps off within ~1 s).
+
 "late": the frames 0.4 s or more into the detected press.
 """
 
@@ -76,15 +79,24 @@ def main() -> None:
         qm, acc = press_motion(robot, tr.q, tr.t, cnt, starts=starts, window_s=w)
         variants["press mean q"] = (qm, None)
         variants[f"press mean q + dynamics ({w:.2f} s)"] = (qm, acc)
+    # the press's later half only (the feet's torsional friction creeps off within ~1 s):
+    # the mean of τ and q over the last ⌈c / 2⌉ frames of the press mean
+    half_t, half_q = press.copy(), tr.q.copy()
+    for i in ok:
+        h = max(1, (int(cnt[i]) + 1) // 2)
+        half_t[i] = tr.tau[i - h + 1 : i + 1].mean(axis=0)
+        half_q[i] = tr.q[i - h + 1 : i + 1].mean(axis=0)
     late = cnt[ok] >= round(0.4 * rate)
     print(f"{ok.size} frames ({late.sum()} late); model error per newton, RMS (N/N, m)")
     print("| z | frames | fx | fy | fz | mx | my | mz |")
     print("|---|---|" + "---:|" * 6)
+    variants["the press's later half (mean τ and q)"] = (half_q, None)
     for name, (qq, mo) in variants.items():
+        tt = half_t if name.startswith("the press's later half") else press
         e = np.array(
             [
                 ref.measure(
-                    press[i] - ta[i], qq[i] - qr[i], qr[i], ta[i], None if mo is None else mo[i]
+                    tt[i] - ta[i], qq[i] - qr[i], qr[i], ta[i], None if mo is None else mo[i]
                 )[0]
                 for i in ok
             ]

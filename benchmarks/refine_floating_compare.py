@@ -143,11 +143,13 @@ def main() -> None:
                 mo_tr,
             )
             q_in = te.q[rows]
-            motion = None
+            motion = late = None
             if kind in MOVING:
                 assert mo_te is not None
                 q_in = mo_te[0][rows]
                 motion = mo_te[1][rows] if kind == "dynamics" else None
+                if kind == "statics-late":
+                    late = (mo_te[2][rows] - ta[rows], mo_te[3][rows])
             if kind.endswith("-kp"):  # the posture change of the press torque: −Kp⁻¹ Δτ
                 q_in = qr[rows] - (press[rows] - ta[rows]) / stance_kp(robot, tr)
             fit_s = time.perf_counter() - t0
@@ -162,6 +164,7 @@ def main() -> None:
                 pred.p_base[rows],
                 variants,
                 motion=motion,
+                late=late,
             )
             dt = time.perf_counter() - t0
             for cname, (p_r, f_r, used) in outs.items():
@@ -223,7 +226,7 @@ def _whole(root: Path) -> tuple[Any, Any, Any, Any]:
 
 
 #: kinds on the press's mean posture (and, ``dynamics``, its mean acceleration; session 16)
-MOVING = ("statics-qmean", "dynamics")
+MOVING = ("statics-qmean", "dynamics", "statics-late")
 
 
 def _press_motion(robot: Any, fr: Any, press: Any, tare: Any, max_frames: int) -> Any:
@@ -233,7 +236,15 @@ def _press_motion(robot: Any, fr: Any, press: Any, tare: Any, max_frames: int) -
     ep = np.asarray(fr.episode)
     starts = np.r_[True, ep[1:] != ep[:-1]]
     counts = press_counts(press, fr.tau, tare, starts=starts, max_frames=max_frames)
-    return press_motion(robot, fr.q, fr.t, counts, starts=starts)
+    q_mean, acc = press_motion(robot, fr.q, fr.t, counts, starts=starts)
+    # the press's later half: the mean of τ and q over the last ⌈c / 2⌉ frames (the feet's
+    # torsional friction creeps off within ~1 s; ``statics-late`` takes the moment from it)
+    t_half, q_half = np.array(press, dtype=np.float64), fr.q.copy()
+    for i in np.nonzero(counts > 0)[0]:
+        h = max(1, (int(counts[i]) + 1) // 2)
+        t_half[i] = fr.tau[i - h + 1 : i + 1].mean(axis=0)
+        q_half[i] = fr.q[i - h + 1 : i + 1].mean(axis=0)
+    return q_mean, acc, t_half, q_half
 
 
 def _refiner(
@@ -276,6 +287,9 @@ def _refiner(
 
         kw = {} if kind not in MOVING else {"q": motion[0], "motion": motion[1]}
         z, zt, f = touch_pairs(probe, tr, ta, qr, tau=press, **kw)
+        if kind == "statics-late":  # the moment rows from the press's later half
+            z_h, _, _ = touch_pairs(probe, tr, ta, qr, tau=motion[2], q=motion[3])
+            z[:, 3:6] = z_h[:, 3:6]
         f0 = float(np.median(f))
         error = np.sqrt(np.mean((z - zt) ** 2 / f[:, None] ** 2, axis=0))
         print(f"  {kind}: the press's error/N {np.round(error, 3).tolist()}", flush=True)
@@ -317,6 +331,7 @@ def _refine_all(
     configs: dict[str, Any],
     chunk: int = 64,
     motion: Any = None,
+    late: Any = None,
 ) -> dict[str, tuple[Any, Any, Any]]:
     """Each config's refined points, forces (NaN: the net's) and used flags; the candidate
     fits are computed once per chunk for all configs (they differ only in the selection)."""
@@ -338,6 +353,9 @@ def _refine_all(
         mo = None if motion is None else motion[rows_c]
         z_all = ref.measure(dtau[rows_c], q[rows_c] - q_ref, q_ref, t_ref, mo)
         zf_all = ref.measure(dtau_f[rows_c], q[rows_c] - q_ref, q_ref, t_ref, mo)
+        if late is not None:  # the moment rows from the press's later half
+            z_h = ref.measure(late[0][rows_c], late[1][rows_c] - q_ref, q_ref, t_ref)
+            z_all[:, 3:6] = z_h[:, 3:6]
         snr_all = np.linalg.norm(z_all * ref.noise_weights, axis=1)
         for s in range(0, rows_c.size, chunk):
             rows = rows_c[s : s + chunk]
