@@ -564,3 +564,37 @@ def test_fit_on_frames_fits_the_veto_when_asked(arm: RobotModel, toy_bundle: tup
         assert all(s > MAX_FALSE_VETO for _, s in rep["veto_false"])
     off, rep_off = fit_on_frames(copy, cls, frames)
     assert off.veto == 0.0 and rep_off["veto_false"] == []
+
+
+def test_fit_confidence_fits_the_decision_map(
+    arm: RobotModel, toy_bundle: tuple, tmp_path: object
+) -> None:
+    """`fit_confidence` (the demo's and `calibrate --calib-only`'s fit) fits the press-level
+    decision map on the same held-out frames: monotone, keyed to the region map, and the same
+    physics config as `fit_on_frames`; stored, it survives the bundle's save and load."""
+    from pathlib import Path
+
+    from unitac.behaviors.decision_map import DecisionMap, map_key
+    from unitac.behaviors.physics_confidence import fit_confidence, fit_on_frames
+    from unitac.models.bundle import Bundle
+    from unitac.runtime.confidence import measure_calibration
+
+    b, frames = toy_bundle
+    copy = Bundle(dict(b.config), b.tensors)
+    copy.attach_robot(arm)
+    measure_calibration(copy, frames).store(copy)
+    rmap = parse_region_map(MAP)
+    cls = rmap.bind(arm)
+    fit = fit_confidence(copy, cls, frames)
+    cfg, _ = fit_on_frames(copy, cls, frames)
+    assert fit.physics == cfg
+    d = fit.decision
+    assert d is not None and d.key == map_key(rmap)
+    assert d.fit is not None and d.fit["presses"] == len(np.unique(frames.episode[frames.contact]))
+    vals = [d.region(p) for p in np.linspace(0, 1, 51)]
+    assert np.all(np.diff(vals) >= -1e-12)
+    assert fit_confidence(copy, cls, frames, decision=False).decision is None
+    d.store(copy)
+    path = copy.save(Path(str(tmp_path)) / "b")
+    loaded = DecisionMap.from_bundle(Bundle.load(path))
+    assert loaded is not None and loaded.for_map(rmap) is not None

@@ -20,6 +20,10 @@ The rules, in the order they are checked for each touch:
    touch keeps being decided while it lasts: it fires as soon as it is sure of a region). The
    frames of a release (contact probability ``release_drop`` below the touch's peak) and, for
    a touch longer than ``confirm_s``, its end decide nothing.
+7. **Press-level calibration.** With a `DecisionMap` (fitted on held-out presses for this
+   region map, `unitac.behaviors.decision_map`), the gate compares g(p), the probability that
+   a press decided at sustained p is right, instead of p (and g_none for "no region"); the
+   decision's confidence is g(p). Without one (older bundles, another map) p itself.
 
 With ``confirm_s`` > 0 a touch is decided from when it has lasted ``confirm_s`` (or when it
 ends, if shorter), on the sensor's estimates from then on (fed through `Dispatcher.observe`),
@@ -43,6 +47,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..types import FloatArray, TouchEvent
 from .actions import ActionSpec
+from .decision_map import DecisionMap
 from .regions import DispatchSettings, Region, RegionClassifier
 
 log = logging.getLogger("unitac.behaviors")
@@ -129,7 +134,8 @@ class Dispatcher:
     probabilities to decide on (default `PointRegions`: the point estimate's region, p = 1);
     release_drop: once a touch's contact probability (given to `observe`) has fallen this far
     below its peak, the touch is being released: its estimate drifts (measured on Spot: sure,
-    wrong sidepasses decided on release frames), so it is decided no more.
+    wrong sidepasses decided on release frames), so it is decided no more. decision: the
+    press-level calibration the gate reads p through (None: p itself, as before).
     """
 
     def __init__(
@@ -140,8 +146,10 @@ class Dispatcher:
         settings: DispatchSettings | None = None,
         confidence: RegionProbs | None = None,
         release_drop: float = 0.25,
+        decision: DecisionMap | None = None,
     ) -> None:
         self.classifier = classifier
+        self.decision = decision
         self.release_drop = float(release_drop)
         self.executor = executor
         s = settings if settings is not None else classifier.map.dispatch
@@ -303,7 +311,8 @@ class Dispatcher:
         return probs
 
     def _sustained(self, t: float) -> tuple[str | None, float, float, dict[str, float]]:
-        """Most probable region over the last sustain_s before t [s]: (name, p, p_none, all)."""
+        """Most probable region over the last sustain_s before t [s]: (name, p, p_none, all),
+        p and p_none read through the decision map when there is one (all: the raw means)."""
         t0 = t - self.settings.sustain_s
         window = [p for tt, p in self._hist if tt >= t0 - 1e-9] or [p for _, p in self._hist[-1:]]
         mean: dict[str, float] = {}
@@ -311,9 +320,13 @@ class Dispatcher:
             for k, v in p.items():
                 mean[k] = mean.get(k, 0.0) + float(v) / len(window)
         if not mean:
-            return None, 0.0, 1.0 if window else 0.0, mean
+            p0 = 1.0 if window else 0.0
+            return None, 0.0, p0 if self.decision is None else self.decision.none(p0), mean
         best = max(mean, key=lambda k: mean[k])
-        return best, mean[best], max(0.0, 1.0 - sum(mean.values())), mean
+        p_best, p_none = mean[best], max(0.0, 1.0 - sum(mean.values()))
+        if self.decision is not None:
+            p_best, p_none = self.decision.region(p_best), self.decision.none(p_none)
+        return best, p_best, p_none, mean
 
     def _confirm(
         self, event: TouchEvent, q: FloatArray, *, final: bool, fire: bool = True

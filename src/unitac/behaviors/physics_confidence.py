@@ -43,6 +43,7 @@ from ..errors import BundleError, ConfigError
 from ..runtime.confidence import Calibration, HeldOutPairs, auto_k
 from ..types import FloatArray
 from .confidence import RegionConfidence, press_decisions, true_regions
+from .decision_map import DEFAULT_Z, DecisionMap, fit_decision_map
 from .regions import RegionClassifier
 
 #: the bundle config key of `PhysicsConfig`
@@ -487,8 +488,10 @@ def fit_physics(
     sustain_s: float = 0.25,
     scope: str = "radius",
     veto: float = 0.0,
+    probs_out: list[Mapping[str, float]] | None = None,
 ) -> tuple[PhysicsConfig, dict[str, Any]]:
-    """The (T, w) of least `log_loss` on held-out frames; with `gates` (e.g. `GATES`) and
+    """The (T, w) of least `log_loss` on held-out frames (probs_out: filled with that
+    config's region probabilities of every frame, when given); with `gates` (e.g. `GATES`) and
     ``frames.age``, only among those that act wrongly no more often than the residual
     transfer alone (w = 0) when the dispatcher is replayed on the held-out presses
     (`press_decisions` at every threshold of `gates`). Returns it and a report: per pair
@@ -499,6 +502,7 @@ def fit_physics(
     of true regions vetoed per temperature: ``veto_false``; none safe: the veto is off)."""
     grid: list[tuple[float, float, float, list[int]]] = []
     best: tuple[float, PhysicsConfig] | None = None
+    best_probs: list[Mapping[str, float]] = [] if probs_out is None else probs_out
     base_wrong: list[int] | None = None
     t_max = _whole_temperature(scope, temperatures, veto, VETO_TEMPERATURES)
     classified = classify_frames(classifier, frames, labels, max_temperature=t_max)
@@ -529,6 +533,7 @@ def fit_physics(
             safe = base_wrong is None or all(a <= b for a, b in zip(wrong, base_wrong, strict=True))
             if safe and (best is None or loss < best[0] - 1e-12):
                 best = (loss, cfg)
+                best_probs[:] = probs
     if best is None:
         raise ConfigError("no temperature and weight to try", field="temperatures")
     used = sum(1 for p in frames.posterior if p is not None and p.used)
@@ -611,6 +616,15 @@ def fit_bundle(
     its options `fit`) on held-out `pairs` with their posteriors
     (`stream_pairs(posterior=True)`), the residual transfer cross-fitted over `fold`
     (`crossfit_residual`). Returns it and the fit report."""
+    frames = physics_frames(bundle, classifier, pairs, fold)
+    return fit_physics(classifier, frames, candidate_labels(bundle), **fit)
+
+
+def physics_frames(
+    bundle: Any, classifier: RegionClassifier, pairs: HeldOutPairs, fold: NDArray[np.int64]
+) -> PhysicsFrames:
+    """`PhysicsFrames` of held-out `pairs` with their posteriors, the residual transfer
+    cross-fitted over `fold` (`crossfit_residual`), the true regions by the map."""
     cal = Calibration.from_bundle(bundle)
     if cal is None or pairs.posterior is None:
         raise ConfigError(
@@ -621,10 +635,9 @@ def fit_bundle(
     fallback = RegionConfidence(classifier, cal)
     truth = true_regions(fallback, pairs.p_true, pairs.q, pairs.label)
     res = crossfit_residual(classifier, cal, pairs, fold)
-    frames = PhysicsFrames(
+    return PhysicsFrames(
         pairs.posterior, pairs.p_est, pairs.q, res, truth, pairs.episode, pairs.age
     )
-    return fit_physics(classifier, frames, candidate_labels(bundle), **fit)
 
 
 def fit_on_frames(
@@ -635,6 +648,33 @@ def fit_on_frames(
     (`stream_pairs`, posteriors kept), cross-fitted over the parity of each recording's
     configuration. fit: `fit_physics`'s options (scope, veto, temperatures, weights; veto
     `DEFAULT_VETO` unless given: its temperature fitted, or off where none is safe)."""
+    out = fit_confidence(bundle, classifier, frames, decision=False, **fit)
+    return out.physics, out.report
+
+
+@dataclass(frozen=True)
+class ConfidenceFit:
+    """What `fit_confidence` fits: the physics confidence, its report, and the press-level
+    `DecisionMap` of the dispatcher on the same frames (None: not asked for)."""
+
+    physics: PhysicsConfig
+    report: dict[str, Any]
+    decision: DecisionMap | None = None
+
+
+def fit_confidence(
+    bundle: Any,
+    classifier: RegionClassifier,
+    frames: Any,
+    *,
+    decision: bool = True,
+    decision_z: float = DEFAULT_Z,
+    **fit: Any,
+) -> ConfidenceFit:
+    """`fit_on_frames`, and with `decision` the press-level calibration of the dispatcher's
+    decision (`fit_decision_map`, Wilson bound `decision_z`) on the same held-out frames'
+    region probabilities with the fitted physics (the residual transfer cross-fitted: no
+    press sees its own pairs): one stream of the recordings for both."""
     from ..runtime.confidence import stream_pairs
 
     fit.setdefault("veto", DEFAULT_VETO)
@@ -647,7 +687,15 @@ def fit_on_frames(
             "fitting the physics confidence needs held-out touches in at least two configurations",
             field="calibration",
         )
-    return fit_bundle(bundle, classifier, pairs, fold, **fit)
+    pf = physics_frames(bundle, classifier, pairs, fold)
+    probs: list[Mapping[str, float]] = []
+    cfg, rep = fit_physics(classifier, pf, candidate_labels(bundle), probs_out=probs, **fit)
+    if not decision:
+        return ConfidenceFit(cfg, rep)
+    dmap = fit_decision_map(
+        probs, list(pf.truth), pairs.episode, pairs.age, classifier.map, z=decision_z
+    )
+    return ConfidenceFit(cfg, rep, dmap)
 
 
 def store(bundle: Any, config: PhysicsConfig, report: Mapping[str, Any]) -> None:

@@ -72,6 +72,20 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "surface gives less than P (e.g. 0.01; its temperature fitted on the calibration-only "
         "touches, or off where that is unsafe; default 0: no veto)",
     )
+    p.add_argument(
+        "--no-decision-map",
+        action="store_true",
+        help="do not fit the press-level calibration of the dispatcher's decision (fitted "
+        "with the physics confidence, on the same calibration-only touches, for --map)",
+    )
+    p.add_argument(
+        "--decision-z",
+        type=float,
+        default=None,
+        metavar="Z",
+        help="the decision map's Wilson lower bound per knot, in standard errors (>= 0; "
+        "default 1; 0: the isotonic fit itself)",
+    )
     p.add_argument("--check", metavar="DIR", nargs="+", help="recordings to measure reliability on")
     p.add_argument("--map", metavar="YAML", help="region map for --check (default: built-in)")
     p.add_argument("--json", metavar="PATH", help="write the reliability report as JSON")
@@ -89,6 +103,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--k must be >= 1, got {args.k}", field="k")
     if not 0.0 <= args.veto < 1.0:
         raise ConfigError(f"--veto must be in [0, 1), got {args.veto}", field="veto")
+    check_decision_args(args)
     if args.json:  # before the work: replace only an earlier reliability report
         check_output_file(args.json, kind="a reliability report", is_ours=_is_report)
     check_inputs(args)
@@ -121,6 +136,23 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def check_decision_args(args: argparse.Namespace) -> None:
+    """The decision-map options make sense together (before any work)."""
+    z = args.decision_z
+    if z is not None and (not np.isfinite(z) or z < 0):
+        raise ConfigError(f"must be a finite number >= 0, got {z}", field="--decision-z")
+    if z is not None and args.no_decision_map:
+        raise ConfigError(
+            "does not apply with --no-decision-map (valid: one of them)", field="--decision-z"
+        )
+    if args.map and not args.check and not args.calib_only:
+        raise ConfigError(
+            "only applies with --check DIR (the region map of the reliability check) or "
+            "--calib-only DIR (the map the decision is calibrated for)",
+            field="--map",
+        )
+
+
 def check_inputs(args: argparse.Namespace) -> None:
     """Before the bundle is calibrated (it is written, in place by default): every --data and
     --check dataset is of the bundle's robot, and the --check region map loads and fits it."""
@@ -129,11 +161,6 @@ def check_inputs(args: argparse.Namespace) -> None:
     from ..models.bundle import Bundle
     from ._common import check_same_robot
 
-    if args.map and not args.check:
-        raise ConfigError(
-            "only applies with --check DIR (the region map of the reliability check)",
-            field="--map",
-        )
     bundle = Bundle.load(args.bundle)
     for folder in [*args.data, *args.calib_only, *(args.check or [])]:
         meta = read_dataset_json(folder)
@@ -146,7 +173,7 @@ def check_inputs(args: argparse.Namespace) -> None:
             other=f"dataset {folder}",
             path=args.bundle,
         )
-    if args.check:
+    if args.map:
         robot = bundle.robot_model()
         rmap = load_region_map(args.map) if args.map else builtin_region_map(robot.name)
         rmap.bind(robot)
@@ -155,6 +182,7 @@ def check_inputs(args: argparse.Namespace) -> None:
 def _physics(path: Path, args: argparse.Namespace) -> None:
     """Fit the physics region confidence of a bundle that refines on the calibration-only
     touches and store it (`unitac.behaviors.physics_confidence`); else drop a stale one."""
+    from ..behaviors import decision_map as dm
     from ..behaviors import physics_confidence as pc
     from ..behaviors.regions import builtin_region_map, load_region_map
     from ..models.bundle import Bundle
@@ -162,25 +190,55 @@ def _physics(path: Path, args: argparse.Namespace) -> None:
 
     b = Bundle.load(path)
     if b.config.get("refine") is None or not args.calib_only or args.no_physics:
-        if b.config.pop(pc.CONFIG_KEY, None) is not None:
+        stale = [b.config.pop(k, None) for k in (pc.CONFIG_KEY, dm.CONFIG_KEY)]
+        if any(x is not None for x in stale):
             b.save(path)  # the residuals changed: an earlier fit is stale
         return
     robot = b.robot_model()
     rmap = load_region_map(args.map) if args.map else builtin_region_map(robot.name)
     frames = load_training_data(list(args.calib_only)).frames
+    z = dm.DEFAULT_Z if args.decision_z is None else float(args.decision_z)
     try:
-        cfg, rep = pc.fit_on_frames(b, rmap.bind(robot), frames, veto=args.veto)
+        fit = pc.fit_confidence(
+            b,
+            rmap.bind(robot),
+            frames,
+            decision=not args.no_decision_map,
+            decision_z=z,
+            veto=args.veto,
+        )
     except ConfigError as e:  # e.g. touches in one configuration only
         print(f"unitac calibrate: physics confidence not fitted ({e})")
-        if b.config.pop(pc.CONFIG_KEY, None) is not None:
+        stale = [b.config.pop(k, None) for k in (pc.CONFIG_KEY, dm.CONFIG_KEY)]
+        if any(x is not None for x in stale):
             b.save(path)
         return
+    cfg, rep = fit.physics, fit.report
     pc.store(b, cfg, rep)
+    b.config.pop(dm.CONFIG_KEY, None)
+    if fit.decision is not None:
+        fit.decision.store(b)
     b.save(path)
     print(
         f"unitac calibrate: physics confidence fitted on {rep['frames']} held-out estimates "
         f"({rep['used']} refined): temperature {cfg.temperature:g}, weight {cfg.weight:g} "
         f"(log loss {rep['log_loss']:.3f})"
+    )
+    if fit.decision is not None:
+        print(f"unitac calibrate: {describe_decision(fit.decision)}")
+
+
+def describe_decision(d: Any) -> str:
+    """One line on a `DecisionMap`: its presses and the raw p each usual gate needs."""
+    fit = d.fit or {}
+    need = ", ".join(
+        f"{g:g} at p >= {'-' if t is None else f'{t:.2f}'}"
+        for g in (0.8, 0.9, 0.95)
+        for t in [d.threshold(g)]
+    )
+    return (
+        f"decision calibrated on {fit.get('presses', '?')} held-out presses for map "
+        f"{d.map_name} (z {fit.get('z', '?')}): acts {need}"
     )
 
 
@@ -189,7 +247,7 @@ def check(bundle: str | Path, data: list[str], *, map_path: str | None = None) -
     the frames the dispatcher decides on (6 per press for the reliability table, every one for
     the replayed decisions, `press_decisions`)."""
     from ..behaviors import physics_confidence as pc
-    from ..behaviors.confidence import RegionConfidence, check_pairs
+    from ..behaviors.confidence import RegionConfidence, check_pairs, true_regions
     from ..behaviors.regions import builtin_region_map, load_region_map
     from ..models.bundle import Bundle
     from ..models.frames import load_training_data
@@ -218,12 +276,45 @@ def check(bundle: str | Path, data: list[str], *, map_path: str | None = None) -
             pconf.probs_of(post, p, q)
             for post, p, q in zip(pairs.posterior, pairs.p_est, pairs.q, strict=True)
         ]
+    if probs is None:
+        probs = [conf.region_probs(p, q) for p, q in zip(pairs.p_est, pairs.q, strict=True)]
     rep = check_pairs(conf, pairs, sustain_s=rmap.dispatch.sustain_s, probs=probs)
-    rep["physics"] = b.config.get(pc.CONFIG_KEY) if phys else None
     rep["ms_per_estimate"] = round(1e3 * (time.perf_counter() - t0) / max(1, rep["frames"]), 3)
+    rep["physics"] = b.config.get(pc.CONFIG_KEY) if phys else None
     rep["data"] = list(data)
     rep["map"] = rmap.source
+    rep.update(
+        _check_decisions(
+            b, rmap, pairs, probs, true_regions(conf, pairs.p_true, pairs.q, pairs.label)
+        )
+    )
     return rep
+
+
+def _check_decisions(
+    bundle: Any, rmap: Any, pairs: Any, probs: list[Any], truth: list[str | None]
+) -> dict[str, Any]:
+    """The dispatcher replayed on the check's presses with the raw gate (``press_raw``) and,
+    where the bundle has a decision map for this region map, through it (``press_mapped``);
+    ``decision_map``: that map's knots, or why there is none."""
+    from ..behaviors.confidence import PRESS_THRESHOLDS
+    from ..behaviors.decision_map import DecisionMap, replay
+
+    kw = {"sustain_s": rmap.dispatch.sustain_s, "gates": PRESS_THRESHOLDS}
+    out: dict[str, Any] = {
+        "press_raw": replay(probs, truth, pairs.episode, pairs.age, **kw),
+        "press_mapped": None,
+    }
+    dmap = DecisionMap.from_bundle(bundle)
+    use = None if dmap is None else dmap.for_map(rmap)
+    if dmap is None:
+        out["decision_map"] = "none in the bundle"
+    elif use is None:
+        out["decision_map"] = f"fitted for another region map ({dmap.map_name})"
+    else:
+        out["decision_map"] = {k: v for k, v in use.to_json().items() if k != "fit"}
+        out["press_mapped"] = replay(probs, truth, pairs.episode, pairs.age, decision=use, **kw)
+    return out
 
 
 def print_reliability(rep: dict[str, Any]) -> None:
@@ -243,3 +334,21 @@ def print_reliability(rep: dict[str, Any]) -> None:
     print("  act at p >=   right  missed  wrong")
     for thr, c in rep["decisions"].items():
         print(f"  {thr:>10}  {c['right']:6d}  {c['missed']:6d}  {c['wrong']:5d}  of {c['presses']}")
+    dm = rep.get("decision_map")
+    if isinstance(dm, str) or rep.get("press_mapped") is None:
+        print(f"  decision map: {dm}")
+        return
+    raw, mapped = rep["press_raw"], rep["press_mapped"]
+    print(
+        "  the same, the gate read through the bundle's decision map (press-level ECE "
+        f"{raw['ece']} raw -> {mapped['ece']} mapped):"
+    )
+    print("  act at     right  missed  wrong  fired  accuracy  confidence  | raw p: r/m/w")
+    for thr in rep["decisions"]:
+        m, r = mapped[thr], raw[thr]
+        acc = "-" if m["accuracy"] is None else f"{m['accuracy']:.3f}"
+        cf = "-" if m["confidence"] is None else f"{m['confidence']:.3f}"
+        print(
+            f"  {thr:>8}  {m['right']:6d}  {m['missed']:6d}  {m['wrong']:5d}  {m['fired']:5d}"
+            f"  {acc:>8}  {cf:>10}  | {r['right']}/{r['missed']}/{r['wrong']}"
+        )

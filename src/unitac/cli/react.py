@@ -151,19 +151,21 @@ def _sensor(args: argparse.Namespace, robot: Any, sim: Any, source: Any = None) 
 
 def _confidence(
     args: argparse.Namespace, classifier: Any, seed: int, sensor: Any = None
-) -> tuple[Any, str]:
-    """The region probabilities the dispatcher decides on, and a line saying which: with a
+) -> tuple[Any, str, Any]:
+    """The region probabilities the dispatcher decides on, a line saying which (with a
     bundle that records a physics confidence and a sensor that refines, the refiner's
-    posterior mixed with the residual transfer (`unitac.behaviors.physics_confidence`)."""
+    posterior mixed with the residual transfer, `unitac.behaviors.physics_confidence`), and
+    the bundle's press-level `DecisionMap` for this region map (None: none, or fitted for
+    another map: the gate reads the raw p, and the line says so)."""
     from ..behaviors.confidence import RegionConfidence
     from ..runtime.confidence import Calibration
 
     if args.oracle:
         from ..behaviors.dispatch import PointRegions
 
-        return PointRegions(classifier), "exact (oracle: the true point's region, p = 1)"
+        return PointRegions(classifier), "exact (oracle: the true point's region, p = 1)", None
     if args.no_confidence:
-        return None, "none (--no-confidence: the point estimate's region)"
+        return None, "none (--no-confidence: the point estimate's region)", None
     from ..models.bundle import Bundle
 
     path = Path(args.bundle) if args.bundle else _default_bundle(classifier.model.name)
@@ -187,7 +189,20 @@ def _confidence(
     if isinstance(conf, PhysicsConfidence):
         c = conf.config
         line += f", with the refiner's posterior (T {c.temperature:g}, weight {c.weight:g})"
-    return conf, line
+    from ..behaviors.decision_map import DecisionMap
+
+    dmap = DecisionMap.from_bundle(bundle)
+    decision = None if dmap is None else dmap.for_map(classifier.map)
+    if decision is not None:
+        t = decision.threshold(float(_settings(args, classifier.map).min_confidence))
+        where = "never" if t is None else f"at sustained p >= {t:.2f}"
+        line += f"; the gate reads the press-level calibration (acts {where})"
+    elif dmap is not None:
+        line += (
+            f"; its press-level calibration was fitted for another region map "
+            f"({dmap.map_name}): deciding on the raw p"
+        )
+    return conf, line, decision
 
 
 def _generated(args: argparse.Namespace, classifier: Any, q: Any) -> Any:
@@ -380,9 +395,11 @@ def _run_sim(args: argparse.Namespace, robot: Any, rmap: Any, markers: Any) -> i
     sensor, sensor_name = _sensor(args, robot, sim)
     echo = lambda line: print("  " + line, flush=True)  # noqa: E731
     executor = _sim_executor(args, robot, sim_robot, sim, scene, echo)
-    confidence, conf_name = _confidence(args, classifier, args.seed, sensor)
+    confidence, conf_name, decision = _confidence(args, classifier, args.seed, sensor)
     settings = _settings(args, rmap)
-    dispatcher = Dispatcher(classifier, executor, settings=settings, confidence=confidence)
+    dispatcher = Dispatcher(
+        classifier, executor, settings=settings, confidence=confidence, decision=decision
+    )
     t0 = time.perf_counter()
     points = region_touch_points(classifier, sim.config.q_target, seed=args.seed)
     check_touch_script(script, classifier, points)  # before the run, not halfway through it
@@ -540,9 +557,13 @@ def _run_real(args: argparse.Namespace, robot: Any, rmap: Any, markers: Any) -> 
     source, executor, session = _open_robot(args, robot, host)
     print(f"unitac react: {robot.name} at {host}: keep the robot untouched (tare)", flush=True)
     sensor, sensor_name = _sensor(args, robot, None, source)
-    confidence, conf_name = _confidence(args, classifier, 0, sensor)
+    confidence, conf_name, decision = _confidence(args, classifier, 0, sensor)
     dispatcher = Dispatcher(
-        classifier, executor, settings=_settings(args, rmap), confidence=confidence
+        classifier,
+        executor,
+        settings=_settings(args, rmap),
+        confidence=confidence,
+        decision=decision,
     )
     print(f"unitac react: confidence {conf_name}", flush=True)
     print(f"unitac react: sensor {sensor_name}; Ctrl-C to stop", flush=True)

@@ -169,6 +169,9 @@ BUNDLE_KEYS: tuple[Key, ...] = (
     Key("calibration", (dict,)),  # issue 11: held-out errors (unitac.runtime.confidence)
     # issue 11 item 4: the refiner posterior's region confidence (behaviors.physics_confidence)
     Key("physics_confidence", (dict,)),
+    # issue 11 item 4 (session 16): the press-level calibration of the dispatcher's decision
+    # (behaviors.decision_map)
+    Key("decision_map", (dict,)),
 )
 KEYS_BY_NAME: dict[str, Key] = {k.name: k for k in BUNDLE_KEYS}
 
