@@ -567,7 +567,9 @@ def _final_bundle(
 
 def _physics_confidence(bundle_path: Path, calib: Path, *, log: Callable[[str], None]) -> None:
     """Fit the live bundle's physics region confidence on the calibration-only touches and
-    store it (`unitac.behaviors.physics_confidence`, as `unitac calibrate --calib-only`)."""
+    store it (`unitac.behaviors.physics_confidence`, as `unitac calibrate --calib-only`),
+    with the press-level calibration of the dispatcher's decision for the built-in region
+    map on the same frames (`unitac.behaviors.decision_map`)."""
     from .behaviors import physics_confidence as pc
     from .behaviors.regions import builtin_region_map
     from .models.bundle import Bundle
@@ -577,16 +579,25 @@ def _physics_confidence(bundle_path: Path, calib: Path, *, log: Callable[[str], 
     robot = b.robot_model()
     frames = load_training_data([calib]).frames
     try:
-        cfg, rep = pc.fit_on_frames(b, builtin_region_map(robot.name).bind(robot), frames)
+        fit = pc.fit_confidence(b, builtin_region_map(robot.name).bind(robot), frames)
     except ConfigError as e:  # e.g. touches in one configuration only
         log(f"   physics confidence not fitted ({e})")
         return
+    cfg, rep = fit.physics, fit.report
     pc.store(b, cfg, rep)
+    if fit.decision is not None:
+        fit.decision.store(b)
     b.save(bundle_path)
     log(
         f"   physics confidence fitted on {rep['frames']} held-out estimates: temperature "
         f"{cfg.temperature:g}, weight {cfg.weight:g}"
     )
+    if fit.decision is not None:
+        t = fit.decision.threshold(0.9)
+        log(
+            f"   decision calibrated on {(fit.decision.fit or {}).get('presses')} held-out "
+            f"presses: acts at 0.9 from sustained p >= {'-' if t is None else f'{t:.2f}'}"
+        )
 
 
 def _whole_surface_pairs(

@@ -107,3 +107,32 @@ def test_calibrate_command_errors_name_the_problem(bundle: Path, tmp_path: Path)
     args = p.parse_args(["calibrate", str(bundle), "--data", str(tmp_path), "--k", "0"])
     with pytest.raises(ConfigError, match=r"--k must be >= 1, got 0"):
         args.func(args)
+
+
+def test_react_reads_the_decision_map_only_for_its_region_map(
+    fr3: Any, bundle: Path, tmp_path: Path
+) -> None:
+    """A bundle with a press-level decision map for the built-in map: `react` gates through
+    it and says where it acts; a decision map of another map: the raw p, said once in the
+    confidence line; an older bundle (none): the raw p, nothing said."""
+    from unitac.behaviors.decision_map import DecisionMap, map_key
+    from unitac.behaviors.regions import builtin_region_map
+    from unitac.models.bundle import Bundle
+
+    rmap = builtin_region_map("fr3")
+    cls = rmap.bind(fr3)
+    b = Bundle.load(bundle)
+    one = np.array([0.5, 0.7])
+    DecisionMap(one, np.array([0.6, 0.95]), one, np.array([0.5, 0.9]), key=map_key(rmap)).store(b)
+    ours = b.save(tmp_path / "ours")
+    DecisionMap(one, one, one, one, key="0" * 16, map_name="other.yaml").store(b)
+    other = b.save(tmp_path / "other")
+    ns = argparse.Namespace(oracle=False, no_confidence=False, min_confidence=None)
+    _, line, dec = react._confidence(argparse.Namespace(**vars(ns), bundle=str(ours)), cls, 0)
+    assert isinstance(dec, DecisionMap) and dec.region(0.75) == pytest.approx(0.95)
+    assert "the gate reads the press-level calibration (acts at sustained p >= 0.70)" in line
+    _, line, dec = react._confidence(argparse.Namespace(**vars(ns), bundle=str(other)), cls, 0)
+    assert dec is None
+    assert line.count("fitted for another region map (other.yaml): deciding on the raw p") == 1
+    _, line, dec = react._confidence(argparse.Namespace(**vars(ns), bundle=str(bundle)), cls, 0)
+    assert dec is None and "press-level" not in line
