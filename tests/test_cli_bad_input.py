@@ -104,6 +104,7 @@ CASES: list[tuple[str, str, int, str]] = [
     ("calibrate-decision-z-negative", "calibrate {B} --data {D} --decision-z -1", 2, "--decision-z: must be a finite number >= 0, got -1.0"),
     ("calibrate-decision-z-nan", "calibrate {B} --data {D} --decision-z nan", 2, "--decision-z: must be a finite number >= 0, got nan"),
     ("calibrate-decision-z-without-map", "calibrate {B} --data {D} --no-decision-map --decision-z 1", 2, "--decision-z: does not apply with --no-decision-map"),
+    ("calibrate-uncapped-without-map", "calibrate {B} --data {D} --no-decision-map --decision-uncapped", 2, "--decision-uncapped: does not apply with --no-decision-map"),
     ("calibrate-map-alone", "calibrate {B} --data {D} --map {MAP}", 2, "--map: only applies with --check DIR"),
     ("export-opset-zero", "export --bundle {NB} --onnx {x}/m.onnx --opset 0", 2, "opset: must be an integer in 9.."),
     ("live-rate-nan", "live --bundle {B} --rate nan", 2, "--rate: must be a finite number > 0 Hz"),

@@ -260,3 +260,22 @@ def test_bad_sections_name_their_key() -> None:
             [{}], [None], np.zeros(1, np.int64), np.zeros(1), parse_region_map(MAP), z=-1
         )
     assert CONFIG_KEY == "decision_map"
+
+
+def test_capped_map_is_never_surer_than_p(two_link: RobotModel) -> None:
+    """cap (the default of `calibrate` and the demo): the gate reads min(p, g(p)), so it
+    only ever refuses more than the raw gate; it survives JSON; a bad flag names its key."""
+    rmap = parse_region_map(MAP)
+    probs, truth, press, age = _presses([(0.6, 99, 1)])
+    up = fit_decision_map(probs, truth, press, age, rmap, z=0.0, cap=True)
+    assert up.region(0.6) == pytest.approx(0.6) and up.threshold(0.9) == pytest.approx(0.9)
+    for p in np.linspace(0.0, 1.0, 21):
+        assert up.region(p) <= p + 1e-12 and up.none(p) <= p + 1e-12
+    assert not _dispatch(up, 0.6, two_link).dispatched  # as the raw gate: unsure
+    probs, truth, press, age = _presses([(0.95, 50, 50)])
+    down = fit_decision_map(probs, truth, press, age, rmap, z=0.0, cap=True)
+    assert not _dispatch(down, 0.95, two_link).dispatched  # refused where the raw gate fires
+    back = DecisionMap.from_json(up.to_json())
+    assert back.cap and back.region(0.6) == pytest.approx(0.6)
+    with pytest.raises(BundleError, match=r"decision_map: cap: must be true or false"):
+        DecisionMap.from_json({**up.to_json(), "cap": "yes"})

@@ -103,6 +103,8 @@ class DecisionMap:
     key: str
     map_name: str = ""
     fit: Mapping[str, Any] | None = None
+    #: read g as min(p, g(p)): never surer than the frame-level p (only ever more cautious)
+    cap: bool = False
 
     def __post_init__(self) -> None:
         for name, p, g in (
@@ -121,23 +123,29 @@ class DecisionMap:
     def region(self, p: float) -> float:
         """g(p): the probability that the press fired at sustained region probability p is
         right."""
-        return _interp(self.region_p, self.region_g, p)
+        g = _interp(self.region_p, self.region_g, p)
+        return min(p, g) if self.cap else g
 
     def none(self, p: float) -> float:
         """g_none(p): the probability that a press with sustained no-region probability p
         touched no region."""
-        return _interp(self.none_p, self.none_g, p)
+        g = _interp(self.none_p, self.none_g, p)
+        return min(p, g) if self.cap else g
 
     def threshold(self, gate: float) -> float | None:
         """The least raw p with g(p) >= gate (None: g never gets there)."""
         hit = np.flatnonzero(self.region_g >= gate)
-        return None if hit.size == 0 else float(self.region_p[int(hit[0])])
+        if hit.size == 0:
+            return None
+        t = float(self.region_p[int(hit[0])])
+        return max(t, gate) if self.cap else t
 
     # -- in a bundle --------------------------------------------------------------------------
     def to_json(self) -> dict[str, Any]:
         return {
             "version": VERSION,
             "map": {"key": self.key, "name": self.map_name},
+            "cap": self.cap,
             "region": {
                 "p": [round(float(x), 4) for x in self.region_p],
                 "g": [round(float(x), 4) for x in self.region_g],
@@ -154,7 +162,7 @@ class DecisionMap:
         """Read `to_json`'s object; a one-line `BundleError` naming the key otherwise."""
         if not isinstance(doc, dict):
             raise BundleError(f"{source}: must be an object, got {type(doc).__name__}")
-        valid = {"version", "map", "region", "none", "fit"}
+        valid = {"version", "map", "region", "none", "fit", "cap"}
         unknown = sorted(set(doc) - valid)
         if unknown:
             raise BundleError(f"{source}: unknown key {unknown[0]!r}; valid keys: {sorted(valid)}")
@@ -170,6 +178,7 @@ class DecisionMap:
                 key=str(m["key"]),
                 map_name=str(m.get("name", "")),
                 fit=doc.get("fit"),
+                cap=_flag(doc.get("cap", False), f"{source}: cap"),
             )
         except (KeyError, TypeError, ValueError) as e:
             raise BundleError(f"{source}: missing or bad field {e}") from None
@@ -192,6 +201,12 @@ class DecisionMap:
     def store(self, bundle: Any) -> None:
         """Record this map in the bundle's config (saved with the bundle)."""
         bundle.config[CONFIG_KEY] = self.to_json()
+
+
+def _flag(v: Any, where: str) -> bool:
+    if not isinstance(v, bool):
+        raise BundleError(f"{where}: must be true or false, got {v!r}")
+    return v
 
 
 def sustained_series(
@@ -302,6 +317,7 @@ def fit_decision_map(
     grid: Sequence[float] = GRID,
     z: float = DEFAULT_Z,
     min_presses: int = 10,
+    cap: bool = False,
 ) -> DecisionMap:
     """The `DecisionMap` of held-out decision frames (see the module docstring).
 
@@ -309,7 +325,7 @@ def fit_decision_map(
     truth: the true region of each frame's press (None: no region); press (M,): the press of
     each frame; age (M,) [s]: time since the sensor's onset (from ``confirm_s`` on); z: the
     Wilson lower bound's z per knot (0: the isotonic fit itself); min_presses: least presses
-    fired at a gate for it to be a knot."""
+    fired at a gate for it to be a knot; cap: read it as min(p, g(p)) (`DecisionMap.cap`)."""
     if not (len(probs) == len(truth) == press.shape[0] == age.shape[0]) or not len(probs):
         raise ConfigError("probs, truth, press and age must be non-empty, one per frame")
     if z < 0 or not np.isfinite(z):
@@ -329,7 +345,7 @@ def fit_decision_map(
         "grid": [float(x) for x in grid],
     }
     return DecisionMap(
-        rp, rg, np_, ng, key=map_key(region_map), map_name=region_map.source, fit=rep
+        rp, rg, np_, ng, key=map_key(region_map), map_name=region_map.source, fit=rep, cap=cap
     )
 
 

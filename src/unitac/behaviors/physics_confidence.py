@@ -669,10 +669,12 @@ def fit_confidence(
     *,
     decision: bool = True,
     decision_z: float = DEFAULT_Z,
+    decision_cap: bool = True,
     **fit: Any,
 ) -> ConfidenceFit:
     """`fit_on_frames`, and with `decision` the press-level calibration of the dispatcher's
-    decision (`fit_decision_map`, Wilson bound `decision_z`) on the same held-out frames'
+    decision (`fit_decision_map`, Wilson bound `decision_z`, read as min(p, g(p)) with
+    `decision_cap`) on the same held-out frames'
     region probabilities with the fitted physics (the residual transfer cross-fitted: no
     press sees its own pairs): one stream of the recordings for both."""
     from ..runtime.confidence import stream_pairs
@@ -693,7 +695,13 @@ def fit_confidence(
     if not decision:
         return ConfidenceFit(cfg, rep)
     dmap = fit_decision_map(
-        probs, list(pf.truth), pairs.episode, pairs.age, classifier.map, z=decision_z
+        probs,
+        list(pf.truth),
+        pairs.episode,
+        pairs.age,
+        classifier.map,
+        z=decision_z,
+        cap=decision_cap,
     )
     return ConfidenceFit(cfg, rep, dmap)
 

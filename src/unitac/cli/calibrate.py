@@ -86,6 +86,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="the decision map's Wilson lower bound per knot, in standard errors (>= 0; "
         "default 1; 0: the isotonic fit itself)",
     )
+    p.add_argument(
+        "--decision-uncapped",
+        action="store_true",
+        help="let the decision map be surer than the frame-level p (default: the gate reads "
+        "min(p, g(p)), only ever more cautious than p)",
+    )
     p.add_argument("--check", metavar="DIR", nargs="+", help="recordings to measure reliability on")
     p.add_argument("--map", metavar="YAML", help="region map for --check (default: built-in)")
     p.add_argument("--json", metavar="PATH", help="write the reliability report as JSON")
@@ -141,10 +147,14 @@ def check_decision_args(args: argparse.Namespace) -> None:
     z = args.decision_z
     if z is not None and (not np.isfinite(z) or z < 0):
         raise ConfigError(f"must be a finite number >= 0, got {z}", field="--decision-z")
-    if z is not None and args.no_decision_map:
-        raise ConfigError(
-            "does not apply with --no-decision-map (valid: one of them)", field="--decision-z"
-        )
+    for name, given in (
+        ("--decision-z", z is not None),
+        ("--decision-uncapped", args.decision_uncapped),
+    ):
+        if given and args.no_decision_map:
+            raise ConfigError(
+                "does not apply with --no-decision-map (valid: one of them)", field=name
+            )
     if args.map and not args.check and not args.calib_only:
         raise ConfigError(
             "only applies with --check DIR (the region map of the reliability check) or "
@@ -205,6 +215,7 @@ def _physics(path: Path, args: argparse.Namespace) -> None:
             frames,
             decision=not args.no_decision_map,
             decision_z=z,
+            decision_cap=not args.decision_uncapped,
             veto=args.veto,
         )
     except ConfigError as e:  # e.g. touches in one configuration only
@@ -238,7 +249,7 @@ def describe_decision(d: Any) -> str:
     )
     return (
         f"decision calibrated on {fit.get('presses', '?')} held-out presses for map "
-        f"{d.map_name} (z {fit.get('z', '?')}): acts {need}"
+        f"{d.map_name} (z {fit.get('z', '?')}{', capped at p' if d.cap else ''}): acts {need}"
     )
 
 
