@@ -98,7 +98,7 @@ def test_under_confident_presses_map_up(two_link: RobotModel) -> None:
     probs, truth, press, age = _presses([(0.6, 495, 5)])
     g0 = fit_decision_map(probs, truth, press, age, rmap, z=0.0)
     assert g0.region(0.6) == pytest.approx(0.99, abs=1e-9)
-    g1 = fit_decision_map(probs, truth, press, age, rmap)
+    g1 = fit_decision_map(probs, truth, press, age, rmap, z=1.0)
     assert 0.97 < g1.region(0.6) < 0.99
     assert g1.threshold(0.9) is not None and g1.threshold(0.9) <= 0.6
     # above the presses seen the map stays at its last value (no extrapolation upwards)

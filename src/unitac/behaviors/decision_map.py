@@ -50,8 +50,10 @@ CONFIG_KEY = "decision_map"
 VERSION = 1
 #: the raw gates `fit_decision_map` replays the dispatcher at
 GRID = tuple(round(float(x), 2) for x in np.arange(0.05, 1.0001, 0.01))
-#: z of the Wilson lower bound on each knot's accuracy (1: one standard error)
-DEFAULT_Z = 1.0
+#: z of the Wilson lower bound on each knot's accuracy (0: none, the isotonic fit; 1: one
+#: standard error). 0: measured (docs/behaviors.md, session 16), z 1 on FR3's ~150 presses
+#: above p 0.9 moved its gate 0.9 to p 0.99 (instance 1: 96 -> 64 right, no wrong removed)
+DEFAULT_Z = 0.0
 
 
 def map_key(region_map: RegionMap) -> str:

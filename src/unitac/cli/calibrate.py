@@ -84,7 +84,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         default=None,
         metavar="Z",
         help="the decision map's Wilson lower bound per knot, in standard errors (>= 0; "
-        "default 1; 0: the isotonic fit itself)",
+        "default 0: the isotonic fit itself)",
     )
     p.add_argument(
         "--decision-uncapped",
