@@ -4,8 +4,9 @@ The region probabilities (`RegionConfidence`, `PhysicsConfidence`) are calibrate
 *frame*, but the dispatcher decides per *press*: it fires the first region whose probability,
 averaged over the last ``sustain_s`` of the press, reaches ``min_confidence``
 (`unitac.behaviors.dispatch`). Whether a press decided at sustained p is right is another
-number than p: measured on the demo's bundles (docs/behaviors.md, "session 16"), FR3's
-presses are right far more often than their p says, Spot's less often.
+number than p, and depends on where people touch (docs/behaviors.md, "session 16": on the
+demo's calibration presses FR3's raw 0.9 is right 89 % of the presses it fires, the wrong
+ones touches just outside a button; Spot's 94 %; on robot instance 1 FR3's 100 %).
 
 `DecisionMap` is a monotone map g from the sustained best-region probability to the observed
 probability that the press it fires is right, fitted (`fit_decision_map`) by replaying the
@@ -16,11 +17,15 @@ dispatcher's rule on held-out presses (the calibration-only touches, never train
    one at each t;
 2. acc(t) = right / fired among the presses that fire at t (a press whose true region is
    None is wrong whatever fires);
-3. g = the isotonic (non-decreasing) fit of acc over t, weighted by the presses fired, then
-   lowered to its Wilson lower bound (``z``) per knot and made monotone again by a reverse
-   running minimum: so g(t) >= c means that, of held-out presses gated at t, at least a share
-   c (up to the bound) were right. Gating g(p) >= c thus fires at the first frame where
-   p >= min{t: g(t) >= c}: "0.9" means right 9 times in 10 on the presses it was fitted on.
+3. g = the isotonic (non-decreasing) fit of acc over t, weighted by the presses fired,
+   optionally lowered to its Wilson lower bound (``z`` > 0) per knot and made monotone again
+   by a reverse running minimum: so g(t) >= c means that, of held-out presses gated at t, a
+   share c (less the bound's margin) were right. Gating g(p) >= c thus fires at the first
+   frame where p >= min{t: g(t) >= c}: "0.9" means right 9 times in 10 on the presses it was
+   fitted on;
+4. capped (``cap``, the default of `unitac calibrate` and the demo): the gate reads
+   min(p, g(p)), never surer than the frame-level p, only ever more cautious (the uncapped
+   map let Spot act at p 0.82 and act wrongly on 8 of 246 tuning touches, main 1).
 
 The same is fitted for "no region" (``none``: the sustained probability of no region against
 whether the press's true region is None), so a confidently unmapped touch stays unmapped.

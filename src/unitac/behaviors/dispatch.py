@@ -100,8 +100,9 @@ class Decision:
     ``unmapped``, ``unsure``, ``cooldown``, ``already fired``; empty when dispatched); region:
     the mapped region (None if unmapped; for ``unsure``, the most probable one); label: the
     sensor's region label; point: estimated contact point in the base frame, (3,) [m];
-    confidence: the region's probability, averaged over the last ``sustain_s`` (None: not
-    computed); probs: those averaged probabilities of every region.
+    confidence: the region's probability, averaged over the last ``sustain_s`` and read
+    through the press-level `DecisionMap` when the dispatcher has one (None: not computed);
+    probs: those averaged (raw) probabilities of every region.
     """
 
     t: float
