@@ -9,8 +9,13 @@ adds every recording of calibration-only datasets. What the demo calibrates its 
     unitac calibrate runs/demo/fr3/bundle --data runs/demo/fr3/data_instance0 \
         --calib-only runs/demo/fr3/data_instance0_calib
 
+With ``--calib-only``, a bundle that refines also gets its physics region confidence and the
+press-level calibration of the dispatcher's decision (``decision_map``, for the region map
+``--map`` or the built-in one; ``--no-decision-map`` skips it), both fitted on those touches.
+
 ``--check DIR...`` then measures how well calibrated the region probabilities are on other
-held-out recordings (e.g. another robot instance), with the robot's region map (``--map``).
+held-out recordings (e.g. another robot instance), with the robot's region map (``--map``),
+and replays the dispatcher on their presses, with the raw gate and through the decision map.
 """
 
 from __future__ import annotations
@@ -183,7 +188,7 @@ def check_inputs(args: argparse.Namespace) -> None:
             other=f"dataset {folder}",
             path=args.bundle,
         )
-    if args.map:
+    if args.check or args.map:
         robot = bundle.robot_model()
         rmap = load_region_map(args.map) if args.map else builtin_region_map(robot.name)
         rmap.bind(robot)
