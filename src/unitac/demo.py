@@ -592,7 +592,9 @@ def _physics_confidence(bundle_path: Path, calib: Path, *, log: Callable[[str], 
         f"   physics confidence fitted on {rep['frames']} held-out estimates: temperature "
         f"{cfg.temperature:g}, weight {cfg.weight:g}"
     )
-    if fit.decision is not None:
+    if fit.decision is None:
+        log(f"   decision not calibrated ({rep.get('decision_map')})")
+    else:
         t = fit.decision.threshold(0.9)
         log(
             f"   decision calibrated on {(fit.decision.fit or {}).get('presses')} held-out "

@@ -129,13 +129,13 @@ def test_no_region_presses(two_link: RobotModel) -> None:
     """A press with no true region is wrong whatever fires; "no region" gets its own map."""
     rmap = parse_region_map(MAP)
     probs, truth, press, age = _presses([(0.05, 0, 0)])
-    probs = [{"inner": 0.02}] * 40 + [{"inner": 0.02}] * 40
+    probs = [{"inner": 0.1}] * 40 + [{"inner": 0.1}] * 40
     truth = [None] * 40 + ["inner"] * 40
     press = np.repeat(np.arange(10), 8)
     age = np.tile(0.25 + 0.05 * np.arange(8), 10)
     g = fit_decision_map(probs, truth, press, age, rmap, z=0.0, min_presses=1)
-    # p(no region) 0.98 on every press, half of them truly off every region
-    assert g.none(0.98) == pytest.approx(0.5)
+    # p(no region) 0.9 on every press, half of them truly off every region
+    assert g.none(0.9) == pytest.approx(0.5)
     rep = replay(probs, truth, press, age, sustain_s=0.25, gates=(0.01,))
     # at gate 0.01 every press fires inner: 5 right, the 5 with no region wrong
     assert rep["0.01"]["right"] == 5 and rep["0.01"]["wrong"] == 5
@@ -279,3 +279,10 @@ def test_capped_map_is_never_surer_than_p(two_link: RobotModel) -> None:
     assert back.cap and back.region(0.6) == pytest.approx(0.6)
     with pytest.raises(BundleError, match=r"decision_map: cap: must be true or false"):
         DecisionMap.from_json({**up.to_json(), "cap": "yes"})
+
+
+def test_too_few_presses_fit_no_map(two_link: RobotModel) -> None:
+    """Fewer presses than `min_presses` fire at every gate: no map (the gate reads p)."""
+    probs, truth, press, age = _presses([(0.95, 5, 4)])
+    with pytest.raises(ConfigError, match=r"9 held-out presses, fewer than 10 .* raw p"):
+        fit_decision_map(probs, truth, press, age, parse_region_map(MAP))

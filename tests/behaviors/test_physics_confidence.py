@@ -585,7 +585,9 @@ def test_fit_confidence_fits_the_decision_map(
     measure_calibration(copy, frames).store(copy)
     rmap = parse_region_map(MAP)
     cls = rmap.bind(arm)
-    fit = fit_confidence(copy, cls, frames)
+    few = fit_confidence(copy, cls, frames)  # the toy's few presses: no map, said why
+    assert few.decision is None and "too few" in few.report["decision_map"]
+    fit = fit_confidence(copy, cls, frames, decision_min_presses=2)
     cfg, _ = fit_on_frames(copy, cls, frames)
     assert fit.physics == cfg
     d = fit.decision

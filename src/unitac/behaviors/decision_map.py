@@ -59,6 +59,8 @@ GRID = tuple(round(float(x), 2) for x in np.arange(0.05, 1.0001, 0.01))
 #: standard error). 0: measured (docs/behaviors.md, session 16), z 1 on FR3's ~150 presses
 #: above p 0.9 moved its gate 0.9 to p 0.99 (instance 1: 96 -> 64 right, no wrong removed)
 DEFAULT_Z = 0.0
+#: least presses fired at a gate for it to be a knot of the map
+MIN_PRESSES = 10
 
 
 def map_key(region_map: RegionMap) -> str:
@@ -323,7 +325,7 @@ def fit_decision_map(
     *,
     grid: Sequence[float] = GRID,
     z: float = DEFAULT_Z,
-    min_presses: int = 10,
+    min_presses: int = MIN_PRESSES,
     cap: bool = False,
 ) -> DecisionMap:
     """The `DecisionMap` of held-out decision frames (see the module docstring).
@@ -332,13 +334,20 @@ def fit_decision_map(
     truth: the true region of each frame's press (None: no region); press (M,): the press of
     each frame; age (M,) [s]: time since the sensor's onset (from ``confirm_s`` on); z: the
     Wilson lower bound's z per knot (0: the isotonic fit itself); min_presses: least presses
-    fired at a gate for it to be a knot; cap: read it as min(p, g(p)) (`DecisionMap.cap`)."""
+    fired at a gate for it to be a knot (none such: `ConfigError`); cap: read it as
+    min(p, g(p)) (`DecisionMap.cap`)."""
     if not (len(probs) == len(truth) == press.shape[0] == age.shape[0]) or not len(probs):
         raise ConfigError("probs, truth, press and age must be non-empty, one per frame")
     if z < 0 or not np.isfinite(z):
         raise ConfigError(f"must be a finite number >= 0, got {z}", field="z")
     series, tr = _series_of(probs, truth, press, age, region_map.dispatch.sustain_s)
     f_r, r_r = _first_crossings(series, tr, grid, none=False)
+    if not np.any(f_r >= max(1, min_presses)):
+        raise ConfigError(
+            f"{len(series)} held-out presses, fewer than {min_presses} of them fire at any gate: "
+            "too few to calibrate the decision on (the gate reads the raw p)",
+            field="decision_map",
+        )
     f_n, r_n = _first_crossings(series, tr, grid, none=True)
     rp, rg = _curve(f_r, r_r, grid, z, min_presses)
     np_, ng = _curve(f_n, r_n, grid, z, min_presses)

@@ -43,7 +43,7 @@ from ..errors import BundleError, ConfigError
 from ..runtime.confidence import Calibration, HeldOutPairs, auto_k
 from ..types import FloatArray
 from .confidence import RegionConfidence, press_decisions, true_regions
-from .decision_map import DEFAULT_Z, DecisionMap, fit_decision_map
+from .decision_map import DEFAULT_Z, MIN_PRESSES, DecisionMap, fit_decision_map
 from .regions import RegionClassifier
 
 #: the bundle config key of `PhysicsConfig`
@@ -670,13 +670,15 @@ def fit_confidence(
     decision: bool = True,
     decision_z: float = DEFAULT_Z,
     decision_cap: bool = True,
+    decision_min_presses: int = MIN_PRESSES,
     **fit: Any,
 ) -> ConfidenceFit:
     """`fit_on_frames`, and with `decision` the press-level calibration of the dispatcher's
     decision (`fit_decision_map`, Wilson bound `decision_z`, read as min(p, g(p)) with
-    `decision_cap`) on the same held-out frames'
+    `decision_cap`, knots of at least `decision_min_presses` presses) on the same held-out frames'
     region probabilities with the fitted physics (the residual transfer cross-fitted: no
-    press sees its own pairs): one stream of the recordings for both."""
+    press sees its own pairs): one stream of the recordings for both. Too few presses for the
+    map: none (``report["decision_map"]`` says why; the gate then reads the raw p)."""
     from ..runtime.confidence import stream_pairs
 
     fit.setdefault("veto", DEFAULT_VETO)
@@ -694,15 +696,20 @@ def fit_confidence(
     cfg, rep = fit_physics(classifier, pf, candidate_labels(bundle), probs_out=probs, **fit)
     if not decision:
         return ConfidenceFit(cfg, rep)
-    dmap = fit_decision_map(
-        probs,
-        list(pf.truth),
-        pairs.episode,
-        pairs.age,
-        classifier.map,
-        z=decision_z,
-        cap=decision_cap,
-    )
+    try:
+        dmap = fit_decision_map(
+            probs,
+            list(pf.truth),
+            pairs.episode,
+            pairs.age,
+            classifier.map,
+            z=decision_z,
+            cap=decision_cap,
+            min_presses=decision_min_presses,
+        )
+    except ConfigError as e:  # too few presses: the gate reads the raw p
+        rep["decision_map"] = str(e)
+        return ConfidenceFit(cfg, rep)
     return ConfidenceFit(cfg, rep, dmap)
 
 

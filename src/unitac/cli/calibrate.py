@@ -242,6 +242,8 @@ def _physics(path: Path, args: argparse.Namespace) -> None:
     )
     if fit.decision is not None:
         print(f"unitac calibrate: {describe_decision(fit.decision)}")
+    elif not args.no_decision_map:
+        print(f"unitac calibrate: decision not calibrated ({rep.get('decision_map')})")
 
 
 def describe_decision(d: Any) -> str:
