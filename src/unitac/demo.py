@@ -567,9 +567,9 @@ def _final_bundle(
 
 def _physics_confidence(bundle_path: Path, calib: Path, *, log: Callable[[str], None]) -> None:
     """Fit the live bundle's physics region confidence on the calibration-only touches and
-    store it (`unitac.behaviors.physics_confidence`, as `unitac calibrate --calib-only`),
-    with the press-level calibration of the dispatcher's decision for the built-in region
-    map on the same frames (`unitac.behaviors.decision_map`)."""
+    store it (`unitac.behaviors.physics_confidence`, as `unitac calibrate --calib-only`). The
+    press-level decision map (`unitac calibrate --decision-map`) is not fitted: on the demo's
+    data it cost FR3 4 right actions and removed no wrong one (docs/behaviors.md)."""
     from .behaviors import physics_confidence as pc
     from .behaviors.regions import builtin_region_map
     from .models.bundle import Bundle
@@ -585,21 +585,11 @@ def _physics_confidence(bundle_path: Path, calib: Path, *, log: Callable[[str], 
         return
     cfg, rep = fit.physics, fit.report
     pc.store(b, cfg, rep)
-    if fit.decision is not None:
-        fit.decision.store(b)
     b.save(bundle_path)
     log(
         f"   physics confidence fitted on {rep['frames']} held-out estimates: temperature "
         f"{cfg.temperature:g}, weight {cfg.weight:g}"
     )
-    if fit.decision is None:
-        log(f"   decision not calibrated ({rep.get('decision_map')})")
-    else:
-        t = fit.decision.threshold(0.9)
-        log(
-            f"   decision calibrated on {(fit.decision.fit or {}).get('presses')} held-out "
-            f"presses: acts at 0.9 from sustained p >= {'-' if t is None else f'{t:.2f}'}"
-        )
 
 
 def _whole_surface_pairs(

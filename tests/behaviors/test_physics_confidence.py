@@ -585,9 +585,9 @@ def test_fit_confidence_fits_the_decision_map(
     measure_calibration(copy, frames).store(copy)
     rmap = parse_region_map(MAP)
     cls = rmap.bind(arm)
-    few = fit_confidence(copy, cls, frames)  # the toy's few presses: no map, said why
+    few = fit_confidence(copy, cls, frames, decision=True)  # few presses: no map, said why
     assert few.decision is None and "too few" in few.report["decision_map"]
-    fit = fit_confidence(copy, cls, frames, decision_min_presses=2)
+    fit = fit_confidence(copy, cls, frames, decision=True, decision_min_presses=2)
     cfg, _ = fit_on_frames(copy, cls, frames)
     assert fit.physics == cfg
     d = fit.decision
@@ -595,7 +595,7 @@ def test_fit_confidence_fits_the_decision_map(
     assert d.fit is not None and d.fit["presses"] == len(np.unique(frames.episode[frames.contact]))
     vals = [d.region(p) for p in np.linspace(0, 1, 51)]
     assert np.all(np.diff(vals) >= -1e-12)
-    assert fit_confidence(copy, cls, frames, decision=False).decision is None
+    assert fit_confidence(copy, cls, frames).decision is None  # opt-in
     d.store(copy)
     path = copy.save(Path(str(tmp_path)) / "b")
     loaded = DecisionMap.from_bundle(Bundle.load(path))

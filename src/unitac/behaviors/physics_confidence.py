@@ -648,7 +648,7 @@ def fit_on_frames(
     (`stream_pairs`, posteriors kept), cross-fitted over the parity of each recording's
     configuration. fit: `fit_physics`'s options (scope, veto, temperatures, weights; veto
     `DEFAULT_VETO` unless given: its temperature fitted, or off where none is safe)."""
-    out = fit_confidence(bundle, classifier, frames, decision=False, **fit)
+    out = fit_confidence(bundle, classifier, frames, **fit)
     return out.physics, out.report
 
 
@@ -667,7 +667,7 @@ def fit_confidence(
     classifier: RegionClassifier,
     frames: Any,
     *,
-    decision: bool = True,
+    decision: bool = False,
     decision_z: float = DEFAULT_Z,
     decision_cap: bool = True,
     decision_min_presses: int = MIN_PRESSES,

@@ -11,7 +11,7 @@ adds every recording of calibration-only datasets. What the demo calibrates its 
 
 With ``--calib-only``, a bundle that refines also gets its physics region confidence and the
 press-level calibration of the dispatcher's decision (``decision_map``, for the region map
-``--map`` or the built-in one; ``--no-decision-map`` skips it), both fitted on those touches.
+``--map`` or the built-in one; opt-in with ``--decision-map``), both fitted on those touches.
 
 ``--check DIR...`` then measures how well calibrated the region probabilities are on other
 held-out recordings (e.g. another robot instance), with the robot's region map (``--map``),
@@ -78,10 +78,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "touches, or off where that is unsafe; default 0: no veto)",
     )
     p.add_argument(
-        "--no-decision-map",
+        "--decision-map",
         action="store_true",
-        help="do not fit the press-level calibration of the dispatcher's decision (fitted "
-        "with the physics confidence, on the same calibration-only touches, for --map)",
+        help="also fit the press-level calibration of the dispatcher's decision (with the "
+        "physics confidence, on the same calibration-only touches, for --map; off by default: "
+        "on the demo's data it cost FR3 4 right actions and removed no wrong one, "
+        "docs/behaviors.md)",
     )
     p.add_argument(
         "--decision-z",
@@ -156,10 +158,8 @@ def check_decision_args(args: argparse.Namespace) -> None:
         ("--decision-z", z is not None),
         ("--decision-uncapped", args.decision_uncapped),
     ):
-        if given and args.no_decision_map:
-            raise ConfigError(
-                "does not apply with --no-decision-map (valid: one of them)", field=name
-            )
+        if given and not args.decision_map:
+            raise ConfigError("only applies with --decision-map", field=name)
     if args.map and not args.check and not args.calib_only:
         raise ConfigError(
             "only applies with --check DIR (the region map of the reliability check) or "
@@ -218,7 +218,7 @@ def _physics(path: Path, args: argparse.Namespace) -> None:
             b,
             rmap.bind(robot),
             frames,
-            decision=not args.no_decision_map,
+            decision=args.decision_map,
             decision_z=z,
             decision_cap=not args.decision_uncapped,
             veto=args.veto,
@@ -242,7 +242,7 @@ def _physics(path: Path, args: argparse.Namespace) -> None:
     )
     if fit.decision is not None:
         print(f"unitac calibrate: {describe_decision(fit.decision)}")
-    elif not args.no_decision_map:
+    elif args.decision_map:
         print(f"unitac calibrate: decision not calibrated ({rep.get('decision_map')})")
 
 
