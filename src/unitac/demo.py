@@ -567,7 +567,9 @@ def _final_bundle(
 
 def _physics_confidence(bundle_path: Path, calib: Path, *, log: Callable[[str], None]) -> None:
     """Fit the live bundle's physics region confidence on the calibration-only touches and
-    store it (`unitac.behaviors.physics_confidence`, as `unitac calibrate --calib-only`)."""
+    store it (`unitac.behaviors.physics_confidence`, as `unitac calibrate --calib-only`). The
+    press-level decision map (`unitac calibrate --decision-map`) is not fitted: on the demo's
+    data it cost FR3 4 right actions and removed no wrong one (docs/behaviors.md)."""
     from .behaviors import physics_confidence as pc
     from .behaviors.regions import builtin_region_map
     from .models.bundle import Bundle
@@ -577,10 +579,11 @@ def _physics_confidence(bundle_path: Path, calib: Path, *, log: Callable[[str], 
     robot = b.robot_model()
     frames = load_training_data([calib]).frames
     try:
-        cfg, rep = pc.fit_on_frames(b, builtin_region_map(robot.name).bind(robot), frames)
+        fit = pc.fit_confidence(b, builtin_region_map(robot.name).bind(robot), frames)
     except ConfigError as e:  # e.g. touches in one configuration only
         log(f"   physics confidence not fitted ({e})")
         return
+    cfg, rep = fit.physics, fit.report
     pc.store(b, cfg, rep)
     b.save(bundle_path)
     log(
