@@ -15,7 +15,10 @@ Foot friction carries part of the yaw moment unseen by the joints; that part is 
 This is the first order at the tare posture. `StandingStatics` is the measurement exact to
 second order on a robot whose feet carry its weight (the feet's forces at the deflected posture,
 their lever, the limbs' gravity and the tilt, the centre of mass, the feet sinking into the
-floor), against the tare's posture and torques.
+floor), against the tare's posture and torques. With a `BodyMotion` it adds what the statics
+leave out while the body still moves, the whole body's rate of momentum (f = m a_c − Σ f_k − W)
+and the legs' inertial torques; `base_track` / `motion_from_joints` give the motion from the
+joints alone (the feet planted).
 """
 
 from __future__ import annotations
