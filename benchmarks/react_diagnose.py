@@ -63,22 +63,83 @@ class Record:
     p_contact: list[float] = field(default_factory=list)
     p_true: list[Any] = field(default_factory=list)
     base_z: list[float] = field(default_factory=list)
+    p_net: list[Any] = field(default_factory=list)
+    link: list[Any] = field(default_factory=list)
+    ref_k: list[int] = field(default_factory=list)
+    ref_snr: list[float] = field(default_factory=list)
+    ref_spread: list[float] = field(default_factory=list)
 
     def arrays(self) -> dict[str, Any]:
-        return {k: np.asarray(v, dtype=np.float64) for k, v in self.__dict__.items()}
+        return {
+            k: np.asarray([x or "" for x in v], dtype=str)
+            if k == "link"
+            else np.asarray(v, np.float64)
+            for k, v in self.__dict__.items()
+        }
 
 
-def _confidence(args: argparse.Namespace, classifier: Any) -> Any:
+def _confidence(args: argparse.Namespace, classifier: Any, sensor: Any) -> Any:
+    """The region confidence ``unitac react`` decides with (the physics mixed with the
+    residual transfer where the bundle records one and the sensor refines), traced."""
     if args.no_confidence:
         return None
     from unitac.behaviors.confidence import RegionConfidence
+    from unitac.behaviors.physics_confidence import bundle_confidence
     from unitac.runtime.confidence import Calibration
 
-    cal = Calibration.from_bundle(Bundle.load(args.bundle))
-    return None if cal is None else RegionConfidence(classifier, cal, seed=args.seed)
+    b = Bundle.load(args.bundle)
+    cal = Calibration.from_bundle(b)
+    if cal is None:
+        return None
+    conf = bundle_confidence(
+        b, classifier, RegionConfidence(classifier, cal, seed=args.seed), sensor
+    )
+    return TracedConfidence(conf)
 
 
-def run(args: argparse.Namespace) -> tuple[Any, dict[str, Any], Any]:
+class TracedConfidence:
+    """A region confidence that records, per decided frame, t is set by the caller:
+    the estimate, the residual-transfer probabilities, the physics' (None: fell back) and the
+    mixture the dispatcher got (`trace`)."""
+
+    def __init__(self, inner: Any) -> None:
+        self.inner = inner
+        self.t = float("nan")
+        self.trace: list[dict[str, Any]] = []
+
+    def region_probs(self, point: Any, q: Any, label: str | None = None) -> Any:
+        out = self.inner.region_probs(point, q, label)
+        inner = self.inner
+        fb = getattr(inner, "fallback", inner)
+        res = fb.region_probs(point, q)
+        phys = whole = None
+        source = getattr(inner, "source", None)
+        if source is not None:
+            post = source(np.asarray(point, dtype=np.float64))
+            if post is not None:  # also where the physics was not used: what it would say
+                phys = inner._probs(post, np.asarray(q, dtype=np.float64), inner.config.temperature)
+                phys = {("" if post.used else "(unused) ") + k: v for k, v in phys.items()}
+                if post.whole is not None:  # the physics over every candidate (no prior)
+                    wp = post.whole
+                    whole = inner._probs(wp, np.asarray(q, np.float64), inner.config.temperature)
+                    kmin = int(np.argmin(wp.cost))
+                    whole["best"] = float(wp.cost[kmin])
+                    if post.index.size:  # the physics cost of the window's choice
+                        whole["chosen"] = float(wp.cost[post.index[np.argmin(post.cost)]])
+        self.trace.append(
+            {
+                "t": self.t,
+                "p": np.asarray(point).copy(),
+                "res": dict(res),
+                "phys": phys,
+                "whole": whole,
+                "out": dict(out),
+            }
+        )
+        return out
+
+
+def run(args: argparse.Namespace) -> tuple[Any, dict[str, Any], Any, Any]:
     """One react run as ``unitac react`` runs it (the simulator, the calibrated sensor, the
     dispatcher, Spot's simulated actions), recording every frame."""
     robot = load_robot(args.robot)
@@ -109,10 +170,24 @@ def run(args: argparse.Namespace) -> tuple[Any, dict[str, Any], Any]:
         args.bundle, robot, iter(sim.step, None), quiet_s=1.0, options=opts
     )
     executor = spot_executor(sim, robot)
-    dispatcher = Dispatcher(
-        classifier, executor, settings=rmap.dispatch, confidence=_confidence(args, classifier)
-    )
+    conf = _confidence(args, classifier, sensor)
+    dispatcher = Dispatcher(classifier, executor, settings=rmap.dispatch, confidence=conf)
     rec = Record()
+    refiner = sensor.refiner
+    ref_out: list[int] = []
+    ref_why: list[tuple[float, float]] = []  # per refined frame: SNR, posterior spread [m]
+    if refiner is not None:  # the refiner's candidate index per refined frame (-1: fell back)
+        step = refiner.step
+
+        def traced_step(*a: Any, **k: Any) -> Any:
+            out = step(*a, **k)
+            ref_out.append(int(out.index[0]))
+            ref_why.append((float(out.snr[0]), float(out.spread[0])))
+            return out
+
+        refiner.step = traced_step
+        if args.trace and hasattr(refiner, "whole"):
+            refiner.whole = True  # the trace's whole-surface physics (no decision uses it)
     nan3 = np.full(3, np.nan)
 
     def observe(frame: JointFrame, est: ContactEstimate | None, ev: TouchEvent | None) -> None:
@@ -123,14 +198,24 @@ def run(args: argparse.Namespace) -> tuple[Any, dict[str, Any], Any]:
         rec.tare.append(tare if tare is not None else np.full(frame.q.shape, np.nan))
         rec.p_est.append(est.p_contact if est is not None else nan3)
         rec.p_contact.append(est.in_contact if est is not None else np.nan)
+        rec.p_net.append(sensor._p_view.copy() if est is not None else nan3)
+        rec.link.append(est.link if est is not None else None)
+        new = len(ref_out) > ref_out_n[0]
+        rec.ref_k.append(ref_out[-1] if new else -2)  # -2: not refined
+        rec.ref_snr.append(ref_why[-1][0] if new else np.nan)
+        rec.ref_spread.append(ref_why[-1][1] if new else np.nan)
+        ref_out_n[0] = len(ref_out)
+        if conf is not None:
+            conf.t = frame.t
         p = sim.last_truth.p_base
         rec.p_true.append(p if p is not None else nan3)
         rec.base_z.append(float(sim.base_pose_world()[1][2]))
 
+    ref_out_n = [0]
     points = region_touch_points(classifier, sim.config.q_target, seed=args.seed)
     res = run_scenario(sim, sensor, dispatcher, executor, script, points, observer=observe)
     print(f"tare updates by the rest tracker: {sensor.rest_updates} of {len(rec.t)} frames")
-    return res, rec.arrays(), robot
+    return res, rec.arrays(), robot, conf
 
 
 def report(res: Any, a: dict[str, Any], bundle: Bundle) -> None:
@@ -193,6 +278,47 @@ def report(res: Any, a: dict[str, Any], bundle: Bundle) -> None:
         f"({len(dec)} touches), error of the press mean {med([r[1] for r in rows]):.1f}, "
         f"live - offline (max per press) {med([r[2] for r in rows]):.1f}"
     )
+
+
+def _top(probs: dict[str, float] | None, n: int = 2) -> str:
+    if probs is None:
+        return "fell back"
+    best = sorted(probs.items(), key=lambda kv: -kv[1])[:n]
+    return " ".join(f"{k} {v:.2f}" for k, v in best)
+
+
+def trace_touches(res: Any, a: dict[str, Any], trace: list[dict[str, Any]], which: str) -> None:
+    """Per decided frame of the touches whose target or outcome contains `which` (e.g.
+    ``gripper``, ``wrong``): the true point, the network's point and the refined one [m] (the
+    refiner's candidate index, -1: it fell back, -2: not refined), the link, the
+    residual-transfer and physics region probabilities and their mixture (the frame before
+    the decision's time stamp: the trace is stamped by the observer)."""
+    t = a["t"]
+    fmt = lambda v: "[" + ", ".join(f"{x:+.3f}" for x in v) + "]"  # noqa: E731
+    for o in res.outcomes:
+        if which not in f"{o.target} {o.outcome}":
+            continue
+        touch = (t >= o.t_start) & (t <= o.t_end) & np.isfinite(a["p_true"][:, 0])
+        p_true = a["p_true"][touch].mean(0) if touch.any() else np.full(3, np.nan)
+        print(
+            f"\n## touch {o.index + 1} {o.target} -> {o.outcome} {o.label}/{o.region} "
+            f"p {o.confidence}; true point {fmt(p_true)}"
+        )
+        print(
+            "| t [s] | net [m] | refined [m] | k | SNR | spread [m] | link | residual | "
+            "physics | mixed | physics, whole surface |"
+        )
+        print("|---:|---|---|---:|---:|---:|---|---|---|---|---|")
+        for e in trace:
+            if not o.t_start - 0.05 <= e["t"] <= o.t_end + 0.5:
+                continue
+            i = min(int(np.searchsorted(t, e["t"])), len(t) - 1)
+            print(
+                f"| {e['t']:.2f} | {fmt(a['p_net'][i])} | {fmt(a['p_est'][i])} | "
+                f"{int(a['ref_k'][i])} | {a['ref_snr'][i]:.1f} | {a['ref_spread'][i]:.3f} | "
+                f"{a['link'][i]} | {_top(e['res'])} | "
+                f"{_top(e['phys'])} | {_top(e['out'])} | {_top(e['whole'], 4)} |"
+            )
 
 
 def frame_stats(a: dict[str, Any], hit: Any) -> dict[str, float]:
@@ -275,6 +401,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--rest-quiet-s", type=float, default=SensorOptions().rest_quiet_s)
     ap.add_argument("--frames", type=Path, help="save every frame (npz)")
+    ap.add_argument(
+        "--trace", help="per decided frame of the touches whose target/outcome has this text"
+    )
     args = ap.parse_args(argv)
     if args.replay:
         a = dict(np.load(args.replay))
@@ -284,12 +413,14 @@ def main(argv: list[str] | None = None) -> int:
             print_stats(str(b), frame_stats(a, replay(b, a)[0]))
         return 0
     args.bundle = args.bundle[0]
-    res, a, robot = run(args)
+    res, a, robot, conf = run(args)
     bundle = Bundle.load(args.bundle)
     bundle.attach_robot(robot)
     if args.frames:
         np.savez_compressed(args.frames, **a)
     report(res, a, bundle)
+    if args.trace and isinstance(conf, TracedConfidence):
+        trace_touches(res, a, conf.trace, args.trace)
     print(STATS_HEAD)
     print_stats("live", frame_stats(a, a["p_contact"] >= 0.5))
     return 0

@@ -16,7 +16,7 @@ from unitac.models.force import FORCE_PRIOR
 from unitac.models.leg_wrench import find_feet, foot_positions
 from unitac.models.model_based import CandidateSet
 from unitac.models.refine import RefineConfig
-from unitac.models.refine_floating import FloatingRefiner
+from unitac.models.refine_floating import FloatingRefiner, batch_fits, window_fits
 from unitac.robots import load_robot
 from unitac.robots.model import RobotModel
 
@@ -39,8 +39,17 @@ def _nz(spot: RobotModel) -> int:
     return 6 + spot.n - len(legs)
 
 
-def _refiner(spot: RobotModel, cand: CandidateSet, config: RefineConfig) -> FloatingRefiner:
-    return FloatingRefiner(spot, cand, kind="wrench", scale=np.full(_nz(spot), 0.2), config=config)
+def _refiner(
+    spot: RobotModel, cand: CandidateSet, config: RefineConfig, *, outside_margin: float = 6.0
+) -> FloatingRefiner:
+    return FloatingRefiner(
+        spot,
+        cand,
+        kind="wrench",
+        scale=np.full(_nz(spot), 0.2),
+        config=config,
+        outside_margin=outside_margin,
+    )
 
 
 def _planted(
@@ -180,11 +189,16 @@ def test_falls_back_on_small_torque_and_flat_residual(spot: RobotModel, cand: Ca
     assert not out.used[0]
     assert out.spread[0] > 0.05
     np.testing.assert_array_equal(out.p_base, p_hat)
-    # a torque no candidate in the disc explains (a touch elsewhere): kept with max_fit
+    # a torque no candidate in the disc explains (a touch elsewhere): kept with max_fit (the
+    # check against the candidates outside the disc off: it is tested on its own below)
     cfg = RefineConfig(radius_m=0.3, min_snr=0.0, max_spread_m=10.0, model_error=0.0)
     odd = np.random.default_rng(5).normal(scale=3.0, size=spot.n)
-    assert _refiner(spot, cand, cfg).refine(odd[None], q[None], q, p_hat).used[0]
-    strict = _refiner(spot, cand, RefineConfig(**{**cfg.to_json(), "max_fit": 50.0}))
+    assert (
+        _refiner(spot, cand, cfg, outside_margin=0.0).refine(odd[None], q[None], q, p_hat).used[0]
+    )
+    strict = _refiner(
+        spot, cand, RefineConfig(**{**cfg.to_json(), "max_fit": 50.0}), outside_margin=0.0
+    )
     assert not strict.refine(odd[None], q[None], q, p_hat).used[0]
     assert strict.refine(dtau[None], q[None], q, p_hat).used[0]  # exact: residual 0
 
@@ -464,3 +478,94 @@ def test_planted_force_with_the_network_force_as_prior(
     plain = ref.with_config(EXACT).refine(dtau[None], q[None], q, p_true[None])
     if "leg" in link:  # the prior's part along the unseen direction is kept
         assert np.linalg.norm(out.force[0] - prior) < np.linalg.norm(plain.force[0] - prior)
+
+
+#: the network's prior at its default weight, no fallbacks but the one tested
+PRIOR = RefineConfig(radius_m=0.3, prior_m=0.1, model_error=0.05, min_snr=0.0, max_spread_m=10.0)
+#: the links distal to the wrist's pitch joint (wr0): a push there loads it
+DISTAL = ("arm_link_wr0", "arm_link_wr1", "arm_link_fngr")
+
+
+def _on(cand: CandidateSet, k: int) -> str:
+    return cand.links[int(cand.link_index[k])]
+
+
+def test_wrist_torques_separate_a_gripper_touch_from_the_forearm(
+    spot: RobotModel, cand: CandidateSet
+) -> None:
+    """A push on the forearm (el1) loads no wrist joint; a push on the gripper (wr1) loads
+    the wrist's pitch: with the network's estimate on the forearm, both in its disc, the
+    refiner puts each touch on its own link, and the forearm's candidates cannot explain
+    the gripper's torques (their fit is worse by far)."""
+    ref = _refiner(spot, cand, EXACT)
+    wr0, wr1 = spot.joint_names.index("arm0.wr0"), spot.joint_names.index("arm0.wr1")
+    q, ig, pg, _, dg = _planted_at_home(spot, cand, ref, "arm_link_wr1")
+    _, ie, pe, _, de = _planted_at_home(spot, cand, ref, "arm_link_el1")
+    assert np.linalg.norm(pg - pe) < 0.3  # both in the disc around the forearm's point
+    np.testing.assert_allclose(de[[wr0, wr1]], 0.0, atol=1e-9)
+    assert abs(dg[wr0]) > 0.1  # [Nm], a 9 N push
+    for dtau, want in ((dg, ig), (de, ie)):
+        out = ref.refine(dtau[None], q[None], q, pe[None])
+        assert out.used[0] and out.index[0] == want
+    z = ref.measure(dg[None], np.zeros(spot.n), q)
+    cones = ref.cones(q)
+    fits = window_fits(batch_fits(cones, z, np.arange(len(cand))), EXACT)[0]
+    forearm = cand.link_index == cand.links.index("arm_link_el1")
+    assert fits[ig] < 1e-9 and fits[forearm].min() > 100.0
+
+
+def test_a_window_that_misses_the_physics_falls_back(spot: RobotModel, cand: CandidateSet) -> None:
+    """The network's estimate far off a gripper touch (30+ cm, towards the body): no
+    candidate in its disc loads the wrist, so the disc's best fit is an arm link nearer the
+    body, which the posterior normalised over the disc is sure of. Candidates outside the
+    disc explain the torques better by more than the margin: the frame falls back (the
+    network's point, no force, the posterior marked unused). Without the check (margin 0)
+    the wrong link is kept."""
+    q = spot.home.copy()
+    i = _pick(cand, "arm_link_wr1")
+    ref = _refiner(spot, cand, PRIOR)
+    geo = ref.cones(q).geometry
+    f = geo.e_base[0, i].T @ np.array([4.0, 1.0, 2.0, 3.0])
+    dtau = _planted(spot, q, "arm_link_wr1", cand.p_link[i], f)
+    p_hat = np.array([[0.0, 0.03, 0.28]])  # [m] body frame, over the body's front
+    distal = np.isin(np.array(cand.links)[cand.link_index], DISTAL)
+    assert np.linalg.norm(geo.p_base[0, distal] - p_hat, axis=1).min() > PRIOR.radius_m
+    kept = _refiner(spot, cand, PRIOR, outside_margin=0.0).refine(
+        dtau[None], q[None], q, p_hat, posterior=True
+    )
+    assert kept.used[0] and _on(cand, kept.index[0]) not in DISTAL
+    assert kept.posterior is not None and kept.posterior[0] is not None
+    assert kept.posterior[0].used
+    out = ref.refine(dtau[None], q[None], q, p_hat, posterior=True)
+    assert not out.used[0] and out.index[0] == -1
+    np.testing.assert_array_equal(out.p_base, p_hat)
+    assert np.all(np.isnan(out.force))
+    assert out.posterior is not None and out.posterior[0] is not None
+    assert not out.posterior[0].used
+
+
+def test_the_outside_check_changes_nothing_where_the_disc_explains_the_torques(
+    spot: RobotModel, cand: CandidateSet
+) -> None:
+    """The network's estimate 7 cm off the gripper touch: the disc holds the touched
+    candidate, so the check changes nothing; in one batch with a frame whose disc misses
+    the physics, each frame gets its own result (the batch's order and company do not
+    matter)."""
+    ref = _refiner(spot, cand, PRIOR)
+    plain = _refiner(spot, cand, PRIOR, outside_margin=0.0)
+    q, i, p_true, _, dtau = _planted_at_home(spot, cand, ref, "arm_link_wr1")
+    near = p_true + np.array([0.05, -0.04, 0.03])
+    far = np.array([0.0, 0.03, 0.28])
+    a = ref.refine(dtau[None], q[None], q, near[None])
+    b = plain.refine(dtau[None], q[None], q, near[None])
+    assert a.used[0] and a.index[0] == i == b.index[0]
+    np.testing.assert_array_equal(a.p_base, b.p_base)
+    both = ref.refine(np.stack([dtau, dtau]), np.stack([q, q]), q, np.stack([far, near]))
+    assert list(both.used) == [False, True] and both.index[1] == i
+    np.testing.assert_array_equal(both.p_base[1], a.p_base[0])
+    np.testing.assert_array_equal(both.p_base[0], far)
+
+
+def test_outside_margin_must_not_be_negative(spot: RobotModel, cand: CandidateSet) -> None:
+    with pytest.raises(ConfigError, match="outside_margin"):
+        _refiner(spot, cand, PRIOR, outside_margin=-1.0)

@@ -67,6 +67,17 @@ from .refine import (
 #: `benchmarks/refine_floating_compare.py --splits whole`; docs/results.md, issue 11)
 FLOATING_DEFAULT = RefineConfig(radius_m=0.3, prior_m=0.1, model_error=0.05, force=False)
 
+#: a frame falls back when a candidate outside the radius of the learned estimate explains
+#: its torques better than every candidate inside, by more than this (the physics term of
+#: `unitac.models.refine.select_cost`, r² / (1 + γ²‖τ‖²); 0: never checked). The window
+#: follows the network's estimate; when that is far off, the window can hold only candidates
+#: that cannot give the measured torques (a gripper touch whose estimate drifted towards the
+#: body: the forearm's points load no wrist joint), and its posterior, normalised over the
+#: window, is then sure of the wrong link. The margin is in the units of a squared whitened
+#: residual: 6 is the posterior ratio e^-3 at temperature 1. Measured on Spot's tuning scenes
+#: (docs/results.md, session 16 H3): such frames' windows fit 7-11 worse than the gripper
+OUTSIDE_MARGIN = 6.0
+
 #: the cell size [m] frames are grouped by (their learned estimates) before they are fitted
 #: in chunks
 VOXEL_M = 0.1
@@ -87,6 +98,26 @@ KINDS: tuple[str, ...] = ("statics", "wrench", "stance")
 #: first-order map's) but on the demo's Spot recordings, whose touches are never still, the
 #: refinement with it did not win (docs/results.md, issue 11, session 14): ``wrench`` stays
 DEFAULT_KIND = "wrench"
+
+
+#: `FloatingRefiner._refine_rows`' result for B frames: point (B, 3) [m], force (B, 3) [N]
+#: (NaN: unused), used (B,), candidate index (B,) (-1: fell back), spread (B,) [m], posteriors
+_Rows = tuple[
+    FloatArray,
+    FloatArray,
+    NDArray[np.bool_],
+    NDArray[np.int64],
+    FloatArray,
+    tuple[Posterior | None, ...],
+]
+
+
+def window_fits(fits: CandidateFits, config: RefineConfig) -> FloatArray:
+    """The physics term of every fitted candidate of every frame, r² / (1 + γ²‖τ‖²) (B, M),
+    dimensionless, as in `unitac.models.refine.select_cost` (without the radius and the
+    learned estimate's prior)."""
+    out: FloatArray = fits.res2 / (1.0 + config.model_error**2 * fits.norm2)[:, None]
+    return out
 
 
 @dataclass(frozen=True)
@@ -118,7 +149,10 @@ class FloatingRefiner:
     body: the physics may choose a point on the body (the base link); False: where it chooses
     the body the network's point is kept (the legs' wrench locates a body touch only coarsely;
     a chain's own torques, an arm's or a leg's, locate a touch on it well).
-    candidates: surface samples; config: `RefineConfig` (default `FLOATING_DEFAULT`)."""
+    candidates: surface samples; config: `RefineConfig` (default `FLOATING_DEFAULT`).
+    outside_margin: a frame falls back where a candidate outside the radius of the learned
+    estimate fits the torques better than every one inside by more than this
+    (`OUTSIDE_MARGIN`; 0: never checked)."""
 
     def __init__(
         self,
@@ -133,6 +167,7 @@ class FloatingRefiner:
         body: bool = True,
         config: RefineConfig | None = None,
         ground_stiffness: float | None = None,
+        outside_margin: float = OUTSIDE_MARGIN,
     ) -> None:
         if not robot.floating_base:
             raise ConfigError(
@@ -163,6 +198,9 @@ class FloatingRefiner:
             raise ConfigError(f"noise must be ({nz},) positive, got {nv.shape}", field="noise")
         self.noise_weights = 1.0 / nv
         self.body = bool(body)
+        if not outside_margin >= 0:
+            raise ConfigError(f"must be >= 0, got {outside_margin}", field="outside_margin")
+        self.outside_margin = float(outside_margin)
         on_body = [i for i, lk in enumerate(candidates.links) if lk == robot.base_link]
         self._on_body = np.isin(candidates.link_index, on_body)
         self.calibration = None
@@ -415,25 +453,22 @@ class FloatingRefiner:
         pl: FloatArray,
         *,
         prior: FloatArray | None = None,
-    ) -> tuple[
-        FloatArray,
-        FloatArray,
-        NDArray[np.bool_],
-        NDArray[np.int64],
-        FloatArray,
-        tuple[Posterior | None, ...],
-    ]:
+    ) -> _Rows:
         """`refine` of B frames at one posture (fitting only candidates within the radius of
         some frame): point, force (NaN unused), used, index, spread, posteriors; prior (B, 3)
-        [N]: the network's force as the force's prior (`unitac.models.force.fuse_force`)."""
+        [N]: the network's force as the force's prior (`unitac.models.force.fuse_force`).
+        A frame whose window misses the physics (`_missed`) falls back."""
+        config = self.config
         b = z.shape[0]
         d2 = np.sum((cones.geometry.p_base[0][None] - pl[:, None]) ** 2, axis=2)
-        near = np.nonzero(np.any(d2 <= self.config.radius_m**2, axis=0))[0]
+        near = np.nonzero(np.any(d2 <= config.radius_m**2, axis=0))[0]
         if near.size == 0:
             nan = np.full(b, np.nan)
             return pl, np.full((b, 3), np.nan), np.zeros(b, bool), np.full(b, -1), nan, (None,) * b
         fits = batch_fits(cones, z, near)
-        p, f, k, ok, sp, cost = select_cost(fits, pl, self.config)
+        p, f, k, ok, sp, cost = select_cost(fits, pl, config)
+        if self.outside_margin > 0:
+            ok = ok & ~self._missed(cones, z, fits, np.isfinite(cost), config)
         if not self.body:
             ok = ok & ~self._on_body[near[k]]
         post = posteriors(cost, fits.p_base, near, ok)
@@ -455,6 +490,28 @@ class FloatingRefiner:
         p = np.where(ok[:, None], p, pl)
         f = np.where(ok[:, None], f, np.nan)
         return p, f, ok, np.where(ok, near[k], -1), sp, post
+
+    def _missed(
+        self,
+        cones: PreparedCones,
+        z: FloatArray,
+        fits: CandidateFits,
+        inside: NDArray[np.bool_],
+        config: RefineConfig,
+    ) -> NDArray[np.bool_]:
+        """Per frame (B,): its window (the candidates `inside` (B, M') its radius, of the
+        fitted `fits`) misses the physics: some candidate outside explains the measurement z
+        (B, nz) better than every one inside, by more than `outside_margin` (`window_fits`).
+        Only frames whose window fits worse than the margin are fitted over every candidate
+        (a window that fits within it cannot be beaten by more)."""
+        out = np.zeros(z.shape[0], dtype=bool)
+        inner = np.min(np.where(inside, window_fits(fits, config), np.inf), axis=1)
+        rows = np.nonzero(inner > self.outside_margin)[0]
+        if rows.size:
+            every = np.arange(cones.geometry.p_base.shape[1], dtype=np.int64)
+            best = np.min(window_fits(batch_fits(cones, z[rows], every), config), axis=1)
+            out[rows] = inner[rows] - best > self.outside_margin
+        return out
 
     def truth(
         self,
