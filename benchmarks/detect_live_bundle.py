@@ -5,7 +5,7 @@ touches and the calibration-only touches), for measuring a detector change on ``
 without recollecting.
 
     .venv/bin/python benchmarks/detect_live_bundle.py ROBOT DEMO_DIR OUT_DIR [--epochs 30]
-        [--subspace | --per-joint]   (default: TrainOptions' choice)
+        [--subspace | --per-joint] [--with-stance]   (default: TrainOptions' choice)
     # e.g. spot_arm /work/runs_s13 /tmp/L  ->  /tmp/L/spot_arm/bundle (calibrated)
 
 DEMO_DIR/<robot> must hold data_instance0, data_instance1 and (where the demo made them)
@@ -30,6 +30,11 @@ def main() -> None:
     ap.add_argument("--subspace", action="store_true", help="TrainOptions(detector_subspace=True)")
     ap.add_argument(
         "--per-joint", action="store_true", help="TrainOptions(detector_subspace=False)"
+    )
+    ap.add_argument(
+        "--with-stance",
+        action="store_true",
+        help="TrainOptions(detector_stance=False): the subspace keeps the stance's internal forces",
     )
     args = ap.parse_args()
     subspace = True if args.subspace else False if args.per_joint else None
@@ -70,7 +75,12 @@ def main() -> None:
         scored,
         dirs,
         root,
-        TrainOptions(epochs=args.epochs, seed=0, detector_subspace=subspace),
+        TrainOptions(
+            epochs=args.epochs,
+            seed=0,
+            detector_subspace=subspace,
+            detector_stance=False if args.with_stance else None,
+        ),
         live=live,
         log=print,
     )
