@@ -16,7 +16,7 @@ from unitac.models.force import FORCE_PRIOR
 from unitac.models.leg_wrench import find_feet, foot_positions
 from unitac.models.model_based import CandidateSet
 from unitac.models.refine import RefineConfig
-from unitac.models.refine_floating import FloatingRefiner, batch_fits, window_fits
+from unitac.models.refine_floating import OUTSIDE_MARGIN, FloatingRefiner, batch_fits, window_fits
 from unitac.robots import load_robot
 from unitac.robots.model import RobotModel
 
@@ -40,7 +40,11 @@ def _nz(spot: RobotModel) -> int:
 
 
 def _refiner(
-    spot: RobotModel, cand: CandidateSet, config: RefineConfig, *, outside_margin: float = 6.0
+    spot: RobotModel,
+    cand: CandidateSet,
+    config: RefineConfig,
+    *,
+    outside_margin: float = OUTSIDE_MARGIN,
 ) -> FloatingRefiner:
     return FloatingRefiner(
         spot,

@@ -73,10 +73,12 @@ FLOATING_DEFAULT = RefineConfig(radius_m=0.3, prior_m=0.1, model_error=0.05, for
 #: follows the network's estimate; when that is far off, the window can hold only candidates
 #: that cannot give the measured torques (a gripper touch whose estimate drifted towards the
 #: body: the forearm's points load no wrist joint), and its posterior, normalised over the
-#: window, is then sure of the wrong link. The margin is in the units of a squared whitened
-#: residual: 6 is the posterior ratio e^-3 at temperature 1. Measured on Spot's tuning scenes
-#: (docs/results.md, session 16 H3): such frames' windows fit 7-11 worse than the gripper
-OUTSIDE_MARGIN = 6.0
+#: window, is then sure of the wrong link. 4 is a posterior ratio of e^-4 at the temperature
+#: 0.5 that Spot's physics confidence fits. Measured on Spot's tuning scenes (docs/results.md,
+#: session 16 H3): such frames' windows fit 6-12 worse than the gripper outside; 4 and 6 give
+#: main's bundle the same outcome on all 246 touches, 4 removes one more wrong action of the
+#: subspace bundle than 6
+OUTSIDE_MARGIN = 4.0
 
 #: the cell size [m] frames are grouped by (their learned estimates) before they are fitted
 #: in chunks
