@@ -3,7 +3,7 @@ one simulated react run with every frame recorded, then a table per touch.
 
     .venv/bin/python benchmarks/react_diagnose.py --bundle DIR [--robot spot_arm]
         [--script examples/touches_spot.yaml | --generate 20] [--seed 0] [--instance 0]
-        [--no-confidence] [--frames OUT.npz]
+        [--no-confidence] [--frames OUT.npz] [--trace TEXT]
 
 Per touch: the true contact point (mean over the frames the simulator applies the force),
 the point the dispatcher decided on and its error, the live estimate averaged over the press
@@ -13,6 +13,14 @@ offline), and the tare offset: the sensor's tare minus the mean torque of the 0.
 before the touch [Nm] (legs: max |.| over the 12 leg joints and |sum| of the knee joints; arm:
 max |.|). A tare taken in another state than the rest before the touch is a constant torque
 offset the network reads as a touch somewhere.
+
+The dispatcher decides with the region confidence ``unitac react`` uses (the bundle's physics
+confidence where it records one and the sensor refines). ``--trace TEXT``: for the touches
+whose target or outcome contains TEXT (``gripper``, ``wrong``), one row per decided frame: the
+network's point, the refined point, the refiner's candidate (-1: it fell back), SNR and
+posterior spread, the link, the residual-transfer, physics (also where unused) and mixed
+region probabilities, and the physics over every candidate (its best and the disc's choice's
+cost): why a touch was decided as it was (docs/results.md, session 16 H3).
 
 Then the detector's frame-level numbers inside the scene (`frame_stats`): recall over contact
 frames and over the "late" ones (0.2 s or more after the simulator's touch began), precision
