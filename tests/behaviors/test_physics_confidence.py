@@ -5,6 +5,8 @@ the probabilities sum to <= 1; the fit and its config round-trip."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -494,6 +496,63 @@ def test_whole_scope_and_veto_offline_equal_live(arm: RobotModel, setup: tuple) 
                 assert offline[k][r] == pytest.approx(v, abs=1e-9)
 
 
+def test_fallback_whole_reads_the_whole_posterior_where_the_refiner_fell_back(
+    arm: RobotModel, setup: tuple
+) -> None:
+    """Where the refiner fell back (its radius posterior not used), ``fallback: whole`` mixes
+    the whole posterior with the residual transfer (the residual transfer alone under
+    ``residual``, and wherever a frame has no whole posterior), offline as live; a frame the
+    refiner used is the same under both."""
+    ref, cand, labels, cls = setup
+    res = _wide_residuals(arm, cls)
+    live = _live(ref)
+    geo = ref.localizer.geometry(Q[None])
+    rng = np.random.default_rng(7)
+    posts, p_hat = [], []
+    for i in rng.choice(len(cand), size=16, replace=False):
+        ph = geo.p_base[0, i] + rng.normal(scale=0.04, size=3)
+        out = live.step(Q, _touch(arm, cand, int(i)), np.zeros(4), Q, ph)
+        post = None if out.posterior is None else out.posterior[0]
+        if post is not None and post.whole is not None:
+            posts.append(post)  # (a touch no torque sees has no posterior)
+            p_hat.append(ph)
+    rows = np.arange(len(posts))
+    assert rows.size >= 8
+    fell = [dataclasses.replace(p, used=False) for p in posts]  # as if the disc had missed
+    p_est = np.array(p_hat)
+    q = np.tile(Q, (len(rows), 1))
+    resid = [res.region_probs(p, Q) for p in p_est]
+    whole_cfg = PhysicsConfig(temperature=1.0, weight=0.5, fallback="whole")
+    resid_cfg = PhysicsConfig(temperature=1.0, weight=0.5)
+    changed = 0
+    for kind in (posts, fell):
+        frames = PhysicsFrames(kind, p_est, q, resid, [None] * len(rows), np.arange(len(rows)))
+        offline = frame_probs(cls, frames, labels, whole_cfg)
+        base = frame_probs(cls, frames, labels, resid_cfg)
+        for k, post in enumerate(kind):
+            conf = PhysicsConfidence(
+                cls, res, labels=labels, source=lambda p, post=post: post, config=whole_cfg
+            )
+            got = conf.region_probs(p_est[k], Q)
+            assert set(got) == set(offline[k])
+            for r, v in got.items():
+                assert offline[k][r] == pytest.approx(v, abs=1e-9)
+            if kind is posts:
+                assert offline[k] == pytest.approx(base[k])  # used: radius posterior either way
+            else:
+                assert base[k] == resid[k]  # fell back, residual: the residual transfer alone
+                phys = physics_probs(cls, post.whole, Q, labels, temperature=1.0)
+                want = mix(phys, resid[k], 0.5)
+                assert set(want) == set(offline[k])
+                for r, v in want.items():
+                    assert offline[k][r] == pytest.approx(v, abs=1e-9)
+                changed += offline[k] != pytest.approx(resid[k])
+    assert changed >= 4
+    no_whole = [dataclasses.replace(p, whole=None) for p in fell]
+    frames = PhysicsFrames(no_whole, p_est, q, resid, [None] * len(rows), np.arange(len(rows)))
+    assert frame_probs(cls, frames, labels, whole_cfg) == resid
+
+
 def test_scope_and_veto_config() -> None:
     cfg = PhysicsConfig(temperature=0.5, weight=1.0, scope="whole", veto=0.02)
     assert PhysicsConfig.from_json(cfg.to_json()) == cfg
@@ -501,7 +560,13 @@ def test_scope_and_veto_config() -> None:
     old = PhysicsConfig.from_json(
         {"temperature": 1.0, "weight": 0.5, "min_weight": 1e-4, "version": 1}
     )
-    assert old.scope == "radius" and old.veto == 0.0
+    assert old.scope == "radius" and old.veto == 0.0 and old.fallback == "residual"
+    fb = PhysicsConfig(fallback="whole")
+    assert PhysicsConfig.from_json(fb.to_json()) == fb
+    with pytest.raises(
+        BundleError, match=r"unknown fallback 'net'; valid: \['residual', 'whole'\]"
+    ):
+        PhysicsConfig.from_json({"fallback": "net"})
     with pytest.raises(BundleError, match=r"unknown scope 'all'; valid: \['radius', 'whole'\]"):
         PhysicsConfig.from_json({"scope": "all"})
     with pytest.raises(ConfigError, match="veto"):

@@ -101,6 +101,15 @@ PosteriorSource = Callable[[FloatArray], Posterior | None]
 #: radius of the network's estimate (with its prior), or every surface candidate
 SCOPES = ("radius", "whole")
 
+#: what a decided frame uses where the refiner fell back (its disc ambiguous, or missing the
+#: physics: `unitac.models.refine_floating.OUTSIDE_MARGIN`): ``residual`` the residual transfer
+#: alone (bundles fitted before session 16), ``whole`` the whole posterior mixed with it
+FALLBACKS = ("residual", "whole")
+#: what `fit_physics` records: on the tuning seeds 3-5 it turned Spot's one wrong action (a
+#: gripper touch decided `arm` from the residual transfer alone, where the physics over every
+#: candidate said gripper) into a miss and changed no other touch (docs/results.md, session 16 H3)
+DEFAULT_FALLBACK = "whole"
+
 
 @dataclass(frozen=True)
 class PhysicsConfig:
@@ -115,7 +124,9 @@ class PhysicsConfig:
     veto: act on a region only if the whole posterior at `veto_temperature` (1: the
     refiner's model-error whitening) gives it at least this probability (0: no veto): a
     region the torques make implausible (a touch with no arm-joint torque on the arm) gets
-    probability 0 (`fit_veto` chooses the temperature on held-out touches)."""
+    probability 0 (`fit_veto` chooses the temperature on held-out touches).
+    fallback: where the refiner fell back (`FALLBACKS`), the residual transfer alone or mixed
+    with the whole posterior (at `temperature`, weight `weight`)."""
 
     temperature: float = 1.0
     weight: float = 1.0
@@ -123,6 +134,7 @@ class PhysicsConfig:
     scope: str = "radius"
     veto: float = 0.0
     veto_temperature: float = 1.0
+    fallback: str = "residual"
     version: int = 1
 
     def __post_init__(self) -> None:
@@ -130,6 +142,10 @@ class PhysicsConfig:
             raise ConfigError(f"must be > 0, got {self.temperature}", field="temperature")
         if self.scope not in SCOPES:
             raise ConfigError(f"unknown scope {self.scope!r}; valid: {list(SCOPES)}", field="scope")
+        if self.fallback not in FALLBACKS:
+            raise ConfigError(
+                f"unknown fallback {self.fallback!r}; valid: {list(FALLBACKS)}", field="fallback"
+            )
         if not 0.0 <= self.veto < 1.0:
             raise ConfigError(f"must be in [0, 1), got {self.veto}", field="veto")
         if not self.veto_temperature > 0:
@@ -253,6 +269,8 @@ class PhysicsConfidence:
         qv = np.asarray(q, dtype=np.float64)
         whole = whole_of(post)
         phys_post = whole if cfg.scope == "whole" else post
+        if (phys_post is None or not phys_post.used) and cfg.fallback == "whole":
+            phys_post = whole  # the refiner fell back: the physics over every candidate
         if phys_post is None or not phys_post.used or cfg.weight == 0.0:
             self.fell_back += 1
             out: Mapping[str, float] = self.fallback.region_probs(point, qv)
@@ -292,7 +310,7 @@ def bundle_confidence(
         return fallback
     cfg = PhysicsConfig.from_json(doc, source=f"bundle config {CONFIG_KEY!r}")
     refiner.posterior = True
-    refiner.whole = cfg.scope == "whole" or cfg.veto > 0.0
+    refiner.whole = cfg.scope == "whole" or cfg.veto > 0.0 or cfg.fallback == "whole"
     return PhysicsConfidence(
         classifier, fallback, labels=candidate_labels(bundle), source=sensor.posterior, config=cfg
     )
@@ -372,10 +390,15 @@ def classify_frames(
 
 
 def _whole_temperature(
-    scope: str, temperatures: Sequence[float], veto: float, veto_temperatures: Sequence[float]
+    scope: str,
+    temperatures: Sequence[float],
+    veto: float,
+    veto_temperatures: Sequence[float],
+    fallback: str = "residual",
 ) -> float | None:
     """The largest temperature the whole posteriors are read at (None: not read)."""
-    ts = [*(temperatures if scope == "whole" else ()), *(veto_temperatures if veto > 0 else ())]
+    mixed = scope == "whole" or fallback == "whole"
+    ts = [*(temperatures if mixed else ()), *(veto_temperatures if veto > 0 else ())]
     return max(ts) if ts else None
 
 
@@ -403,7 +426,9 @@ def frame_probs(
     `classify_frames` of the frames, to try many configs without classifying again."""
     cfg = config
     if classified is None:
-        t_max = _whole_temperature(cfg.scope, [cfg.temperature], cfg.veto, [cfg.veto_temperature])
+        t_max = _whole_temperature(
+            cfg.scope, [cfg.temperature], cfg.veto, [cfg.veto_temperature], cfg.fallback
+        )
         classified = classify_frames(
             classifier, frames, labels, max_temperature=t_max, min_weight=cfg.min_weight
         )
@@ -413,6 +438,8 @@ def frame_probs(
     ):
         whole = whole_of(post)
         phys_post, c = (whole, c_whole) if cfg.scope == "whole" else (post, c_rad)
+        if (phys_post is None or not phys_post.used) and cfg.fallback == "whole":
+            phys_post, c = whole, c_whole
         p: Mapping[str, float] = res
         if phys_post is not None and phys_post.used and c is not None and cfg.weight > 0.0:
             phys = _sums(phys_post, c, cfg.temperature, cfg.min_weight)
@@ -488,6 +515,7 @@ def fit_physics(
     sustain_s: float = 0.25,
     scope: str = "radius",
     veto: float = 0.0,
+    fallback: str = DEFAULT_FALLBACK,
     probs_out: list[Mapping[str, float]] | None = None,
 ) -> tuple[PhysicsConfig, dict[str, Any]]:
     """The (T, w) of least `log_loss` on held-out frames (probs_out: filled with that
@@ -504,7 +532,7 @@ def fit_physics(
     best: tuple[float, PhysicsConfig] | None = None
     best_probs: list[Mapping[str, float]] = [] if probs_out is None else probs_out
     base_wrong: list[int] | None = None
-    t_max = _whole_temperature(scope, temperatures, veto, VETO_TEMPERATURES)
+    t_max = _whole_temperature(scope, temperatures, veto, VETO_TEMPERATURES, fallback)
     classified = classify_frames(classifier, frames, labels, max_temperature=t_max)
     veto_t, veto_false = 1.0, list[tuple[float, float]]()
     if veto > 0.0:
@@ -523,6 +551,7 @@ def fit_physics(
                 scope=scope,
                 veto=veto,
                 veto_temperature=veto_t,
+                fallback=fallback,
             )
             probs = frame_probs(classifier, frames, labels, cfg, classified=classified)
             loss = log_loss(probs, frames.truth)
