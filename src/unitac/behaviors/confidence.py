@@ -32,6 +32,7 @@ from scipy.spatial import cKDTree
 
 from ..runtime.confidence import Calibration, HeldOutPairs
 from ..types import ContactEstimate, FloatArray
+from .decision_map import sustained_series
 from .regions import RegionClassifier
 
 
@@ -286,16 +287,9 @@ def _first_sure(
 ) -> str | None:
     """The region a press fires at threshold `thr` (None: nothing; sure of no region fires
     nothing either), its decision frames `rows` in time order."""
-    for j, r in enumerate(rows):
-        window = [int(x) for x in rows[: j + 1] if age[x] >= age[r] - sustain_s - 1e-9]
-        mean: dict[str, float] = {}
-        for w in window:
-            for k, v in probs[w].items():
-                mean[k] = mean.get(k, 0.0) + float(v) / len(window)
-        if mean:
-            best = max(mean, key=lambda k: mean[k])
-            if mean[best] >= thr:
-                return best
+    for best, p, _ in sustained_series(probs, rows, age, sustain_s):
+        if best is not None and p >= thr:
+            return best
     return None
 
 
