@@ -189,6 +189,8 @@ def _confidence(
     if isinstance(conf, PhysicsConfidence):
         c = conf.config
         line += f", with the refiner's posterior (T {c.temperature:g}, weight {c.weight:g})"
+        if c.fallback == "whole":
+            line += "; where it fell back, the posterior over the whole surface"
     from ..behaviors.decision_map import DecisionMap
 
     dmap = DecisionMap.from_bundle(bundle)
