@@ -32,7 +32,7 @@ from scipy.spatial import cKDTree
 
 from ..runtime.confidence import Calibration, HeldOutPairs
 from ..types import ContactEstimate, FloatArray
-from .decision_map import sustained_series
+from .decision_map import replay
 from .regions import RegionClassifier
 
 
@@ -259,38 +259,9 @@ def press_decisions(
     counts them: right (its region fired; no region and nothing fired), wrong (another region
     fired; a region fired where there is none), missed (a region's press fired nothing).
     Returns threshold -> {"right", "missed", "wrong", "presses"}."""
-    out: dict[str, dict[str, int]] = {}
-    order = np.lexsort((age, episode))
-    for thr in thresholds:
-        c = {"right": 0, "missed": 0, "wrong": 0, "presses": 0}
-        for ep in np.unique(episode):
-            rows = order[episode[order] == ep]
-            fired = _first_sure(probs, rows, age, sustain_s, thr)
-            tr = truth[int(rows[0])]
-            c["presses"] += 1
-            if fired == tr or (tr is None and fired is None):
-                c["right"] += 1
-            elif fired is None:
-                c["missed"] += 1
-            else:
-                c["wrong"] += 1
-        out[f"{thr:g}"] = c
-    return out
-
-
-def _first_sure(
-    probs: list[Mapping[str, float]],
-    rows: NDArray[np.int64],
-    age: FloatArray,
-    sustain_s: float,
-    thr: float,
-) -> str | None:
-    """The region a press fires at threshold `thr` (None: nothing; sure of no region fires
-    nothing either), its decision frames `rows` in time order."""
-    for best, p, _ in sustained_series(probs, rows, age, sustain_s):
-        if best is not None and p >= thr:
-            return best
-    return None
+    rep = replay(probs, truth, episode, age, sustain_s=sustain_s, gates=thresholds)
+    keys = ("right", "missed", "wrong", "presses")
+    return {f"{thr:g}": {k: rep[f"{thr:g}"][k] for k in keys} for thr in thresholds}
 
 
 def check_pairs(

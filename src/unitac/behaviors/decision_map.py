@@ -393,10 +393,11 @@ def replay(
     decision: DecisionMap | None = None,
 ) -> dict[str, Any]:
     """The dispatcher's rule replayed on held-out presses at each gate, the gate read through
-    `decision` (None: the raw p). Per gate: right / missed / wrong / presses (as
-    `press_decisions` counts them), fired, their accuracy and mean reported confidence (g(p),
-    or p, at the frame that fired); ``ece``: over every gate, |mean confidence - accuracy| of
-    the fired presses weighted by their number (the decision's own calibration error)."""
+    `decision` (None: the raw p; `confidence.press_decisions` is that). Per gate: right /
+    missed / wrong / presses (as `unitac react` counts them), fired, their accuracy and mean
+    reported confidence (g(p), or p, at the frame that fired); ``ece``: over every gate,
+    |mean confidence - accuracy| of the fired presses weighted by their number (the
+    decision's own calibration error)."""
     series, tr = _series_of(probs, truth, press, age, sustain_s)
     out: dict[str, Any] = {}
     err = n_all = 0.0
