@@ -161,15 +161,21 @@ def noisy_fr3(fr3: Any) -> tuple[Any, Any, Any]:
 
 @pytest.fixture(
     scope="module",
-    params=[(False, 1.0, None), (True, 1.0, None), (False, 0.6, None), (False, 1.0, True)],
-    ids=["per-joint", "subspace", "release-0.6", "rebound"],
+    params=[
+        (False, 1.0, None),
+        (True, 1.0, None),
+        (False, 0.6, None),
+        (False, 1.0, True),
+        (False, 1.0, True, 0.4),
+    ],
+    ids=["per-joint", "subspace", "release-0.6", "rebound", "settle"],
 )
 def press_bundle(noisy_fr3: tuple[Any, Any, Any], request: pytest.FixtureRequest) -> Any:
     import torch
 
     torch.set_num_threads(1)
     fr3, markers, frames = noisy_fr3
-    subspace, release, rebound = request.param
+    subspace, release, rebound, *settle = request.param
     opts = TrainOptions(
         epochs=40,
         seed=0,
@@ -178,6 +184,7 @@ def press_bundle(noisy_fr3: tuple[Any, Any, Any], request: pytest.FixtureRequest
         detector_subspace=subspace,
         press_release=release,
         press_rebound=rebound,
+        press_settle_s=settle[0] if settle else 0.0,
     )
     return train("unitac", frames, robot=fr3, markers=markers, options=opts)
 
@@ -195,6 +202,7 @@ def test_live_sensor_equals_the_batch_path(
     assert b.config["press"]["kind"] == "onset_mean" and "force" in b.config["network"]["heads"]
     opts = b.config["training"]["options"]
     assert b.config["press"]["release"] == opts["press_release"]
+    assert b.config["press"].get("settle_s", 0.0) == opts["press_settle_s"]
     # a fixed arm has no rebound logic unless asked for
     assert (b.config["press"]["drop"] > 0.0) == bool(opts["press_rebound"])
     # the subspace detector's fit keeps a projection here (rank 2 on these frames)

@@ -103,9 +103,11 @@ class TrainOptions:
     only above press_ring × the ended press's peak score, decaying with press_ring_s [s] (the
     standing robot's rebound after a release reads as a touch otherwise; 0: off;
     `unitac.runtime.press.PressSpec`), used when press_rebound is True (None, the default: on
-    floating bases only; on FR3 they cost late recall, 88.2 -> 83.5 %); force (``unitac``): a force
-    head trained on the frames' true force (f_base, where the dataset has it; simulated datasets
-    do) and on the augmentation's forces,
+    floating bases only; on FR3 they cost late recall, 88.2 -> 83.5 %); press_settle_s [s]: the
+    press mean weighs a frame s after its start by 1 − exp(−s / press_settle_s), towards the
+    settled part of the press (0, the default: the plain mean; `PressSpec.settle_s`); force
+    (``unitac``): a force head trained on the frames' true force (f_base, where the dataset has
+    it; simulated datasets do) and on the augmentation's forces,
     trained with the point head (``force_head="joint"``, the default, its loss weighted by
     force_weight) or fitted after it on its trained trunk (``"probe"``, ridge); leg_wrench
     (``unitac``, floating bases, default features): add the touch wrench the legs carry
@@ -156,6 +158,7 @@ class TrainOptions:
     press_ring: float = 0.8
     press_ring_s: float = 1.0
     press_rebound: bool | None = None
+    press_settle_s: float = 0.0
     force: bool = True
     force_head: str = "joint"
     force_weight: float = 1.0
@@ -365,7 +368,8 @@ DETECTOR_REST_ODDS = 4.0
 
 def _press_spec(opts: Any) -> Any:
     """The `unitac.runtime.press.PressSpec` of the options (press_smooth_s [s], press_reset_k
-    (noise units), press_max_frames, press_drop, press_ring, press_ring_s [s]; the release is
+    (noise units), press_max_frames, press_drop, press_ring, press_ring_s [s], press_settle_s
+    [s]; the release is
     set by the fit)."""
     from ..runtime.press import PressSpec
 
@@ -376,6 +380,7 @@ def _press_spec(opts: Any) -> Any:
         drop=opts.press_drop,
         ring=opts.press_ring,
         ring_s=opts.press_ring_s,
+        settle_s=opts.press_settle_s,
     )
 
 

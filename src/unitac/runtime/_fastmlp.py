@@ -55,8 +55,8 @@ D_DTHR, D_DSLOPE, D_PSMOOTH, D_PRESETK, D_PMAX = 16, 17, 18, 19, 20
 D_FSCALE = 21
 D_FOFF = 24
 D_DROWS = 27
-D_PREL, D_PDROP, D_PRING, D_PRINGS = 28, 29, 30, 31
-D_COUNT = 32
+D_PREL, D_PDROP, D_PRING, D_PRINGS, D_PSETTLE = 28, 29, 30, 31, 32
+D_COUNT = 33
 S_COUNT, S_POS, S_ZSUM, S_EDGE, S_TPREV, S_HAVE = range(6)
 S_SUM, S_XPREV, S_DXPREV, S_RING = 8, 12, 16, 20
 O_P, O_PROB, O_RAWP, O_RAWPROB, O_IDX, O_DIST, O_CLASS = 0, 3, 4, 7, 8, 9, 10
@@ -237,6 +237,7 @@ def _double_params(spec: NetworkSpec, filter_cfg: FilterConfig, *, cache_tol: fl
         dbl[D_PDROP] = spec.press.drop
         dbl[D_PRING] = spec.press.ring
         dbl[D_PRINGS] = spec.press.ring_s
+        dbl[D_PSETTLE] = spec.press.settle_s
     dbl[D_FSCALE : D_FSCALE + 3] = spec.force_scale
     dbl[D_FOFF : D_FOFF + 3] = spec.force_offset
     return dbl

@@ -54,6 +54,7 @@ enum {
     D_PREL,         /* press: it goes on while z > D_PREL * threshold (hysteresis; 1: none) */
     D_PDROP,        /* press: it ends when smooth along the mean < D_PDROP * the mean (0: off) */
     D_PRING, D_PRINGS, /* press: onset above D_PRING * last peak * exp(-dt / D_PRINGS) */
+    D_PSETTLE,      /* press: a frame s after the mean's start weighs 1 - exp(-s / this) (0: 1) */
     D_COUNT
 };
 
@@ -249,8 +250,8 @@ static double proj_z(int n, const double *restrict x, const double *restrict x0,
 
 /* The press torque of one frame.
  *
- * ps = [count, t_prev, have, peak, last peak, t_release, sum (n), smooth (n), teff (n)] (PS_HDR
- * header values first). smooth: the tared torque e = tau - tare low-passed with time constant
+ * ps = [count, t_prev, have, peak, last peak, t_release, t0, wsum, sum (n), smooth (n), teff (n)]
+ * (PS_HDR header values first). smooth: the tared torque e = tau - tare low-passed with time constant
  * ts [s] (exact exponential over the frame's dt); z = RMS over joints of smooth / sigma (or,
  * kr > 0, proj_z of smooth). A press starts when z exceeds the onset threshold (thr, or the
  * last press's ringing: ring * its peak z * exp(-(t - t_release) / ring_s), whichever is
@@ -260,8 +261,11 @@ static double proj_z(int n, const double *restrict x, const double *restrict x0,
  * release). In a press teff = tare + the mean of e over the press so far; the mean restarts at
  * this frame when e's part orthogonal to the mean (in noise units, RMS over joints) exceeds k
  * (a slide moved the contact), and holds at most maxf frames (older frames fade as
- * (maxf - 1) / maxf per frame). Outside a press teff = tare + smooth. Returns the score. */
-#define PS_HDR 6
+ * (maxf - 1) / maxf per frame). With settle > 0 the mean is weighted: a frame s = t - t0 after the
+ * frame before the mean's first (t0) weighs w = max(1 - exp(-s / settle), SETTLE_W_MIN), sum holds
+ * sum w e and wsum sum w (press.py). Outside a press teff = tare + smooth. Returns the score. */
+#define PS_HDR 8
+#define SETTLE_W_MIN 1e-3
 static double press_onset(const double *ps, double t, double thr, double ring, double ring_s) {
     if (!(ring > 0.0) || !(ps[4] > 0.0)) return thr;
     const double env = ring * ps[4] * exp(-(t - ps[5]) / ring_s);
@@ -272,9 +276,11 @@ static double press_step(int n, const double *restrict tau, const double *restri
                          const double *restrict sig, const double *restrict proj, int kr,
                          double t, double thr, const double *restrict pp,
                          double *restrict ps) {
-    /* pp = [ts, k, maxf, rel, drop, ring, ring_s] */
+    /* pp = [ts, k, maxf, rel, drop, ring, ring_s, settle] */
     const double ts = pp[0], k = pp[1], maxf = pp[2], rel = pp[3], drop = pp[4];
-    const double ring = pp[5], ring_s = pp[6];
+    const double ring = pp[5], ring_s = pp[6], settle = pp[7];
+    const int weighted = settle > 0.0;
+    const double t_prev = ps[2] != 0.0 ? ps[1] : t;
     double *sum = ps + PS_HDR, *sm = ps + PS_HDR + n, *te = ps + PS_HDR + 2 * n;
     double a = 0.0;
     if (ps[2] != 0.0 && t > ps[1] && ts > 0.0) a = exp(-(t - ps[1]) / ts);
@@ -295,9 +301,10 @@ static double press_step(int n, const double *restrict tau, const double *restri
         z = zraw / rel;
         int ended = !(z > thr);
         if (!ended && drop > 0.0) {
+            const double den = weighted ? ps[7] : cnt;
             double uu = 0.0, um = 0.0, mm = 0.0;
             for (int j = 0; j < n; ++j) {
-                const double u = sm[j] / sig[j], m = sum[j] / (cnt * sig[j]);
+                const double u = sm[j] / sig[j], m = sum[j] / (den * sig[j]);
                 uu += u * u; um += u * m; mm += m * m;
             }
             if (mm > 0.0 && um < drop * mm && (!(k > 0.0) || uu - um * um / mm <= k * k * n))
@@ -322,24 +329,40 @@ static double press_step(int n, const double *restrict tau, const double *restri
     }
     if (zraw > ps[3]) ps[3] = zraw;
     if (cnt > 0.0 && k > 0.0) {
+        const double den = weighted ? ps[7] : cnt;
         double uu = 0.0, um = 0.0, mm = 0.0;
         for (int j = 0; j < n; ++j) {
-            const double u = (tau[j] - tare[j]) / sig[j], m = sum[j] / (cnt * sig[j]);
+            const double u = (tau[j] - tare[j]) / sig[j], m = sum[j] / (den * sig[j]);
             uu += u * u; um += u * m; mm += m * m;
         }
         const double r2 = mm > 0.0 ? uu - um * um / mm : uu;
         if (r2 > k * k * n) cnt = 0.0;
     }
-    if (cnt == 0.0) for (int j = 0; j < n; ++j) sum[j] = 0.0;
+    if (cnt == 0.0) {
+        for (int j = 0; j < n; ++j) sum[j] = 0.0;
+        ps[6] = t_prev;
+        ps[7] = 0.0;
+    }
     if (maxf > 0.0 && cnt >= maxf) {
         const double f = (maxf - 1.0) / maxf;
         for (int j = 0; j < n; ++j) sum[j] *= f;
+        ps[7] *= f;
         cnt = maxf - 1.0;
     }
     cnt += 1.0;
-    for (int j = 0; j < n; ++j) {
-        sum[j] += tau[j] - tare[j];
-        te[j] = tare[j] + sum[j] / cnt;
+    if (weighted) {
+        double w = 1.0 - exp(-(t - ps[6]) / settle);
+        if (!(w > SETTLE_W_MIN)) w = SETTLE_W_MIN;
+        ps[7] += w;
+        for (int j = 0; j < n; ++j) {
+            sum[j] += w * (tau[j] - tare[j]);
+            te[j] = tare[j] + sum[j] / ps[7];
+        }
+    } else {
+        for (int j = 0; j < n; ++j) {
+            sum[j] += tau[j] - tare[j];
+            te[j] = tare[j] + sum[j] / cnt;
+        }
     }
     ps[0] = cnt;
     return z;
@@ -347,14 +370,14 @@ static double press_step(int n, const double *restrict tau, const double *restri
 
 /* The press torque of many frames (BatchEstimator, training): rows of tau, tare (rows, n) [Nm]
  * and t (rows,) [s]; start[i] != 0 begins a new stream at row i (a recording). prm = [thr, ts, k,
- * maxf, kr, rel, drop, ring, ring_s]; proj (n, n) the detector projection (first kr rows; kr = 0: per joint, sig); ps
+ * maxf, kr, rel, drop, ring, ring_s, settle]; proj (n, n) the detector projection (first kr rows; kr = 0: per joint, sig); ps
  * scratch (3 + 3n). Writes teff (rows, n) and z (rows,). */
 int ut_press_batch(const double *restrict tau, const double *restrict tare,
                    const double *restrict t, const uint8_t *restrict start, int64_t rows,
                    int64_t n, const double *restrict sig, const double *restrict proj,
                    const double *restrict prm, double *restrict ps, double *restrict teff,
                    double *restrict zout) {
-    const double pp[7] = {prm[1], prm[2], prm[3], prm[5], prm[6], prm[7], prm[8]};
+    const double pp[8] = {prm[1], prm[2], prm[3], prm[5], prm[6], prm[7], prm[8], prm[9]};
     for (int64_t i = 0; i < rows; ++i) {
         if (i == 0 || start[i]) for (int h = 0; h < PS_HDR; ++h) ps[h] = 0.0;
         zout[i] = press_step((int)n, tau + i * n, tare + i * n, sig, proj, (int)prm[4], t[i],
@@ -409,8 +432,8 @@ int ut_step(void **ptrs) {
     if (ints[I_PRESS]) {
         /* inputs from the press torque; the detector from the smoothed z */
         double *ps = (double *)ptrs[P_PRESS];
-        const double pp[7] = {dbl[D_PSMOOTH], dbl[D_PRESETK], dbl[D_PMAX], dbl[D_PREL],
-                              dbl[D_PDROP], dbl[D_PRING], dbl[D_PRINGS]};
+        const double pp[8] = {dbl[D_PSMOOTH], dbl[D_PRESETK], dbl[D_PMAX], dbl[D_PREL],
+                              dbl[D_PDROP], dbl[D_PRING], dbl[D_PRINGS], dbl[D_PSETTLE]};
         zdet = press_step(n, tau, tare, sig, (const double *)ptrs[P_DPROJ], (int)dbl[D_DROWS],
                           raw[2 * n], dbl[D_DTHR], pp, ps);
         tau = ps + PS_HDR + 2 * n;

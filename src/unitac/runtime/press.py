@@ -23,6 +23,13 @@ live kernel, ``press_step`` in `_kernel.c`, the same maths) turns each frame's t
   it, orthogonally to its direction, by more than ``reset_k`` noise units (RMS over joints): a
   slide moved the contact (a change of magnitude along the same direction does not restart it);
   ``max_frames`` caps the frames in the mean (older ones fade), 0 for no cap;
+- with ``settle_s`` > 0 the mean is weighted towards the settled part of the press: a frame
+  at time t, s = t − t₀ after the frame before the mean's first (t₀; its own dt at a stream's
+  start), weighs w = 1 − exp(−s / ``settle_s``), fixed when it arrives, so the press torque is
+  Σ w e / Σ w (causal, one sum more). The stance's transient while a push builds up (the legs'
+  torques overshoot and fall back within ~0.5 s) and the feet's torsional friction, which
+  carries the yaw moment early and creeps off within ~1 s, weigh less the longer the press
+  lasts (0: the plain mean, as before);
 - outside a press it is τ_rest + ē.
 
 Everything is computed from the stream alone (no labels), so recorded data and a live stream
@@ -42,9 +49,10 @@ from ..errors import ConfigError
 from ..models.detector import detector_z
 from ..types import FloatArray
 
-#: press state layout: [count, t_prev, have, peak, last peak, t_release, sum (n), smooth (n),
-#: teff (n)]
-PS_COUNT, PS_TPREV, PS_HAVE, PS_PEAK, PS_LAST, PS_TREL, PS_HDR = 0, 1, 2, 3, 4, 5, 6
+#: press state layout: [count, t_prev, have, peak, last peak, t_release, t0 of the mean, weight
+#: sum, sum (n), smooth (n), teff (n)] (with ``settle_s`` > 0 the sum is Σ w e, else Σ e)
+PS_COUNT, PS_TPREV, PS_HAVE, PS_PEAK, PS_LAST, PS_TREL, PS_T0, PS_WSUM = range(8)
+PS_HDR = 8
 
 
 @dataclass(frozen=True)
@@ -59,7 +67,8 @@ class PressSpec:
     release, though the stance's rebound keeps the score up; in [0, 1), 0: off); ring, ring_s
     [s]: after a press ends, a new one starts only above ring × the ended press's peak score,
     decaying with time constant ring_s (the standing robot's free response to the release;
-    ring 0: off).
+    ring 0: off); settle_s [s]: the mean weighs a frame s after the mean's start by
+    1 − exp(−s / settle_s), towards the settled part of the press (0: the plain mean).
     """
 
     smooth_s: float = 0.1
@@ -69,9 +78,10 @@ class PressSpec:
     drop: float = 0.0
     ring: float = 0.0
     ring_s: float = 0.6
+    settle_s: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("smooth_s", "reset_k"):
+        for name in ("smooth_s", "reset_k", "settle_s"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ConfigError(f"must be a finite number >= 0, got {v!r}", field=f"press.{name}")
@@ -92,7 +102,7 @@ class PressSpec:
             )
 
     def to_json(self) -> dict[str, Any]:
-        return {
+        out: dict[str, Any] = {
             "kind": "onset_mean",
             "smooth_s": float(self.smooth_s),
             "reset_k": float(self.reset_k),
@@ -102,6 +112,9 @@ class PressSpec:
             "ring": float(self.ring),
             "ring_s": float(self.ring_s),
         }
+        if self.settle_s > 0.0:  # written only when on: older readers see the same document
+            out["settle_s"] = float(self.settle_s)
+        return out
 
     @staticmethod
     def from_json(d: Any) -> PressSpec:
@@ -115,7 +128,13 @@ class PressSpec:
             drop=float(d.get("drop", 0.0)),
             ring=float(d.get("ring", 0.0)),
             ring_s=float(d.get("ring_s", 0.6)),
+            settle_s=float(d.get("settle_s", 0.0)),
         )
+
+
+#: the least weight of a frame in a settle-weighted press mean (`PressSpec.settle_s`): the
+#: first frame of a stream has no frame before it, s = 0
+SETTLE_W_MIN = 1e-3
 
 
 def state_size(n: int) -> int:
@@ -142,6 +161,7 @@ def press_step_numpy(
     s_sm = ps[PS_HDR + n : PS_HDR + 2 * n]
     s_te = ps[PS_HDR + 2 * n : PS_HDR + 3 * n]
     a = 0.0
+    t_prev = float(ps[PS_TPREV]) if ps[PS_HAVE] != 0.0 else t
     if ps[PS_HAVE] != 0.0 and t > ps[PS_TPREV] and spec.smooth_s > 0.0:
         a = math.exp(-(t - ps[PS_TPREV]) / spec.smooth_s)
     e = tau - tare
@@ -156,7 +176,8 @@ def press_step_numpy(
     z_raw = z
     if cnt > 0.0:  # in a press: it goes on down to the release, unless it dropped
         z = z_raw / spec.release
-        if not z > threshold or _dropped(s_sm, s_sum, cnt, sigma, spec):
+        den = float(ps[PS_WSUM]) if spec.settle_s > 0.0 else cnt
+        if not z > threshold or _dropped(s_sm, s_sum, den, sigma, spec):
             ps[PS_LAST] = ps[PS_PEAK]
             ps[PS_TREL] = t
             ps[PS_COUNT] = 0.0
@@ -170,22 +191,32 @@ def press_step_numpy(
             return z * threshold / on if on > threshold else z
         ps[PS_PEAK] = 0.0
     ps[PS_PEAK] = max(ps[PS_PEAK], z_raw)
+    settle = spec.settle_s > 0.0
     if cnt > 0.0 and spec.reset_k > 0.0:
         u = e / sigma
-        m = s_sum / (cnt * sigma)
+        m = s_sum / ((ps[PS_WSUM] if settle else cnt) * sigma)
         uu, um, mm = float(u @ u), float(u @ m), float(m @ m)
         r2 = uu - um * um / mm if mm > 0.0 else uu
         if r2 > spec.reset_k**2 * n:
             cnt = 0.0
     if cnt == 0.0:
         s_sum[:] = 0.0
+        ps[PS_WSUM] = 0.0
+        ps[PS_T0] = t_prev
     mf = float(spec.max_frames)
     if mf > 0.0 and cnt >= mf:
         s_sum *= (mf - 1.0) / mf
+        ps[PS_WSUM] *= (mf - 1.0) / mf
         cnt = mf - 1.0
     cnt += 1.0
-    s_sum += e
-    s_te[:] = tare + s_sum / cnt
+    if settle:
+        w = max(1.0 - math.exp(-(t - float(ps[PS_T0])) / spec.settle_s), SETTLE_W_MIN)
+        s_sum += w * e
+        ps[PS_WSUM] += w
+        s_te[:] = tare + s_sum / ps[PS_WSUM]
+    else:
+        s_sum += e
+        s_te[:] = tare + s_sum / cnt
     ps[PS_COUNT] = cnt
     return z
 
@@ -208,7 +239,7 @@ def _dropped(
     if spec.drop <= 0.0:
         return False
     u = s_sm / sigma
-    m = s_sum / (cnt * sigma)
+    m = s_sum / (cnt * sigma)  # s_sum / cnt: the press torque's mean (weighted: Σ w e / Σ w)
     mm = float(m @ m)
     if not mm > 0.0:
         return False
@@ -294,7 +325,7 @@ def press_batch(
         prm = np.array(
             [
                 *(threshold, spec.smooth_s, spec.reset_k, float(spec.max_frames), k_rows),
-                *(spec.release, spec.drop, spec.ring, spec.ring_s),
+                *(spec.release, spec.drop, spec.ring, spec.ring_s, spec.settle_s),
             ]
         )
         lib.ut_press_batch(

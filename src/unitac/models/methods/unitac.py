@@ -71,6 +71,7 @@ class UnitacConfig(MlpConfig):
     press_ring: float = 0.8
     press_ring_s: float = 1.0
     press_rebound: bool | None = None
+    press_settle_s: float = 0.0
     force: bool = True
     force_head: str = "joint"
     force_weight: float = 1.0
