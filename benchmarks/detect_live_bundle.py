@@ -36,6 +36,9 @@ def main() -> None:
         action="store_true",
         help="TrainOptions(detector_stance=False): the subspace keeps the stance's internal forces",
     )
+    ap.add_argument(
+        "--press-settle", type=float, default=0.0, help="TrainOptions(press_settle_s=) [s]"
+    )
     args = ap.parse_args()
     subspace = True if args.subspace else False if args.per_joint else None
     from unitac.demo import (
@@ -80,6 +83,7 @@ def main() -> None:
             seed=0,
             detector_subspace=subspace,
             detector_stance=False if args.with_stance else None,
+            press_settle_s=args.press_settle,
         ),
         live=live,
         log=print,

@@ -74,38 +74,122 @@ def table(
     return lines
 
 
+def _sub(cache: Path | None, settle: float, seed: int = 0) -> Path | None:
+    name = f"settle{settle:g}" + (f"_seed{seed}" if seed else "")
+    return cache / name if cache is not None else None
+
+
+def wrench_course(
+    robot: Any, bundle: Any, tr: Any, tare: Any, q_rest: Any, *, sample: int = 4000
+) -> list[str]:
+    """The legs' wrench (`refine_floating` kind ``wrench``, first order) of the frame's and of
+    the press's tared torque against the model's of the true force, per bin of the time since
+    the onset, on up to `sample` contact frames of the training frames `tr` with |f| >= 3 N:
+    the slope of measured on true (least squares through 0) of fx fy fz mx my mz and the RMS
+    error per newton (mz [m]: the feet's torsional friction carries the yaw moment early)."""
+    from unitac.models.detector import Detector
+    from unitac.models.model_based import CandidateSet
+    from unitac.models.refine_floating import FloatingRefiner, touch_pairs
+
+    det = Detector.from_config(bundle.config, bundle.tensors)
+    assert det is not None
+    press, _ = bundle._press(det, tr.tau, tare, tr.t, tr.episode)
+    from unitac.models.leg_wrench import find_feet
+
+    pts = robot.sample_surface(8, rng=np.random.default_rng(0))
+    legs = {j for leg in find_feet(robot).joints for j in leg}
+    nz = 6 + robot.n - len(legs)
+    ref = FloatingRefiner(robot, CandidateSet.from_points(pts), kind="wrench", scale=np.ones(nz))
+    dt = onset_time(tr.t, np.asarray(tr.episode), tr.contact)
+    fm = np.linalg.norm(np.asarray(tr.f_base, dtype=np.float64), axis=1)
+    ok = np.nonzero(tr.contact & np.isfinite(fm) & (fm >= 3.0))[0]
+    sel = np.sort(np.random.default_rng(0).choice(ok, size=min(sample, ok.size), replace=False))
+    sub = tr.subset(sel)
+    lines = [
+        "| torque | since onset [s] | frames | slope fx fy fz mx my mz | error/N (same) |",
+        "|---|---|---:|---|---|",
+    ]
+    for name, tau in (("frame", sub.tau), ("press", press[sel])):
+        z, zt, f = touch_pairs(ref, sub, tare[sel], q_rest[sel], tau=tau, max_frames=sel.size)
+        for lo, hi in itertools.pairwise(EDGES):
+            b = (dt[sel] >= lo - 1e-9) & (dt[sel] < hi - 1e-9)
+            if b.sum() < 20:
+                continue
+            slope = [float(z[b, k] @ zt[b, k] / (zt[b, k] @ zt[b, k])) for k in range(6)]
+            err = np.sqrt(np.mean((z[b, :6] - zt[b, :6]) ** 2 / f[b, None] ** 2, axis=0))
+            lines.append(
+                f"| {name} | {lo:g}-{hi:g} | {int(b.sum())} | "
+                + " ".join(f"{v:.2f}" for v in slope)
+                + " | "
+                + " ".join(f"{v:.3f}" for v in err)
+                + " |"
+            )
+    return lines
+
+
+def _press_torque(bundle: Any, te: Any, tare: Any, *, settle_s: float) -> Any:
+    """The press torques (N, n) [Nm] of `bundle`'s press spec with another settle_s [s]."""
+    from dataclasses import replace
+
+    from unitac.models.detector import Detector
+    from unitac.runtime.press import PressSpec, press_batch
+
+    det = Detector.from_config(bundle.config, bundle.tensors)
+    assert det is not None
+    spec = replace(PressSpec.from_json(bundle.config["press"]), settle_s=settle_s)
+    teff, _ = press_batch(
+        te.tau,
+        tare,
+        te.t,
+        sigma=det.sigma,
+        threshold=det.threshold,
+        spec=spec,
+        episode=te.episode,
+        proj=det.proj,
+    )
+    return teff
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("dir", type=Path)
     ap.add_argument("--splits", default="configuration,instance,points,whole")
     ap.add_argument("--cache", type=Path, default=None)
     ap.add_argument("--epochs", type=int, default=30)
+    ap.add_argument("--seed", type=int, default=0, help="the training seed (the demo's: 0)")
     ap.add_argument("--kinds", default="", help="refiner kinds (default: fit_floating's)")
     ap.add_argument(
         "--settle",
         default="0",
         help="press_settle_s values [s] to train with (0: the plain press mean, the default)",
     )
+    ap.add_argument(
+        "--refine-settle",
+        default="",
+        help="settle_s values [s] of the refiner's press torque only (the network's unchanged)",
+    )
     ap.add_argument("--summary", action="store_true", help="only the all-frames L2 per split")
+    ap.add_argument(
+        "--wrench",
+        action="store_true",
+        help="also the legs' wrench against the true one per bin, on the training frames",
+    )
     args = ap.parse_args()
     from dataclasses import replace
 
     from unitac.models.evaluate import evaluate_bundle
     from unitac.models.frames import rest_postures, rest_torques
     from unitac.models.model_based import CandidateSet
+    from unitac.models.refine import refine_prediction
     from unitac.models.refine_floating import DEFAULT_KIND
     from unitac.models.splits import make_split
 
     data, fr, robot, surface, tare, q_rest, ctx = demo_context(
-        args.dir, epochs=args.epochs, seed=0, refine=False
+        args.dir, epochs=args.epochs, seed=args.seed, refine=False
     )
     cand = CandidateSet.from_points(surface)
     opts0 = ctx["opts"]
     kinds = args.kinds.split(",") if args.kinds else [DEFAULT_KIND]
-    head = "| split | since onset [s] | frames | detected [%] | mean abs f [N] | net | detected |"
-    head += "".join(f" {k} | detected | moved [%] |" for k in kinds)
-    print(head)
-    print("|" + "---|" * (head.count("|") - 1))
     for split in args.splits.split(","):
         fs, tare_s, q_rest_s = fr, tare, q_rest
         ctx["markers"] = data.markers
@@ -118,17 +202,32 @@ def main() -> None:
         tr, te = fs.subset(tr_idx), fs.subset(te_idx)
         ta, qr = tare_s[te_idx], q_rest_s[te_idx]
         dt = onset_time(te.t, np.asarray(te.episode), te.contact)
+        if args.wrench:
+            ours = train_cached("unitac", split, tr, ctx, _sub(args.cache, 0.0, args.seed))
+            for line in wrench_course(robot, ours, tr, tare_s[tr_idx], q_rest_s[tr_idx]):
+                print(line, flush=True)
         for settle in (float(v) for v in args.settle.split(",")):
             ctx["opts"] = replace(opts0, press_settle_s=settle)
-            cache = args.cache / f"settle{settle:g}" if args.cache is not None else None
+            cache = _sub(args.cache, settle, args.seed)
             ours = train_cached("unitac", split, tr, ctx, cache)
             _, pred = evaluate_bundle(ours, te, tare=ta, q_rest=qr)
             preds = {"net": pred}
             for kind in kinds:
                 wired = _with_refine(ours, robot, tr, cand, kind)
                 _, preds[kind] = evaluate_bundle(wired, te, tare=ta, q_rest=qr)
+                for rs in (float(v) for v in args.refine_settle.split(",") if v):
+                    tau_w = _press_torque(wired, te, ta, settle_s=rs)
+                    preds[f"{kind}, its press settle {rs:g} s"] = refine_prediction(
+                        wired, te.q, tau_w, pred, tare=ta, q_rest=qr, tau_frame=te.tau
+                    )
             name = split if settle == 0 else f"{split}, settle {settle:g} s"
             if not args.summary:
+                keys = list(preds)
+                head = "| split | since onset [s] | frames | detected [%] | mean abs f [N] |"
+                head += f" {keys[0]} | detected |"
+                head += "".join(f" {k} | detected | moved [%] |" for k in keys[1:])
+                print(head)
+                print("|" + "---|" * (head.count("|") - 1))
                 for line in table(name, te, preds, dt, pred.p_contact, EDGES):
                     print(line, flush=True)
             late = te.contact & (dt >= 0.2 - 1e-9)

@@ -369,3 +369,29 @@ def test_live_sensor_runs_the_rebound_logic(
     _, z_off = press_batch(tau, tare, t, spec=PressSpec(smooth_s=spec.smooth_s), **kw)
     np.testing.assert_allclose(live, z, rtol=1e-9, atol=1e-9)
     assert np.sum(z[52:110] > thr) < np.sum(z_off[52:110] > thr)
+
+
+@pytest.mark.parametrize("press_bundle", [(False, 1.0, True, 0.4)], indirect=True, ids=["settle"])
+def test_settle_bundle_round_trip(
+    tmp_path: Any, noisy_fr3: tuple[Any, Any, Any], press_bundle: Any
+) -> None:
+    """A bundle trained with press_settle_s records it in its press section, keeps it through
+    save and load (the same predictions), and its press torque differs from the plain mean's;
+    a plain-mean bundle's press section has no such key (as the bundles written before)."""
+    from unitac.models.bundle import Bundle
+    from unitac.models.frames import rest_torques
+
+    b = press_bundle
+    assert b.config["press"]["settle_s"] == 0.4
+    loaded = Bundle.load(b.save(tmp_path / "settle"))
+    assert PressSpec.from_json(loaded.config["press"]).settle_s == 0.4
+    _, _, frames = noisy_fr3
+    tare = rest_torques(frames)
+    kw: dict[str, Any] = {"tare": tare, "t": frames.t, "episode": frames.episode}
+    a = b.predict(frames.q, frames.tau, **kw)
+    c = loaded.predict(frames.q, frames.tau, **kw)
+    np.testing.assert_array_equal(a.p_base, c.p_base)
+    plain = dict(b.config, press={k: v for k, v in b.config["press"].items() if k != "settle_s"})
+    d = Bundle(plain, b.tensors).predict(frames.q, frames.tau, **kw)
+    assert np.max(np.abs(d.p_base - a.p_base)) > 1e-4  # the weighting reaches the network
+    assert "settle_s" not in PressSpec.from_json(plain["press"]).to_json()
