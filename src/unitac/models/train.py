@@ -369,8 +369,7 @@ DETECTOR_REST_ODDS = 4.0
 def _press_spec(opts: Any) -> Any:
     """The `unitac.runtime.press.PressSpec` of the options (press_smooth_s [s], press_reset_k
     (noise units), press_max_frames, press_drop, press_ring, press_ring_s [s], press_settle_s
-    [s]; the release is
-    set by the fit)."""
+    [s]; the release is set by the fit)."""
     from ..runtime.press import PressSpec
 
     return PressSpec(

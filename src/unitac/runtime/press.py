@@ -24,12 +24,12 @@ live kernel, ``press_step`` in `_kernel.c`, the same maths) turns each frame's t
   slide moved the contact (a change of magnitude along the same direction does not restart it);
   ``max_frames`` caps the frames in the mean (older ones fade), 0 for no cap;
 - with ``settle_s`` > 0 the mean is weighted towards the settled part of the press: a frame
-  at time t, s = t − t₀ after the frame before the mean's first (t₀; its own dt at a stream's
-  start), weighs w = 1 − exp(−s / ``settle_s``), fixed when it arrives, so the press torque is
-  Σ w e / Σ w (causal, one sum more). The stance's transient while a push builds up (the legs'
-  torques overshoot and fall back within ~0.5 s) and the feet's torsional friction, which
-  carries the yaw moment early and creeps off within ~1 s, weigh less the longer the press
-  lasts (0: the plain mean, as before);
+  at time t, s = t − t₀ after the frame before the mean's first (t₀; at a stream's first
+  frame, the frame itself), weighs w = max(1 − exp(−s / ``settle_s``), `SETTLE_W_MIN`), fixed
+  when it arrives, so the press torque is Σ w e / Σ w (causal, one sum more). The stance's
+  transient while a push builds up and the feet's torsional friction, which carries part of
+  the yaw moment for the first ~0.5 s (docs/results.md, session 17 H3), weigh less the longer
+  the press lasts (0: the plain mean, as before);
 - outside a press it is τ_rest + ē.
 
 Everything is computed from the stream alone (no labels), so recorded data and a live stream
@@ -112,7 +112,7 @@ class PressSpec:
             "ring": float(self.ring),
             "ring_s": float(self.ring_s),
         }
-        if self.settle_s > 0.0:  # written only when on: older readers see the same document
+        if self.settle_s > 0.0:  # only when on: the plain mean's document is the one it was
             out["settle_s"] = float(self.settle_s)
         return out
 
