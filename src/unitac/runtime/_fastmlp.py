@@ -114,7 +114,7 @@ class KernelBuffers:
         #: per-joint detector scale sigma (n,) [Nm]; detector subspace projection (first
         #: dbl[D_DROWS] rows; none: per joint) [1/Nm]
         self.sigma, self.dproj = _detector_arrays(spec)
-        #: press state (see `unitac.runtime.press`): [count, t_prev, have, sum, smooth, teff]
+        #: press state (its layout: `unitac.runtime.press`, the PS_* indices)
         self.press: FloatArray = np.zeros(state_size(n))
         #: leg wrench maps: L (6, n), B (6, n), q_ref (n): wrench = L (tau - tare) + B (q - q_ref)
         self.legw: FloatArray = np.zeros(13 * n)
