@@ -780,6 +780,13 @@ class _FrameList(Source):
         yield from self._frames
 
 
+#: `SensorOptions.tare_refresh_s` [s] of `calibrated_sensor` (``unitac react``): the tare is
+#: taken again from every still, untouched 0.5 s window (`unitac.runtime.tare.TareRefresh`),
+#: since a stance keeps creeping at 0.02-0.1 Nm/s for a minute after a body motion and a tare
+#: taken once after the motion is 1-3 Nm off by then (docs/behaviors.md, session 17 H2)
+REACT_REFRESH_S = 0.5
+
+
 def calibrated_sensor(
     bundle: str | Path,
     robot: RobotModel,
@@ -796,12 +803,13 @@ def calibrated_sensor(
     off = max(0.4, rest + margin), on = max(0.6, off + 0.15) (capped below 1), and the
     rest probability (95th percentile). Why: a bundle whose probability at rest sits inside the
     default hysteresis band (0.4..0.6) never ends a touch. options: the sensors' other options
-    (default `SensorOptions()`; its ``events`` are replaced by the calibrated ones).
+    (default `SensorOptions(tare_refresh_s=REACT_REFRESH_S)`; its ``events`` are replaced by
+    the calibrated ones).
     """
     from ..runtime import TouchSensor
     from ..runtime.sensor_options import SensorOptions
 
-    opts = options if options is not None else SensorOptions()
+    opts = options if options is not None else SensorOptions(tare_refresh_s=REACT_REFRESH_S)
     first = TouchSensor.from_bundle(bundle, robot=robot, options=opts)
     probs: list[float] = []
     t0: float | None = None

@@ -46,7 +46,7 @@ from .network import NetworkSpec
 from .press import PS_HDR, press_batch
 from .projection import PostureCache, SurfaceTable, marker_table
 from .sensor_options import SensorOptionKw, SensorOptions
-from .tare import RestTracker, Tare
+from .tare import RestTracker, Tare, TareRefresh
 
 if TYPE_CHECKING:
     from ..models.bundle import Bundle
@@ -149,6 +149,19 @@ class TouchSensor:
         self._track: RestTracker | None = (
             RestTracker(n, time_s=opts.rest_track_s, quiet_s=opts.rest_quiet_s, move_rad=0.01)
             if opts.rest_track_s is not None and spec.needs_tare
+            else None
+        )
+        #: takes the tare again while the robot is still and untouched (None: off)
+        self._refresh: TareRefresh | None = (
+            TareRefresh(
+                n,
+                window_s=opts.tare_refresh_s,
+                quiet_s=opts.tare_refresh_quiet_s,
+                guard_s=opts.tare_refresh_guard_s,
+                steady=opts.tare_steady if opts.tare_steady is not None else 1.5,
+                sigma=det_sigma,
+            )
+            if opts.tare_refresh_s is not None and spec.needs_tare
             else None
         )
         self._build_kernel(class_points, class_table)
@@ -328,6 +341,11 @@ class TouchSensor:
         return self._tare.max_s
 
     @property
+    def tare_refreshes(self) -> int:
+        """Tares taken again from still, untouched windows (see `TareRefresh`)."""
+        return self._refresh.refreshes if self._refresh is not None else 0
+
+    @property
     def rest_updates(self) -> int:
         """Frames whose torques moved the tare towards the rest (see `RestTracker`)."""
         return self._track.updates if self._track is not None else 0
@@ -404,6 +422,8 @@ class TouchSensor:
         self._buf.tare[:] = tr
         if self._track is not None:
             self._track.hold()
+        if self._refresh is not None:
+            self._refresh.hold()
         if self._feet is not None:
             if q is None:
                 self._legw_pending = True
@@ -435,6 +455,8 @@ class TouchSensor:
         self._post = None
         if self._track is not None:
             self._track.hold()  # quiet again from the next frame on
+        if self._refresh is not None:
+            self._refresh.hold()
 
     def close_touch(self, t: float) -> TouchEvent | None:
         """End a touch in progress now (stale or closed stream); None when not touching."""
@@ -522,7 +544,22 @@ class TouchSensor:
         if self._track is not None:  # after the estimate: this frame used the tare as it was
             rest = not det.touching and prob < det.config.off
             self._track.step(t, self._rq, self._rtau, self._buf.tare, rest=rest)
+        if self._refresh is not None:  # rest: no touch, and no frame that would start one
+            rest = not det.touching and prob < det.config.on
+            new = self._refresh.step(t, self._rq, self._rtau, rest=rest)
+            if new is not None:
+                self._refreshed(*new)
         return est
+
+    def _refreshed(self, tau_rest: FloatArray, q_rest: FloatArray) -> None:
+        """A still, untouched window's mean torque (n,) [Nm] in posture q_rest (n,) [rad] is
+        the tare from the next frame on (`TareRefresh`); the refresh goes on counting."""
+        refresh = self._refresh
+        self._refresh = None  # set_tare would restart its quiet time
+        try:
+            self.set_tare(tau_rest, q=q_rest)
+        finally:
+            self._refresh = refresh
 
     def _refined(
         self, p: FloatArray, link: str | None, region: str | None, force: FloatArray | None

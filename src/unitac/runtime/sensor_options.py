@@ -33,7 +33,12 @@ class SensorOptions:
     never); rest_track_s: time constant [s] with which the tare follows the rest torques
     between touches (after `rest_quiet_s` [s] without contact or motion; see `RestTracker`:
     a standing robot's rest torques creep; None, the default: the tare stays as taken, since
-    on the react scenarios following it measured no better, docs/behaviors.md); cache_tol:
+    on the react scenarios following it measured no better, docs/behaviors.md);
+    tare_refresh_s: take the tare again from every still, untouched window of this length [s],
+    after `tare_refresh_quiet_s` [s] of rest and kept after a further `tare_refresh_guard_s`
+    [s] of rest, if steady as ``tare_steady`` (1.5 where that is None) says (see
+    `TareRefresh`: a stance keeps creeping long after a body motion; None, the default: off;
+    `unitac react` turns it on, see `unitac.behaviors.scenario.REACT_REFRESH_S`); cache_tol:
     posture-cache tolerance [rad]; backend: ``auto``, ``c`` or ``numpy``.
     """
 
@@ -46,6 +51,9 @@ class SensorOptions:
     retare_move: float | None = None
     rest_track_s: float | None = None
     rest_quiet_s: float = 0.3
+    tare_refresh_s: float | None = None
+    tare_refresh_quiet_s: float = 0.5
+    tare_refresh_guard_s: float = 0.1
     cache_tol: float = 0.01
     backend: str = "auto"
 
@@ -71,6 +79,14 @@ class SensorOptions:
             raise ConfigError(
                 f"rest_quiet_s={self.rest_quiet_s} must be >= 0 [s]", field="rest_quiet_s"
             )
+        if self.tare_refresh_s is not None and not self.tare_refresh_s > 0:
+            raise ConfigError(
+                f"tare_refresh_s={self.tare_refresh_s} must be > 0 [s] or None (off)",
+                field="tare_refresh_s",
+            )
+        for name in ("tare_refresh_quiet_s", "tare_refresh_guard_s"):
+            if not getattr(self, name) >= 0:
+                raise ConfigError(f"{name}={getattr(self, name)} must be >= 0 [s]", field=name)
         if self.retare_move is not None and not self.retare_move > self.cache_tol:
             raise ConfigError(
                 f"retare_move={self.retare_move} must exceed cache_tol={self.cache_tol} [rad]",
@@ -90,5 +106,8 @@ class SensorOptionKw(TypedDict, total=False):
     retare_move: float | None
     rest_track_s: float | None
     rest_quiet_s: float
+    tare_refresh_s: float | None
+    tare_refresh_quiet_s: float
+    tare_refresh_guard_s: float
     cache_tol: float
     backend: str

@@ -120,14 +120,9 @@ class Tare:
         """RMS over joints of (mean of the window's second half - its first half) / sigma: how
         much the torques moved during the window in noise units (white noise gives about
         sqrt(4 / frames)); 0 with fewer than 2 frames."""
-        n = len(self._window)
-        if n < 2:
+        if len(self._window) < 2:
             return 0.0
-        w = np.asarray(self._window)
-        h = n // 2
-        sigma = self.sigma if self.sigma is not None else w.std(axis=0)
-        d = (w[h:].mean(axis=0) - w[:h].mean(axis=0)) / np.maximum(sigma, 1e-3)
-        return float(np.sqrt(np.mean(d**2)))
+        return window_drift(np.asarray(self._window), self.sigma)
 
     def moved(self, q: FloatArray, limit: float) -> bool:
         """Whether posture q (n,) [rad] is more than `limit` [rad] from the tare's on some
@@ -190,3 +185,129 @@ class RestTracker:
         d *= 1.0 - np.exp(-dt / self.time_s)
         tare += d
         self.updates += 1
+
+
+class TareRefresh:
+    """Takes the tare again, in the background, while the robot stays still and untouched.
+
+    Why: after a motion that moves a standing robot's body over its planted feet (Spot's
+    sidepass, turns, a leg lift, sitting) the stance first sways for ~2 s and then creeps for
+    far longer than a scenario waits: the simulated Spot's leg rest torques move on at
+    0.02-0.1 Nm/s for 35 s and more (a sidepass: 1.0 Nm 2 s after it, 0.15 Nm 30 s after,
+    relative to 35-40 s; docs/behaviors.md "Issue 11, session 17 (H2)"). No single re-tare,
+    however long it waits for the sway to end, stays right: a minute later it is 1-3 Nm off,
+    a contact-level offset that reads as a touch for good. So the tare is taken again from
+    every still, untouched stretch instead, without blanking the estimates.
+
+    A candidate window starts after `quiet_s` [s] of rest frames (not touching, contact
+    probability below the events' ``on``, so that one noisy frame does not end the rest: the
+    release of a touch rings the stance for ~2 s;
+    a posture move of more than `move_rad` [rad] from the window's first frame is not rest),
+    collects `window_s` [s] of rest frames, and is kept only if it is steady (its `drift`, as
+    `Tare`'s, at most `steady` times the white-noise value sqrt(4 / frames)) and only after a
+    further `guard_s` [s] of rest (a press whose first frames fell into the window is still
+    below ``on`` there; it throws the window away). A kept window's mean torque (n,) [Nm] and
+    mean posture (n,) [rad] are the new tare; an unsteady window drops its first half and goes
+    on (the stance still rings from a release). Any non-rest frame throws the candidate away.
+    Touches never enter a tare; a tare that is already off by a contact-level offset is not
+    followed (no frame is rest then): this refresh keeps the tare from getting there.
+    """
+
+    def __init__(
+        self,
+        n: int,
+        *,
+        window_s: float,
+        quiet_s: float,
+        guard_s: float,
+        steady: float,
+        sigma: FloatArray | None,
+        move_rad: float = 0.01,
+    ) -> None:
+        self.window_s = float(window_s)
+        self.quiet_s = float(quiet_s)
+        self.guard_s = float(guard_s)
+        self.steady = float(steady)
+        self.sigma = sigma
+        self.move_rad = float(move_rad)
+        #: tares taken by the refresh so far
+        self.refreshes = 0
+        #: candidate windows thrown away as not steady
+        self.unsteady = 0
+        self._quiet_since = np.nan  # first rest frame of the current rest stretch [s]
+        self._tau: list[FloatArray] = []
+        self._q: list[FloatArray] = []
+        self._times: list[float] = []
+        self._t0 = np.nan  # first frame of the candidate window [s]
+        self._done: tuple[FloatArray, FloatArray] | None = None  # a steady window, guarded
+        self._t_done = np.nan
+
+    def hold(self) -> None:
+        """A new tare (or a reset): start the quiet time again from the next rest frame."""
+        self._quiet_since = np.nan
+        self._drop()
+
+    def _drop(self) -> None:
+        self._tau.clear()
+        self._q.clear()
+        self._times.clear()
+        self._t0 = np.nan
+        self._done = None
+        self._t_done = np.nan
+
+    def step(
+        self, t: float, q: FloatArray, tau: FloatArray, *, rest: bool
+    ) -> tuple[FloatArray, FloatArray] | None:
+        """One frame after its estimate: t [s], q (n,) [rad], tau (n,) [Nm], `rest`: untouched
+        (see the class doc). Returns (tare (n,) [Nm], its posture (n,) [rad]) when a window is
+        kept, else None."""
+        if rest and self._q and float(np.max(np.abs(q - self._q[0]))) > self.move_rad:
+            rest = False
+        if not rest:
+            self.hold()
+            return None
+        if self._quiet_since != self._quiet_since:
+            self._quiet_since = t
+        if t - self._quiet_since < self.quiet_s:
+            return None
+        if self._done is not None:  # a steady window waits for its guard time
+            if t - self._t_done < self.guard_s:
+                return None
+            out = self._done
+            self._drop()
+            self.refreshes += 1
+            return out
+        if self._t0 != self._t0:
+            self._t0 = t
+        self._tau.append(tau.copy())
+        self._q.append(q.copy())
+        self._times.append(t)
+        if t - self._t0 < self.window_s or len(self._tau) < TARE_MIN_FRAMES:
+            return None
+        w = np.asarray(self._tau)
+        if window_drift(w, self.sigma) > self.steady * np.sqrt(4.0 / len(w)):
+            # still moving: drop the window's first half and go on (as `Tare` does)
+            self.unsteady += 1
+            h = len(w) // 2
+            del self._tau[:h], self._q[:h], self._times[:h]
+            self._t0 = self._times[0]
+            return None
+        self._done = (w.mean(axis=0), np.asarray(self._q).mean(axis=0))
+        self._t_done = t
+        self._tau.clear()
+        self._q.clear()
+        self._times.clear()
+        return None
+
+
+def window_drift(w: FloatArray, sigma: FloatArray | None) -> float:
+    """RMS over joints of (mean of the second half of torque window w (N, n) [Nm] - its first
+    half) / sigma (n,) [Nm] (None: the window's own per-joint std): white noise gives about
+    sqrt(4 / N); 0 with fewer than 2 frames."""
+    n = len(w)
+    if n < 2:
+        return 0.0
+    h = n // 2
+    s = sigma if sigma is not None else w.std(axis=0)
+    d = (w[h:].mean(axis=0) - w[:h].mean(axis=0)) / np.maximum(s, 1e-3)
+    return float(np.sqrt(np.mean(d**2)))
