@@ -1,17 +1,21 @@
-"""Touches missed after a body-moving action, with and without the tare refresh
-(`SensorOptions.tare_refresh_s`, `unitac.runtime.tare.TareRefresh`): Spot react runs played the
-way ``unitac react`` plays them (`benchmarks/react_diagnose.py`'s `run`), every frame recorded.
+"""Touches missed after a body-moving action, with main's tare and with this branch's: the
+settled re-tare after an action (`TouchSensor.retare_settled`) and the refresh from still,
+untouched windows (`SensorOptions.tare_refresh_s`, `unitac.runtime.tare.TareRefresh`). Spot
+react runs played the way ``unitac react`` plays them (`benchmarks/react_diagnose.py`'s
+`run`), every frame recorded.
 
     .venv/bin/python benchmarks/react_retare.py --bundle DIR [--generate 20]
-        [--scenario-seeds 300 301] [--seeds 3 4 5] [--instances 0 1] [--refresh 0 1.0]
-        [--out OUT.json]
+        [--scenario-seeds 300 301] [--shipped] [--seeds 3 4 5] [--instances 0 1]
+        [--configs main settle refresh both] [--pre-action sidepass [--pre-param KEY VALUE]]
+        [--frames OUT.npz] [--out OUT.json]
 
-``--refresh 0`` is the tare as main takes it (once at the start and after each action), a
-positive value the refresh window [s]. Per run and setting: right / missed / wrong, the touches
-after the run's first action and how many of them got no touch event at all, and the tare's
-offset from the rest before each touch (the sensor's tare minus the mean torque of the 0.3 s
-before the touch; legs: max |.| over the 12 leg joints [Nm]), before and after that action.
-Without ``--generate`` the shipped script ``examples/touches_spot.yaml`` runs.
+``--configs`` (`CONFIGS`): ``main`` re-tares after an action as at the start (a 0.5 s steady
+window, at most 5 s); ``settle`` with a 1 s steady window, at most 8 s; ``refresh`` adds the
+refresh only; ``both`` is this branch's ``unitac react``. Per run and setting: right / missed
+/ wrong (and each wrong touch), the touches after the run's first action and how many of them
+got no touch event at all, the tare's offset from the rest before each touch (the sensor's
+tare minus the mean torque of the 0.3 s before the touch; legs: max |.| over the 12 leg joints
+[Nm]), before and after that action, and the refreshes.
 """
 
 from __future__ import annotations
@@ -26,23 +30,39 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import react_diagnose
+from unitac.behaviors.actions import ActionSpec
 from unitac.runtime.sensor_options import SensorOptions
 
 N_LEG = 12
 
 
-def _options(refresh: float | None, quiet: float, guard: float) -> Any:
-    """`SensorOptions` for react_diagnose's `run`, with the refresh window `refresh` [s]."""
+#: name -> (refresh window [s] or None, re-tare window after an action [s], its longest wait [s])
+CONFIGS: dict[str, tuple[float | None, float, float]] = {
+    "main": (None, 0.5, 5.0),  # main's tare: the after-action re-tare as the start's
+    "settle": (None, 1.0, 8.0),  # the settled re-tare after an action
+    "refresh": (0.5, 0.5, 5.0),  # the refresh only
+    "both": (0.5, 1.0, 8.0),  # this branch's react default
+}
+
+
+def _options(config: str, quiet: float, guard: float) -> Any:
+    """`SensorOptions` for react_diagnose's `run` with the tare setting `config` (`CONFIGS`)."""
+    refresh, settle, settle_max = CONFIGS[config]
 
     def make(**kw: Any) -> SensorOptions:
         return SensorOptions(
-            tare_refresh_s=refresh, tare_refresh_quiet_s=quiet, tare_refresh_guard_s=guard, **kw
+            tare_refresh_s=refresh,
+            tare_refresh_quiet_s=quiet,
+            tare_refresh_guard_s=guard,
+            retare_settle_s=settle,
+            retare_settle_max_s=settle_max,
+            **kw,
         )
 
     return make
 
 
-def one(args: argparse.Namespace, sc: int | None, seed: int, inst: int, refresh: float) -> dict:
+def one(args: argparse.Namespace, sc: int | None, seed: int, inst: int, config: str) -> dict:
     """One run: its counts, after-action misses and tare offsets (see the module doc)."""
     ns = argparse.Namespace(
         bundle=args.bundle,
@@ -60,9 +80,9 @@ def one(args: argparse.Namespace, sc: int | None, seed: int, inst: int, refresh:
         rest_quiet_s=SensorOptions().rest_quiet_s,
         trace=None,
     )
-    react_diagnose.SensorOptions = _options(
-        refresh if refresh > 0 else None, args.refresh_quiet, args.refresh_guard
-    )  # type: ignore[attr-defined]
+    react_diagnose.SensorOptions = _options(  # type: ignore[attr-defined]
+        config, args.refresh_quiet, args.refresh_guard
+    )
     sensors: list[Any] = []
     make_sensor = react_diagnose.calibrated_sensor
 
@@ -71,14 +91,31 @@ def one(args: argparse.Namespace, sc: int | None, seed: int, inst: int, refresh:
         sensors.append(out[0])
         return out
 
+    play = react_diagnose.run_scenario
+    t_pre: list[float] = []
+
+    def play_after_action(
+        sim: Any, sensor: Any, dispatcher: Any, executor: Any, *a: Any, **k: Any
+    ) -> Any:
+        # the body-moving action first, as if a touch had asked for it; the scenario's re-tare
+        # after it and its wait for the robot to be still are the ones of a decided action
+        t_pre.append(float(sim.data.time))
+        executor.start(ActionSpec(args.pre_action, dict(args.pre_param)), t_pre[0])
+        return play(sim, sensor, dispatcher, executor, *a, **k)
+
     react_diagnose.calibrated_sensor = keep  # type: ignore[attr-defined]
+    if args.pre_action:
+        react_diagnose.run_scenario = play_after_action  # type: ignore[attr-defined]
     try:
         res, a, _, _ = react_diagnose.run(ns)
     finally:
         react_diagnose.calibrated_sensor = make_sensor  # type: ignore[attr-defined]
+        react_diagnose.run_scenario = play  # type: ignore[attr-defined]
+    if args.frames is not None:  # every frame of the last run (react_diagnose's arrays)
+        np.savez_compressed(args.frames, **a)
     t = a["t"]
-    t_act = min((d.t for d in res.dispatched), default=np.inf)
-    actions = [str(d.action) for d in res.dispatched]
+    t_act = min([d.t for d in res.dispatched] + t_pre, default=np.inf)
+    actions = [f"(first) {args.pre_action}"] * bool(t_pre) + [str(d.action) for d in res.dispatched]
     off_pre: list[float] = []
     off_post: list[float] = []
     after = no_event = 0
@@ -95,7 +132,7 @@ def one(args: argparse.Namespace, sc: int | None, seed: int, inst: int, refresh:
         "scenario_seed": sc,
         "seed": seed,
         "instance": inst,
-        "refresh_s": refresh,
+        "config": config,
         "right": c["right"],
         "missed": c["missed"],
         "wrong": c["wrong"],
@@ -104,10 +141,31 @@ def one(args: argparse.Namespace, sc: int | None, seed: int, inst: int, refresh:
         "after_action": after,
         "no_event_after_action": no_event,
         "refreshes": sensors[0].tare_refreshes,
+        "refreshes_in_touch": _refreshes_in_touch(a, CONFIGS[config][0] or 0.0, args.refresh_guard),
+        "wrong_touches": [
+            f"#{o.index + 1} {o.target} -> {o.action} (p {o.confidence:.2f}, t {o.t_start:.1f} s)"
+            for o in res.outcomes
+            if o.outcome == "wrong"
+        ],
         "no_event": sum(o.reason == "no touch event" for o in res.outcomes),
         "tare_off_before": off_pre,
         "tare_off_after": off_post,
     }
+
+
+def _refreshes_in_touch(a: dict[str, Any], window_s: float, guard_s: float) -> int:
+    """Refreshes (tare changes between two tared frames) whose window, the `window_s` [s]
+    before the last `guard_s` [s] (the tare is the window's mean), holds a frame where the
+    simulator applied a touch force: touches taken into the tare."""
+    t, tare, touch = a["t"], a["tare"], np.isfinite(a["p_true"][:, 0])
+    ok = np.isfinite(tare[:, 0])
+    changed = np.zeros(ok.shape, bool)
+    changed[1:] = ok[1:] & ok[:-1] & np.any(np.abs(np.diff(tare, axis=0)) > 1e-12, axis=1)
+    bad = 0
+    for k in np.flatnonzero(changed):
+        w = (t >= t[k] - guard_s - window_s - 0.02) & (t <= t[k] - guard_s)
+        bad += bool(np.any(touch & w))
+    return bad
 
 
 def _rng(v: list[float]) -> str:
@@ -122,41 +180,53 @@ def main() -> None:
     ap.add_argument("--shipped", action="store_true", help="also the shipped script")
     ap.add_argument("--seeds", type=int, nargs="+", default=[3, 4, 5])
     ap.add_argument("--instances", type=int, nargs="+", default=[0, 1])
-    ap.add_argument("--refresh", type=float, nargs="+", default=[0.0, 1.0])
+    ap.add_argument("--configs", nargs="+", default=["main", "both"], choices=sorted(CONFIGS))
     ap.add_argument("--refresh-quiet", type=float, default=SensorOptions().tare_refresh_quiet_s)
     ap.add_argument("--refresh-guard", type=float, default=SensorOptions().tare_refresh_guard_s)
+    ap.add_argument("--pre-action", help="a Spot action run before the first touch (e.g. sidepass)")
+    ap.add_argument(
+        "--pre-param",
+        nargs=2,
+        action="append",
+        default=[],
+        metavar=("KEY", "VALUE"),
+        help="a parameter of --pre-action (e.g. direction right)",
+    )
+    ap.add_argument("--frames", type=Path, help="save the last run's frames (npz)")
     ap.add_argument("--out", type=Path)
     args = ap.parse_args()
     scenarios: list[int | None] = list(args.scenario_seeds) + ([None] if args.shipped else [])
     rows = []
     print(
-        "| scenario | seed | inst | refresh [s] | right | missed | wrong | actions | after the "
+        "| scenario | seed | inst | tare | right | missed | wrong | actions | after the "
         "first action: touches / no event | tare off before [Nm] | after [Nm] | refreshes |"
     )
     print("|---|---:|---:|---:|---:|---:|---:|---|---:|---|---|---:|")
     for sc in scenarios:
         for seed in args.seeds:
             for inst in args.instances:
-                for refresh in args.refresh:
-                    r = one(args, sc, seed, inst, refresh)
+                for config in args.configs:
+                    r = one(args, sc, seed, inst, config)
                     rows.append(r)
                     print(
-                        f"| {sc if sc is not None else 'shipped'} | {seed} | {inst} | {refresh} "
+                        f"| {sc if sc is not None else 'shipped'} | {seed} | {inst} | {config} "
                         f"| {r['right']} | {r['missed']} | {r['wrong']} "
                         f"| {', '.join(r['actions']) or '-'} "
                         f"| {r['after_action']} / {r['no_event_after_action']} "
                         f"| {_rng(r['tare_off_before'])} | {_rng(r['tare_off_after'])} "
-                        f"| {r['refreshes']} |",
+                        f"| {r['refreshes']} ({r['refreshes_in_touch']} in a touch) |",
                         flush=True,
                     )
-    print("\n| refresh [s] | runs | right | missed | wrong | after an action: touches / no event |")
+                    for w in r["wrong_touches"]:
+                        print(f"  wrong: {w}")
+    print("\n| tare | runs | right | missed | wrong | after an action: touches / no event |")
     print("|---:|---:|---:|---:|---:|---:|")
-    for refresh in args.refresh:
-        rs = [r for r in rows if r["refresh_s"] == refresh]
+    for config in args.configs:
+        rs = [r for r in rows if r["config"] == config]
         s = {k: sum(r[k] for r in rs) for k in ("right", "missed", "wrong", "after_action")}
         ne = sum(r["no_event_after_action"] for r in rs)
         print(
-            f"| {refresh} | {len(rs)} | {s['right']} | {s['missed']} | {s['wrong']} "
+            f"| {config} | {len(rs)} | {s['right']} | {s['missed']} | {s['wrong']} "
             f"| {s['after_action']} / {ne} |"
         )
     if args.out is not None:

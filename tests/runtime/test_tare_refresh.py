@@ -26,7 +26,7 @@ PUSH = np.linspace(2.0, -2.0, N)  # a press: ~10 sigma on the outer joints [Nm]
 
 
 def _sensor(**kw: object) -> TouchSensor:
-    det = Detector(sigma=np.full(N, SIGMA), threshold=2.2, slope=6.0)
+    det = Detector(sigma=np.full(N, SIGMA), threshold=3.0, slope=6.0)  # rest p < 0.01
     spec = replace(
         make_spec(N, seed=4, heads=("point",), features=("tau_minus_tare", "q")), detector=det
     )
@@ -172,3 +172,5 @@ def test_tare_refresh_options_are_checked() -> None:
         SensorOptions(tare_refresh_quiet_s=-1.0)
     with pytest.raises(ConfigError, match="tare_refresh_guard_s"):
         SensorOptions(tare_refresh_guard_s=-0.1)
+    with pytest.raises(ConfigError, match="tare_refresh_steady"):
+        SensorOptions(tare_refresh_steady=0.0)

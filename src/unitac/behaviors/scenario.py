@@ -66,7 +66,9 @@ class Retare:
     the sensor subtracts (``tau_minus_tare``) are stale and it would report a touch for good.
     The sensor keeps only a steady tare window (`TouchSensor` ``tare_steady``): the simulated
     stance takes ~1.5 s to settle after a motion, longer than ``delay_s`` + one window, and a
-    tare taken during the sway is 3-5 Nm off on the legs, a touch for good. `pending` is True
+    tare taken during the sway is 3-5 Nm off on the legs, a touch for good; after it the stance
+    creeps, slower with time, so the re-tare is `TouchSensor.retare_settled` (a 1 s steady
+    window, 2.6-4.1 s after the motion on the simulated Spot). `pending` is True
     until the new tare is in; the scenario waits for it before the next touch. Sensors without
     ``retare`` (the oracle) are left alone."""
 
@@ -103,10 +105,20 @@ class Retare:
         self._retare()
 
     def _retare(self) -> None:
-        retare = getattr(self.sensor, "retare", None)
+        retare = settled_retare(self.sensor)
         if retare is not None:
             retare()
             self.count += 1
+
+
+def settled_retare(sensor: object) -> Callable[[], None] | None:
+    """The sensor's re-tare after a motion: ``retare_settled`` (`TouchSensor`: a longer
+    steady window, the stance settles for seconds after a body motion), else ``retare``,
+    else None (the oracle needs none)."""
+    retare: Callable[[], None] | None = getattr(sensor, "retare_settled", None)
+    if retare is None:
+        retare = getattr(sensor, "retare", None)
+    return retare
 
 
 class OracleSensor:
@@ -552,7 +564,7 @@ class _ScenarioRun:
         )
         self.executor.traj = None
         self.sim.stand_up()
-        retare = getattr(self.sub.retare.sensor, "retare", None)
+        retare = settled_retare(self.sub.retare.sensor)
         if retare is not None:
             retare()
 

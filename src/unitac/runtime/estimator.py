@@ -158,7 +158,7 @@ class TouchSensor:
                 window_s=opts.tare_refresh_s,
                 quiet_s=opts.tare_refresh_quiet_s,
                 guard_s=opts.tare_refresh_guard_s,
-                steady=opts.tare_steady if opts.tare_steady is not None else 1.5,
+                steady=opts.tare_refresh_steady,
                 sigma=det_sigma,
             )
             if opts.tare_refresh_s is not None and spec.needs_tare
@@ -448,6 +448,18 @@ class TouchSensor:
         if self.spec.needs_tare:
             self._tare.restart()
 
+    def retare_settled(self) -> None:
+        """Capture a new tare after a motion of the robot: as `retare`, over a window of
+        ``retare_settle_s`` [s], waiting up to ``retare_settle_max_s`` [s] for a steady one
+        (`SensorOptions`). Why: a stance sways for ~2 s after a body motion and then creeps;
+        a longer steady window is taken later, where the creep is slower (the simulated Spot:
+        the tare's offset from the rest 5 s later, median 0.46 -> 0.24 Nm over 11 actions,
+        docs/behaviors.md, session 17 H2). No estimates until it is in: a touch meanwhile is
+        missed, never decided on the stale tare."""
+        if self.spec.needs_tare:
+            o = self.options
+            self._tare.restart(window_s=o.retare_settle_s, max_s=o.retare_settle_max_s)
+
     def reset(self) -> None:
         """Clear the filter and the touch state (e.g. after the stream went stale)."""
         self._buf.reset_filter()
@@ -544,8 +556,8 @@ class TouchSensor:
         if self._track is not None:  # after the estimate: this frame used the tare as it was
             rest = not det.touching and prob < det.config.off
             self._track.step(t, self._rq, self._rtau, self._buf.tare, rest=rest)
-        if self._refresh is not None:  # rest: no touch, and no frame that would start one
-            rest = not det.touching and prob < det.config.on
+        if self._refresh is not None:
+            rest = not det.touching and prob < det.config.off
             new = self._refresh.step(t, self._rq, self._rtau, rest=rest)
             if new is not None:
                 self._refreshed(*new)

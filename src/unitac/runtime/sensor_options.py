@@ -28,7 +28,9 @@ class SensorOptions:
     RMS over joints in units of the torque noise: the detector's sigma, else the window's own
     per-joint std) is at most this many times what white noise gives, sqrt(4 / frames);
     otherwise it slides on by half a window (None: keep the first window; see `Tare`);
-    tare_max_s: after this long [s] the latest window is kept anyway; retare_move: tare again
+    tare_max_s: after this long [s] the latest window is kept anyway; retare_settle_s,
+    retare_settle_max_s: window and longest wait [s] of the tare after a motion of the robot
+    (`TouchSensor.retare_settled`: the stance settles for seconds); retare_move: tare again
     when a joint moved more than this [rad] since the tare (a recording's next posture; None:
     never); rest_track_s: time constant [s] with which the tare follows the rest torques
     between touches (after `rest_quiet_s` [s] without contact or motion; see `RestTracker`:
@@ -36,7 +38,7 @@ class SensorOptions:
     on the react scenarios following it measured no better, docs/behaviors.md);
     tare_refresh_s: take the tare again from every still, untouched window of this length [s],
     after `tare_refresh_quiet_s` [s] of rest and kept after a further `tare_refresh_guard_s`
-    [s] of rest, if steady as ``tare_steady`` (1.5 where that is None) says (see
+    [s] of rest, if its drift is at most `tare_refresh_steady` times the white-noise value (see
     `TareRefresh`: a stance keeps creeping long after a body motion; None, the default: off;
     `unitac react` turns it on, see `unitac.behaviors.scenario.REACT_REFRESH_S`); cache_tol:
     posture-cache tolerance [rad]; backend: ``auto``, ``c`` or ``numpy``.
@@ -48,12 +50,15 @@ class SensorOptions:
     tare_s: float = 0.5
     tare_steady: float | None = 1.5
     tare_max_s: float = 5.0
+    retare_settle_s: float = 1.0
+    retare_settle_max_s: float = 8.0
     retare_move: float | None = None
     rest_track_s: float | None = None
     rest_quiet_s: float = 0.3
     tare_refresh_s: float | None = None
-    tare_refresh_quiet_s: float = 0.5
-    tare_refresh_guard_s: float = 0.1
+    tare_refresh_quiet_s: float = 0.3
+    tare_refresh_guard_s: float = 0.3
+    tare_refresh_steady: float = 2.0
     cache_tol: float = 0.01
     backend: str = "auto"
 
@@ -69,6 +74,16 @@ class SensorOptions:
             raise ConfigError(
                 f"tare_max_s={self.tare_max_s} must be >= tare_s={float(self.tare_s)} [s]",
                 field="tare_max_s",
+            )
+        if not self.retare_settle_s > 0:
+            raise ConfigError(
+                f"retare_settle_s={self.retare_settle_s} must be > 0 [s]", field="retare_settle_s"
+            )
+        if not self.retare_settle_max_s >= self.retare_settle_s:
+            raise ConfigError(
+                f"retare_settle_max_s={self.retare_settle_max_s} must be >= "
+                f"retare_settle_s={self.retare_settle_s} [s]",
+                field="retare_settle_max_s",
             )
         if self.rest_track_s is not None and not self.rest_track_s > 0:
             raise ConfigError(
@@ -87,6 +102,12 @@ class SensorOptions:
         for name in ("tare_refresh_quiet_s", "tare_refresh_guard_s"):
             if not getattr(self, name) >= 0:
                 raise ConfigError(f"{name}={getattr(self, name)} must be >= 0 [s]", field=name)
+        if not self.tare_refresh_steady > 0:
+            raise ConfigError(
+                f"tare_refresh_steady={self.tare_refresh_steady} must be > 0 (times the "
+                "white-noise drift)",
+                field="tare_refresh_steady",
+            )
         if self.retare_move is not None and not self.retare_move > self.cache_tol:
             raise ConfigError(
                 f"retare_move={self.retare_move} must exceed cache_tol={self.cache_tol} [rad]",
@@ -103,11 +124,14 @@ class SensorOptionKw(TypedDict, total=False):
     tare_s: float
     tare_steady: float | None
     tare_max_s: float
+    retare_settle_s: float
+    retare_settle_max_s: float
     retare_move: float | None
     rest_track_s: float | None
     rest_quiet_s: float
     tare_refresh_s: float | None
     tare_refresh_quiet_s: float
     tare_refresh_guard_s: float
+    tare_refresh_steady: float
     cache_tol: float
     backend: str

@@ -43,6 +43,9 @@ class Tare:
         self.tare_s = float(tare_s)
         self.steady = steady
         self.max_s = float(max_s)
+        #: window and longest wait [s] of the capture in progress (`restart` may set others)
+        self._win_s = self.tare_s
+        self._max_s = self.max_s
         self.sigma = sigma
         #: True while a tare is being captured (the sensor gives no estimates then)
         self.needed = needed
@@ -65,8 +68,11 @@ class Tare:
         self.q[:] = np.nan if q is None else np.asarray(q, dtype=np.float64)
         self.needed = False
 
-    def restart(self) -> None:
-        """Capture a new tare from the next frames."""
+    def restart(self, *, window_s: float | None = None, max_s: float | None = None) -> None:
+        """Capture a new tare from the next frames, over a window of `window_s` [s] (None:
+        ``tare_s``) and waiting at most `max_s` [s] for a steady one (None: ``max_s``)."""
+        self._win_s = self.tare_s if window_s is None else float(window_s)
+        self._max_s = self.max_s if max_s is None else max(float(max_s), self._win_s)
         self.needed = True
         self._sum[:] = 0.0
         self._t0 = None
@@ -91,12 +97,12 @@ class Tare:
         self._sum += tau
         self._n += 1
         self.frames += 1
-        if t - self._t0 < self.tare_s:
+        if t - self._t0 < self._win_s:
             return None
         if (
             self.steady is not None
             and self._n >= TARE_MIN_FRAMES
-            and t - self._begin < self.max_s
+            and t - self._begin < self._max_s
             and self.drift() > self.steady * np.sqrt(4.0 / self._n)
         ):
             # still settling: drop the first half of the window and go on
@@ -114,6 +120,7 @@ class Tare:
         self._window.clear()
         self._times.clear()
         self._begin = None
+        self._win_s, self._max_s = self.tare_s, self.max_s
         return rest
 
     def drift(self) -> float:
@@ -200,13 +207,13 @@ class TareRefresh:
     every still, untouched stretch instead, without blanking the estimates.
 
     A candidate window starts after `quiet_s` [s] of rest frames (not touching, contact
-    probability below the events' ``on``, so that one noisy frame does not end the rest: the
-    release of a touch rings the stance for ~2 s;
+    probability below the events' ``off``: the release of a touch rings the stance for ~2 s;
     a posture move of more than `move_rad` [rad] from the window's first frame is not rest),
     collects `window_s` [s] of rest frames, and is kept only if it is steady (its `drift`, as
     `Tare`'s, at most `steady` times the white-noise value sqrt(4 / frames)) and only after a
-    further `guard_s` [s] of rest (a press whose first frames fell into the window is still
-    below ``on`` there; it throws the window away). A kept window's mean torque (n,) [Nm] and
+    further `guard_s` [s] of rest frames whose mean torque stays at the window's (the same
+    steadiness test between the two; a press begins below the events' threshold: its ramp
+    throws the window away). A kept window's mean torque (n,) [Nm] and
     mean posture (n,) [rad] are the new tare; an unsteady window drops its first half and goes
     on (the stance still rings from a release). Any non-rest frame throws the candidate away.
     Touches never enter a tare; a tare that is already off by a contact-level offset is not
@@ -240,7 +247,9 @@ class TareRefresh:
         self._times: list[float] = []
         self._t0 = np.nan  # first frame of the candidate window [s]
         self._done: tuple[FloatArray, FloatArray] | None = None  # a steady window, guarded
+        self._n_done = 0  # its frames
         self._t_done = np.nan
+        self._guard: list[FloatArray] = []  # torques of the guard frames after it
 
     def hold(self) -> None:
         """A new tare (or a reset): start the quiet time again from the next rest frame."""
@@ -254,6 +263,19 @@ class TareRefresh:
         self._t0 = np.nan
         self._done = None
         self._t_done = np.nan
+        self._guard.clear()
+
+    def _guard_steady(self, mean: FloatArray) -> bool:
+        """Whether the guard frames' mean torque stays at the window's `mean` (n,) [Nm]: RMS
+        over joints of their difference in noise units at most `steady` times what white noise
+        gives, sqrt(1 / window frames + 1 / guard frames)."""
+        g = np.asarray(self._guard)
+        if len(g) == 0:
+            return True
+        s = self.sigma if self.sigma is not None else g.std(axis=0)
+        d = (g.mean(axis=0) - mean) / np.maximum(s, 1e-3)
+        white = np.sqrt(1.0 / self._n_done + 1.0 / len(g))
+        return bool(float(np.sqrt(np.mean(d**2))) <= self.steady * white)
 
     def step(
         self, t: float, q: FloatArray, tau: FloatArray, *, rest: bool
@@ -271,9 +293,16 @@ class TareRefresh:
         if t - self._quiet_since < self.quiet_s:
             return None
         if self._done is not None:  # a steady window waits for its guard time
+            self._guard.append(tau.copy())
             if t - self._t_done < self.guard_s:
                 return None
             out = self._done
+            if not self._guard_steady(out[0]):
+                # the torques left the window's mean (a press beginning below the events'
+                # threshold): no tare; a new window from the next frame
+                self.unsteady += 1
+                self._drop()
+                return None
             self._drop()
             self.refreshes += 1
             return out
@@ -293,6 +322,7 @@ class TareRefresh:
             self._t0 = self._times[0]
             return None
         self._done = (w.mean(axis=0), np.asarray(self._q).mean(axis=0))
+        self._n_done = len(w)
         self._t_done = t
         self._tau.clear()
         self._q.clear()
