@@ -8,6 +8,7 @@ react runs played the way ``unitac react`` plays them (`benchmarks/react_diagnos
         [--scenario-seeds 300 301] [--shipped] [--seeds 3 4 5] [--instances 0 1]
         [--configs main settle refresh both] [--pre-action sidepass [--pre-param KEY VALUE]]
         [--frames OUT.npz] [--out OUT.json]
+    .venv/bin/python benchmarks/react_retare.py --from-outcomes A.json [B.json ...]
 
 ``--configs`` (`CONFIGS`): ``main`` re-tares after an action as at the start (a 0.5 s steady
 window, at most 5 s); ``settle`` with a 1 s steady window, at most 8 s; ``refresh`` adds the
@@ -15,7 +16,8 @@ refresh only; ``both`` is this branch's ``unitac react``. Per run and setting: r
 / wrong (and each wrong touch), the touches after the run's first action and how many of them
 got no touch event at all, the tare's offset from the rest before each touch (the sensor's
 tare minus the mean torque of the 0.3 s before the touch; legs: max |.| over the 12 leg joints
-[Nm]), before and after that action, and the refreshes.
+[Nm]), before and after that action, and the refreshes. ``--from-outcomes`` counts the
+touches after an action and those with no touch event in `react_outcomes.py` JSON files.
 """
 
 from __future__ import annotations
@@ -172,9 +174,41 @@ def _rng(v: list[float]) -> str:
     return f"{min(v):.2f}-{max(v):.2f} (med {np.median(v):.2f})" if v else "-"
 
 
+def from_outcomes(paths: list[Path]) -> None:
+    """Per `benchmarks/react_outcomes.py` JSON: right / missed / wrong, and the touches that
+    follow an action in their run (by the last action before them) with how many of them got
+    no touch event at all."""
+    print("| outcomes | right | missed | wrong | after an action: touches / no event | by action |")
+    print("|---|---:|---:|---:|---:|---|")
+    for p in paths:
+        runs = json.loads(p.read_text())["runs"]
+        c = {k: sum(r["counts"][k] for r in runs) for k in ("right", "missed", "wrong")}
+        by: dict[str, list[int]] = {}
+        for r in runs:
+            last: str | None = None
+            for o in r["touches"]:
+                if last is not None:
+                    n = by.setdefault(last, [0, 0])
+                    n[0] += 1
+                    n[1] += o["reason"] == "no touch event"
+                if o["action"] is not None:
+                    last = str(o["action"]).split("(")[0]
+        tot = [sum(v[0] for v in by.values()), sum(v[1] for v in by.values())]
+        per = ", ".join(f"{k} {v[0]}/{v[1]}" for k, v in sorted(by.items()))
+        print(
+            f"| {p} | {c['right']} | {c['missed']} | {c['wrong']} | {tot[0]} / {tot[1]} | {per} |"
+        )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--bundle", type=Path, required=True)
+    ap.add_argument("--bundle", type=Path)
+    ap.add_argument(
+        "--from-outcomes",
+        type=Path,
+        nargs="+",
+        help="only count, in these react_outcomes.py JSON files (no runs)",
+    )
     ap.add_argument("--generate", type=int, default=20)
     ap.add_argument("--scenario-seeds", type=int, nargs="*", default=[300])
     ap.add_argument("--shipped", action="store_true", help="also the shipped script")
@@ -195,6 +229,11 @@ def main() -> None:
     ap.add_argument("--frames", type=Path, help="save the last run's frames (npz)")
     ap.add_argument("--out", type=Path)
     args = ap.parse_args()
+    if args.from_outcomes:
+        from_outcomes(args.from_outcomes)
+        return
+    if args.bundle is None:
+        ap.error("--bundle is required (or --from-outcomes)")
     scenarios: list[int | None] = list(args.scenario_seeds) + ([None] if args.shipped else [])
     rows = []
     print(

@@ -174,3 +174,25 @@ def test_tare_refresh_options_are_checked() -> None:
         SensorOptions(tare_refresh_guard_s=-0.1)
     with pytest.raises(ConfigError, match="tare_refresh_steady"):
         SensorOptions(tare_refresh_steady=0.0)
+
+
+def test_a_replay_of_the_frames_refreshes_the_same_tares() -> None:
+    """Live == offline: the refresh depends on the frames only (their times, not a clock), so
+    the recorded frames played again through a new sensor give the same tares and events."""
+    rng = np.random.default_rng(22)
+    t, tau, _ = _creeping_stance(rng, 20.0)
+    tau = tau + _presses(t, [5.0, 8.0, 11.0, 14.0])
+    q = np.zeros(N)
+    runs = []
+    for _ in range(2):
+        s = _sensor(tare_refresh_s=0.5)
+        tares, events = [], []
+        for k in range(t.size):
+            s.update(JointFrame(float(t[k]), q, tau[k]))
+            tares.append(s.tare if s.tare is not None else np.full(N, np.nan))
+            if s.event is not None:
+                events.append((s.event.kind, s.event.t))
+        runs.append((np.array(tares), events, s.tare_refreshes))
+    assert runs[0][2] > 3
+    assert np.array_equal(runs[0][0], runs[1][0], equal_nan=True)
+    assert runs[0][1] == runs[1][1]
