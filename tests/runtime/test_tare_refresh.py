@@ -172,6 +172,8 @@ def test_tare_refresh_options_are_checked() -> None:
         SensorOptions(tare_refresh_quiet_s=-1.0)
     with pytest.raises(ConfigError, match="tare_refresh_guard_s"):
         SensorOptions(tare_refresh_guard_s=-0.1)
+    with pytest.raises(ConfigError, match="tare_refresh_rate"):
+        SensorOptions(tare_refresh_rate=0.0)
     with pytest.raises(ConfigError, match="tare_refresh_steady"):
         SensorOptions(tare_refresh_steady=0.0)
 
@@ -196,3 +198,27 @@ def test_a_replay_of_the_frames_refreshes_the_same_tares() -> None:
     assert runs[0][2] > 3
     assert np.array_equal(runs[0][0], runs[1][0], equal_nan=True)
     assert runs[0][1] == runs[1][1]
+
+
+def test_a_light_touch_the_detector_misses_enters_the_tare_only_at_the_creep_rate() -> None:
+    rng = np.random.default_rng(23)
+    t = np.arange(0.0, 12.0, 1 / RATE)
+    rest = rng.normal(0.0, 5.0, N)
+    light = np.zeros(N)
+    light[:2] = 0.6  # 3 sigma on two joints: below the detector's threshold
+    held = (t >= 4.0) & (t < 5.5)
+    tau = rest + held[:, None] * light + rng.normal(0.0, SIGMA, (t.size, N))
+    moved = {}
+    for rate in (0.15, 1000.0):
+        s = _sensor(tare_refresh_s=0.5, tare_refresh_rate=rate)
+        probs, events = _run(s, t, tau)
+        if rate < 1.0:  # never seen as a touch, nor its release (unbounded, that may be)
+            assert events == [] and float(np.mean(probs)) < 0.1
+        k = int(5.5 * RATE)  # the tare at the release: how much of the touch it took in
+        s2 = _sensor(tare_refresh_s=0.5, tare_refresh_rate=rate)
+        _run(s2, t[:k], tau[:k])
+        assert s2.tare is not None
+        moved[rate] = float(np.max(s2.tare[:2] - rest[:2]))
+    assert moved[1000.0] > 0.5  # unbounded, the refresh takes the held touch in
+    # bounded: the rate times the hold and one refresh period before it (~1.1 s), + noise
+    assert moved[0.15] < 0.15 * (1.5 + 1.1) + 0.05

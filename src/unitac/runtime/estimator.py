@@ -168,6 +168,7 @@ class TouchSensor:
         self._detector = TouchEventDetector(opts.events)
         self.event: TouchEvent | None = None
         self._t_last = -np.inf
+        self._t_tare = -np.inf  # when the tare last changed [s]
         self._frames = self._nonfinite = self._bad_shape = self._bad_time = 0
         self._feet: Any = None
         self._refiner: Any = None  # a `unitac.models.refine.LiveRefiner` (`set_refiner`)
@@ -420,6 +421,7 @@ class TouchSensor:
             )
         self._tare.accept(q)
         self._buf.tare[:] = tr
+        self._t_tare = self._t_last  # [s] (-inf: before the first frame)
         if self._track is not None:
             self._track.hold()
         if self._refresh is not None:
@@ -564,12 +566,19 @@ class TouchSensor:
         return est
 
     def _refreshed(self, tau_rest: FloatArray, q_rest: FloatArray) -> None:
-        """A still, untouched window's mean torque (n,) [Nm] in posture q_rest (n,) [rad] is
-        the tare from the next frame on (`TareRefresh`); the refresh goes on counting."""
+        """A still, untouched window's mean torque (n,) [Nm] in posture q_rest (n,) [rad]
+        moves the tare from the next frame on (`TareRefresh`), by at most
+        ``tare_refresh_rate`` [Nm/s] times the time since the tare last changed per joint: a
+        stance creeps at 0.02-0.1 Nm/s, while a light touch the detector does not see is a
+        step, and so enters the tare only slowly. The refresh goes on counting."""
         refresh = self._refresh
+        t = self._t_last
+        step = self.options.tare_refresh_rate * (t - self._t_tare)
+        cur = self._buf.tare
+        new = cur + np.clip(tau_rest - cur, -step, step)
         self._refresh = None  # set_tare would restart its quiet time
         try:
-            self.set_tare(tau_rest, q=q_rest)
+            self.set_tare(new, q=q_rest)
         finally:
             self._refresh = refresh
 

@@ -38,7 +38,9 @@ class SensorOptions:
     on the react scenarios following it measured no better, docs/behaviors.md);
     tare_refresh_s: take the tare again from every still, untouched window of this length [s],
     after `tare_refresh_quiet_s` [s] of rest and kept after a further `tare_refresh_guard_s`
-    [s] of rest, if its drift is at most `tare_refresh_steady` times the white-noise value (see
+    [s] of rest, if its drift is at most `tare_refresh_steady` times the white-noise value,
+    moving the tare by at most `tare_refresh_rate` [Nm/s] times the time since it last changed
+    (a light touch the detector misses is a step, a stance's creep is slow; see
     `TareRefresh`: a stance keeps creeping long after a body motion; None, the default: off;
     `unitac react` turns it on, see `unitac.behaviors.scenario.REACT_REFRESH_S`); cache_tol:
     posture-cache tolerance [rad]; backend: ``auto``, ``c`` or ``numpy``.
@@ -59,6 +61,7 @@ class SensorOptions:
     tare_refresh_quiet_s: float = 0.3
     tare_refresh_guard_s: float = 0.3
     tare_refresh_steady: float = 2.0
+    tare_refresh_rate: float = 0.15
     cache_tol: float = 0.01
     backend: str = "auto"
 
@@ -102,6 +105,11 @@ class SensorOptions:
         for name in ("tare_refresh_quiet_s", "tare_refresh_guard_s"):
             if not getattr(self, name) >= 0:
                 raise ConfigError(f"{name}={getattr(self, name)} must be >= 0 [s]", field=name)
+        if not self.tare_refresh_rate > 0:
+            raise ConfigError(
+                f"tare_refresh_rate={self.tare_refresh_rate} must be > 0 [Nm/s]",
+                field="tare_refresh_rate",
+            )
         if not self.tare_refresh_steady > 0:
             raise ConfigError(
                 f"tare_refresh_steady={self.tare_refresh_steady} must be > 0 (times the "
@@ -133,5 +141,6 @@ class SensorOptionKw(TypedDict, total=False):
     tare_refresh_quiet_s: float
     tare_refresh_guard_s: float
     tare_refresh_steady: float
+    tare_refresh_rate: float
     cache_tol: float
     backend: str
