@@ -68,7 +68,7 @@ class Retare:
     stance takes ~1.5 s to settle after a motion, longer than ``delay_s`` + one window, and a
     tare taken during the sway is 3-5 Nm off on the legs, a touch for good; after it the stance
     creeps, slower with time, so the re-tare is `TouchSensor.retare_settled` (a 1 s steady
-    window, 2.6-4.1 s after the motion on the simulated Spot). `pending` is True
+    window, in 2.1-3.7 s after the motion on the simulated Spot). `pending` is True
     until the new tare is in; the scenario waits for it before the next touch. Sensors without
     ``retare`` (the oracle) are left alone."""
 

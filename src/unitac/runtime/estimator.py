@@ -454,10 +454,10 @@ class TouchSensor:
         """Capture a new tare after a motion of the robot: as `retare`, over a window of
         ``retare_settle_s`` [s], waiting up to ``retare_settle_max_s`` [s] for a steady one
         (`SensorOptions`). Why: a stance sways for ~2 s after a body motion and then creeps;
-        a longer steady window is taken later, where the creep is slower (the simulated Spot:
-        the tare's offset from the rest 5 s later, median 0.46 -> 0.24 Nm over 11 actions,
-        docs/behaviors.md, session 17 H2). No estimates until it is in: a touch meanwhile is
-        missed, never decided on the stale tare."""
+        a longer steady window is taken later, where the creep is slower (the simulated Spot,
+        12 runs of 6 actions: the tare's offset from the rest 5 s later, median 0.32 -> 0.19
+        Nm; `benchmarks/stance_creep.py`, docs/behaviors.md, session 17 H2). No estimates
+        until it is in: a touch meanwhile is missed, never decided on the stale tare."""
         if self.spec.needs_tare:
             o = self.options
             self._tare.restart(window_s=o.retare_settle_s, max_s=o.retare_settle_max_s)

@@ -200,8 +200,9 @@ class TareRefresh:
     Why: after a motion that moves a standing robot's body over its planted feet (Spot's
     sidepass, turns, a leg lift, sitting) the stance first sways for ~2 s and then creeps for
     far longer than a scenario waits: the simulated Spot's leg rest torques move on at
-    0.02-0.1 Nm/s for 35 s and more (a sidepass: 1.0 Nm 2 s after it, 0.15 Nm 30 s after,
-    relative to 35-40 s; docs/behaviors.md "Issue 11, session 17 (H2)"). No single re-tare,
+    0.02-0.1 Nm/s for 35 s and more (a sidepass: 1.0-1.3 Nm 2 s after it, 0.1-0.3 Nm 30 s
+    after, relative to 35-40 s; `benchmarks/stance_creep.py`, docs/behaviors.md "Issue 11,
+    session 17 (H2)"). No single re-tare,
     however long it waits for the sway to end, stays right: a minute later it is 1-3 Nm off,
     a contact-level offset that reads as a touch for good. So the tare is taken again from
     every still, untouched stretch instead, without blanking the estimates.
@@ -213,11 +214,13 @@ class TareRefresh:
     `Tare`'s, at most `steady` times the white-noise value sqrt(4 / frames)) and only after a
     further `guard_s` [s] of rest frames whose mean torque stays at the window's (the same
     steadiness test between the two; a press begins below the events' threshold: its ramp
-    throws the window away). A kept window's mean torque (n,) [Nm] and
-    mean posture (n,) [rad] are the new tare; an unsteady window drops its first half and goes
-    on (the stance still rings from a release). Any non-rest frame throws the candidate away.
-    Touches never enter a tare; a tare that is already off by a contact-level offset is not
-    followed (no frame is rest then): this refresh keeps the tare from getting there.
+    throws the window away). A kept window's mean torque (n,) [Nm] and mean posture (n,)
+    [rad] are returned: the sensor moves its tare towards it (by at most its rate bound,
+    ``tare_refresh_rate``); an unsteady window drops its first half and goes on (the stance
+    still rings from a release). Any non-rest frame throws the candidate away. Touches the
+    detector sees never enter a tare; one it misses enters at most at the rate bound; a tare
+    that is already off by a contact-level offset is not followed (no frame is rest then):
+    this refresh keeps the tare from getting there.
     """
 
     def __init__(
