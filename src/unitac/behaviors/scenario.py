@@ -66,7 +66,9 @@ class Retare:
     the sensor subtracts (``tau_minus_tare``) are stale and it would report a touch for good.
     The sensor keeps only a steady tare window (`TouchSensor` ``tare_steady``): the simulated
     stance takes ~1.5 s to settle after a motion, longer than ``delay_s`` + one window, and a
-    tare taken during the sway is 3-5 Nm off on the legs, a touch for good. `pending` is True
+    tare taken during the sway is 3-5 Nm off on the legs, a touch for good; after it the stance
+    creeps, slower with time, so the re-tare is `TouchSensor.retare_settled` (a 1 s steady
+    window, in 2.1-3.7 s after the motion on the simulated Spot). `pending` is True
     until the new tare is in; the scenario waits for it before the next touch. Sensors without
     ``retare`` (the oracle) are left alone."""
 
@@ -103,10 +105,20 @@ class Retare:
         self._retare()
 
     def _retare(self) -> None:
-        retare = getattr(self.sensor, "retare", None)
+        retare = settled_retare(self.sensor)
         if retare is not None:
             retare()
             self.count += 1
+
+
+def settled_retare(sensor: object) -> Callable[[], None] | None:
+    """The sensor's re-tare after a motion: ``retare_settled`` (`TouchSensor`: a longer
+    steady window, the stance settles for seconds after a body motion), else ``retare``,
+    else None (the oracle needs none)."""
+    retare: Callable[[], None] | None = getattr(sensor, "retare_settled", None)
+    if retare is None:
+        retare = getattr(sensor, "retare", None)
+    return retare
 
 
 class OracleSensor:
@@ -552,7 +564,7 @@ class _ScenarioRun:
         )
         self.executor.traj = None
         self.sim.stand_up()
-        retare = getattr(self.sub.retare.sensor, "retare", None)
+        retare = settled_retare(self.sub.retare.sensor)
         if retare is not None:
             retare()
 
@@ -780,6 +792,13 @@ class _FrameList(Source):
         yield from self._frames
 
 
+#: `SensorOptions.tare_refresh_s` [s] of `calibrated_sensor` (``unitac react``): the tare is
+#: taken again from every still, untouched 0.5 s window (`unitac.runtime.tare.TareRefresh`),
+#: since a stance keeps creeping at 0.02-0.1 Nm/s for a minute after a body motion and a tare
+#: taken once after the motion is 1-3 Nm off by then (docs/behaviors.md, session 17 H2)
+REACT_REFRESH_S = 0.5
+
+
 def calibrated_sensor(
     bundle: str | Path,
     robot: RobotModel,
@@ -796,12 +815,13 @@ def calibrated_sensor(
     off = max(0.4, rest + margin), on = max(0.6, off + 0.15) (capped below 1), and the
     rest probability (95th percentile). Why: a bundle whose probability at rest sits inside the
     default hysteresis band (0.4..0.6) never ends a touch. options: the sensors' other options
-    (default `SensorOptions()`; its ``events`` are replaced by the calibrated ones).
+    (default `SensorOptions(tare_refresh_s=REACT_REFRESH_S)`; its ``events`` are replaced by
+    the calibrated ones).
     """
     from ..runtime import TouchSensor
     from ..runtime.sensor_options import SensorOptions
 
-    opts = options if options is not None else SensorOptions()
+    opts = options if options is not None else SensorOptions(tare_refresh_s=REACT_REFRESH_S)
     first = TouchSensor.from_bundle(bundle, robot=robot, options=opts)
     probs: list[float] = []
     t0: float | None = None

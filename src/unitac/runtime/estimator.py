@@ -46,7 +46,7 @@ from .network import NetworkSpec
 from .press import PS_HDR, press_batch
 from .projection import PostureCache, SurfaceTable, marker_table
 from .sensor_options import SensorOptionKw, SensorOptions
-from .tare import RestTracker, Tare
+from .tare import RestTracker, Tare, TareRefresh
 
 if TYPE_CHECKING:
     from ..models.bundle import Bundle
@@ -151,10 +151,24 @@ class TouchSensor:
             if opts.rest_track_s is not None and spec.needs_tare
             else None
         )
+        #: takes the tare again while the robot is still and untouched (None: off)
+        self._refresh: TareRefresh | None = (
+            TareRefresh(
+                n,
+                window_s=opts.tare_refresh_s,
+                quiet_s=opts.tare_refresh_quiet_s,
+                guard_s=opts.tare_refresh_guard_s,
+                steady=opts.tare_refresh_steady,
+                sigma=det_sigma,
+            )
+            if opts.tare_refresh_s is not None and spec.needs_tare
+            else None
+        )
         self._build_kernel(class_points, class_table)
         self._detector = TouchEventDetector(opts.events)
         self.event: TouchEvent | None = None
         self._t_last = -np.inf
+        self._t_tare = -np.inf  # when the tare last changed [s]
         self._frames = self._nonfinite = self._bad_shape = self._bad_time = 0
         self._feet: Any = None
         self._refiner: Any = None  # a `unitac.models.refine.LiveRefiner` (`set_refiner`)
@@ -328,6 +342,11 @@ class TouchSensor:
         return self._tare.max_s
 
     @property
+    def tare_refreshes(self) -> int:
+        """Tares taken again from still, untouched windows (see `TareRefresh`)."""
+        return self._refresh.refreshes if self._refresh is not None else 0
+
+    @property
     def rest_updates(self) -> int:
         """Frames whose torques moved the tare towards the rest (see `RestTracker`)."""
         return self._track.updates if self._track is not None else 0
@@ -402,8 +421,11 @@ class TouchSensor:
             )
         self._tare.accept(q)
         self._buf.tare[:] = tr
+        self._t_tare = self._t_last  # [s] (-inf: before the first frame)
         if self._track is not None:
             self._track.hold()
+        if self._refresh is not None:
+            self._refresh.hold()
         if self._feet is not None:
             if q is None:
                 self._legw_pending = True
@@ -428,6 +450,18 @@ class TouchSensor:
         if self.spec.needs_tare:
             self._tare.restart()
 
+    def retare_settled(self) -> None:
+        """Capture a new tare after a motion of the robot: as `retare`, over a window of
+        ``retare_settle_s`` [s], waiting up to ``retare_settle_max_s`` [s] for a steady one
+        (`SensorOptions`). Why: a stance sways for ~2 s after a body motion and then creeps;
+        a longer steady window is taken later, where the creep is slower (the simulated Spot,
+        12 runs of 6 actions: the tare's offset from the rest 5 s later, median 0.32 -> 0.19
+        Nm; `benchmarks/stance_creep.py`, docs/behaviors.md, session 17 H2). No estimates
+        until it is in: a touch meanwhile is missed, never decided on the stale tare."""
+        if self.spec.needs_tare:
+            o = self.options
+            self._tare.restart(window_s=o.retare_settle_s, max_s=o.retare_settle_max_s)
+
     def reset(self) -> None:
         """Clear the filter and the touch state (e.g. after the stream went stale)."""
         self._buf.reset_filter()
@@ -435,6 +469,8 @@ class TouchSensor:
         self._post = None
         if self._track is not None:
             self._track.hold()  # quiet again from the next frame on
+        if self._refresh is not None:
+            self._refresh.hold()
 
     def close_touch(self, t: float) -> TouchEvent | None:
         """End a touch in progress now (stale or closed stream); None when not touching."""
@@ -522,7 +558,29 @@ class TouchSensor:
         if self._track is not None:  # after the estimate: this frame used the tare as it was
             rest = not det.touching and prob < det.config.off
             self._track.step(t, self._rq, self._rtau, self._buf.tare, rest=rest)
+        if self._refresh is not None:
+            rest = not det.touching and prob < det.config.off
+            new = self._refresh.step(t, self._rq, self._rtau, rest=rest)
+            if new is not None:
+                self._refreshed(*new)
         return est
+
+    def _refreshed(self, tau_rest: FloatArray, q_rest: FloatArray) -> None:
+        """A still, untouched window's mean torque (n,) [Nm] in posture q_rest (n,) [rad]
+        moves the tare from the next frame on (`TareRefresh`), by at most
+        ``tare_refresh_rate`` [Nm/s] times the time since the tare last changed per joint: a
+        stance creeps at 0.02-0.1 Nm/s, while a light touch the detector does not see is a
+        step, and so enters the tare only slowly. The refresh goes on counting."""
+        refresh = self._refresh
+        t = self._t_last
+        step = self.options.tare_refresh_rate * (t - self._t_tare)
+        cur = self._buf.tare
+        new = cur + np.clip(tau_rest - cur, -step, step)
+        self._refresh = None  # set_tare would restart its quiet time
+        try:
+            self.set_tare(new, q=q_rest)
+        finally:
+            self._refresh = refresh
 
     def _refined(
         self, p: FloatArray, link: str | None, region: str | None, force: FloatArray | None
