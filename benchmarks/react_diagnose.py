@@ -45,7 +45,12 @@ import numpy as np
 
 from unitac.behaviors.dispatch import Dispatcher
 from unitac.behaviors.regions import builtin_region_map
-from unitac.behaviors.scenario import calibrated_sensor, run_scenario, spot_executor
+from unitac.behaviors.scenario import (
+    calibrated_sensor,
+    franka_executor,
+    run_scenario,
+    spot_executor,
+)
 from unitac.behaviors.script import load_touch_script, region_touch_points
 from unitac.errors import BundleError
 from unitac.models.bundle import Bundle
@@ -149,11 +154,19 @@ class TracedConfidence:
 
 def run(args: argparse.Namespace) -> tuple[Any, dict[str, Any], Any, Any]:
     """One react run as ``unitac react`` runs it (the simulator, the calibrated sensor, the
-    dispatcher, Spot's simulated actions), recording every frame."""
+    dispatcher, the robot's simulated actions: Spot's postures, FR3's picks in the pick scene),
+    recording every frame."""
     robot = load_robot(args.robot)
     rmap = builtin_region_map(str(robot.profile.region_map))
-    sim = SimSource(robot, seed=args.seed, instance=args.instance, noise=not args.no_noise)
-    classifier = rmap.bind(robot)
+    scene = None
+    sim_robot = robot
+    if robot.profile.executor == "franka_pick":  # as `unitac react`: the arm in its pick scene
+        from unitac.behaviors.franka import build_pick_scene
+
+        scene = build_pick_scene(robot)
+        sim_robot = scene.robot
+    sim = SimSource(sim_robot, seed=args.seed, instance=args.instance, noise=not args.no_noise)
+    classifier = rmap.bind(sim_robot)
     if args.generate:
         from unitac.behaviors.generate import GenerateOptions, generate_script
 
@@ -177,7 +190,11 @@ def run(args: argparse.Namespace) -> tuple[Any, dict[str, Any], Any, Any]:
     sensor, _, _ = calibrated_sensor(
         args.bundle, robot, iter(sim.step, None), quiet_s=1.0, options=opts
     )
-    executor = spot_executor(sim, robot)
+    executor = (
+        franka_executor(sim, scene, robot.home)
+        if scene is not None
+        else spot_executor(sim, sim_robot)
+    )
     conf = _confidence(args, classifier, sensor)
     dispatcher = Dispatcher(classifier, executor, settings=rmap.dispatch, confidence=conf)
     rec = Record()
@@ -226,10 +243,11 @@ def run(args: argparse.Namespace) -> tuple[Any, dict[str, Any], Any, Any]:
     return res, rec.arrays(), robot, conf
 
 
-def report(res: Any, a: dict[str, Any], bundle: Bundle) -> None:
-    """One line per touch (see the module doc)."""
+def report(res: Any, a: dict[str, Any], bundle: Bundle, *, legs: bool = True) -> None:
+    """One line per touch (see the module doc); legs: the first 12 joints are legs (Spot;
+    False: a fixed-base arm, every joint is the arm's)."""
     t = a["t"]
-    n_leg = 12
+    n_leg = 12 if legs else 0
     knees = [2, 5, 8, 11]
     print(
         "| # | target | outcome | decided (label/region) | err dec [cm] | true point [m] | "
@@ -262,6 +280,8 @@ def report(res: Any, a: dict[str, Any], bundle: Bundle) -> None:
             toff = (
                 f"{np.abs(d[:n_leg]).max():.2f} / {abs(d[knees].sum()):.2f} / "
                 f"{np.abs(d[n_leg:]).max():.2f}"
+                if legs
+                else f"- / - / {np.abs(d).max():.2f}"
             )
         else:
             toff = "-"
@@ -327,6 +347,59 @@ def trace_touches(res: Any, a: dict[str, Any], trace: list[dict[str, Any]], whic
                 f"{a['link'][i]} | {_top(e['res'])} | "
                 f"{_top(e['phys'])} | {_top(e['out'])} | {_top(e['whole'], 4)} |"
             )
+
+
+def _p_of(probs: dict[str, float] | None, region: str | None) -> float:
+    """The probability of `region` in a traced probability dict (None region: no region, 1 -
+    the sum; physics entries that were not used carry an "(unused) " prefix)."""
+    if probs is None:
+        return float("nan")
+    clean = {k.removeprefix("(unused) "): v for k, v in probs.items() if isinstance(v, float)}
+    clean.pop("best", None)
+    clean.pop("chosen", None)
+    if region is None:
+        return max(0.0, 1.0 - sum(clean.values()))
+    return float(clean.get(region, 0.0))
+
+
+def press_probs(res: Any, a: dict[str, Any], trace: list[dict[str, Any]]) -> None:
+    """Per touch, over its decided frames (the dispatcher asked the confidence): how many,
+    the estimate's error [cm] (median, and at the first decided frame), the p of the touch's
+    expected region (None: no region) in the mixture the dispatcher got, in the residual
+    transfer and in the physics (where the refiner used it; median over frames and the first
+    decided frame 0.25 s into the press, where the confirm window closes), the share of frames
+    whose physics was used, and the refiner's SNR (median): which part holds p down."""
+    t = a["t"]
+    print(
+        "\n| # | expect | outcome | p | frames | err med / first [cm] | p mixed med / first | "
+        "p residual med / first | p physics med / first | physics used | SNR |"
+    )
+    print("|---|---|---|---:|---:|---|---|---|---|---:|---:|")
+    for o in res.outcomes:
+        es = [e for e in trace if o.t_start - 0.05 <= e["t"] <= o.t_end + 0.5]
+        if not es:
+            continue
+        touch = (t >= o.t_start) & (t <= o.t_end) & np.isfinite(a["p_true"][:, 0])
+        p_true = a["p_true"][touch].mean(0) if touch.any() else np.full(3, np.nan)
+        err = [100 * float(np.linalg.norm(e["p"] - p_true)) for e in es]
+        cols = []
+        for key in ("out", "res", "phys"):
+            v = np.array([_p_of(e[key], o.expect) for e in es])
+            cols.append(f"{np.nanmedian(v) if np.isfinite(v).any() else np.nan:.2f} / {v[0]:.2f}")
+        used = np.mean(
+            [
+                e["phys"] is not None and not any(k.startswith("(unused)") for k in e["phys"])
+                for e in es
+            ]
+        )
+        idx = [min(int(np.searchsorted(t, e["t"])), len(t) - 1) for e in es]
+        snr = float(np.nanmedian(a["ref_snr"][idx])) if idx else float("nan")
+        conf = "-" if o.confidence is None else f"{o.confidence:.2f}"
+        print(
+            f"| {o.index + 1} | {o.expect} | {o.outcome} {o.reason} | {conf} | {len(es)} | "
+            f"{np.median(err):.1f} / {err[0]:.1f} | {cols[0]} | {cols[1]} | {cols[2]} | "
+            f"{used:.2f} | {snr:.1f} |"
+        )
 
 
 def frame_stats(a: dict[str, Any], hit: Any) -> dict[str, float]:
@@ -395,7 +468,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--bundle", type=Path, required=True, action="append")
     ap.add_argument("--replay", type=Path, help="a saved run's frames (npz): replay only")
     ap.add_argument("--robot", default="spot_arm")
-    ap.add_argument("--script", type=Path, default=ROOT / "examples/touches_spot.yaml")
+    ap.add_argument(
+        "--script", type=Path, help="touch script (default: examples/touches_{fr3,spot}.yaml)"
+    )
     ap.add_argument("--generate", type=int, default=0)
     ap.add_argument("--scenario-seed", type=int)
     ap.add_argument("--seed", type=int, default=0)
@@ -421,12 +496,17 @@ def main(argv: list[str] | None = None) -> int:
             print_stats(str(b), frame_stats(a, replay(b, a)[0]))
         return 0
     args.bundle = args.bundle[0]
+    if args.script is None:
+        name = "fr3" if args.robot == "fr3" else "spot"
+        args.script = ROOT / f"examples/touches_{name}.yaml"
     res, a, robot, conf = run(args)
     bundle = Bundle.load(args.bundle)
     bundle.attach_robot(robot)
     if args.frames:
         np.savez_compressed(args.frames, **a)
-    report(res, a, bundle)
+    report(res, a, bundle, legs=robot.profile.executor == "spot")
+    if isinstance(conf, TracedConfidence):
+        press_probs(res, a, conf.trace)
     if args.trace and isinstance(conf, TracedConfidence):
         trace_touches(res, a, conf.trace, args.trace)
     print(STATS_HEAD)
