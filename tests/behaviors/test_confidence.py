@@ -4,6 +4,7 @@ the calibration measured from held-out recordings and stored in a bundle."""
 from __future__ import annotations
 
 import logging
+from dataclasses import replace
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -313,3 +314,101 @@ def test_check_pairs_scores_presses_not_frames(two_link: RobotModel) -> None:
     assert rep["presses"] == 3 and rep["frames"] == 36
     assert rep["n"] == 6 + 3 + 3  # at most 6 frames per press in the reliability table
     assert rep["decisions"]["0.9"] == {"right": 3, "missed": 0, "wrong": 0, "presses": 3}
+
+
+def _hetero(scale: float) -> Calibration:
+    """Held-out estimates all along the link, two kinds at each point: sure ones (certainty
+    -5) that were exact, and unsure ones (certainty -1) that were really 0.3 m further out
+    half of the time."""
+    xs = np.linspace(0.05, 0.45, 40)
+    p_est, p_true, ep, cert = [], [], [], []
+    for i, x in enumerate(xs):
+        p = np.array([x, 0.0, 0.14])
+        for j in range(8):
+            sure = j < 4
+            p_est.append(p)
+            p_true.append(p + (0.0 if sure or j % 2 else np.array([0.3, 0.0, 0.0])))
+            ep.append(2 * i + int(sure))
+            cert.append(-5.0 if sure else -1.0)
+    m = len(p_est)
+    return Calibration(
+        np.array(p_est),
+        np.array(p_true),
+        np.array(ep),
+        k=4,
+        q=np.zeros((m, 1)),
+        certainty=np.array(cert),
+        certainty_scale=scale,
+    )
+
+
+def test_sure_and_unsure_estimates_draw_their_own_residuals(two_link: RobotModel) -> None:
+    cls = parse_region_map(MAP).bind(two_link)
+    conf = RegionConfidence(cls, _hetero(0.05))
+    # a sure estimate draws the 4 sure (exact) neighbours: p = 1; an unsure one the 4 unsure
+    # ones, 2 of which were 0.3 m further out (in "far"): p = 0.5
+    assert conf.region_probs(NEAR, Q, certainty=-5.0) == pytest.approx({"near": 1.0})
+    assert conf.region_probs(NEAR, Q, certainty=-1.0) == pytest.approx(
+        {"near": 0.5, "far": 0.5}
+    )
+    # base-frame search (no postures) chooses by certainty too
+    flat = RegionConfidence(cls, replace(_hetero(0.05), q=None))
+    assert flat.region_probs(NEAR, Q, certainty=-5.0) == pytest.approx({"near": 1.0})
+
+
+def test_without_certainty_the_probabilities_are_as_before(two_link: RobotModel) -> None:
+    cls = parse_region_map(MAP).bind(two_link)
+    cal = _hetero(0.05)
+    old = replace(cal, certainty=None, certainty_scale=0.0)  # a calibration of older code
+    ref = RegionConfidence(cls, old)
+    for pt in (NEAR, np.array([0.3, 0.0, 0.14]), np.array([0.2, 0.01, 0.13])):
+        want = ref.region_probs(pt, Q)
+        # the same pairs with certainties stored at scale 0, or a frame of unknown certainty
+        assert RegionConfidence(cls, replace(cal, certainty_scale=0.0)).region_probs(
+            pt, Q, certainty=-5.0
+        ) == pytest.approx(want)
+        assert RegionConfidence(cls, cal).region_probs(pt, Q) == pytest.approx(want)
+
+
+def test_certainty_round_trips_through_a_bundle(tmp_path: Path, two_link: RobotModel) -> None:
+    from unitac.models.bundle import Bundle
+
+    cal = _hetero(0.05)
+    b = Bundle({"format": "x"}, {})
+    cal.store(b)
+    assert b.config["calibration"]["certainty_scale"] == 0.05
+    back = Calibration.from_bundle(b)
+    assert back is not None and back.certainty is not None and back.uses_certainty
+    np.testing.assert_allclose(back.certainty, cal.certainty)  # type: ignore[arg-type]
+    cls = parse_region_map(MAP).bind(two_link)
+    for c in (-5.0, -1.0, None):
+        assert RegionConfidence(cls, back).region_probs(NEAR, Q, certainty=c) == pytest.approx(
+            RegionConfidence(cls, cal).region_probs(NEAR, Q, certainty=c)
+        )
+    # stored again without certainty: the tensor goes, the bundle reads as an old one
+    replace(cal, certainty=None, certainty_scale=0.0).store(b)
+    old = Calibration.from_bundle(b)
+    assert old is not None and old.certainty is None and not old.uses_certainty
+    assert "calibration.certainty" not in b.tensors
+    # merged with pairs of unknown certainty: certainty (and its scale) dropped
+    both = cal.merged(replace(cal, certainty=None, certainty_scale=0.0))
+    assert both.certainty is None and both.certainty_scale == 0.0
+    b.config["calibration"]["certainty_scale"] = "big"
+    with pytest.raises(Exception, match="certainty_scale"):
+        Calibration.from_bundle(b)
+    with pytest.raises(ConfigError, match="needs a per-pair certainty"):
+        replace(cal, certainty=None)
+
+
+def test_certainty_of_a_posterior() -> None:
+    from unitac.models.refine import Posterior
+    from unitac.runtime.confidence import SPREAD_MAX_M, SPREAD_MIN_M, certainty_of
+
+    pts = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0]])
+    # two equally likely candidates 0.1 m apart: spread 0.05 m
+    even = Posterior(np.array([0, 1]), pts, np.zeros(2), True)
+    assert certainty_of(even) == pytest.approx(np.log(0.05))
+    # one candidate far likelier: tight, clipped below at SPREAD_MIN_M
+    tight = Posterior(np.array([0, 1]), pts, np.array([0.0, 400.0]), True)
+    assert certainty_of(tight) == pytest.approx(np.log(SPREAD_MIN_M))
+    assert certainty_of(None) == pytest.approx(np.log(SPREAD_MAX_M))

@@ -665,3 +665,37 @@ def test_fit_confidence_fits_the_decision_map(
     path = copy.save(Path(str(tmp_path)) / "b")
     loaded = DecisionMap.from_bundle(Bundle.load(path))
     assert loaded is not None and loaded.for_map(rmap) is not None
+
+
+def test_fit_confidence_fits_the_certainty_scale_when_asked(
+    arm: RobotModel, toy_bundle: tuple
+) -> None:
+    """A bundle that refines stores each calibration pair's certainty (at scale 0: deciding
+    as before); `fit_confidence(certainty=True)` tries every scale cross-fitted on the held-out
+    touches, keeps one that acts wrongly no more often than scale 0, and stores it in the
+    bundle's calibration; off, the calibration stays as it was."""
+    from unitac.behaviors.physics_confidence import CERTAINTY_SCALES, fit_confidence
+    from unitac.models.bundle import Bundle
+    from unitac.runtime.confidence import Calibration, measure_calibration
+
+    b, frames = toy_bundle
+    copy = Bundle(dict(b.config), b.tensors)
+    copy.attach_robot(arm)
+    cal = measure_calibration(copy, frames)
+    assert cal.certainty is not None and cal.certainty.shape == (cal.p_est.shape[0],)
+    assert cal.certainty_scale == 0.0 and not cal.uses_certainty
+    cal.store(copy)
+    cls = parse_region_map(MAP).bind(arm)
+    off = fit_confidence(copy, cls, frames)
+    assert "certainty" not in off.report
+    back = Calibration.from_bundle(copy)
+    assert back is not None and back.certainty_scale == 0.0
+    fit = fit_confidence(copy, cls, frames, certainty=True)
+    rep = fit.report["certainty"]
+    assert [r["scale"] for r in rep["scales"]] == sorted(CERTAINTY_SCALES)
+    base = rep["scales"][0]["wrong"]
+    chosen = next(r for r in rep["scales"] if r["scale"] == rep["scale"])
+    assert all(a <= w for a, w in zip(chosen["wrong"], base, strict=True))
+    assert chosen["log_loss"] <= rep["scales"][0]["log_loss"]
+    stored = Calibration.from_bundle(copy)
+    assert stored is not None and stored.certainty_scale == rep["scale"]

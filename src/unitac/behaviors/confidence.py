@@ -14,6 +14,13 @@ bundle):
    ``region_of``) and is classified by the region map at the current posture;
 4. a region's probability is the share of candidates in it; the rest is "no region".
 
+Heteroscedastic (a calibration with a per-pair certainty and a scale > 0,
+`unitac.runtime.confidence.Calibration.certainty`): the neighbours of step 1 are the k
+nearest in (point, scale * certainty), so a sure estimate (the refiner's posterior tight: a
+firm press on a link whose torques pin the contact down) draws the residuals of other sure
+estimates, and an unsure one those of unsure ones; an estimate whose certainty is not given
+(`region_probs` without it) draws by the point alone, as a calibration without certainty.
+
 Works for any robot, any region map (shapes, labels, markers) and any method's bundle: the map
 enters only at step 3. Surface samples are posed once per posture (the robot is still while
 a touch is decided); the cost is one small KD query and one `classify_many` per call, paid
@@ -64,14 +71,23 @@ class RegionConfidence:
         self._labels = np.array(
             [model.region_of(p.link, p.p_link, p.normal_link) for p in pts], dtype=object
         )
-        self._est_tree = cKDTree(calibration.p_est)
         self._res = calibration.residuals
         self._k = int(min(calibration.k, calibration.p_est.shape[0]))
+        #: the certainty axis: scale * certainty per pair (None: the neighbours by point only)
+        self._cert: FloatArray | None = None
+        if calibration.uses_certainty:
+            assert calibration.certainty is not None
+            self._cert = calibration.certainty_scale * calibration.certainty
+        self._est_tree = cKDTree(calibration.p_est)
+        self._est_tree_c = (
+            None if self._cert is None else cKDTree(np.c_[calibration.p_est, self._cert])
+        )
         self._q: FloatArray | None = None
         self._tree: cKDTree | None = None
         self._p_base = np.empty_like(self._p_link)
-        #: per link index: (KD tree of held-out estimates in the link frame, residuals there)
-        self._by_link: dict[int, tuple[cKDTree, FloatArray]] = {}
+        #: per link index: (KD tree of held-out estimates in the link frame, residuals there,
+        #: KD tree of (estimate, scaled certainty) or None)
+        self._by_link: dict[int, tuple[cKDTree, FloatArray, cKDTree | None]] = {}
         if calibration.q is not None and self._k > 1:
             self._link_frame_pairs(calibration)
 
@@ -98,7 +114,10 @@ class RegionConfidence:
         for lk in np.unique(link_i):
             sel = link_i == lk
             if int(sel.sum()) >= max(2, self._k // 2):
-                self._by_link[int(lk)] = (cKDTree(e_link[sel]), t_link[sel] - e_link[sel])
+                tree_c = (
+                    None if self._cert is None else cKDTree(np.c_[e_link[sel], self._cert[sel]])
+                )
+                self._by_link[int(lk)] = (cKDTree(e_link[sel]), t_link[sel] - e_link[sel], tree_c)
         self._q = None  # pose again for the live posture
         self._tree = None
 
@@ -119,41 +138,57 @@ class RegionConfidence:
         self._tree = cKDTree(p_base)
         return self._tree
 
-    def candidates(self, point: FloatArray, q: FloatArray | None = None) -> FloatArray:
-        """Candidate true contact points for an estimate (3,) [m] at posture q (n,) [rad]:
-        (k, 3) [m] base frame."""
+    def candidates(
+        self, point: FloatArray, q: FloatArray | None = None, certainty: float | None = None
+    ) -> FloatArray:
+        """Candidate true contact points for an estimate (3,) [m] at posture q (n,) [rad]
+        whose certainty is `certainty` (`unitac.runtime.confidence.certainty_of`; None:
+        unknown, the neighbours by the point alone): (k, 3) [m] base frame."""
         p = np.asarray(point, dtype=np.float64).reshape(3)
+        c = None
+        if certainty is not None and self._cert is not None:
+            c = self.calibration.certainty_scale * float(certainty)
         if q is not None and self._by_link:
             tree = self._pose(np.asarray(q, dtype=np.float64))
             _, j = tree.query(p, k=1)
             lk = int(self._link_of[int(j)])
             hit = self._by_link.get(lk)
             if hit is not None:
-                est_tree, res = hit
+                est_tree, res, tree_c = hit
                 rot, pos = self.classifier.model.link_pose(self._links[lk], q)
                 p_l = rot.T @ (p - pos)
-                _, idx = est_tree.query(p_l, k=min(self._k, res.shape[0]))
+                kk = min(self._k, res.shape[0])
+                if c is not None and tree_c is not None:
+                    _, idx = tree_c.query(np.r_[p_l, c], k=kk)
+                else:
+                    _, idx = est_tree.query(p_l, k=kk)
                 c_l = p_l + res[np.atleast_1d(np.asarray(idx, dtype=np.int64))]
                 out_l: FloatArray = c_l @ rot.T + pos
                 return out_l
-        if self._k == 1:
-            _, idx = self._est_tree.query(p, k=1)
-            idx_a: NDArray[np.int64] = np.atleast_1d(np.asarray(idx, dtype=np.int64))
-        else:
-            _, idx = self._est_tree.query(p, k=self._k)
-            idx_a = np.asarray(idx, dtype=np.int64)
+        tree0, x = self._est_tree, p
+        if c is not None and self._est_tree_c is not None:
+            tree0, x = self._est_tree_c, np.r_[p, c]
+        _, idx = tree0.query(x, k=self._k)
+        idx_a: NDArray[np.int64] = np.atleast_1d(np.asarray(idx, dtype=np.int64))
         out: FloatArray = p + self._res[idx_a]
         return out
 
     def region_probs(
-        self, point: FloatArray, q: FloatArray, label: str | None = None
+        self,
+        point: FloatArray,
+        q: FloatArray,
+        label: str | None = None,
+        *,
+        certainty: float | None = None,
     ) -> Mapping[str, float]:
         """point: estimate (3,) [m] base frame; q: (n,) [rad]; label: the sensor's own label
-        (unused: the candidates carry their own). Returns region -> probability (sum <= 1)."""
+        (unused: the candidates carry their own); certainty: the estimate's
+        (`unitac.runtime.confidence.certainty_of`; None: unknown). Returns region ->
+        probability (sum <= 1)."""
         del label
         qv = np.asarray(q, dtype=np.float64)
         tree = self._pose(qv)
-        cand = self.candidates(point, qv)
+        cand = self.candidates(point, qv, certainty)
         _, near = tree.query(cand, k=1)
         labels = [str(x) for x in self._labels[np.asarray(near, dtype=np.int64)]]
         found = self.classifier.classify_many(cand, qv, labels)

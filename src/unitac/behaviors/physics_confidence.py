@@ -40,7 +40,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import BundleError, ConfigError
-from ..runtime.confidence import Calibration, HeldOutPairs, auto_k
+from ..runtime.confidence import Calibration, HeldOutPairs, auto_k, certainty_of
 from ..types import FloatArray
 from .confidence import RegionConfidence, press_decisions, true_regions
 from .decision_map import DEFAULT_Z, MIN_PRESSES, DecisionMap, fit_decision_map
@@ -271,16 +271,18 @@ class PhysicsConfidence:
         phys_post = whole if cfg.scope == "whole" else post
         if (phys_post is None or not phys_post.used) and cfg.fallback == "whole":
             phys_post = whole  # the refiner fell back: the physics over every candidate
+        # the residual transfer's neighbours by this frame's certainty too, where fitted
+        cert = certainty_of(post) if self.fallback.calibration.uses_certainty else None
         if phys_post is None or not phys_post.used or cfg.weight == 0.0:
             self.fell_back += 1
-            out: Mapping[str, float] = self.fallback.region_probs(point, qv)
+            out: Mapping[str, float] = self.fallback.region_probs(point, qv, certainty=cert)
         else:
             self.used += 1
             phys = self._probs(phys_post, qv, cfg.temperature)
             out = (
                 phys
                 if cfg.weight >= 1.0
-                else mix(phys, self.fallback.region_probs(point, qv), cfg.weight)
+                else mix(phys, self.fallback.region_probs(point, qv, certainty=cert), cfg.weight)
             )
         if cfg.veto > 0.0 and whole is not None:
             self.vetoes += 1
@@ -599,15 +601,22 @@ def crossfit_residual(
     fold: NDArray[np.int64],
     *,
     tol_rad: float = 0.05,
+    certainty_scale: float | None = None,
+    k_factor: float = 1.0,
 ) -> list[Mapping[str, float]]:
     """The residual-transfer probabilities of held-out `pairs` that are themselves in the
     `calibration`, each from the calibration pairs of the *other* folds only (fold (M,): per
     pair, e.g. its configuration's parity): a calibration pair is left out of fold f's
     confidence when its posture is within `tol_rad` (max over joints) of a posture of fold f.
     Without this, a pair's own residual and its press's are among its neighbours, and the
-    residual transfer looks better than it is. k: `auto_k` of the pairs kept."""
+    residual transfer looks better than it is. k: `auto_k` of the pairs kept.
+    certainty_scale: the calibration's (None) or another (`fit_certainty_scale`); with a
+    scale > 0 and certainties in the calibration, each pair's certainty is that of its
+    posterior (`pairs.posterior`; None there: unknown, the neighbours by the point alone).
+    k_factor: k is this share of `auto_k` of the pairs kept (at least 2)."""
     if calibration.q is None:
         raise ConfigError("the calibration has no postures to cross-fit by", field="calibration")
+    scale = calibration.certainty_scale if certainty_scale is None else float(certainty_scale)
     out: list[Mapping[str, float]] = [{} for _ in range(pairs.p_est.shape[0])]
     for f in np.unique(fold):
         rows = np.flatnonzero(fold == f)
@@ -621,17 +630,79 @@ def crossfit_residual(
                 f"fold {int(f)}: fewer than 2 calibration pairs away from its postures",
                 field="calibration",
             )
+        cert = calibration.certainty
         sub = Calibration(
             calibration.p_est[keep],
             calibration.p_true[keep],
             calibration.episode[keep],
-            k=auto_k(int(keep.size)),
+            k=max(2, round(k_factor * auto_k(int(keep.size)))),
             q=calibration.q[keep],
+            certainty=None if cert is None else cert[keep],
+            certainty_scale=scale if cert is not None else 0.0,
         )
         conf = RegionConfidence(classifier, sub)
         for i in rows:
-            out[int(i)] = conf.region_probs(pairs.p_est[i], pairs.q[i])
+            c = None
+            if sub.uses_certainty and pairs.posterior is not None:
+                c = certainty_of(pairs.posterior[int(i)])
+            out[int(i)] = conf.region_probs(pairs.p_est[i], pairs.q[i], certainty=c)
     return out
+
+
+#: the certainty scales [m per unit of log spread] `fit_certainty_scale` tries (0: the
+#: neighbours by the point alone, as before)
+CERTAINTY_SCALES = (0.0, 0.005, 0.01, 0.02, 0.04)
+#: the gates at which `fit_certainty_scale` replays the dispatcher on the held-out presses: a
+#: scale that acts wrongly on more of them than scale 0 at any of these is not taken
+CERTAINTY_GATES = (0.8, 0.85, 0.9, 0.95)
+
+
+def fit_certainty_scale(
+    classifier: RegionClassifier,
+    calibration: Calibration,
+    pairs: HeldOutPairs,
+    fold: NDArray[np.int64],
+    truth: Sequence[str | None],
+    *,
+    scales: Sequence[float] = CERTAINTY_SCALES,
+    gates: Sequence[float] = CERTAINTY_GATES,
+    sustain_s: float = 0.25,
+) -> tuple[float, dict[str, Any], list[Mapping[str, float]]]:
+    """The certainty scale of least `log_loss` of the residual transfer cross-fitted
+    (`crossfit_residual`) on held-out `pairs` (with posteriors, e.g. the calibration-only
+    touches) among those whose replayed dispatcher (`press_decisions`, every gate of `gates`)
+    acts wrongly on no more presses than scale 0 (the neighbours by the point alone).
+    Returns it, a report (per scale: log loss, wrong and right presses per gate) and its
+    cross-fitted probabilities. A calibration without certainties: 0."""
+    if calibration.certainty is None or pairs.posterior is None:
+        res = crossfit_residual(classifier, calibration, pairs, fold, certainty_scale=0.0)
+        return 0.0, {"scales": [], "why": "no per-pair certainty"}, res
+    rows: list[dict[str, Any]] = []
+    best: tuple[float, float, list[Mapping[str, float]]] | None = None
+    base_wrong: list[int] | None = None
+    for sc in sorted(set(float(x) for x in scales) | {0.0}):
+        probs = crossfit_residual(classifier, calibration, pairs, fold, certainty_scale=sc)
+        loss = log_loss(probs, truth)
+        dec = press_decisions(
+            probs,
+            list(truth),
+            pairs.episode,
+            pairs.age,
+            sustain_s=sustain_s,
+            thresholds=tuple(gates),
+        )
+        wrong = [dec[f"{g:g}"]["wrong"] for g in gates]
+        right = [dec[f"{g:g}"]["right"] for g in gates]
+        rows.append({"scale": sc, "log_loss": round(loss, 4), "wrong": wrong, "right": right})
+        if sc == 0.0:
+            base_wrong = wrong
+        safe = base_wrong is not None and all(
+            a <= b for a, b in zip(wrong, base_wrong, strict=True)
+        )
+        if safe and (best is None or loss < best[1] - 1e-12):
+            best = (sc, loss, probs)
+    assert best is not None  # scale 0 is always safe
+    return best[0], {"scales": rows, "gates": list(gates)}, best[2]
 
 
 def fit_bundle(
@@ -650,10 +721,16 @@ def fit_bundle(
 
 
 def physics_frames(
-    bundle: Any, classifier: RegionClassifier, pairs: HeldOutPairs, fold: NDArray[np.int64]
+    bundle: Any,
+    classifier: RegionClassifier,
+    pairs: HeldOutPairs,
+    fold: NDArray[np.int64],
+    *,
+    residual: Sequence[Mapping[str, float]] | None = None,
 ) -> PhysicsFrames:
     """`PhysicsFrames` of held-out `pairs` with their posteriors, the residual transfer
-    cross-fitted over `fold` (`crossfit_residual`), the true regions by the map."""
+    cross-fitted over `fold` (`crossfit_residual`; `residual`: already computed so), the
+    true regions by the map."""
     cal = Calibration.from_bundle(bundle)
     if cal is None or pairs.posterior is None:
         raise ConfigError(
@@ -663,7 +740,7 @@ def physics_frames(
         )
     fallback = RegionConfidence(classifier, cal)
     truth = true_regions(fallback, pairs.p_true, pairs.q, pairs.label)
-    res = crossfit_residual(classifier, cal, pairs, fold)
+    res = crossfit_residual(classifier, cal, pairs, fold) if residual is None else residual
     return PhysicsFrames(
         pairs.posterior, pairs.p_est, pairs.q, res, truth, pairs.episode, pairs.age
     )
@@ -700,6 +777,7 @@ def fit_confidence(
     decision_z: float = DEFAULT_Z,
     decision_cap: bool = True,
     decision_min_presses: int = MIN_PRESSES,
+    certainty: bool = False,
     **fit: Any,
 ) -> ConfidenceFit:
     """`fit_on_frames`, and with `decision` the press-level calibration of the dispatcher's
@@ -707,7 +785,11 @@ def fit_confidence(
     `decision_cap`, knots of at least `decision_min_presses` presses) on the same held-out frames'
     region probabilities with the fitted physics (the residual transfer cross-fitted: no
     press sees its own pairs): one stream of the recordings for both. Too few presses for the
-    map: none (``report["decision_map"]`` says why; the gate then reads the raw p)."""
+    map: none (``report["decision_map"]`` says why; the gate then reads the raw p).
+    certainty: first fit the calibration's certainty scale on the same frames
+    (`fit_certainty_scale`; the residual transfer's neighbours chosen by how certain the
+    estimate is too) and store it in the bundle's calibration (``report["certainty"]``);
+    the physics is then fitted on top of it. Off: the scale stays as stored (0: as before)."""
     from ..runtime.confidence import stream_pairs
 
     fit.setdefault("veto", DEFAULT_VETO)
@@ -720,9 +802,15 @@ def fit_confidence(
             "fitting the physics confidence needs held-out touches in at least two configurations",
             field="calibration",
         )
-    pf = physics_frames(bundle, classifier, pairs, fold)
+    residual: list[Mapping[str, float]] | None = None
+    cert_rep: dict[str, Any] | None = None
+    if certainty:
+        residual, cert_rep = _fit_certainty(bundle, classifier, pairs, fold)
+    pf = physics_frames(bundle, classifier, pairs, fold, residual=residual)
     probs: list[Mapping[str, float]] = []
     cfg, rep = fit_physics(classifier, pf, candidate_labels(bundle), probs_out=probs, **fit)
+    if cert_rep is not None:
+        rep["certainty"] = cert_rep
     if not decision:
         return ConfidenceFit(cfg, rep)
     try:
@@ -740,6 +828,30 @@ def fit_confidence(
         rep["decision_map"] = str(e)
         return ConfidenceFit(cfg, rep)
     return ConfidenceFit(cfg, rep, dmap)
+
+
+def _fit_certainty(
+    bundle: Any, classifier: RegionClassifier, pairs: HeldOutPairs, fold: NDArray[np.int64]
+) -> tuple[list[Mapping[str, float]], dict[str, Any]]:
+    """`fit_certainty_scale` on held-out pairs with posteriors; the scale stored in the
+    bundle's calibration (its other fields as they were). Returns the cross-fitted residual
+    probabilities at that scale and the report (``scale``: the one chosen)."""
+    from dataclasses import replace
+
+    from ..runtime.confidence import CALIBRATION_KEY
+
+    cal = Calibration.from_bundle(bundle)
+    if cal is None:
+        raise ConfigError(
+            "fitting the certainty scale needs a calibrated bundle", field="calibration"
+        )
+    truth = true_regions(RegionConfidence(classifier, cal), pairs.p_true, pairs.q, pairs.label)
+    scale, rep, probs = fit_certainty_scale(classifier, cal, pairs, fold, truth)
+    if cal.certainty is not None:
+        old = bundle.config.get(CALIBRATION_KEY, {}).get("report")
+        replace(cal, certainty_scale=scale).store(bundle, report=old)
+    rep["scale"] = scale
+    return probs, rep
 
 
 def store(bundle: Any, config: PhysicsConfig, report: Mapping[str, Any]) -> None:

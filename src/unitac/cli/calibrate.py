@@ -78,6 +78,13 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "touches, or off where that is unsafe; default 0: no veto)",
     )
     p.add_argument(
+        "--certainty",
+        action="store_true",
+        help="with the physics confidence: also choose the residual transfer's neighbours by "
+        "how certain each estimate is (the refiner's posterior spread; its scale fitted on the "
+        "calibration-only touches, 0 where no scale is safer; off by default)",
+    )
+    p.add_argument(
         "--decision-map",
         action="store_true",
         help="also fit the press-level calibration of the dispatcher's decision (with the "
@@ -222,6 +229,7 @@ def _physics(path: Path, args: argparse.Namespace) -> None:
             decision_z=z,
             decision_cap=not args.decision_uncapped,
             veto=args.veto,
+            certainty=args.certainty,
         )
     except ConfigError as e:  # e.g. touches in one configuration only
         print(f"unitac calibrate: physics confidence not fitted ({e})")

@@ -45,6 +45,31 @@ SELECTS = ("held-out", "all")
 #: `auto_k`: neighbours per estimate = K_PER_ROOT * sqrt(pairs), at least K_MIN
 K_PER_ROOT = 1.25
 K_MIN = 16
+#: per-pair certainty of the estimate (`Calibration.certainty`) and its kind
+T_CERTAINTY = "calibration.certainty"
+CERTAINTY_KIND = "log_posterior_spread"
+#: the refiner's posterior spread [m] is read clipped to [SPREAD_MIN_M, SPREAD_MAX_M]; a frame
+#: without a posterior (the torque below the refiner's SNR, no candidate in its radius) reads
+#: as SPREAD_MAX_M: the least certain
+SPREAD_MIN_M = 0.002
+SPREAD_MAX_M = 0.2
+
+
+def certainty_of(posterior: Any) -> float:
+    """How certain one frame's estimate is, from the refiner's posterior of that frame
+    (`unitac.models.refine.Posterior`: candidates ``p_base`` (M, 3) [m] and ``weights(T)``):
+    log of its spread sqrt(sum_i w_i |p_i - mean|^2) [m] at T = 1, clipped to [SPREAD_MIN_M,
+    SPREAD_MAX_M]; None (no posterior: the torque too small to refine, or no candidate) ->
+    log SPREAD_MAX_M. Smaller: more certain. Unitless (log of metres)."""
+    if posterior is None:
+        return float(np.log(SPREAD_MAX_M))
+    w = np.asarray(posterior.weights(1.0), dtype=np.float64)
+    pts = np.asarray(posterior.p_base, dtype=np.float64)
+    if w.size == 0:
+        return float(np.log(SPREAD_MAX_M))
+    mean = w @ pts
+    spread = float(np.sqrt(w @ np.sum((pts - mean) ** 2, axis=1)))
+    return float(np.log(np.clip(spread, SPREAD_MIN_M, SPREAD_MAX_M)))
 
 
 def auto_k(pairs: int) -> int:
@@ -68,6 +93,12 @@ class Calibration:
     k: neighbours used per estimate at run time; source: where the pairs came from;
     q: (M, n) joint positions of each pair [rad] (None: unknown; then neighbours are searched
     in the base frame only).
+    certainty: (M,) how certain each pair's estimate was (`certainty_of`: log of the refiner's
+    posterior spread) or None (unknown: older calibrations, bundles that do not refine);
+    certainty_scale: [m per unit of certainty] how far apart two estimates of different
+    certainty count when the neighbours are chosen (`unitac.behaviors.confidence`): the
+    neighbours are the k nearest in (point [m], certainty_scale * certainty); 0: by the point
+    alone, as calibrations without certainty.
     """
 
     p_est: FloatArray
@@ -76,6 +107,8 @@ class Calibration:
     k: int = 48
     source: str = ""
     q: FloatArray | None = None
+    certainty: FloatArray | None = None
+    certainty_scale: float = 0.0
 
     def __post_init__(self) -> None:
         m = self.p_est.shape[0]
@@ -91,6 +124,25 @@ class Calibration:
             raise ConfigError("calibration q must be (M, n)", field="calibration")
         if self.k < 1:
             raise ConfigError(f"calibration k={self.k} must be >= 1", field="calibration.k")
+        if self.certainty is not None and (
+            self.certainty.shape != (m,) or not np.all(np.isfinite(self.certainty))
+        ):
+            raise ConfigError("calibration certainty must be (M,) finite", field="calibration")
+        if not (self.certainty_scale >= 0.0 and np.isfinite(self.certainty_scale)):
+            raise ConfigError(
+                f"calibration certainty_scale={self.certainty_scale} must be >= 0",
+                field="calibration.certainty_scale",
+            )
+        if self.certainty_scale > 0.0 and self.certainty is None:
+            raise ConfigError(
+                "calibration certainty_scale > 0 needs a per-pair certainty",
+                field="calibration.certainty_scale",
+            )
+
+    @property
+    def uses_certainty(self) -> bool:
+        """Whether neighbours are chosen by certainty too (a certainty and a scale > 0)."""
+        return self.certainty is not None and self.certainty_scale > 0.0
 
     @property
     def residuals(self) -> FloatArray:
@@ -105,10 +157,16 @@ class Calibration:
         return out
 
     def merged(self, other: Calibration) -> Calibration:
-        """Both sets of pairs (postures kept only if both have them); k and source joined."""
+        """Both sets of pairs (postures, certainties kept only if both have them); k, the
+        certainty scale and source joined."""
         q = (
             np.concatenate([self.q, other.q])
             if self.q is not None and other.q is not None
+            else None
+        )
+        cert = (
+            np.concatenate([self.certainty, other.certainty])
+            if self.certainty is not None and other.certainty is not None
             else None
         )
         return Calibration(
@@ -124,6 +182,8 @@ class Calibration:
             k=self.k,
             source=f"{self.source}; {other.source}",
             q=q,
+            certainty=cert,
+            certainty_scale=self.certainty_scale if cert is not None else 0.0,
         )
 
     @staticmethod
@@ -153,9 +213,32 @@ class Calibration:
         p_true = np.asarray(bundle.tensor(T_TRUE), dtype=np.float64)
         ep = np.asarray(bundle.tensor("calibration.episode"), dtype=np.int64)
         q = np.asarray(bundle.tensors[T_Q], dtype=np.float64) if T_Q in bundle.tensors else None
-        return Calibration(
-            p_est, p_true, ep, k=int(cfg.get("k", 48)), source=str(cfg["source"]), q=q
-        )
+        cert = None
+        if T_CERTAINTY in bundle.tensors:
+            if cfg.get("certainty") != CERTAINTY_KIND:
+                raise BundleError(
+                    f"config 'calibration.certainty' must be {CERTAINTY_KIND!r} with tensor "
+                    f"{T_CERTAINTY}, got {cfg.get('certainty')!r:.80}"
+                )
+            cert = np.asarray(bundle.tensors[T_CERTAINTY], dtype=np.float64)
+        scale = cfg.get("certainty_scale", 0.0)
+        if not isinstance(scale, int | float) or isinstance(scale, bool):
+            raise BundleError(
+                f"config 'calibration.certainty_scale' must be a number >= 0, got {scale!r:.40}"
+            )
+        try:
+            return Calibration(
+                p_est,
+                p_true,
+                ep,
+                k=int(cfg.get("k", 48)),
+                source=str(cfg["source"]),
+                q=q,
+                certainty=cert,
+                certainty_scale=float(scale),
+            )
+        except ConfigError as e:
+            raise BundleError(f"bundle calibration: {e}") from None
 
     def store(self, bundle: Bundle, *, report: dict[str, Any] | None = None) -> None:
         """Write this calibration into `bundle` (config + tensors; saved with the bundle)."""
@@ -169,6 +252,11 @@ class Calibration:
             "source": self.source,
             **({"report": report} if report else {}),
         }
+        bundle.tensors.pop(T_CERTAINTY, None)
+        if self.certainty is not None:
+            bundle.config[CALIBRATION_KEY]["certainty"] = CERTAINTY_KIND
+            bundle.config[CALIBRATION_KEY]["certainty_scale"] = float(self.certainty_scale)
+            bundle.tensors[T_CERTAINTY] = self.certainty.astype(np.float32)
         bundle.tensors[T_EST] = self.p_est.astype(np.float32)
         bundle.tensors[T_TRUE] = self.p_true.astype(np.float32)
         bundle.tensors["calibration.episode"] = self.episode.astype(np.int64)
@@ -434,10 +522,26 @@ def measure_calibration(
     k: int | None = None,
     source: str = "",
 ) -> Calibration:
-    """The bundle's `Calibration` from held-out recordings (`stream_pairs`); k None: `auto_k`."""
-    pairs = stream_pairs(bundle, frames, robot=robot, skip_s=skip_s, per_recording=per_recording)
+    """The bundle's `Calibration` from held-out recordings (`stream_pairs`); k None: `auto_k`.
+    Where the bundle refines, each pair also keeps its `certainty_of` (the refiner's posterior
+    of the frame), at scale 0: stored, but the neighbours are chosen as before until a scale is
+    fitted (`unitac.behaviors.physics_confidence.fit_certainty_scale`)."""
+    refines = bundle.config.get("refine") is not None
+    pairs = stream_pairs(
+        bundle,
+        frames,
+        robot=robot,
+        skip_s=skip_s,
+        per_recording=per_recording,
+        posterior=refines,
+    )
     kk = auto_k(pairs.p_est.shape[0]) if k is None else k
-    return Calibration(pairs.p_est, pairs.p_true, pairs.episode, k=kk, source=source, q=pairs.q)
+    cert = None
+    if pairs.posterior is not None:
+        cert = np.array([certainty_of(p) for p in pairs.posterior], dtype=np.float64)
+    return Calibration(
+        pairs.p_est, pairs.p_true, pairs.episode, k=kk, source=source, q=pairs.q, certainty=cert
+    )
 
 
 def calibrate_bundle(
