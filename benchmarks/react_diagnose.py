@@ -121,24 +121,26 @@ class TracedConfidence:
         self.trace: list[dict[str, Any]] = []
 
     def region_probs(self, point: Any, q: Any, label: str | None = None) -> Any:
+        from unitac.runtime.confidence import certainty_of
+
         out = self.inner.region_probs(point, q, label)
         inner = self.inner
         fb = getattr(inner, "fallback", inner)
-        res = fb.region_probs(point, q)
         phys = whole = None
         source = getattr(inner, "source", None)
-        if source is not None:
-            post = source(np.asarray(point, dtype=np.float64))
-            if post is not None:  # also where the physics was not used: what it would say
-                phys = inner._probs(post, np.asarray(q, dtype=np.float64), inner.config.temperature)
-                phys = {("" if post.used else "(unused) ") + k: v for k, v in phys.items()}
-                if post.whole is not None:  # the physics over every candidate (no prior)
-                    wp = post.whole
-                    whole = inner._probs(wp, np.asarray(q, np.float64), inner.config.temperature)
-                    kmin = int(np.argmin(wp.cost))
-                    whole["best"] = float(wp.cost[kmin])
-                    if post.index.size:  # the physics cost of the window's choice
-                        whole["chosen"] = float(wp.cost[post.index[np.argmin(post.cost)]])
+        post = None if source is None else source(np.asarray(point, dtype=np.float64))
+        cert = certainty_of(post) if source is not None and fb.calibration.uses_certainty else None
+        res = fb.region_probs(point, q, certainty=cert)  # the residual part the mixture used
+        if post is not None:  # also where the physics was not used: what it would say
+            phys = inner._probs(post, np.asarray(q, dtype=np.float64), inner.config.temperature)
+            phys = {("" if post.used else "(unused) ") + k: v for k, v in phys.items()}
+            if post.whole is not None:  # the physics over every candidate (no prior)
+                wp = post.whole
+                whole = inner._probs(wp, np.asarray(q, np.float64), inner.config.temperature)
+                kmin = int(np.argmin(wp.cost))
+                whole["best"] = float(wp.cost[kmin])
+                if post.index.size:  # the physics cost of the window's choice
+                    whole["chosen"] = float(wp.cost[post.index[np.argmin(post.cost)]])
         self.trace.append(
             {
                 "t": self.t,
