@@ -4,8 +4,8 @@ the calibration measured from held-out recordings and stored in a bundle."""
 from __future__ import annotations
 
 import logging
-from dataclasses import replace
 from collections.abc import Mapping
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -348,9 +348,7 @@ def test_sure_and_unsure_estimates_draw_their_own_residuals(two_link: RobotModel
     # a sure estimate draws the 4 sure (exact) neighbours: p = 1; an unsure one the 4 unsure
     # ones, 2 of which were 0.3 m further out (in "far"): p = 0.5
     assert conf.region_probs(NEAR, Q, certainty=-5.0) == pytest.approx({"near": 1.0})
-    assert conf.region_probs(NEAR, Q, certainty=-1.0) == pytest.approx(
-        {"near": 0.5, "far": 0.5}
-    )
+    assert conf.region_probs(NEAR, Q, certainty=-1.0) == pytest.approx({"near": 0.5, "far": 0.5})
     # base-frame search (no postures) chooses by certainty too
     flat = RegionConfidence(cls, replace(_hetero(0.05), q=None))
     assert flat.region_probs(NEAR, Q, certainty=-5.0) == pytest.approx({"near": 1.0})
@@ -412,3 +410,24 @@ def test_certainty_of_a_posterior() -> None:
     tight = Posterior(np.array([0, 1]), pts, np.array([0.0, 400.0]), True)
     assert certainty_of(tight) == pytest.approx(np.log(SPREAD_MIN_M))
     assert certainty_of(None) == pytest.approx(np.log(SPREAD_MAX_M))
+
+
+def test_the_physics_confidence_passes_the_frames_certainty(two_link: RobotModel) -> None:
+    """Deciding with the physics confidence, the residual transfer draws its neighbours by
+    the certainty of the frame's own posterior: a tight posterior -> the sure pairs' residuals,
+    none (the torque under the refiner's SNR) -> the unsure ones'."""
+    from unitac.behaviors.physics_confidence import PhysicsConfidence, PhysicsConfig
+    from unitac.models.refine import Posterior
+
+    cls = parse_region_map(MAP).bind(two_link)
+    fallback = RegionConfidence(cls, _hetero(0.05))
+    tight = Posterior(np.array([0]), NEAR[None], np.zeros(1), True)  # one candidate: spread 0
+    for post, want in ((tight, {"near": 1.0}), (None, {"near": 0.5, "far": 0.5})):
+        conf = PhysicsConfidence(
+            cls,
+            fallback,
+            labels=np.array([""], dtype=object),
+            source=lambda p, post=post: post,
+            config=PhysicsConfig(weight=0.0),  # the residual transfer alone
+        )
+        assert conf.region_probs(NEAR, Q) == pytest.approx(want)
