@@ -1,9 +1,12 @@
 """Why a trained bundle's live estimates in ``unitac react`` differ from its held-out ones:
 one simulated react run with every frame recorded, then a table per touch.
 
-    .venv/bin/python benchmarks/react_diagnose.py --bundle DIR [--robot spot_arm]
+    .venv/bin/python benchmarks/react_diagnose.py --bundle DIR [--robot spot_arm | fr3]
         [--script examples/touches_spot.yaml | --generate 20] [--seed 0] [--instance 0]
         [--no-confidence] [--frames OUT.npz] [--trace TEXT]
+
+Any robot ``unitac react`` simulates: Spot with its posture executor, FR3 in its pick scene
+with the franka executor (the script defaults to examples/touches_{fr3,spot}.yaml).
 
 Per touch: the true contact point (mean over the frames the simulator applies the force),
 the point the dispatcher decided on and its error, the live estimate averaged over the press
@@ -21,6 +24,12 @@ network's point, the refined point, the refiner's candidate (-1: it fell back), 
 posterior spread, the link, the residual-transfer, physics (also where unused) and mixed
 region probabilities, and the physics over every candidate (its best and the disc's choice's
 cost): why a touch was decided as it was (docs/results.md, session 16 H3).
+
+Then per touch, over the frames the dispatcher asked the confidence about (`press_probs`):
+the estimate's error, and the p of the expected region in the mixture the dispatcher got, in
+the residual transfer (with the frame's certainty where the calibration uses it) and in the
+physics, median and at the first decided frame, the share of frames whose physics was used
+and the refiner's SNR: which part holds p under the gate.
 
 Then the detector's frame-level numbers inside the scene (`frame_stats`): recall over contact
 frames and over the "late" ones (0.2 s or more after the simulator's touch began), precision
