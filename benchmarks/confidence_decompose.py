@@ -73,6 +73,19 @@ def _mix(
     return [r if p is None else pc.mix(p, r, w) for p, r in zip(phys, res, strict=True)]
 
 
+def _mix_by(
+    phys: Sequence[Mapping[str, float] | None],
+    res: Sequence[Mapping[str, float]],
+    cfg: pc.PhysicsConfig,
+    cert: Sequence[float] | np.ndarray,
+) -> list[Mapping[str, float]]:
+    """The mixture at the physics weight of each frame's certainty (`PhysicsConfig.weight_for`)."""
+    return [
+        r if p is None else pc.mix(p, r, cfg.weight_for(float(c)))
+        for p, r, c in zip(phys, res, cert, strict=True)
+    ]
+
+
 def _decide(probs: Sequence[Mapping[str, float]], truth: list[str | None], pairs: Any) -> str:
     dec = press_decisions(list(probs), truth, pairs.episode, pairs.age, thresholds=GATES)
     return " | ".join(
@@ -133,8 +146,15 @@ def _per_region(probs: Sequence[Mapping[str, float]], truth: list[str | None], p
     print("  (first variant, per true region at 0.9, r/m/w: " + "; ".join(cells) + ")")
 
 
-def check_set(args: argparse.Namespace, b: Bundle, cal: Calibration, cls: Any) -> dict[str, Any]:
-    """The decomposition on the --check recordings (see the module doc)."""
+def check_set(
+    args: argparse.Namespace,
+    b: Bundle,
+    cal: Calibration,
+    cls: Any,
+    wcfg: pc.PhysicsConfig | None = None,
+) -> dict[str, Any]:
+    """The decomposition on the --check recordings (see the module doc); wcfg: a physics
+    weight by certainty to replay too (fitted on the calibration-only touches)."""
     cfg = pc.PhysicsConfig.from_json(b.config[pc.CONFIG_KEY])
     labels = pc.candidate_labels(b)
     t0 = time.perf_counter()
@@ -208,6 +228,8 @@ def check_set(args: argparse.Namespace, b: Bundle, cal: Calibration, cls: Any) -
     )
     print("|---|---:|---:|---:|---|---|")
     out: dict[str, Any] = {"frames": len(truth), "right_frames": n_r, "variants": []}
+    if wcfg is not None:
+        out["weight_by_certainty"] = _weight_lines(wcfg, phys, res0, cert, truth, pairs, right)
     for k in args.ks:
         for sc in args.scales:
             if sc > 0 and cal.certainty is None:
@@ -234,8 +256,53 @@ def check_set(args: argparse.Namespace, b: Bundle, cal: Calibration, cls: Any) -
     return out
 
 
-def calib_set(args: argparse.Namespace, b: Bundle, cal: Calibration, cls: Any) -> None:
-    """The dispatcher replayed on the calibration-only presses, cross-fitted, per scale."""
+def _weight_lines(
+    wcfg: pc.PhysicsConfig,
+    phys: Sequence[Mapping[str, float] | None],
+    res: Sequence[Mapping[str, float]],
+    cert: np.ndarray,
+    truth: list[str | None],
+    pairs: Any,
+    right: np.ndarray,
+) -> dict[str, str]:
+    """The fixed weight against the weight by certainty on the --check presses (k and scale
+    of the bundle): presses at 0.8 / 0.9 and the mixture's median p (estimate right) per
+    quartile of the refined frames' certainty."""
+    fixed = replace(wcfg, tight_weight=None)
+    used = np.array([p is not None for p in phys])
+    qs = np.quantile(cert[used], [0.25, 0.5, 0.75]) if used.any() else np.zeros(3)
+    edges = [-np.inf, *qs, np.inf]
+    print(
+        f"\nphysics weight by certainty (w {wcfg.tight_weight} where log spread <= "
+        f"{wcfg.tight_certainty}, else {wcfg.weight:g}); refined frames' certainty quartiles "
+        f"{', '.join(f'{x:.2f}' for x in qs)}"
+    )
+    print(
+        "\n| weight | presses 0.8 r/m/w | 0.9 r/m/w | median p (estimate right, refined) per "
+        "certainty quartile |"
+    )
+    print("|---|---|---|---|")
+    out = {}
+    for name, c in (("fixed", fixed), ("by certainty", wcfg)):
+        mixed = _mix_by(phys, res, c, cert)
+        pm = np.array([_p(x, t) for x, t in zip(mixed, truth, strict=True)])
+        cells = [
+            f"{np.median(pm[sel]):.3f}" if sel.any() else "-"
+            for lo, hi in itertools.pairwise(edges)
+            for sel in [right & used & (cert >= lo) & (cert < hi)]
+        ]
+        line = _decide(mixed, truth, pairs)
+        out[name] = line
+        print(f"| {name} | {line} | {' / '.join(cells)} |")
+    return out
+
+
+def calib_set(
+    args: argparse.Namespace, b: Bundle, cal: Calibration, cls: Any
+) -> pc.PhysicsConfig | None:
+    """The dispatcher replayed on the calibration-only presses, cross-fitted, per scale; with
+    --weight-by-certainty the physics weight by certainty fitted there (`fit_certainty_weight`,
+    the residual transfer cross-fitted at the bundle's k and scale) and returned."""
     cfg = pc.PhysicsConfig.from_json(b.config[pc.CONFIG_KEY])
     labels = pc.candidate_labels(b)
     frames = load_training_data(args.calib_only).frames
@@ -264,6 +331,31 @@ def calib_set(args: argparse.Namespace, b: Bundle, cal: Calibration, cls: Any) -
             )
             line = _decide(_mix(phys, res, cfg.weight), truth, pairs)
             print(f"| {kf:g} | {sc:g} | {pc.log_loss(res, truth):.4f} | {line} |")
+    if not args.weight_by_certainty:
+        return None
+    res = pc.crossfit_residual(cls, cal, pairs, fold)
+    frames_w = pc.PhysicsFrames(
+        pairs.posterior, pairs.p_est, pairs.q, res, truth, pairs.episode, pairs.age
+    )
+    wcfg, rep = pc.fit_certainty_weight(cls, frames_w, labels, cfg)
+    gates = ", ".join(f"{g:g}" for g in rep["gates"])
+    print(f"\nphysics weight by certainty, cross-fitted (wrong / right presses at {gates}):")
+    print("\n| step | log loss | wrong | right |")
+    print("|---|---:|---|---|")
+    fx = rep["fixed"]
+    print(f"| fixed w {cfg.weight:g} | {fx['log_loss']:.4f} | {fx['wrong']} | {fx['right']} |")
+    for r in rep["steps"]:
+        print(
+            f"| w {r['weight']:g} where <= {r['cut']:g} | {r['log_loss']:.4f} | {r['wrong']} | "
+            f"{r['right']} |"
+        )
+    print(f"chosen: tight weight {wcfg.tight_weight}, cut {wcfg.tight_certainty:g}")
+    if wcfg.tight_weight is None and rep["steps"]:
+        # none accepted: still replay the least-loss step on --check, to see what it would do
+        top = min(rep["steps"], key=lambda r: r["log_loss"])
+        wcfg = replace(cfg, tight_weight=top["weight"], tight_certainty=top["cut"])
+        print(f"(replaying the least-loss step on --check: w {top['weight']:g} <= {top['cut']:g})")
+    return wcfg
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -275,6 +367,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--ks", type=int, nargs="+", default=[106, 53, 26])
     ap.add_argument("--k-factors", type=float, nargs="+", default=[1.0, 0.5, 0.25])
     ap.add_argument("--no-check", action="store_true", help="only the calibration-only part")
+    ap.add_argument(
+        "--weight-by-certainty",
+        action="store_true",
+        help="fit the physics weight by certainty on --calib-only and replay it on --check",
+    )
+    ap.add_argument(
+        "--tight",
+        type=float,
+        nargs=2,
+        metavar=("W", "CUT"),
+        help="replay this weight by certainty on --check instead (tight weight, log-spread cut)",
+    )
     ap.add_argument("--json", type=Path)
     args = ap.parse_args(argv)
     b = Bundle.load(args.bundle)
@@ -287,9 +391,11 @@ def main(argv: list[str] | None = None) -> int:
         f"bundle {args.bundle}: {cal.p_est.shape[0]} pairs, k {cal.k}, certainty "
         f"{'yes' if cal.certainty is not None else 'no'} (scale {cal.certainty_scale:g})"
     )
-    out = {} if args.no_check else check_set(args, b, cal, cls)
-    if args.calib_only:
-        calib_set(args, b, cal, cls)
+    wcfg = calib_set(args, b, cal, cls) if args.calib_only else None
+    if args.tight:
+        cfg = pc.PhysicsConfig.from_json(b.config[pc.CONFIG_KEY])
+        wcfg = replace(cfg, tight_weight=args.tight[0], tight_certainty=args.tight[1])
+    out = {} if args.no_check else check_set(args, b, cal, cls, wcfg)
     if args.json:
         args.json.write_text(json.dumps(out, indent=1))
     return 0

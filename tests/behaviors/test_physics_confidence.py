@@ -699,3 +699,164 @@ def test_fit_confidence_fits_the_certainty_scale_when_asked(
     assert chosen["log_loss"] <= rep["scales"][0]["log_loss"]
     stored = Calibration.from_bundle(copy)
     assert stored is not None and stored.certainty_scale == rep["scale"]
+
+
+def _top_edge_posteriors(ref: Refiner, cand: CandidateSet, arm: RobotModel) -> list[tuple]:
+    """(true point (3,) [m], its posterior) of pushes on the hand's top face near its edge
+    with the side face: tight posteriors the refiner uses, peaked on the top face."""
+    geo = ref.localizer.geometry(Q[None])
+    li = cand.links.index("l4")
+    rows = [
+        i
+        for i in range(len(cand))
+        if cand.link_index[i] == li
+        and cand.p_link[i][2] > 0.0399
+        and 0.02 <= cand.p_link[i][1] <= 0.035
+        and cand.p_link[i][0] >= 0.07
+    ]
+    out = []
+    for i in rows:
+        res = ref.refine_one(_touch(arm, cand, i), geo.p_base[0, i], geo, posterior=True)
+        assert res.posterior is not None and res.posterior[0] is not None
+        out.append((geo.p_base[0, i], res.posterior[0]))
+    assert len(out) >= 3 and all(p.used for _, p in out)
+    return out
+
+
+def test_physics_weight_by_certainty_lifts_a_tight_posterior(arm: RobotModel, setup: tuple) -> None:
+    """Planted frames: a tight physics posterior on the top face and a broad residual pool
+    (~0.75 sure). The weight by certainty (1 where the log spread is under the cut) gives a
+    higher p than the fixed weight 0.5; a flat step (tight weight = weight), a cut under the
+    frame's certainty, and a posterior the refiner did not use give the fixed weight's p
+    exactly; the offline replay (`frame_probs`) equals the live one."""
+    from unitac.runtime.confidence import certainty_of
+
+    ref, cand, labels, cls = setup
+    res = _wide_residuals(arm, cls)
+    fixed = PhysicsConfig(weight=0.5)
+    pts, posts, live_tight = [], [], []
+    for p, post in _top_edge_posteriors(ref, cand, arm):
+        c = certainty_of(post)
+
+        def probs(cfg: PhysicsConfig, post: Posterior = post, p: np.ndarray = p) -> dict:
+            conf = PhysicsConfidence(cls, res, labels=labels, source=lambda _: post, config=cfg)
+            return dict(conf.region_probs(p, Q))
+
+        tight = dataclasses.replace(fixed, tight_weight=1.0, tight_certainty=c + 1e-6)
+        base = probs(fixed)
+        lifted = probs(tight)
+        assert base["hand_top"] < 0.95 and lifted["hand_top"] > base["hand_top"] + 0.05
+        assert sum(lifted.values()) <= 1.0 + 1e-12
+        assert probs(dataclasses.replace(fixed, tight_weight=0.5, tight_certainty=c + 1)) == base
+        assert probs(dataclasses.replace(tight, tight_certainty=c - 0.01)) == base
+        pts.append(p)
+        posts.append(post)
+        live_tight.append((tight, lifted))
+    # a posterior the refiner fell back from: the residual transfer alone, whatever the cut
+    unused = dataclasses.replace(posts[0], used=False)
+    conf = PhysicsConfidence(
+        cls,
+        res,
+        labels=labels,
+        source=lambda _: unused,
+        config=dataclasses.replace(fixed, tight_weight=1.0, tight_certainty=10.0),
+    )
+    assert conf.region_probs(pts[0], Q) == res.region_probs(pts[0], Q)
+    # offline, each frame with its own cut: the same numbers
+    n = len(pts)
+    resid = [res.region_probs(p, Q) for p in pts]
+    frames = PhysicsFrames(
+        posts, np.array(pts), np.tile(Q, (n, 1)), resid, ["hand_top"] * n, np.arange(n)
+    )
+    for i, (cfg, lifted) in enumerate(live_tight):
+        off = frame_probs(cls, frames, labels, cfg)[i]
+        assert off == pytest.approx(lifted, abs=1e-9)
+
+
+def test_fit_certainty_weight_keeps_only_a_safe_step(arm: RobotModel, setup: tuple) -> None:
+    """Held-out presses whose physics is right and the residual transfer 0.8 sure: the fit
+    takes a larger weight for the tight posteriors (lower log loss, no more wrong presses);
+    told one press was the other face, every step that fires it at more gates than the fixed
+    weight is refused (here: all, so the weight stays fixed)."""
+    from unitac.behaviors.physics_confidence import fit_certainty_weight
+
+    ref, cand, labels, cls = setup
+    got = _top_edge_posteriors(ref, cand, arm)
+    n = len(got)
+    posts: list[Posterior | None] = [post for _, post in got]
+    p = np.array([pt for pt, _ in got])
+    q = np.tile(Q, (n, 1))
+    truth: list[str | None] = ["hand_top"] * n
+    agree = [{"hand_top": 0.8, "hand_side": 0.2}] * n
+    fixed = PhysicsConfig(weight=0.25)
+    good = PhysicsFrames(posts, p, q, agree, truth, np.arange(n), np.zeros(n))
+    cfg, rep = fit_certainty_weight(cls, good, labels, fixed)
+    assert cfg.tight_weight is not None and cfg.tight_weight > fixed.weight
+    chosen = next(
+        r
+        for r in rep["steps"]
+        if (r["weight"], r["cut"]) == (cfg.tight_weight, cfg.tight_certainty)
+    )
+    assert chosen["log_loss"] < rep["fixed"]["log_loss"]
+    assert all(a <= b for a, b in zip(chosen["wrong"], rep["fixed"]["wrong"], strict=True))
+    assert sum(chosen["right"]) > sum(rep["fixed"]["right"])
+    one_off = list(truth)
+    one_off[0] = "hand_side"
+    bad = PhysicsFrames(posts, p, q, agree, one_off, np.arange(n), np.zeros(n))
+    cfg_bad, rep_bad = fit_certainty_weight(cls, bad, labels, fixed)
+    worse = [
+        r
+        for r in rep_bad["steps"]
+        if any(a > b for a, b in zip(r["wrong"], rep_bad["fixed"]["wrong"], strict=True))
+    ]
+    assert worse  # the rule has something to refuse
+    assert cfg_bad.tight_weight is None and cfg_bad == fixed
+
+
+def test_weight_by_certainty_round_trip_and_old_config(arm: RobotModel, setup: tuple) -> None:
+    """The step round-trips through JSON; a section without it (bundles before) reads as
+    the fixed weight, and decides with exactly the mixture w phys + (1 - w) res as before."""
+    cfg = PhysicsConfig(temperature=2.0, weight=0.25, tight_weight=0.75, tight_certainty=-4.5)
+    assert PhysicsConfig.from_json(cfg.to_json()) == cfg
+    assert cfg.weight_for(-5.0) == 0.75 and cfg.weight_for(-4.0) == 0.25
+    assert cfg.weight_for(None) == 0.25
+    with pytest.raises(BundleError, match="tight_weight"):
+        PhysicsConfig.from_json({"tight_weight": 1.5})
+    old = PhysicsConfig.from_json({"temperature": 2.0, "weight": 0.25, "fallback": "whole"})
+    assert old.tight_weight is None and old.weight_for(-9.0) == 0.25
+    ref, cand, labels, cls = setup
+    res = _wide_residuals(arm, cls)
+    for p, post in _top_edge_posteriors(ref, cand, arm):
+        conf = PhysicsConfidence(cls, res, labels=labels, source=lambda _, s=post: s, config=old)
+        want = mix(
+            physics_probs(cls, post, Q, labels, temperature=2.0), res.region_probs(p, Q), 0.25
+        )
+        assert conf.region_probs(p, Q) == want
+
+
+def test_fit_confidence_fits_the_weight_by_certainty_only_when_asked(
+    arm: RobotModel, toy_bundle: tuple
+) -> None:
+    """`fit_confidence(weight_by_certainty=True)` reports the steps it tried and keeps one
+    only if it acts wrongly no more often than the fixed weight; off, no step."""
+    from unitac.behaviors.physics_confidence import fit_confidence
+    from unitac.models.bundle import Bundle
+    from unitac.runtime.confidence import measure_calibration
+
+    b, frames = toy_bundle
+    copy = Bundle(dict(b.config), b.tensors)
+    copy.attach_robot(arm)
+    measure_calibration(copy, frames).store(copy)
+    cls = parse_region_map(MAP).bind(arm)
+    off = fit_confidence(copy, cls, frames)
+    assert off.physics.tight_weight is None and "weight_by_certainty" not in off.report
+    on = fit_confidence(copy, cls, frames, weight_by_certainty=True)
+    rep = on.report["weight_by_certainty"]
+    assert rep["steps"] and on.physics.weight == off.physics.weight
+    if on.physics.tight_weight is not None:
+        chosen = next(
+            r
+            for r in rep["steps"]
+            if (r["weight"], r["cut"]) == (on.physics.tight_weight, on.physics.tight_certainty)
+        )
+        assert all(a <= b for a, b in zip(chosen["wrong"], rep["fixed"]["wrong"], strict=True))

@@ -33,7 +33,7 @@ radius posterior without a veto.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any, Protocol
 
 import numpy as np
@@ -126,7 +126,12 @@ class PhysicsConfig:
     region the torques make implausible (a touch with no arm-joint torque on the arm) gets
     probability 0 (`fit_veto` chooses the temperature on held-out touches).
     fallback: where the refiner fell back (`FALLBACKS`), the residual transfer alone or mixed
-    with the whole posterior (at `temperature`, weight `weight`)."""
+    with the whole posterior (at `temperature`, weight `weight`).
+    tight_weight, tight_certainty: the physics weight by the frame's certainty
+    (`unitac.runtime.confidence.certainty_of` of its posterior: log of the spread [m]): a
+    frame whose certainty is <= `tight_certainty` (a tight posterior the refiner used) mixes
+    the physics at `tight_weight` instead of `weight` (`fit_certainty_weight`); None: `weight`
+    everywhere (bundles before session 17 H4: as before)."""
 
     temperature: float = 1.0
     weight: float = 1.0
@@ -135,6 +140,8 @@ class PhysicsConfig:
     veto: float = 0.0
     veto_temperature: float = 1.0
     fallback: str = "residual"
+    tight_weight: float | None = None
+    tight_certainty: float = 0.0
     version: int = 1
 
     def __post_init__(self) -> None:
@@ -152,6 +159,8 @@ class PhysicsConfig:
             raise ConfigError(f"must be > 0, got {self.veto_temperature}", field="veto_temperature")
         if not 0.0 <= self.weight <= 1.0:
             raise ConfigError(f"must be in [0, 1], got {self.weight}", field="weight")
+        if self.tight_weight is not None and not 0.0 <= self.tight_weight <= 1.0:
+            raise ConfigError(f"must be in [0, 1], got {self.tight_weight}", field="tight_weight")
         if not 0.0 <= self.min_weight < 1.0:
             raise ConfigError(f"must be in [0, 1), got {self.min_weight}", field="min_weight")
         if self.version != 1:
@@ -159,6 +168,18 @@ class PhysicsConfig:
 
     def to_json(self) -> dict[str, Any]:
         return asdict(self)
+
+    @property
+    def by_certainty(self) -> bool:
+        """Whether the physics weight depends on the frame's certainty."""
+        return self.tight_weight is not None
+
+    def weight_for(self, certainty: float | None) -> float:
+        """The physics weight of a frame of this certainty (log spread; None: unknown, or
+        the weight does not depend on it): `tight_weight` where <= `tight_certainty`."""
+        if self.tight_weight is None or certainty is None or certainty > self.tight_certainty:
+            return self.weight
+        return self.tight_weight
 
     @staticmethod
     def from_json(doc: Any, *, source: str = CONFIG_KEY) -> PhysicsConfig:
@@ -272,8 +293,12 @@ class PhysicsConfidence:
         if (phys_post is None or not phys_post.used) and cfg.fallback == "whole":
             phys_post = whole  # the refiner fell back: the physics over every candidate
         # the residual transfer's neighbours by this frame's certainty too, where fitted
-        cert = certainty_of(post) if self.fallback.calibration.uses_certainty else None
-        if phys_post is None or not phys_post.used or cfg.weight == 0.0:
+        need = self.fallback.calibration.uses_certainty or cfg.by_certainty
+        c_frame = certainty_of(post) if need else None
+        cert = c_frame if self.fallback.calibration.uses_certainty else None
+        # the weight by certainty only where the refiner chose a point from a tight posterior
+        w = cfg.weight_for(c_frame if post is not None and post.used else None)
+        if phys_post is None or not phys_post.used or w == 0.0:
             self.fell_back += 1
             out: Mapping[str, float] = self.fallback.region_probs(point, qv, certainty=cert)
         else:
@@ -281,8 +306,8 @@ class PhysicsConfidence:
             phys = self._probs(phys_post, qv, cfg.temperature)
             out = (
                 phys
-                if cfg.weight >= 1.0
-                else mix(phys, self.fallback.region_probs(point, qv, certainty=cert), cfg.weight)
+                if w >= 1.0
+                else mix(phys, self.fallback.region_probs(point, qv, certainty=cert), w)
             )
         if cfg.veto > 0.0 and whole is not None:
             self.vetoes += 1
@@ -422,11 +447,15 @@ def frame_probs(
     config: PhysicsConfig,
     *,
     classified: Sequence[tuple[Classified | None, Classified | None]] | None = None,
+    certainties: Sequence[float] | None = None,
 ) -> list[Mapping[str, float]]:
     """`PhysicsConfidence.probs_of` of every frame, from its stored residual probabilities
     (the same numbers, up to the candidates `classify_frames` leaves out). classified:
-    `classify_frames` of the frames, to try many configs without classifying again."""
+    `classify_frames` of the frames, to try many configs without classifying again;
+    certainties: `frame_certainties` of the frames (computed where the weight needs them)."""
     cfg = config
+    if certainties is None and cfg.by_certainty:
+        certainties = frame_certainties(frames)
     if classified is None:
         t_max = _whole_temperature(
             cfg.scope, [cfg.temperature], cfg.veto, [cfg.veto_temperature], cfg.fallback
@@ -435,21 +464,28 @@ def frame_probs(
             classifier, frames, labels, max_temperature=t_max, min_weight=cfg.min_weight
         )
     out: list[Mapping[str, float]] = []
-    for post, res, (c_rad, c_whole) in zip(
-        frames.posterior, frames.residual, classified, strict=True
+    for i, (post, res, (c_rad, c_whole)) in enumerate(
+        zip(frames.posterior, frames.residual, classified, strict=True)
     ):
+        tight = certainties is not None and post is not None and post.used
+        w = cfg.weight_for(certainties[i] if tight and certainties is not None else None)
         whole = whole_of(post)
         phys_post, c = (whole, c_whole) if cfg.scope == "whole" else (post, c_rad)
         if (phys_post is None or not phys_post.used) and cfg.fallback == "whole":
             phys_post, c = whole, c_whole
         p: Mapping[str, float] = res
-        if phys_post is not None and phys_post.used and c is not None and cfg.weight > 0.0:
+        if phys_post is not None and phys_post.used and c is not None and w > 0.0:
             phys = _sums(phys_post, c, cfg.temperature, cfg.min_weight)
-            p = mix(phys, res, cfg.weight) if cfg.weight < 1.0 else phys
+            p = mix(phys, res, w) if w < 1.0 else phys
         if cfg.veto > 0.0 and whole is not None and c_whole is not None:
             p = vetoed(p, _sums(whole, c_whole, cfg.veto_temperature, cfg.min_weight), cfg.veto)
         out.append(p)
     return out
+
+
+def frame_certainties(frames: PhysicsFrames) -> list[float]:
+    """`certainty_of` each frame's posterior (log spread [m]; no posterior: the largest)."""
+    return [certainty_of(p) for p in frames.posterior]
 
 
 def classify_candidates(
@@ -705,6 +741,97 @@ def fit_certainty_scale(
     return best[0], {"scales": rows, "gates": list(gates)}, best[2]
 
 
+#: the physics weights of a tight posterior `fit_certainty_weight` tries (above the fixed one)
+TIGHT_WEIGHTS = (0.5, 0.75, 0.9, 1.0)
+#: the quantiles of the refined frames' certainties it tries as the cut of "tight"
+TIGHT_QUANTILES = (0.25, 0.5, 0.75)
+
+
+def fit_certainty_weight(
+    classifier: RegionClassifier,
+    frames: PhysicsFrames,
+    labels: NDArray[np.object_],
+    config: PhysicsConfig,
+    *,
+    weights: Sequence[float] = TIGHT_WEIGHTS,
+    quantiles: Sequence[float] = TIGHT_QUANTILES,
+    gates: Sequence[float] = CERTAINTY_GATES,
+    sustain_s: float = 0.25,
+    probs_out: list[Mapping[str, float]] | None = None,
+) -> tuple[PhysicsConfig, dict[str, Any]]:
+    """`config` with the physics weight by certainty (`PhysicsConfig.tight_weight`: a
+    two-bin step on the frames whose posterior the refiner used) of least `log_loss` on
+    held-out `frames` (their residual transfer cross-fitted). Tried: each weight of `weights`
+    above ``config.weight`` for the frames whose certainty is under each quantile of
+    `quantiles` of the refined frames' certainties; kept only where the replayed dispatcher
+    (`press_decisions` at every gate of `gates`) acts wrongly on no more presses than with
+    `config` (the fixed weight) and the log loss is lower; else `config`. Returns it and a
+    report (per step tried: cut, weight, log loss, wrong and right presses per gate);
+    probs_out: filled with the chosen config's probabilities of every frame."""
+    cert = frame_certainties(frames)
+    used = [c for c, p in zip(cert, frames.posterior, strict=True) if p is not None and p.used]
+    t_max = _whole_temperature(
+        config.scope, [config.temperature], config.veto, [config.veto_temperature], config.fallback
+    )
+    classified = classify_frames(classifier, frames, labels, max_temperature=t_max)
+
+    def score(cfg: PhysicsConfig) -> tuple[float, list[int], list[int], list[Mapping[str, float]]]:
+        probs = frame_probs(
+            classifier, frames, labels, cfg, classified=classified, certainties=cert
+        )
+        right, wrong = _presses(probs, frames, gates, sustain_s)
+        return log_loss(probs, frames.truth), wrong, right, probs
+
+    base = score(replace(config, tight_weight=None))
+    best = (base[0], replace(config, tight_weight=None), base[3])
+    rows: list[dict[str, Any]] = []
+    cuts = [float(np.quantile(used, q)) for q in quantiles] if used else []
+    for cut in cuts:
+        for w in (float(x) for x in weights if x > config.weight):
+            cfg = replace(config, tight_weight=w, tight_certainty=round(cut, 4))
+            loss, wrong, right, probs = score(cfg)
+            rows.append(
+                {
+                    "cut": cfg.tight_certainty,
+                    "weight": w,
+                    "log_loss": round(loss, 4),
+                    "wrong": wrong,
+                    "right": right,
+                }
+            )
+            safe = all(a <= b for a, b in zip(wrong, base[1], strict=True))
+            if safe and loss < best[0] - 1e-12:
+                best = (loss, cfg, probs)
+    if probs_out is not None:
+        probs_out[:] = best[2]
+    rep = {
+        "gates": list(gates),
+        "fixed": {"log_loss": round(base[0], 4), "wrong": base[1], "right": base[2]},
+        "steps": rows,
+        "tight_weight": best[1].tight_weight,
+        "tight_certainty": best[1].tight_certainty,
+    }
+    return best[1], rep
+
+
+def _presses(
+    probs: list[Mapping[str, float]], frames: PhysicsFrames, gates: Sequence[float], sustain: float
+) -> tuple[list[int], list[int]]:
+    """Right and wrong presses of the dispatcher replayed on the frames at each gate."""
+    if frames.age is None:
+        raise ConfigError("replaying the dispatcher needs the frames' ages", field="age")
+    dec = press_decisions(
+        probs,
+        list(frames.truth),
+        frames.press,
+        frames.age,
+        sustain_s=sustain,
+        thresholds=tuple(gates),
+    )
+    keys = [f"{g:g}" for g in gates]
+    return [dec[k]["right"] for k in keys], [dec[k]["wrong"] for k in keys]
+
+
 def fit_bundle(
     bundle: Any,
     classifier: RegionClassifier,
@@ -778,6 +905,7 @@ def fit_confidence(
     decision_cap: bool = True,
     decision_min_presses: int = MIN_PRESSES,
     certainty: bool = False,
+    weight_by_certainty: bool = False,
     **fit: Any,
 ) -> ConfidenceFit:
     """`fit_on_frames`, and with `decision` the press-level calibration of the dispatcher's
@@ -789,7 +917,9 @@ def fit_confidence(
     certainty: first fit the calibration's certainty scale on the same frames
     (`fit_certainty_scale`; the residual transfer's neighbours chosen by how certain the
     estimate is too) and store it in the bundle's calibration (``report["certainty"]``);
-    the physics is then fitted on top of it. Off: the scale stays as stored (0: as before)."""
+    the physics is then fitted on top of it. Off: the scale stays as stored (0: as before).
+    weight_by_certainty: then the physics weight by the frame's certainty
+    (`fit_certainty_weight`, ``report["weight_by_certainty"]``); off: one weight (as before)."""
     from ..runtime.confidence import stream_pairs
 
     fit.setdefault("veto", DEFAULT_VETO)
@@ -811,6 +941,10 @@ def fit_confidence(
     cfg, rep = fit_physics(classifier, pf, candidate_labels(bundle), probs_out=probs, **fit)
     if cert_rep is not None:
         rep["certainty"] = cert_rep
+    if weight_by_certainty:
+        cfg, rep["weight_by_certainty"] = fit_certainty_weight(
+            classifier, pf, candidate_labels(bundle), cfg, probs_out=probs
+        )
     if not decision:
         return ConfidenceFit(cfg, rep)
     try:
@@ -836,7 +970,6 @@ def _fit_certainty(
     """`fit_certainty_scale` on held-out pairs with posteriors; the scale stored in the
     bundle's calibration (its other fields as they were). Returns the cross-fitted residual
     probabilities at that scale and the report (``scale``: the one chosen)."""
-    from dataclasses import replace
 
     from ..runtime.confidence import CALIBRATION_KEY
 

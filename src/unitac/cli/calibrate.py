@@ -85,6 +85,13 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "calibration-only touches, 0 where no scale is safer; off by default)",
     )
     p.add_argument(
+        "--physics-weight-by-certainty",
+        action="store_true",
+        help="with the physics confidence: mix the physics at a larger weight where the "
+        "refiner's posterior is tight (a two-step weight by its spread, fitted on the "
+        "calibration-only touches, kept only where it adds no wrong press; off by default)",
+    )
+    p.add_argument(
         "--decision-map",
         action="store_true",
         help="also fit the press-level calibration of the dispatcher's decision (with the "
@@ -230,6 +237,7 @@ def _physics(path: Path, args: argparse.Namespace) -> None:
             decision_cap=not args.decision_uncapped,
             veto=args.veto,
             certainty=args.certainty,
+            weight_by_certainty=args.physics_weight_by_certainty,
         )
     except ConfigError as e:  # e.g. touches in one configuration only
         print(f"unitac calibrate: physics confidence not fitted ({e})")
@@ -248,6 +256,11 @@ def _physics(path: Path, args: argparse.Namespace) -> None:
         f"({rep['used']} refined): temperature {cfg.temperature:g}, weight {cfg.weight:g} "
         f"(log loss {rep['log_loss']:.3f})"
     )
+    if cfg.tight_weight is not None:
+        print(
+            f"unitac calibrate: physics weight {cfg.tight_weight:g} where the posterior's log "
+            f"spread is <= {cfg.tight_certainty:g}"
+        )
     if fit.decision is not None:
         print(f"unitac calibrate: {describe_decision(fit.decision)}")
     elif args.decision_map:
