@@ -112,6 +112,7 @@ CASES: list[tuple[str, str, int, str]] = [
     ("react-generate-zero", "react --bundle {B} --map {MAP} --generate 0 --oracle", 2, "--generate must be >= 1, got 0"),
     ("react-generate-negative", "react --bundle {B} --map {MAP} --generate -3 --oracle", 2, "--generate must be >= 1, got -3"),
     ("react-min-confidence", "react --bundle {B} --map {MAP} --script {SCRIPT} --oracle --min-confidence 1.5", 2, "--min-confidence must be in (0, 1]"),
+    ("react-tare-refresh-negative", "react --bundle {B} --map {MAP} --script {SCRIPT} --tare-refresh -1", 2, "--tare-refresh: tare_refresh_s: tare_refresh_s=-1.0 must be > 0 [s] or None (off)"),
     ("view-port-negative", "view --robot fr3 --port -1 --seconds 0", 2, "port must be in 0..65535"),
     ("view-n-zero", "view --robot fr3 --layout random --n 0 --port 0 --seconds 0", 2, "number of markers must be at least 1"),
     ("demo-epochs-zero", "demo --out {x}/dm2 --epochs 0", 2, "--epochs: must be >= 1"),

@@ -792,11 +792,14 @@ class _FrameList(Source):
         yield from self._frames
 
 
-#: `SensorOptions.tare_refresh_s` [s] of `calibrated_sensor` (``unitac react``): the tare is
-#: taken again from every still, untouched 0.5 s window (`unitac.runtime.tare.TareRefresh`),
-#: since a stance keeps creeping at 0.02-0.1 Nm/s for a minute after a body motion and a tare
-#: taken once after the motion is 1-3 Nm off by then (docs/behaviors.md, session 17 H2)
-REACT_REFRESH_S = 0.5
+#: `SensorOptions.tare_refresh_s` [s] of `calibrated_sensor` (``unitac react``; its
+#: ``--tare-refresh S`` sets it): off. A stance keeps creeping at 0.02-0.1 Nm/s for a minute
+#: after a body motion, and the refresh (`unitac.runtime.tare.TareRefresh`) takes the tare
+#: again from still, untouched windows; but on the tuning seeds it changed 16 of 246 Spot
+#: touches with no net gain, three of them to "no touch event", and it follows touches the
+#: detector misses (docs/behaviors.md, session 17 H2 and final). The settled re-tare after
+#: each action (`settled_retare`) is on.
+REACT_REFRESH_S: float | None = None
 
 
 def calibrated_sensor(

@@ -110,6 +110,13 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "--duration", type=float, default=60.0, help="real robots: how long to listen [s]"
     )
     p.add_argument("--blocks", metavar="YAML", help="FR3: block poses (unitac blocks writes them)")
+    p.add_argument(
+        "--tare-refresh",
+        type=float,
+        metavar="S",
+        help="take the tare again from every still, untouched window of S seconds (e.g. 0.5; "
+        "default off: it may follow touches the detector misses, docs/behaviors.md)",
+    )
     add_hardware_args(p)
     p.set_defaults(func=run)
 
@@ -142,7 +149,13 @@ def _sensor(args: argparse.Namespace, robot: Any, sim: Any, source: Any = None) 
     from ..behaviors.scenario import calibrated_sensor
 
     frames = iter(sim.step, None) if sim is not None else iter(source.frames())
-    sensor, ev, rest = calibrated_sensor(path, robot, frames, quiet_s=1.0)
+    from ..runtime.sensor_options import SensorOptions
+
+    try:
+        opts = SensorOptions(tare_refresh_s=args.tare_refresh)
+    except ConfigError as e:
+        raise ConfigError(f"--tare-refresh: {e}") from None
+    sensor, ev, rest = calibrated_sensor(path, robot, frames, quiet_s=1.0, options=opts)
     return sensor, (
         f"bundle {path} (at rest p95 contact probability {rest:.2f}: "
         f"touch events on {ev.on:.2f} / off {ev.off:.2f})"

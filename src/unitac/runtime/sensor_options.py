@@ -42,7 +42,8 @@ class SensorOptions:
     moving the tare by at most `tare_refresh_rate` [Nm/s] times the time since it last changed
     (a light touch the detector misses is a step, a stance's creep is slow; see
     `TareRefresh`: a stance keeps creeping long after a body motion; None, the default: off;
-    `unitac react` turns it on, see `unitac.behaviors.scenario.REACT_REFRESH_S`); cache_tol:
+    `unitac react --tare-refresh S` turns it on, see
+    `unitac.behaviors.scenario.REACT_REFRESH_S`); cache_tol:
     posture-cache tolerance [rad]; backend: ``auto``, ``c`` or ``numpy``.
     """
 
