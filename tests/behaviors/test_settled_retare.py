@@ -8,13 +8,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tare_detector import detector_sensor as _detector_sensor
 from unitac.behaviors.actions import ActionSpec
 from unitac.behaviors.dispatch import Dispatcher
 from unitac.behaviors.regions import builtin_region_map
 from unitac.behaviors.scenario import Retare, settled_retare, spot_executor
 from unitac.robots.model import RobotModel
-from unitac.runtime.estimator import TouchSensor
-from unitac.runtime.network import Detector, Head, NetworkSpec
 from unitac.sources.sim.source import SimSource
 from unitac.types import JointFrame
 
@@ -22,20 +21,6 @@ from unitac.types import JointFrame
 SIGMA = np.array(
     [0.36, 0.41, 0.46, 0.35, 0.40, 0.48, 0.28, 0.26, 0.45, 0.28, 0.26, 0.44] + [0.15] * 7
 )
-
-
-def _detector_sensor(n: int, sigma: np.ndarray) -> TouchSensor:
-    """The bundle's tare-norm detector alone (the point head outputs the origin)."""
-    spec = NetworkSpec(
-        n_joints=n,
-        features=("tau_minus_tare",),
-        in_scale=np.ones(n),
-        in_offset=np.zeros(n),
-        trunk=(),
-        heads=(Head("point", np.zeros((3, n), np.float32), np.zeros(3, np.float32)),),
-        detector=Detector(sigma=sigma, threshold=1.55, slope=6.0),
-    )
-    return TouchSensor(spec, joint_names=[f"j{i}" for i in range(n)])
 
 
 @pytest.mark.parametrize(

@@ -6,30 +6,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from tare_detector import detector_sensor as _detector_sensor
 from unitac.behaviors.actions import ActionSpec
 from unitac.behaviors.dispatch import Dispatcher
 from unitac.behaviors.regions import builtin_region_map
 from unitac.behaviors.scenario import Retare, spot_executor
 from unitac.behaviors.script import region_touch_points
 from unitac.robots.model import RobotModel
-from unitac.runtime.estimator import TouchSensor
-from unitac.runtime.network import Detector, Head, NetworkSpec
 from unitac.sources.sim.source import SimSource
 from unitac.sources.sim.toucher import TouchSpec
-
-
-def _detector_sensor(n: int, sigma: np.ndarray, **kw: object) -> TouchSensor:
-    """The bundle's tare-norm detector alone (the point head outputs the origin)."""
-    spec = NetworkSpec(
-        n_joints=n,
-        features=("tau_minus_tare",),
-        in_scale=np.ones(n),
-        in_offset=np.zeros(n),
-        trunk=(),
-        heads=(Head("point", np.zeros((3, n), np.float32), np.zeros(3, np.float32)),),
-        detector=Detector(sigma=sigma, threshold=1.55, slope=6.0),  # as fitted on the demo
-    )
-    return TouchSensor(spec, joint_names=[f"j{i}" for i in range(n)], **kw)  # type: ignore[arg-type]
 
 
 def test_spot_at_rest_after_an_action_and_its_retare_reports_no_contact(spot: RobotModel) -> None:

@@ -619,15 +619,7 @@ def _wrong(
     """Wrong presses of the dispatcher replayed on the frames at each gate ([] without ages)."""
     if frames.age is None or not gates:
         return []
-    dec = press_decisions(
-        probs,
-        list(frames.truth),
-        frames.press,
-        frames.age,
-        sustain_s=sustain,
-        thresholds=tuple(gates),
-    )
-    return [dec[f"{g:g}"]["wrong"] for g in gates]
+    return _presses(probs, frames, gates, sustain)[1]
 
 
 def crossfit_residual(
