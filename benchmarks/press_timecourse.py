@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from refine_compare import demo_context, train_cached
-from refine_floating_compare import _whole, _with_refine
+from refine_floating_compare import _with_refine, split_sets
 
 #: the bins of the time since the onset [s]
 EDGES = (0.0, 0.2, 0.5, 1.0, 1.5, np.inf)
@@ -178,11 +178,9 @@ def main() -> None:
     from dataclasses import replace
 
     from unitac.models.evaluate import evaluate_bundle
-    from unitac.models.frames import rest_postures, rest_torques
     from unitac.models.model_based import CandidateSet
     from unitac.models.refine import refine_prediction
     from unitac.models.refine_floating import DEFAULT_KIND
-    from unitac.models.splits import make_split
 
     data, fr, robot, surface, tare, q_rest, ctx = demo_context(
         args.dir, epochs=args.epochs, seed=args.seed, refine=False
@@ -191,20 +189,12 @@ def main() -> None:
     opts0 = ctx["opts"]
     kinds = args.kinds.split(",") if args.kinds else [DEFAULT_KIND]
     for split in args.splits.split(","):
-        fs, tare_s, q_rest_s = fr, tare, q_rest
-        ctx["markers"] = data.markers
-        if split == "whole":
-            fs, tr_idx, te_idx, ctx["markers"] = _whole(args.dir)
-            tare_s, q_rest_s = rest_torques(fs), rest_postures(fs)
-        else:
-            sp = make_split(fr, split, seed=0)
-            tr_idx, te_idx = sp.train, sp.test
-        tr, te = fs.subset(tr_idx), fs.subset(te_idx)
-        ta, qr = tare_s[te_idx], q_rest_s[te_idx]
+        ss = split_sets(args.dir, split, fr, tare, q_rest, data.markers)
+        tr, te, ta, qr, ctx["markers"] = ss.tr, ss.te, ss.tare_te, ss.q_rest_te, ss.markers
         dt = onset_time(te.t, np.asarray(te.episode), te.contact)
         if args.wrench:
             ours = train_cached("unitac", split, tr, ctx, _sub(args.cache, 0.0, args.seed))
-            for line in wrench_course(robot, ours, tr, tare_s[tr_idx], q_rest_s[tr_idx]):
+            for line in wrench_course(robot, ours, tr, ss.tare_tr, ss.q_rest_tr):
                 print(line, flush=True)
         for settle in (float(v) for v in args.settle.split(",")):
             ctx["opts"] = replace(opts0, press_settle_s=settle)

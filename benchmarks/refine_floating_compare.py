@@ -25,7 +25,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -67,11 +67,9 @@ def main() -> None:
     args = ap.parse_args()
     from unitac.models.detector import Detector
     from unitac.models.evaluate import evaluate_bundle, frame_regions
-    from unitac.models.frames import rest_postures, rest_torques
     from unitac.models.model_based import CandidateSet
     from unitac.models.refine import RefineConfig
     from unitac.models.refine_floating import FLOATING_DEFAULT
-    from unitac.models.splits import make_split
 
     # the network alone (refine=False): each kind's refinement is added below
     data, fr, robot, surface, tare, q_rest, ctx = demo_context(
@@ -99,16 +97,8 @@ def main() -> None:
     cand = CandidateSet.from_points(surface)
     kinds = args.kinds.split(",")
     for split in args.splits.split(","):
-        fs, tare_s, q_rest_s = fr, tare, q_rest
-        ctx["markers"] = data.markers
-        if split == "whole":  # tuning: train on instance 0 (+ extra), test on its calibration
-            fs, tr_idx, te_idx, ctx["markers"] = _whole(args.dir)
-            tare_s, q_rest_s = rest_torques(fs), rest_postures(fs)
-        else:
-            sp = make_split(fr, split, seed=0)
-            tr_idx, te_idx = sp.train, sp.test
-        tr, te = fs.subset(tr_idx), fs.subset(te_idx)
-        ta, qr = tare_s[te_idx], q_rest_s[te_idx]
+        ss = split_sets(args.dir, split, fr, tare, q_rest, data.markers)
+        tr, te, ta, qr, ctx["markers"] = ss.tr, ss.te, ss.tare_te, ss.q_rest_te, ss.markers
         regions = frame_regions(te, markers=ctx["markers"], robot=robot, surface=surface)
         ours = train_cached("unitac", split, tr, ctx, args.cache)
         m_ours, pred = evaluate_bundle(ours, te, tare=ta, q_rest=qr, regions=regions)
@@ -121,12 +111,12 @@ def main() -> None:
         press_tr = None
         moving = any(k in MOVING for k in kinds)
         if any(k.endswith("-press") for k in kinds) or moving:  # the training frames' press
-            press_tr, _ = ours._press(det, tr.tau, tare_s[tr_idx], tr.t, tr.episode)
+            press_tr, _ = ours._press(det, tr.tau, ss.tare_tr, tr.t, tr.episode)
         mo_tr = mo_te = None
         if moving:  # the press's mean posture and mean acceleration since the onset
             mf = int(ours.config["press"].get("max_frames", 0))
             t0 = time.perf_counter()
-            mo_tr = _press_motion(robot, tr, press_tr, tare_s[tr_idx], mf)
+            mo_tr = _press_motion(robot, tr, press_tr, ss.tare_tr, mf)
             mo_te = _press_motion(robot, te, press, ta, mf)
             print(f"  press motion: {time.perf_counter() - t0:.0f} s", flush=True)
         for kind in kinds:
@@ -137,8 +127,8 @@ def main() -> None:
                 cand,
                 det.sigma,
                 tr,
-                tare_s[tr_idx],
-                q_rest_s[tr_idx],
+                ss.tare_tr,
+                ss.q_rest_tr,
                 press_tr,
                 mo_tr,
             )
@@ -205,6 +195,44 @@ def _with_refine(bundle: Any, robot: Any, tr: Any, cand: Any, kind: str) -> Any:
         }
     )
     return Bundle(config, tensors)
+
+
+@dataclass(frozen=True)
+class SplitSets:
+    """One split of the demo's data: train and test frames, each side's tare (N, n) [Nm] and
+    rest posture (N, n) [rad], and the training markers."""
+
+    tr: Any
+    te: Any
+    tare_tr: Any
+    q_rest_tr: Any
+    tare_te: Any
+    q_rest_te: Any
+    markers: Any
+
+
+def split_sets(root: Path, split: str, fr: Any, tare: Any, q_rest: Any, markers: Any) -> SplitSets:
+    """``split`` of the demo's frames ``fr`` (with their tare and rest postures): ``whole`` is
+    the tuning split (train on instance 0 (+ extra), test on its calibration-only touches,
+    `_whole`, its own rest), any other name a `make_split` of ``fr`` (seed 0)."""
+    from unitac.models.frames import rest_postures, rest_torques
+    from unitac.models.splits import make_split
+
+    if split == "whole":
+        fr, tr_idx, te_idx, markers = _whole(root)
+        tare, q_rest = rest_torques(fr), rest_postures(fr)
+    else:
+        sp = make_split(fr, split, seed=0)
+        tr_idx, te_idx = sp.train, sp.test
+    return SplitSets(
+        fr.subset(tr_idx),
+        fr.subset(te_idx),
+        tare[tr_idx],
+        q_rest[tr_idx],
+        tare[te_idx],
+        q_rest[te_idx],
+        markers,
+    )
 
 
 def _whole(root: Path) -> tuple[Any, Any, Any, Any]:

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from refine_compare import demo_context, train_cached
-from refine_floating_compare import _whole, _with_refine
+from refine_floating_compare import _with_refine, split_sets
 
 
 def share_let_through(counts: Any, t: Any, *, tau: float, delta: float, g_min: float = 0.25) -> Any:
@@ -88,11 +88,9 @@ def main() -> None:
     args = ap.parse_args()
     from unitac.models.detector import Detector
     from unitac.models.evaluate import evaluate_bundle
-    from unitac.models.frames import rest_postures, rest_torques
     from unitac.models.model_based import CandidateSet
     from unitac.models.refine import bundle_refiner
     from unitac.models.refine_floating import press_counts
-    from unitac.models.splits import make_split
 
     data, fr, robot, surface, tare, q_rest, ctx = demo_context(
         args.dir, epochs=30, seed=0, refine=False
@@ -100,16 +98,8 @@ def main() -> None:
     cand = CandidateSet.from_points(surface)
     cache = args.cache / "settle0" if args.cache is not None else None
     for split in args.splits.split(","):
-        fs, ts, qs = fr, tare, q_rest
-        ctx["markers"] = data.markers
-        if split == "whole":
-            fs, tr_idx, te_idx, ctx["markers"] = _whole(args.dir)
-            ts, qs = rest_torques(fs), rest_postures(fs)
-        else:
-            sp = make_split(fr, split, seed=0)
-            tr_idx, te_idx = sp.train, sp.test
-        tr, te = fs.subset(tr_idx), fs.subset(te_idx)
-        ta, qr = ts[te_idx], qs[te_idx]
+        ss = split_sets(args.dir, split, fr, tare, q_rest, data.markers)
+        tr, te, ta, qr, ctx["markers"] = ss.tr, ss.te, ss.tare_te, ss.q_rest_te, ss.markers
         ours = train_cached("unitac", split, tr, ctx, cache)
         _, pred = evaluate_bundle(ours, te, tare=ta, q_rest=qr)
         wired = _with_refine(ours, robot, tr, cand, "wrench")

@@ -99,6 +99,19 @@ def _wide_residuals(arm: RobotModel, cls: RegionClassifier) -> RegionConfidence:
     return RegionConfidence(cls, cal)
 
 
+def _top_edge_rows(cand: CandidateSet) -> list[int]:
+    """Candidates on the hand's (l4) top face near its edge with the side face."""
+    li = cand.links.index("l4")
+    return [
+        i
+        for i in range(len(cand))
+        if cand.link_index[i] == li
+        and cand.p_link[i][2] > 0.0399
+        and 0.02 <= cand.p_link[i][1] <= 0.035
+        and cand.p_link[i][0] >= 0.07
+    ]
+
+
 def _on(cand: CandidateSet, link: str, lo: float, hi: float, axis: int) -> list[int]:
     li = cand.links.index(link)
     return [
@@ -114,15 +127,7 @@ def test_unambiguous_touch_near_a_boundary_is_sure(arm: RobotModel, setup: tuple
     ref, cand, labels, cls = setup
     res = _wide_residuals(arm, cls)
     geo = ref.localizer.geometry(Q[None])
-    li = cand.links.index("l4")
-    rows = [
-        i
-        for i in range(len(cand))
-        if cand.link_index[i] == li
-        and cand.p_link[i][2] > 0.0399
-        and 0.02 <= cand.p_link[i][1] <= 0.035
-        and cand.p_link[i][0] >= 0.07
-    ]
+    rows = _top_edge_rows(cand)
     assert len(rows) >= 3
     for i in rows:
         p_true = geo.p_base[0, i]
@@ -705,15 +710,7 @@ def _top_edge_posteriors(ref: Refiner, cand: CandidateSet, arm: RobotModel) -> l
     """(true point (3,) [m], its posterior) of pushes on the hand's top face near its edge
     with the side face: tight posteriors the refiner uses, peaked on the top face."""
     geo = ref.localizer.geometry(Q[None])
-    li = cand.links.index("l4")
-    rows = [
-        i
-        for i in range(len(cand))
-        if cand.link_index[i] == li
-        and cand.p_link[i][2] > 0.0399
-        and 0.02 <= cand.p_link[i][1] <= 0.035
-        and cand.p_link[i][0] >= 0.07
-    ]
+    rows = _top_edge_rows(cand)
     out = []
     for i in rows:
         res = ref.refine_one(_touch(arm, cand, i), geo.p_base[0, i], geo, posterior=True)
