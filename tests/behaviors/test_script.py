@@ -129,8 +129,11 @@ def test_region_touch_points_lie_in_their_regions(fr3: RobotModel) -> None:
     for name, sp in pts.items():
         p = fr3.point_base(sp.link, sp.p_link, q)
         assert cls.classify(p, q, label=sp.region).name == name  # type: ignore[union-attr]
-        # a button's touch is the surface sample nearest the button's centre
         reg = cls.map.region(name)
+        if reg.shape is None:  # a whole link (the green button): a sample on that link
+            assert sp.link in reg.labels
+            continue
+        # a ball button's touch is the surface sample nearest the button's centre
         assert isinstance(reg.shape, Sphere) and reg.link is not None
         centre = fr3.point_base(reg.link, reg.shape.center, q)
         assert np.linalg.norm(p - centre) < 0.03

@@ -1,14 +1,18 @@
-"""The decision bound (`unitac.models.identifiability`): a touch on FR3's link 7 (seven
-torques) is decidable, one on link 2 (two torques) away from the green button's centre is
-not (its posterior spreads over the link); posteriors sum to 1; a touch on Spot's top is
-decidable; the stable cone residual agrees with the enumeration of `model_based`."""
+"""The decision bound (`unitac.models.identifiability`), on FR3 with the paper's stickers
+(examples/maps/fr3_paper_stickers.yaml): a touch on link 7 (seven torques) is decidable, one
+on link 2 (two torques) away from the green ball's centre is not (its posterior spreads over
+the link), while the built-in map's green button, the whole of link 2, is; posteriors sum to
+1; a touch on Spot's top is decidable; the stable cone residual agrees with the enumeration
+of `model_based`."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from unitac.behaviors.regions import Sphere, builtin_region_map
+from unitac.behaviors.regions import RegionMap, Sphere, builtin_region_map, load_region_map
 from unitac.errors import ConfigError
 from unitac.models.identifiability import (
     UNMAPPED,
@@ -21,11 +25,18 @@ from unitac.sources.sim.sensors import SensorModel
 from unitac.types import SurfacePoint
 
 SAMPLES = 1500
+#: the paper's stickers on FR3, the green one a 12 cm ball on link 2 (the built-in map up to
+#: session 17; the built-in map now makes the whole of link 2 the green button)
+STICKERS = Path(__file__).resolve().parents[2] / "examples" / "maps" / "fr3_paper_stickers.yaml"
+
+
+def _map(name: str) -> RegionMap:
+    return load_region_map(STICKERS) if name == "fr3" else builtin_region_map(name)
 
 
 def _bound(name: str, *, n_frames: int = 15) -> DecisionBound:
     robot = load_robot(name)
-    cl = builtin_region_map(name).bind(robot)
+    cl = _map(name).bind(robot)
     db = DecisionBound(
         cl,
         robot.home,
@@ -48,7 +59,7 @@ def _sample_on(db: DecisionBound, link: str, region: str, far_m: float = 0.0) ->
         (c.link_index == c.links.index(link)) & (db.region == db.names.index(region))
     )
     if far_m > 0:
-        reg = builtin_region_map("fr3").region("green_button")
+        reg = _map("fr3").region("green_button")
         rot, pos = db.robot.link_pose(str(reg.link), db.q)
         assert isinstance(reg.shape, Sphere)
         centre = rot @ reg.shape.center + pos
@@ -155,3 +166,22 @@ def test_touch_bound_counts_outcomes_as_react_does() -> None:
     assert on_a.best_wrong == 0.5  # draws 3 and 4 (draw 2's tie goes to 'a')
     off = TouchBound(UNMAPPED, names, probs, 0.0, 0.9)
     assert off.right == 0.5 and off.sure_wrong == 0.5
+
+
+def test_link2_touch_is_decidable_for_the_whole_link_button() -> None:
+    """The same off-centre link-2 touch with the built-in map, whose green button is the whole
+    of link 2: the posterior stays on the link, so the button is decided."""
+    robot = load_robot("fr3")
+    db = DecisionBound(
+        builtin_region_map("fr3").bind(robot),
+        robot.home,
+        sensor=SensorModel.for_profile(robot.profile),
+        rate_hz=float(robot.profile.rate_hz),
+        options=BoundOptions(samples=SAMPLES, seed=1),
+    ).with_noise(n_frames=15)
+    on2 = np.flatnonzero(db.candidates.link_index == db.candidates.links.index("fr3_link2"))
+    assert np.all(db.region[on2] == db.names.index("green_button"))
+    k = int(on2[len(on2) // 2])
+    sp = db.points[k]
+    b = db.bound(sp, normal_force(sp, 10.0), draws=4, rng=np.random.default_rng(1))
+    assert b.truth == "green_button" and b.right == 1.0 and b.sure_wrong == 0.0
