@@ -8,17 +8,24 @@ import numpy as np
 import pytest
 
 from refine_live import check_live_equals_offline
-from unitac.errors import BundleError, ConfigError
+from unitac.errors import BundleError, ConfigError, UnknownNameError
 from unitac.models.force import FORCE_PRIOR
 from unitac.models.model_based import CandidateSet
-from unitac.models.refine import RefineConfig, Refiner, tared_external_torque
+from unitac.models.refine import (
+    FIXED_MIN_SNR,
+    FIXED_POINT,
+    RefineConfig,
+    Refiner,
+    posterior_mean,
+    tared_external_torque,
+)
 from unitac.robots.model import RobotModel
 
 Q = np.array([0.3, -0.6, 1.1, 0.4])
 SIGMA = np.full(4, 0.01)  # [Nm]
 
 
-def _refiner(arm: RobotModel, n: int = 300, **kw: float) -> tuple[Refiner, CandidateSet]:
+def _refiner(arm: RobotModel, n: int = 300, **kw: Any) -> tuple[Refiner, CandidateSet]:
     cand = CandidateSet.from_points(arm.sample_surface(n, rng=np.random.default_rng(5)))
     return Refiner(arm, cand, sigma=SIGMA, config=RefineConfig(**kw)), cand
 
@@ -129,6 +136,74 @@ def test_config_errors_name_the_field() -> None:
     assert RefineConfig.from_json(doc) == RefineConfig(prior_m=0.07)
 
 
+def test_point_is_one_of_the_named_choices() -> None:
+    with pytest.raises(UnknownNameError, match=r"point.*mean_surface"):
+        RefineConfig(point="median")
+    with pytest.raises(BundleError, match="point"):
+        RefineConfig.from_json({"point": "median"})
+
+
+def test_posterior_mean_and_its_nearest_candidate() -> None:
+    """Two candidates of equal cost inside, one outside (inf): the mean is their midpoint and
+    the nearest candidate the nearer of the two to it; a row with none inside falls back."""
+    p_c = np.array([[[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.04, 0.0, 0.0]]] * 2)
+    cost = np.array([[1.0, 1.0 + 2 * np.log(3.0), np.inf], [np.inf, np.inf, np.inf]])
+    mean, k = posterior_mean(cost, p_c)
+    # weights 3:1 -> mean at 0.025 m; of the candidates inside, 0.0 is the nearest
+    np.testing.assert_allclose(mean[0], [0.025, 0.0, 0.0], atol=1e-12)
+    assert k[0] == 0
+    np.testing.assert_array_equal(mean[1], p_c[1, 0])
+
+
+@pytest.mark.parametrize("point", ["mode", "mean", "mean_surface"])
+def test_places_a_touch_the_exact_model_places_within_2_cm(arm: RobotModel, point: str) -> None:
+    """Planted exact torques on the arm's outer links plus a press's noise: wherever the
+    exact model's own posterior over the whole surface (a uniform prior, the same cone fit)
+    puts its mean within 2 cm of the truth and spreads less than 2 cm, the refiner, started
+    from a learned estimate 6 cm off, places the touch within 2 cm (both with the exact model,
+    γ 0: with the default γ 0.05 the physics is tempered by 1 + (γ‖τ‖)² and the learned
+    estimate's prior pulls the point 2-4 cm towards itself on these touches: docs/results.md,
+    "Session 18 (H4)"); the mean point is the posterior's mean, its candidate the one nearest
+    it (the mode's: the least-cost one), and the one-frame path gives the same point."""
+    exact_model = {"model_error": 0.0}  # the planted torques are the model's own
+    ref, cand = _refiner(arm, n=400, point=point, min_snr=FIXED_MIN_SNR, **exact_model)
+    whole, _ = _refiner(arm, n=400, radius_m=10.0, prior_m=1e3, max_spread_m=10.0, **exact_model)
+    pts = _points(arm, cand)
+    rng = np.random.default_rng(3)
+    outer = np.flatnonzero(np.isin(np.array(cand.links)[cand.link_index], ["l3", "l4"]))
+    placed = 0
+    for i in rng.choice(outer, size=12, replace=False):
+        tau = _planted(arm, cand, int(i), mag=8.0) + rng.normal(scale=0.2 * SIGMA)
+        every = whole.refine(Q[None], tau[None], pts[i][None], posterior=True).posterior
+        assert every is not None and every[0] is not None
+        w = every[0].weights()
+        exact = w @ every[0].p_base
+        spread = np.sqrt(w @ np.sum((every[0].p_base - exact) ** 2, axis=1))
+        if np.linalg.norm(exact - pts[i]) > 0.02 or spread > 0.02:
+            continue
+        off = rng.normal(size=3)
+        p_hat = pts[i] + 0.06 * off / np.linalg.norm(off)
+        out = ref.refine(Q[None], tau[None], p_hat[None], posterior=True)
+        # a candidate nearest a mean 2 cm off may lie up to the samples' spacing further
+        tol = 0.025 if point == "mean_surface" else 0.02
+        assert out.used[0] and np.linalg.norm(out.p_base[0] - pts[i]) <= tol
+        assert out.posterior is not None
+        post = out.posterior[0]
+        assert post is not None
+        mean = post.weights() @ post.p_base
+        k_near = post.index[int(np.argmin(np.linalg.norm(post.p_base - mean, axis=1)))]
+        k_mode = post.index[int(np.argmin(post.cost))]
+        assert out.index[0] == (k_mode if point == "mode" else k_near)
+        if point == "mean":
+            np.testing.assert_allclose(out.p_base[0], mean, atol=1e-12)
+        else:
+            np.testing.assert_allclose(out.p_base[0], pts[out.index[0]], atol=1e-12)
+        one = ref.refine_one(tau, p_hat, ref.localizer.geometry(Q[None]))
+        np.testing.assert_allclose(one.p_base, out.p_base, atol=1e-12)
+        placed += 1
+    assert placed >= 4  # the check ran on enough touches to mean something
+
+
 def test_sigma_shape_checked(arm: RobotModel) -> None:
     cand = CandidateSet.from_points(arm.sample_surface(10, rng=np.random.default_rng(0)))
     with pytest.raises(ConfigError, match=r"sigma must be \(4,\) positive"):
@@ -175,12 +250,16 @@ def fr3_refined(fr3: RobotModel) -> tuple[Any, Any]:
 
 def test_bundle_records_the_refinement_on_fixed_bases(fr3_refined: tuple[Any, Any]) -> None:
     b, _ = fr3_refined
-    # new bundles fit the force with the network's as its prior (`unitac.models.force`)
-    assert RefineConfig.from_json(b.config["refine"]) == RefineConfig(force_prior=FORCE_PRIOR)
+    # new bundles fit the force with the network's as its prior (`unitac.models.force`) and
+    # report the posterior mean, refining from FIXED_MIN_SNR noise units
+    want = RefineConfig(force_prior=FORCE_PRIOR, point=FIXED_POINT, min_snr=FIXED_MIN_SNR)
+    assert RefineConfig.from_json(b.config["refine"]) == want
     assert b.tensor("surface.p_link").shape == (400, 3)
-    # a bundle written before the key existed loads with the cone NNLS force alone
-    old = {k: v for k, v in b.config["refine"].items() if k != "force_prior"}
-    assert RefineConfig.from_json(old).force_prior == 0.0
+    # a bundle written before the keys existed loads with the cone NNLS force alone, its
+    # least-cost candidate and the old least SNR
+    new = ("force_prior", "point", "min_snr")
+    old = RefineConfig.from_json({k: v for k, v in b.config["refine"].items() if k not in new})
+    assert (old.force_prior, old.point, old.min_snr) == (0.0, "mode", 10.0)
 
 
 def test_refusals_name_the_option(arm: RobotModel, arm_frames: Any) -> None:

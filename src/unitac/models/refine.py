@@ -51,6 +51,18 @@ LIVE_CACHE_TOL = 1e-3
 #: which torque the refined force is fitted to
 FORCE_TORQUES: tuple[str, ...] = ("frame", "press")
 
+#: which point of the posterior in the radius the refiner reports: ``mode`` its least-cost
+#: candidate (a surface sample); ``mean`` its mean (the least mean-squared error; may lie
+#: inside the link); ``mean_surface`` the candidate nearest that mean
+POINTS: tuple[str, ...] = ("mode", "mean", "mean_surface")
+
+#: the point (`POINTS`) and the least SNR [noise units] new fixed-base bundles refine with
+#: (docs/results.md, "Session 18 (H4)": on FR3's held-out splits the posterior mean beat its
+#: mode, and presses of 3-10 rest σ were placed better refined than not); a bundle without the
+#: keys keeps ``mode`` and 10, the dataclass defaults
+FIXED_POINT = "mean"
+FIXED_MIN_SNR = 3.0
+
 
 @dataclass(frozen=True)
 class RefineConfig:
@@ -64,7 +76,10 @@ class RefineConfig:
     explains the torques: a touch elsewhere; 0: no limit); force_prior: ρ, the network's force
     as the prior of the fitted force, with σ ρ·‖f_net‖ (`unitac.models.force`: the physics
     where the torques see the force, the network elsewhere; 0: the cone NNLS force alone, what
-    bundles without the key get)."""
+    bundles without the key get); point: which point of the posterior in the radius is the
+    estimate (`POINTS`; ``mode`` what bundles without the key get): with ``mean`` or
+    ``mean_surface`` the chosen candidate (its index, link, region and force) is the one
+    nearest the posterior mean."""
 
     radius_m: float = 0.12
     prior_m: float = 0.05
@@ -77,6 +92,7 @@ class RefineConfig:
     n_edges: int = 4
     max_fit: float = 0.0
     force_prior: float = 0.0
+    point: str = "mode"
 
     def __post_init__(self) -> None:
         for name in ("radius_m", "prior_m", "max_spread_m", "mu"):
@@ -90,6 +106,8 @@ class RefineConfig:
             )
         if self.force_torque not in FORCE_TORQUES:
             raise UnknownNameError("force_torque", self.force_torque, FORCE_TORQUES)
+        if self.point not in POINTS:
+            raise UnknownNameError("point", self.point, POINTS)
         if self.n_edges < 3:
             raise ConfigError(f"must be >= 3, got {self.n_edges}", field="n_edges")
 
@@ -449,7 +467,30 @@ def select_cost(
     ok = np.any(inside, axis=1) & (spread <= cfg.max_spread_m)
     if cfg.max_fit > 0:
         ok &= phys[rows, k] <= cfg.max_fit
-    return p_c[rows, k], fits.f_base[rows, k], k, ok, spread, cost
+    if cfg.point == "mode":
+        return p_c[rows, k], fits.f_base[rows, k], k, ok, spread, cost
+    p_mean, k = posterior_mean(cost, p_c)
+    p = p_mean if cfg.point == "mean" else p_c[rows, k]
+    return p, fits.f_base[rows, k], k, ok, spread, cost
+
+
+def posterior_mean(cost: FloatArray, p_c: FloatArray) -> tuple[FloatArray, NDArray[np.int64]]:
+    """The mean (B, 3) [m] of the posterior exp(−cost/2) over the candidates of cost (B, M)
+    (inf: outside the radius) at points p_c (B, M, 3), and the candidate nearest it (B,)
+    among those inside (a row with none inside: its mean and candidate are those of
+    `np.argmin` over cost, the caller's fallback)."""
+    c0 = np.min(cost, axis=1, keepdims=True)
+    wgt = np.exp(-0.5 * (cost - np.where(np.isfinite(c0), c0, 0.0)))  # 0 outside the radius
+    tot = wgt.sum(axis=1, keepdims=True)
+    rows = np.arange(cost.shape[0])
+    mean = np.where(
+        tot > 0,
+        np.einsum("bm,bmx->bx", wgt / np.maximum(tot, 1e-300), p_c),
+        p_c[rows, np.argmin(cost, axis=1)],
+    )
+    d2 = np.where(np.isfinite(cost), np.sum((p_c - mean[:, None]) ** 2, axis=2), np.inf)
+    k: NDArray[np.int64] = np.argmin(d2, axis=1)
+    return mean, k
 
 
 def posteriors(
