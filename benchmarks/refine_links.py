@@ -227,6 +227,7 @@ def main() -> None:
     ref = bundle_refiner(ours)
     over = {k: _value(v) for k, v in (kv.split("=") for kv in args.refine)}
     ref.config = replace(ref.config, **over)
+    ref.config = replace(ref.config, sigma_scale=ref.config.sigma_scale * args.sigma_scale)
     ref.weights = ref.weights / args.sigma_scale
     links = sorted(set(te.link[te.contact])) if args.links == "all" else args.links.split(",")
     rows = np.flatnonzero(te.contact & (pred.p_contact > 0.5) & np.isin(te.link, links))

@@ -204,6 +204,26 @@ def test_places_a_touch_the_exact_model_places_within_2_cm(arm: RobotModel, poin
     assert placed >= 4  # the check ran on enough touches to mean something
 
 
+def test_sigma_scale_whitens_the_fit_but_not_the_snr_gate(arm: RobotModel) -> None:
+    """sigma_scale s: the residual is whitened by s·σ (its cost over a planted touch with
+    noise grows as 1/s² where the model error is off), the SNR stays in rest σ."""
+    ref, cand = _refiner(arm, model_error=0.0, max_spread_m=10.0)
+    tight, _ = _refiner(arm, model_error=0.0, max_spread_m=10.0, sigma_scale=0.25)
+    pts = _points(arm, cand)
+    i = int(np.nonzero(cand.link_index == cand.links.index("l4"))[0][0])
+    tau = _planted(arm, cand, i) + np.random.default_rng(2).normal(scale=SIGMA)
+    a = ref.refine(Q[None], tau[None], pts[i][None], posterior=True)
+    b = tight.refine(Q[None], tau[None], pts[i][None], posterior=True)
+    np.testing.assert_allclose(b.snr, a.snr, rtol=1e-12)
+    assert a.posterior is not None and b.posterior is not None
+    pa, pb = a.posterior[0], b.posterior[0]
+    assert pa is not None and pb is not None
+    d2 = np.sum((pa.p_base - pts[i]) ** 2, axis=1) / ref.config.prior_m**2
+    np.testing.assert_allclose(pb.cost - d2, 16.0 * (pa.cost - d2), rtol=1e-6, atol=1e-9)
+    with pytest.raises(ConfigError, match="sigma_scale"):
+        RefineConfig(sigma_scale=0.0)
+
+
 def test_sigma_shape_checked(arm: RobotModel) -> None:
     cand = CandidateSet.from_points(arm.sample_surface(10, rng=np.random.default_rng(0)))
     with pytest.raises(ConfigError, match=r"sigma must be \(4,\) positive"):

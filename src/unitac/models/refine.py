@@ -79,7 +79,9 @@ class RefineConfig:
     bundles without the key get); point: which point of the posterior in the radius is the
     estimate (`POINTS`; ``mode`` what bundles without the key get): with ``mean`` or
     ``mean_surface`` the chosen candidate (its index, link, region and force) is the one
-    nearest the posterior mean."""
+    nearest the posterior mean; sigma_scale: the torque noise the residual is whitened by, as
+    a multiple of the detector's rest σ (1: σ, what bundles without the key get; a press mean
+    over many frames is less noisy than one rest frame)."""
 
     radius_m: float = 0.12
     prior_m: float = 0.05
@@ -93,9 +95,10 @@ class RefineConfig:
     max_fit: float = 0.0
     force_prior: float = 0.0
     point: str = "mode"
+    sigma_scale: float = 1.0
 
     def __post_init__(self) -> None:
-        for name in ("radius_m", "prior_m", "max_spread_m", "mu"):
+        for name in ("radius_m", "prior_m", "max_spread_m", "mu", "sigma_scale"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"must be > 0, got {getattr(self, name)}", field=name)
         if min(self.model_error, self.min_snr, self.max_fit, self.force_prior) < 0:
@@ -274,7 +277,13 @@ class Refiner:
                 f"sigma must be ({robot.n},) positive torque noise [Nm], got {sig.shape}",
                 field="sigma",
             )
-        self.weights = 1.0 / sig
+        self.weights = 1.0 / (sig * self.config.sigma_scale)
+
+    def snr(self, tau_ext: FloatArray) -> FloatArray:
+        """‖τ_ext / σ‖ (N,) of tau_ext (N, n) [Nm] in the detector's rest σ (the `min_snr`
+        gate's units, whatever the residual's `RefineConfig.sigma_scale`)."""
+        out: FloatArray = np.linalg.norm(tau_ext * self.weights, axis=1) * self.config.sigma_scale
+        return out
 
     def refine(
         self,
@@ -305,7 +314,7 @@ class Refiner:
         used = np.zeros(n, dtype=bool)
         index = np.full(n, -1, dtype=np.int64)
         spread = np.full(n, np.nan)
-        snr = np.linalg.norm(ts * self.weights, axis=1)
+        snr = self.snr(ts)
         todo = np.nonzero(snr >= self.config.min_snr)[0]
         post: list[Posterior | None] = [None] * n
         for s in range(0, todo.size, chunk):
@@ -411,7 +420,7 @@ class Refiner:
         in `refine`."""
         ts = np.asarray(tau_ext, dtype=np.float64).reshape(1, -1)
         pl = np.asarray(p_learned, dtype=np.float64).reshape(1, 3)
-        snr = np.linalg.norm(ts * self.weights, axis=1)
+        snr = self.snr(ts)
         d2 = np.sum((geometry.p_base[0] - pl) ** 2, axis=1)
         near = np.nonzero(d2 <= self.config.radius_m**2)[0]
         none_post = (None,) if posterior else None
@@ -657,7 +666,7 @@ class LiveRefiner:
         robot = ref.localizer.robot
         ext = tared_external_torque(robot, q[None], tau_in[None], tare, qr)[0]
         pl = np.asarray(p_learned, dtype=np.float64).reshape(1, 3)
-        snr = np.array([np.linalg.norm(ext * ref.weights)])
+        snr = ref.snr(ext[None])
         d2 = np.sum((cones.geometry.p_base[0] - pl) ** 2, axis=1)
         near = np.nonzero(d2 <= ref.config.radius_m**2)[0]
         none = Refined(
