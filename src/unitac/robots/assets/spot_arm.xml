@@ -21,7 +21,16 @@
       <geom rgba="0.2 0.2 0.2 1"/>
     </default>
     <default class="foot">
-      <geom condim="6" friction="1.0 0.02 0.001" priority="1" rgba="0.1 0.1 0.1 1"/>
+      <!-- Torsional friction (friction[1], a length: MuJoCo bounds the moment about the contact
+        normal by it times the normal force; priority 1, so the feet's, not the floor's, is used).
+        A rubber ball of R = 0.036 m on a rigid floor under F = 138 N (56.35 kg on four feet;
+        80 N for the 33 kg body alone) has a Hertz patch of radius a = (3 F R / (4 E*))^(1/3),
+        E* = E / (1 - 0.5^2), E 2-10 MPa: a = 6.5-11.2 mm (5.5-9.3 mm at 80 N). The Hertz
+        pressure's torsional friction moment is (3 pi / 16) mu N a = 0.589 mu N a, so at mu 1 the
+        coefficient is 3.9-6.6 mm (3.2-5.5 mm). MuJoCo's default 0.005 m lies in that range: it is
+        used. (Before session 18: 0.02 m, 3-5x that, which carried the yaw moment of a push that
+        no leg joint sees; docs/sim.md, docs/results.md "Session 18 (H1)".) -->
+      <geom condim="6" friction="1.0 0.005 0.001" priority="1" rgba="0.1 0.1 0.1 1"/>
     </default>
     <default class="arm">
       <geom rgba="0.25 0.25 0.25 1"/>
