@@ -15,7 +15,8 @@ push) and late (1.00-1.25 s), against the true [f; p × f].
 
 Printed per coefficient and window:
 - the share of the true yaw moment the legs see: the least-squares slope of measured on true
-  mz over the pushes (all, and the side pushes only);
+  mz over the pushes (all, and the side pushes only), and the range of measured / true over
+  the side pushes;
 - the model error per newton, RMS over pushes of (z − z_true) / |f| (fx .. mz; force rows N/N,
   moment rows m), as in docs/results.md;
 - the feet's contact torque about the vertical per newton of push (what no joint sees), RMS;
@@ -205,6 +206,10 @@ def summary(rows: list[Push]) -> dict[str, Any]:
         out[name] = {
             "yaw_share": float(z[:, 5] @ zt[:, 5] / (zt[:, 5] @ zt[:, 5])),
             "yaw_share_side": float(z[side, 5] @ zt[side, 5] / (zt[side, 5] @ zt[side, 5])),
+            "yaw_share_side_range": [
+                float(np.min(z[side, 5] / zt[side, 5])),
+                float(np.max(z[side, 5] / zt[side, 5])),
+            ],
             "error_per_newton": dict(
                 zip(NAMES, np.sqrt(np.mean(err**2, axis=0)).tolist(), strict=True)
             ),
@@ -270,12 +275,16 @@ def _print(mu_t: float, res: dict[str, Any]) -> None:
     print(
         f"## torsional coefficient {mu_t:g} m ({res['pushes']} pushes, {res['side_pushes']} side)"
     )
-    print("| window | yaw share (all) | yaw share (sides) | " + " | ".join(NAMES) + " |")
-    print("|---|---:|---:|" + "---:|" * len(NAMES))
+    head = "| window | yaw share (all) | yaw share (sides) | per side push | "
+    print(head + " | ".join(NAMES) + " |")
+    print("|---|---:|---:|---:|" + "---:|" * len(NAMES))
     for w in WINDOWS:
         r = res[w]
         e = " | ".join(f"{r['error_per_newton'][k]:.3f}" for k in NAMES)
-        print(f"| {w} | {r['yaw_share']:.2f} | {r['yaw_share_side']:.2f} | {e} |")
+        lo, hi = r["yaw_share_side_range"]
+        print(
+            f"| {w} | {r['yaw_share']:.2f} | {r['yaw_share_side']:.2f} | {lo:.2f}-{hi:.2f} | {e} |"
+        )
     tz = res["feet_vertical_torque_per_newton_m"]
     print(
         f"feet's vertical contact torque per newton (RMS): early {tz[0]:.4f} m, late "

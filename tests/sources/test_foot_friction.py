@@ -15,8 +15,9 @@ from unitac.sources.sim import SimSource
 from unitac.sources.sim.instances import InstanceModel
 from unitac.types import SurfacePoint
 
-#: the session-18 measurement (benchmarks/foot_friction.py, side pushes, the press mean over
-#: 1 s): 0.87-1.06 of the true yaw moment at 0.005 m, 0.06-1.94 at the old 0.02 m
+#: from the session-18 measurement (benchmarks/foot_friction.py, 16 side pushes of 5-25 N, the
+#: press mean over 1 s): 0.93-1.06 of the true yaw moment at 0.005 m, -0.06 to 1.94 at the old
+#: 0.02 m; this test's three pushes: 0.92-0.96 and 0.35-1.23
 YAW_TOLERANCE = 0.15
 
 
