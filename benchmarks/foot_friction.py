@@ -23,7 +23,8 @@ Printed per coefficient and window:
 - the stance: the largest horizontal slip of a foot centre [mm] and body yaw change [mrad]
   from before a push to 1 s after its release.
 ``--actions``: also the stance over the simulated sidepass and turns (from home, feet planted):
-foot slip and body yaw change from before the action to 1 s after its end.
+foot slip and body yaw change from before the action to 1 s after its end. ``--trace``: the
+time course of the first side push (fy and mz error per newton per 0.25 s, body velocities).
 """
 
 from __future__ import annotations
@@ -194,6 +195,35 @@ def actions(src: Any, feet: Any) -> list[dict[str, Any]]:
     return rows
 
 
+def trace(src: Any, st: Any, push: tuple[int, Any, Any], *, bins: int = 12) -> list[str]:
+    """The time course of one push: per 0.25 s bin the error per newton of fy and mz (the mean
+    q, τ of the bin), and at the bin's end the body's lateral velocity [mm/s] and yaw rate
+    [mrad/s] (body frame: the free joint's velocities)."""
+    cfg, sp, f_b = push
+    rate = src.rate_hz
+    src.set_configuration(cfg)
+    src.apply_force(None)
+    qs, ts, _ = _run(src, round(1.0 * rate))
+    s0 = st.measure(qs[-round(0.5 * rate) :].mean(axis=0), ts[-round(0.5 * rate) :].mean(axis=0))
+    src.apply_force(sp, f_b)
+    n = round(0.25 * rate)
+    lines = [f"  one {sp.region} push of {np.linalg.norm(f_b):.1f} N:"]
+    for k in range(bins):
+        qs, ts, _ = _run(src, n)
+        tr = src.last_truth
+        z = st.measure(qs.mean(axis=0), ts.mean(axis=0)) - s0
+        fm = float(np.linalg.norm(tr.f_base))
+        e_fy = (z[1] - tr.f_base[1]) / fm
+        e_mz = (z[5] - np.cross(tr.p_base, tr.f_base)[2]) / fm
+        v = src.data.qvel
+        lines.append(
+            f"    {0.25 * k:.2f}-{0.25 * (k + 1):.2f} s: error/N fy {e_fy:+.3f}, mz {e_mz:+.3f} m;"
+            f" vy {v[1] * 1e3:+.1f} mm/s, yaw rate {v[5] * 1e3:+.1f} mrad/s"
+        )
+    src.apply_force(None)
+    return lines
+
+
 def summary(rows: list[Push]) -> dict[str, Any]:
     """Yaw share, error per newton and stance of a coefficient's pushes."""
     zt = np.array([r.z_true for r in rows])
@@ -246,6 +276,9 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--actions", action="store_true", help="also the sidepass and turns")
     ap.add_argument("--out", default=None, help="write the results as JSON here")
+    ap.add_argument(
+        "--trace", action="store_true", help="also the time course of the first side push"
+    )
     args = ap.parse_args()
     from unitac.models.leg_wrench import StandingStatics, find_feet
     from unitac.robots import load_robot
@@ -264,6 +297,9 @@ def main() -> None:
         res = summary(pushes(src, st, feet, plan))
         if args.actions:
             res["actions"] = actions(src, feet)
+        if args.trace:
+            side = next(p for p in plan if p[1].region in ("left", "right"))
+            res["trace"] = trace(src, st, side)
         results[f"{mu_t:g}"] = res
         _print(mu_t, res)
     if args.out:
@@ -291,6 +327,8 @@ def _print(mu_t: float, res: dict[str, Any]) -> None:
         f"{tz[1]:.4f} m; largest foot slip {res['max_foot_slip_mm']:.2f} mm, body yaw change "
         f"{res['max_abs_yaw_change_mrad']:.2f} mrad"
     )
+    for line in res.get("trace", []):
+        print(line)
     for a in res.get("actions", []):
         print(
             f"  {a['action']}: foot slip {a['foot_slip_mm']:.2f} mm, yaw change "
