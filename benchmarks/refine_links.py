@@ -233,7 +233,6 @@ def main() -> None:
     rows = np.flatnonzero(te.contact & (pred.p_contact > 0.5) & np.isin(te.link, links))
     ext = tared_external_torque(robot, te.q[rows], press[rows], ta[rows], qr[rows])
     out = ref.refine(te.q[rows], ext, pred.p_base[rows], posterior=True)
-    _mmse_table(te, rows, out, args.temperature)
     if args.wide > 0:
         ref2 = replace(ref.config, radius_m=args.wide)
         ref.config, keep = ref2, ref.config
@@ -242,6 +241,7 @@ def main() -> None:
         _wide_table(te, rows, pred.p_base[rows], out, out2, keep)
     print(f"{args.split}, links {links}, refine {ref.config}")
     frame_table(te, rows, pred.p_base[rows], out, ref.config, _since_onset(te)[rows])
+    _mmse_table(te, rows, out, args.temperature)
     if not args.no_bound:
         bound_table(te, robot, ta, qr, links, args.samples)
 
