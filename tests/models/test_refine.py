@@ -12,8 +12,6 @@ from unitac.errors import BundleError, ConfigError, UnknownNameError
 from unitac.models.force import FORCE_PRIOR
 from unitac.models.model_based import CandidateSet
 from unitac.models.refine import (
-    FIXED_MIN_SNR,
-    FIXED_POINT,
     RefineConfig,
     Refiner,
     posterior_mean,
@@ -166,7 +164,7 @@ def test_places_a_touch_the_exact_model_places_within_2_cm(arm: RobotModel, poin
     "Session 18 (H4)"); the mean point is the posterior's mean, its candidate the one nearest
     it (the mode's: the least-cost one), and the one-frame path gives the same point."""
     exact_model = {"model_error": 0.0}  # the planted torques are the model's own
-    ref, cand = _refiner(arm, n=400, point=point, min_snr=FIXED_MIN_SNR, **exact_model)
+    ref, cand = _refiner(arm, n=400, point=point, min_snr=3.0, **exact_model)
     whole, _ = _refiner(arm, n=400, radius_m=10.0, prior_m=1e3, max_spread_m=10.0, **exact_model)
     pts = _points(arm, cand)
     rng = np.random.default_rng(3)
@@ -270,16 +268,15 @@ def fr3_refined(fr3: RobotModel) -> tuple[Any, Any]:
 
 def test_bundle_records_the_refinement_on_fixed_bases(fr3_refined: tuple[Any, Any]) -> None:
     b, _ = fr3_refined
-    # new bundles fit the force with the network's as its prior (`unitac.models.force`) and
-    # report the posterior mean, refining from FIXED_MIN_SNR noise units
-    want = RefineConfig(force_prior=FORCE_PRIOR, point=FIXED_POINT, min_snr=FIXED_MIN_SNR)
-    assert RefineConfig.from_json(b.config["refine"]) == want
+    # new bundles fit the force with the network's as its prior (`unitac.models.force`); the
+    # point is the posterior's mode (the mean is an option: docs/results.md "Session 18 (H4)")
+    assert RefineConfig.from_json(b.config["refine"]) == RefineConfig(force_prior=FORCE_PRIOR)
     assert b.tensor("surface.p_link").shape == (400, 3)
     # a bundle written before the keys existed loads with the cone NNLS force alone, its
-    # least-cost candidate and the old least SNR
-    new = ("force_prior", "point", "min_snr")
+    # least-cost candidate and the whole rest σ
+    new = ("force_prior", "point", "sigma_scale")
     old = RefineConfig.from_json({k: v for k, v in b.config["refine"].items() if k not in new})
-    assert (old.force_prior, old.point, old.min_snr) == (0.0, "mode", 10.0)
+    assert (old.force_prior, old.point, old.sigma_scale) == (0.0, "mode", 1.0)
 
 
 def test_refusals_name_the_option(arm: RobotModel, arm_frames: Any) -> None:

@@ -56,13 +56,6 @@ FORCE_TORQUES: tuple[str, ...] = ("frame", "press")
 #: inside the link); ``mean_surface`` the candidate nearest that mean
 POINTS: tuple[str, ...] = ("mode", "mean", "mean_surface")
 
-#: the point (`POINTS`) and the least SNR [noise units] new fixed-base bundles refine with
-#: (docs/results.md, "Session 18 (H4)": on FR3's held-out splits the posterior mean beat its
-#: mode, and presses of 3-10 rest σ were placed better refined than not); a bundle without the
-#: keys keeps ``mode`` and 10, the dataclass defaults
-FIXED_POINT = "mean"
-FIXED_MIN_SNR = 3.0
-
 
 @dataclass(frozen=True)
 class RefineConfig:

@@ -313,14 +313,13 @@ def _fit_refine(
             field="refine",
         )
     from ..force import FORCE_PRIOR
-    from ..refine import FIXED_MIN_SNR, FIXED_POINT, RefineConfig
+    from ..refine import RefineConfig
     from ..train import _surface
 
     opts = config.apply_to(ctx.options)
     _surface(robot, opts, parts.sections, parts.tensors, points=ctx.surface)
     if not robot.floating_base:
-        fixed = RefineConfig(force_prior=FORCE_PRIOR, point=FIXED_POINT, min_snr=FIXED_MIN_SNR)
-        parts.sections["refine"] = fixed.to_json()
+        parts.sections["refine"] = RefineConfig(force_prior=FORCE_PRIOR).to_json()
         return
     from ..model_based import CandidateSet
     from ..refine_floating import FLOATING_DEFAULT, fit_floating
