@@ -857,3 +857,183 @@ def test_fit_confidence_fits_the_weight_by_certainty_only_when_asked(
             if (r["weight"], r["cut"]) == (on.physics.tight_weight, on.physics.tight_certainty)
         )
         assert all(a <= b for a, b in zip(chosen["wrong"], rep["fixed"]["wrong"], strict=True))
+
+
+def test_log_pool_maths() -> None:
+    """The log-linear pool: two members that agree give a surer p than either (where the
+    linear mixture, always between them, cannot); a zero in one member is its floor, not a
+    veto: the other member still orders the classes; a = 1, b = 0 is the residual transfer up
+    to its floor; the (N, K + 1) form used by the fit is the same pool."""
+    from unitac.behaviors.physics_confidence import _log_pool_matrix, _matrix, log_pool
+
+    names = ["A", "B", "C"]
+    res, phys = {"A": 0.85, "B": 0.1}, {"A": 1.0}
+    pooled = log_pool(phys, res, names, a=1.0, b=1.0, floor=0.01)
+    assert pooled["A"] > res["A"] and pooled["A"] >= 0.9
+    assert mix(phys, res, 0.25)["A"] < 0.9  # the linear pool of the same members
+    # both members 0.8 sure: the pool is surer than either
+    two = log_pool({"A": 0.8, "B": 0.1}, {"A": 0.8, "C": 0.1}, names, a=1.0, b=1.0, floor=0.01)
+    assert two["A"] > 0.8 + 0.1 and 0.0 <= sum(two.values()) <= 1.0 + 1e-12
+    # the physics gives A and B nothing (all its mass "no region"): not a veto of either, the
+    # residual transfer orders them, p(A)/p(B) = (res A / res B)^a
+    for a in (0.5, 1.0):
+        out = log_pool({}, {"A": 0.6, "B": 0.2}, names, a=a, b=1.0, floor=0.01)
+        assert out["A"] > 0.0 and out["B"] > 0.0
+        assert out["A"] / out["B"] == pytest.approx(3.0**a)
+        # the zero is the floor: no less than a physics that gives A exactly the floor
+        at_floor = log_pool({"A": 0.01}, {"A": 0.6, "B": 0.2}, names, a=a, b=1.0, floor=0.01)
+        assert out["A"] / out["B"] == pytest.approx(at_floor["A"] / at_floor["B"])
+    # a = 1, b = 0: the residual transfer (the classes under the floor raised to it)
+    alone = log_pool({"C": 1.0}, res, names, a=1.0, b=0.0, floor=0.001)
+    assert alone == pytest.approx({**res, "C": 0.0}, abs=0.002)
+    # the matrix form: the same numbers
+    cases = [({"A": 0.3}, {"B": 0.5, "C": 0.2}), ({}, {"A": 0.9}), ({"B": 1.0}, {})]
+    r_mat = _matrix([r for _, r in cases], names)
+    p_mat = _matrix([p for p, _ in cases], names)
+    m = _log_pool_matrix(r_mat, p_mat, 0.75, 0.5, 0.05)
+    for row, (p, r) in zip(m, cases, strict=True):
+        want = log_pool(p, r, names, a=0.75, b=0.5, floor=0.05)
+        assert dict(zip(names, row[:-1], strict=True)) == pytest.approx(want)
+
+
+def test_log_pool_config_and_old_sections() -> None:
+    """``pool`` round-trips; a section without it (bundles before session 18) reads as the
+    linear pool; bad values are one-line errors naming the key."""
+    cfg = PhysicsConfig(
+        temperature=2.0,
+        weight=0.25,
+        pool="log",
+        pool_residual=0.75,
+        pool_physics=0.5,
+        pool_temperature=4.0,
+        pool_floor=0.01,
+    )
+    assert PhysicsConfig.from_json({**cfg.to_json(), "fit": {"log_pool": {}}}) == cfg
+    old = PhysicsConfig.from_json({"temperature": 2.0, "weight": 0.25, "fallback": "whole"})
+    assert old.pool == "linear"
+    with pytest.raises(BundleError, match="unknown pool 'geometric'"):
+        PhysicsConfig.from_json({"pool": "geometric"})
+    with pytest.raises(BundleError, match="pool_floor"):
+        PhysicsConfig.from_json({"pool": "log", "pool_floor": 0.0})
+    with pytest.raises(BundleError, match="pool_physics"):
+        PhysicsConfig.from_json({"pool": "log", "pool_physics": -1.0})
+    with pytest.raises(ConfigError, match="tight_weight"):
+        PhysicsConfig(pool="log", tight_weight=0.5)
+
+
+def test_log_pool_live_equals_offline_and_lifts_agreeing_members(
+    arm: RobotModel, setup: tuple
+) -> None:
+    """Tight posteriors on the hand's top face and a residual transfer ~0.75 sure of it: the
+    log pool is surer of the top than the residual transfer and than the linear pool (which
+    stays under 0.9); b = 0 gives the residual transfer exactly; a posterior the refiner did
+    not use gives the residual transfer alone; `frame_probs` equals the live numbers."""
+    ref, cand, labels, cls = setup
+    res = _wide_residuals(arm, cls)
+    log = PhysicsConfig(temperature=2.0, weight=0.25, pool="log", pool_temperature=2.0)
+    lin = dataclasses.replace(log, pool="linear")
+    got = _top_edge_posteriors(ref, cand, arm)
+    live = []
+    for p, post in got:
+
+        def probs(cfg: PhysicsConfig, post: Posterior = post, p: np.ndarray = p) -> dict:
+            conf = PhysicsConfidence(cls, res, labels=labels, source=lambda _: post, config=cfg)
+            return dict(conf.region_probs(p, Q))
+
+        r = res.region_probs(p, Q)
+        pooled = probs(log)
+        assert pooled["hand_top"] > r.get("hand_top", 0.0)
+        assert pooled["hand_top"] > probs(lin)["hand_top"]
+        assert sum(pooled.values()) <= 1.0 + 1e-12
+        assert probs(dataclasses.replace(log, pool_physics=0.0)) == r
+        unused = dataclasses.replace(post, used=False)
+        assert probs(log, post=unused) == r
+        live.append(pooled)
+    assert max(probs(lin, post=post, p=p)["hand_top"] for p, post in got) < 0.9
+    assert min(x["hand_top"] for x in live) >= 0.9
+    n = len(got)
+    frames = PhysicsFrames(
+        [post for _, post in got],
+        np.array([p for p, _ in got]),
+        np.tile(Q, (n, 1)),
+        [res.region_probs(p, Q) for p, _ in got],
+        ["hand_top"] * n,
+        np.arange(n),
+    )
+    for off, want in zip(frame_probs(cls, frames, labels, log), live, strict=True):
+        assert off == pytest.approx(want, abs=1e-9)
+
+
+def test_fit_log_pool_keeps_only_a_safe_pool(arm: RobotModel, setup: tuple) -> None:
+    """Held-out presses whose physics is right and the residual transfer 0.8 sure of the top:
+    the fit takes a log pool (lower log loss than the linear pool, no more wrong presses, more
+    right ones) and its probabilities are `frame_probs`' of the chosen config; told one press
+    of 20 was the other face, the pools that fire it are refused (here every one replayed:
+    the linear pool stays)."""
+    from unitac.behaviors.physics_confidence import fit_log_pool
+
+    ref, cand, labels, cls = setup
+    got = _top_edge_posteriors(ref, cand, arm)
+    n = len(got)
+    posts: list[Posterior | None] = [post for _, post in got]
+    p = np.array([pt for pt, _ in got])
+    q = np.tile(Q, (n, 1))
+    truth: list[str | None] = ["hand_top"] * n
+    agree = [{"hand_top": 0.8, "hand_side": 0.2}] * n
+    lin = PhysicsConfig(temperature=2.0, weight=0.25)
+    good = PhysicsFrames(posts, p, q, agree, truth, np.arange(n), np.zeros(n))
+    probs: list = []
+    cfg, rep = fit_log_pool(cls, good, labels, lin, probs_out=probs)
+    assert cfg.pool == "log" and rep["chosen"] is not None
+    chosen = rep["replayed"][-1]
+    assert chosen["log_loss"] < rep["linear"]["log_loss"]
+    assert all(a <= b for a, b in zip(chosen["wrong"], rep["linear"]["wrong"], strict=True))
+    assert sum(chosen["right"]) > sum(rep["linear"]["right"])
+    for a, b in zip(probs, frame_probs(cls, good, labels, cfg), strict=True):
+        assert a == pytest.approx(dict(b), abs=1e-9)
+    # five presses per posterior, one of them told the other face, the residual transfer 0.7
+    # sure (the linear pool fires none): every pool surer than it fires the wrong one too
+    m = 5 * n
+    one_off = ["hand_top"] * m
+    one_off[0] = "hand_side"
+    bad = PhysicsFrames(
+        posts * 5,
+        np.tile(p, (5, 1)),
+        np.tile(Q, (m, 1)),
+        [{"hand_top": 0.7, "hand_side": 0.3}] * m,
+        one_off,
+        np.arange(m),
+        np.zeros(m),
+    )
+    cfg_bad, rep_bad = fit_log_pool(cls, bad, labels, lin)
+    assert rep_bad["linear"]["wrong"] == [0, 0, 0, 0]
+    assert rep_bad["replayed"]  # the rule had pools to refuse
+    assert all(sum(r["wrong"]) > 0 for r in rep_bad["replayed"])
+    assert cfg_bad == lin and rep_bad["chosen"] is None
+
+
+def test_fit_confidence_fits_the_log_pool_only_when_asked(
+    arm: RobotModel, toy_bundle: tuple
+) -> None:
+    """`fit_confidence(log_pool=True)` reports the pools it replayed and keeps one only if it
+    acts wrongly no more often than the linear pool fitted first; off, the linear pool."""
+    from unitac.behaviors.physics_confidence import fit_confidence
+    from unitac.models.bundle import Bundle
+    from unitac.runtime.confidence import measure_calibration
+
+    b, frames = toy_bundle
+    copy = Bundle(dict(b.config), b.tensors)
+    copy.attach_robot(arm)
+    measure_calibration(copy, frames).store(copy)
+    cls = parse_region_map(MAP).bind(arm)
+    off = fit_confidence(copy, cls, frames)
+    assert off.physics.pool == "linear" and "log_pool" not in off.report
+    on = fit_confidence(copy, cls, frames, log_pool=True)
+    rep = on.report["log_pool"]
+    assert rep["pools"] > 0 and on.physics.weight == off.physics.weight
+    assert on.physics.temperature == off.physics.temperature
+    if on.physics.pool == "log":
+        chosen = rep["replayed"][-1]
+        assert all(a <= b for a, b in zip(chosen["wrong"], rep["linear"]["wrong"], strict=True))
+    else:
+        assert on.physics == off.physics

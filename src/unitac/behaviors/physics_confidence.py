@@ -20,18 +20,23 @@ where they do not (links near the base, lines of action). `PhysicsConfidence`:
    candidate instead (`unitac.models.refine.WholePosterior`: uniform prior, no network
    prior), and (``veto``) a region that posterior makes implausible (< `veto` at
    `veto_temperature`) gets probability 0 whatever the mixture says: a touch whose torques no
-   push on the arm could give is never acted on as the arm, wherever the network put it.
+   push on the arm could give is never acted on as the arm, wherever the network put it;
+6. optionally (``pool: log``, session 18) where the refiner chose a point the two are
+   combined as independent evidence instead of mixed: p(R) ∝ p_res(R)^a · p_phys(R)^b over
+   the map's regions and "no region", each member floored at ε (`log_pool`), so that two
+   members that agree give a surer p than either, which a linear pool never can.
 
 The temperature T, the weight w and the veto's temperature are fitted on held-out touches
 (`fit_physics`, `fit_veto`: the calibration-only recordings, never the scenarios that measure
 the behaviours) and stored in the bundle (config ``physics_confidence``). A bundle without
 that section, or a sensor without a refiner, decides with `RegionConfidence` as before
 (`bundle_confidence`); a section without ``scope`` and ``veto`` (older bundles) reads as the
-radius posterior without a veto.
+radius posterior without a veto, one without ``pool`` as the linear mixture.
 """
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, replace
 from typing import Any, Protocol
@@ -111,6 +116,12 @@ FALLBACKS = ("residual", "whole")
 DEFAULT_FALLBACK = "whole"
 
 
+#: how `PhysicsConfidence` combines the physics with the residual transfer where the refiner
+#: chose a point: ``linear`` w p_phys + (1 − w) p_res (bundles before session 18), ``log`` the
+#: log-linear pool p ∝ p_res^a p_phys^b (`log_pool`, fitted by `fit_log_pool`)
+POOLS = ("linear", "log")
+
+
 @dataclass(frozen=True)
 class PhysicsConfig:
     """temperature: T of exp(−cost/2T) (> 0; 1: the refiner's own cost); weight: w of the
@@ -131,7 +142,13 @@ class PhysicsConfig:
     (`unitac.runtime.confidence.certainty_of` of its posterior: log of the spread [m]): a
     frame whose certainty is <= `tight_certainty` (a tight posterior the refiner used) mixes
     the physics at `tight_weight` instead of `weight` (`fit_certainty_weight`); None: `weight`
-    everywhere (bundles before session 17 H4: as before)."""
+    everywhere (bundles before session 17 H4: as before).
+    pool: `POOLS`; with ``log``, where the primary physics posterior (`scope`) is used, the
+    region probabilities are `log_pool` of the physics at `pool_temperature` and the residual
+    transfer with exponents `pool_residual` (a) and `pool_physics` (b) and floor `pool_floor`
+    (ε); `pool_physics` 0: the residual transfer alone. Elsewhere (the refiner fell back)
+    everything is as with ``linear``: the residual transfer alone, or with ``fallback:
+    whole`` mixed linearly at `temperature`, `weight`. Not with `tight_weight`."""
 
     temperature: float = 1.0
     weight: float = 1.0
@@ -142,6 +159,11 @@ class PhysicsConfig:
     fallback: str = "residual"
     tight_weight: float | None = None
     tight_certainty: float = 0.0
+    pool: str = "linear"
+    pool_residual: float = 1.0
+    pool_physics: float = 1.0
+    pool_temperature: float = 1.0
+    pool_floor: float = 0.01
     version: int = 1
 
     def __post_init__(self) -> None:
@@ -163,8 +185,26 @@ class PhysicsConfig:
             raise ConfigError(f"must be in [0, 1], got {self.tight_weight}", field="tight_weight")
         if not 0.0 <= self.min_weight < 1.0:
             raise ConfigError(f"must be in [0, 1), got {self.min_weight}", field="min_weight")
+        self._check_pool()
         if self.version != 1:
             raise ConfigError(f"unknown version {self.version}; valid: 1", field="version")
+
+    def _check_pool(self) -> None:
+        if self.pool not in POOLS:
+            raise ConfigError(f"unknown pool {self.pool!r}; valid: {list(POOLS)}", field="pool")
+        for name in ("pool_residual", "pool_physics"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0.0):
+                raise ConfigError(f"must be a finite number >= 0, got {v}", field=name)
+        if not self.pool_temperature > 0:
+            raise ConfigError(f"must be > 0, got {self.pool_temperature}", field="pool_temperature")
+        if not 0.0 < self.pool_floor < 1.0:
+            raise ConfigError(f"must be in (0, 1), got {self.pool_floor}", field="pool_floor")
+        if self.pool == "log" and self.tight_weight is not None:
+            raise ConfigError(
+                "the log pool has no weight by certainty (tight_weight must be null)",
+                field="pool",
+            )
 
     def to_json(self) -> dict[str, Any]:
         return asdict(self)
@@ -245,6 +285,29 @@ def mix(phys: Mapping[str, float], res: Mapping[str, float], weight: float) -> d
     return out
 
 
+def log_pool(
+    phys: Mapping[str, float],
+    res: Mapping[str, float],
+    names: Sequence[str],
+    *,
+    a: float,
+    b: float,
+    floor: float,
+) -> dict[str, float]:
+    """The log-linear pool of two region distributions: p(R) ∝ max(p_res(R), ε)^a ·
+    max(p_phys(R), ε)^b over the regions `names` (and any other key of either) and "no
+    region" (each member's 1 − Σ, clipped at 0), normalised over those classes; returned
+    without "no region" (sum < 1, the rest is "no region"). The floor ε keeps a member's zero
+    from vetoing a class alone. a = 1, b = 0: the residual transfer up to its floor."""
+    keys = list(dict.fromkeys([*names, *res, *phys]))
+    pr = np.array([res.get(k, 0.0) for k in keys] + [1.0 - sum(res.values())])
+    pp = np.array([phys.get(k, 0.0) for k in keys] + [1.0 - sum(phys.values())])
+    lg = a * np.log(np.maximum(pr, floor)) + b * np.log(np.maximum(pp, floor))
+    v = np.exp(lg - np.max(lg))
+    v /= np.sum(v)
+    return {k: float(x) for k, x in zip(keys, v[:-1], strict=True)}
+
+
 class PhysicsConfidence:
     """Region probabilities from the refiner's posterior of the frame being decided, mixed
     with the residual transfer `fallback` (see the module docstring).
@@ -289,7 +352,8 @@ class PhysicsConfidence:
         cfg = self.config
         qv = np.asarray(q, dtype=np.float64)
         whole = whole_of(post)
-        phys_post = whole if cfg.scope == "whole" else post
+        primary = whole if cfg.scope == "whole" else post
+        phys_post = primary
         if (phys_post is None or not phys_post.used) and cfg.fallback == "whole":
             phys_post = whole  # the refiner fell back: the physics over every candidate
         # the residual transfer's neighbours by this frame's certainty too, where fitted
@@ -298,9 +362,22 @@ class PhysicsConfidence:
         cert = c_frame if self.fallback.calibration.uses_certainty else None
         # the weight by certainty only where the refiner chose a point from a tight posterior
         w = cfg.weight_for(c_frame if post is not None and post.used else None)
+        pooled = cfg.pool == "log" and phys_post is primary
+        if pooled:
+            w = 1.0 if cfg.pool_physics > 0.0 else 0.0  # b = 0: the residual transfer alone
         if phys_post is None or not phys_post.used or w == 0.0:
             self.fell_back += 1
             out: Mapping[str, float] = self.fallback.region_probs(point, qv, certainty=cert)
+        elif pooled:
+            self.used += 1
+            out = log_pool(
+                self._probs(phys_post, qv, cfg.pool_temperature),
+                self.fallback.region_probs(point, qv, certainty=cert),
+                [r.name for r in self.classifier.map.regions],
+                a=cfg.pool_residual,
+                b=cfg.pool_physics,
+                floor=cfg.pool_floor,
+            )
         else:
             self.used += 1
             phys = self._probs(phys_post, qv, cfg.temperature)
@@ -471,10 +548,19 @@ def frame_probs(
         w = cfg.weight_for(certainties[i] if tight and certainties is not None else None)
         whole = whole_of(post)
         phys_post, c = (whole, c_whole) if cfg.scope == "whole" else (post, c_rad)
+        primary = phys_post
         if (phys_post is None or not phys_post.used) and cfg.fallback == "whole":
             phys_post, c = whole, c_whole
+        pooled = cfg.pool == "log" and phys_post is primary
+        if pooled:
+            w = 1.0 if cfg.pool_physics > 0.0 else 0.0
         p: Mapping[str, float] = res
-        if phys_post is not None and phys_post.used and c is not None and w > 0.0:
+        if phys_post is not None and phys_post.used and c is not None and w > 0.0 and pooled:
+            phys = _sums(phys_post, c, cfg.pool_temperature, cfg.min_weight)
+            p = log_pool(
+                phys, res, c[0], a=cfg.pool_residual, b=cfg.pool_physics, floor=cfg.pool_floor
+            )
+        elif phys_post is not None and phys_post.used and c is not None and w > 0.0:
             phys = _sums(phys_post, c, cfg.temperature, cfg.min_weight)
             p = mix(phys, res, w) if w < 1.0 else phys
         if cfg.veto > 0.0 and whole is not None and c_whole is not None:
@@ -806,6 +892,139 @@ def fit_certainty_weight(
     return best[1], rep
 
 
+#: the log pool's residual exponents a, physics exponents b, physics temperatures and floors ε
+#: `fit_log_pool` tries (every combination)
+POOL_RESIDUAL = (0.5, 0.75, 1.0)
+POOL_PHYSICS = (0.25, 0.5, 0.75, 1.0)
+POOL_FLOORS = (0.001, 0.01, 0.05)
+#: the most pools (least log loss first) `fit_log_pool` replays the dispatcher for
+POOL_CHECKS = 40
+
+
+def _matrix(probs: Sequence[Mapping[str, float]], names: Sequence[str]) -> FloatArray:
+    """(N, K + 1) region probabilities in the order of `names`, the last column "no region"
+    (1 − Σ, clipped at 0)."""
+    m = np.array([[p.get(k, 0.0) for k in names] for p in probs], dtype=np.float64)
+    m = m.reshape(len(probs), len(names))
+    return np.hstack([m, np.maximum(0.0, 1.0 - m.sum(axis=1, keepdims=True))])
+
+
+def _pool_rows(
+    frames: PhysicsFrames,
+    classified: Sequence[tuple[Classified | None, Classified | None]],
+    scope: str,
+) -> list[tuple[int, Posterior, Classified]]:
+    """The frames a log pool combines: those whose primary physics posterior (`scope`) is
+    used and classified, with it."""
+    out: list[tuple[int, Posterior, Classified]] = []
+    for i, (post, (c_rad, c_whole)) in enumerate(zip(frames.posterior, classified, strict=True)):
+        pp, c = (whole_of(post), c_whole) if scope == "whole" else (post, c_rad)
+        if pp is not None and pp.used and c is not None:
+            out.append((i, pp, c))
+    return out
+
+
+def fit_log_pool(
+    classifier: RegionClassifier,
+    frames: PhysicsFrames,
+    labels: NDArray[np.object_],
+    config: PhysicsConfig,
+    *,
+    residual_exponents: Sequence[float] = POOL_RESIDUAL,
+    physics_exponents: Sequence[float] = POOL_PHYSICS,
+    temperatures: Sequence[float] = TEMPERATURES,
+    floors: Sequence[float] = POOL_FLOORS,
+    gates: Sequence[float] = CERTAINTY_GATES,
+    sustain_s: float = 0.25,
+    max_checks: int = POOL_CHECKS,
+    probs_out: list[Mapping[str, float]] | None = None,
+) -> tuple[PhysicsConfig, dict[str, Any]]:
+    """`config` (the fitted linear pool) with the log pool (``pool: log``, `log_pool`) of
+    least `log_loss` on held-out `frames` (their residual transfer cross-fitted) among every
+    (a, b, T, ε) of the grids whose replayed dispatcher (`press_decisions` at every gate of
+    `gates`) acts wrongly on no more presses than `config` does; tried in order of log loss,
+    at most `max_checks` of those with less loss than `config`. None safe: `config` as it is.
+    Returns it and a report (the linear pool's loss, wrong and right presses per gate; the
+    pools replayed; the one chosen); probs_out: the chosen config's probabilities."""
+    if config.veto > 0.0 or config.by_certainty:
+        raise ConfigError(
+            "the log pool is fitted without a veto or a weight by certainty", field="pool"
+        )
+    t_max = _whole_temperature(
+        config.scope, [config.temperature], config.veto, [config.veto_temperature], config.fallback
+    )
+    classified = classify_frames(classifier, frames, labels, max_temperature=t_max)
+    base = frame_probs(classifier, frames, labels, config, classified=classified)
+    base_loss = log_loss(base, frames.truth)
+    base_right, base_wrong = _presses(base, frames, gates, sustain_s)
+    names = tuple(r.name for r in classifier.map.regions)
+    col = {n: j for j, n in enumerate(names)}
+    truth = np.array([len(names) if t is None else col[t] for t in frames.truth], dtype=np.int64)
+    rows = _pool_rows(frames, classified, config.scope)
+    idx = np.array([i for i, _, _ in rows], dtype=np.int64)
+    b_mat = _matrix(base, names)
+    r_mat = _matrix([frames.residual[i] for i in idx], names)
+    scored: list[tuple[float, PhysicsConfig, FloatArray]] = []
+    for t in temperatures:
+        p_mat = _matrix([_sums(p, c, float(t), config.min_weight) for _, p, c in rows], names)
+        for a, b, eps in itertools.product(residual_exponents, physics_exponents, floors):
+            m = b_mat.copy()
+            m[idx] = _log_pool_matrix(r_mat, p_mat, float(a), float(b), float(eps))
+            pt = m[np.arange(truth.size), truth]
+            loss = float(-np.mean(np.log(np.maximum(pt, 1e-3)))) if truth.size else 0.0
+            cfg = replace(
+                config,
+                pool="log",
+                pool_residual=float(a),
+                pool_physics=float(b),
+                pool_temperature=float(t),
+                pool_floor=float(eps),
+            )
+            scored.append((loss, cfg, m))
+    scored.sort(key=lambda x: x[0])
+    best: tuple[PhysicsConfig, list[Mapping[str, float]]] = (config, base)
+    tried: list[dict[str, Any]] = []
+    for loss, cfg, m in [x for x in scored if x[0] < base_loss - 1e-12][:max_checks]:
+        probs: list[Mapping[str, float]] = [
+            {n: float(x) for n, x in zip(names, row[:-1], strict=True)} for row in m
+        ]
+        right, wrong = _presses(probs, frames, gates, sustain_s)
+        safe = all(x <= y for x, y in zip(wrong, base_wrong, strict=True))
+        tried.append({**_pool_key(cfg), "log_loss": round(loss, 4), "wrong": wrong, "right": right})
+        if safe:
+            best = (cfg, probs)
+            break
+    if probs_out is not None:
+        probs_out[:] = best[1]
+    rep = {
+        "gates": list(gates),
+        "linear": {"log_loss": round(base_loss, 4), "wrong": base_wrong, "right": base_right},
+        "pools": len(scored),
+        "replayed": tried,
+        "chosen": _pool_key(best[0]) if best[0].pool == "log" else None,
+    }
+    return best[0], rep
+
+
+def _log_pool_matrix(
+    res: FloatArray, phys: FloatArray, a: float, b: float, floor: float
+) -> FloatArray:
+    """`log_pool` of (N, K + 1) class probabilities (last column "no region"), row by row."""
+    lg = a * np.log(np.maximum(res, floor)) + b * np.log(np.maximum(phys, floor))
+    v = np.exp(lg - lg.max(axis=1, keepdims=True))
+    out: FloatArray = v / v.sum(axis=1, keepdims=True)
+    return out
+
+
+def _pool_key(cfg: PhysicsConfig) -> dict[str, float]:
+    return {
+        "a": cfg.pool_residual,
+        "b": cfg.pool_physics,
+        "temperature": cfg.pool_temperature,
+        "floor": cfg.pool_floor,
+    }
+
+
 def _presses(
     probs: list[Mapping[str, float]], frames: PhysicsFrames, gates: Sequence[float], sustain: float
 ) -> tuple[list[int], list[int]]:
@@ -898,6 +1117,7 @@ def fit_confidence(
     decision_min_presses: int = MIN_PRESSES,
     certainty: bool = False,
     weight_by_certainty: bool = False,
+    log_pool: bool = False,
     **fit: Any,
 ) -> ConfidenceFit:
     """`fit_on_frames`, and with `decision` the press-level calibration of the dispatcher's
@@ -911,7 +1131,9 @@ def fit_confidence(
     estimate is too) and store it in the bundle's calibration (``report["certainty"]``);
     the physics is then fitted on top of it. Off: the scale stays as stored (0: as before).
     weight_by_certainty: then the physics weight by the frame's certainty
-    (`fit_certainty_weight`, ``report["weight_by_certainty"]``); off: one weight (as before)."""
+    (`fit_certainty_weight`, ``report["weight_by_certainty"]``); off: one weight (as before).
+    log_pool: then the log-linear pool on top of the fitted linear one (`fit_log_pool`,
+    ``report["log_pool"]``; not with `weight_by_certainty`); off: the linear pool (as before)."""
     from ..runtime.confidence import stream_pairs
 
     fit.setdefault("veto", DEFAULT_VETO)
@@ -935,6 +1157,10 @@ def fit_confidence(
         rep["certainty"] = cert_rep
     if weight_by_certainty:
         cfg, rep["weight_by_certainty"] = fit_certainty_weight(
+            classifier, pf, candidate_labels(bundle), cfg, probs_out=probs
+        )
+    if log_pool:
+        cfg, rep["log_pool"] = fit_log_pool(
             classifier, pf, candidate_labels(bundle), cfg, probs_out=probs
         )
     if not decision:

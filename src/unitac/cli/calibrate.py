@@ -92,6 +92,14 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "calibration-only touches, kept only where it adds no wrong press; off by default)",
     )
     p.add_argument(
+        "--log-pool",
+        action="store_true",
+        help="with the physics confidence: where the refiner chose a point, combine it with the "
+        "residual transfer as independent evidence (p ∝ p_res^a p_phys^b, fitted on the "
+        "calibration-only touches, kept only where it adds no wrong press; off by default: "
+        "the linear mixture)",
+    )
+    p.add_argument(
         "--decision-map",
         action="store_true",
         help="also fit the press-level calibration of the dispatcher's decision (with the "
@@ -131,6 +139,10 @@ def run(args: argparse.Namespace) -> int:
     if not 0.0 <= args.veto < 1.0:
         raise ConfigError(f"--veto must be in [0, 1), got {args.veto}", field="veto")
     check_decision_args(args)
+    if args.log_pool and args.physics_weight_by_certainty:
+        raise ConfigError(
+            "--log-pool and --physics-weight-by-certainty: choose one", field="--log-pool"
+        )
     if args.json:  # before the work: replace only an earlier reliability report
         check_output_file(args.json, kind="a reliability report", is_ours=_is_report)
     check_inputs(args)
@@ -238,6 +250,7 @@ def _physics(path: Path, args: argparse.Namespace) -> None:
             veto=args.veto,
             certainty=args.certainty,
             weight_by_certainty=args.physics_weight_by_certainty,
+            log_pool=args.log_pool,
         )
     except ConfigError as e:  # e.g. touches in one configuration only
         print(f"unitac calibrate: physics confidence not fitted ({e})")
@@ -261,10 +274,31 @@ def _physics(path: Path, args: argparse.Namespace) -> None:
             f"unitac calibrate: physics weight {cfg.tight_weight:g} where the posterior's log "
             f"spread is <= {cfg.tight_certainty:g}"
         )
+    if args.log_pool:
+        print(f"unitac calibrate: {describe_pool(cfg, rep.get('log_pool') or {})}")
     if fit.decision is not None:
         print(f"unitac calibrate: {describe_decision(fit.decision)}")
     elif args.decision_map:
         print(f"unitac calibrate: decision not calibrated ({rep.get('decision_map')})")
+
+
+def describe_pool(cfg: Any, rep: dict[str, Any]) -> str:
+    """One line on the log pool's fit (`unitac.behaviors.physics_confidence.fit_log_pool`)."""
+    lin = rep.get("linear", {})
+    gates = "/".join(f"{g:g}" for g in rep.get("gates", []))
+    if cfg.pool != "log":
+        return (
+            f"log pool not kept: none of {len(rep.get('replayed', []))} pools of less log loss "
+            f"acts wrongly on no more calibration presses than the linear one "
+            f"(wrong at {gates}: {lin.get('wrong')})"
+        )
+    got = rep["replayed"][-1]
+    return (
+        f"log pool a {cfg.pool_residual:g}, b {cfg.pool_physics:g}, temperature "
+        f"{cfg.pool_temperature:g}, floor {cfg.pool_floor:g} (log loss {lin.get('log_loss')} -> "
+        f"{got['log_loss']}; calibration presses at {gates}: wrong {lin.get('wrong')} -> "
+        f"{got['wrong']}, right {lin.get('right')} -> {got['right']})"
+    )
 
 
 def describe_decision(d: Any) -> str:
