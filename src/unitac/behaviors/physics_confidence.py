@@ -924,6 +924,64 @@ def _pool_rows(
     return out
 
 
+#: one log pool scored by `log_pool_grid`: its log loss, config, (N, K + 1) probabilities
+ScoredPool = tuple[float, PhysicsConfig, FloatArray]
+
+
+def log_pool_grid(
+    classifier: RegionClassifier,
+    frames: PhysicsFrames,
+    labels: NDArray[np.object_],
+    config: PhysicsConfig,
+    *,
+    residual_exponents: Sequence[float] = POOL_RESIDUAL,
+    physics_exponents: Sequence[float] = POOL_PHYSICS,
+    temperatures: Sequence[float] = TEMPERATURES,
+    floors: Sequence[float] = POOL_FLOORS,
+) -> tuple[list[Mapping[str, float]], float, tuple[str, ...], list[ScoredPool]]:
+    """Every log pool of the grids on held-out `frames`, `config` elsewhere (the frames whose
+    primary posterior the refiner did not use): `config`'s probabilities and `log_loss`, the
+    map's region names (the matrices' column order, "no region" last) and the pools sorted
+    by log loss (least first)."""
+    t_max = _whole_temperature(
+        config.scope, [config.temperature], config.veto, [config.veto_temperature], config.fallback
+    )
+    classified = classify_frames(classifier, frames, labels, max_temperature=t_max)
+    base = frame_probs(classifier, frames, labels, config, classified=classified)
+    base_loss = log_loss(base, frames.truth)
+    names = tuple(r.name for r in classifier.map.regions)
+    col = {n: j for j, n in enumerate(names)}
+    truth = np.array([len(names) if t is None else col[t] for t in frames.truth], dtype=np.int64)
+    rows = _pool_rows(frames, classified, config.scope)
+    idx = np.array([i for i, _, _ in rows], dtype=np.int64)
+    b_mat = _matrix(base, names)
+    r_mat = _matrix([frames.residual[i] for i in idx], names)
+    scored: list[tuple[float, PhysicsConfig, FloatArray]] = []
+    for t in temperatures:
+        p_mat = _matrix([_sums(p, c, float(t), config.min_weight) for _, p, c in rows], names)
+        for a, b, eps in itertools.product(residual_exponents, physics_exponents, floors):
+            m = b_mat.copy()
+            m[idx] = _log_pool_matrix(r_mat, p_mat, float(a), float(b), float(eps))
+            pt = m[np.arange(truth.size), truth]
+            loss = float(-np.mean(np.log(np.maximum(pt, 1e-3)))) if truth.size else 0.0
+            cfg = replace(
+                config,
+                pool="log",
+                pool_residual=float(a),
+                pool_physics=float(b),
+                pool_temperature=float(t),
+                pool_floor=float(eps),
+            )
+            scored.append((loss, cfg, m))
+    scored.sort(key=lambda x: x[0])
+    return base, base_loss, names, scored
+
+
+def pool_probs(m: FloatArray, names: Sequence[str]) -> list[Mapping[str, float]]:
+    """(N, K + 1) probabilities ("no region" last) as region -> probability per frame."""
+    return [{n: float(x) for n, x in zip(names, row[:-1], strict=True)} for row in m]
+
+
 def fit_log_pool(
     classifier: RegionClassifier,
     frames: PhysicsFrames,
@@ -950,44 +1008,21 @@ def fit_log_pool(
         raise ConfigError(
             "the log pool is fitted without a veto or a weight by certainty", field="pool"
         )
-    t_max = _whole_temperature(
-        config.scope, [config.temperature], config.veto, [config.veto_temperature], config.fallback
+    base, base_loss, names, scored = log_pool_grid(
+        classifier,
+        frames,
+        labels,
+        config,
+        residual_exponents=residual_exponents,
+        physics_exponents=physics_exponents,
+        temperatures=temperatures,
+        floors=floors,
     )
-    classified = classify_frames(classifier, frames, labels, max_temperature=t_max)
-    base = frame_probs(classifier, frames, labels, config, classified=classified)
-    base_loss = log_loss(base, frames.truth)
     base_right, base_wrong = _presses(base, frames, gates, sustain_s)
-    names = tuple(r.name for r in classifier.map.regions)
-    col = {n: j for j, n in enumerate(names)}
-    truth = np.array([len(names) if t is None else col[t] for t in frames.truth], dtype=np.int64)
-    rows = _pool_rows(frames, classified, config.scope)
-    idx = np.array([i for i, _, _ in rows], dtype=np.int64)
-    b_mat = _matrix(base, names)
-    r_mat = _matrix([frames.residual[i] for i in idx], names)
-    scored: list[tuple[float, PhysicsConfig, FloatArray]] = []
-    for t in temperatures:
-        p_mat = _matrix([_sums(p, c, float(t), config.min_weight) for _, p, c in rows], names)
-        for a, b, eps in itertools.product(residual_exponents, physics_exponents, floors):
-            m = b_mat.copy()
-            m[idx] = _log_pool_matrix(r_mat, p_mat, float(a), float(b), float(eps))
-            pt = m[np.arange(truth.size), truth]
-            loss = float(-np.mean(np.log(np.maximum(pt, 1e-3)))) if truth.size else 0.0
-            cfg = replace(
-                config,
-                pool="log",
-                pool_residual=float(a),
-                pool_physics=float(b),
-                pool_temperature=float(t),
-                pool_floor=float(eps),
-            )
-            scored.append((loss, cfg, m))
-    scored.sort(key=lambda x: x[0])
     best: tuple[PhysicsConfig, list[Mapping[str, float]]] = (config, base)
     tried: list[dict[str, Any]] = []
     for loss, cfg, m in [x for x in scored if x[0] < base_loss - 1e-12][:max_checks]:
-        probs: list[Mapping[str, float]] = [
-            {n: float(x) for n, x in zip(names, row[:-1], strict=True)} for row in m
-        ]
+        probs = pool_probs(m, names)
         right, wrong = _presses(probs, frames, gates, sustain_s)
         safe = all(x <= y for x, y in zip(wrong, base_wrong, strict=True))
         tried.append({**_pool_key(cfg), "log_loss": round(loss, 4), "wrong": wrong, "right": right})
