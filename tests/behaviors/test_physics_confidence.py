@@ -1037,3 +1037,19 @@ def test_fit_confidence_fits_the_log_pool_only_when_asked(
         assert all(a <= b for a, b in zip(chosen["wrong"], rep["linear"]["wrong"], strict=True))
     else:
         assert on.physics == off.physics
+
+
+def test_calibrate_log_pool_flag_refuses_the_weight_by_certainty(tmp_path: object) -> None:
+    """`unitac calibrate --log-pool` with `--physics-weight-by-certainty`: a one-line error
+    before any work (the log pool has no weight by certainty)."""
+    import argparse
+
+    from unitac.cli import calibrate
+
+    p = argparse.ArgumentParser(prog="unitac")
+    calibrate.register(p.add_subparsers(dest="command"))
+    argv = ["calibrate", str(tmp_path), "--data", str(tmp_path), "--log-pool"]
+    args = p.parse_args([*argv, "--physics-weight-by-certainty"])
+    with pytest.raises(ConfigError, match="--log-pool and --physics-weight-by-certainty"):
+        args.func(args)
+    assert p.parse_args(argv).log_pool is True
