@@ -33,6 +33,8 @@ from unitac.runtime.confidence import Calibration, stream_pairs
 
 TEMPS = (1.0, 2.0, 4.0, 8.0, 16.0)
 GATES = (0.8, 0.85, 0.9, 0.95)
+#: the veto thresholds whose shares are reported
+VETOES = (0.01, 0.05, 0.1, 0.15)
 
 
 def _subset(frames: Any) -> Any:
@@ -45,6 +47,10 @@ def _subset(frames: Any) -> Any:
     )
     rest = set(ep) - set(ep[touch])
     return frames.subset(np.isin(ep, sorted(keep_ep | rest)))
+
+
+def _share(x: np.ndarray) -> float | None:
+    return round(float(x.mean()), 4) if x.size else None
 
 
 def _q(x: np.ndarray) -> dict[str, float]:
@@ -136,6 +142,9 @@ def main() -> None:
         else None
     )
     okl = leg & has_whole
+    for v in VETOES:  # the share of lower-leg / true arm frames whose `arm` a veto at v removes
+        out[f"leg_veto_{v:g}"] = {str(t): _share(whole_arm[t][okl] < v) for t in TEMPS}
+        out[f"arm_false_veto_{v:g}"] = {str(t): _share(whole_arm[t][ok] < v) for t in TEMPS}
     out["leg_veto_0.01"] = (
         {str(t): round(float((whole_arm[t][okl] < 0.01).mean()), 4) for t in TEMPS}
         if okl.any()

@@ -202,6 +202,10 @@ def _confidence(
     if isinstance(conf, PhysicsConfidence):
         c = conf.config
         line += f", with the refiner's posterior (T {c.temperature:g}, weight {c.weight:g})"
+        if c.pool == "log":  # where the refiner chose a point: p ∝ p_res^a p_phys^b
+            line += (
+                f", log pool a {c.pool_residual:g}, b {c.pool_physics:g}, T {c.pool_temperature:g}"
+            )
         if c.fallback == "whole":
             line += "; where it fell back, the posterior over the whole surface"
     from ..behaviors.decision_map import DecisionMap
