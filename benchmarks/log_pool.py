@@ -17,6 +17,7 @@ right / missed / wrong per gate and the ECE, as `unitac calibrate --check` repor
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import time
 from dataclasses import replace
@@ -66,12 +67,111 @@ def _check(b: Bundle, cls: Any, folder: str, cfgs: dict[str, pc.PhysicsConfig]) 
     return out
 
 
+def _agree_probs(
+    cls: Any,
+    fr: pc.PhysicsFrames,
+    labels: Any,
+    lin: pc.PhysicsConfig,
+    cfg: pc.PhysicsConfig,
+    cl: Any = None,
+) -> list[Any]:
+    """`cfg`'s log pool on the frames where the physics (at the pool's T) and the residual
+    transfer have the same most probable class, the linear pool `lin` elsewhere (cl: the
+    frames' `classify_frames`)."""
+    if cl is None:
+        cl = pc.classify_frames(cls, fr, labels, max_temperature=None)
+    names = tuple(r.name for r in cls.map.regions)
+    logp = pc.frame_probs(cls, fr, labels, cfg, classified=cl)
+    linp = pc.frame_probs(cls, fr, labels, lin, classified=cl)
+    ph_cfg = replace(lin, weight=1.0, temperature=cfg.pool_temperature)
+    phys = pc.frame_probs(cls, fr, labels, ph_cfg, classified=cl)
+    top_p = np.argmax(pc._matrix(phys, names), axis=1)
+    top_r = np.argmax(pc._matrix(list(fr.residual), names), axis=1)
+    out = []
+    for i, post in enumerate(fr.posterior):
+        used = post is not None and post.used
+        out.append(logp[i] if used and top_p[i] == top_r[i] else linp[i])
+    return out
+
+
+def _agree(
+    cls: Any, fr: pc.PhysicsFrames, labels: Any, lin: pc.PhysicsConfig, base: Any, wrong0: Any
+) -> list[dict[str, Any]]:
+    """The agreement-gated pools of a small grid on the calibration-only presses: log loss,
+    wrong and right per gate, safe (no more wrong than the linear pool at any gate)."""
+    rows = []
+    cl = pc.classify_frames(cls, fr, labels, max_temperature=None)
+    for a, b_, t, eps in itertools.product(
+        (0.5, 1.0), (0.5, 1.0), (1.0, 2.0, 4.0, 16.0), (0.001, 0.05)
+    ):
+        cfg = replace(
+            lin, pool="log", pool_residual=a, pool_physics=b_, pool_temperature=t, pool_floor=eps
+        )
+        probs = _agree_probs(cls, fr, labels, lin, cfg, cl)
+        right, wrong = pc._presses(probs, fr, GATES, cls.map.dispatch.sustain_s)
+        safe = all(x <= y for x, y in zip(wrong, wrong0, strict=True))
+        loss = pc.log_loss(probs, fr.truth)
+        rows.append(
+            {
+                **pc._pool_key(cfg),
+                "log_loss": round(loss, 4),
+                "wrong": wrong,
+                "right": right,
+                "safe": safe,
+            }
+        )
+    rows.sort(key=lambda r: (not r["safe"], -r["right"][2], r["log_loss"]))
+    for r in rows[:6]:
+        print("  agree-gated:", r)
+    return rows
+
+
+def _check_agree(
+    b: Bundle, cls: Any, folder: str, lin: pc.PhysicsConfig, cfgs: list[pc.PhysicsConfig]
+) -> dict[str, Any]:
+    """The agreement-gated pools replayed on the held-out recordings."""
+    cal = Calibration.from_bundle(b)
+    assert cal is not None
+    conf = RegionConfidence(cls, cal)
+    pairs = stream_pairs(
+        b, load_training_data([folder]).frames, per_recording=1_000_000, posterior=True
+    )
+    assert pairs.posterior is not None
+    res = [conf.region_probs(p, q) for p, q in zip(pairs.p_est, pairs.q, strict=True)]
+    truth = true_regions(conf, pairs.p_true, pairs.q, pairs.label)
+    fr = pc.PhysicsFrames(
+        pairs.posterior, pairs.p_est, pairs.q, res, truth, pairs.episode, pairs.age
+    )
+    labels = pc.candidate_labels(b)
+    out: dict[str, Any] = {}
+    for i, cfg in enumerate(cfgs):
+        probs = _agree_probs(cls, fr, labels, lin, cfg)
+        rep = check_pairs(conf, pairs, sustain_s=cls.map.dispatch.sustain_s, probs=probs)
+        out[f"agree_{i}"] = {
+            "config": pc._pool_key(cfg),
+            "ece": round(float(rep["ece"]), 4),
+            "decisions": rep["decisions"],
+        }
+        d = rep["decisions"]
+        print(
+            f"check agree_{i} {pc._pool_key(cfg)}: ECE {out[f'agree_{i}']['ece']}; "
+            + "; ".join(f"{g}: {v['right']}/{v['missed']}/{v['wrong']}" for g, v in d.items())
+        )
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--bundle", required=True)
     ap.add_argument("--calib-only", required=True)
     ap.add_argument("--check", required=True)
     ap.add_argument("--out")
+    ap.add_argument(
+        "--agree",
+        action="store_true",
+        help="also score the pools applied only where both members' most probable class "
+        "(regions and no region) agree, the linear pool elsewhere (not in the product)",
+    )
     args = ap.parse_args()
     t0 = time.perf_counter()
     b = Bundle.load(args.bundle)
@@ -104,6 +204,7 @@ def main() -> None:
     for r in safe[:8]:
         print("  safe, most right at 0.9:", r)
     fitted, fit_rep = pc.fit_log_pool(cls, fr, labels, lin)
+    agree_rows = _agree(cls, fr, labels, lin, base, wrong0) if args.agree else []
 
     def cfg_of(r: dict[str, Any]) -> pc.PhysicsConfig:
         return replace(
@@ -119,6 +220,8 @@ def main() -> None:
     if safe:
         cfgs["safe_most_right"] = cfg_of(safe[0])
     chk = _check(b, cls, args.check, cfgs)
+    if agree_rows:
+        chk.update(_check_agree(b, cls, args.check, lin, [cfg_of(r) for r in agree_rows[:2]]))
     for name in cfgs:
         d = chk[name]["decisions"]
         print(
@@ -132,6 +235,7 @@ def main() -> None:
         "fit_log_pool": fit_rep,
         "configs": {k: v.to_json() for k, v in cfgs.items()},
         "check": chk,
+        "agree": agree_rows,
         "seconds": round(time.perf_counter() - t0, 1),
     }
     if args.out:
