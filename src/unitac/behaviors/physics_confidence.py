@@ -298,7 +298,8 @@ def log_pool(
     max(p_phys(R), ε)^b over the regions `names` (and any other key of either) and "no
     region" (each member's 1 − Σ, clipped at 0), normalised over those classes; returned
     without "no region" (sum < 1, the rest is "no region"). The floor ε keeps a member's zero
-    from vetoing a class alone. a = 1, b = 0: the residual transfer up to its floor."""
+    from vetoing a class alone, and caps the largest p at 1 / (1 + K ε^(a+b)) over K other
+    classes. a = 1, b = 0: the residual transfer up to its floor."""
     keys = list(dict.fromkeys([*names, *res, *phys]))
     pr = np.array([res.get(k, 0.0) for k in keys] + [1.0 - sum(res.values())])
     pp = np.array([phys.get(k, 0.0) for k in keys] + [1.0 - sum(phys.values())])
