@@ -886,6 +886,10 @@ def test_log_pool_maths() -> None:
     # a = 1, b = 0: the residual transfer (the classes under the floor raised to it)
     alone = log_pool({"C": 1.0}, res, names, a=1.0, b=0.0, floor=0.001)
     assert alone == pytest.approx({**res, "C": 0.0}, abs=0.002)
+    # the floor caps the pool: both members sure of A, A gets 1 / (1 + K eps^(a+b)) over the
+    # K = 3 other classes (B, C and no region)
+    sure = log_pool({"A": 1.0}, {"A": 1.0}, names, a=0.5, b=0.5, floor=0.05)
+    assert sure["A"] == pytest.approx(1.0 / (1.0 + 3 * 0.05))
     # the matrix form: the same numbers
     cases = [({"A": 0.3}, {"B": 0.5, "C": 0.2}), ({}, {"A": 0.9}), ({"B": 1.0}, {})]
     r_mat = _matrix([r for _, r in cases], names)
