@@ -99,7 +99,7 @@ def fit_run(tr: Any, te: Any, tare_tr: Any, tare_te: Any, opts: dict[str, Any], 
     from unitac.models.methods.unitac import UnitacConfig, fit_press_detector
     from unitac.runtime.press import press_batch
 
-    train_mod = importlib.import_module("unitac.models.train")
+    train_mod: Any = importlib.import_module("unitac.models.train")
 
     parts = BundleParts()
     opts = dict(opts)
