@@ -45,8 +45,11 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "subspace release 0.8": {"detector_subspace": True, "press_release": 0.8},
     "subspace release 0.6": {"detector_subspace": True, "press_release": 0.6},
     "subspace fitted release": {"detector_subspace": True, "press_release": None},
+    "main": {"_settle": 0.0},
+    "subspace main floor": {"detector_subspace": True, "_settle": 0.0},
+    "subspace smooth 0.2": {"detector_subspace": True, "press_smooth_s": 0.2},
+    "subspace smooth 0.3": {"detector_subspace": True, "press_smooth_s": 0.3},
     "rank 6": {"detector_subspace": True, "_ranks": (6,)},
-    "rank 9": {"detector_subspace": True, "_ranks": (9,)},
     "rank 12": {"detector_subspace": True, "_ranks": (12,)},
 }
 
@@ -104,13 +107,15 @@ def fit_run(tr: Any, te: Any, tare_tr: Any, tare_te: Any, opts: dict[str, Any], 
     parts = BundleParts()
     opts = dict(opts)
     ranks = opts.pop("_ranks", train_mod.DETECTOR_RANKS)
-    keep, train_mod.DETECTOR_RANKS = train_mod.DETECTOR_RANKS, ranks
+    settle = opts.pop("_settle", train_mod.DETECTOR_REST_SETTLE)
+    keep = train_mod.DETECTOR_RANKS, train_mod.DETECTOR_REST_SETTLE
+    train_mod.DETECTOR_RANKS, train_mod.DETECTOR_REST_SETTLE = ranks, settle
     try:
         press, _ = fit_press_detector(
             tr, tare_tr, UnitacConfig(**opts), parts, floating=robot.floating_base, robot=robot
         )
     finally:
-        train_mod.DETECTOR_RANKS = keep
+        train_mod.DETECTOR_RANKS, train_mod.DETECTOR_REST_SETTLE = keep
     det = parts.sections["detector"]
     _, z = press_batch(
         te.tau,
@@ -168,7 +173,27 @@ def run_split(fr: Any, tare: Any, split: str, names: list[str], robot: Any) -> N
             f"{100 * tp_l / (tp_l + fp):.1f} | - | - | {found} |"
         )
     hit, z, thr, parts, press = first
+    false_alarms(te, hits, names, press.smooth_s)
     tables(tr, te, tare_tr, tare_te, late, hit, z, thr, parts, press, robot, split)
+
+
+def false_alarms(te: Any, hits: dict[str, Any], names: list[str], smooth_s: float) -> None:
+    """Where each variant's false detections are: a recording's first 3 smoothing time
+    constants (the smoothed score's start), before the touch, after its release."""
+    rest = ~te.contact
+    start = te.t < 3.0 * smooth_s
+    first_c: dict[int, float] = {}
+    for i in np.nonzero(te.contact)[0]:
+        first_c.setdefault(int(te.episode[i]), float(te.t[i]))
+    before = np.array([te.t[i] < first_c.get(int(te.episode[i]), np.inf) for i in range(len(te))])
+    print("\n| variant | false frames | at a recording's start | before the touch | after it |")
+    print("|---|---:|---:|---:|---:|")
+    for name in names:
+        fa = hits[name] & rest
+        print(
+            f"| {name} | {int(fa.sum())} | {int((fa & start).sum())} | "
+            f"{int((fa & before & ~start).sum())} | {int((fa & ~before & ~start).sum())} |"
+        )
 
 
 def oracle_snr(tr: Any, te: Any, e: Any, tare_tr: Any, press: Any, robot: Any, quiet: Any) -> Any:

@@ -3,10 +3,12 @@ recordings are mostly contact frames (the F1 optimum then lies below the rest no
 
 from __future__ import annotations
 
+import importlib
 from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
+import pytest
 
 from unitac.models.train import _fit_detector, detector_score
 from unitac.runtime.network import Detector
@@ -63,11 +65,14 @@ def _light_press_frames(rng: np.random.Generator) -> Any:
     )
 
 
-def test_release_is_fitted_where_light_presses_flicker() -> None:
+def test_release_is_fitted_where_light_presses_flicker(monkeypatch: pytest.MonkeyPatch) -> None:
     from unitac.models.methods.base import BundleParts
     from unitac.models.methods.unitac import UnitacConfig, fit_press_detector
     from unitac.models.train import PRESS_RELEASES
 
+    # the floor over every rest frame (before session 18), which puts the threshold at the
+    # light presses' score (with the settled floor it lies under them: they do not flicker)
+    monkeypatch.setattr(importlib.import_module("unitac.models.train"), "DETECTOR_REST_SETTLE", 0.0)
     frames = _light_press_frames(np.random.default_rng(2))
     tare = np.zeros_like(frames.tau)
     parts = BundleParts()
@@ -116,3 +121,42 @@ def test_rebound_logic_is_on_for_floating_bases_only() -> None:
         floating=False,
     )
     assert forced.drop == cfg.press_drop
+
+
+def test_the_floor_is_the_settled_still_robot_not_each_recordings_start() -> None:
+    """A smoothed stream starts from its first, unsmoothed frame: in short rest recordings those
+    starts set the rest score's 99.5th percentile. The floor leaves them out, so it is the
+    still robot's level in a continuous stream, which stays at p <= 0.2 there."""
+    from unitac.models.methods.base import BundleParts
+    from unitac.models.methods.unitac import UnitacConfig, fit_press_detector
+    from unitac.runtime.network import Detector
+    from unitac.runtime.press import press_batch
+
+    rng = np.random.default_rng(5)
+    frames = _light_press_frames(rng)
+    tare = np.zeros_like(frames.tau)
+    parts = BundleParts()
+    cfg = UnitacConfig(detector_subspace=False, press_rebound=False)
+    press, z = fit_press_detector(frames, tare, cfg, parts)
+    det = parts.sections["detector"]
+    assert press.smooth_s > 0.0 and det["rest_settle_s"] == pytest.approx(3.0 * press.smooth_s)
+    rest = frames.kind == "no_contact"
+    start = rest & (frames.t < det["rest_settle_s"])
+    settled = rest & ~start
+    assert np.quantile(z[start], 0.9) > 1.4 * np.quantile(z[settled], 0.9)  # the starts' noise
+    assert det["rest_z_q995"] == pytest.approx(np.quantile(z[settled], 0.995))
+    assert det["rest_z_q995"] < 0.8 * np.quantile(z[rest], 0.995)
+    # one continuous rest stream (what a live tare sees): the still robot stays under p = 0.2
+    n = frames.tau.shape[1]
+    tau = rng.normal(0.0, 0.3, (6000, n))
+    sigma = parts.tensors["detector.sigma"]
+    _, z_live = press_batch(
+        tau,
+        np.zeros(n),
+        np.arange(6000) / 30.0,
+        sigma=sigma,
+        threshold=det["threshold"],
+        spec=press,
+    )
+    p = Detector(sigma, det["threshold"], det["slope"]).probability_of_score(z_live[30:])
+    assert np.quantile(p, 0.995) <= 0.2 + 1e-9

@@ -364,6 +364,12 @@ DETECTOR_MIN_PRECISION = 0.98
 """Contact precision on the training frames the threshold must keep (issue 11's target)."""
 DETECTOR_REST_ODDS = 4.0
 """(1 - p) / p at that quantile: 4 gives p = 0.2 there, under the events' off (0.4)."""
+DETECTOR_REST_SETTLE = 3.0
+"""The quantile skips each rest recording's first DETECTOR_REST_SETTLE × the press smoothing's
+time constant: a smoothed stream starts from its first, unsmoothed frame, which a recording
+shows once per recording and a live stream once (Spot's demo data: the rest score's 99.5th
+percentile is 0.88 over every frame, 0.47 after the first 0.3 s; docs/results.md, session 18
+(H3)). 0: every rest frame, as before session 18."""
 
 
 def _press_spec(opts: Any) -> Any:
@@ -435,12 +441,19 @@ def _press_scores(
     return z
 
 
-def _pick_threshold(z: FloatArray, frames: LabeledFrames) -> tuple[float, float, float, float]:
+def _pick_threshold(
+    z: FloatArray, frames: LabeledFrames, *, settle_s: float = 0.0
+) -> tuple[float, float, float, float]:
     """(threshold, train F1 (-1: none reaches the precision), rest z quantile, floor) of scores
-    z (N,) on the training frames (see `_fit_detector`)."""
+    z (N,) on the training frames (see `_fit_detector`); settle_s [s]: the rest quantile leaves
+    out each recording's frames before t = settle_s (where that leaves some)."""
     quiet = frames.kind == "no_contact"
     if not np.any(quiet):
         quiet = ~frames.contact
+    if settle_s > 0.0:
+        settled = quiet & (frames.t >= settle_s)
+        if np.any(settled):
+            quiet = settled
     rest_q = float(np.quantile(z[quiet], DETECTOR_REST_QUANTILE))
     floor = rest_q * DETECTOR_REST_ODDS ** (1.0 / DETECTOR_SLOPE)
     cands = np.unique(np.quantile(z, np.linspace(0.01, 0.99, 197)))
@@ -541,7 +554,9 @@ def _fit_detector(
     leave out (`_subspace_projections`). Returns the chosen score of every frame (N,).
 
     The floor: the 99.5th percentile of z over the no-contact episodes (the still robot, what a
-    live tare sees; all no-contact frames if there is none) times ``4^(1/slope)``, so that
+    live tare sees; all no-contact frames if there is none), after each recording's first
+    ``DETECTOR_REST_SETTLE`` smoothing time constants (the smoothed score's start, which a live
+    stream does not repeat), times ``4^(1/slope)``, so that
     those rest frames get p <= 0.2, under the touch events' ``off`` (0.4). Without it, F1 on
     recordings that are mostly contact frames (88 % on the Spot demo, ramp-in frames with no
     signal among them) is best for a threshold below the rest noise (z = 0.66 against a rest
@@ -553,6 +568,7 @@ def _fit_detector(
             "the detector needs contact and no-contact training frames", field="contact"
         )
     sigma = np.maximum((frames.tau[rest] - tare[rest]).std(axis=0), 1e-3)
+    settle_s = DETECTOR_REST_SETTLE * press.smooth_s if press is not None else 0.0
     projs: dict[int, FloatArray | None] = {0: None}
     projs.update(_subspace_projections(frames, tare, ranks, ignore=ignore) if ranks else {})
     choice: dict[str, float] = {}
@@ -560,7 +576,7 @@ def _fit_detector(
     rank, thr, f1, rest_q, floor = -1, 0.0, -np.inf, 0.0, 0.0
     for k, proj in projs.items():
         zk = _train_scores(frames, tare, sigma, proj, press)
-        fit = _pick_threshold(zk, frames)
+        fit = _pick_threshold(zk, frames, settle_s=settle_s)
         choice[f"train_f1_rank{k}" if k else "train_f1_per_joint"] = fit[1]
         if fit[1] > f1:
             rank, z, (thr, f1, rest_q, floor) = k, zk, fit
@@ -571,6 +587,7 @@ def _fit_detector(
         "threshold": thr,
         "slope": DETECTOR_SLOPE,
         "rest_z_q995": rest_q,
+        "rest_settle_s": settle_s,
         "threshold_floor": floor,
         "score": "z = sqrt(mean_j(((tau_j - tare_j) / sigma_j)^2)); "
         "p = 1 / (1 + (threshold / z)^slope)",
