@@ -27,7 +27,8 @@ threshold (a better statistic could find them); "noise": d >= 3.24 and the noise
 above the threshold (missed frames of an otherwise detected signal).
 
 The other variants' rows: late recall / precision (as `detect_compare.py`) and how many of the
-first variant's late misses they find.
+first variant's late misses they find; then where each variant's false frames are (a
+recording's start, before the touch, after it).
 """
 
 from __future__ import annotations
@@ -41,17 +42,21 @@ import numpy as np
 
 VARIANTS: dict[str, dict[str, Any]] = {
     "default": {},
+    "settled": {"_settle": 3.0},
     "subspace": {"detector_subspace": True},
+    "subspace settled": {"detector_subspace": True, "_settle": 3.0},
     "subspace release 0.8": {"detector_subspace": True, "press_release": 0.8},
     "subspace release 0.6": {"detector_subspace": True, "press_release": 0.6},
-    "subspace fitted release": {"detector_subspace": True, "press_release": None},
-    "main": {"_settle": 0.0},
-    "subspace main floor": {"detector_subspace": True, "_settle": 0.0},
     "subspace smooth 0.2": {"detector_subspace": True, "press_smooth_s": 0.2},
     "subspace smooth 0.3": {"detector_subspace": True, "press_smooth_s": 0.3},
     "rank 6": {"detector_subspace": True, "_ranks": (6,)},
     "rank 12": {"detector_subspace": True, "_ranks": (12,)},
 }
+"""Detector options (`UnitacConfig`) per variant; ``_ranks``: the subspace ranks tried
+(`unitac.models.train.DETECTOR_RANKS`), ``_settle``: `DETECTOR_REST_SETTLE` (the floor's rest
+quantile after each rest recording's first that many smoothing time constants; 0 the default).
+"rank 12" on Spot is every whitened direction outside the stance's internal forces (19 joints,
+6 internal directions; 13 is the whole space, which the fit does not try)."""
 
 #: the matched filter's SNR at which it detects half the frames at the detector's floor
 D_HALF = 2.576 * 4.0 ** (1.0 / 6.0)

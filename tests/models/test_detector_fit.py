@@ -70,8 +70,8 @@ def test_release_is_fitted_where_light_presses_flicker(monkeypatch: pytest.Monke
     from unitac.models.methods.unitac import UnitacConfig, fit_press_detector
     from unitac.models.train import PRESS_RELEASES
 
-    # the floor over every rest frame (before session 18), which puts the threshold at the
-    # light presses' score (with the settled floor it lies under them: they do not flicker)
+    # the floor over every rest frame (the default), which puts the threshold at the light
+    # presses' score (with the settled floor it lies under them: they do not flicker)
     monkeypatch.setattr(importlib.import_module("unitac.models.train"), "DETECTOR_REST_SETTLE", 0.0)
     frames = _light_press_frames(np.random.default_rng(2))
     tare = np.zeros_like(frames.tau)
@@ -123,10 +123,13 @@ def test_rebound_logic_is_on_for_floating_bases_only() -> None:
     assert forced.drop == cfg.press_drop
 
 
-def test_the_floor_is_the_settled_still_robot_not_each_recordings_start() -> None:
+def test_the_settled_floor_is_the_still_robot_not_each_recordings_start(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
     """A smoothed stream starts from its first, unsmoothed frame: in short rest recordings those
-    starts set the rest score's 99.5th percentile. The floor leaves them out, so it is the
-    still robot's level in a continuous stream, which stays at p <= 0.2 there."""
+    starts set the rest score's 99.5th percentile. The settled floor leaves them out, so it is
+    the still robot's level in a continuous stream, which stays at p <= 0.2 there; off (the
+    default) the floor is over every rest frame."""
     from unitac.models.methods.base import BundleParts
     from unitac.models.methods.unitac import UnitacConfig, fit_press_detector
     from unitac.runtime.network import Detector
@@ -135,10 +138,15 @@ def test_the_floor_is_the_settled_still_robot_not_each_recordings_start() -> Non
     rng = np.random.default_rng(5)
     frames = _light_press_frames(rng)
     tare = np.zeros_like(frames.tau)
-    parts = BundleParts()
     cfg = UnitacConfig(detector_subspace=False, press_rebound=False)
+    off = BundleParts()
+    fit_press_detector(frames, tare, cfg, off)
+    assert off.sections["detector"]["rest_settle_s"] == 0.0
+    monkeypatch.setattr(importlib.import_module("unitac.models.train"), "DETECTOR_REST_SETTLE", 3.0)
+    parts = BundleParts()
     press, z = fit_press_detector(frames, tare, cfg, parts)
     det = parts.sections["detector"]
+    assert det["threshold_floor"] < 0.8 * off.sections["detector"]["threshold_floor"]
     assert press.smooth_s > 0.0 and det["rest_settle_s"] == pytest.approx(3.0 * press.smooth_s)
     rest = frames.kind == "no_contact"
     start = rest & (frames.t < det["rest_settle_s"])

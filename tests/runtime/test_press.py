@@ -4,7 +4,6 @@ location error falls with the press length under noise."""
 
 from __future__ import annotations
 
-import importlib
 from typing import Any
 
 import numpy as np
@@ -187,12 +186,7 @@ def press_bundle(noisy_fr3: tuple[Any, Any, Any], request: pytest.FixtureRequest
         press_rebound=rebound,
         press_settle_s=settle[0] if settle else 0.0,
     )
-    # the detector's floor over every rest frame, as these tests were written for (since
-    # session 18 it skips each rest recording's start, `DETECTOR_REST_SETTLE`: a lower
-    # threshold, so "early" holds other presses' first frames)
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(importlib.import_module("unitac.models.train"), "DETECTOR_REST_SETTLE", 0.0)
-        return train("unitac", frames, robot=fr3, markers=markers, options=opts)
+    return train("unitac", frames, robot=fr3, markers=markers, options=opts)
 
 
 @pytest.mark.parametrize("backend", ["c", "numpy"])

@@ -364,12 +364,15 @@ DETECTOR_MIN_PRECISION = 0.98
 """Contact precision on the training frames the threshold must keep (issue 11's target)."""
 DETECTOR_REST_ODDS = 4.0
 """(1 - p) / p at that quantile: 4 gives p = 0.2 there, under the events' off (0.4)."""
-DETECTOR_REST_SETTLE = 3.0
-"""The quantile skips each rest recording's first DETECTOR_REST_SETTLE × the press smoothing's
-time constant: a smoothed stream starts from its first, unsmoothed frame, which a recording
-shows once per recording and a live stream once (Spot's demo data: the rest score's 99.5th
-percentile is 0.88 over every frame, 0.47 after the first 0.3 s; docs/results.md, session 18
-(H3)). 0: every rest frame, as before session 18."""
+DETECTOR_REST_SETTLE = 0.0
+"""With > 0, the quantile skips each rest recording's first DETECTOR_REST_SETTLE × the press
+smoothing's time constant: a smoothed stream starts from its first, unsmoothed frame, which
+recordings show once each and a live stream once (Spot's demo data: the rest score's 99.5th
+percentile is 0.88 over every frame, 0.47 after the first 0.3 s). 0 (the default): every rest
+frame. At 3 Spot's late recall rises offline (80.7 -> 87.8 % at 98.0 % on `configuration`) but
+in `unitac react` the lower threshold reads the stance's drifting internal forces as touch
+(no touch event 7 -> 11, right 32 -> 29 on the tuning seeds): docs/results.md, session 18
+(H3)."""
 
 
 def _press_spec(opts: Any) -> Any:
@@ -554,9 +557,9 @@ def _fit_detector(
     leave out (`_subspace_projections`). Returns the chosen score of every frame (N,).
 
     The floor: the 99.5th percentile of z over the no-contact episodes (the still robot, what a
-    live tare sees; all no-contact frames if there is none), after each recording's first
-    ``DETECTOR_REST_SETTLE`` smoothing time constants (the smoothed score's start, which a live
-    stream does not repeat), times ``4^(1/slope)``, so that
+    live tare sees; all no-contact frames if there is none; with ``DETECTOR_REST_SETTLE`` > 0
+    after each recording's first that many smoothing time constants, the smoothed score's
+    start, which a live stream does not repeat), times ``4^(1/slope)``, so that
     those rest frames get p <= 0.2, under the touch events' ``off`` (0.4). Without it, F1 on
     recordings that are mostly contact frames (88 % on the Spot demo, ramp-in frames with no
     signal among them) is best for a threshold below the rest noise (z = 0.66 against a rest
