@@ -49,12 +49,14 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "subspace release 0.6": {"detector_subspace": True, "press_release": 0.6},
     "subspace smooth 0.2": {"detector_subspace": True, "press_smooth_s": 0.2},
     "subspace smooth 0.3": {"detector_subspace": True, "press_smooth_s": 0.3},
+    "blind per joint": {"detector_subspace": False, "_blind": True},
     "rank 6": {"detector_subspace": True, "_ranks": (6,)},
     "rank 12": {"detector_subspace": True, "_ranks": (12,)},
 }
 """Detector options (`UnitacConfig`) per variant; ``_ranks``: the subspace ranks tried
 (`unitac.models.train.DETECTOR_RANKS`), ``_settle``: `DETECTOR_REST_SETTLE` (the floor's rest
-quantile after each rest recording's first that many smoothing time constants; 0 the default).
+quantile after each rest recording's first that many smoothing time constants; 0 the default),
+``_blind``: the per-joint score without the stance's internal forces (`per_joint_projection`).
 "rank 12" on Spot is every whitened direction outside the stance's internal forces (19 joints,
 6 internal directions; 13 is the whole space, which the fit does not try)."""
 
@@ -113,14 +115,24 @@ def fit_run(tr: Any, te: Any, tare_tr: Any, tare_te: Any, opts: dict[str, Any], 
     opts = dict(opts)
     ranks = opts.pop("_ranks", train_mod.DETECTOR_RANKS)
     settle = opts.pop("_settle", train_mod.DETECTOR_REST_SETTLE)
-    keep = train_mod.DETECTOR_RANKS, train_mod.DETECTOR_REST_SETTLE
+    keep = train_mod.DETECTOR_RANKS, train_mod.DETECTOR_REST_SETTLE, train_mod._fit_detector
     train_mod.DETECTOR_RANKS, train_mod.DETECTOR_REST_SETTLE = ranks, settle
+    if opts.pop("_blind", False):
+        from unitac.models.detector import stance_internal_torques
+
+        basis = stance_internal_torques(robot, np.asarray(tr.q).mean(axis=0))
+        fit = keep[2]
+
+        def blind(*a: Any, **kw: Any) -> Any:
+            return fit(*a, **{**kw, "ignore": basis, "blind_per_joint": True})
+
+        train_mod._fit_detector = blind
     try:
         press, _ = fit_press_detector(
             tr, tare_tr, UnitacConfig(**opts), parts, floating=robot.floating_base, robot=robot
         )
     finally:
-        train_mod.DETECTOR_RANKS, train_mod.DETECTOR_REST_SETTLE = keep
+        train_mod.DETECTOR_RANKS, train_mod.DETECTOR_REST_SETTLE, train_mod._fit_detector = keep
     det = parts.sections["detector"]
     _, z = press_batch(
         te.tau,

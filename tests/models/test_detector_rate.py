@@ -87,3 +87,20 @@ def test_the_press_score_of_a_held_torque_is_the_formula(backend: str) -> None:
         backend=backend,
     )
     np.testing.assert_allclose(z[-1], detector_z(tau[-1], np.ones(N_JOINTS), proj)[0], rtol=1e-9)
+
+
+def test_the_blind_per_joint_score_is_the_per_joint_score_without_the_ignored_directions() -> None:
+    from unitac.models.detector import complement, per_joint_projection
+
+    rng = np.random.default_rng(14)
+    sigma = rng.uniform(0.1, 0.5, N_JOINTS)
+    basis = np.linalg.qr(rng.normal(size=(N_JOINTS, 3)))[0]  # (n, 3) orthonormal
+    proj = per_joint_projection(sigma, basis)
+    assert proj.shape == (N_JOINTS - 3, N_JOINTS)
+    e = rng.normal(size=(50, N_JOINTS))
+    kept = e - (e @ basis) @ basis.T
+    np.testing.assert_allclose(detector_z(e, sigma, proj), detector_z(kept, sigma), rtol=1e-10)
+    # blind to the ignored directions, the per-joint score on the rest
+    np.testing.assert_allclose(detector_z(basis.T * 5.0, sigma, proj), 0.0, atol=1e-10)
+    inside = rng.normal(size=(20, N_JOINTS - 3)) @ complement(basis).T
+    np.testing.assert_allclose(detector_z(inside, sigma, proj), detector_z(inside, sigma))

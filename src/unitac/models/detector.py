@@ -141,6 +141,19 @@ def complement(basis: FloatArray) -> FloatArray:
     return c
 
 
+def per_joint_projection(sigma: FloatArray, ignore: FloatArray) -> FloatArray:
+    """P (r, n) [1/Nm] whose score is the per-joint one of the torque without the directions
+    `ignore` (n, m) (orthonormal columns, e.g. `stance_internal_torques`): with
+    A = diag(1/σ) (I − N Nᵀ), sqrt(mean_r((P e)_r²)) = sqrt(|A e|² / n) for every e (n,), r = n − m.
+    sigma: (n,) [Nm]."""
+    n = sigma.shape[0]
+    a = (np.eye(n) - ignore @ ignore.T) / sigma[:, None]
+    _, sv, vt = np.linalg.svd(a)
+    r = n - ignore.shape[1]
+    p: FloatArray = np.ascontiguousarray(np.sqrt(r / n) * sv[:r, None] * vt[:r])
+    return p
+
+
 def detector_probability(z: FloatArray, threshold: float, slope: float) -> FloatArray:
     """p = 1 / (1 + (threshold / z)^slope), (N,), for scores z (N,) (z floored at 1e-12)."""
     out: FloatArray = 1.0 / (1.0 + (threshold / np.maximum(z, 1e-12)) ** slope)

@@ -47,7 +47,7 @@ from ..robots.model import RobotModel
 from ..robots.record import robot_entry
 from ..types import FloatArray, SurfacePoint
 from .bundle import Bundle
-from .detector import complement, subspace_projection, whitener
+from .detector import complement, per_joint_projection, subspace_projection, whitener
 from .detector import detector_score as detector_score
 from .features import compute_features
 from .frames import LabeledFrames, rest_torques
@@ -547,6 +547,7 @@ def _fit_detector(
     press: Any = None,
     ranks: Sequence[int] = (),
     ignore: FloatArray | None = None,
+    blind_per_joint: bool = False,
 ) -> FloatArray:
     """Contact iff z > threshold; p = sigmoid(slope · ln(z / threshold)). The score is the
     per-joint one (σ the per-joint std of τ − τ_rest at rest) or a whitened signal-subspace one
@@ -554,7 +555,9 @@ def _fit_detector(
     threshold is the one of best F1 on the training frames among those of training precision >=
     DETECTOR_MIN_PRECISION (the most precise one when none is), at or above a floor that puts
     the still robot well below contact; ignore: (n, m) torque directions the subspace scores
-    leave out (`_subspace_projections`). Returns the chosen score of every frame (N,).
+    leave out (`_subspace_projections`); blind_per_joint: with `ignore`, the per-joint score is
+    of the torque without those directions too (`unitac.models.detector.per_joint_projection`,
+    stored as ``detector.proj`` at rank 0). Returns the chosen score of every frame (N,).
 
     The floor: the 99.5th percentile of z over the no-contact episodes (the still robot, what a
     live tare sees; all no-contact frames if there is none; with ``DETECTOR_REST_SETTLE`` > 0
@@ -573,6 +576,8 @@ def _fit_detector(
     sigma = np.maximum((frames.tau[rest] - tare[rest]).std(axis=0), 1e-3)
     settle_s = DETECTOR_REST_SETTLE * press.smooth_s if press is not None else 0.0
     projs: dict[int, FloatArray | None] = {0: None}
+    if blind_per_joint and ignore is not None and ignore.shape[1]:
+        projs[0] = per_joint_projection(sigma, ignore)
     projs.update(_subspace_projections(frames, tare, ranks, ignore=ignore) if ranks else {})
     choice: dict[str, float] = {}
     z: FloatArray = sigma
@@ -599,7 +604,9 @@ def _fit_detector(
         "rank": rank,
         "rank_choice": choice,
     }
-    if rank:
+    if projs[0] is not None and not rank:
+        config["detector"]["per_joint_blind"] = int(ignore.shape[1]) if ignore is not None else 0
+    if projs[rank] is not None:
         tensors["detector.proj"] = np.asarray(projs[rank])
         config["detector"]["proj"] = "detector.proj"
         config["detector"]["score"] = (
