@@ -47,7 +47,7 @@ from ..robots.model import RobotModel
 from ..robots.record import robot_entry
 from ..types import FloatArray, SurfacePoint
 from .bundle import Bundle
-from .detector import complement, subspace_projection, whitener
+from .detector import complement, per_joint_projection, subspace_projection, whitener
 from .detector import detector_score as detector_score
 from .features import compute_features
 from .frames import LabeledFrames, rest_torques
@@ -364,6 +364,15 @@ DETECTOR_MIN_PRECISION = 0.98
 """Contact precision on the training frames the threshold must keep (issue 11's target)."""
 DETECTOR_REST_ODDS = 4.0
 """(1 - p) / p at that quantile: 4 gives p = 0.2 there, under the events' off (0.4)."""
+DETECTOR_REST_SETTLE = 0.0
+"""With > 0, the quantile skips each rest recording's first DETECTOR_REST_SETTLE × the press
+smoothing's time constant: a smoothed stream starts from its first, unsmoothed frame, which
+recordings show once each and a live stream once (Spot's demo data: the rest score's 99.5th
+percentile is 0.88 over every frame, 0.47 after the first 0.3 s). 0 (the default): every rest
+frame. At 3 Spot's late recall rises offline (80.7 -> 87.8 % at 98.0 % on `configuration`) but
+in `unitac react` the lower threshold reads the stance's drifting internal forces as touch
+(no touch event 7 -> 11, right 32 -> 29 on the tuning seeds): docs/results.md, session 18
+(H3)."""
 
 
 def _press_spec(opts: Any) -> Any:
@@ -435,12 +444,19 @@ def _press_scores(
     return z
 
 
-def _pick_threshold(z: FloatArray, frames: LabeledFrames) -> tuple[float, float, float, float]:
+def _pick_threshold(
+    z: FloatArray, frames: LabeledFrames, *, settle_s: float = 0.0
+) -> tuple[float, float, float, float]:
     """(threshold, train F1 (-1: none reaches the precision), rest z quantile, floor) of scores
-    z (N,) on the training frames (see `_fit_detector`)."""
+    z (N,) on the training frames (see `_fit_detector`); settle_s [s]: the rest quantile leaves
+    out each recording's frames before t = settle_s (where that leaves some)."""
     quiet = frames.kind == "no_contact"
     if not np.any(quiet):
         quiet = ~frames.contact
+    if settle_s > 0.0:
+        settled = quiet & (frames.t >= settle_s)
+        if np.any(settled):
+            quiet = settled
     rest_q = float(np.quantile(z[quiet], DETECTOR_REST_QUANTILE))
     floor = rest_q * DETECTOR_REST_ODDS ** (1.0 / DETECTOR_SLOPE)
     cands = np.unique(np.quantile(z, np.linspace(0.01, 0.99, 197)))
@@ -531,6 +547,7 @@ def _fit_detector(
     press: Any = None,
     ranks: Sequence[int] = (),
     ignore: FloatArray | None = None,
+    blind_per_joint: bool = False,
 ) -> FloatArray:
     """Contact iff z > threshold; p = sigmoid(slope · ln(z / threshold)). The score is the
     per-joint one (σ the per-joint std of τ − τ_rest at rest) or a whitened signal-subspace one
@@ -538,10 +555,14 @@ def _fit_detector(
     threshold is the one of best F1 on the training frames among those of training precision >=
     DETECTOR_MIN_PRECISION (the most precise one when none is), at or above a floor that puts
     the still robot well below contact; ignore: (n, m) torque directions the subspace scores
-    leave out (`_subspace_projections`). Returns the chosen score of every frame (N,).
+    leave out (`_subspace_projections`); blind_per_joint: with `ignore`, the per-joint score is
+    of the torque without those directions too (`unitac.models.detector.per_joint_projection`,
+    stored as ``detector.proj`` at rank 0). Returns the chosen score of every frame (N,).
 
     The floor: the 99.5th percentile of z over the no-contact episodes (the still robot, what a
-    live tare sees; all no-contact frames if there is none) times ``4^(1/slope)``, so that
+    live tare sees; all no-contact frames if there is none; with ``DETECTOR_REST_SETTLE`` > 0
+    after each recording's first that many smoothing time constants, the smoothed score's
+    start, which a live stream does not repeat), times ``4^(1/slope)``, so that
     those rest frames get p <= 0.2, under the touch events' ``off`` (0.4). Without it, F1 on
     recordings that are mostly contact frames (88 % on the Spot demo, ramp-in frames with no
     signal among them) is best for a threshold below the rest noise (z = 0.66 against a rest
@@ -553,14 +574,17 @@ def _fit_detector(
             "the detector needs contact and no-contact training frames", field="contact"
         )
     sigma = np.maximum((frames.tau[rest] - tare[rest]).std(axis=0), 1e-3)
+    settle_s = DETECTOR_REST_SETTLE * press.smooth_s if press is not None else 0.0
     projs: dict[int, FloatArray | None] = {0: None}
+    if blind_per_joint and ignore is not None and ignore.shape[1]:
+        projs[0] = per_joint_projection(sigma, ignore)
     projs.update(_subspace_projections(frames, tare, ranks, ignore=ignore) if ranks else {})
     choice: dict[str, float] = {}
     z: FloatArray = sigma
     rank, thr, f1, rest_q, floor = -1, 0.0, -np.inf, 0.0, 0.0
     for k, proj in projs.items():
         zk = _train_scores(frames, tare, sigma, proj, press)
-        fit = _pick_threshold(zk, frames)
+        fit = _pick_threshold(zk, frames, settle_s=settle_s)
         choice[f"train_f1_rank{k}" if k else "train_f1_per_joint"] = fit[1]
         if fit[1] > f1:
             rank, z, (thr, f1, rest_q, floor) = k, zk, fit
@@ -571,6 +595,7 @@ def _fit_detector(
         "threshold": thr,
         "slope": DETECTOR_SLOPE,
         "rest_z_q995": rest_q,
+        "rest_settle_s": settle_s,
         "threshold_floor": floor,
         "score": "z = sqrt(mean_j(((tau_j - tare_j) / sigma_j)^2)); "
         "p = 1 / (1 + (threshold / z)^slope)",
@@ -579,7 +604,9 @@ def _fit_detector(
         "rank": rank,
         "rank_choice": choice,
     }
-    if rank:
+    if projs[0] is not None and not rank:
+        config["detector"]["per_joint_blind"] = int(ignore.shape[1]) if ignore is not None else 0
+    if projs[rank] is not None:
         tensors["detector.proj"] = np.asarray(projs[rank])
         config["detector"]["proj"] = "detector.proj"
         config["detector"]["score"] = (
