@@ -43,8 +43,10 @@ def _calib_frames(b: Bundle, cls: Any, folder: str) -> pc.PhysicsFrames:
     return pc.physics_frames(b, cls, pairs, fold)
 
 
-def _check(b: Bundle, cls: Any, folder: str, cfgs: dict[str, pc.PhysicsConfig]) -> dict[str, Any]:
-    """`unitac calibrate --check`'s press table and ECE for each config."""
+def _held_out(b: Bundle, cls: Any, folder: str) -> tuple[RegionConfidence, Any, Any, Any]:
+    """The held-out recordings of `folder` streamed through the bundle's sensor: the residual
+    transfer, its pairs (every frame, with posteriors), their `PhysicsFrames` and the
+    candidates' face labels."""
     cal = Calibration.from_bundle(b)
     assert cal is not None
     conf = RegionConfidence(cls, cal)
@@ -57,7 +59,12 @@ def _check(b: Bundle, cls: Any, folder: str, cfgs: dict[str, pc.PhysicsConfig]) 
     fr = pc.PhysicsFrames(
         pairs.posterior, pairs.p_est, pairs.q, res, truth, pairs.episode, pairs.age
     )
-    labels = pc.candidate_labels(b)
+    return conf, pairs, fr, pc.candidate_labels(b)
+
+
+def _check(b: Bundle, cls: Any, folder: str, cfgs: dict[str, pc.PhysicsConfig]) -> dict[str, Any]:
+    """`unitac calibrate --check`'s press table and ECE for each config."""
+    conf, pairs, fr, labels = _held_out(b, cls, folder)
     out: dict[str, Any] = {}
     for name, cfg in cfgs.items():
         probs = list(pc.frame_probs(cls, fr, labels, cfg))
@@ -130,19 +137,7 @@ def _check_agree(
     b: Bundle, cls: Any, folder: str, lin: pc.PhysicsConfig, cfgs: list[pc.PhysicsConfig]
 ) -> dict[str, Any]:
     """The agreement-gated pools replayed on the held-out recordings."""
-    cal = Calibration.from_bundle(b)
-    assert cal is not None
-    conf = RegionConfidence(cls, cal)
-    pairs = stream_pairs(
-        b, load_training_data([folder]).frames, per_recording=1_000_000, posterior=True
-    )
-    assert pairs.posterior is not None
-    res = [conf.region_probs(p, q) for p, q in zip(pairs.p_est, pairs.q, strict=True)]
-    truth = true_regions(conf, pairs.p_true, pairs.q, pairs.label)
-    fr = pc.PhysicsFrames(
-        pairs.posterior, pairs.p_est, pairs.q, res, truth, pairs.episode, pairs.age
-    )
-    labels = pc.candidate_labels(b)
+    conf, pairs, fr, labels = _held_out(b, cls, folder)
     out: dict[str, Any] = {}
     for i, cfg in enumerate(cfgs):
         probs = _agree_probs(cls, fr, labels, lin, cfg)
