@@ -720,6 +720,22 @@ def _top_edge_posteriors(ref: Refiner, cand: CandidateSet, arm: RobotModel) -> l
     return out
 
 
+def _top_edge_frames(ref: Refiner, cand: CandidateSet, arm: RobotModel) -> PhysicsFrames:
+    """Held-out frames of `_top_edge_posteriors`, one press each, truly on the top face, the
+    residual transfer 0.8 sure of it (the physics right, the residual transfer agreeing)."""
+    got = _top_edge_posteriors(ref, cand, arm)
+    n = len(got)
+    return PhysicsFrames(
+        [post for _, post in got],
+        np.array([pt for pt, _ in got]),
+        np.tile(Q, (n, 1)),
+        [{"hand_top": 0.8, "hand_side": 0.2}] * n,
+        ["hand_top"] * n,
+        np.arange(n),
+        np.zeros(n),
+    )
+
+
 def test_physics_weight_by_certainty_lifts_a_tight_posterior(arm: RobotModel, setup: tuple) -> None:
     """Planted frames: a tight physics posterior on the top face and a broad residual pool
     (~0.75 sure). The weight by certainty (1 where the log spread is under the cut) gives a
@@ -778,15 +794,8 @@ def test_fit_certainty_weight_keeps_only_a_safe_step(arm: RobotModel, setup: tup
     from unitac.behaviors.physics_confidence import fit_certainty_weight
 
     ref, cand, labels, cls = setup
-    got = _top_edge_posteriors(ref, cand, arm)
-    n = len(got)
-    posts: list[Posterior | None] = [post for _, post in got]
-    p = np.array([pt for pt, _ in got])
-    q = np.tile(Q, (n, 1))
-    truth: list[str | None] = ["hand_top"] * n
-    agree = [{"hand_top": 0.8, "hand_side": 0.2}] * n
+    good = _top_edge_frames(ref, cand, arm)
     fixed = PhysicsConfig(weight=0.25)
-    good = PhysicsFrames(posts, p, q, agree, truth, np.arange(n), np.zeros(n))
     cfg, rep = fit_certainty_weight(cls, good, labels, fixed)
     assert cfg.tight_weight is not None and cfg.tight_weight > fixed.weight
     chosen = next(
@@ -797,9 +806,9 @@ def test_fit_certainty_weight_keeps_only_a_safe_step(arm: RobotModel, setup: tup
     assert chosen["log_loss"] < rep["fixed"]["log_loss"]
     assert all(a <= b for a, b in zip(chosen["wrong"], rep["fixed"]["wrong"], strict=True))
     assert sum(chosen["right"]) > sum(rep["fixed"]["right"])
-    one_off = list(truth)
+    one_off = list(good.truth)
     one_off[0] = "hand_side"
-    bad = PhysicsFrames(posts, p, q, agree, one_off, np.arange(n), np.zeros(n))
+    bad = dataclasses.replace(good, truth=one_off)
     cfg_bad, rep_bad = fit_certainty_weight(cls, bad, labels, fixed)
     worse = [
         r
@@ -977,15 +986,8 @@ def test_fit_log_pool_keeps_only_a_safe_pool(arm: RobotModel, setup: tuple) -> N
     from unitac.behaviors.physics_confidence import fit_log_pool
 
     ref, cand, labels, cls = setup
-    got = _top_edge_posteriors(ref, cand, arm)
-    n = len(got)
-    posts: list[Posterior | None] = [post for _, post in got]
-    p = np.array([pt for pt, _ in got])
-    q = np.tile(Q, (n, 1))
-    truth: list[str | None] = ["hand_top"] * n
-    agree = [{"hand_top": 0.8, "hand_side": 0.2}] * n
+    good = _top_edge_frames(ref, cand, arm)
     lin = PhysicsConfig(temperature=2.0, weight=0.25)
-    good = PhysicsFrames(posts, p, q, agree, truth, np.arange(n), np.zeros(n))
     probs: list = []
     cfg, rep = fit_log_pool(cls, good, labels, lin, probs_out=probs)
     assert cfg.pool == "log" and rep["chosen"] is not None
@@ -997,12 +999,12 @@ def test_fit_log_pool_keeps_only_a_safe_pool(arm: RobotModel, setup: tuple) -> N
         assert a == pytest.approx(dict(b), abs=1e-9)
     # five presses per posterior, one of them told the other face, the residual transfer 0.7
     # sure (the linear pool fires none): every pool surer than it fires the wrong one too
-    m = 5 * n
+    m = 5 * len(good.truth)
     one_off = ["hand_top"] * m
     one_off[0] = "hand_side"
     bad = PhysicsFrames(
-        posts * 5,
-        np.tile(p, (5, 1)),
+        list(good.posterior) * 5,
+        np.tile(good.p_est, (5, 1)),
         np.tile(Q, (m, 1)),
         [{"hand_top": 0.7, "hand_side": 0.3}] * m,
         one_off,
