@@ -9,7 +9,8 @@ Per seed, trains our method on each split as the demo does (cached in
 instance split's training frames, so one network serves both), then scores the same network
 with its bundle's ``refine`` section replaced by each variant (`RefineConfig` fields over the
 bundle's own), as `evaluate_bundle` scores a split: mean L2 [cm] over all contact frames, and
-on frames 0.2 s or more into the press (late). ``main`` is the bundle's own section.
+on frames 0.2 s or more into the press (late), and the median force error [% of |f|].
+``main`` is the bundle's own section.
 """
 
 from __future__ import annotations
@@ -46,8 +47,8 @@ def main() -> None:
     from unitac.models.splits import make_split
 
     todo = variants(args.variant)
-    print("| seed | split | variant | L2 [cm] | late [cm] | median [cm] |")
-    print("|---|---|---|---:|---:|---:|")
+    print("| seed | split | variant | L2 [cm] | late [cm] | median [cm] | force err [%] |")
+    print("|---|---|---|---:|---:|---:|---:|")
     for seed in args.seeds:
         _, fr, _, surface, tare, q_rest, ctx = demo_context(args.dir, epochs=args.epochs, seed=seed)
         cache = args.cache_root / f"cache_s{seed}_e{args.epochs}"
@@ -63,7 +64,7 @@ def main() -> None:
                 m, _ = evaluate_bundle(b, te, tare=ta, q_rest=qr)
                 print(
                     f"| {seed} | {split} | {vname} | {m.l2_cm:.2f} | {m.l2_late_cm:.2f} | "
-                    f"{m.l2_median_cm:.2f} |",
+                    f"{m.l2_median_cm:.2f} | {m.force_err_median:.1f} |",
                     flush=True,
                 )
 

@@ -88,7 +88,11 @@ class ContactEstimate:
     meaningful while in contact);
     region_probs: calibrated probability of each region of a region map (sums to <= 1, the
     rest is "no region / unsure"); None where not computed (it is computed only while a touch
-    is being decided, off the per-frame path).
+    is being decided, off the per-frame path);
+    p_decision: the point the decisions read (region confidence, touch events, dispatcher),
+    (3,) [m] base frame, where it is not p_contact: a refining bundle that reports its
+    posterior's mean (``refine.report``) decides on its mode, the point its region confidence
+    was calibrated on; None: p_contact. link and region are the decision point's.
     """
 
     t: float
@@ -98,6 +102,12 @@ class ContactEstimate:
     region: str | None = None
     force: FloatArray | None = None
     region_probs: Mapping[str, float] | None = None
+    p_decision: FloatArray | None = None
+
+    @property
+    def decision_point(self) -> FloatArray:
+        """The point (3,) [m] the decisions read: p_decision, or p_contact where None."""
+        return self.p_contact if self.p_decision is None else self.p_decision
 
 
 #: ``clock``: the source's timestamps jumped (see `unitac.runtime.loop`)

@@ -12,9 +12,11 @@ from unitac.errors import BundleError, ConfigError, UnknownNameError
 from unitac.models.force import FORCE_PRIOR
 from unitac.models.model_based import CandidateSet
 from unitac.models.refine import (
+    LiveRefiner,
     RefineConfig,
     Refiner,
     posterior_mean,
+    reports,
     tared_external_torque,
 )
 from unitac.robots.model import RobotModel
@@ -274,9 +276,11 @@ def test_bundle_records_the_refinement_on_fixed_bases(fr3_refined: tuple[Any, An
     assert b.tensor("surface.p_link").shape == (400, 3)
     # a bundle written before the keys existed loads with the cone NNLS force alone, its
     # least-cost candidate and the whole rest σ
-    new = ("force_prior", "point", "sigma_scale")
+    new = ("force_prior", "point", "sigma_scale", "report", "report_min_snr", "report_sigma_scale")
     old = RefineConfig.from_json({k: v for k, v in b.config["refine"].items() if k not in new})
-    assert (old.force_prior, old.point, old.sigma_scale) == (0.0, "mode", 1.0)
+    assert (old.force_prior, old.point, old.sigma_scale, old.report) == (0.0, "mode", 1.0, "")
+    assert (old.report_min_snr, old.report_sigma_scale) == (None, None)
+    assert not reports(old)  # it reports its decision point, as before
 
 
 def test_refusals_name_the_option(arm: RobotModel, arm_frames: Any) -> None:
@@ -367,3 +371,162 @@ def test_prepared_cones_residual_at_press_noise(arm: RobotModel) -> None:
                 if np.all(lam >= 0.0):
                     want[m] = min(want[m], float(np.sum((zw - a[m, sub].T @ lam) ** 2)))
         np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-3)
+
+
+def _two_candidates(arm: RobotModel) -> tuple[CandidateSet, np.ndarray, np.ndarray]:
+    """Two surface points 1.5 cm apart on link l4 (the candidates), their base-frame points
+    (2, 3) [m] at Q, and the exact torque (4,) [Nm] of a light push at the first, which the
+    second explains almost as well (a two-candidate ambiguity)."""
+    pool = CandidateSet.from_points(arm.sample_surface(400, rng=np.random.default_rng(5)))
+    pts = _points(arm, pool)
+    on = np.flatnonzero(np.array(pool.links)[pool.link_index] == "l4")
+    a = int(on[0])
+    d = np.linalg.norm(pts[on] - pts[a], axis=1)
+    b = int(on[np.argmin(np.abs(d - 0.015))])
+    surf = arm.sample_surface(400, rng=np.random.default_rng(5))
+    cand = CandidateSet.from_points([surf[a], surf[b]])
+    return cand, _points(arm, cand), _planted(arm, cand, 0, mag=0.4)
+
+
+@pytest.mark.parametrize("decide", ["mode", "mean"])
+def test_reported_point_is_the_weighted_mean_the_decision_the_mode(
+    arm: RobotModel, decide: str
+) -> None:
+    """Planted torques with a two-candidate ambiguity: with ``report`` mean the reported point
+    is the posterior's weighted mean of the two candidates, while the decision point (p_base,
+    its index and force) is what `point` alone gives (the least-cost candidate for ``mode``),
+    the same in the batch, one-frame and live paths; ``report`` "" reports the decision
+    point (p_report None)."""
+    cand, pts, tau = _two_candidates(arm)
+    kw: dict[str, Any] = {"min_snr": 0.0, "prior_m": 1e3, "max_spread_m": 1.0, "model_error": 0}
+    p_hat = pts.mean(axis=0)[None]
+    # the noise at which the second candidate's cost exceeds the first's by 1 (weights ~5:3)
+    probe = Refiner(arm, cand, sigma=SIGMA, config=RefineConfig(**kw))
+    got = probe.refine(Q[None], tau[None], p_hat, posterior=True).posterior
+    assert got is not None and got[0] is not None
+    sigma = SIGMA * np.sqrt(np.ptp(got[0].cost))
+    plain = Refiner(arm, cand, sigma=sigma, config=RefineConfig(point=decide, **kw))
+    both = Refiner(arm, cand, sigma=sigma, config=RefineConfig(point=decide, report="mean", **kw))
+    a = plain.refine(Q[None], tau[None], p_hat, posterior=True)
+    r = both.refine(Q[None], tau[None], p_hat, posterior=True)
+    assert a.p_report is None and r.used[0]
+    assert a.posterior is not None and a.posterior[0] is not None
+    w = a.posterior[0].weights()
+    assert 0.1 < w.min() < w.max() < 0.9  # an ambiguity, not a certainty
+    mean = w @ a.posterior[0].p_base
+    np.testing.assert_allclose(r.reported[0], mean, atol=1e-12)
+    # the decision is untouched by the report
+    np.testing.assert_array_equal(r.p_base, a.p_base)
+    np.testing.assert_array_equal(r.index, a.index)
+    np.testing.assert_allclose(r.force, a.force, atol=1e-12)
+    if decide == "mode":
+        k = int(np.argmin(a.posterior[0].cost))
+        np.testing.assert_allclose(r.p_base[0], a.posterior[0].p_base[k], atol=1e-12)
+        assert np.linalg.norm(r.reported[0] - r.p_base[0]) > 1e-3  # so this can fail
+    one = both.refine_one(tau, p_hat[0], both.localizer.geometry(Q[None]))
+    live = LiveRefiner(both, cache_tol=1e-9).step(Q, tau, np.zeros(4), Q, p_hat[0])
+    for out in (one, live):
+        np.testing.assert_allclose(out.reported, r.reported, atol=1e-9)
+        np.testing.assert_allclose(out.p_base, r.p_base, atol=1e-12)
+
+
+def test_report_is_checked_and_defaults_to_the_point() -> None:
+    assert RefineConfig().report == "" and RefineConfig.from_json({}).report == ""
+    assert not reports(RefineConfig(report="mode", report_min_snr=10.0, report_sigma_scale=1.0))
+    assert reports(RefineConfig(report_min_snr=3.0)) and reports(RefineConfig(report="mean"))
+    assert RefineConfig(report_min_snr=3.0).gate_snr == 3.0
+    assert RefineConfig(report_min_snr=30.0).gate_snr == 10.0
+    with pytest.raises(ConfigError, match="report_min_snr"):
+        RefineConfig(report_min_snr=-1.0)
+    with pytest.raises(ConfigError, match="report_sigma_scale"):
+        RefineConfig(report_sigma_scale=0.0)
+    with pytest.raises(UnknownNameError, match="report"):
+        RefineConfig(report="median")
+    with pytest.raises(BundleError, match="report"):
+        RefineConfig.from_json({"report": "median"})
+
+
+def test_live_sensor_reports_the_mean_and_decides_as_before(fr3_refined: tuple[Any, Any]) -> None:
+    """A bundle with ``report`` mean: the live sensor's p_contact is the offline reported
+    point (the posterior mean), while its decision point, link, region and touch events are
+    those of the same bundle without the key, frame by frame; the two points differ on some
+    contact frames (so this can fail)."""
+    from dataclasses import replace
+
+    from unitac.models.bundle import Bundle
+    from unitac.models.frames import rest_postures, rest_torques
+    from unitac.runtime.estimator import TouchSensor
+    from unitac.runtime.filters import NoFilter
+    from unitac.types import JointFrame
+
+    b, frames = fr3_refined
+    cfg = replace(RefineConfig.from_json(b.config["refine"]), report="mean")
+    mean_b = Bundle(dict(b.config, refine=cfg.to_json()), b.tensors)
+    check_live_equals_offline(mean_b, frames, moved_share=0.5)
+    sel = np.nonzero(frames.configuration == 1)[0]
+    sub = frames.subset(sel)
+    tare, q_rest = rest_torques(frames)[sel], rest_postures(frames)[sel]
+    sensors = [
+        TouchSensor.from_bundle(x, filter=NoFilter(), tare=tare[0], cache_tol=1e-12)
+        for x in (b, mean_b)
+    ]
+    for s in sensors:
+        s.set_tare(tare[0], q=q_rest[0])
+    apart = 0
+    for i in range(len(sub)):
+        frame = JointFrame(10.0 * float(sub.episode[i]) + sub.t[i], sub.q[i], sub.tau[i])
+        if i and sub.episode[i] != sub.episode[i - 1]:
+            for s in sensors:
+                s.reset()
+        old, new = (s.update(frame) for s in sensors)
+        assert old is not None and new is not None and old.p_decision is None
+        np.testing.assert_array_equal(new.decision_point, old.p_contact)
+        assert (new.link, new.region) == (old.link, old.region)
+        ev_old, ev_new = sensors[0].event, sensors[1].event
+        assert (ev_old is None) == (ev_new is None)
+        if ev_old is not None and ev_new is not None:
+            assert (ev_new.kind, ev_new.region) == (ev_old.kind, ev_old.region)
+            np.testing.assert_array_equal(ev_new.point, ev_old.point)
+        apart += int(np.linalg.norm(new.p_contact - old.p_contact) > 1e-4)
+    assert apart > 10
+
+
+def test_report_gates_and_noise_scale_are_the_reports_own(arm: RobotModel) -> None:
+    """``report_min_snr`` 3 and ``report_sigma_scale`` 0.2 under the decision's 10 and 1: the
+    reported point is what a refiner deciding with those settings chooses (where it uses the
+    physics; the decision point elsewhere), and the decision (point, index, force, whether a
+    posterior is kept) is the plain refiner's, in the batch, one-frame and live paths; some
+    frames are refined for the report alone (so this can fail)."""
+    kw: dict[str, Any] = {"max_spread_m": 0.3}
+    dec, cand = _refiner(arm, **kw)
+    both, _ = _refiner(arm, report="mean", report_min_snr=3.0, report_sigma_scale=0.2, **kw)
+    alt, _ = _refiner(arm, point="mean", min_snr=3.0, sigma_scale=0.2, **kw)
+    pts = _points(arm, cand)
+    rng = np.random.default_rng(4)
+    idx = rng.choice(len(cand), size=24, replace=False)
+    mags = np.geomspace(0.05, 2.0, idx.size)
+    tau = np.array([_planted(arm, cand, int(i), mag=m) for i, m in zip(idx, mags, strict=True)])
+    tau += rng.normal(scale=SIGMA, size=tau.shape)
+    p_hat = pts[idx] + rng.normal(scale=0.02, size=(idx.size, 3))
+    q = np.repeat(Q[None], idx.size, axis=0)
+    a = dec.refine(q, tau, p_hat, posterior=True)
+    r = both.refine(q, tau, p_hat, posterior=True)
+    c = alt.refine(q, tau, p_hat)
+    np.testing.assert_array_equal(r.p_base, a.p_base)
+    np.testing.assert_array_equal(r.index, a.index)
+    np.testing.assert_array_equal(r.force, a.force)
+    assert r.posterior is not None and a.posterior is not None
+    assert [p is None for p in r.posterior] == [p is None for p in a.posterior]
+    want = np.where(c.used[:, None], c.p_base, a.p_base)
+    np.testing.assert_allclose(r.reported, want, atol=1e-12)
+    alone = c.used & ~a.used
+    assert alone.sum() >= 2 and (a.used & c.used).sum() >= 2
+    geo = both.localizer.geometry(Q[None])
+    live = LiveRefiner(both, cache_tol=1e-9)
+    for j in range(idx.size):
+        one = both.refine_one(tau[j], p_hat[j], geo)
+        step = live.step(Q, tau[j], np.zeros(4), Q, p_hat[j])
+        for out in (one, step):
+            np.testing.assert_allclose(out.reported[0], r.reported[j], atol=1e-9)
+            np.testing.assert_allclose(out.p_base[0], r.p_base[j], atol=1e-12)
+            assert out.index[0] == r.index[j]

@@ -573,3 +573,37 @@ def test_the_outside_check_changes_nothing_where_the_disc_explains_the_torques(
 def test_outside_margin_must_not_be_negative(spot: RobotModel, cand: CandidateSet) -> None:
     with pytest.raises(ConfigError, match="outside_margin"):
         _refiner(spot, cand, PRIOR, outside_margin=-1.0)
+
+
+def test_reports_the_posterior_mean_and_decides_on_the_mode(
+    spot: RobotModel, cand: CandidateSet
+) -> None:
+    """``report`` mean on the floating refiner: on noisy touches the reported point is the
+    weighted mean of the frame's posterior where the physics chose the point (the network's
+    elsewhere), while the decision (point, index, force) is the same refiner's without the
+    key; the two differ on some touch (so this can fail)."""
+    cfg = RefineConfig(radius_m=0.2, prior_m=0.1, model_error=0.05, min_snr=0.0, max_spread_m=1.0)
+    ref = _refiner(spot, cand, cfg)
+    both = ref.with_config(replace(cfg, report="mean"))
+    q = spot.home.copy()
+    geo = ref.cones(q).geometry
+    rng = np.random.default_rng(11)
+    rows = [i for i in range(len(cand)) if cand.links[int(cand.link_index[i])] == "body"]
+    apart = 0
+    for i in rng.choice(rows, size=6, replace=False):
+        f = 15.0 * geo.e_base[0, i].mean(axis=0)
+        dtau = _planted(spot, q, "body", cand.p_link[i], f) + rng.normal(scale=0.3, size=spot.n)
+        p_hat = geo.p_base[0, i][None] + rng.normal(scale=0.05, size=(1, 3))
+        a = ref.refine(dtau[None], q[None], q, p_hat, posterior=True)
+        r = both.refine(dtau[None], q[None], q, p_hat, posterior=True)
+        assert a.p_report is None and r.p_report is not None
+        np.testing.assert_array_equal(r.p_base, a.p_base)
+        np.testing.assert_array_equal(r.index, a.index)
+        np.testing.assert_array_equal(r.force, a.force)
+        post = a.posterior[0] if a.posterior is not None else None
+        if not a.used[0] or post is None:
+            np.testing.assert_array_equal(r.reported, a.p_base)
+            continue
+        np.testing.assert_allclose(r.reported[0], post.weights() @ post.p_base, atol=1e-12)
+        apart += int(np.linalg.norm(r.reported[0] - a.p_base[0]) > 1e-3)
+    assert apart >= 1

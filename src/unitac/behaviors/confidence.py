@@ -203,7 +203,7 @@ class RegionConfidence:
         """The estimate with its `region_probs` filled in."""
         from dataclasses import replace
 
-        return replace(est, region_probs=self.region_probs(est.p_contact, q, est.region))
+        return replace(est, region_probs=self.region_probs(est.decision_point, q, est.region))
 
 
 def true_regions(

@@ -733,9 +733,10 @@ def feed(
         if force is not None or conf is not None:
             ev = replace(ev, force=force, confidence=conf)
     elif est is not None and est.in_contact >= 0.5 and dispatcher.deciding:
-        probs = dispatcher.confidence.region_probs(est.p_contact, frame.q, est.region)
+        point = est.decision_point  # the refiner's mode where p_contact is its mean
+        probs = dispatcher.confidence.region_probs(point, frame.q, est.region)
         d = dispatcher.observe(
-            frame.t, est.p_contact, est.region, frame.q, probs=probs, contact=est.in_contact
+            frame.t, point, est.region, frame.q, probs=probs, contact=est.in_contact
         )
     if probs is not None and est is not None:
         est = replace(est, region_probs=probs)

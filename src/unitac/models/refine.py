@@ -74,7 +74,15 @@ class RefineConfig:
     ``mean_surface`` the chosen candidate (its index, link, region and force) is the one
     nearest the posterior mean; sigma_scale: the torque noise the residual is whitened by, as
     a multiple of the detector's rest σ (1: σ, what bundles without the key get; a press mean
-    over many frames is less noisy than one rest frame)."""
+    over many frames is less noisy than one rest frame); report: the point reported as the
+    estimate (`POINTS`, of the same posterior and gates; "": `point`, what bundles without the
+    key get) while `point` stays the one the decisions read (the chosen candidate, link,
+    region and force, and the region confidence's point): ``mean`` reports the least
+    mean-squared-error point where the region confidence reads the mode it was calibrated
+    on; report_min_snr, report_sigma_scale: the reported point's own `min_snr` and
+    `sigma_scale` (None: the decision's; `report_config`): a frame under the decision's gate
+    but over the report's is refined for the report alone, its decision the network's
+    (fixed bases; the floating refiner fits nothing under `min_snr`)."""
 
     radius_m: float = 0.12
     prior_m: float = 0.05
@@ -89,6 +97,9 @@ class RefineConfig:
     force_prior: float = 0.0
     point: str = "mode"
     sigma_scale: float = 1.0
+    report: str = ""
+    report_min_snr: float | None = None
+    report_sigma_scale: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("radius_m", "prior_m", "max_spread_m", "mu", "sigma_scale"):
@@ -104,6 +115,20 @@ class RefineConfig:
             raise UnknownNameError("force_torque", self.force_torque, FORCE_TORQUES)
         if self.point not in POINTS:
             raise UnknownNameError("point", self.point, POINTS)
+        if self.report and self.report not in POINTS:
+            raise UnknownNameError("report", self.report, ("", *POINTS))
+        if self.report_min_snr is not None and not self.report_min_snr >= 0:
+            raise ConfigError(f"must be >= 0, got {self.report_min_snr}", field="report_min_snr")
+        if self.report_sigma_scale is not None and not self.report_sigma_scale > 0:
+            raise ConfigError(
+                f"must be > 0, got {self.report_sigma_scale}", field="report_sigma_scale"
+            )
+
+    @property
+    def gate_snr(self) -> float:
+        """The least SNR at which anything is fitted: the decision's or the report's gate."""
+        rep = self.min_snr if self.report_min_snr is None else self.report_min_snr
+        return min(self.min_snr, rep)
         if self.n_edges < 3:
             raise ConfigError(f"must be >= 3, got {self.n_edges}", field="n_edges")
 
@@ -222,7 +247,8 @@ class Refined:
     candidate (-1: not used); snr (N,) ‖τ_ext‖ [noise units]; spread (N,) [m] the physics'
     posterior spread over the candidates in the radius (NaN where not computed); posterior:
     per frame its `Posterior` (None where the torque was too small or no candidate was in the
-    radius), only when asked for (``posterior=True``), else None."""
+    radius), only when asked for (``posterior=True``), else None; p_report (N, 3) [m] the
+    reported point (`RefineConfig.report`) where it is not p_base (None: p_base everywhere)."""
 
     p_base: FloatArray
     force: FloatArray
@@ -231,6 +257,12 @@ class Refined:
     snr: FloatArray
     spread: FloatArray
     posterior: tuple[Posterior | None, ...] | None = None
+    p_report: FloatArray | None = None
+
+    @property
+    def reported(self) -> FloatArray:
+        """The reported point (N, 3) [m]: p_report, or p_base where there is none."""
+        return self.p_base if self.p_report is None else self.p_report
 
 
 def tared_external_torque(
@@ -304,11 +336,12 @@ class Refiner:
         pl = np.atleast_2d(np.asarray(p_learned, dtype=np.float64))
         n = q.shape[0]
         p_out, f_out = pl.copy(), np.full((n, 3), np.nan)
+        p_rep = pl.copy() if reports(self.config) else None
         used = np.zeros(n, dtype=bool)
         index = np.full(n, -1, dtype=np.int64)
         spread = np.full(n, np.nan)
         snr = self.snr(ts)
-        todo = np.nonzero(snr >= self.config.min_snr)[0]
+        todo = np.nonzero(snr >= self.config.gate_snr)[0]
         post: list[Posterior | None] = [None] * n
         for s in range(0, todo.size, chunk):
             rows = todo[s : s + chunk]
@@ -322,9 +355,13 @@ class Refiner:
             geo = geo.take(near)
             fits = self.localizer.candidate_fits(None, ts[rows], weights=self.weights, geometry=geo)
             p, f, k, ok, sp, cost = select_cost(fits, pl[rows], self.config)
+            decide = snr[rows] >= self.config.min_snr  # (all, unless the report's gate is lower)
+            ok &= decide
             if posterior:
-                for r, po in zip(rows, posteriors(cost, fits.p_base, near, ok), strict=True):
-                    post[int(r)] = po
+                for r, po, d in zip(
+                    rows, posteriors(cost, fits.p_base, near, ok), decide, strict=True
+                ):
+                    post[int(r)] = po if d else None
             if tf is not None or fp is not None:
                 f = self.force_at(
                     geo,
@@ -333,10 +370,13 @@ class Refiner:
                     prior=None if fp is None else fp[rows],
                 )
             p_out[rows] = np.where(ok[:, None], p, pl[rows])
+            if p_rep is not None:
+                p_rep[rows] = report_points(fits, pl[rows], p_out[rows], snr[rows], self.config)
             f_out[rows] = np.where(ok[:, None], f, np.nan)
             used[rows], spread[rows] = ok, sp
             index[rows] = np.where(ok, near[k], -1)
-        return Refined(p_out, f_out, used, index, snr, spread, tuple(post) if posterior else None)
+        posts = tuple(post) if posterior else None
+        return Refined(p_out, f_out, used, index, snr, spread, posts, p_rep)
 
     def force_at(
         self,
@@ -417,23 +457,28 @@ class Refiner:
         d2 = np.sum((geometry.p_base[0] - pl) ** 2, axis=1)
         near = np.nonzero(d2 <= self.config.radius_m**2)[0]
         none_post = (None,) if posterior else None
-        if snr[0] < self.config.min_snr or near.size == 0:
-            nan3 = np.full((1, 3), np.nan)
-            return Refined(
-                pl, nan3, np.zeros(1, bool), np.full(1, -1), snr, np.full(1, np.nan), none_post
-            )
+        nan3 = np.full((1, 3), np.nan)
+        none = Refined(
+            pl, nan3, np.zeros(1, bool), np.full(1, -1), snr, np.full(1, np.nan), none_post
+        )
+        if snr[0] < self.config.gate_snr or near.size == 0:
+            return none
         fits = self.localizer.candidate_fits(
             None, ts, weights=self.weights, geometry=geometry.take(near)
         )
+        if snr[0] < self.config.min_snr:  # refined for the report alone (`report_min_snr`)
+            return replace(none, p_report=report_points(fits, pl, pl, snr, self.config))
         p, f, k, ok, sp, cost = select_cost(fits, pl, self.config)
         post = posteriors(cost, fits.p_base, near, ok) if posterior else None
+        p = np.where(ok[:, None], p, pl)
+        rep = report_points(fits, pl, p, snr, self.config) if reports(self.config) else None
         if not ok[0]:
-            return Refined(pl, np.full((1, 3), np.nan), ok, np.full(1, -1), snr, sp, post)
+            return Refined(pl, np.full((1, 3), np.nan), ok, np.full(1, -1), snr, sp, post, rep)
         fp = self._prior(force_prior, 1)
         if tau_force is not None or fp is not None:
             tf = ts if tau_force is None else np.asarray(tau_force, np.float64).reshape(1, -1)
             f = self.force_at(geometry, near[k], tf, prior=fp)
-        return Refined(p, f, ok, near[k], snr, sp, post)
+        return Refined(p, f, ok, near[k], snr, sp, post, rep)
 
 
 def select(
@@ -493,6 +538,59 @@ def posterior_mean(cost: FloatArray, p_c: FloatArray) -> tuple[FloatArray, NDArr
     d2 = np.where(np.isfinite(cost), np.sum((p_c - mean[:, None]) ** 2, axis=2), np.inf)
     k: NDArray[np.int64] = np.argmin(d2, axis=1)
     return mean, k
+
+
+def report_config(config: RefineConfig) -> RefineConfig:
+    """The selection config of the reported point: `RefineConfig.report`'s kind and the
+    report's `min_snr` and `sigma_scale` (each None: the decision's), its other fields the
+    decision's."""
+    return replace(
+        config,
+        point=config.report or config.point,
+        min_snr=config.min_snr if config.report_min_snr is None else config.report_min_snr,
+        sigma_scale=config.report_sigma_scale or config.sigma_scale,
+        report="",
+        report_min_snr=None,
+        report_sigma_scale=None,
+    )
+
+
+def reports(config: RefineConfig) -> bool:
+    """The reported point can differ from the decision point (`report_config` selects
+    differently from `config`)."""
+    rc = report_config(config)
+    return (rc.point, rc.min_snr, rc.sigma_scale) != (
+        config.point,
+        config.min_snr,
+        config.sigma_scale,
+    )
+
+
+def report_points(
+    fits: CandidateFits,
+    p_hat: FloatArray,
+    p_decision: FloatArray,
+    snr: FloatArray,
+    config: RefineConfig,
+    *,
+    gate: NDArray[np.bool_] | None = None,
+) -> FloatArray:
+    """The reported points (B, 3) [m] of B frames: `select_cost` under `report_config` over
+    the candidates `fits` (fitted whitened by the decision's `sigma_scale`: the residual and
+    torque norm are rescaled to the report's) around the learned estimates p_hat (B, 3) [m],
+    where that selection uses the physics, the frame's snr (B,) [rest σ] passes the report's
+    gate and `gate` (B,) (a caller's further checks; None: none); the decision point
+    p_decision (B, 3) [m] elsewhere."""
+    rc = report_config(config)
+    r2 = (rc.sigma_scale / config.sigma_scale) ** 2
+    if r2 != 1.0:
+        fits = CandidateFits(fits.p_base, fits.f_base, fits.res2 / r2, fits.norm2 / r2)
+    p, _, _, ok, _, _ = select_cost(fits, p_hat, rc)
+    ok = ok & (np.asarray(snr) >= rc.min_snr)
+    if gate is not None:
+        ok &= gate
+    out: FloatArray = np.where(ok[:, None], p, p_decision)
+    return out
 
 
 def posteriors(
@@ -604,7 +702,7 @@ def refine_prediction(
         fp = None if pred.force is None else pred.force[rows]
         out = ref.refine(q[rows], ext, pred.p_base[rows], tau_force=ext_f, force_prior=fp)
     p = pred.p_base.copy()
-    p[rows] = out.p_base
+    p[rows] = out.reported  # the reported point (`RefineConfig.report`)
     force = pred.force
     if ref.config.force:
         force = np.full_like(p, np.nan) if force is None else force.copy()
@@ -671,8 +769,13 @@ class LiveRefiner:
             snr * np.nan,
             (None,) if self.posterior else None,
         )
-        if snr[0] < ref.config.min_snr:
+        if snr[0] < ref.config.gate_snr:
             return none
+        if snr[0] < ref.config.min_snr:  # refined for the report alone (`report_min_snr`)
+            if near.size == 0:
+                return none
+            only = report_points(cones.fits(ext, near), pl, pl, snr, ref.config)
+            return replace(none, p_report=only)
         whole = None
         if self.posterior and self.whole:
             every = np.arange(cones.geometry.p_base.shape[1], dtype=np.int64)
@@ -687,8 +790,11 @@ class LiveRefiner:
         p, f, k, ok, sp, cost = select_cost(fits, pl, ref.config)
         post = posteriors(cost, fits.p_base, near, ok) if self.posterior else None
         post = with_whole(post, whole)
+        rep = None
+        if reports(ref.config):
+            rep = report_points(fits, pl, np.where(ok[:, None], p, pl), snr, ref.config)
         if not ok[0]:
-            return replace(none, spread=sp, posterior=post)
+            return replace(none, spread=sp, posterior=post, p_report=rep)
         ext_f = ext
         if ref.config.force_torque == "frame" and tau_frame is not None:
             ext_f = tared_external_torque(robot, q[None], tau_frame[None], tare, qr)[0]
@@ -697,4 +803,4 @@ class LiveRefiner:
         if fp is not None:
             geo, kk = cones.geometry, near[k]
             f = ref.with_prior(geo.a[0, kk], geo.e_base[0, kk], ext_f[None], f, fp)
-        return Refined(p, f, ok, near[k], snr, sp, post)
+        return Refined(p, f, ok, near[k], snr, sp, post, rep)

@@ -62,6 +62,8 @@ from .refine import (
     Refined,
     WholePosterior,
     posteriors,
+    report_points,
+    reports,
     select_cost,
     with_whole,
 )
@@ -119,7 +121,8 @@ DEFAULT_KIND = "wrench"
 
 
 #: `FloatingRefiner._refine_rows`' result for B frames: point (B, 3) [m], force (B, 3) [N]
-#: (NaN: unused), used (B,), candidate index (B,) (-1: fell back), spread (B,) [m], posteriors
+#: (NaN: unused), used (B,), candidate index (B,) (-1: fell back), spread (B,) [m],
+#: posteriors, the reported point (B, 3) [m] (`unitac.models.refine.report_points`)
 _Rows = tuple[
     FloatArray,
     FloatArray,
@@ -127,6 +130,7 @@ _Rows = tuple[
     NDArray[np.int64],
     FloatArray,
     tuple[Posterior | None, ...],
+    FloatArray,
 ]
 
 
@@ -435,6 +439,7 @@ class FloatingRefiner:
         if force_prior is not None and self.config.force and self.config.force_prior > 0:
             fp = np.asarray(force_prior, dtype=np.float64).reshape(n, 3)
         p_out, f_out = pl.copy(), np.full((n, 3), np.nan)
+        p_rep = pl.copy() if reports(self.config) else None  # `RefineConfig.report`
         used = np.zeros(n, dtype=bool)
         index = np.full(n, -1, dtype=np.int64)
         spread, snr = np.full(n, np.nan), np.zeros(n)
@@ -468,12 +473,15 @@ class FloatingRefiner:
                     cones, z[sub], zs, pl[rows], prior=None if fp is None else fp[rows]
                 )
                 p_out[rows], f_out[rows], used[rows], index[rows], spread[rows] = out[:5]
+                if p_rep is not None:
+                    p_rep[rows] = out[6]
                 if posterior:
                     for i, (r, po) in enumerate(zip(rows, out[5], strict=True)):
                         wp = self._whole(cones, z[sub[i]]) if whole else None
                         got = with_whole((po,), wp)
                         post[int(r)] = None if got is None else got[0]
-        return Refined(p_out, f_out, used, index, snr, spread, tuple(post) if posterior else None)
+        posts = tuple(post) if posterior else None
+        return Refined(p_out, f_out, used, index, snr, spread, posts, p_rep)
 
     def _whole(self, cones: PreparedCones, z: FloatArray) -> WholePosterior:
         """The lazy `WholePosterior` of one frame's measurement z (nz,) at a posture's cones."""
@@ -510,13 +518,16 @@ class FloatingRefiner:
         near = np.nonzero(np.any(d2 <= config.radius_m**2, axis=0))[0]
         if near.size == 0:
             nan = np.full(b, np.nan)
-            return pl, np.full((b, 3), np.nan), np.zeros(b, bool), np.full(b, -1), nan, (None,) * b
+            nf = np.full((b, 3), np.nan)
+            return pl, nf, np.zeros(b, bool), np.full(b, -1), nan, (None,) * b, pl
         fits = batch_fits(cones, z, near)
         p, f, k, ok, sp, cost = select_cost(fits, pl, config)
+        gate = np.ones(b, dtype=bool)  # this refiner's own checks (the report passes them too)
         if self.outside_margin > 0:
-            ok = ok & ~self._missed(cones, z, fits, np.isfinite(cost), config)
+            gate &= ~self._missed(cones, z, fits, np.isfinite(cost), config)
         if not self.body:
-            ok = ok & ~self._on_body[near[k]]
+            gate &= ~self._on_body[near[k]]
+        ok = ok & gate
         post = posteriors(cost, fits.p_base, near, ok)
         if zf is not None:
             f = batch_fits(cones, zf, near).f_base[np.arange(b), k]
@@ -535,7 +546,9 @@ class FloatingRefiner:
             f = np.where(np.isfinite(fused), fused, f)
         p = np.where(ok[:, None], p, pl)
         f = np.where(ok[:, None], f, np.nan)
-        return p, f, ok, np.where(ok, near[k], -1), sp, post
+        # the report's own SNR gate is not applied here: every frame passed min_snr
+        rep = report_points(fits, pl, p, np.full(b, np.inf), config, gate=gate)
+        return p, f, ok, np.where(ok, near[k], -1), sp, post, rep
 
     def _missed(
         self,

@@ -413,7 +413,7 @@ def _decision_frames(
             break  # released: the dispatcher decides this press no more
         if frames.contact[i] and c >= 0.5 and t - onset >= skip_s:
             f_n = float("nan") if est.force is None else float(np.linalg.norm(est.force))
-            p = np.asarray(est.p_contact, dtype=np.float64)
+            p = np.asarray(est.decision_point, dtype=np.float64)
             inputs: Any = deferred.inputs if deferred is not None else (posterior_of(p),)
             keep.append((int(i), p, t - onset, (c, f_n), inputs))
     return keep

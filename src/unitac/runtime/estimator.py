@@ -71,6 +71,7 @@ _set_prob = _CE.in_contact.__set__
 _set_link = _CE.link.__set__
 _set_region = _CE.region.__set__
 _set_force = _CE.force.__set__
+_set_p_decision = _CE.p_decision.__set__
 #: fields after `force` (added by others), set to their defaults: (setter, default)
 _CE_EXTRA = tuple((getattr(_CE, f.name).__set__, f.default) for f in _CE_FIELDS[6:])
 
@@ -533,8 +534,9 @@ class TouchSensor:
             link = region = None
             p = self._p_view.copy()
         force = self._f_view.copy() if self._has_force else None
+        p_dec = None  # the decision point where it is not the reported p
         if self._refiner is not None and prob > 0.5:
-            p, link, region, force = self._refined(p, link, region, force)
+            p, link, region, force, p_dec = self._refined(p, link, region, force)
         elif self._post is not None:
             self._post = None
         # ContactEstimate(t, p, prob, link, region) without the frozen dataclass's __init__
@@ -549,12 +551,15 @@ class TouchSensor:
             _set_force(est, force)
             for setter, default in _CE_EXTRA:
                 setter(est, default)
+            if p_dec is not None:
+                _set_p_decision(est, p_dec)
         else:  # pragma: no cover  (ContactEstimate changed its fields)
-            est = ContactEstimate(t, p, prob, link, region, force)
+            est = ContactEstimate(t, p, prob, link, region, force, p_decision=p_dec)
         # most frames change nothing in the event state machine: skip the call then
         det = self._detector
         if not (det.idle_lo <= prob < det.idle_hi and (det.idle_any or region == det.idle_region)):
-            self.event = det.update(t, prob, region, p)  # (det.would_change, inlined)
+            # (det.would_change, inlined); the event carries the point the decisions read
+            self.event = det.update(t, prob, region, p if p_dec is None else p_dec)
         if self._track is not None:  # after the estimate: this frame used the tare as it was
             rest = not det.touching and prob < det.config.off
             self._track.step(t, self._rq, self._rtau, self._buf.tare, rest=rest)
@@ -584,10 +589,13 @@ class TouchSensor:
 
     def _refined(
         self, p: FloatArray, link: str | None, region: str | None, force: FloatArray | None
-    ) -> tuple[FloatArray, str | None, str | None, FloatArray | None]:
+    ) -> tuple[FloatArray, str | None, str | None, FloatArray | None, FloatArray | None]:
         """The refinement of this contact frame's estimate (unchanged where the physics is
-        ambiguous or the torque small): point (3,) [m], link, region, force (3,) [N] (the
-        force head's output `force` is the refined force's prior, `unitac.models.force`)."""
+        ambiguous or the torque small): the reported point (3,) [m], link, region, force (3,)
+        [N] (the force head's output `force` is the refined force's prior,
+        `unitac.models.force`), and the decision point (3,) [m] where it is not the reported
+        one (`unitac.models.refine.RefineConfig.report`; None: the same). link, region and the
+        `posterior` lookup are the decision point's."""
         n = self._n
         tau_in = self._buf.press[PS_HDR + 2 * n : PS_HDR + 3 * n] if self.spec.press else self._rtau
         out = self._refiner.step(
@@ -603,14 +611,17 @@ class TouchSensor:
         k = int(out.index[0])
         if k < 0:
             self._post = None if post is None or post[0] is None else (p, post[0])
-            return p, link, region, force
+            return p, link, region, force, None
         if k < len(self._point_link):
             link, region = self._point_link[k], self._point_region[k]
         if self._refiner.refiner.config.force:
             force = out.force[0].copy()
         p = out.p_base[0].copy()
         self._post = None if post is None or post[0] is None else (p, post[0])
-        return p, link, region, force
+        rep = getattr(out, "p_report", None)
+        if rep is None or np.array_equal(rep[0], p):
+            return p, link, region, force, None
+        return rep[0].copy(), link, region, force, p
 
     def _posture_moved(self, t: float) -> bool:
         """The kernel saw the posture move beyond the cache tolerance: refresh the cache, or,
