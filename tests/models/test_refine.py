@@ -12,6 +12,7 @@ from unitac.errors import BundleError, ConfigError, UnknownNameError
 from unitac.models.force import FORCE_PRIOR
 from unitac.models.model_based import CandidateSet
 from unitac.models.refine import (
+    REPORT_DEFAULT,
     LiveRefiner,
     RefineConfig,
     Refiner,
@@ -272,7 +273,9 @@ def test_bundle_records_the_refinement_on_fixed_bases(fr3_refined: tuple[Any, An
     b, _ = fr3_refined
     # new bundles fit the force with the network's as its prior (`unitac.models.force`); the
     # point is the posterior's mode (the mean is an option: docs/results.md "Session 18 (H4)")
-    assert RefineConfig.from_json(b.config["refine"]) == RefineConfig(force_prior=FORCE_PRIOR)
+    # (session 19: it reports the posterior's mean, `REPORT_DEFAULT`)
+    want = RefineConfig(force_prior=FORCE_PRIOR, **REPORT_DEFAULT)
+    assert RefineConfig.from_json(b.config["refine"]) == want
     assert b.tensor("surface.p_link").shape == (400, 3)
     # a bundle written before the keys existed loads with the cone NNLS force alone, its
     # least-cost candidate and the whole rest σ
@@ -447,10 +450,10 @@ def test_report_is_checked_and_defaults_to_the_point() -> None:
 
 
 def test_live_sensor_reports_the_mean_and_decides_as_before(fr3_refined: tuple[Any, Any]) -> None:
-    """A bundle with ``report`` mean: the live sensor's p_contact is the offline reported
-    point (the posterior mean), while its decision point, link, region and touch events are
-    those of the same bundle without the key, frame by frame; the two points differ on some
-    contact frames (so this can fail)."""
+    """A bundle with ``report`` mean (alone, and the default `REPORT_DEFAULT`): the live
+    sensor's p_contact is the offline reported point (the posterior mean), while its decision
+    point, link, region and touch events are those of the same bundle without the keys,
+    frame by frame; the two points differ on some contact frames (so this can fail)."""
     from dataclasses import replace
 
     from unitac.models.bundle import Bundle
@@ -459,10 +462,14 @@ def test_live_sensor_reports_the_mean_and_decides_as_before(fr3_refined: tuple[A
     from unitac.runtime.filters import NoFilter
     from unitac.types import JointFrame
 
-    b, frames = fr3_refined
-    cfg = replace(RefineConfig.from_json(b.config["refine"]), report="mean")
-    mean_b = Bundle(dict(b.config, refine=cfg.to_json()), b.tensors)
-    check_live_equals_offline(mean_b, frames, moved_share=0.5)
+    new, frames = fr3_refined
+    cfg = RefineConfig.from_json(new.config["refine"])
+    off = replace(cfg, report="", report_min_snr=None, report_sigma_scale=None)
+    b = Bundle(dict(new.config, refine=off.to_json()), new.tensors)  # as before session 19
+    for rep in ({"report": "mean"}, REPORT_DEFAULT):
+        mean_b = Bundle(dict(new.config, refine=replace(off, **rep).to_json()), new.tensors)
+        check_live_equals_offline(mean_b, frames, moved_share=0.5)
+    # the default: the mean, its own SNR gate and noise scale
     sel = np.nonzero(frames.configuration == 1)[0]
     sub = frames.subset(sel)
     tare, q_rest = rest_torques(frames)[sel], rest_postures(frames)[sel]
@@ -530,3 +537,24 @@ def test_report_gates_and_noise_scale_are_the_reports_own(arm: RobotModel) -> No
             np.testing.assert_allclose(out.reported[0], r.reported[j], atol=1e-9)
             np.testing.assert_allclose(out.p_base[0], r.p_base[j], atol=1e-12)
             assert out.index[0] == r.index[j]
+
+
+def test_calibration_pairs_are_the_decision_points(fr3_refined: tuple[Any, Any]) -> None:
+    """The region confidence is calibrated on the decision point: the held-out pairs of a
+    bundle that reports its posterior's mean are those of the same bundle without the keys
+    (deferred and streamed refinement alike)."""
+    from dataclasses import replace
+
+    from unitac.models.bundle import Bundle
+    from unitac.runtime.confidence import stream_pairs
+
+    new, frames = fr3_refined
+    cfg = RefineConfig.from_json(new.config["refine"])
+    assert reports(cfg)  # the default reports the mean
+    off = replace(cfg, report="", report_min_snr=None, report_sigma_scale=None)
+    old = Bundle(dict(new.config, refine=off.to_json()), new.tensors)
+    for defer in (True, False):
+        a = stream_pairs(old, frames, skip_s=0.0, per_recording=4, defer_refine=defer)
+        b = stream_pairs(new, frames, skip_s=0.0, per_recording=4, defer_refine=defer)
+        np.testing.assert_array_equal(b.p_est, a.p_est)
+        np.testing.assert_array_equal(b.age, a.age)

@@ -56,6 +56,16 @@ FORCE_TORQUES: tuple[str, ...] = ("frame", "press")
 #: inside the link); ``mean_surface`` the candidate nearest that mean
 POINTS: tuple[str, ...] = ("mode", "mean", "mean_surface")
 
+#: the reported point of new fixed-base bundles (`RefineConfig.report`, `report_min_snr`,
+#: `report_sigma_scale`): the posterior mean, from an SNR of 3, the residual whitened by a
+#: fifth of the rest σ, while the decisions read the mode as before (docs/results.md,
+#: "Session 19 (H3)"); a floating base reports its mode (its mean is farther off on Spot)
+REPORT_DEFAULT: dict[str, Any] = {
+    "report": "mean",
+    "report_min_snr": 3.0,
+    "report_sigma_scale": 0.2,
+}
+
 
 @dataclass(frozen=True)
 class RefineConfig:

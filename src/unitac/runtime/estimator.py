@@ -609,16 +609,14 @@ class TouchSensor:
         )
         post = getattr(out, "posterior", None)
         k = int(out.index[0])
-        if k < 0:
-            self._post = None if post is None or post[0] is None else (p, post[0])
-            return p, link, region, force, None
-        if k < len(self._point_link):
-            link, region = self._point_link[k], self._point_region[k]
-        if self._refiner.refiner.config.force:
-            force = out.force[0].copy()
-        p = out.p_base[0].copy()
+        if k >= 0:
+            if k < len(self._point_link):
+                link, region = self._point_link[k], self._point_region[k]
+            if self._refiner.refiner.config.force:
+                force = out.force[0].copy()
+            p = out.p_base[0].copy()
         self._post = None if post is None or post[0] is None else (p, post[0])
-        rep = getattr(out, "p_report", None)
+        rep = getattr(out, "p_report", None)  # (the report may refine where the decision did not)
         if rep is None or np.array_equal(rep[0], p):
             return p, link, region, force, None
         return rep[0].copy(), link, region, force, p

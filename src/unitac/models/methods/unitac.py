@@ -313,13 +313,14 @@ def _fit_refine(
             field="refine",
         )
     from ..force import FORCE_PRIOR
-    from ..refine import RefineConfig
+    from ..refine import REPORT_DEFAULT, RefineConfig
     from ..train import _surface
 
     opts = config.apply_to(ctx.options)
     _surface(robot, opts, parts.sections, parts.tensors, points=ctx.surface)
     if not robot.floating_base:
-        parts.sections["refine"] = RefineConfig(force_prior=FORCE_PRIOR).to_json()
+        cfg = RefineConfig(force_prior=FORCE_PRIOR, **REPORT_DEFAULT)
+        parts.sections["refine"] = cfg.to_json()
         return
     from ..model_based import CandidateSet
     from ..refine_floating import FLOATING_DEFAULT, fit_floating
