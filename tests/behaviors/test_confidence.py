@@ -431,3 +431,49 @@ def test_the_physics_confidence_passes_the_frames_certainty(two_link: RobotModel
             config=PhysicsConfig(weight=0.0),  # the residual transfer alone
         )
         assert conf.region_probs(NEAR, Q) == pytest.approx(want)
+
+
+SAME_ACTION_MAP = MAP.replace("action: beep", "action: wave")
+
+
+def _press_on(two_link: RobotModel, text: str, probs: Mapping[str, float]) -> Dispatcher:
+    ex = Recorder()
+    settings = DispatchSettings(confirm_s=0.25, sustain_s=0.25, min_confidence=0.9, cooldown_s=0)
+    d = Dispatcher(
+        parse_region_map(text).bind(two_link), ex, settings=settings, confidence=Planted([probs])
+    )
+    d.handle(TouchEvent("start", 0.0, "l1", NEAR), Q)
+    for k in range(1, 10):
+        d.observe(k / 30, NEAR, "l1", Q)
+    d.handle(TouchEvent("end", 0.4, "l1", NEAR), Q)
+    return d
+
+
+def test_regions_of_one_action_decide_together(two_link: RobotModel) -> None:
+    probs = {"near": 0.4, "far": 0.55}
+    # two actions: neither region reaches the gate
+    (dec,) = _press_on(two_link, MAP, probs).decisions
+    assert dec.reason == "unsure" and dec.region == "far"
+    # one action for both: the action is sure (0.95), the region reported its most probable
+    (dec,) = _press_on(two_link, SAME_ACTION_MAP, probs).decisions
+    assert dec.kind == "dispatched" and dec.action is not None and dec.action.name == "wave"
+    assert dec.region == "far" and dec.confidence == pytest.approx(0.95)
+
+
+def test_action_groups_and_the_replay_by_action() -> None:
+    from unitac.behaviors.decision_map import replay
+
+    rmap = parse_region_map(SAME_ACTION_MAP)
+    assert rmap.action_groups() == {"near": "near", "far": "near"}
+    assert parse_region_map(MAP).action_groups() == {"near": "near", "far": "far"}
+    probs = [{"near": 0.45, "far": 0.5}] * 12 + [{"far": 0.95}] * 12
+    truth = ["far"] * 12 + ["near"] * 12
+    press = np.repeat([0, 1], 12)
+    age = np.tile(np.arange(12) / 30.0, 2)
+    kw = {"sustain_s": 0.25, "gates": (0.9,)}
+    # per region: the first press is unsure, the second fires the neighbour's region (wrong)
+    per_region = replay(probs, truth, press, age, **kw)["0.9"]
+    assert (per_region["right"], per_region["missed"], per_region["wrong"]) == (0, 1, 1)
+    # per action, as the dispatcher decides: both presses run the asked-for action
+    per_action = replay(probs, truth, press, age, groups=rmap.action_groups(), **kw)["0.9"]
+    assert (per_action["right"], per_action["missed"], per_action["wrong"]) == (2, 0, 0)

@@ -283,6 +283,7 @@ def press_decisions(
     *,
     sustain_s: float = 0.25,
     thresholds: tuple[float, ...] = PRESS_THRESHOLDS,
+    groups: Mapping[str, str] | None = None,
 ) -> dict[str, dict[str, int]]:
     """The dispatcher's rule replayed on held-out presses: right / missed / wrong per threshold.
 
@@ -293,8 +294,10 @@ def press_decisions(
     threshold (`unitac.behaviors.dispatch`, ``confirm_s`` > 0). Outcomes as `unitac react`
     counts them: right (its region fired; no region and nothing fired), wrong (another region
     fired; a region fired where there is none), missed (a region's press fired nothing).
+    groups: `unitac.behaviors.regions.RegionMap.action_groups` (regions of one action decide
+    together, as the dispatcher does them; None: per region).
     Returns threshold -> {"right", "missed", "wrong", "presses"}."""
-    rep = replay(probs, truth, episode, age, sustain_s=sustain_s, gates=thresholds)
+    rep = replay(probs, truth, episode, age, sustain_s=sustain_s, gates=thresholds, groups=groups)
     keys = ("right", "missed", "wrong", "presses")
     return {f"{thr:g}": {k: rep[f"{thr:g}"][k] for k in keys} for thr in thresholds}
 
@@ -310,7 +313,8 @@ def check_pairs(
     frame kept): `reliability` on at most 6 frames per press (one press weighs the same however
     long it lasts), plus ``presses``, ``frames`` and ``decisions`` (`press_decisions`).
     probs: the region probabilities of the pairs when computed otherwise (e.g. with the
-    physics, `unitac.behaviors.physics_confidence`); None: `conf`'s."""
+    physics, `unitac.behaviors.physics_confidence`); None: `conf`'s. The press replay decides
+    per action, as the dispatcher does."""
     if probs is None:
         probs = [conf.region_probs(p, q) for p, q in zip(pairs.p_est, pairs.q, strict=True)]
     truth = true_regions(conf, pairs.p_true, pairs.q, pairs.label)
@@ -318,7 +322,14 @@ def check_pairs(
     rep: dict[str, Any] = reliability([probs[i] for i in six], [truth[i] for i in six])
     rep["presses"] = int(np.unique(pairs.episode).size)
     rep["frames"] = len(probs)
-    rep["decisions"] = press_decisions(probs, truth, pairs.episode, pairs.age, sustain_s=sustain_s)
+    rep["decisions"] = press_decisions(
+        probs,
+        truth,
+        pairs.episode,
+        pairs.age,
+        sustain_s=sustain_s,
+        groups=conf.classifier.map.action_groups(),
+    )
     return rep
 
 

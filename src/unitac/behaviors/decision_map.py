@@ -48,7 +48,7 @@ from numpy.typing import NDArray
 
 from ..errors import BundleError, ConfigError
 from ..types import FloatArray
-from .regions import RegionMap
+from .regions import RegionMap, pool_actions
 
 #: bundle config key of `DecisionMap`
 CONFIG_KEY = "decision_map"
@@ -391,13 +391,20 @@ def replay(
     sustain_s: float,
     gates: Sequence[float],
     decision: DecisionMap | None = None,
+    groups: Mapping[str, str] | None = None,
 ) -> dict[str, Any]:
     """The dispatcher's rule replayed on held-out presses at each gate, the gate read through
-    `decision` (None: the raw p; `confidence.press_decisions` is that). Per gate: right /
+    `decision` (None: the raw p; `confidence.press_decisions` is that); groups: the map's
+    `RegionMap.action_groups`, so that regions of one action decide together as the
+    dispatcher does them (None: per region, stricter: the same action from a neighbouring
+    region counts as wrong). Per gate: right /
     missed / wrong / presses (as `unitac react` counts them), fired, their accuracy and mean
     reported confidence (g(p), or p, at the frame that fired); ``ece``: over every gate,
     |mean confidence - accuracy| of the fired presses weighted by their number (the
     decision's own calibration error)."""
+    if groups is not None:
+        probs = [pool_actions(p, groups) for p in probs]
+        truth = [None if t is None else groups.get(t, t) for t in truth]
     series, tr = _series_of(probs, truth, press, age, sustain_s)
     out: dict[str, Any] = {}
     err = n_all = 0.0

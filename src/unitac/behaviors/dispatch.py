@@ -11,9 +11,11 @@ The rules, in the order they are checked for each touch:
    event whose point falls in a mapped region (its ``start``, or a later ``move`` into one).
 4. **Cooldown.** No action within ``cooldown_s`` of the previous one; such a touch is dropped.
 5. **Unmapped** touches are ignored and logged.
-6. **Confidence.** A touch fires only when one region's probability (`RegionProbs`: the
+6. **Confidence.** A touch fires only when one action's probability (`RegionProbs`: the
    calibrated ``RegionConfidence``, or, without one, the region of the point estimate with
-   probability 1) averaged over the last ``sustain_s`` of the press reaches ``min_confidence``.
+   probability 1; regions with the same action, `RegionMap.action_groups`, add up: the action,
+   not the region, is what is decided) averaged over the last ``sustain_s`` of the press
+   reaches ``min_confidence``; the region reported is that action's most probable one.
    A touch that never gets there is logged as ``unsure`` and fires nothing: a wrong action is
    worse than none. Confidently unmapped (the probability of no region >= ``min_confidence``)
    is ``unmapped``; with ``confirm_s`` > 0 that too is decided only when the touch ends (a
@@ -48,7 +50,7 @@ from ..errors import ConfigError
 from ..types import FloatArray, TouchEvent
 from .actions import ActionSpec
 from .decision_map import DecisionMap
-from .regions import DispatchSettings, Region, RegionClassifier
+from .regions import DispatchSettings, Region, RegionClassifier, pool_actions
 
 log = logging.getLogger("unitac.behaviors")
 
@@ -165,6 +167,7 @@ class Dispatcher:
                 f"must be in (0, 1], got {s.min_confidence!r}", field="dispatch.min_confidence"
             )
         self.settings = s
+        self._groups = classifier.map.action_groups()
         self.confidence: RegionProbs = (
             confidence if confidence is not None else PointRegions(classifier)
         )
@@ -323,8 +326,11 @@ class Dispatcher:
         if not mean:
             p0 = 1.0 if window else 0.0
             return None, 0.0, p0 if self.decision is None else self.decision.none(p0), mean
-        best = max(mean, key=lambda k: mean[k])
-        p_best, p_none = mean[best], max(0.0, 1.0 - sum(mean.values()))
+        pooled = pool_actions(mean, self._groups)
+        group = max(pooled, key=lambda k: pooled[k])
+        # the action's most probable region is the one reported
+        best = max((k for k in mean if self._groups.get(k, k) == group), key=lambda k: mean[k])
+        p_best, p_none = pooled[group], max(0.0, 1.0 - sum(mean.values()))
         if self.decision is not None:
             p_best, p_none = self.decision.region(p_best), self.decision.none(p_none)
         return best, p_best, p_none, mean

@@ -164,6 +164,17 @@ class RegionMap:
                 return r
         raise UnknownNameError("region", name, self.names)
 
+    def action_groups(self) -> dict[str, str]:
+        """Region name -> the first region (in match order) whose action is the same (name
+        and parameters): regions that would run the same action decide together (both lower
+        fronts of Spot shift it onto the haunches). A region whose action no earlier region
+        has maps to itself."""
+        first: dict[str, str] = {}
+        out: dict[str, str] = {}
+        for r in self.regions:
+            out[r.name] = first.setdefault(str(r.action), r.name)
+        return out
+
     def bind(self, model: RobotModel, *, markers: MarkerSet | None = None) -> RegionClassifier:
         """A classifier for this robot; checks that every link and marker id exists."""
         return RegionClassifier(self, model, markers=markers)
@@ -377,6 +388,17 @@ def region_map_from_dict(
         seen.add(r.name)
         regions.append(r)
     return RegionMap(robot, tuple(regions), source, _dispatch(doc.get("dispatch"), source))
+
+
+def pool_actions(probs: Mapping[str, float], groups: Mapping[str, str]) -> dict[str, float]:
+    """Region probabilities summed over the regions that run the same action: group key (the
+    group's first region, `RegionMap.action_groups`; a name not in `groups` is its own
+    group) -> probability. The sum over the groups is the sum of `probs`."""
+    out: dict[str, float] = {}
+    for k, v in probs.items():
+        g = groups.get(k, k)
+        out[g] = out.get(g, 0.0) + float(v)
+    return out
 
 
 def _dispatch(raw: Any, source: str) -> DispatchSettings:

@@ -373,7 +373,11 @@ def _check_decisions(
     from ..behaviors.confidence import PRESS_THRESHOLDS
     from ..behaviors.decision_map import DecisionMap, replay
 
-    kw = {"sustain_s": rmap.dispatch.sustain_s, "gates": PRESS_THRESHOLDS}
+    kw = {
+        "sustain_s": rmap.dispatch.sustain_s,
+        "gates": PRESS_THRESHOLDS,
+        "groups": rmap.action_groups(),
+    }
     out: dict[str, Any] = {
         "press_raw": replay(probs, truth, pairs.episode, pairs.age, **kw),
         "press_mapped": None,
