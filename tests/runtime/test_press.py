@@ -11,6 +11,7 @@ import pytest
 
 from unitac.errors import ConfigError
 from unitac.models import TrainOptions, train
+from unitac.models.bundle import Bundle
 from unitac.models.synthetic import synthetic_frames
 from unitac.robots import MarkerSet
 from unitac.runtime._fastmlp import load_library
@@ -213,6 +214,10 @@ def test_live_sensor_equals_the_batch_path(
     sub = frames.subset(sel)
     tare = rest_torques(frames)[sel]
     pred = b.predict(sub.q, sub.tau, tare=tare, t=sub.t, episode=sub.episode)
+    # `sensor.raw` is the network's point before the refinement: the batch path's without it
+    # (new fixed-base bundles report a point refined from 3 rest σ, early frames too)
+    unrefined = Bundle({k: v for k, v in b.config.items() if k != "refine"}, dict(b.tensors))
+    p_net = unrefined.predict(sub.q, sub.tau, tare=tare, t=sub.t, episode=sub.episode).p_base
     # the given tare throughout (no rest tracking): the batch path has no stream to follow
     sensor = TouchSensor.from_bundle(
         b, filter=NoFilter(), tare=tare[0], project=False, backend=backend, rest_track_s=None
@@ -228,7 +233,7 @@ def test_live_sensor_equals_the_batch_path(
         probs.append(prob)
         forces.append(est.force)
         pressed.append(sensor.press_frames)
-    assert np.max(np.abs(np.array(pts) - pred.p_base)) < 1e-5
+    assert np.max(np.abs(np.array(pts) - p_net)) < 1e-5
     assert np.max(np.abs(np.array(probs) - pred.p_contact)) < 1e-6
     assert pred.force is not None
     assert np.max(np.abs(np.array(forces) - pred.force)) < 1e-4
@@ -247,7 +252,11 @@ def test_location_error_falls_with_press_length(
 
     _, _, frames = noisy_fr3
     tare = rest_torques(frames)
-    pred = press_bundle.predict(frames.q, frames.tau, tare=tare, t=frames.t, episode=frames.episode)
+    # the press estimate itself: the network's point, without the model-based refinement
+    # (whose reported point, refined from 3 rest σ, places early frames too)
+    b = press_bundle
+    net = Bundle({k: v for k, v in b.config.items() if k != "refine"}, dict(b.tensors))
+    pred = net.predict(frames.q, frames.tau, tare=tare, t=frames.t, episode=frames.episode)
     c = frames.contact & (pred.p_contact > 0.5)
     err = np.linalg.norm(pred.p_base - frames.p_base, axis=1)
     k = np.round(frames.t * 30.0).astype(int)  # frames since the press began (all contact)
