@@ -272,7 +272,8 @@ class HeldOutPairs:
     (M,): the sensor's contact probability; force_n (M,): |estimated force| [N] (NaN where the
     sensor gives none). contact and force_n are None where unknown. posterior: per pair the
     refiner's `unitac.models.refine.Posterior` of that frame (None where it gave none), when
-    asked for (`stream_pairs(posterior=True)`), else None."""
+    asked for (`stream_pairs(posterior=True)`), else None. row: (M,) each pair's row in the
+    streamed frames (None: unknown)."""
 
     p_est: FloatArray
     p_true: FloatArray
@@ -283,6 +284,7 @@ class HeldOutPairs:
     contact: FloatArray | None = None
     force_n: FloatArray | None = None
     posterior: tuple[Any, ...] | None = None
+    row: NDArray[np.int64] | None = None
 
 
 def stream_pairs(
@@ -375,6 +377,7 @@ def stream_pairs(
         contact=feat[:, 0].copy(),
         force_n=feat[:, 1].copy(),
         posterior=tuple(post_all) if posterior else None,
+        row=r.copy(),
     )
 
 

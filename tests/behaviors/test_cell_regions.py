@@ -1,0 +1,97 @@
+"""Region probabilities from the surface-cell classifier: the share maths on a planted map."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from unitac.behaviors.cells import CellRegions, cell_shares, region_matrix
+from unitac.behaviors.regions import parse_region_map
+from unitac.errors import ConfigError
+from unitac.models.cells import CellModel, Surface, partition_cells
+from unitac.robots.model import RobotModel
+
+MAP = """
+robot: two_link
+regions:
+  - name: near
+    link: l1
+    box: {min: [0.0, -0.1, -0.1], max: [0.25, 0.1, 0.1]}
+    action: wave
+  - name: far
+    link: l1
+    box: {min: [0.25, -0.1, -0.1], max: [0.6, 0.1, 0.1]}
+    action: beep
+"""
+
+
+def test_cell_shares_and_region_sums() -> None:
+    cell = np.array([0, 0, 0, 1, 1, 2])
+    region = np.array([0, 0, -1, 1, 1, -1])  # -1: no region
+    share = cell_shares(cell, region, 2)
+    np.testing.assert_allclose(share, [[2 / 3, 0.0], [0.0, 1.0], [0.0, 0.0]])
+    # p(no contact) 0.1, cells 0.3 / 0.5 / 0.1
+    p = region_matrix(np.array([[0.1, 0.3, 0.5, 0.1]]), share)
+    np.testing.assert_allclose(p, [[0.2, 0.5]])
+    # the rest is "no region": no contact 0.1 + cell 0's third 0.1 + cell 2's 0.1
+    assert 1.0 - p.sum() == pytest.approx(0.3)
+    with pytest.raises(ConfigError, match="differ"):
+        cell_shares(cell, region[:3], 2)
+
+
+def _surface(robot: RobotModel) -> tuple[Surface, np.ndarray]:
+    pts = robot.sample_surface(400, rng=np.random.default_rng(0))
+    links = tuple(sorted({p.link for p in pts}))
+    surf = Surface(
+        links,
+        np.array([links.index(p.link) for p in pts], dtype=np.int64),
+        np.array([p.p_link for p in pts]),
+    )
+    labels = np.array([robot.region_of(p.link, p.p_link, p.normal_link) for p in pts], dtype=object)
+    return surf, labels
+
+
+def _sure_of(cls: int, k: int, d: int = 2) -> CellModel:
+    """A model that gives class `cls` (0 no contact, 1 + cell) probability ~1 for any input."""
+    w = np.zeros((k + 1, d), dtype=np.float32)
+    b = np.zeros(k + 1, dtype=np.float32)
+    b[cls] = 30.0
+    return CellModel(((w, b),), np.arange(k), 1.0)
+
+
+def test_a_sure_cell_gives_its_regions_share(two_link: RobotModel) -> None:
+    cls = parse_region_map(MAP).bind(two_link)
+    surf, labels = _surface(two_link)
+    cell = partition_cells(surf.link_index, surf.p_link, cells=12, seed=0)
+    k = int(cell.max()) + 1
+    q = np.array([0.7])
+    # where each sample lies, by the map at q, one sample at a time (the box is in l1's
+    # frame: a base sample inside it is "near" too)
+    region = []
+    for li, p, lab in zip(surf.link_index, surf.p_link, labels, strict=True):
+        r = cls.classify(two_link.point_base(surf.links[int(li)], p, q), q, label=str(lab))
+        region.append(None if r is None else r.name)
+    reg = np.array(region, dtype=object)
+    assert {"near", "far", None} <= set(region)
+    for c in range(k):
+        model = CellModel(_sure_of(c + 1, k).layers, cell, 1.0)
+        probs = CellRegions(cls, model, surf, labels).region_probs(np.zeros(2), q)
+        for name in ("near", "far"):
+            assert probs.get(name, 0.0) == pytest.approx(float(np.mean(reg[cell == c] == name)))
+        assert sum(probs.values()) == pytest.approx(float(np.mean(reg[cell == c] != None)))  # noqa: E711
+    # sure of no contact: no region at all
+    none = CellRegions(cls, CellModel(_sure_of(0, k).layers, cell, 1.0), surf, labels)
+    assert sum(none.region_probs(np.zeros(2), q).values()) < 1e-6
+    many = none.probs_many(np.tile(np.eye(k + 1)[1], (3, 1)), np.tile(q, (3, 1)))
+    one = CellRegions(cls, CellModel(_sure_of(1, k).layers, cell, 1.0), surf, labels)
+    sure = one.region_probs(np.zeros(2), q)
+    assert len(many) == 3
+    for name in ("near", "far"):
+        assert many[2].get(name, 0.0) == pytest.approx(sure.get(name, 0.0), abs=1e-6)
+
+
+def test_sample_cells_must_match_the_surface(two_link: RobotModel) -> None:
+    cls = parse_region_map(MAP).bind(two_link)
+    surf, labels = _surface(two_link)
+    with pytest.raises(ConfigError, match="sample cells for"):
+        CellRegions(cls, _sure_of(1, 3), surf, labels)
