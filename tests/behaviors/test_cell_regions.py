@@ -95,3 +95,54 @@ def test_sample_cells_must_match_the_surface(two_link: RobotModel) -> None:
     surf, labels = _surface(two_link)
     with pytest.raises(ConfigError, match="sample cells for"):
         CellRegions(cls, _sure_of(1, 3), surf, labels)
+
+
+def test_the_pool_of_two_members_that_agree_is_surer_than_either() -> None:
+    from unitac.behaviors.cells import as_matrix, cell_pool
+
+    names = ("a", "b")
+    cells = as_matrix({"a": 0.8, "b": 0.1}, names)
+    cur = as_matrix({"a": 0.85, "b": 0.05}, names)
+    m = cell_pool(cells, cur, a=1.0, b=1.0)
+    np.testing.assert_allclose(m.sum(), 1.0)
+    assert m[0, 0] > 0.85
+    # exponent 0 on the cells: the current confidence alone
+    np.testing.assert_allclose(cell_pool(cells, cur, a=0.0, b=1.0), cur / cur.sum(), atol=1e-12)
+    # they disagree: less sure than the current member
+    other = as_matrix({"b": 0.8}, names)
+    assert cell_pool(other, cur, a=1.0, b=1.0)[0, 0] < 0.85
+
+
+class _Out:
+    def __init__(self, k: int, p: np.ndarray) -> None:
+        self.index = np.array([k])
+        self.p_base = p[None]
+
+
+class _Refiner:
+    """A live refiner that chooses (3, 3, 3) on odd calls and falls back on even ones."""
+
+    marker = "the refiner's own attribute"
+
+    def __init__(self) -> None:
+        self.calls = 0
+
+    def step(self, q, tau_in, tare, q_rest, p_learned, **kw):  # type: ignore[no-untyped-def]
+        self.calls += 1
+        return _Out(0 if self.calls % 2 else -1, np.full(3, 3.0))
+
+
+def test_the_recorder_gives_the_inputs_of_the_frame_of_an_estimate() -> None:
+    from unitac.behaviors.cells import InputRecorder
+
+    rec = InputRecorder(_Refiner())
+    assert rec.marker == "the refiner's own attribute"
+    q, tau, tare, qr = np.ones(2), np.array([0.5, 1.0]), np.zeros(2), np.full(2, 0.1)
+    rec.step(q, tau, tare, qr, np.zeros(3), tau_frame=tau)
+    got = rec.inputs_for(np.full(3, 3.0))  # the refined point
+    assert got is not None and np.array_equal(got[1], tau)
+    assert rec.inputs_for(np.zeros(3)) is None  # another estimate
+    rec.step(q, 2 * tau, tare, qr, np.ones(3))  # falls back: the learned point is the estimate
+    got = rec.inputs_for(np.ones(3))
+    assert got is not None and np.array_equal(got[1], 2 * tau)
+    assert rec.inputs_for(np.full(3, 3.0)) is None

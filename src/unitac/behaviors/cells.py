@@ -138,3 +138,114 @@ class CellRegions:
             pr = region_matrix(pc, self.shares(qi))[0]
             out.append({n: float(v) for n, v in zip(self.names, pr, strict=True) if v > 0.0})
         return out
+
+
+#: the pool's floor: one member's zero does not veto a class alone
+POOL_FLOOR = 0.01
+
+
+def cell_pool(
+    cells: FloatArray, current: FloatArray, *, a: float, b: float, floor: float = POOL_FLOOR
+) -> FloatArray:
+    """The log-linear pool p ∝ max(cells, ε)^a · max(current, ε)^b of two (N, R + 1) region
+    matrices (the last column "no region"), normalised per row: independent evidence, the
+    cells' from the torques' whole pattern, the current confidence's from where the estimate
+    is and the physics."""
+    m = np.maximum(cells, floor) ** a * np.maximum(current, floor) ** b
+    out: FloatArray = m / m.sum(axis=1, keepdims=True)
+    return out
+
+
+def as_matrix(probs: Mapping[str, float], names: tuple[str, ...]) -> FloatArray:
+    """(1, R + 1) of one frame's region probabilities, the last column "no region"."""
+    m = np.array([[probs.get(n, 0.0) for n in names]])
+    return np.hstack([m, np.maximum(0.0, 1.0 - m.sum(axis=1, keepdims=True))])
+
+
+class InputRecorder:
+    """Stands in for a sensor's live refiner (`unitac.models.refine.LiveRefiner`) and keeps
+    the refinement inputs of the last frame it refined (posture, press torque, tare, tare's
+    posture [rad, Nm]) with that frame's estimate (3,) [m], so that a decision on the estimate
+    can compute the network's input of its frame (`input_for`). Everything else is the
+    refiner's (attributes are read through)."""
+
+    def __init__(self, live: object) -> None:
+        self._live = live
+        self._last: tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray] | None = None
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self._live, name)
+
+    def step(
+        self,
+        q: FloatArray,
+        tau_in: FloatArray,
+        tare: FloatArray,
+        q_rest: FloatArray,
+        p_learned: FloatArray,
+        **kw: object,
+    ) -> object:
+        """The live refiner's step, its inputs kept."""
+        out = self._live.step(q, tau_in, tare, q_rest, p_learned, **kw)  # type: ignore[attr-defined]
+        k = int(out.index[0])
+        p = out.p_base[0] if k >= 0 else p_learned
+        self._last = tuple(np.array(v, dtype=np.float64) for v in (p, q, tau_in, tare, q_rest))  # type: ignore[assignment]
+        return out
+
+    def inputs_for(
+        self, point: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray] | None:
+        """(q, press torque, tare, tare's posture) of the last refined frame when `point` is
+        its estimate, else None."""
+        if self._last is None or not np.array_equal(self._last[0], point):
+            return None
+        return self._last[1], self._last[2], self._last[3], self._last[4]
+
+
+class CellPool:
+    """Region probabilities: the bundle's confidence `inner` (residual transfer and physics)
+    pooled with the cell classifier's (`cell_pool`, exponents a and b) on the frames whose
+    network input is known (the sensor refined them: `InputRecorder`); `inner` alone
+    elsewhere. bundle: the bundle (its ``input_features`` and normalisation)."""
+
+    def __init__(
+        self,
+        inner: object,
+        regions: CellRegions,
+        recorder: InputRecorder,
+        bundle: object,
+        *,
+        a: float,
+        b: float,
+        floor: float = POOL_FLOOR,
+    ) -> None:
+        self.inner = inner
+        self.regions = regions
+        self.recorder = recorder
+        self.bundle = bundle
+        self.a, self.b, self.floor = float(a), float(b), float(floor)
+        #: decided frames pooled with the cells / decided by `inner` alone
+        self.pooled = 0
+        self.alone = 0
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self.inner, name)
+
+    def region_probs(
+        self, point: FloatArray, q: FloatArray, label: str | None = None
+    ) -> Mapping[str, float]:
+        """point: estimate (3,) [m] base frame; q: (n,) [rad]. Region -> probability."""
+        cur: Mapping[str, float] = self.inner.region_probs(point, q, label)  # type: ignore[attr-defined]
+        got = self.recorder.inputs_for(np.asarray(point, dtype=np.float64))
+        if got is None:
+            self.alone += 1
+            return cur
+        self.pooled += 1
+        qf, tau_in, tare, q_rest = got
+        b: object = self.bundle
+        x = b.input_features(qf[None], tau_in[None], tare=tare[None], q_rest=q_rest[None])  # type: ignore[attr-defined]
+        x_n = x * b.tensor("in_scale").ravel() + b.tensor("in_offset").ravel()  # type: ignore[attr-defined]
+        names = self.regions.names
+        cells = as_matrix(self.regions.region_probs(x_n[0], q), names)
+        m = cell_pool(cells, as_matrix(cur, names), a=self.a, b=self.b, floor=self.floor)[0]
+        return {n: float(v) for n, v in zip(names, m[:-1], strict=True)}

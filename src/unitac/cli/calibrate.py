@@ -121,6 +121,20 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="let the decision map be surer than the frame-level p (default: the gate reads "
         "min(p, g(p)), only ever more cautious than p)",
     )
+    p.add_argument(
+        "--cells",
+        type=int,
+        nargs="?",
+        const=64,
+        default=None,
+        metavar="K",
+        help="also train the surface-cell classifier (K cells, default 64) on the non-point "
+        "recordings of --cells-data and pool it with the physics confidence where that acts "
+        "wrongly on no more calibration-only presses (opt-in; docs/behaviors.md, session 19)",
+    )
+    p.add_argument(
+        "--cells-data", metavar="DIR", nargs="+", help="the bundle's training recordings (--data)"
+    )
     p.add_argument("--check", metavar="DIR", nargs="+", help="recordings to measure reliability on")
     p.add_argument("--map", metavar="YAML", help="region map for --check (default: built-in)")
     p.add_argument("--json", metavar="PATH", help="write the reliability report as JSON")
@@ -139,6 +153,8 @@ def run(args: argparse.Namespace) -> int:
     if not 0.0 <= args.veto < 1.0:
         raise ConfigError(f"--veto must be in [0, 1), got {args.veto}", field="veto")
     check_decision_args(args)
+    if args.cells is not None and (args.cells < 1 or not args.calib_only):
+        raise ConfigError("--cells K needs K >= 1 and --calib-only touches", field="--cells")
     if args.log_pool and args.physics_weight_by_certainty:
         raise ConfigError(
             "--log-pool and --physics-weight-by-certainty: choose one", field="--log-pool"
@@ -156,6 +172,7 @@ def run(args: argparse.Namespace) -> int:
     )
     err = cal.errors_m
     _physics(path, args)
+    _cells(path, args)
     print(
         f"unitac calibrate: {cal.p_est.shape[0]} held-out estimates from "
         f"{np.unique(cal.episode).size} recordings (k = {cal.k}); "
@@ -282,6 +299,33 @@ def _physics(path: Path, args: argparse.Namespace) -> None:
         print(f"unitac calibrate: decision not calibrated ({rep.get('decision_map')})")
 
 
+def _cells(path: Path, args: argparse.Namespace) -> None:
+    """With --cells, the surface-cell classifier (`unitac.cli._cells`); else drop a stale one."""
+    from ..models.bundle import Bundle
+
+    if args.cells is None:
+        b = Bundle.load(path)
+        if b.config.pop("cells", None) is not None:
+            for k in [k for k in b.tensors if k.startswith("cells.")]:
+                del b.tensors[k]
+            b.save(path)  # the pool was fitted on the earlier residuals
+        return
+    from ..behaviors.regions import builtin_region_map, load_region_map
+    from ._cells import fit_cells
+
+    name = Bundle.load(path).robot_model().name
+    rmap = load_region_map(args.map) if args.map else builtin_region_map(name)
+    data = args.cells_data or args.data
+    rep = fit_cells(path, data=data, calib_only=args.calib_only, rmap=rmap, cells=args.cells)
+    pool = rep["pool"]
+    how = "not pooled (no pool as safe)" if pool is None else f"pooled a {pool['a']}, b {pool['b']}"
+    print(
+        f"unitac calibrate: {rep['cells']} surface cells, temperature {rep['temperature']:g} "
+        f"(top-1 {rep['top1']:.2f} on {rep['frames']} held-out frames), {how}, "
+        f"{rep['seconds']:.0f} s"
+    )
+
+
 def describe_pool(cfg: Any, rep: dict[str, Any]) -> str:
     """One line on the log pool's fit (`unitac.behaviors.physics_confidence.fit_log_pool`)."""
     lin = rep.get("linear", {})
@@ -351,9 +395,13 @@ def check(bundle: str | Path, data: list[str], *, map_path: str | None = None) -
         ]
     if probs is None:
         probs = [conf.region_probs(p, q) for p, q in zip(pairs.p_est, pairs.q, strict=True)]
+    from ._cells import pooled_probs
+
+    probs, cells = pooled_probs(b, cls, pairs, load_training_data(data).frames, probs)
     rep = check_pairs(conf, pairs, sustain_s=rmap.dispatch.sustain_s, probs=probs)
     rep["ms_per_estimate"] = round(1e3 * (time.perf_counter() - t0) / max(1, rep["frames"]), 3)
     rep["physics"] = b.config.get(pc.CONFIG_KEY) if phys else None
+    rep["cells"] = cells
     rep["data"] = list(data)
     rep["map"] = rmap.source
     rep.update(

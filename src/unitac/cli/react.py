@@ -208,6 +208,10 @@ def _confidence(
             )
         if c.fallback == "whole":
             line += "; where it fell back, the posterior over the whole surface"
+    from ._cells import with_cells
+
+    conf, cells_line = with_cells(bundle, classifier, conf, sensor)
+    line += cells_line
     from ..behaviors.decision_map import DecisionMap
 
     dmap = DecisionMap.from_bundle(bundle)
