@@ -4,9 +4,11 @@ separation and the temperature fit."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
+import torch
 
 from unitac.errors import BundleError, ConfigError
 from unitac.models import cells as C
@@ -129,3 +131,28 @@ def test_nearest_samples_finds_the_sample_under_a_posed_point(arm: RobotModel) -
         [arm.point_base(pts[i].link, pts[i].p_link, qi) for i, qi in zip(pick, q, strict=True)]
     )
     np.testing.assert_array_equal(C.nearest_samples(arm, surf, p_base, q), pick)
+
+
+def test_a_bundle_with_cells_saves_and_loads(
+    tmp_path: Path, arm: RobotModel, arm_markers: Any, arm_frames: Any
+) -> None:
+    """A real (small) bundle of our method: its training frames by cell, the generated ones
+    among them, the classifier stored, saved to disk and loaded back (schema checked)."""
+    from unitac.models.train import TrainOptions, train
+
+    torch.set_num_threads(1)
+    opts = TrainOptions(epochs=3, surface_points=300, augment=200)
+    b = train("unitac", arm_frames, robot=arm, markers=arm_markers, options=opts)
+    surf = C.Surface.of_bundle(b)
+    cell = C.partition_cells(surf.link_index, surf.p_link, cells=8, seed=0)
+    ts = C.training_set(b, arm_frames, arm, cell)
+    assert int(ts.generated.sum()) == 200 and set(np.unique(ts.y)) <= set(range(cell.max() + 2))
+    assert 0 in ts.y and int(np.sum(ts.y > 0)) > 200  # rest frames and touches of the recordings
+    # the recordings' touches are at the markers: their cells are those under the markers
+    m = C.train_cells(ts, cell, hidden=(16,), epochs=2)
+    m.store(b)
+    path = b.save(tmp_path / "b")
+    back = C.CellModel.from_bundle(Bundle.load(path))
+    assert back is not None
+    np.testing.assert_allclose(back.probs(ts.x_n[:20]), m.probs(ts.x_n[:20]), rtol=1e-5)
+    np.testing.assert_array_equal(back.sample_cell, cell)

@@ -78,14 +78,23 @@ def fit_cells(
     regions = CellRegions(cls, model, surf, labels)
     cm = pc._matrix(regions.probs_many(model.probs(x_n), pairs.q), names)
     truth = np.array([len(names) if t is None else names.index(t) for t in fr.truth])
-    wrong0 = _wrong(current, fr, names, cls)
+    right0, wrong0 = _replay(current, fr, names, cls)
     rows: list[dict[str, Any]] = []
     for a, bb in POOL_GRID:
         m = cell_pool(cm, current, a=a, b=bb)
-        wrong = _wrong(m, fr, names, cls)
+        right, wrong = _replay(m, fr, names, cls)
         loss = float(-np.mean(np.log(np.maximum(m[np.arange(truth.size), truth], 1e-3))))
         safe = all(w <= w0 for w, w0 in zip(wrong, wrong0, strict=True))
-        rows.append({"a": a, "b": bb, "log_loss": round(loss, 4), "wrong": wrong, "safe": safe})
+        rows.append(
+            {
+                "a": a,
+                "b": bb,
+                "log_loss": round(loss, 4),
+                "right": right,
+                "wrong": wrong,
+                "safe": safe,
+            }
+        )
     safe_rows = sorted((r for r in rows if r["safe"]), key=lambda r: r["log_loss"])
     pool = None if not safe_rows else {"a": safe_rows[0]["a"], "b": safe_rows[0]["b"]}
     rep = {
@@ -95,6 +104,7 @@ def fit_cells(
         "pool": pool,
         "pool_floor": 0.01,
         "pool_grid": rows,
+        "right_current": right0,
         "wrong_current": wrong0,
         "seconds": round(time.perf_counter() - t0, 1),
     }
@@ -105,14 +115,17 @@ def fit_cells(
     return rep
 
 
-def _wrong(m: FloatArray, fr: Any, names: tuple[str, ...], cls: Any) -> list[int]:
-    """Wrong presses of the dispatcher replayed on region matrix m (N, R + 1) at `GATES`."""
+def _replay(
+    m: FloatArray, fr: Any, names: tuple[str, ...], cls: Any
+) -> tuple[list[int], list[int]]:
+    """Right and wrong presses of the dispatcher replayed on region matrix m (N, R + 1) at
+    `GATES`."""
     from ..behaviors.physics_confidence import _presses
 
     probs: list[Mapping[str, float]] = [
         {k: float(v) for k, v in zip(names, r[:-1], strict=True) if v > 0} for r in m
     ]
-    return _presses(probs, fr, GATES, cls.map.dispatch.sustain_s)[1]
+    return _presses(probs, fr, GATES, cls.map.dispatch.sustain_s)
 
 
 def pooled_probs(

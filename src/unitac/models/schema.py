@@ -172,6 +172,8 @@ BUNDLE_KEYS: tuple[Key, ...] = (
     # issue 11 item 4 (session 16): the press-level calibration of the dispatcher's decision
     # (behaviors.decision_map)
     Key("decision_map", (dict,)),
+    # issue 11 item 4 (session 19): the surface-cell classifier (models.cells)
+    Key("cells", (dict,)),
 )
 KEYS_BY_NAME: dict[str, Key] = {k.name: k for k in BUNDLE_KEYS}
 
@@ -330,7 +332,12 @@ def check_tensors(
 
 
 #: tensors that hold indices (integers); every other tensor holds float32/float64 values
-INDEX_TENSORS = ("knn.labels", "surface.link_index", "calibration.episode")
+INDEX_TENSORS = (
+    "knn.labels",
+    "surface.link_index",
+    "calibration.episode",
+    "cells.sample_cell",
+)
 
 
 def _check_dtype(name: str, a: NDArray[Any], source: str) -> None:
