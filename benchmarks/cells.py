@@ -255,6 +255,11 @@ def main(argv: Sequence[str] | None = None) -> None:
         f"cells {cm.cells}, training frames {ts.y.size} ({int(ts.generated.sum())} generated), "
         f"{t_train:.0f} s"
     )
+    rec, gen = ts.y[~ts.generated], ts.y[ts.generated]
+    print(
+        f"cells with a recorded touch: {np.unique(rec[rec > 0]).size}, with a generated one: "
+        f"{np.unique(gen[gen > 0]).size}"
+    )
     cal = Held(b, cls, args.calib_only or f"{root}/data_instance0_calib", calib=True, cm=cm)
     print(
         f"calibration-only: {len(cal.truth)} frames, {np.unique(cal.fr.press).size} presses "

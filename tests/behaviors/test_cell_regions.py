@@ -146,3 +146,37 @@ def test_the_recorder_gives_the_inputs_of_the_frame_of_an_estimate() -> None:
     got = rec.inputs_for(np.ones(3))
     assert got is not None and np.array_equal(got[1], 2 * tau)
     assert rec.inputs_for(np.full(3, 3.0)) is None
+
+
+class _Inner:
+    def region_probs(self, point, q, label=None):  # type: ignore[no-untyped-def]
+        return {"near": 0.85, "far": 0.05}
+
+
+class _FakeBundle:
+    """input_features: the press torque itself; normalisation: identity."""
+
+    def input_features(self, q, tau, *, tare=None, q_rest=None):  # type: ignore[no-untyped-def]
+        return np.asarray(tau)
+
+    def tensor(self, name: str) -> np.ndarray:
+        return np.ones(1) if name == "in_scale" else np.zeros(1)
+
+
+def test_the_cell_pool_applies_where_the_frames_inputs_are_known(two_link: RobotModel) -> None:
+    from unitac.behaviors.cells import CellPool, InputRecorder
+
+    cls = parse_region_map(MAP).bind(two_link)
+    surf, labels = _surface(two_link)
+    cell = partition_cells(surf.link_index, surf.p_link, cells=12, seed=0)
+    k = int(cell.max()) + 1
+    q = np.array([0.0])
+    regions = CellRegions(cls, CellModel(_sure_of(0, k).layers, cell, 1.0), surf, labels)
+    rec = InputRecorder(_Refiner())
+    pool = CellPool(_Inner(), regions, rec, _FakeBundle(), a=1.0, b=1.0)
+    # no refined frame yet: the inner confidence alone
+    assert pool.region_probs(np.full(3, 3.0), q) == {"near": 0.85, "far": 0.05}
+    rec.step(q, np.zeros(2), np.zeros(2), q, np.zeros(3))
+    # the cells are sure of no contact: pooled, "near" falls far below the inner 0.85
+    p = pool.region_probs(np.full(3, 3.0), q)
+    assert p["near"] < 0.2 and pool.pooled == 1 and pool.alone == 1
