@@ -180,3 +180,14 @@ def test_the_cell_pool_applies_where_the_frames_inputs_are_known(two_link: Robot
     # the cells are sure of no contact: pooled, "near" falls far below the inner 0.85
     p = pool.region_probs(np.full(3, 3.0), q)
     assert p["near"] < 0.2 and pool.pooled == 1 and pool.alone == 1
+
+
+def test_a_pool_must_act_no_worse_at_every_gate() -> None:
+    from unitac.cli._cells import no_worse
+
+    right0, wrong0 = [287, 263], [7, 3]
+    assert no_worse([290, 263], [7, 1], right0, wrong0)
+    # fewer wrong by acting less (Spot's pools): refused
+    assert not no_worse([265, 221], [3, 0], right0, wrong0)
+    # more right but one more wrong at a gate: refused
+    assert not no_worse([300, 270], [8, 3], right0, wrong0)

@@ -38,9 +38,10 @@ def fit_cells(
     (with its ``physics_confidence``): trained on the non-``point`` recordings of `data` (the
     bundle's training recordings), the temperature (least log loss of the true cell) and the
     pool (least log loss of the region among the `POOL_GRID` pools whose replayed dispatcher
-    acts wrongly on no more calibration-only presses than the bundle's confidence at any of
-    `GATES`; none: no pool, decisions as before) on `calib_only`, whose residual transfer is
-    cross-fitted over the configurations' parity. rmap: the region map. Returns the report."""
+    acts wrongly on no more calibration-only presses, and rightly on no fewer, than the
+    bundle's confidence at every one of `GATES`; none: no pool, decisions as before) on
+    `calib_only`, whose residual transfer is cross-fitted over the configurations' parity.
+    rmap: the region map. Returns the report."""
     from ..behaviors import physics_confidence as pc
     from ..behaviors.cells import CellRegions, cell_pool
     from ..models import cells as C
@@ -84,7 +85,7 @@ def fit_cells(
         m = cell_pool(cm, current, a=a, b=bb)
         right, wrong = _replay(m, fr, names, cls)
         loss = float(-np.mean(np.log(np.maximum(m[np.arange(truth.size), truth], 1e-3))))
-        safe = all(w <= w0 for w, w0 in zip(wrong, wrong0, strict=True))
+        safe = no_worse(right, wrong, right0, wrong0)
         rows.append(
             {
                 "a": a,
@@ -113,6 +114,18 @@ def fit_cells(
     replace(model, report=rep).store(b)
     b.save(bundle_path)
     return rep
+
+
+def no_worse(
+    right: Sequence[int], wrong: Sequence[int], right0: Sequence[int], wrong0: Sequence[int]
+) -> bool:
+    """Whether a pool's replayed presses (right, wrong per gate) act wrongly on no more and
+    rightly on no fewer than the bundle's confidence (right0, wrong0) at every gate: a
+    pool that removes wrong actions by acting less is refused too (Spot's, docs/behaviors.md
+    session 19)."""
+    return all(w <= w0 for w, w0 in zip(wrong, wrong0, strict=True)) and all(
+        r >= r0 for r, r0 in zip(right, right0, strict=True)
+    )
 
 
 def _replay(
