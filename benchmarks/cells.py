@@ -15,6 +15,8 @@ right / missed / wrong at 0.8 / 0.85 / 0.9 / 0.95) for:
 - ``current``: the bundle's confidence (residual transfer mixed or pooled with the physics);
 - ``cells``: the cell classifier alone at its fitted temperature;
 - ``mix``: w cells + (1 - w) current; ``pool``: cells^a current^b (floor 0.01);
+- ``pool_fit``: the pool as `unitac calibrate --cells` fits it (its grid, no more wrong and
+  no fewer right presses at every gate; none: the current confidence);
 - ``cells_x_phys``: cells x the physics posterior's region sums where the refiner chose a
   point (floor 0.01), the cells alone elsewhere.
 
@@ -39,6 +41,7 @@ from unitac.behaviors import physics_confidence as pc
 from unitac.behaviors.cells import CellRegions
 from unitac.behaviors.confidence import RegionConfidence, press_decisions, true_regions
 from unitac.behaviors.regions import builtin_region_map
+from unitac.cli._cells import POOL_GRID, no_worse
 from unitac.data.frames import LabeledFrames
 from unitac.models import cells as C
 from unitac.models.bundle import Bundle
@@ -153,6 +156,7 @@ def _variants(h: Held, rows: Any, t: float) -> dict[str, Callable[[Params], Any]
         "cells": lambda p: cells,
         "mix": lambda p: p["w"] * cells + (1 - p["w"]) * cur,
         "pool": pool,
+        "pool_fit": pool,
         "cells_x_phys": prod,
     }
 
@@ -163,6 +167,9 @@ GRIDS: dict[str, list[Params]] = {
     "mix": [{"w": w} for w in (0.25, 0.5, 0.75)],
     "pool": [{"a": a, "b": b} for a in (0.5, 1.0) for b in (0.5, 1.0)],
     "cells_x_phys": [{"b": b} for b in (0.25, 0.5, 1.0)],
+    # `unitac calibrate --cells`' own grid and rule (`no_worse`); none passes: a 0, the
+    # current confidence alone
+    "pool_fit": [{"a": a, "b": b} for a, b in POOL_GRID],
 }
 
 
@@ -170,21 +177,32 @@ def _wrong(dec: Mapping[str, Mapping[str, int]]) -> list[int]:
     return [dec[f"{g:g}"]["wrong"] for g in GATES]
 
 
+def _right(dec: Mapping[str, Mapping[str, int]]) -> list[int]:
+    return [dec[f"{g:g}"]["right"] for g in GATES]
+
+
 def _fit(h: Held, rows: Any) -> tuple[float, dict[str, Params]]:
     """Temperature (least cell log loss) and each variant's parameters on `rows`."""
     cm = h.regions.model
     t = C.fit_temperature(cm, h.x_n[rows], h.y[rows])[0].temperature
     var = _variants(h, rows, t)
-    base = _wrong(h.decide(var["current"]({}), rows))
+    dec0 = h.decide(var["current"]({}), rows)
+    base, base_right = _wrong(dec0), _right(dec0)
     chosen: dict[str, Params] = {}
     for name, fn in var.items():
         scored = []
         for p in GRIDS[name]:
             m = fn(p)
-            safe = all(x <= y for x, y in zip(_wrong(h.decide(m, rows)), base, strict=True))
+            dec = h.decide(m, rows)
+            if name == "pool_fit":
+                safe = no_worse(_right(dec), _wrong(dec), base_right, base)
+            else:
+                safe = all(x <= y for x, y in zip(_wrong(dec), base, strict=True))
             scored.append((not safe, h.loss(m, rows), p))
         scored.sort(key=lambda s: (s[0], s[1]))
         chosen[name] = scored[0][2]
+        if name == "pool_fit" and scored[0][0]:
+            chosen[name] = {"a": 0.0, "b": 1.0}
     return t, chosen
 
 
