@@ -100,6 +100,8 @@ CASES: list[tuple[str, str, int, str]] = [
     ("eval-eps-negative", "eval --bundle {B} --data {D} --eps -1 --out {x}/e4", 2, "eps must be > 0 [m]"),
     ("calibrate-k-zero", "calibrate {B} --data {D} --k 0", 2, "--k must be >= 1"),
     ("calibrate-veto-one", "calibrate {B} --data {D} --veto 1", 2, "--veto must be in [0, 1), got 1.0"),
+    ("calibrate-cells-without-calib-only", "calibrate {B} --data {D} --cells", 2, "--cells K needs K >= 1 and --calib-only touches"),
+    ("calibrate-cells-zero", "calibrate {B} --data {D} --calib-only {D} --cells 0", 2, "--cells K needs K >= 1"),
     ("calibrate-veto-nan", "calibrate {B} --data {D} --veto nan", 2, "--veto must be in [0, 1), got nan"),
     ("calibrate-decision-z-negative", "calibrate {B} --data {D} --decision-z -1", 2, "--decision-z: must be a finite number >= 0, got -1.0"),
     ("calibrate-decision-z-nan", "calibrate {B} --data {D} --decision-z nan", 2, "--decision-z: must be a finite number >= 0, got nan"),
