@@ -145,6 +145,8 @@ def _variants(h: Held, rows: Any, t: float) -> dict[str, Callable[[Params], Any]
     cur, phys, used = h.current[rows], h.phys[rows], h.used[rows]
 
     def pool(p: Params) -> Any:
+        if p["a"] == 0.0:  # no pool: the current confidence itself (not floored)
+            return cur
         return _norm(np.maximum(cells, FLOOR) ** p["a"] * np.maximum(cur, FLOOR) ** p["b"])
 
     def prod(p: Params) -> Any:
