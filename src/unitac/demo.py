@@ -15,11 +15,13 @@ resumable: a second run reuses them.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import platform
+import resource
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -53,7 +55,10 @@ NOTES_MARK = "<!-- notes: kept by unitac demo --docs -->"
 class DemoOptions:
     """What the demo runs. configurations / duration_s / rate_hz / points: per-robot overrides of
     DEFAULT_SIZES (None: default); methods / splits: subsets of all; augment: model-based
-    frames for ``unitac`` on fixed-base arms (None: TrainOptions' default)."""
+    frames for ``unitac`` on fixed-base arms (None: TrainOptions' default); jobs: robots run
+    at once, one worker process each (1: one after the other in this process; None: one per
+    robot, at most one per core; `unitac.demo_jobs`); collect_workers: processes of each
+    collection (None: one per core, or shared out among the jobs)."""
 
     out: Path = Path("runs/demo")
     robots: tuple[str, ...] = ROBOTS
@@ -70,6 +75,55 @@ class DemoOptions:
     progress: bool = True
     augment: int | None = None
     extra: dict[str, Any] = field(default_factory=dict)
+    jobs: int | None = 1
+    collect_workers: int | None = None
+
+
+def cpu_s() -> float:
+    """CPU time [s] of this process (all its threads) plus that of its finished child
+    processes (the collection workers): what a shared machine's load does not inflate."""
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + kids.ru_utime + kids.ru_stime
+
+
+class StageClock:
+    """Where one robot's demo spends its time: per stage, the wall time [s]
+    (`time.perf_counter`) and the CPU time [s] (`cpu_s`). ``stages`` holds, in order,
+    ``{"stage": name, "wall_s": s, "cpu_s": s}`` (the report's ``meta["stages"]``)."""
+
+    def __init__(self) -> None:
+        self.stages: list[dict[str, Any]] = []
+
+    @contextlib.contextmanager
+    def stage(self, name: str) -> Iterator[None]:
+        """Time the block as stage `name` (recorded also when it raises)."""
+        w0, c0 = time.perf_counter(), cpu_s()
+        try:
+            yield
+        finally:
+            self.stages.append(
+                {
+                    "stage": name,
+                    "wall_s": round(time.perf_counter() - w0, 2),
+                    "cpu_s": round(cpu_s() - c0, 2),
+                }
+            )
+
+    def lines(self, *, min_wall_s: float = 1.0) -> list[str]:
+        """The log's stage lines: one per stage of at least `min_wall_s` [s] wall, then one
+        line for all shorter stages together."""
+        big = [st for st in self.stages if st["wall_s"] >= min_wall_s]
+        small = [st for st in self.stages if st["wall_s"] < min_wall_s]
+        out = [f"   stage {'(wall / CPU s)':34s}"]
+        out += [
+            f"   stage {st['stage']:34s} {st['wall_s']:6.1f} / {st['cpu_s']:6.1f}" for st in big
+        ]
+        if small:
+            w = sum(st["wall_s"] for st in small)
+            c = sum(st["cpu_s"] for st in small)
+            name = f"{len(small)} stages under {min_wall_s:g} s"
+            out.append(f"   stage {name:34s} {w:6.1f} / {c:6.1f}")
+        return out
 
 
 def demo_markers(robot: RobotModel, *, seed: int = 0) -> MarkerSet:
@@ -187,11 +241,31 @@ def run_demo(opts: DemoOptions, *, log: Callable[[str], None] = print) -> dict[s
         enabled=opts.progress,
         each=True,
     )
-    for name in opts.robots:
-        summary["robots"][name] = _run_robot(name, opts, methods, splits, overall=overall, log=log)
-    overall.close()
+    from .demo_jobs import default_jobs, run_robots
+
+    jobs = default_jobs(len(opts.robots)) if opts.jobs is None else opts.jobs
+    jobs = max(1, min(jobs, len(opts.robots)))
+    try:
+        if jobs == 1:
+            for name in opts.robots:
+                summary["robots"][name] = _run_robot(
+                    name, opts, methods, splits, overall=overall, log=log
+                )
+        else:
+            log(f"unitac demo: {', '.join(opts.robots)} at once ({jobs} worker processes)")
+            summary["robots"] = run_robots(
+                opts.robots, opts, methods, splits, jobs=jobs, overall=overall, log=log
+            )
+    finally:
+        overall.close()
+    summary["timing_s"]["jobs"] = jobs
     summary["timing_s"]["total"] = round(time.perf_counter() - t_all, 1)
+    t0, c0 = time.perf_counter(), cpu_s()
     _write_summary(opts, summary)
+    log(
+        f"   stage {'results.md/json' + (' + docs' if opts.docs else ''):34s} "
+        f"{time.perf_counter() - t0:6.1f} / {cpu_s() - c0:6.1f}"
+    )
     log(f"unitac demo: done in {summary['timing_s']['total']:.0f} s; reports under {opts.out}/")
     return summary
 
@@ -248,6 +322,7 @@ def _run_robot(
     from .robots import load_robot
 
     t_robot = time.perf_counter()
+    clock = StageClock()
     robot = load_robot(name)
     sizes = _sizes(name, opts)
     markers = demo_markers(robot, seed=opts.seed)
@@ -257,14 +332,18 @@ def _run_robot(
         f"{sizes['duration_s']} s at {sizes['rate_hz']:.0f} Hz, {int(sizes['points'])} "
         "points/configuration"
     )
-    dirs = _collect_instances(name, robot, markers, root, sizes, opts, overall=overall)
+    dirs = _collect_instances(name, robot, markers, root, sizes, opts, overall=overall, clock=clock)
     t_collect = time.perf_counter() - t_robot
-    live = _collect_extra(robot, markers, root, sizes, opts, log=log)
-    live = replace(live, calib=_collect_calibration(robot, root, sizes, opts, log=log))
-    frames = load_training_data(dirs).frames
+    with clock.stage("collect extra markers"):
+        live = _collect_extra(robot, markers, root, sizes, opts, log=log)
+    with clock.stage("collect calibration touches"):
+        live = replace(live, calib=_collect_calibration(robot, root, sizes, opts, log=log))
+    with clock.stage("load frames"):
+        frames = load_training_data(dirs).frames
     t0 = time.perf_counter()
-    surface = robot.sample_surface(1500, rng=np.random.default_rng([opts.seed, 7919]))
-    regions = frame_regions(frames, markers=markers, robot=robot, surface=surface)
+    with clock.stage("surface + regions"):
+        surface = robot.sample_surface(1500, rng=np.random.default_rng([opts.seed, 7919]))
+        regions = frame_regions(frames, markers=markers, robot=robot, surface=surface)
     log(f"   surface sampled and regions labelled in {time.perf_counter() - t0:.0f} s")
     log(
         f"   {len(frames)} frames ({int(frames.contact.sum())} in contact), collected in "
@@ -273,17 +352,27 @@ def _run_robot(
     train_opts = TrainOptions(epochs=opts.epochs, seed=opts.seed, device=opts.device)
     if opts.augment is not None:
         train_opts = replace(train_opts, augment=opts.augment)
-    scored = _Scoring(
-        robot, markers, surface, frames, rest_torques(frames), rest_postures(frames), regions
-    )
+    with clock.stage("tares"):
+        scored = _Scoring(
+            robot, markers, surface, frames, rest_torques(frames), rest_postures(frames), regions
+        )
     results, train_s = _score_methods(
-        name, scored, methods, splits, train_opts, seed=opts.seed, overall=overall, log=log
+        name,
+        scored,
+        methods,
+        splits,
+        train_opts,
+        seed=opts.seed,
+        overall=overall,
+        log=log,
+        clock=clock,
     )
-    bundle_path = _final_bundle(scored, dirs, root, train_opts, live=live, log=log)
+    bundle_path = _final_bundle(scored, dirs, root, train_opts, live=live, log=log, clock=clock)
     overall.update(1, what=f"{name} bundle")
     t_robot = time.perf_counter() - t_robot
     meta = _robot_meta(opts, sizes, markers, frames, train_s, bundle_path)
     meta.update(collect_s=round(t_collect, 1), robot_s=round(t_robot, 1))
+    meta["stages"] = clock.stages  # the report's own writing is added after it (results.json)
     meta["live_bundle"] = {
         "markers": len(live.markers),
         "marker_layout": live.markers.layout,
@@ -298,9 +387,11 @@ def _run_robot(
         f"{sizes['duration_s']} s recordings at {sizes['rate_hz']:.0f} Hz, "
         f"{int(sizes['points'])} non-marker points per configuration; {len(frames)} frames."
     )
-    write_report(root, name, results, header=header, meta=meta)
+    with clock.stage("report + plots"):
+        write_report(root, name, results, header=header, meta=meta)
     log("")
     log(table_markdown(name, results))
+    log("\n".join(clock.lines()))
     log(f"   bundle for `unitac live`: {bundle_path}   ({t_robot:.0f} s for {name})")
     return {"results": results, "meta": meta}
 
@@ -314,26 +405,42 @@ def _collect_instances(
     opts: DemoOptions,
     *,
     overall: Any,
+    clock: StageClock,
 ) -> list[Path]:
     """Instance 0 (markers, no-contact and point touches) and instance 1 (markers and
     no-contact) of one robot, each in ``root/data_instance<k>``."""
     dirs = []
     for instance in (0, 1):
-        d = collect(
-            robot,
-            markers,
-            root / f"data_instance{instance}",
-            instance=instance,
-            configurations=int(sizes["configurations"]),
-            duration_s=float(sizes["duration_s"]),
-            rate_hz=float(sizes["rate_hz"]),
-            points=int(sizes["points"]) if instance == 0 else 0,
-            seed=opts.seed + 1000 * instance,
-            progress=opts.progress,
-        )
+        with clock.stage(f"collect instance {instance}"):
+            d = _collect_one(robot, markers, root, sizes, opts, instance=instance)
         dirs.append(d)
         overall.update(1, what=f"{name} instance {instance} collected")
     return dirs
+
+
+def _collect_one(
+    robot: RobotModel,
+    markers: MarkerSet,
+    root: Path,
+    sizes: dict[str, float],
+    opts: DemoOptions,
+    *,
+    instance: int,
+) -> Path:
+    """Instance `instance` of one robot in ``root/data_instance<k>`` (`_collect_instances`)."""
+    return collect(
+        robot,
+        markers,
+        root / f"data_instance{instance}",
+        instance=instance,
+        configurations=int(sizes["configurations"]),
+        duration_s=float(sizes["duration_s"]),
+        rate_hz=float(sizes["rate_hz"]),
+        points=int(sizes["points"]) if instance == 0 else 0,
+        seed=opts.seed + 1000 * instance,
+        progress=opts.progress,
+        workers=opts.collect_workers,
+    )
 
 
 @dataclass(frozen=True)
@@ -375,6 +482,7 @@ def _collect_like_instance0(
         seed=opts.seed,
         progress=opts.progress,
         marker_ids=marker_ids,
+        workers=opts.collect_workers,
     )
 
 
@@ -435,6 +543,7 @@ def _score_methods(
     seed: int,
     overall: Any,
     log: Callable[[str], None],
+    clock: StageClock,
 ) -> tuple[dict[str, dict[str, Any]], dict[str, float]]:
     """Train every method on each split's training part and score it on the test part.
     Returns {split: {method: Metrics}} and the training times {"split/method": s}."""
@@ -445,24 +554,32 @@ def _score_methods(
     results: dict[str, dict[str, Any]] = {}
     train_s: dict[str, float] = {}
     for split_name in splits:
-        split = make_split(s.frames, split_name, seed=seed)
-        tr, te = s.frames.subset(split.train), s.frames.subset(split.test)
+        with clock.stage(f"{split_name} split"):
+            split = make_split(s.frames, split_name, seed=seed)
+            tr, te = s.frames.subset(split.train), s.frames.subset(split.test)
         results[split_name] = {}
         for method in methods:
             if method == "model-based" and s.robot.floating_base:
                 continue  # fixed-base arms only
             t0 = time.perf_counter()
-            bundle = train(
-                method, tr, robot=s.robot, markers=s.markers, options=train_opts, surface=s.surface
-            )
+            with clock.stage(f"{split_name}/{method} train"):
+                bundle = train(
+                    method,
+                    tr,
+                    robot=s.robot,
+                    markers=s.markers,
+                    options=train_opts,
+                    surface=s.surface,
+                )
             t1 = time.perf_counter()
-            metrics, _ = evaluate_bundle(
-                bundle,
-                te,
-                tare=s.tare[split.test],
-                regions=s.regions[split.test],
-                q_rest=s.q_rest[split.test],
-            )
+            with clock.stage(f"{split_name}/{method} eval"):
+                metrics, _ = evaluate_bundle(
+                    bundle,
+                    te,
+                    tare=s.tare[split.test],
+                    regions=s.regions[split.test],
+                    q_rest=s.q_rest[split.test],
+                )
             t2 = time.perf_counter()
             results[split_name][method] = metrics
             train_s[f"{split_name}/{method}"] = round(t1 - t0, 2)
@@ -521,6 +638,7 @@ def _final_bundle(
     *,
     live: _LiveData,
     log: Callable[[str], None],
+    clock: StageClock,
 ) -> Path:
     """The bundle `unitac live` uses: our default on all of instance 0 (no point episodes) with
     `live`'s markers (the extra markers' recordings too, without their no-contact recordings:
@@ -539,27 +657,30 @@ def _final_bundle(
         train_frames = LabeledFrames.concat([train_frames, extra.subset(extra.kind == "marker")])
         data.append(str(live.data))
         used += f" + marker (ids {live.extra_ids[0]}-{live.extra_ids[-1]}, {live.markers.layout})"
-    final = train(
-        "unitac",
-        train_frames,
-        robot=s.robot,
-        markers=live.markers,
-        options=train_opts,
-        surface=s.surface,
-        info={"data": data, "frames_used": used},
-    )
-    bundle_path: Path = final.save(root / "bundle")
+    with clock.stage("live bundle train"):
+        final = train(
+            "unitac",
+            train_frames,
+            robot=s.robot,
+            markers=live.markers,
+            options=train_opts,
+            surface=s.surface,
+            info={"data": data, "frames_used": used},
+        )
+        bundle_path: Path = final.save(root / "bundle")
     # its errors on touches it never trained on, for the region confidence of `unitac react`
     try:
-        _, cal = calibrate_bundle(
-            bundle_path, [dirs[0]], extra=_whole_surface_pairs(bundle_path, live.calib, log=log)
-        )
+        with clock.stage("calibration: whole-surface pairs"):
+            pairs = _whole_surface_pairs(bundle_path, live.calib, log=log)
+        with clock.stage("calibration: point pairs + store"):
+            _, cal = calibrate_bundle(bundle_path, [dirs[0]], extra=pairs)
         log(
             f"   bundle calibrated on {cal.p_est.shape[0]} held-out estimates (median error "
             f"{100 * float(np.median(cal.errors_m)):.1f} cm)"
         )
         if live.calib is not None and final.config.get("refine") is not None:
-            _physics_confidence(bundle_path, live.calib, log=log)
+            with clock.stage("physics confidence fit"):
+                _physics_confidence(bundle_path, live.calib, log=log)
     except ConfigError as e:  # e.g. --points 0: no held-out touch to measure errors on
         log(f"   bundle NOT calibrated ({e}); `unitac react` needs `unitac calibrate`")
     return bundle_path

@@ -3,6 +3,7 @@
     unitac demo                       # both robots, default sizes (~9 min on 2 quiet cores)
     unitac demo --robots fr3 --configurations 4 --out runs/quick
     unitac demo --docs docs           # also write docs/results.md and the curves
+    unitac demo --jobs 1              # the robots one after the other (default: at once)
 
 Writes OUT/<robot>/report.md, report.json, accuracy_vs_eps_<split>.png, the datasets
 (OUT/<robot>/data_instance0, data_instance1; on Spot also data_instance0_extra: the arm and
@@ -59,6 +60,13 @@ def register(subparsers: Any) -> None:
     p.add_argument("--device", default="cpu", help="torch device (cpu, cuda)")
     p.add_argument("--docs", metavar="DIR", help="also write DIR/results.md and DIR/results/*.png")
     p.add_argument("--threads", type=int, metavar="N", help="torch CPU threads")
+    p.add_argument(
+        "--jobs",
+        type=int,
+        metavar="N",
+        help="robots run at once, one worker process each (1: one after the other; "
+        "default: one per robot, at most one per core); the same files either way",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
 
@@ -113,6 +121,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.threads is not None and args.threads < 1:
         raise ConfigError(f"must be >= 1, got {args.threads}", field="--threads")
+    if args.jobs is not None and args.jobs < 1:
+        raise ConfigError(f"must be >= 1, got {args.jobs}", field="--jobs")
     if args.docs:
         check_docs_dir(Path(args.docs))
     from .collect import check_sizes
@@ -137,6 +147,7 @@ def run(args: argparse.Namespace) -> int:
         splits=parse_list(args.splits, SPLITS, "split"),
         docs=Path(args.docs) if args.docs else None,
         progress=not args.no_progress,
+        jobs=args.jobs,
     )
     run_demo(opts)
     return 0
