@@ -13,12 +13,24 @@ from typing import Any
 import pytest
 
 from unitac.cli import main
-from unitac.demo import DemoOptions, StageClock, run_demo
-from unitac.demo_jobs import RemoteTraceback, worker_failure
+from unitac.demo import DemoOptions, RemoteTraceback, StageClock, run_demo, worker_failure
 from unitac.errors import UniTacError
 
-#: keys of report.json / results.json that hold times [s] (differ from run to run)
-TIMING_KEYS = {"collect_s", "robot_s", "train_s", "stages", "timing_s", "extra_collect_s"}
+#: JSON keys that hold durations [s] or clock stamps (differ from run to run): the reports'
+#: times, the bundle's training ``seconds``, a manifest's ``started``, a folder marker's ``time``
+TIMING_KEYS = {
+    "collect_s",
+    "robot_s",
+    "train_s",
+    "stages",
+    "timing_s",
+    "extra_collect_s",
+    "seconds",
+    "started",
+    "time",
+}
+#: the frames cache's validity hash: of the episode files' mtimes and inodes (loader._fingerprint)
+FINGERPRINT = re.compile(rb'"fingerprint": "[0-9a-f]{64}"')
 
 
 def _strip(doc: Any) -> Any:
@@ -66,17 +78,25 @@ def test_jobs_2_writes_the_same_files_as_jobs_1(runs: dict[str, Any]) -> None:
     f1, f2 = _files(one), _files(two)
     assert set(f1) == set(f2)
     assert {"fr3/bundle/model.safetensors", "spot_arm/bundle/model.safetensors"} <= set(f1)
+    differ = []
     for rel, p1 in f1.items():
         b1, b2 = p1.read_bytes(), f2[rel].read_bytes()
         if rel.endswith(".json"):  # paths name the output folder; times differ
             t1 = b1.decode().replace(str(one), "OUT")
             t2 = b2.decode().replace(str(two), "OUT")
-            assert _strip(json.loads(t1)) == _strip(json.loads(t2)), rel
+            same = _strip(json.loads(t1, parse_constant=str)) == _strip(
+                json.loads(t2, parse_constant=str)
+            )
         elif rel == "results.md":  # the total and per-robot times in its text
             t1, t2 = (re.sub(r"[\d.]+ s\b", "T s", b.decode()) for b in (b1, b2))
-            assert t1 == t2
-        else:
-            assert b1 == b2, rel  # datasets, tensors, reports, curves: byte for byte
+            same = t1 == t2
+        elif rel.endswith("cache/frames.arrow"):  # the same frames; the hash of file stats
+            same = FINGERPRINT.sub(b"", b1) == FINGERPRINT.sub(b"", b2)
+        else:  # episodes, tensors, reports, curves: byte for byte
+            same = b1 == b2
+        if not same:
+            differ.append(rel)
+    assert differ == []
 
 
 @pytest.mark.slow
@@ -88,7 +108,7 @@ def test_jobs_2_log_lines_are_whole_and_prefixed(runs: dict[str, Any]) -> None:
     for robot in ("fr3", "spot_arm"):
         ours = [ln for ln in lines if ln.startswith(f"[{robot}]")]
         assert any(f"== {robot}:" in ln for ln in ours)
-        assert any("stage live bundle train" in ln for ln in ours)
+        assert any("stage (wall / CPU s)" in ln for ln in ours)
         assert any("dataset " in ln for ln in ours)  # the collector's own lines, prefixed
 
 

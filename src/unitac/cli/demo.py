@@ -1,6 +1,6 @@
 """``unitac demo``: the paper's protocol simulated on FR3 and Spot, every method, every split.
 
-    unitac demo                       # both robots, default sizes (~9 min on 2 quiet cores)
+    unitac demo                       # both robots at once, default sizes
     unitac demo --robots fr3 --configurations 4 --out runs/quick
     unitac demo --docs docs           # also write docs/results.md and the curves
     unitac demo --jobs 1              # the robots one after the other (default: at once)
