@@ -174,3 +174,18 @@ def test_stage_clock_records_each_stage_and_sums_the_short_ones() -> None:
     lines = clock.lines(min_wall_s=1.0)
     assert len(lines) == 3 and lines[1].split()[1:] == ["big", "12.5", "/", "10.2"]
     assert lines[2].split()[-3:] == ["0.8", "/", "0.8"] and "2 stages under 1 s" in lines[2]
+
+
+def test_a_dead_worker_stops_the_demo_with_one_line() -> None:
+    from unitac.demo import _check_alive
+
+    class Proc:  # what `_check_alive` reads of a multiprocessing.Process
+        def __init__(self, pid: int, exitcode: int | None) -> None:
+            self.pid, self.exitcode = pid, exitcode
+
+    _check_alive({"fr3": Proc(11, None)})  # still running: nothing to say
+    with pytest.raises(UniTacError) as info:
+        _check_alive({"fr3": Proc(11, None), "spot_arm": Proc(12, -9)})
+    text = str(info.value)
+    assert "\n" not in text and text.startswith("spot_arm: the demo worker (pid 12) died")
+    assert "signal SIGKILL" in text and "run the same command again to resume" in text
