@@ -379,14 +379,7 @@ def _run_robot(
     meta = _robot_meta(opts, sizes, markers, frames, train_s, bundle_path)
     meta.update(collect_s=round(t_collect, 1), robot_s=round(t_robot, 1))
     meta["stages"] = clock.stages  # the report's own writing is added after it (results.json)
-    meta["live_bundle"] = {
-        "markers": len(live.markers),
-        "marker_layout": live.markers.layout,
-        "extra_marker_ids": list(live.extra_ids),
-        "extra_regions": live.extra_regions,
-        "data": [str(dirs[0])] + ([str(live.data)] if live.data is not None else []),
-        "extra_collect_s": live.collect_s,
-    }
+    meta["live_bundle"] = _live_meta(live, dirs)
     header = (
         f"Simulated with `unitac demo` (seed {opts.seed}); {len(markers)} markers "
         f"({markers.layout}), {int(sizes['configurations'])} configurations, "
@@ -400,6 +393,18 @@ def _run_robot(
     log("\n".join(clock.lines()))
     log(f"   bundle for `unitac live`: {bundle_path}   ({t_robot:.0f} s for {name})")
     return {"results": results, "meta": meta}
+
+
+def _live_meta(live: _LiveData, dirs: Sequence[Path]) -> dict[str, Any]:
+    """The report's ``meta["live_bundle"]``: its markers and the data it was trained on."""
+    return {
+        "markers": len(live.markers),
+        "marker_layout": live.markers.layout,
+        "extra_marker_ids": list(live.extra_ids),
+        "extra_regions": live.extra_regions,
+        "data": [str(dirs[0])] + ([str(live.data)] if live.data is not None else []),
+        "extra_collect_s": live.collect_s,
+    }
 
 
 def _collect_instances(
