@@ -10,16 +10,26 @@ published numbers; train the default method on all of instance 0 into ``OUT/<rob
 paper's (Spot: 8 on the arm, 8 on the gripper), their recordings on instance 0 are collected too,
 into ``OUT/<robot>/data_instance0_extra`` (same configurations and seed), and the live bundle is
 trained on both; the paper's tables use the paper layout's data only. Collections are
-resumable: a second run reuses them.
+resumable: a second run reuses them. `DemoOptions.jobs` robots run at once, each in its own
+worker process (`run_robots`), with the same files as one after the other; each robot's
+per-stage wall and CPU times (`StageClock`) end its log and are kept in its report.
 """
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
+import multiprocessing
+import os
 import platform
+import queue
+import resource
+import signal
 import sys
 import time
-from collections.abc import Callable, Sequence
+import traceback
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -27,7 +37,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import ConfigError, UnknownNameError
+from .errors import ConfigError, UniTacError, UnknownNameError
 from .robots.markers import MarkerSet
 from .robots.model import RobotModel
 from .types import FloatArray, SurfacePoint
@@ -53,7 +63,10 @@ NOTES_MARK = "<!-- notes: kept by unitac demo --docs -->"
 class DemoOptions:
     """What the demo runs. configurations / duration_s / rate_hz / points: per-robot overrides of
     DEFAULT_SIZES (None: default); methods / splits: subsets of all; augment: model-based
-    frames for ``unitac`` on fixed-base arms (None: TrainOptions' default)."""
+    frames for ``unitac`` on fixed-base arms (None: TrainOptions' default); jobs: robots run
+    at once, one worker process each (1: one after the other in this process; None: one per
+    robot, at most one per core; `run_robots`); collect_workers: processes of each
+    collection (None: one per core, or shared out among the jobs)."""
 
     out: Path = Path("runs/demo")
     robots: tuple[str, ...] = ROBOTS
@@ -70,6 +83,55 @@ class DemoOptions:
     progress: bool = True
     augment: int | None = None
     extra: dict[str, Any] = field(default_factory=dict)
+    jobs: int | None = 1
+    collect_workers: int | None = None
+
+
+def cpu_s() -> float:
+    """CPU time [s] of this process (all its threads) plus that of its finished child
+    processes (the collection workers): what a shared machine's load does not inflate."""
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + kids.ru_utime + kids.ru_stime
+
+
+class StageClock:
+    """Where one robot's demo spends its time: per stage, the wall time [s]
+    (`time.perf_counter`) and the CPU time [s] (`cpu_s`). ``stages`` holds, in order,
+    ``{"stage": name, "wall_s": s, "cpu_s": s}`` (the report's ``meta["stages"]``)."""
+
+    def __init__(self) -> None:
+        self.stages: list[dict[str, Any]] = []
+
+    @contextlib.contextmanager
+    def stage(self, name: str) -> Iterator[None]:
+        """Time the block as stage `name` (recorded also when it raises)."""
+        w0, c0 = time.perf_counter(), cpu_s()
+        try:
+            yield
+        finally:
+            self.stages.append(
+                {
+                    "stage": name,
+                    "wall_s": round(time.perf_counter() - w0, 2),
+                    "cpu_s": round(cpu_s() - c0, 2),
+                }
+            )
+
+    def lines(self, *, min_wall_s: float = 1.0) -> list[str]:
+        """The log's stage lines: one per stage of at least `min_wall_s` [s] wall, then one
+        line for all shorter stages together."""
+        big = [st for st in self.stages if st["wall_s"] >= min_wall_s]
+        small = [st for st in self.stages if st["wall_s"] < min_wall_s]
+        out = [f"   stage {'(wall / CPU s)':34s}"]
+        out += [
+            f"   stage {st['stage']:34s} {st['wall_s']:6.1f} / {st['cpu_s']:6.1f}" for st in big
+        ]
+        if small:
+            w = sum(st["wall_s"] for st in small)
+            c = sum(st["cpu_s"] for st in small)
+            name = f"{len(small)} stages under {min_wall_s:g} s"
+            out.append(f"   stage {name:34s} {w:6.1f} / {c:6.1f}")
+        return out
 
 
 def demo_markers(robot: RobotModel, *, seed: int = 0) -> MarkerSet:
@@ -187,11 +249,29 @@ def run_demo(opts: DemoOptions, *, log: Callable[[str], None] = print) -> dict[s
         enabled=opts.progress,
         each=True,
     )
-    for name in opts.robots:
-        summary["robots"][name] = _run_robot(name, opts, methods, splits, overall=overall, log=log)
-    overall.close()
+    jobs = default_jobs(len(opts.robots)) if opts.jobs is None else opts.jobs
+    jobs = max(1, min(jobs, len(opts.robots)))
+    try:
+        if jobs == 1:
+            for name in opts.robots:
+                summary["robots"][name] = _run_robot(
+                    name, opts, methods, splits, overall=overall, log=log
+                )
+        else:
+            log(f"unitac demo: {', '.join(opts.robots)} at once ({jobs} worker processes)")
+            summary["robots"] = run_robots(
+                opts.robots, opts, methods, splits, jobs=jobs, overall=overall, log=log
+            )
+    finally:
+        overall.close()
+    summary["timing_s"]["jobs"] = jobs
     summary["timing_s"]["total"] = round(time.perf_counter() - t_all, 1)
+    t0, c0 = time.perf_counter(), cpu_s()
     _write_summary(opts, summary)
+    log(
+        f"   stage {'results.md/json' + (' + docs' if opts.docs else ''):34s} "
+        f"{time.perf_counter() - t0:6.1f} / {cpu_s() - c0:6.1f}"
+    )
     log(f"unitac demo: done in {summary['timing_s']['total']:.0f} s; reports under {opts.out}/")
     return summary
 
@@ -248,6 +328,7 @@ def _run_robot(
     from .robots import load_robot
 
     t_robot = time.perf_counter()
+    clock = StageClock()
     robot = load_robot(name)
     sizes = _sizes(name, opts)
     markers = demo_markers(robot, seed=opts.seed)
@@ -257,14 +338,18 @@ def _run_robot(
         f"{sizes['duration_s']} s at {sizes['rate_hz']:.0f} Hz, {int(sizes['points'])} "
         "points/configuration"
     )
-    dirs = _collect_instances(name, robot, markers, root, sizes, opts, overall=overall)
+    dirs = _collect_instances(name, robot, markers, root, sizes, opts, overall=overall, clock=clock)
     t_collect = time.perf_counter() - t_robot
-    live = _collect_extra(robot, markers, root, sizes, opts, log=log)
-    live = replace(live, calib=_collect_calibration(robot, root, sizes, opts, log=log))
-    frames = load_training_data(dirs).frames
+    with clock.stage("collect extra markers"):
+        live = _collect_extra(robot, markers, root, sizes, opts, log=log)
+    with clock.stage("collect calibration touches"):
+        live = replace(live, calib=_collect_calibration(robot, root, sizes, opts, log=log))
+    with clock.stage("load frames"):
+        frames = load_training_data(dirs).frames
     t0 = time.perf_counter()
-    surface = robot.sample_surface(1500, rng=np.random.default_rng([opts.seed, 7919]))
-    regions = frame_regions(frames, markers=markers, robot=robot, surface=surface)
+    with clock.stage("surface + regions"):
+        surface = robot.sample_surface(1500, rng=np.random.default_rng([opts.seed, 7919]))
+        regions = frame_regions(frames, markers=markers, robot=robot, surface=surface)
     log(f"   surface sampled and regions labelled in {time.perf_counter() - t0:.0f} s")
     log(
         f"   {len(frames)} frames ({int(frames.contact.sum())} in contact), collected in "
@@ -273,18 +358,46 @@ def _run_robot(
     train_opts = TrainOptions(epochs=opts.epochs, seed=opts.seed, device=opts.device)
     if opts.augment is not None:
         train_opts = replace(train_opts, augment=opts.augment)
-    scored = _Scoring(
-        robot, markers, surface, frames, rest_torques(frames), rest_postures(frames), regions
-    )
+    with clock.stage("tares"):
+        scored = _Scoring(
+            robot, markers, surface, frames, rest_torques(frames), rest_postures(frames), regions
+        )
     results, train_s = _score_methods(
-        name, scored, methods, splits, train_opts, seed=opts.seed, overall=overall, log=log
+        name,
+        scored,
+        methods,
+        splits,
+        train_opts,
+        seed=opts.seed,
+        overall=overall,
+        log=log,
+        clock=clock,
     )
-    bundle_path = _final_bundle(scored, dirs, root, train_opts, live=live, log=log)
+    bundle_path = _final_bundle(scored, dirs, root, train_opts, live=live, log=log, clock=clock)
     overall.update(1, what=f"{name} bundle")
     t_robot = time.perf_counter() - t_robot
     meta = _robot_meta(opts, sizes, markers, frames, train_s, bundle_path)
     meta.update(collect_s=round(t_collect, 1), robot_s=round(t_robot, 1))
-    meta["live_bundle"] = {
+    meta["stages"] = clock.stages  # the report's own writing is added after it (results.json)
+    meta["live_bundle"] = _live_meta(live, dirs)
+    header = (
+        f"Simulated with `unitac demo` (seed {opts.seed}); {len(markers)} markers "
+        f"({markers.layout}), {int(sizes['configurations'])} configurations, "
+        f"{sizes['duration_s']} s recordings at {sizes['rate_hz']:.0f} Hz, "
+        f"{int(sizes['points'])} non-marker points per configuration; {len(frames)} frames."
+    )
+    with clock.stage("report + plots"):
+        write_report(root, name, results, header=header, meta=meta)
+    log("")
+    log(table_markdown(name, results))
+    log("\n".join(clock.lines()))
+    log(f"   bundle for `unitac live`: {bundle_path}   ({t_robot:.0f} s for {name})")
+    return {"results": results, "meta": meta}
+
+
+def _live_meta(live: _LiveData, dirs: Sequence[Path]) -> dict[str, Any]:
+    """The report's ``meta["live_bundle"]``: its markers and the data it was trained on."""
+    return {
         "markers": len(live.markers),
         "marker_layout": live.markers.layout,
         "extra_marker_ids": list(live.extra_ids),
@@ -292,17 +405,6 @@ def _run_robot(
         "data": [str(dirs[0])] + ([str(live.data)] if live.data is not None else []),
         "extra_collect_s": live.collect_s,
     }
-    header = (
-        f"Simulated with `unitac demo` (seed {opts.seed}); {len(markers)} markers "
-        f"({markers.layout}), {int(sizes['configurations'])} configurations, "
-        f"{sizes['duration_s']} s recordings at {sizes['rate_hz']:.0f} Hz, "
-        f"{int(sizes['points'])} non-marker points per configuration; {len(frames)} frames."
-    )
-    write_report(root, name, results, header=header, meta=meta)
-    log("")
-    log(table_markdown(name, results))
-    log(f"   bundle for `unitac live`: {bundle_path}   ({t_robot:.0f} s for {name})")
-    return {"results": results, "meta": meta}
 
 
 def _collect_instances(
@@ -314,26 +416,42 @@ def _collect_instances(
     opts: DemoOptions,
     *,
     overall: Any,
+    clock: StageClock,
 ) -> list[Path]:
     """Instance 0 (markers, no-contact and point touches) and instance 1 (markers and
     no-contact) of one robot, each in ``root/data_instance<k>``."""
     dirs = []
     for instance in (0, 1):
-        d = collect(
-            robot,
-            markers,
-            root / f"data_instance{instance}",
-            instance=instance,
-            configurations=int(sizes["configurations"]),
-            duration_s=float(sizes["duration_s"]),
-            rate_hz=float(sizes["rate_hz"]),
-            points=int(sizes["points"]) if instance == 0 else 0,
-            seed=opts.seed + 1000 * instance,
-            progress=opts.progress,
-        )
+        with clock.stage(f"collect instance {instance}"):
+            d = _collect_one(robot, markers, root, sizes, opts, instance=instance)
         dirs.append(d)
         overall.update(1, what=f"{name} instance {instance} collected")
     return dirs
+
+
+def _collect_one(
+    robot: RobotModel,
+    markers: MarkerSet,
+    root: Path,
+    sizes: dict[str, float],
+    opts: DemoOptions,
+    *,
+    instance: int,
+) -> Path:
+    """Instance `instance` of one robot in ``root/data_instance<k>`` (`_collect_instances`)."""
+    return collect(
+        robot,
+        markers,
+        root / f"data_instance{instance}",
+        instance=instance,
+        configurations=int(sizes["configurations"]),
+        duration_s=float(sizes["duration_s"]),
+        rate_hz=float(sizes["rate_hz"]),
+        points=int(sizes["points"]) if instance == 0 else 0,
+        seed=opts.seed + 1000 * instance,
+        progress=opts.progress,
+        workers=opts.collect_workers,
+    )
 
 
 @dataclass(frozen=True)
@@ -375,6 +493,7 @@ def _collect_like_instance0(
         seed=opts.seed,
         progress=opts.progress,
         marker_ids=marker_ids,
+        workers=opts.collect_workers,
     )
 
 
@@ -435,6 +554,7 @@ def _score_methods(
     seed: int,
     overall: Any,
     log: Callable[[str], None],
+    clock: StageClock,
 ) -> tuple[dict[str, dict[str, Any]], dict[str, float]]:
     """Train every method on each split's training part and score it on the test part.
     Returns {split: {method: Metrics}} and the training times {"split/method": s}."""
@@ -445,24 +565,32 @@ def _score_methods(
     results: dict[str, dict[str, Any]] = {}
     train_s: dict[str, float] = {}
     for split_name in splits:
-        split = make_split(s.frames, split_name, seed=seed)
-        tr, te = s.frames.subset(split.train), s.frames.subset(split.test)
+        with clock.stage(f"{split_name} split"):
+            split = make_split(s.frames, split_name, seed=seed)
+            tr, te = s.frames.subset(split.train), s.frames.subset(split.test)
         results[split_name] = {}
         for method in methods:
             if method == "model-based" and s.robot.floating_base:
                 continue  # fixed-base arms only
             t0 = time.perf_counter()
-            bundle = train(
-                method, tr, robot=s.robot, markers=s.markers, options=train_opts, surface=s.surface
-            )
+            with clock.stage(f"{split_name}/{method} train"):
+                bundle = train(
+                    method,
+                    tr,
+                    robot=s.robot,
+                    markers=s.markers,
+                    options=train_opts,
+                    surface=s.surface,
+                )
             t1 = time.perf_counter()
-            metrics, _ = evaluate_bundle(
-                bundle,
-                te,
-                tare=s.tare[split.test],
-                regions=s.regions[split.test],
-                q_rest=s.q_rest[split.test],
-            )
+            with clock.stage(f"{split_name}/{method} eval"):
+                metrics, _ = evaluate_bundle(
+                    bundle,
+                    te,
+                    tare=s.tare[split.test],
+                    regions=s.regions[split.test],
+                    q_rest=s.q_rest[split.test],
+                )
             t2 = time.perf_counter()
             results[split_name][method] = metrics
             train_s[f"{split_name}/{method}"] = round(t1 - t0, 2)
@@ -521,6 +649,7 @@ def _final_bundle(
     *,
     live: _LiveData,
     log: Callable[[str], None],
+    clock: StageClock,
 ) -> Path:
     """The bundle `unitac live` uses: our default on all of instance 0 (no point episodes) with
     `live`'s markers (the extra markers' recordings too, without their no-contact recordings:
@@ -539,27 +668,30 @@ def _final_bundle(
         train_frames = LabeledFrames.concat([train_frames, extra.subset(extra.kind == "marker")])
         data.append(str(live.data))
         used += f" + marker (ids {live.extra_ids[0]}-{live.extra_ids[-1]}, {live.markers.layout})"
-    final = train(
-        "unitac",
-        train_frames,
-        robot=s.robot,
-        markers=live.markers,
-        options=train_opts,
-        surface=s.surface,
-        info={"data": data, "frames_used": used},
-    )
-    bundle_path: Path = final.save(root / "bundle")
+    with clock.stage("live bundle train"):
+        final = train(
+            "unitac",
+            train_frames,
+            robot=s.robot,
+            markers=live.markers,
+            options=train_opts,
+            surface=s.surface,
+            info={"data": data, "frames_used": used},
+        )
+        bundle_path: Path = final.save(root / "bundle")
     # its errors on touches it never trained on, for the region confidence of `unitac react`
     try:
-        _, cal = calibrate_bundle(
-            bundle_path, [dirs[0]], extra=_whole_surface_pairs(bundle_path, live.calib, log=log)
-        )
+        with clock.stage("calibration: whole-surface pairs"):
+            pairs = _whole_surface_pairs(bundle_path, live.calib, log=log)
+        with clock.stage("calibration: point pairs + store"):
+            _, cal = calibrate_bundle(bundle_path, [dirs[0]], extra=pairs)
         log(
             f"   bundle calibrated on {cal.p_est.shape[0]} held-out estimates (median error "
             f"{100 * float(np.median(cal.errors_m)):.1f} cm)"
         )
         if live.calib is not None and final.config.get("refine") is not None:
-            _physics_confidence(bundle_path, live.calib, log=log)
+            with clock.stage("physics confidence fit"):
+                _physics_confidence(bundle_path, live.calib, log=log)
     except ConfigError as e:  # e.g. --points 0: no held-out touch to measure errors on
         log(f"   bundle NOT calibrated ({e}); `unitac react` needs `unitac calibrate`")
     return bundle_path
@@ -734,6 +866,215 @@ def _write_summary(opts: DemoOptions, summary: dict[str, Any]) -> None:
         (docs / "results" / "results.json").write_text(
             json.dumps(doc, indent=1, default=lambda o: None)
         )
+
+
+# --- the robots at once: ``unitac demo --jobs N`` ------------------------------------------
+# The robots of ``unitac demo --jobs N``: one spawned worker process per robot, N at once.
+#
+# Each worker runs one robot's whole demo (`unitac.demo._run_robot`: collections, every method x
+# split, the live bundle, its calibration, the report) exactly as the one-process demo does, with
+# the same seeds: every file it writes is the same as a ``--jobs 1`` run's (the timings aside, and
+# the torch thread count named in the report's ``meta["machine"]``). The parent keeps the overall
+# progress and prints what the workers send, a whole message at a time, each line prefixed by its
+# robot (``[fr3] ...``), so two robots' lines never mix within a line. The docs (results.md,
+# results.json, the curves) are written once by the parent after all robots.
+#
+# A worker ignores Ctrl-C (the parent's to handle: it stops every worker, and a second run resumes
+# the collections); on Linux it dies with its parent (``PR_SET_PDEATHSIG``). A worker's UniTacError
+# reaches the user as one line naming the robot (its traceback only behind ``--debug``); a worker
+# that dies (e.g. killed for memory) stops the demo with a one-line error too.
+
+#: how long the parent waits for a worker's message before checking that all still run [s]
+JOBS_POLL_S = 0.5
+
+
+def default_jobs(n_robots: int) -> int:
+    """Robots at once when ``--jobs`` is not given: one per robot, at most one per core."""
+    from .collect.parallel import default_workers
+
+    return max(1, min(n_robots, default_workers()))
+
+
+class RemoteTraceback(Exception):
+    """A worker's traceback, as the cause of the error it raised here (``--debug`` shows it)."""
+
+    def __init__(self, text: str) -> None:
+        super().__init__(text)
+        self.text = text
+
+    def __str__(self) -> str:
+        return self.text
+
+
+class _RemoteSteps:
+    """The overall progress bar's `update` inside a worker: each step goes to the parent."""
+
+    def __init__(self, events: Any, name: str) -> None:
+        self.events, self.name = events, name
+
+    def update(self, n: int = 1, *, what: str | None = None) -> None:
+        self.events.put(("step", self.name, (n, what)))
+
+
+class _LineSender(io.TextIOBase):
+    """A worker's sys.stdout / sys.stderr: complete lines go to the parent as one "log"
+    message per write (what the collector prints), the rest when a newline or `close` comes."""
+
+    def __init__(self, events: Any, name: str) -> None:
+        super().__init__()
+        self.events, self.name, self._buf = events, name, ""
+
+    def writable(self) -> bool:
+        return True
+
+    def write(self, text: str) -> int:
+        self._buf += text
+        if "\n" in self._buf:
+            done, self._buf = self._buf.rsplit("\n", 1)
+            self.events.put(("log", self.name, done))
+        return len(text)
+
+    def close(self) -> None:
+        if self._buf:
+            self.events.put(("log", self.name, self._buf))
+            self._buf = ""
+        super().close()
+
+
+def _worker_main(
+    name: str,
+    opts: DemoOptions,
+    methods: tuple[str, ...],
+    splits: tuple[str, ...],
+    threads: int,
+    events: Any,
+    parent_pid: int,
+) -> None:
+    """One robot's demo in this (spawned) process; messages to `events`: ("log", name, text),
+    ("step", name, (n, what)), then ("done", name, {"results", "meta"}) or ("error", name,
+    (text, ours, traceback))."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    from .collect.parallel import _die_with_parent
+
+    _die_with_parent(parent_pid)
+    import torch
+
+    torch.set_num_threads(threads)
+
+    def log(text: str) -> None:
+        events.put(("log", name, text))
+
+    out = _LineSender(events, name)
+    sys.stdout = sys.stderr = out  # the collector's own lines: prefixed by the parent too
+    try:
+        doc = _run_robot(name, opts, methods, splits, overall=_RemoteSteps(events, name), log=log)
+    except UniTacError as e:
+        events.put(("error", name, (str(e), True, traceback.format_exc())))
+    except Exception as e:  # a bug: one line here, the traceback behind --debug
+        events.put(("error", name, (f"{type(e).__name__}: {e}", False, traceback.format_exc())))
+    else:
+        events.put(("done", name, doc))
+    finally:
+        out.close()
+        sys.stdout, sys.stderr = sys.__stdout__, sys.__stderr__
+        events.close()
+        events.join_thread()  # every message is in the pipe before this process ends
+
+
+def worker_failure(name: str, text: str, ours: bool, tb: str) -> Exception:
+    """The error a failed robot raises in the parent: one line naming the robot (ours: a
+    `UniTacError`; a bug: a RuntimeError), the worker's traceback as its cause."""
+    err: Exception
+    if ours:
+        err = UniTacError(f"{name}: {text}")
+    else:
+        err = RuntimeError(f"{name} demo worker failed: {text}")
+    err.__cause__ = RemoteTraceback(tb)
+    return err
+
+
+def _exit_text(code: int | None) -> str:
+    if code is not None and code < 0:
+        try:
+            return f"signal {signal.Signals(-code).name}"
+        except ValueError:
+            return f"signal {-code}"
+    return f"exit code {code}"
+
+
+def run_robots(
+    names: Sequence[str],
+    opts: DemoOptions,
+    methods: tuple[str, ...],
+    splits: tuple[str, ...],
+    *,
+    jobs: int,
+    overall: Any,
+    log: Callable[[str], None],
+) -> dict[str, dict[str, Any]]:
+    """Run `names` on up to `jobs` worker processes at once; {robot: {"results", "meta"}} in
+    the order of `names`. Each worker gets ``threads // jobs`` torch threads (at least 1) and
+    its collections ``cores // jobs`` processes, unless `opts` sets them."""
+    import torch
+
+    from .collect.parallel import default_workers
+
+    threads = max(1, torch.get_num_threads() // jobs)
+    if opts.collect_workers is None:
+        opts = replace(opts, collect_workers=max(1, default_workers() // jobs))
+    opts = replace(opts, progress=False)  # the parent's overall bar only
+    mp = multiprocessing.get_context("spawn")
+    events: Any = mp.Queue()
+    pending = list(names)
+    running: dict[str, Any] = {}
+    docs: dict[str, dict[str, Any]] = {}
+    try:
+        while pending or running:
+            while pending and len(running) < jobs:
+                name = pending.pop(0)
+                args = (name, opts, methods, splits, threads, events, os.getpid())
+                p = mp.Process(target=_worker_main, args=args, name=f"unitac-demo-{name}")
+                p.start()
+                running[name] = p
+            try:
+                kind, name, payload = events.get(timeout=JOBS_POLL_S)
+            except queue.Empty:
+                _check_alive(running)
+                continue
+            if kind == "log":
+                for line in str(payload).split("\n"):
+                    log(f"[{name}] {line}".rstrip())
+            elif kind == "step":
+                overall.update(payload[0], what=payload[1])
+            elif kind == "done":
+                docs[name] = payload
+                running.pop(name).join()
+            elif kind == "error":
+                raise worker_failure(name, *payload)
+    finally:
+        _stop(list(running.values()))
+        events.cancel_join_thread()
+        events.close()
+    return {n: docs[n] for n in names}
+
+
+def _check_alive(running: dict[str, Any]) -> None:
+    """Raise when a worker ended without its results (killed, or crashed outside Python)."""
+    for name, p in running.items():
+        if p.exitcode is not None:
+            raise UniTacError(
+                f"{name}: the demo worker (pid {p.pid}) died with {_exit_text(p.exitcode)}; "
+                "collected data is kept, run the same command again to resume"
+            )
+
+
+def _stop(procs: Sequence[Any]) -> None:
+    """End the workers still running (their collection workers die with them)."""
+    for p in procs:
+        if p.is_alive():
+            p.terminate()
+    for p in procs:
+        p.join(timeout=10)
 
 
 def parse_list(text: str | None, valid: Sequence[str], kind: str) -> tuple[str, ...] | None:
