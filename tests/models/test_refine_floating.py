@@ -573,3 +573,122 @@ def test_the_outside_check_changes_nothing_where_the_disc_explains_the_torques(
 def test_outside_margin_must_not_be_negative(spot: RobotModel, cand: CandidateSet) -> None:
     with pytest.raises(ConfigError, match="outside_margin"):
         _refiner(spot, cand, PRIOR, outside_margin=-1.0)
+
+
+def _realistic(spot: RobotModel, cand: CandidateSet, spread: str) -> FloatingRefiner:
+    """The floating default gates (radius 30 cm, prior 10 cm, min_snr 10, max_spread 10 cm)
+    with the whitening `fit_floating` writes where a dataset carries no forces (the default
+    model error per newton at a typical 10 N, a 0.3 rest noise)."""
+    from unitac.models.refine_floating import (
+        DEFAULT_ERROR_OFF_LEGS,
+        DEFAULT_ERROR_WRENCH,
+        DEFAULT_F0_N,
+        FLOATING_DEFAULT,
+    )
+
+    nz = _nz(spot)
+    err = np.r_[DEFAULT_ERROR_WRENCH, np.full(nz - 6, DEFAULT_ERROR_OFF_LEGS)]
+    noise = np.full(nz, 0.3)
+    scale = np.sqrt(noise**2 + (err * DEFAULT_F0_N) ** 2)
+    return FloatingRefiner(
+        spot, cand, kind="wrench", scale=scale, noise=noise, config=FLOATING_DEFAULT, spread=spread
+    )
+
+
+def _body_presses(
+    spot: RobotModel, cand: CandidateSet, ref: FloatingRefiner
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """15 N presses along the inward cone axis at every body candidate, standing at home, with
+    the network's estimate 5 cm off (seeded): q, Δτ (B, n), estimates (B, 3), truths (B, 3)."""
+    q = spot.home.copy()
+    geo = ref.cones(q).geometry
+    rows = np.flatnonzero(cand.link_index == cand.links.index("body"))
+    rng = np.random.default_rng(0)
+    dtau, p_hat = [], []
+    for i in rows:
+        axis = geo.e_base[0, i].mean(axis=0)
+        dtau.append(_planted(spot, q, "body", cand.p_link[i], 15.0 * axis / np.linalg.norm(axis)))
+        off = rng.normal(size=3)
+        p_hat.append(geo.p_base[0, i] + 0.05 * off / np.linalg.norm(off))
+    return q, np.array(dtau), np.array(p_hat), geo.p_base[0, rows]
+
+
+def test_a_touch_the_model_places_is_refined_there_with_the_posterior_spread(
+    spot: RobotModel, cand: CandidateSet
+) -> None:
+    """Planted body presses the exact model places within 3 cm: the spread gate read on the
+    posterior the physics confidence reads (the network's prior in) refines nearly all of them
+    there; read on the physics alone over the 30 cm disc it falls back on a third or more."""
+    phys = _realistic(spot, cand, "physics")
+    post = _realistic(spot, cand, "posterior")
+    q, dtau, p_hat, truth = _body_presses(spot, cand, post)
+    n = dtau.shape[0]
+    out_phys = phys.refine(dtau, np.broadcast_to(q, (n, q.size)), q, p_hat)
+    out_post = post.refine(dtau, np.broadcast_to(q, (n, q.size)), q, p_hat)
+    err = np.linalg.norm(out_post.p_base - truth, axis=1)
+    placed = out_post.used & (err <= 0.03)
+    assert np.mean(placed) >= 0.9  # refined within 3 cm, not fallen back
+    assert np.mean(out_phys.used) <= 0.7  # the physics-only spread: falls back more
+    # where both refine they choose the same point (the gate only, not the choice, differs)
+    both = out_phys.used & out_post.used
+    np.testing.assert_array_equal(out_phys.index[both], out_post.index[both])
+    # the spread reported is the gated one, and it is the posterior's
+    assert np.all(out_post.spread[out_post.used] <= post.config.max_spread_m)
+
+
+def test_gates_name_why_a_frame_falls_back(spot: RobotModel, cand: CandidateSet) -> None:
+    from unitac.models.refine_floating import GATES
+
+    ref = _realistic(spot, cand, "posterior")
+    q, dtau, p_hat, _ = _body_presses(spot, cand, ref)
+    d = np.vstack([dtau[:3], 1e-4 * dtau[3:4], dtau[4:5]])
+    p = np.vstack([p_hat[:4], p_hat[4:5] + np.array([0.0, 0.0, 5.0])])  # far from every candidate
+    n = d.shape[0]
+    g = ref.gates(d, np.broadcast_to(q, (n, q.size)), q, p)
+    np.testing.assert_array_equal(g.used, ref.refine(d, np.broadcast_to(q, (n, q.size)), q, p).used)
+    reason = g.reason()
+    assert reason[3] == "snr" and g.snr[3] < ref.config.min_snr
+    assert reason[4] == "no_candidate" and g.inside[4] == 0
+    assert set(reason) <= {"used", *GATES}
+    for i in range(3):
+        assert (reason[i] == "used") == bool(g.used[i])
+        if not g.used[i]:
+            assert reason[i] == "spread" and g.spread_post[i] > ref.config.max_spread_m
+    # a huge model error flattens the physics: the spread gate, on either spread
+    flat = ref.with_config(replace(ref.config, model_error=1e6, min_snr=0.0))
+    gf = flat.gates(d[:3], np.broadcast_to(q, (3, q.size)), q, p[:3])
+    assert list(gf.reason()) == ["spread"] * 3
+    assert np.all(gf.failed()["spread"]) and not np.any(gf.failed()["snr"])
+
+
+def test_posterior_spread_of_two_equal_candidates() -> None:
+    from unitac.models.refine_floating import posterior_spread
+
+    p = np.array([[[0.0, 0.0, 0.0], [0.2, 0.0, 0.0], [5.0, 0.0, 0.0]]])
+    cost = np.array([[1.0, 1.0, np.inf], [np.inf, np.inf, np.inf]])
+    out = posterior_spread(cost, p)
+    assert out[0] == pytest.approx(0.1)  # two equal weights 0.2 m apart: 0.1 m about the mean
+    assert np.isnan(out[1])
+    # a cost 2 ln 3 higher weighs a third: mean 0.05, spread sqrt(0.75·0.05² + 0.25·0.15²)
+    out = posterior_spread(np.array([[0.0, 2 * np.log(3.0), np.inf]]), p)
+    assert out[0] == pytest.approx(np.sqrt(0.75 * 0.05**2 + 0.25 * 0.15**2))
+
+
+def test_bundle_reads_the_spread_gate(spot_refined: tuple[Any, Any]) -> None:
+    from unitac.models.bundle import Bundle
+    from unitac.models.refine import bundle_refiner
+    from unitac.models.schema import check_config
+
+    b, _ = spot_refined
+    assert bundle_refiner(b).spread == b.config["refine_floating"].get("spread", "physics")
+    old = {k: v for k, v in b.config["refine_floating"].items() if k != "spread"}
+    assert bundle_refiner(Bundle(dict(b.config, refine_floating=old), b.tensors)).spread == (
+        "physics"
+    )  # bundles without the key: as before
+    bad = dict(old, spread="wide")
+    with pytest.raises(BundleError, match="'spread' must be one of"):
+        bundle_refiner(Bundle(dict(b.config, refine_floating=bad), b.tensors))
+    with pytest.raises(BundleError, match="'spread' must be one of"):
+        check_config(dict(b.config, refine_floating=bad), source="config.json")
+    with pytest.raises(UnknownNameError, match="spread"):
+        bundle_refiner(b).with_spread("wide")

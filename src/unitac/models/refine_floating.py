@@ -87,6 +87,12 @@ FLOATING_DEFAULT = RefineConfig(radius_m=0.3, prior_m=0.1, model_error=0.05, for
 #: subspace bundle than 6
 OUTSIDE_MARGIN = 4.0
 
+#: what the refiner's spread gate (`RefineConfig.max_spread_m`) reads: ``physics`` the
+#: physics' own posterior over the candidates in the radius (`select_cost`'s spread; what
+#: bundles without the key get); ``posterior`` the posterior with the learned estimate's prior,
+#: the one the physics confidence reads (`posterior_spread`)
+SPREADS: tuple[str, ...] = ("physics", "posterior")
+
 #: the cell size [m] frames are grouped by (their learned estimates) before they are fitted
 #: in chunks
 VOXEL_M = 0.1
@@ -128,6 +134,77 @@ _Rows = tuple[
     FloatArray,
     tuple[Posterior | None, ...],
 ]
+
+
+#: the gates of `FloatingRefiner.refine`, in the order `Gates.reason` names the first failed
+GATES: tuple[str, ...] = ("snr", "no_candidate", "spread", "max_fit", "outside", "body")
+
+
+@dataclass(frozen=True)
+class Gates:
+    """Per frame (N,), why `FloatingRefiner.refine` used the physics or fell back: snr
+    ‖z / noise‖ (the `RefineConfig.min_snr` gate); inside: candidates within the radius of
+    the learned estimate (0: no candidate); spread [m]: the physics' own posterior spread over
+    them (the `max_spread_m` gate; NaN: none inside); spread_post [m]: the spread of the
+    posterior with the learned estimate's prior (`Posterior`, what the physics confidence
+    reads, at T 1); fit: the chosen candidate's physics term r²/(1 + γ²‖τ‖²) (the `max_fit`
+    gate); outside: a candidate outside the radius fits better by more than the outside
+    margin; body: the chosen candidate is on the body and the refiner keeps the network's
+    point there; used: `refine` chose the point. min_snr, max_spread_m, max_fit: the gates'
+    values; spread_of: which spread the refiner gates (`SPREADS`)."""
+
+    snr: FloatArray
+    inside: NDArray[np.int64]
+    spread: FloatArray
+    spread_post: FloatArray
+    fit: FloatArray
+    outside: NDArray[np.bool_]
+    body: NDArray[np.bool_]
+    used: NDArray[np.bool_]
+    min_snr: float
+    max_spread_m: float
+    max_fit: float
+    spread_of: str = "physics"
+
+    def failed(self) -> dict[str, NDArray[np.bool_]]:
+        """Each gate of `GATES` -> the frames (N,) it alone would make fall back."""
+        with np.errstate(invalid="ignore"):
+            return {
+                "snr": self.snr < self.min_snr,
+                "no_candidate": self.inside == 0,
+                "spread": (self.spread if self.spread_of == "physics" else self.spread_post)
+                > self.max_spread_m,
+                "max_fit": (self.max_fit > 0) & (self.fit > self.max_fit),
+                "outside": self.outside,
+                "body": self.body,
+            }
+
+    def reason(self) -> NDArray[np.str_]:
+        """The first gate of `GATES` each frame fails (N,), ``used`` where none (the refiner
+        evaluates them in this order)."""
+        out = np.full(self.snr.shape[0], "used", dtype="<U12")
+        for name, bad in reversed(list(self.failed().items())):
+            out[bad] = name
+        out[self.used] = "used"
+        return out
+
+
+def posterior_spread(cost: FloatArray, p_c: FloatArray) -> FloatArray:
+    """The spread sqrt(Σ w_i ‖p_i − p̄‖²) [m] (B,) of the posterior w ∝ exp(−cost/2) over
+    candidates of cost (B, M) (inf: outside the radius) at points p_c (B, M, 3) or (1, M, 3)
+    [m]; NaN for a row with no finite cost. The refiner's `Posterior` at T 1, the learned
+    estimate's prior included (`unitac.models.refine.select_cost`'s spread has the physics
+    term alone)."""
+    c0 = np.min(cost, axis=1, keepdims=True)
+    fin = np.isfinite(c0[:, 0])
+    wgt = np.exp(-0.5 * (cost - np.where(np.isfinite(c0), c0, 0.0)))
+    wgt = np.where(np.isfinite(cost), wgt, 0.0)
+    wgt /= np.maximum(wgt.sum(axis=1, keepdims=True), 1e-300)
+    pc = np.broadcast_to(p_c, (cost.shape[0], *p_c.shape[1:]))
+    mean = np.einsum("bm,bmx->bx", wgt, pc)
+    var = np.einsum("bm,bm->b", wgt, np.sum((pc - mean[:, None]) ** 2, axis=2))
+    out: FloatArray = np.where(fin, np.sqrt(var), np.nan)
+    return out
 
 
 def window_fits(fits: CandidateFits, config: RefineConfig) -> FloatArray:
@@ -173,7 +250,7 @@ class FloatingRefiner:
     candidates: surface samples; config: `RefineConfig` (default `FLOATING_DEFAULT`).
     outside_margin: a frame falls back where a candidate outside the radius of the learned
     estimate fits the torques better than every one inside by more than this
-    (`OUTSIDE_MARGIN`; 0: never checked)."""
+    (`OUTSIDE_MARGIN`; 0: never checked). spread: what the spread gate reads (`SPREADS`)."""
 
     def __init__(
         self,
@@ -189,6 +266,7 @@ class FloatingRefiner:
         config: RefineConfig | None = None,
         ground_stiffness: float | None = None,
         outside_margin: float = OUTSIDE_MARGIN,
+        spread: str = "physics",
     ) -> None:
         if not robot.floating_base:
             raise ConfigError(
@@ -197,6 +275,9 @@ class FloatingRefiner:
             )
         if kind not in KINDS:
             raise UnknownNameError("kind", kind, KINDS)
+        if spread not in SPREADS:
+            raise UnknownNameError("spread", spread, SPREADS)
+        self.spread = spread
         if len(candidates) == 0:
             raise ConfigError("need at least one candidate surface point", field="candidates")
         self.robot, self.kind, self.candidates = robot, kind, candidates
@@ -475,6 +556,81 @@ class FloatingRefiner:
                         post[int(r)] = None if got is None else got[0]
         return Refined(p_out, f_out, used, index, snr, spread, tuple(post) if posterior else None)
 
+    def gates(
+        self,
+        dtau: FloatArray,
+        q: FloatArray,
+        q_rest: FloatArray,
+        p_learned: FloatArray,
+        *,
+        tau_rest: FloatArray | None = None,
+        chunk: int = 16,
+    ) -> Gates:
+        """Why each of N frames is refined or falls back (`Gates`), with the arguments of
+        `refine` (dtau (N, n) [Nm], q (N, n) [rad], q_rest (N, n) or (n,) [rad], p_learned
+        (N, 3) [m], tau_rest): every gate evaluated on every frame, whatever the one before
+        said (every candidate fitted: a diagnosis, not the hot path); ``used`` is `refine`'s."""
+        ts = np.atleast_2d(np.asarray(dtau, dtype=np.float64))
+        pl = np.atleast_2d(np.asarray(p_learned, dtype=np.float64))
+        n, cfg = ts.shape[0], self.config
+        qq = np.broadcast_to(np.asarray(q, dtype=np.float64), ts.shape)
+        qr = np.broadcast_to(np.asarray(q_rest, dtype=np.float64), ts.shape)
+        cols = np.full((7, n), np.nan)  # snr, inside, spread, spread_post, fit, outside, body
+        tares = qr
+        if self.statics is not None:
+            tr = np.broadcast_to(np.asarray(self._tau_rest_rows(tau_rest), np.float64), ts.shape)
+            tares = np.concatenate([qr, tr], axis=1)
+        postures, which = np.unique(tares, axis=0, return_inverse=True)
+        nq = qr.shape[1]
+        for c, tare_c in enumerate(postures):
+            q_ref, t_ref = tare_c[:nq], (tare_c[nq:] if self.statics is not None else None)
+            rows_c = np.nonzero(which.reshape(-1) == c)[0]
+            z = self.measure(ts[rows_c], qq[rows_c] - q_ref, q_ref, t_ref)
+            cones = self.cones(q_ref, t_ref)
+            for s in range(0, rows_c.size, chunk):
+                sub = slice(s, s + chunk)
+                cols[:, rows_c[sub]] = self._gate_chunk(cones, z[sub], pl[rows_c[sub]])
+        used = self.refine(ts, qq, qr, pl, tau_rest=tau_rest).used
+        return Gates(
+            snr=cols[0],
+            inside=cols[1].astype(np.int64),
+            spread=cols[2],
+            spread_post=cols[3],
+            fit=cols[4],
+            outside=cols[5] > 0,
+            body=cols[6] > 0,
+            used=used,
+            min_snr=cfg.min_snr,
+            max_spread_m=cfg.max_spread_m,
+            max_fit=cfg.max_fit,
+            spread_of=self.spread,
+        )
+
+    def _gate_chunk(self, cones: PreparedCones, z: FloatArray, pl: FloatArray) -> FloatArray:
+        """`gates`' columns (7, B) of B frames at one posture: snr, candidates inside, spread,
+        spread_post, fit, outside, body."""
+        cfg = self.config
+        every = np.arange(cones.geometry.p_base.shape[1], dtype=np.int64)
+        fits = batch_fits(cones, z, every)
+        _, _, k, _, sp, cost = select_cost(fits, pl, cfg)
+        fin = np.isfinite(cost)
+        allfit = window_fits(fits, cfg)
+        phys = np.where(fin, allfit, np.inf)
+        inner = np.min(phys, axis=1)
+        outside = (self.outside_margin > 0) & (inner > self.outside_margin)
+        outside &= inner - np.min(allfit, axis=1) > self.outside_margin
+        return np.stack(
+            [
+                np.linalg.norm(z * self.noise_weights, axis=1),
+                fin.sum(axis=1),
+                np.where(fin.any(axis=1), sp, np.nan),
+                posterior_spread(cost, fits.p_base),
+                np.where(fin.any(axis=1), phys[np.arange(z.shape[0]), k], np.nan),
+                outside,
+                self._on_body[k] & fin.any(axis=1) & (not self.body),
+            ]
+        ).astype(np.float64)
+
     def _whole(self, cones: PreparedCones, z: FloatArray) -> WholePosterior:
         """The lazy `WholePosterior` of one frame's measurement z (nz,) at a posture's cones."""
         every = np.arange(cones.geometry.p_base.shape[1], dtype=np.int64)
@@ -513,6 +669,8 @@ class FloatingRefiner:
             return pl, np.full((b, 3), np.nan), np.zeros(b, bool), np.full(b, -1), nan, (None,) * b
         fits = batch_fits(cones, z, near)
         p, f, k, ok, sp, cost = select_cost(fits, pl, config)
+        if self.spread == "posterior":
+            ok, sp = self._posterior_gate(fits, cost, k)
         if self.outside_margin > 0:
             ok = ok & ~self._missed(cones, z, fits, np.isfinite(cost), config)
         if not self.body:
@@ -536,6 +694,30 @@ class FloatingRefiner:
         p = np.where(ok[:, None], p, pl)
         f = np.where(ok[:, None], f, np.nan)
         return p, f, ok, np.where(ok, near[k], -1), sp, post
+
+    def _posterior_gate(
+        self, fits: CandidateFits, cost: FloatArray, k: NDArray[np.int64]
+    ) -> tuple[NDArray[np.bool_], FloatArray]:
+        """`select_cost`'s refined? (B,) with the spread gate read on the posterior with the
+        learned estimate's prior (`posterior_spread` of cost (B, M)), and that spread (B,)
+        [m]; k (B,): the chosen candidates (the `max_fit` gate)."""
+        cfg = self.config
+        sp = posterior_spread(cost, fits.p_base)
+        with np.errstate(invalid="ignore"):
+            ok = np.isfinite(cost).any(axis=1) & (sp <= cfg.max_spread_m)
+        if cfg.max_fit > 0:
+            phys = window_fits(fits, cfg)[np.arange(k.size), k]
+            ok &= phys <= cfg.max_fit
+        return ok, sp
+
+    def with_spread(self, spread: str) -> FloatingRefiner:
+        """This refiner (sharing its prepared postures) with another spread gate (`SPREADS`)."""
+        if spread not in SPREADS:
+            raise UnknownNameError("spread", spread, SPREADS)
+        out = object.__new__(FloatingRefiner)
+        out.__dict__.update(self.__dict__)
+        out.spread = spread
+        return out
 
     def _missed(
         self,
@@ -845,11 +1027,18 @@ def floating_refiner(
             "bundle config 'refine_floating': 'ground_stiffness_n_per_m' must be a number "
             f"[N/m] or null, got {ground!r}"
         )
+    spread = section.get("spread", "physics")
+    if spread not in SPREADS:
+        raise BundleError(
+            f"bundle config 'refine_floating': 'spread' must be one of {list(SPREADS)}, "
+            f"got {spread!r}"
+        )
     try:
         return FloatingRefiner(
             robot,
             candidates,
             kind=str(section["kind"]),
+            spread=str(spread),
             ground_stiffness=None if ground is None else float(ground),
             scale=np.asarray(tensors["refine.scale"], np.float64),
             noise=np.asarray(tensors["refine.noise"], np.float64),

@@ -104,10 +104,12 @@ def _refine(v: Any, where: str) -> None:
 
 
 def _refine_floating(v: Any, where: str) -> None:
-    from .refine_floating import KINDS
+    from .refine_floating import KINDS, SPREADS
 
     if v.get("kind") not in KINDS:
         raise _fail(where, f"'kind' must be one of {list(KINDS)}, got {v.get('kind')!r}")
+    if v.get("spread", "physics") not in SPREADS:
+        raise _fail(where, f"'spread' must be one of {list(SPREADS)}, got {v.get('spread')!r}")
 
 
 def _version(v: Any, where: str) -> None:
