@@ -150,6 +150,10 @@ def _p_true(
     return r.used, r.p_base, p
 
 
+def _cm(v: np.ndarray) -> str:
+    return f"{100 * v.mean():.1f}" if v.size else "-"
+
+
 def _gate_tables(ref: FloatingRefiner, d: dict[str, np.ndarray]) -> None:
     """The first gate failed per group of frames, each gate alone and the gated values'
     quantiles."""
@@ -183,6 +187,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cache", type=Path)
     ap.add_argument("--variant", action="append", default=[])
     ap.add_argument("--no-gates", action="store_true", help="only the variants' table")
+    ap.add_argument("--per-face", action="store_true", help="variants per true face too")
     args = ap.parse_args(argv)
     b = Bundle.load(args.bundle)
     ref = bundle_refiner(b)
@@ -207,22 +212,26 @@ def main(argv: list[str] | None = None) -> int:
         _gate_tables(ref, d)
     err_net = np.linalg.norm(d["p_learned"] - d["p_true"], axis=1)
     print(
-        "\n| refiner | used | L2 used: refined / network [cm] | L2 fell back: network | "
+        "\n| refiner | frames | used | L2 used: refined / network [cm] | L2 fell back: network | "
         "L2 all frames [cm] (network alone) | physics p(true region) used: median, >= 0.9 |"
     )
-    print("|---|---:|---|---:|---|---|")
+    print("|---|---|---:|---|---:|---|---|")
+    faces = [("all", np.ones(err_net.size, bool))]
+    if args.per_face:
+        faces += [(r, d["label"] == r) for r in sorted(set(d["label"]))]
     for name in ["bundle", *args.variant]:
         r = ref if name == "bundle" else _cfg_variant(ref, name)
         used, est, p = _p_true(r, d, cls, labels, truth, temp)
         e = np.linalg.norm(est - d["p_true"], axis=1)
-        pu = p[used]
-        print(
-            f"| {name} | {100 * used.mean():.0f} % | {100 * e[used].mean():.1f} / "
-            f"{100 * err_net[used].mean():.1f} | {100 * err_net[~used].mean():.1f} | "
-            f"{100 * e.mean():.2f} ({100 * err_net.mean():.2f}) | "
-            f"{np.median(pu) if pu.size else float('nan'):.3f}, "
-            f"{100 * np.mean(pu >= 0.9) if pu.size else 0:.0f} % |"
-        )
+        for face, sel in faces:
+            u, pu = used & sel, p[used & sel]
+            print(
+                f"| {name} | {face} ({int(sel.sum())}) | {100 * np.mean(used[sel]):.0f} % | "
+                f"{_cm(e[u])} / {_cm(err_net[u])} | {_cm(err_net[sel & ~used])} | "
+                f"{_cm(e[sel])} ({_cm(err_net[sel])}) | "
+                f"{np.median(pu) if pu.size else float('nan'):.3f}, "
+                f"{100 * np.mean(pu >= 0.9) if pu.size else 0:.0f} % |"
+            )
     return 0
 
 

@@ -692,3 +692,46 @@ def test_bundle_reads_the_spread_gate(spot_refined: tuple[Any, Any]) -> None:
         check_config(dict(b.config, refine_floating=bad), source="config.json")
     with pytest.raises(UnknownNameError, match="spread"):
         bundle_refiner(b).with_spread("wide")
+    conf = dict(old, confidence_spread_m=0.1)
+    got = bundle_refiner(Bundle(dict(b.config, refine_floating=conf), b.tensors))
+    assert got.confidence_spread_m == 0.1 and bundle_refiner(b).confidence_spread_m is None
+    with pytest.raises(BundleError, match="'confidence_spread_m' must be a number"):
+        bundle_refiner(
+            Bundle(dict(b.config, refine_floating=dict(old, confidence_spread_m="x")), b.tensors)
+        )
+
+
+def test_the_point_refined_wider_than_the_physics_is_read(
+    spot: RobotModel, cand: CandidateSet
+) -> None:
+    """confidence_spread_m: the point is refined up to max_spread_m (15 cm: planted body
+    presses the model places within 3 cm are placed there), while the posterior is marked used
+    for the physics confidence only where the physics' own spread is under 10 cm: exactly the
+    frames the 10 cm gate refines."""
+    strict = _realistic(spot, cand, "physics")
+    wide = strict.with_config(replace(strict.config, max_spread_m=0.15))
+    both = FloatingRefiner(
+        spot,
+        cand,
+        kind="wrench",
+        scale=1.0 / strict.weights,
+        noise=1.0 / strict.noise_weights,
+        config=wide.config,
+        confidence_spread_m=0.1,
+    )
+    q, dtau, p_hat, truth = _body_presses(spot, cand, strict)
+    qs = np.broadcast_to(q, (dtau.shape[0], q.size))
+    out = both.refine(dtau, qs, q, p_hat, posterior=True)
+    ref_wide = wide.refine(dtau, qs, q, p_hat)
+    ref_strict = strict.refine(dtau, qs, q, p_hat)
+    np.testing.assert_array_equal(out.used, ref_wide.used)
+    np.testing.assert_array_equal(out.p_base, ref_wide.p_base)
+    assert np.mean(out.used & (np.linalg.norm(out.p_base - truth, axis=1) <= 0.03)) >= 0.9
+    assert out.posterior is not None
+    read = np.array([p is not None and p.used for p in out.posterior])
+    np.testing.assert_array_equal(read, ref_strict.used)
+    assert read.sum() < out.used.sum()  # the point is refined on more frames than it is read
+    with pytest.raises(ConfigError, match="confidence_spread_m"):
+        FloatingRefiner(
+            spot, cand, kind="wrench", scale=1.0 / strict.weights, confidence_spread_m=0.0
+        )

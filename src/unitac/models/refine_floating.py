@@ -250,7 +250,11 @@ class FloatingRefiner:
     candidates: surface samples; config: `RefineConfig` (default `FLOATING_DEFAULT`).
     outside_margin: a frame falls back where a candidate outside the radius of the learned
     estimate fits the torques better than every one inside by more than this
-    (`OUTSIDE_MARGIN`; 0: never checked). spread: what the spread gate reads (`SPREADS`)."""
+    (`OUTSIDE_MARGIN`; 0: never checked). spread: what the spread gate reads (`SPREADS`).
+    confidence_spread_m: where set [m], a refined frame's `Posterior` is marked ``used`` (the
+    physics confidence reads it) only where the physics' own spread is at most this, so the
+    point may be refined on more frames (`RefineConfig.max_spread_m`) than the physics is
+    read as a region probability (None: wherever the point is refined)."""
 
     def __init__(
         self,
@@ -267,6 +271,7 @@ class FloatingRefiner:
         ground_stiffness: float | None = None,
         outside_margin: float = OUTSIDE_MARGIN,
         spread: str = "physics",
+        confidence_spread_m: float | None = None,
     ) -> None:
         if not robot.floating_base:
             raise ConfigError(
@@ -278,6 +283,13 @@ class FloatingRefiner:
         if spread not in SPREADS:
             raise UnknownNameError("spread", spread, SPREADS)
         self.spread = spread
+        if confidence_spread_m is not None and not confidence_spread_m > 0:
+            raise ConfigError(
+                f"must be > 0 [m] or None, got {confidence_spread_m}", field="confidence_spread_m"
+            )
+        self.confidence_spread_m = (
+            None if confidence_spread_m is None else float(confidence_spread_m)
+        )
         if len(candidates) == 0:
             raise ConfigError("need at least one candidate surface point", field="candidates")
         self.robot, self.kind, self.candidates = robot, kind, candidates
@@ -669,13 +681,18 @@ class FloatingRefiner:
             return pl, np.full((b, 3), np.nan), np.zeros(b, bool), np.full(b, -1), nan, (None,) * b
         fits = batch_fits(cones, z, near)
         p, f, k, ok, sp, cost = select_cost(fits, pl, config)
+        phys_sp = sp
         if self.spread == "posterior":
             ok, sp = self._posterior_gate(fits, cost, k)
         if self.outside_margin > 0:
             ok = ok & ~self._missed(cones, z, fits, np.isfinite(cost), config)
         if not self.body:
             ok = ok & ~self._on_body[near[k]]
-        post = posteriors(cost, fits.p_base, near, ok)
+        conf_ok = ok
+        if self.confidence_spread_m is not None:
+            with np.errstate(invalid="ignore"):
+                conf_ok = ok & (phys_sp <= self.confidence_spread_m)
+        post = posteriors(cost, fits.p_base, near, conf_ok)
         if zf is not None:
             f = batch_fits(cones, zf, near).f_base[np.arange(b), k]
         if prior is not None:
@@ -1033,12 +1050,19 @@ def floating_refiner(
             f"bundle config 'refine_floating': 'spread' must be one of {list(SPREADS)}, "
             f"got {spread!r}"
         )
+    conf_sp = section.get("confidence_spread_m")
+    if conf_sp is not None and not (isinstance(conf_sp, int | float) and conf_sp > 0):
+        raise BundleError(
+            "bundle config 'refine_floating': 'confidence_spread_m' must be a number > 0 [m] "
+            f"or null, got {conf_sp!r}"
+        )
     try:
         return FloatingRefiner(
             robot,
             candidates,
             kind=str(section["kind"]),
             spread=str(spread),
+            confidence_spread_m=None if conf_sp is None else float(conf_sp),
             ground_stiffness=None if ground is None else float(ground),
             scale=np.asarray(tensors["refine.scale"], np.float64),
             noise=np.asarray(tensors["refine.noise"], np.float64),
