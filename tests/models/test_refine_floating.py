@@ -317,12 +317,20 @@ def spot_refined(spot: RobotModel) -> tuple[Any, Any]:
 def test_bundle_records_the_floating_refinement(spot_refined: tuple[Any, Any]) -> None:
     from unitac.models.bundle import Bundle
     from unitac.models.refine import bundle_refiner
-    from unitac.models.refine_floating import FLOATING_DEFAULT
+    from unitac.models.refine_floating import (
+        CONFIDENCE_SPREAD_M,
+        FLOATING_DEFAULT,
+        POINT_SPREAD_M,
+    )
 
     b, _ = spot_refined
-    # the refined force with the network's as its prior (`unitac.models.force`)
-    want = replace(FLOATING_DEFAULT, force=True, force_prior=FORCE_PRIOR)
+    # the refined force with the network's as its prior (`unitac.models.force`); the point
+    # refined to a wider spread than the physics confidence reads (session 19 H2)
+    want = replace(FLOATING_DEFAULT, force=True, force_prior=FORCE_PRIOR, max_spread_m=0.15)
     assert RefineConfig.from_json(b.config["refine"]) == want
+    assert POINT_SPREAD_M == 0.15 and FLOATING_DEFAULT.max_spread_m == CONFIDENCE_SPREAD_M
+    assert b.config["refine_floating"]["confidence_spread_m"] == CONFIDENCE_SPREAD_M
+    assert bundle_refiner(b).confidence_spread_m == CONFIDENCE_SPREAD_M
     assert b.config["refine_floating"]["kind"] == "wrench"
     assert b.config["refine_floating"]["model_error_fitted"] is True
     assert b.tensor("refine.scale").shape == (_nz(b.robot_model()),)
@@ -367,7 +375,8 @@ def test_statics_bundle_records_its_kind_and_ground(
         "f0_n",
         "model_error_fitted",
         "calibrated",
-    }  # as session 13 wrote it
+        "confidence_spread_m",
+    }  # as session 13 wrote it, + session 19's confidence spread
     ref = bundle_refiner(b)
     assert ref.kind == "statics" and ref.statics is not None
     assert bundle_refiner(old).statics is None
@@ -681,7 +690,11 @@ def test_bundle_reads_the_spread_gate(spot_refined: tuple[Any, Any]) -> None:
 
     b, _ = spot_refined
     assert bundle_refiner(b).spread == b.config["refine_floating"].get("spread", "physics")
-    old = {k: v for k, v in b.config["refine_floating"].items() if k != "spread"}
+    old = {
+        k: v
+        for k, v in b.config["refine_floating"].items()
+        if k not in ("spread", "confidence_spread_m")
+    }
     assert bundle_refiner(Bundle(dict(b.config, refine_floating=old), b.tensors)).spread == (
         "physics"
     )  # bundles without the key: as before
@@ -694,7 +707,10 @@ def test_bundle_reads_the_spread_gate(spot_refined: tuple[Any, Any]) -> None:
         bundle_refiner(b).with_spread("wide")
     conf = dict(old, confidence_spread_m=0.1)
     got = bundle_refiner(Bundle(dict(b.config, refine_floating=conf), b.tensors))
-    assert got.confidence_spread_m == 0.1 and bundle_refiner(b).confidence_spread_m is None
+    assert got.confidence_spread_m == 0.1
+    # bundles without the key (before session 19): the posterior read wherever refined
+    pre = bundle_refiner(Bundle(dict(b.config, refine_floating=old), b.tensors))
+    assert pre.confidence_spread_m is None
     with pytest.raises(BundleError, match="'confidence_spread_m' must be a number"):
         bundle_refiner(
             Bundle(dict(b.config, refine_floating=dict(old, confidence_spread_m="x")), b.tensors)

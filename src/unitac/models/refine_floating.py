@@ -74,6 +74,17 @@ from .refine import (
 #: `benchmarks/refine_floating_compare.py --splits whole`; docs/results.md, issue 11)
 FLOATING_DEFAULT = RefineConfig(radius_m=0.3, prior_m=0.1, model_error=0.05, force=False)
 
+#: the spread gates of the bundles `unitac train` writes for a floating base (session 19 H2):
+#: the point is refined where the physics' own posterior spread in the radius is at most
+#: `POINT_SPREAD_M` (`RefineConfig.max_spread_m`; 15 cm: Spot's held-out L2 configuration
+#: 10.31 -> 9.80, instance 9.84 -> 9.71, points 14.76 -> 14.59 cm), while the physics
+#: confidence reads the posterior only where it is at most `CONFIDENCE_SPREAD_M` (10 cm, the
+#: gate before: the wider one read there acted wrongly on 1-6 more of 246 tuning touches;
+#: this pair acted as before). Bundles without the keys keep 10 cm for both
+#: (docs/results.md, "Session 19 (H2)")
+POINT_SPREAD_M = 0.15
+CONFIDENCE_SPREAD_M = 0.1
+
 #: a frame falls back when a candidate outside the radius of the learned estimate explains
 #: its torques better than every candidate inside, by more than this (the physics term of
 #: `unitac.models.refine.select_cost`, r² / (1 + γ²‖τ‖²); 0: never checked). The window
@@ -949,7 +960,7 @@ def fit_floating(
     (kind ``statics`` or ``wrench``), fitted on its training frames: the measurement's rest
     noise, its model error per unit force (from the touches with a known force;
     `DEFAULT_ERROR` where there are none) and, with `calibrate`, the linear calibration
-    (`fit_calibration`)."""
+    (`fit_calibration`); the physics confidence's spread gate `CONFIDENCE_SPREAD_M`."""
     from .frames import rest_postures, rest_torques
 
     if kind not in DEFAULT_ERROR:
@@ -981,6 +992,7 @@ def fit_floating(
         "f0_n": f0,
         "model_error_fitted": forces,
         "calibrated": "refine.calibration" in tensors,
+        "confidence_spread_m": CONFIDENCE_SPREAD_M,
     }
     if kind == "statics":
         section["ground_stiffness_n_per_m"] = ground

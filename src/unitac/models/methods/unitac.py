@@ -322,7 +322,7 @@ def _fit_refine(
         parts.sections["refine"] = RefineConfig(force_prior=FORCE_PRIOR).to_json()
         return
     from ..model_based import CandidateSet
-    from ..refine_floating import FLOATING_DEFAULT, fit_floating
+    from ..refine_floating import FLOATING_DEFAULT, POINT_SPREAD_M, fit_floating
 
     cand = CandidateSet(
         tuple(parts.sections["surface_links"]),
@@ -332,7 +332,9 @@ def _fit_refine(
     )
     section, tensors = fit_floating(robot, frames, cand, seed=opts.seed)
     # the refined force with the network's as its prior (the physics alone is worse)
-    refine = replace(FLOATING_DEFAULT, force=True, force_prior=FORCE_PRIOR)
+    refine = replace(
+        FLOATING_DEFAULT, force=True, force_prior=FORCE_PRIOR, max_spread_m=POINT_SPREAD_M
+    )
     parts.sections["refine"] = refine.to_json()
     parts.sections["refine_floating"] = section
     parts.tensors.update(tensors)
