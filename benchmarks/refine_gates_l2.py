@@ -55,8 +55,8 @@ def main() -> None:
     from unitac.models.splits import make_split
 
     todo = variants(args.variant)
-    print("| split | variant | L2 [cm] | late [cm] | median [cm] |")
-    print("|---|---|---:|---:|---:|")
+    print("| split | variant | L2 [cm] | late [cm] | median [cm] | force error, median [%] |")
+    print("|---|---|---:|---:|---:|---:|")
     _, fr, _, surface, tare, q_rest, ctx = demo_context(
         args.dir, epochs=args.epochs, seed=args.seed
     )
@@ -72,7 +72,7 @@ def main() -> None:
             m, _ = evaluate_bundle(b, te, tare=ta, q_rest=qr)
             print(
                 f"| {split} | {vname} | {m.l2_cm:.2f} | {m.l2_late_cm:.2f} | "
-                f"{m.l2_median_cm:.2f} |",
+                f"{m.l2_median_cm:.2f} | {m.force_err_median:.0f} |",
                 flush=True,
             )
 
