@@ -41,7 +41,7 @@ from unitac.behaviors import physics_confidence as pc
 from unitac.behaviors.cells import CellRegions
 from unitac.behaviors.confidence import RegionConfidence, press_decisions, true_regions
 from unitac.behaviors.regions import builtin_region_map
-from unitac.cli._cells import POOL_GRID, no_worse
+from unitac.cells_fit import POOL_GRID, no_worse
 from unitac.data.frames import LabeledFrames
 from unitac.models import cells as C
 from unitac.models.bundle import Bundle

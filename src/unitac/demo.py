@@ -692,6 +692,9 @@ def _final_bundle(
         if live.calib is not None and final.config.get("refine") is not None:
             with clock.stage("physics confidence fit"):
                 _physics_confidence(bundle_path, live.calib, log=log)
+            if int(final.config.get("augment", {}).get("frames", 0)) > 0:
+                with clock.stage("cell classifier fit"):
+                    _cells(bundle_path, data, live.calib, log=log)
     except ConfigError as e:  # e.g. --points 0: no held-out touch to measure errors on
         log(f"   bundle NOT calibrated ({e}); `unitac react` needs `unitac calibrate`")
     return bundle_path
@@ -721,6 +724,38 @@ def _physics_confidence(bundle_path: Path, calib: Path, *, log: Callable[[str], 
     log(
         f"   physics confidence fitted on {rep['frames']} held-out estimates: temperature "
         f"{cfg.temperature:g}, weight {cfg.weight:g}"
+    )
+
+
+def _cells(
+    bundle_path: Path, data: Sequence[str], calib: Path, *, log: Callable[[str], None]
+) -> None:
+    """Fit the live bundle's surface-cell classifier and its pool (`unitac.cells_fit`, as
+    `unitac calibrate --cells`) where the bundle trained on generated frames: the classifier
+    needs touches over the whole surface, which recorded markers alone do not give (Spot's 120
+    markers lie in 61 of its 129 cells; docs/behaviors.md, issue 11 session 19). The pool is
+    kept only if it acts no worse on the calibration-only presses (else decisions as before)."""
+    from .behaviors.regions import builtin_region_map
+    from .cells_fit import fit_cells
+    from .models.bundle import Bundle
+
+    name = Bundle.load(bundle_path).robot_model().name
+    try:
+        rep = fit_cells(
+            bundle_path, data=data, calib_only=[str(calib)], rmap=builtin_region_map(name)
+        )
+    except ConfigError as e:
+        log(f"   surface-cell classifier not fitted ({e})")
+        return
+    pool = rep["pool"]
+    how = (
+        "not pooled (no pool as safe)"
+        if pool is None
+        else f"pooled a {pool['a']:g}, b {pool['b']:g}"
+    )
+    log(
+        f"   surface-cell classifier: {rep['cells']} cells, "
+        f"temperature {rep['temperature']:g}, {how}"
     )
 
 

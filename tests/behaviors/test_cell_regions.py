@@ -183,7 +183,7 @@ def test_the_cell_pool_applies_where_the_frames_inputs_are_known(two_link: Robot
 
 
 def test_a_pool_must_act_no_worse_at_every_gate() -> None:
-    from unitac.cli._cells import no_worse
+    from unitac.cells_fit import no_worse
 
     right0, wrong0 = [287, 263], [7, 3]
     assert no_worse([290, 263], [7, 1], right0, wrong0)

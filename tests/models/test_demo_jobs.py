@@ -189,3 +189,18 @@ def test_a_dead_worker_stops_the_demo_with_one_line() -> None:
     text = str(info.value)
     assert "\n" not in text and text.startswith("spot_arm: the demo worker (pid 12) died")
     assert "signal SIGKILL" in text and "run the same command again to resume" in text
+
+
+@pytest.mark.slow
+def test_the_cell_classifier_is_fitted_where_the_bundle_has_generated_frames(
+    runs: dict[str, Any],
+) -> None:
+    """FR3's live bundle trains on generated frames: the demo fits its surface-cell classifier
+    (`unitac.cells_fit`); Spot's has none (its markers do not cover the surface): no cells."""
+    root = runs["root"] / "jobs1"
+    fr3 = json.loads((root / "fr3/bundle/config.json").read_text())
+    spot = json.loads((root / "spot_arm/bundle/config.json").read_text())
+    assert fr3["augment"]["frames"] > 0 and "cells" in fr3
+    assert spot["augment"]["frames"] == 0 and "cells" not in spot
+    assert any("[fr3]" in ln and "surface-cell classifier" in ln for ln in runs["logs"][2])
+    assert not any("[spot_arm]" in ln and "surface-cell" in ln for ln in runs["logs"][2])

@@ -300,7 +300,7 @@ def _physics(path: Path, args: argparse.Namespace) -> None:
 
 
 def _cells(path: Path, args: argparse.Namespace) -> None:
-    """With --cells, the surface-cell classifier (`unitac.cli._cells`); else drop a stale one."""
+    """With --cells, the surface-cell classifier (`unitac.cells_fit`); else drop a stale one."""
     from ..models.bundle import Bundle
 
     if args.cells is None:
@@ -311,7 +311,7 @@ def _cells(path: Path, args: argparse.Namespace) -> None:
             b.save(path)  # the pool was fitted on the earlier residuals
         return
     from ..behaviors.regions import builtin_region_map, load_region_map
-    from ._cells import fit_cells
+    from ..cells_fit import fit_cells
 
     name = Bundle.load(path).robot_model().name
     rmap = load_region_map(args.map) if args.map else builtin_region_map(name)
@@ -395,7 +395,7 @@ def check(bundle: str | Path, data: list[str], *, map_path: str | None = None) -
         ]
     if probs is None:
         probs = [conf.region_probs(p, q) for p, q in zip(pairs.p_est, pairs.q, strict=True)]
-    from ._cells import pooled_probs
+    from ..cells_fit import pooled_probs
 
     probs, cells = pooled_probs(b, cls, pairs, load_training_data(data).frames, probs)
     rep = check_pairs(conf, pairs, sustain_s=rmap.dispatch.sustain_s, probs=probs)

@@ -208,7 +208,7 @@ def _confidence(
             )
         if c.fallback == "whole":
             line += "; where it fell back, the posterior over the whole surface"
-    from ._cells import with_cells
+    from ..cells_fit import with_cells
 
     conf, cells_line = with_cells(bundle, classifier, conf, sensor)
     line += cells_line

@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ConfigError
-from ..types import FloatArray
+from .errors import ConfigError
+from .types import FloatArray
 
 #: the pools (a, b) `fit_cells` tries: p ∝ cells^a · current^b
 POOL_GRID: tuple[tuple[float, float], ...] = tuple(
@@ -42,12 +42,12 @@ def fit_cells(
     bundle's confidence at every one of `GATES`; none: no pool, decisions as before) on
     `calib_only`, whose residual transfer is cross-fitted over the configurations' parity.
     rmap: the region map. Returns the report."""
-    from ..behaviors import physics_confidence as pc
-    from ..behaviors.cells import CellRegions, cell_pool
-    from ..models import cells as C
-    from ..models.bundle import Bundle
-    from ..models.frames import load_training_data
-    from ..runtime.confidence import stream_pairs
+    from .behaviors import physics_confidence as pc
+    from .behaviors.cells import CellRegions, cell_pool
+    from .models import cells as C
+    from .models.bundle import Bundle
+    from .models.frames import load_training_data
+    from .runtime.confidence import stream_pairs
 
     t0 = time.perf_counter()
     b = Bundle.load(bundle_path)
@@ -133,7 +133,7 @@ def _replay(
 ) -> tuple[list[int], list[int]]:
     """Right and wrong presses of the dispatcher replayed on region matrix m (N, R + 1) at
     `GATES`."""
-    from ..behaviors.physics_confidence import _presses
+    from .behaviors.physics_confidence import _presses
 
     probs: list[Mapping[str, float]] = [
         {k: float(v) for k, v in zip(names, r[:-1], strict=True) if v > 0} for r in m
@@ -147,9 +147,9 @@ def pooled_probs(
     """The region probabilities `probs` of streamed held-out `pairs` (of `frames`) pooled with
     the bundle's cell classifier where it has one with a pool (as `unitac react` decides),
     and the cells' config section (None: none, `probs` unchanged)."""
-    from ..behaviors import physics_confidence as pc
-    from ..behaviors.cells import CellRegions, as_matrix, cell_pool
-    from ..models import cells as C
+    from .behaviors import physics_confidence as pc
+    from .behaviors.cells import CellRegions, as_matrix, cell_pool
+    from .models import cells as C
 
     model = C.CellModel.from_bundle(bundle)
     if model is None or pairs.row is None or not (model.report or {}).get("pool"):
@@ -172,9 +172,9 @@ def with_cells(bundle: Any, cls: Any, conf: Any, sensor: Any) -> tuple[Any, str]
     classifier (`unitac.behaviors.cells.CellPool`, the sensor's refiner recording each frame's
     inputs) where the bundle has one with a pool and the sensor refines; else `conf` as it is
     (older bundles decide as before). Returns it and a line for the summary ("" if unchanged)."""
-    from ..behaviors import physics_confidence as pc
-    from ..behaviors.cells import CellPool, CellRegions, InputRecorder
-    from ..models import cells as C
+    from .behaviors import physics_confidence as pc
+    from .behaviors.cells import CellPool, CellRegions, InputRecorder
+    from .models import cells as C
 
     model = C.CellModel.from_bundle(bundle)
     pool = None if model is None else (model.report or {}).get("pool")
