@@ -37,6 +37,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .collect.parallel import exit_text
 from .errors import ConfigError, UniTacError, UnknownNameError
 from .robots.markers import MarkerSet
 from .robots.model import RobotModel
@@ -1028,15 +1029,6 @@ def worker_failure(name: str, text: str, ours: bool, tb: str) -> Exception:
     return err
 
 
-def _exit_text(code: int | None) -> str:
-    if code is not None and code < 0:
-        try:
-            return f"signal {signal.Signals(-code).name}"
-        except ValueError:
-            return f"signal {-code}"
-    return f"exit code {code}"
-
-
 def run_robots(
     names: Sequence[str],
     opts: DemoOptions,
@@ -1098,7 +1090,7 @@ def _check_alive(running: dict[str, Any]) -> None:
     for name, p in running.items():
         if p.exitcode is not None:
             raise UniTacError(
-                f"{name}: the demo worker (pid {p.pid}) died with {_exit_text(p.exitcode)}; "
+                f"{name}: the demo worker (pid {p.pid}) died with {exit_text(p.exitcode)}; "
                 "collected data is kept, run the same command again to resume"
             )
 

@@ -326,7 +326,7 @@ def _dead_worker(procs: Sequence[Any], *, all_gone_is_error: bool) -> SourceErro
     for p in procs:
         if p.exitcode not in (None, 0):
             return SourceError(
-                f"collection worker {p.name} (pid {p.pid}) died with {_exit_text(p.exitcode)}; "
+                f"collection worker {p.name} (pid {p.pid}) died with {exit_text(p.exitcode)}; "
                 "finished recordings are kept, run the same command again to resume"
             )
     if all_gone_is_error and all(p.exitcode is not None for p in procs):
@@ -334,7 +334,9 @@ def _dead_worker(procs: Sequence[Any], *, all_gone_is_error: bool) -> SourceErro
     return None
 
 
-def _exit_text(code: int | None) -> str:
+def exit_text(code: int | None) -> str:
+    """How a worker process ended, from its exit code: ``signal NAME`` (killed) or ``exit
+    code N``."""
     if code is not None and code < 0:
         try:
             return f"signal {signal.Signals(-code).name}"

@@ -296,7 +296,7 @@ def _generated(
     """The robot model's generated press frames of the bundle's training options, on its
     surface samples: normalised inputs (A, d), points (A, 3) [m], postures (A, n) [rad]."""
     from ..types import SurfacePoint
-    from .train import TrainOptions, _augment
+    from .train import TrainOptions, _augment, augment_postures, augment_rng
 
     stored = bundle.config.get("training", {}).get("options", {})
     base = TrainOptions()
@@ -316,23 +316,8 @@ def _generated(
     x, p, _ = _augment(robot, frames, list(bundle.features), opts, points=pts, press=press)
     # _augment's postures are not returned: recover each frame's by its point (the point lies
     # on a sample at that posture); redo the draw of its postures with its seed
-    q = _augment_postures(robot, frames, opts)
+    q = augment_postures(robot, frames, opts, augment_rng(opts))
     return normalise(bundle, x), p, q
-
-
-def _augment_postures(robot: RobotModel, frames: LabeledFrames, opts: Any) -> FloatArray:
-    """The postures (A, n) [rad] `unitac.models.train._augment` draws (its first two draws of
-    its generator, the same seed and order)."""
-    rng = np.random.default_rng(opts.seed + 104729)
-    n = opts.augment
-    lim = robot.joint_limits
-    lo = np.where(np.isfinite(lim[:, 0]), lim[:, 0], -np.pi)
-    hi = np.where(np.isfinite(lim[:, 1]), lim[:, 1], np.pi)
-    q0 = frames.q[rng.integers(0, len(frames), size=n)]
-    out: FloatArray = np.clip(
-        q0 + rng.uniform(-opts.augment_spread_rad, opts.augment_spread_rad, size=q0.shape), lo, hi
-    )
-    return out
 
 
 def train_cells(

@@ -296,6 +296,26 @@ def _augment_any(
     return x, p, f, summary
 
 
+def augment_rng(opts: Any) -> np.random.Generator:
+    """The generator of `_augment`'s draws (seeded by the training seed)."""
+    return np.random.default_rng(opts.seed + 104729)
+
+
+def augment_postures(
+    robot: RobotModel, frames: LabeledFrames, opts: Any, rng: np.random.Generator
+) -> FloatArray:
+    """`_augment`'s postures (augment, n) [rad]: training postures drawn with `rng` plus
+    uniform noise of ± augment_spread_rad, clipped to the joint limits (±π where a joint has
+    none); its first two draws of `rng`, so that `unitac.models.cells` replays them."""
+    lim = robot.joint_limits
+    lo = np.where(np.isfinite(lim[:, 0]), lim[:, 0], -np.pi)
+    hi = np.where(np.isfinite(lim[:, 1]), lim[:, 1], np.pi)
+    q0 = frames.q[rng.integers(0, len(frames), size=opts.augment)]
+    spread = opts.augment_spread_rad
+    out: FloatArray = np.clip(q0 + rng.uniform(-spread, spread, size=q0.shape), lo, hi)
+    return out
+
+
 def _augment(
     robot: RobotModel,
     frames: LabeledFrames,
@@ -316,15 +336,9 @@ def _augment(
     """
     from .features import gravity_batch
 
-    rng = np.random.default_rng(opts.seed + 104729)
+    rng = augment_rng(opts)
     n = opts.augment
-    lim = robot.joint_limits
-    lo = np.where(np.isfinite(lim[:, 0]), lim[:, 0], -np.pi)
-    hi = np.where(np.isfinite(lim[:, 1]), lim[:, 1], np.pi)
-    q0 = frames.q[rng.integers(0, len(frames), size=n)]
-    q = np.clip(
-        q0 + rng.uniform(-opts.augment_spread_rad, opts.augment_spread_rad, size=q0.shape), lo, hi
-    )
+    q = augment_postures(robot, frames, opts, rng)
     pts = points or robot.sample_surface(min(n, 1500), rng=rng)
     pick = rng.integers(0, len(pts), size=n)
     rest = ~frames.contact
