@@ -129,8 +129,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         default=None,
         metavar="K",
         help="also train the surface-cell classifier (K cells, default 64) on the non-point "
-        "recordings of --cells-data and pool it with the physics confidence where that acts "
-        "wrongly on no more calibration-only presses (opt-in; docs/behaviors.md, session 19)",
+        "recordings of --cells-data and pool it with the physics confidence if that acts "
+        "wrongly on no more, and rightly on no fewer, calibration-only presses (else "
+        "decisions as before; `unitac demo` fits it where the bundle trains on generated "
+        "frames; docs/behaviors.md, session 19)",
     )
     p.add_argument(
         "--cells-data", metavar="DIR", nargs="+", help="the bundle's training recordings (--data)"
