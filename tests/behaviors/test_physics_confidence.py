@@ -873,7 +873,7 @@ def test_log_pool_maths() -> None:
     linear mixture, always between them, cannot); a zero in one member is its floor, not a
     veto: the other member still orders the classes; a = 1, b = 0 is the residual transfer up
     to its floor; the (N, K + 1) form used by the fit is the same pool."""
-    from unitac.behaviors.physics_confidence import _log_pool_matrix, _matrix, log_pool
+    from unitac.behaviors.physics_confidence import _matrix, log_pool, log_pool_matrix
 
     names = ["A", "B", "C"]
     res, phys = {"A": 0.85, "B": 0.1}, {"A": 1.0}
@@ -903,7 +903,7 @@ def test_log_pool_maths() -> None:
     cases = [({"A": 0.3}, {"B": 0.5, "C": 0.2}), ({}, {"A": 0.9}), ({"B": 1.0}, {})]
     r_mat = _matrix([r for _, r in cases], names)
     p_mat = _matrix([p for p, _ in cases], names)
-    m = _log_pool_matrix(r_mat, p_mat, 0.75, 0.5, 0.05)
+    m = log_pool_matrix(r_mat, p_mat, 0.75, 0.5, 0.05)
     for row, (p, r) in zip(m, cases, strict=True):
         want = log_pool(p, r, names, a=0.75, b=0.5, floor=0.05)
         assert dict(zip(names, row[:-1], strict=True)) == pytest.approx(want)

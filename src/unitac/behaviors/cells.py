@@ -150,10 +150,11 @@ def cell_pool(
     """The log-linear pool p ∝ max(cells, ε)^a · max(current, ε)^b of two (N, R + 1) region
     matrices (the last column "no region"), normalised per row: independent evidence, the
     cells' from the torques' whole pattern, the current confidence's from where the estimate
-    is and the physics."""
-    m = np.maximum(cells, floor) ** a * np.maximum(current, floor) ** b
-    out: FloatArray = m / m.sum(axis=1, keepdims=True)
-    return out
+    is and the physics (`physics_confidence.log_pool_matrix`, the same pool as the physics
+    and the residual transfer's)."""
+    from .physics_confidence import log_pool_matrix
+
+    return log_pool_matrix(cells, current, a, b, floor)
 
 
 def as_matrix(probs: Mapping[str, float], names: tuple[str, ...]) -> FloatArray:

@@ -962,7 +962,7 @@ def log_pool_grid(
         p_mat = _matrix([_sums(p, c, float(t), config.min_weight) for _, p, c in rows], names)
         for a, b, eps in itertools.product(residual_exponents, physics_exponents, floors):
             m = b_mat.copy()
-            m[idx] = _log_pool_matrix(r_mat, p_mat, float(a), float(b), float(eps))
+            m[idx] = log_pool_matrix(r_mat, p_mat, float(a), float(b), float(eps))
             pt = m[np.arange(truth.size), truth]
             loss = float(-np.mean(np.log(np.maximum(pt, 1e-3)))) if truth.size else 0.0
             cfg = replace(
@@ -1042,7 +1042,7 @@ def fit_log_pool(
     return best[0], rep
 
 
-def _log_pool_matrix(
+def log_pool_matrix(
     res: FloatArray, phys: FloatArray, a: float, b: float, floor: float
 ) -> FloatArray:
     """`log_pool` of (N, K + 1) class probabilities (last column "no region"), row by row."""
